@@ -1,0 +1,97 @@
+"""``uav-agent``: one UAV's distributed controller as an OS process."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+
+from uavswarm.agent.controller import AgentConfig, AgentController
+from uavswarm.agent.node import AgentNode, NodeOptions, RadioMode
+from uavswarm.common.keys import Keys
+from uavswarm.common.runtime import install_stop_handlers, setup_logging
+from uavswarm.common.session import add_network_arguments, open_session, options_from_args
+from uavswarm.core.constants import RHO_0
+from uavswarm.core.laws import DEFAULT_GAINS, LawName, PhaseLaw
+from uavswarm.core.position_control import LqrWeights
+from uavswarm.core.repulsion import RepulsionParams
+
+
+def _floats(n: int):  # type: ignore[no-untyped-def]
+    def parse(text: str) -> tuple[float, ...]:
+        parts = [p for p in text.replace(",", " ").split() if p]
+        if len(parts) != n:
+            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {len(parts)}")
+        try:
+            return tuple(float(p) for p in parts)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a list of numbers: {text!r}") from None
+
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="uav-agent",
+        description="One UAV's distributed formation controller (Skantzikas et al.).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--id", type=int, required=True, help="this UAV's id, 1-based")
+    p.add_argument("--rate", type=float, default=100.0, help="control rate [Hz]")
+    p.add_argument("--law", choices=[n.value for n in LawName], default=LawName.RING_UNROLLED.value,
+                   help="virtual-phase law (docs/formation-laws.md)")
+    p.add_argument("--gain", type=float, default=None,
+                   help="law gain k [1/s] (default per law: "
+                   + ", ".join(f"{k.value} {v}" for k, v in DEFAULT_GAINS.items()) + ")")
+    p.add_argument("--radio", choices=[m.value for m in RadioMode], default=RadioMode.WORLD.value,
+                   help="hear neighbours through the world's radio medium, or directly")
+    p.add_argument("--range", type=float, default=None, dest="direct_range",
+                   help="direct radio only: ignore peers farther than this 2-D distance [m]")
+    p.add_argument("--neighbour-timeout", type=float, default=0.3,
+                   help="drop a neighbour not heard for this long [s]")
+    p.add_argument("--takeoff-altitude", type=float, default=0.8, help="hover altitude before any formation [m]")
+    default_lqr = LqrWeights()
+    p.add_argument("--lqr-q", type=_floats(9), default=default_lqr.q,
+                   help="LQR Q diagonal: x,y,z,vx,vy,vz,ix,iy,iz")
+    p.add_argument("--lqr-r", type=_floats(4), default=default_lqr.r, help="LQR R diagonal: phi,theta,psi,T")
+    rep = RepulsionParams()
+    p.add_argument("--k-rep", type=float, default=rep.k_rep, help="K_rep of eq. (18)")
+    p.add_argument("--k-rep-v", type=float, default=rep.k_rep_v, help="K_rep^v of eq. (20)")
+    p.add_argument("--rho0", type=float, default=RHO_0, help="repulsion influence distance rho_0 [m]")
+    p.add_argument("--log-level", default="INFO", help="logging level")
+    add_network_arguments(p)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        net = options_from_args(args)
+        config = AgentConfig(
+            id=args.id,
+            law=PhaseLaw.named(args.law, args.gain),
+            lqr=LqrWeights(q=tuple(args.lqr_q), r=tuple(args.lqr_r)),
+            repulsion=RepulsionParams(k_rep=args.k_rep, k_rep_v=args.k_rep_v, rho_0=args.rho0),
+            takeoff_altitude=args.takeoff_altitude,
+        )
+        options = NodeOptions(
+            rate_hz=args.rate,
+            neighbour_timeout=args.neighbour_timeout,
+            radio=RadioMode(args.radio),
+            direct_range=args.direct_range,
+        )
+        controller = AgentController(config)
+    except ValueError as exc:
+        parser.error(str(exc))
+    log = setup_logging(f"agent{args.id}", args.log_level)
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    with open_session(net) as session:
+        code = AgentNode(session, Keys(net.swarm), controller, options).run(stop)
+    log.debug("exit %d", code)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

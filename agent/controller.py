@@ -1,0 +1,211 @@
+"""The agent's control logic, pure: mode machine, formation generator, LQR, repulsion.
+
+``AgentController.step(now, measurement, neighbours)`` returns the control input
+and the state to publish; the clock ``now`` [s] is passed in, nothing is read
+from the network or the system here.  agent/node.py is the zenoh adapter that
+feeds it; the in-process simulator feeds it too.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, Vec3
+from uavswarm.core.formation import Formation, map_phase, wrap
+from uavswarm.core.laws import PhaseLaw
+from uavswarm.core.position_control import LqrWeights, PositionController, design_lqr
+from uavswarm.core.repulsion import RepulsionParams, total_force
+
+
+@dataclass(frozen=True, slots=True)
+class AgentConfig:
+    id: int
+    law: PhaseLaw = PhaseLaw()
+    lqr: LqrWeights = LqrWeights()
+    repulsion: RepulsionParams = RepulsionParams()
+    takeoff_altitude: float = 0.8
+    """Hover altitude before the first formation command [m]."""
+    vertical_speed: float = 0.5
+    """Speed of the altitude reference during take-off, altitude changes and landing [m/s]."""
+    integrate_within: float = 0.4
+    """The integral action of eq. (9) runs only while |position error| < this [m]."""
+
+    def __post_init__(self) -> None:
+        if self.id < 1:
+            raise ValueError(f"agent id must be >= 1, got {self.id}")
+        if not (0.1 <= self.takeoff_altitude <= 50.0):
+            raise ValueError(f"take-off altitude must be in [0.1, 50] m, got {self.takeoff_altitude}")
+        if not self.vertical_speed > 0.0:
+            raise ValueError(f"vertical speed must be positive, got {self.vertical_speed}")
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """The vehicle's measured state, from the world or a motion-capture system."""
+
+    t: float
+    """Measurement time [s, the source's clock]."""
+    pos: Vec3
+    vel: Vec3
+    airborne: bool
+    """False while the vehicle rests on the ground or its autopilot has taken over."""
+
+
+@dataclass(frozen=True, slots=True)
+class Neighbour:
+    """A neighbour as last heard over the radio."""
+
+    state: AgentState
+    heard_at: float
+    """Local clock time of reception [s]."""
+
+
+@dataclass(frozen=True, slots=True)
+class StepOutput:
+    u: tuple[float, float, float, float] | None
+    """U = [phi, theta, psi, T] for the vehicle, or None while landed (send nothing)."""
+    state: AgentState | None
+    """The state to publish, or None before the first measurement."""
+    done: bool = False
+    """True once a requested landing has completed."""
+
+
+@dataclass
+class AgentController:
+    config: AgentConfig
+    mode: AgentMode = AgentMode.LANDED
+    command: FormationCommand | None = None
+    phase: float | None = None
+    _controller: PositionController = field(init=False)
+    _last_now: float | None = None
+    _hold_xy: tuple[float, float] | None = None
+    _z_ref: float = 0.0
+    _land_requested: bool = False
+    _last_ref: Vec3 = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        self._controller = PositionController(design_lqr(self.config.lqr))
+
+    # Inputs ------------------------------------------------------------------
+
+    def offer_command(self, cmd: FormationCommand) -> bool:
+        """Adopt ``cmd`` if it is newer than the one applied; True if adopted."""
+        if self.command is not None and cmd.epoch <= self.command.epoch:
+            return False
+        self.command = cmd
+        return True
+
+    def request_landing(self) -> None:
+        self._land_requested = True
+
+    # The tick ----------------------------------------------------------------
+
+    def step(
+        self, now: float, measurement: Measurement | None, neighbours: Mapping[int, Neighbour]
+    ) -> StepOutput:
+        """One control tick at local time ``now`` [s]."""
+        dt = 0.0 if self._last_now is None else max(0.0, min(0.1, now - self._last_now))
+        self._last_now = now
+        if measurement is None:
+            return StepOutput(u=None, state=None, done=self._land_requested)
+        for n in neighbours.values():
+            if n.state.command is not None:
+                self.offer_command(n.state.command)
+        self._advance_mode(measurement)
+        formation_peers = [
+            (i, n.state.phase) for i, n in neighbours.items() if n.state.mode is AgentMode.IN_FORMATION
+        ]
+        if self.mode is AgentMode.IN_FORMATION:
+            self._step_phase(dt, measurement, formation_peers)
+        ref = self._reference(dt, measurement)
+        self._last_ref = ref
+        u: tuple[float, float, float, float] | None = None
+        if self.mode is not AgentMode.LANDED:
+            rep = total_force(
+                measurement.pos,
+                measurement.vel,
+                ((n.state.pos, n.state.vel) for n in neighbours.values()),
+                self.config.repulsion,
+            )
+            err = math.dist(measurement.pos, ref)
+            u = self._controller.update(
+                measurement.pos,
+                measurement.vel,
+                ref,
+                (0.0, 0.0, 0.0),
+                dt,
+                extra_accel_xy=(rep[0], rep[1]),
+                integrate=measurement.airborne and err < self.config.integrate_within,
+            )
+        state = AgentState(
+            id=self.config.id,
+            t=measurement.t,
+            pos=measurement.pos,
+            vel=measurement.vel,
+            phase=self.phase if self.phase is not None else self._bearing(measurement),
+            mode=self.mode,
+            ref=ref,
+            command=self.command,
+            neighbours=tuple(sorted(neighbours)),
+        )
+        done = self._land_requested and self.mode is AgentMode.LANDED
+        return StepOutput(u=u, state=state, done=done)
+
+    # Internals ---------------------------------------------------------------
+
+    def _advance_mode(self, m: Measurement) -> None:
+        """landed -> taking_off -> hovering -> in_formation -> landing -> landed."""
+        if self._land_requested:
+            if self.mode is not AgentMode.LANDED and self.mode is not AgentMode.LANDING:
+                self.mode = AgentMode.LANDING
+                self._hold_xy = (m.pos[0], m.pos[1])
+                self._z_ref = m.pos[2]
+            if self.mode is AgentMode.LANDING and m.pos[2] < 0.03 and not m.airborne:
+                self.mode = AgentMode.LANDED
+            return
+        if self.mode is AgentMode.LANDED:
+            self.mode = AgentMode.TAKING_OFF
+            self._hold_xy = (m.pos[0], m.pos[1])
+            self._z_ref = m.pos[2]
+            self._controller.reset()
+        elif self.mode is AgentMode.TAKING_OFF:
+            if m.pos[2] > 0.9 * self.config.takeoff_altitude and self._z_ref >= self.config.takeoff_altitude:
+                self.mode = AgentMode.HOVERING
+        if self.mode is AgentMode.HOVERING and self.command is not None:
+            self.mode = AgentMode.IN_FORMATION
+            if self.phase is None:
+                # A natural initial phase: the bearing of the vehicle from the target.
+                self.phase = self._bearing(m)
+
+    def _bearing(self, m: Measurement) -> float:
+        tx, ty = self.command.formation.target if self.command is not None else (0.0, 0.0)
+        return math.atan2(m.pos[1] - ty, m.pos[0] - tx)
+
+    def _step_phase(self, dt: float, m: Measurement, peers: list[tuple[int, float]]) -> None:
+        assert self.command is not None and self.phase is not None
+        law = self.config.law
+        fixed = law.fixed_phase(self.command.formation)
+        rate = law.rate(self.config.id, self.phase, peers, fixed)
+        self.phase = wrap(self.phase + dt * rate)
+
+    def _formation(self) -> Formation | None:
+        return self.command.formation if self.command is not None else None
+
+    def _reference(self, dt: float, m: Measurement) -> Vec3:
+        target_z = self.config.takeoff_altitude
+        formation = self._formation()
+        if self.mode is AgentMode.IN_FORMATION and formation is not None and self.phase is not None:
+            target_z = formation.altitude
+            fixed = self.config.law.fixed_phase(formation)
+            x, y = map_phase(formation, self.phase, fixed if fixed is not None else math.pi)
+        else:
+            x, y = self._hold_xy if self._hold_xy is not None else (m.pos[0], m.pos[1])
+        if self.mode is AgentMode.LANDING:
+            target_z = -0.2  # below ground, so that the vehicle settles with low thrust
+        elif self.mode is AgentMode.LANDED:
+            target_z = m.pos[2]
+        step = self.config.vertical_speed * dt
+        self._z_ref += max(-step, min(step, target_z - self._z_ref))
+        return x, y, self._z_ref

@@ -1,0 +1,191 @@
+"""The agent process: a thin zenoh adapter around ``AgentController``.
+
+Zenoh callbacks (on zenoh's Python threads) only decode, validate and store; the
+control loop on the main thread reads the latest values, calls the pure
+controller and publishes.  Two radio modes:
+
+- ``world``: neighbours' states arrive only as the world's radio medium relays
+  them, on radio/<id>/from/<tx>;
+- ``direct``: the agent hears agent/*/state itself, as on real vehicles, with an
+  optional range filter on the positions heard (for testing).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from enum import Enum
+
+import zenoh
+
+from uavswarm.agent.controller import AgentController, Measurement, Neighbour
+from uavswarm.common import messages as msg
+from uavswarm.common.keys import Keys, KeyError_
+from uavswarm.common.runtime import PeriodicClock, RejectCounter
+
+LOG = logging.getLogger("uav-agent")
+
+
+class RadioMode(Enum):
+    WORLD = "world"
+    DIRECT = "direct"
+
+
+@dataclass(frozen=True, slots=True)
+class NodeOptions:
+    rate_hz: float = 100.0
+    neighbour_timeout: float = 0.3
+    """A neighbour not heard for this long leaves the neighbour set [s]."""
+    measurement_timeout: float = 0.5
+    """No measurement for this long: the vehicle is out of reach; send nothing [s]."""
+    radio: RadioMode = RadioMode.WORLD
+    direct_range: float | None = None
+    """In direct mode, ignore peers farther than this (2-D) [m]; None hears all."""
+    landing_timeout: float = 15.0
+    """On stop, give up waiting for touch-down after this long [s]."""
+
+    def __post_init__(self) -> None:
+        if not 1.0 <= self.rate_hz <= 1000.0:
+            raise ValueError(f"control rate must be in [1, 1000] Hz, got {self.rate_hz}")
+        if not self.neighbour_timeout > 0.0:
+            raise ValueError(f"neighbour timeout must be positive, got {self.neighbour_timeout}")
+
+
+class AgentNode:
+    def __init__(
+        self, session: zenoh.Session, keys: Keys, controller: AgentController, options: NodeOptions
+    ) -> None:
+        self.session = session
+        self.keys = keys
+        self.controller = controller
+        self.options = options
+        self.id = controller.config.id
+        self.rejects = RejectCounter(LOG)
+        self._lock = threading.Lock()
+        self._measurement: tuple[float, msg.VehicleMeasurement] | None = None
+        self._neighbours: dict[int, Neighbour] = {}
+        self._commands: queue.SimpleQueue[msg.FormationCommand] = queue.SimpleQueue()
+        self._world_alive: bool | None = None
+
+    # Callbacks (zenoh threads) -------------------------------------------------
+
+    def _on_measurement(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            m = msg.decode_vehicle_measurement(sample.payload.to_bytes())
+            msg.check_sender(m.id, self.id)
+        except msg.MessageError as exc:
+            self.rejects.reject(key, str(exc))
+            return
+        with self._lock:
+            self._measurement = (time.monotonic(), m)
+
+    def _on_command(self, sample: zenoh.Sample) -> None:
+        try:
+            cmd = msg.decode_formation_command(sample.payload.to_bytes())
+        except msg.MessageError as exc:
+            self.rejects.reject(str(sample.key_expr), str(exc))
+            return
+        self._commands.put(cmd)
+
+    def _on_radio(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            if self.options.radio is RadioMode.WORLD:
+                sender = self.keys.radio_sender(key)
+            else:
+                sender = self.keys.id_in(key, "agent")
+            state = msg.decode_agent_state(sample.payload.to_bytes())
+            msg.check_sender(state.id, sender)
+        except (msg.MessageError, KeyError_) as exc:
+            self.rejects.reject(key, str(exc))
+            return
+        if sender == self.id:
+            return
+        now = time.monotonic()
+        with self._lock:
+            if self.options.radio is RadioMode.DIRECT and self.options.direct_range is not None:
+                if self._measurement is None:
+                    return
+                own = self._measurement[1].pos
+                if math.dist(own[:2], state.pos[:2]) >= self.options.direct_range:
+                    return
+            self._neighbours[sender] = Neighbour(state=state, heard_at=now)
+
+    def _on_world_liveliness(self, sample: zenoh.Sample) -> None:
+        alive = sample.kind == zenoh.SampleKind.PUT
+        if alive != self._world_alive:
+            LOG.info("world %s", "present" if alive else "gone: holding, waiting for a world")
+        self._world_alive = alive
+
+    # The loop ----------------------------------------------------------------
+
+    def _snapshot(self, now: float) -> tuple[Measurement | None, dict[int, Neighbour]]:
+        timeout = self.options.neighbour_timeout
+        with self._lock:
+            for j in [j for j, n in self._neighbours.items() if now - n.heard_at > timeout]:
+                del self._neighbours[j]
+            neighbours = dict(self._neighbours)
+            latest = self._measurement
+        if latest is None or now - latest[0] > self.options.measurement_timeout:
+            return None, neighbours
+        m = latest[1]
+        airborne = m.status is msg.VehicleStatus.FLYING
+        return Measurement(t=m.t, pos=m.pos, vel=m.vel, airborne=airborne), neighbours
+
+    def run(self, stop: threading.Event) -> int:
+        keys, s = self.keys, self.session
+        radio_key = keys.radio_inbox(self.id) if self.options.radio is RadioMode.WORLD else keys.agent_state_any
+        subs = [
+            s.declare_subscriber(keys.vehicle_measured(self.id), self._on_measurement),
+            s.declare_subscriber(keys.formation_command, self._on_command),
+            s.declare_subscriber(radio_key, self._on_radio),
+            s.liveliness().declare_subscriber(keys.alive_world, self._on_world_liveliness, history=True),
+        ]
+        state_pub = s.declare_publisher(keys.agent_state(self.id))
+        control_pub = s.declare_publisher(keys.vehicle_control(self.id), express=True)
+        token = s.liveliness().declare_token(keys.alive_agent(self.id))
+        LOG.info("agent %d up: swarm %s, radio %s, %.0f Hz, law %s",
+                 self.id, keys.swarm, self.options.radio.value, self.options.rate_hz,
+                 self.controller.config.law.name.value)
+        clock = PeriodicClock(1.0 / self.options.rate_hz)
+        mode = self.controller.mode
+        landing_since: float | None = None
+        stale_logged = False
+        try:
+            while True:
+                now = clock.wait(stop)
+                if stop.is_set() and landing_since is None:
+                    LOG.info("stop requested: landing")
+                    self.controller.request_landing()
+                    landing_since = now
+                while not self._commands.empty():
+                    cmd = self._commands.get_nowait()
+                    if self.controller.offer_command(cmd):
+                        LOG.info("formation command epoch %d: %s", cmd.epoch, cmd.formation)
+                measurement, neighbours = self._snapshot(now)
+                if measurement is None and not stale_logged:
+                    LOG.warning("no measurement of vehicle %d: waiting for the world", self.id)
+                stale_logged = measurement is None
+                out = self.controller.step(now, measurement, neighbours)
+                if out.u is not None:
+                    control_pub.put(msg.encode_control_input(msg.ControlInput(id=self.id, u=out.u)))
+                if out.state is not None:
+                    state_pub.put(msg.encode_agent_state(out.state))
+                if self.controller.mode is not mode:
+                    LOG.info("mode %s -> %s", mode.value, self.controller.mode.value)
+                    mode = self.controller.mode
+                if landing_since is not None and (
+                    out.done or measurement is None or now - landing_since > self.options.landing_timeout
+                ):
+                    break
+        finally:
+            token.undeclare()
+            for sub in subs:
+                sub.undeclare()
+        LOG.info("agent %d stopped (%d late ticks, %d messages dropped)", self.id, clock.late, self.rejects.total)
+        return 0

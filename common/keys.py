@@ -1,0 +1,122 @@
+"""Every zenoh key expression of the protocol, built in this one module.
+
+See docs/protocol.md for who publishes what.  ``<swarm>`` separates swarms on one
+network; ids are 1-based integers.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+_SWARM_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+
+
+class KeyError_(ValueError):
+    """A key that does not belong to the protocol."""
+
+
+def validate_swarm(name: str) -> str:
+    if not _SWARM_RE.match(name):
+        raise ValueError(
+            f"swarm name {name!r} is invalid: use 1-64 letters, digits, '_', '-' or '.', "
+            "starting with a letter or digit"
+        )
+    return name
+
+
+def validate_id(agent_id: int) -> int:
+    if isinstance(agent_id, bool) or not isinstance(agent_id, int) or agent_id < 1:
+        raise ValueError(f"agent id must be a positive integer, got {agent_id!r}")
+    return agent_id
+
+
+@dataclass(frozen=True, slots=True)
+class Keys:
+    """Key expressions of one swarm."""
+
+    swarm: str
+
+    def __post_init__(self) -> None:
+        validate_swarm(self.swarm)
+
+    @property
+    def root(self) -> str:
+        return f"swarm/{self.swarm}"
+
+    @property
+    def all(self) -> str:
+        return f"{self.root}/**"
+
+    # Public contract (docs/protocol.md): keep exactly.
+    @property
+    def truth(self) -> str:
+        return f"{self.root}/world/truth"
+
+    def agent_state(self, agent_id: int) -> str:
+        return f"{self.root}/agent/{validate_id(agent_id)}/state"
+
+    @property
+    def agent_state_any(self) -> str:
+        return f"{self.root}/agent/*/state"
+
+    @property
+    def formation_command(self) -> str:
+        return f"{self.root}/command/formation"
+
+    # World <-> vehicle links (the motion-capture feed and the radio link to the autopilot).
+    def vehicle_measured(self, agent_id: int) -> str:
+        return f"{self.root}/vehicle/{validate_id(agent_id)}/measured"
+
+    def vehicle_control(self, agent_id: int) -> str:
+        return f"{self.root}/vehicle/{validate_id(agent_id)}/control"
+
+    @property
+    def vehicle_control_any(self) -> str:
+        return f"{self.root}/vehicle/*/control"
+
+    # The radio medium: the world relays agent <tx>'s state to agent <rx>.
+    def radio_delivery(self, rx: int, tx: int) -> str:
+        return f"{self.root}/radio/{validate_id(rx)}/from/{validate_id(tx)}"
+
+    def radio_inbox(self, rx: int) -> str:
+        return f"{self.root}/radio/{validate_id(rx)}/from/*"
+
+    # Liveliness tokens.
+    def alive_agent(self, agent_id: int) -> str:
+        return f"{self.root}/alive/agent/{validate_id(agent_id)}"
+
+    @property
+    def alive_agent_any(self) -> str:
+        return f"{self.root}/alive/agent/*"
+
+    @property
+    def alive_world(self) -> str:
+        return f"{self.root}/alive/world"
+
+    def alive_observer(self, tag: str) -> str:
+        return f"{self.root}/alive/observer/{tag}"
+
+    @property
+    def alive_any(self) -> str:
+        return f"{self.root}/alive/**"
+
+    # Parsing.
+    def id_in(self, key: str, kind: str) -> int:
+        """The id in ``swarm/<s>/<kind>/<id>/...`` (kind: agent, vehicle, alive/agent)."""
+        prefix = f"{self.root}/{kind}/"
+        if not key.startswith(prefix):
+            raise KeyError_(f"key {key!r} is not under {prefix!r}")
+        head = key[len(prefix):].split("/", 1)[0]
+        if not head.isdigit() or head.startswith("0"):
+            raise KeyError_(f"key {key!r} has no valid id after {prefix!r}")
+        return int(head)
+
+    def radio_sender(self, key: str) -> int:
+        """tx of ``swarm/<s>/radio/<rx>/from/<tx>``."""
+        parts = key.split("/")
+        if len(parts) != 6 or "/".join(parts[:2]) != self.root or parts[2] != "radio" or parts[4] != "from":
+            raise KeyError_(f"key {key!r} is not a radio delivery of swarm {self.swarm!r}")
+        if not parts[5].isdigit() or parts[5].startswith("0"):
+            raise KeyError_(f"key {key!r} has no valid sender id")
+        return int(parts[5])

@@ -1,0 +1,363 @@
+"""Every message of the protocol: schema, msgpack encoding, decoding and validation.
+
+Nothing else in the project packs or unpacks msgpack.  Decoders accept only what
+docs/protocol.md describes and raise ``MessageError`` (a ValueError) for anything
+else: not msgpack, a missing field, a wrong type, a non-finite or absurd number.
+Extra map fields are ignored, so that the protocol can grow.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+import msgpack
+
+from uavswarm.core.formation import Formation, Shape
+
+Vec3 = tuple[float, float, float]
+
+MAX_POSITION = 1.0e3
+"""Largest accepted |coordinate| [m]; a position farther than this is absurd here."""
+MAX_SPEED = 100.0
+"""Largest accepted |velocity component| [m/s]."""
+MAX_THRUST = 100.0
+"""Largest accepted thrust [N]."""
+MAX_RADIUS = 100.0
+"""Largest accepted formation radius [m]."""
+MAX_ID = 1_000_000
+MAX_EPOCH = 2**63 - 1
+MAX_PAYLOAD = 64 * 1024
+"""Largest accepted payload [bytes]."""
+
+
+class MessageError(ValueError):
+    """A payload that is not a valid message of this protocol."""
+
+
+class AgentMode(Enum):
+    """The agent's mode machine: landed -> taking_off -> hovering -> in_formation -> landing."""
+
+    LANDED = "landed"
+    TAKING_OFF = "taking_off"
+    HOVERING = "hovering"
+    IN_FORMATION = "in_formation"
+    LANDING = "landing"
+
+
+class VehicleStatus(Enum):
+    """Status of a simulated vehicle in the world's ground truth (public contract)."""
+
+    LANDED = "landed"
+    FLYING = "flying"
+    LANDING = "landing"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True, slots=True)
+class FormationCommand:
+    """A formation command; the newest epoch wins."""
+
+    epoch: int
+    formation: Formation
+
+
+@dataclass(frozen=True, slots=True)
+class AgentState:
+    """What agent ``id`` publishes at its control rate on agent/<id>/state."""
+
+    id: int
+    t: float
+    """Time of the measurement this state is based on [s, measurement source's clock]."""
+    pos: Vec3
+    """Measured position [m, world frame]."""
+    vel: Vec3
+    """Measured velocity [m/s, world frame]."""
+    phase: float
+    """Virtual phase phi_vi [rad], in (-pi, pi]."""
+    mode: AgentMode
+    ref: Vec3
+    """Position reference xi_ref being tracked [m, world frame]."""
+    command: FormationCommand | None
+    """The formation command being applied (None before the first one)."""
+    neighbours: tuple[int, ...] = ()
+    """Ids of the neighbours currently in its neighbour set."""
+
+    @property
+    def epoch(self) -> int:
+        return self.command.epoch if self.command is not None else 0
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleMeasurement:
+    """The world's measurement of one vehicle, as a motion-capture system would give it."""
+
+    id: int
+    t: float
+    """Simulation time [s]."""
+    pos: Vec3
+    vel: Vec3
+    euler: Vec3
+    """Z-Y-X Euler angles [phi, theta, psi] [rad]."""
+    status: VehicleStatus
+
+
+@dataclass(frozen=True, slots=True)
+class ControlInput:
+    """U = [phi, theta, psi, T] (rad, rad, rad, N) sent by agent ``id`` to its vehicle."""
+
+    id: int
+    u: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleTruth:
+    id: int
+    pos: Vec3
+    vel: Vec3
+    status: VehicleStatus
+
+
+@dataclass(frozen=True, slots=True)
+class Truth:
+    """Ground truth published by the world on world/truth (public contract)."""
+
+    t: float
+    vehicles: tuple[VehicleTruth, ...]
+    links: tuple[tuple[int, int], ...]
+
+
+# Encoding ---------------------------------------------------------------------
+
+
+def _pack(obj: Mapping[str, Any]) -> bytes:
+    return msgpack.packb(obj, use_bin_type=True)  # type: ignore[no-any-return]
+
+
+def _formation_map(cmd: FormationCommand) -> dict[str, Any]:
+    f = cmd.formation
+    return {
+        "epoch": cmd.epoch,
+        "shape": f.shape.value,
+        "radius": f.radius,
+        "alpha": f.alpha,
+        "target": [f.target[0], f.target[1]],
+        "altitude": f.altitude,
+    }
+
+
+def encode_formation_command(cmd: FormationCommand) -> bytes:
+    return _pack(_formation_map(cmd))
+
+
+def encode_agent_state(s: AgentState) -> bytes:
+    return _pack(
+        {
+            "id": s.id,
+            "t": s.t,
+            "pos": list(s.pos),
+            "vel": list(s.vel),
+            "phase": s.phase,
+            "mode": s.mode.value,
+            "epoch": s.epoch,
+            "ref": list(s.ref),
+            "formation": _formation_map(s.command) if s.command is not None else None,
+            "neighbours": list(s.neighbours),
+        }
+    )
+
+
+def encode_vehicle_measurement(m: VehicleMeasurement) -> bytes:
+    return _pack(
+        {
+            "id": m.id,
+            "t": m.t,
+            "pos": list(m.pos),
+            "vel": list(m.vel),
+            "euler": list(m.euler),
+            "status": m.status.value,
+        }
+    )
+
+
+def encode_control_input(c: ControlInput) -> bytes:
+    return _pack({"id": c.id, "u": list(c.u)})
+
+
+def encode_truth(t: Truth) -> bytes:
+    return _pack(
+        {
+            "t": t.t,
+            "vehicles": [
+                {"id": v.id, "pos": list(v.pos), "vel": list(v.vel), "status": v.status.value}
+                for v in t.vehicles
+            ],
+            "links": [[i, j] for i, j in t.links],
+        }
+    )
+
+
+# Decoding and validation -------------------------------------------------------
+
+
+def _unpack(payload: bytes) -> dict[str, Any]:
+    if len(payload) > MAX_PAYLOAD:
+        raise MessageError(f"payload of {len(payload)} bytes exceeds {MAX_PAYLOAD}")
+    try:
+        obj = msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=True)
+    except Exception as exc:  # msgpack raises several unrelated types
+        raise MessageError(f"not msgpack: {type(exc).__name__}: {exc}") from None
+    if not isinstance(obj, dict):
+        raise MessageError(f"expected a msgpack map, got {type(obj).__name__}")
+    return obj
+
+
+def _field(obj: Mapping[str, Any], name: str) -> Any:
+    try:
+        return obj[name]
+    except KeyError:
+        raise MessageError(f"missing field {name!r}") from None
+
+
+def _number(value: Any, name: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise MessageError(f"field {name!r} must be a number, got {type(value).__name__}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise MessageError(f"field {name!r} must be finite, got {x}")
+    if not lo <= x <= hi:
+        raise MessageError(f"field {name!r}={x} is outside [{lo}, {hi}]")
+    return x
+
+
+def _integer(value: Any, name: str, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise MessageError(f"field {name!r} must be an integer, got {type(value).__name__}")
+    if not lo <= value <= hi:
+        raise MessageError(f"field {name!r}={value} is outside [{lo}, {hi}]")
+    return value
+
+
+def _vector(value: Any, name: str, n: int, bound: float) -> tuple[float, ...]:
+    if not isinstance(value, list) or len(value) != n:
+        raise MessageError(f"field {name!r} must be a list of {n} numbers")
+    return tuple(_number(v, f"{name}[{i}]", -bound, bound) for i, v in enumerate(value))
+
+
+def _vec3(value: Any, name: str, bound: float) -> Vec3:
+    x, y, z = _vector(value, name, 3, bound)
+    return x, y, z
+
+
+def _enum(value: Any, name: str, enum: type[Enum]) -> Any:
+    if not isinstance(value, str):
+        raise MessageError(f"field {name!r} must be a string")
+    try:
+        return enum(value)
+    except ValueError:
+        allowed = ", ".join(m.value for m in enum)  # type: ignore[attr-defined]
+        raise MessageError(f"field {name!r}={value!r} is not one of {allowed}") from None
+
+
+def _id(value: Any, name: str = "id") -> int:
+    return _integer(value, name, 1, MAX_ID)
+
+
+def _formation_from_map(obj: Any) -> FormationCommand:
+    if not isinstance(obj, dict):
+        raise MessageError("formation command must be a map")
+    epoch = _integer(_field(obj, "epoch"), "epoch", 1, MAX_EPOCH)
+    shape = _enum(_field(obj, "shape"), "shape", Shape)
+    radius = _number(_field(obj, "radius"), "radius", 0.0, MAX_RADIUS)
+    alpha = _number(obj.get("alpha", 0.0), "alpha", -4 * math.pi, 4 * math.pi)
+    tx, ty = _vector(obj.get("target", [0.0, 0.0]), "target", 2, MAX_POSITION)
+    altitude = _number(_field(obj, "altitude"), "altitude", 0.0, MAX_POSITION)
+    try:
+        formation = Formation(shape=shape, radius=radius, alpha=alpha, target=(tx, ty), altitude=altitude)
+    except ValueError as exc:
+        raise MessageError(f"invalid formation: {exc}") from None
+    return FormationCommand(epoch=epoch, formation=formation)
+
+
+def decode_formation_command(payload: bytes) -> FormationCommand:
+    return _formation_from_map(_unpack(payload))
+
+
+def decode_agent_state(payload: bytes) -> AgentState:
+    obj = _unpack(payload)
+    formation = obj.get("formation")
+    neighbours = obj.get("neighbours", [])
+    if not isinstance(neighbours, list) or len(neighbours) > 4096:
+        raise MessageError("field 'neighbours' must be a list of ids")
+    command = _formation_from_map(formation) if formation is not None else None
+    epoch = _integer(obj.get("epoch", 0), "epoch", 0, MAX_EPOCH)
+    if epoch != (command.epoch if command is not None else 0):
+        raise MessageError("field 'epoch' disagrees with the formation it carries")
+    return AgentState(
+        id=_id(_field(obj, "id")),
+        t=_number(_field(obj, "t"), "t", -1e12, 1e12),
+        pos=_vec3(_field(obj, "pos"), "pos", MAX_POSITION),
+        vel=_vec3(_field(obj, "vel"), "vel", MAX_SPEED),
+        phase=_number(_field(obj, "phase"), "phase", -4 * math.pi, 4 * math.pi),
+        mode=_enum(_field(obj, "mode"), "mode", AgentMode),
+        ref=_vec3(obj.get("ref", obj["pos"]), "ref", MAX_POSITION),
+        command=command,
+        neighbours=tuple(_id(n, "neighbours[]") for n in neighbours),
+    )
+
+
+def decode_vehicle_measurement(payload: bytes) -> VehicleMeasurement:
+    obj = _unpack(payload)
+    return VehicleMeasurement(
+        id=_id(_field(obj, "id")),
+        t=_number(_field(obj, "t"), "t", 0.0, 1e12),
+        pos=_vec3(_field(obj, "pos"), "pos", MAX_POSITION),
+        vel=_vec3(_field(obj, "vel"), "vel", MAX_SPEED),
+        euler=_vec3(_field(obj, "euler"), "euler", 4 * math.pi),
+        status=_enum(_field(obj, "status"), "status", VehicleStatus),
+    )
+
+
+def decode_control_input(payload: bytes) -> ControlInput:
+    obj = _unpack(payload)
+    u = _vector(_field(obj, "u"), "u", 4, MAX_THRUST)
+    return ControlInput(id=_id(_field(obj, "id")), u=(u[0], u[1], u[2], u[3]))
+
+
+def decode_truth(payload: bytes) -> Truth:
+    obj = _unpack(payload)
+    raw_vehicles = _field(obj, "vehicles")
+    raw_links = _field(obj, "links")
+    if not isinstance(raw_vehicles, list) or not isinstance(raw_links, list):
+        raise MessageError("fields 'vehicles' and 'links' must be lists")
+    vehicles = []
+    for v in raw_vehicles:
+        if not isinstance(v, dict):
+            raise MessageError("each vehicle must be a map")
+        vehicles.append(
+            VehicleTruth(
+                id=_id(_field(v, "id")),
+                pos=_vec3(_field(v, "pos"), "pos", MAX_POSITION),
+                vel=_vec3(_field(v, "vel"), "vel", MAX_SPEED),
+                status=_enum(_field(v, "status"), "status", VehicleStatus),
+            )
+        )
+    links = []
+    for link in raw_links:
+        if not isinstance(link, list) or len(link) != 2:
+            raise MessageError("each link must be a pair of ids")
+        links.append((_id(link[0], "links[][0]"), _id(link[1], "links[][1]")))
+    return Truth(t=_number(_field(obj, "t"), "t", 0.0, 1e12), vehicles=tuple(vehicles), links=tuple(links))
+
+
+def check_sender(claimed: int, from_key: int) -> None:
+    """Reject a message whose id disagrees with the id in its key."""
+    if claimed != from_key:
+        raise MessageError(f"message claims id {claimed} but was sent on the key of id {from_key}")
+
+
+def as_vec3(values: Sequence[float]) -> Vec3:
+    return float(values[0]), float(values[1]), float(values[2])

@@ -1,0 +1,145 @@
+"""One helper that gives every program the same network flags and zenoh configuration.
+
+Layering, lowest first: built-in defaults that keep every packet on this machine
+(peer mode, listen on 127.0.0.1, multicast scouting on the loopback interface
+only), then the JSON5 file of ``--config`` (which replaces the defaults when
+given), then ``--mode``, ``--connect`` and ``--listen``, then ``--lease-ms``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from dataclasses import dataclass
+
+import zenoh
+
+from uavswarm.common.keys import validate_swarm
+
+LOG = logging.getLogger(__name__)
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:0"
+
+
+@dataclass(frozen=True, slots=True)
+class NetworkOptions:
+    swarm: str = "default"
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config: str | None = None
+    lease_ms: int | None = None
+    """Zenoh transport lease [ms]; peers see this process gone this long after it freezes."""
+    no_multicast: bool = False
+
+
+def add_network_arguments(parser: argparse.ArgumentParser, *, suppress_defaults: bool = False) -> None:
+    """Add --swarm, --mode, --connect, --listen, --config, --lease-ms, --no-multicast.
+
+    With ``suppress_defaults`` the flags leave the namespace untouched when not
+    given, so that a subcommand parser does not overwrite values given before it.
+    """
+    default = argparse.SUPPRESS if suppress_defaults else None
+    group = parser.add_argument_group("network (zenoh)")
+    group.add_argument(
+        "--swarm",
+        default=default if suppress_defaults else "default",
+        help="swarm name; swarms on one network never mix (default: default)",
+    )
+    group.add_argument(
+        "--mode",
+        choices=("peer", "client"),
+        default=default if suppress_defaults else "peer",
+        help="zenoh session mode (default: peer)",
+    )
+    group.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        default=default,
+        help="zenoh endpoint to connect to, e.g. tcp/10.0.0.2:7447 (repeatable)",
+    )
+    group.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        default=default,
+        help=f"zenoh endpoint to listen on (repeatable; default: {DEFAULT_LISTEN})",
+    )
+    group.add_argument(
+        "--config", metavar="FILE", default=default, help="zenoh JSON5 configuration file"
+    )
+    group.add_argument(
+        "--lease-ms",
+        type=int,
+        metavar="MS",
+        default=default,
+        help="zenoh transport lease in ms (zenoh's default is 10000)",
+    )
+    group.add_argument(
+        "--no-multicast",
+        action="store_true",
+        default=default if suppress_defaults else False,
+        help="disable multicast scouting (use --connect)",
+    )
+
+
+def options_from_args(args: argparse.Namespace) -> NetworkOptions:
+    opts = NetworkOptions(
+        swarm=validate_swarm(getattr(args, "swarm", None) or "default"),
+        mode=getattr(args, "mode", None) or "peer",
+        connect=tuple(getattr(args, "connect", None) or ()),
+        listen=tuple(getattr(args, "listen", None) or ()),
+        config=getattr(args, "config", None),
+        lease_ms=getattr(args, "lease_ms", None),
+        no_multicast=bool(getattr(args, "no_multicast", False)),
+    )
+    if opts.lease_ms is not None and opts.lease_ms < 100:
+        raise ValueError(f"--lease-ms must be >= 100, got {opts.lease_ms}")
+    return opts
+
+
+def as_argv(opts: NetworkOptions) -> list[str]:
+    """The command-line flags that reproduce ``opts`` in a child process."""
+    argv = ["--swarm", opts.swarm, "--mode", opts.mode]
+    for e in opts.connect:
+        argv += ["--connect", e]
+    for e in opts.listen:
+        argv += ["--listen", e]
+    if opts.config:
+        argv += ["--config", opts.config]
+    if opts.lease_ms is not None:
+        argv += ["--lease-ms", str(opts.lease_ms)]
+    if opts.no_multicast:
+        argv.append("--no-multicast")
+    return argv
+
+
+def build_config(opts: NetworkOptions) -> zenoh.Config:
+    """The zenoh configuration of ``opts`` (see the module docstring for the layering)."""
+    if opts.config:
+        cfg = zenoh.Config.from_file(opts.config)
+    else:
+        cfg = zenoh.Config()
+        cfg.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
+        # zenoh's default scouts on the first non-loopback interface: keep it on lo.
+        cfg.insert_json5("scouting/multicast/interface", json.dumps("lo"))
+    cfg.insert_json5("mode", json.dumps(opts.mode))
+    if opts.connect:
+        cfg.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
+    if opts.listen:
+        cfg.insert_json5("listen/endpoints", json.dumps(list(opts.listen)))
+    if opts.no_multicast:
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+    if opts.lease_ms is not None:
+        cfg.insert_json5("transport/link/tx/lease", str(opts.lease_ms))
+    return cfg
+
+
+def open_session(opts: NetworkOptions) -> zenoh.Session:
+    """Open a zenoh session; use it as a context manager."""
+    zenoh.try_init_log_from_env()
+    session = zenoh.open(build_config(opts))
+    LOG.debug("zenoh session %s open (swarm %s)", session.zid(), opts.swarm)
+    return session

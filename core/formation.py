@@ -1,0 +1,116 @@
+"""Formation shapes and the mappings from virtual phases to references (Section IV).
+
+Pure code: angles in radians, lengths in metres, world frame.  A formation is a
+shape plus its parameters; each robot i owns a virtual phase phi_vi on a circle
+and maps it to its reference p_i^ref = p_T + d_i, eq. (10), with
+d_i = R_i [cos phi_i, sin phi_i], eq. (11).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+TWO_PI = 2.0 * math.pi
+
+
+class Shape(Enum):
+    """The three evenly spaced formations of Fig. 2."""
+
+    CIRCLE = "circle"
+    LINE = "line"
+    SECTOR = "sector"
+
+
+@dataclass(frozen=True, slots=True)
+class Formation:
+    """A formation command's geometry.
+
+    ``alpha`` is alpha_F (orientation of the line from the x-axis) for a line and
+    alpha_S (central angle of the sector) for a sector; it is unused for a circle.
+    """
+
+    shape: Shape
+    radius: float
+    """R [m], > 0."""
+    alpha: float = 0.0
+    """alpha_F or alpha_S [rad]."""
+    target: tuple[float, float] = (0.0, 0.0)
+    """p_T, centre of the formation [m, world frame]."""
+    altitude: float = 0.8
+    """Hover altitude z^hov [m, world frame]."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.radius) and self.radius > 0.0):
+            raise ValueError(f"radius must be a positive finite number of metres, got {self.radius}")
+        if not math.isfinite(self.alpha):
+            raise ValueError(f"alpha must be finite, got {self.alpha}")
+        if self.shape is Shape.SECTOR and not 0.0 < self.alpha <= TWO_PI:
+            raise ValueError(f"sector alpha_S must be in (0, 2 pi] rad, got {self.alpha}")
+        if not all(math.isfinite(c) for c in self.target):
+            raise ValueError(f"target must be finite, got {self.target}")
+        if not (math.isfinite(self.altitude) and self.altitude > 0.0):
+            raise ValueError(f"altitude must be positive and finite, got {self.altitude}")
+
+    @property
+    def has_fixed_node(self) -> bool:
+        """Line and sector add the fixed virtual node vl (Section IV-B.2 and 3)."""
+        return self.shape is not Shape.CIRCLE
+
+
+def wrap(angle: float) -> float:
+    """Wrap an angle to (-pi, pi]."""
+    a = math.fmod(angle + math.pi, TWO_PI)
+    if a <= 0.0:
+        a += TWO_PI
+    return a - math.pi
+
+
+def expected_spacing(formation: Formation, n: int) -> float:
+    """lambda of eq. (2) for n robots evenly spaced in ``formation`` [m].
+
+    circle 2 R sin(pi/N); line 2 pi R/(N+1); sector 2 R sin(alpha_S/(2(N+1))).
+    """
+    if n < 2:
+        raise ValueError(f"spacing needs at least two robots, got n={n}")
+    r = formation.radius
+    if formation.shape is Shape.CIRCLE:
+        return 2.0 * r * math.sin(math.pi / n)
+    if formation.shape is Shape.LINE:
+        return TWO_PI * r / (n + 1)
+    return 2.0 * r * math.sin(formation.alpha / (2.0 * (n + 1)))
+
+
+def map_phase(formation: Formation, phase: float, fixed_phase: float = math.pi) -> tuple[float, float]:
+    """Reference p_i^ref [m] of a robot whose virtual phase is ``phase``.
+
+    Circle, eq. (14): phi_i = phi_vi, R_i = R.
+    Line, eq. (16): phi_i = alpha_F, R_i = R psi with psi the phase wrapped to
+    (-pi, pi] around the fixed node (the paper puts it at pi: psi = phi_vi).
+    Sector, eq. (17): phi_i = psi alpha_S / (2 pi), R_i = R.
+    Then p_ref = p_T + R_i [cos phi_i, sin phi_i], eqs. (10)-(11).
+    """
+    tx, ty = formation.target
+    if formation.shape is Shape.CIRCLE:
+        ang, rad = phase, formation.radius
+    else:
+        # psi = +-pi exactly at the fixed node; the robots on either side of it
+        # take the two ends of the line or the sector.
+        psi = wrap(phase - fixed_phase + math.pi)
+        if formation.shape is Shape.LINE:
+            ang, rad = formation.alpha, formation.radius * psi
+        else:
+            ang, rad = psi * formation.alpha / TWO_PI, formation.radius
+    return tx + rad * math.cos(ang), ty + rad * math.sin(ang)
+
+
+def even_phases(n: int, fixed_phase: float | None, offset: float = 0.0) -> list[float]:
+    """The evenly spaced equilibrium of the virtual system, for tests and checks.
+
+    Without a fixed node: offset + 2 pi i / N.  With one at phi_vl: the N robots
+    fill the other N slots of N + 1 evenly spaced nodes, phi_vl + 2 pi i/(N+1).
+    """
+    if fixed_phase is None:
+        return [wrap(offset + TWO_PI * i / n) for i in range(n)]
+    return [wrap(fixed_phase + TWO_PI * i / (n + 1)) for i in range(1, n + 1)]

@@ -1,0 +1,150 @@
+"""Virtual-phase laws of the formation generator (Section IV-A), selectable by name.
+
+A law gives d(phi_vi)/dt from the robot's own phase and the phases it hears; it
+also says where the fixed virtual node vl of the line and the sector sits.
+Pure functions of their arguments: no clock, no I/O.
+
+- ``paper``: eq. (13) / (15) exactly as printed (harmonics 1..floor(|N_i*|/2),
+  |N_i*| counting the neighbours and, for line and sector, the fixed node at pi).
+- ``paper-self``: the same with the harmonic bound counting the robot itself,
+  floor((|N_i*| + 1)/2); this is the bound that reproduces the paper's figures
+  for N = 4 (shared/reference/formation-law-findings.md, section 1).
+- ``ring``: each node moves toward the midpoint of the nearest node ahead and the
+  nearest node behind among the phases it hears (fixed node included):
+  dphi_i = k (gap_ahead - gap_behind) / 2 (findings, section 3).
+- ``ring-unrolled`` (the default): the ring law with the line's fixed node placed
+  perpendicular to the line, at alpha_F + pi/2, so that a circle becomes a line
+  by unrolling it instead of sending the two robots beside pi across the
+  formation to opposite ends (findings, section 4).  See docs/formation-laws.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import Enum
+
+from uavswarm.core.formation import TWO_PI, Formation, Shape
+
+PAPER_FIXED_PHASE = math.pi
+"""phi_vl = pi, the paper's fixed virtual node (Section IV-B.2)."""
+
+
+class LawName(Enum):
+    PAPER = "paper"
+    PAPER_SELF = "paper-self"
+    RING = "ring"
+    RING_UNROLLED = "ring-unrolled"
+
+
+DEFAULT_LAW = LawName.RING_UNROLLED
+
+DEFAULT_GAINS = {
+    LawName.PAPER: 1.0,
+    LawName.PAPER_SELF: 1.0,
+    LawName.RING: 1.0,
+    # k = 3 brings N = 6 lines and sectors within 5 % in < 10 s with the vehicles
+    # in the loop (docs/formation-laws.md); k = 1, the findings' value, takes > 15 s.
+    LawName.RING_UNROLLED: 3.0,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class PhaseLaw:
+    """A virtual-phase law and its gain.
+
+    ``gain`` is k of the ring laws [1/s]; the Kuramoto laws use it as a
+    multiplier of eq. (13) (1.0 is the paper's law).
+    """
+
+    name: LawName = DEFAULT_LAW
+    gain: float = 3.0
+
+    @classmethod
+    def named(cls, name: LawName | str, gain: float | None = None) -> PhaseLaw:
+        """The law ``name`` with its default gain unless ``gain`` is given."""
+        law = LawName(name)
+        return cls(law, DEFAULT_GAINS[law] if gain is None else gain)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.gain) and self.gain > 0.0):
+            raise ValueError(f"law gain must be positive and finite, got {self.gain}")
+
+    def fixed_phase(self, formation: Formation) -> float | None:
+        """phi_vl of the fixed virtual node, or None for the circle."""
+        if formation.shape is Shape.CIRCLE:
+            return None
+        if self.name is LawName.RING_UNROLLED and formation.shape is Shape.LINE:
+            return math.remainder(formation.alpha + math.pi / 2.0, TWO_PI)
+        return PAPER_FIXED_PHASE
+
+    def rate(
+        self,
+        own_id: int,
+        own_phase: float,
+        neighbours: Sequence[tuple[int, float]],
+        fixed_phase: float | None,
+    ) -> float:
+        """d(phi_vi)/dt [rad/s] given (id, phase) of the neighbours heard."""
+        if self.name in (LawName.PAPER, LawName.PAPER_SELF):
+            return self.gain * kuramoto_rate(
+                own_phase,
+                [p for _, p in neighbours],
+                fixed_phase,
+                count_self=self.name is LawName.PAPER_SELF,
+            )
+        return self.gain * ring_rate(own_id, own_phase, neighbours, fixed_phase)
+
+
+def kuramoto_rate(
+    own_phase: float,
+    neighbour_phases: Sequence[float],
+    fixed_phase: float | None,
+    *,
+    count_self: bool,
+) -> float:
+    """Eq. (13) (circle) or eq. (15) (with the fixed node), as printed.
+
+    With ``count_self`` the harmonic bound is floor((|N_i*| + 1) / 2).  A robot
+    with no neighbour keeps its phase: eq. (13) divides by |N_i|.
+    """
+    others = list(neighbour_phases)
+    if fixed_phase is not None:
+        others.append(fixed_phase)
+    count = len(others)
+    if count == 0:
+        return 0.0
+    harmonics = (count + 1) // 2 if count_self else count // 2
+    total = 0.0
+    for phase in others:
+        diff = own_phase - phase
+        for m in range(1, harmonics + 1):
+            total += math.sin(m * diff) / m
+    return total / count
+
+
+def ring_rate(
+    own_id: int,
+    own_phase: float,
+    neighbours: Sequence[tuple[int, float]],
+    fixed_phase: float | None,
+) -> float:
+    """Move toward the midpoint of the nearest node ahead and behind: (gap_a - gap_b)/2.
+
+    Ties of equal phase are ordered by id, the fixed node counting as the
+    largest id, so every robot orders the nodes alike.
+    """
+    nodes: list[tuple[float, float]] = [(float(i), p) for i, p in neighbours]
+    if fixed_phase is not None:
+        nodes.append((math.inf, fixed_phase))
+    if not nodes:
+        return 0.0
+    ahead = behind = TWO_PI
+    for node_id, phase in nodes:
+        forward = (phase - own_phase) % TWO_PI
+        if forward == 0.0 and node_id < own_id:
+            forward = TWO_PI  # same phase, lower id: it sits just behind us
+        ahead = min(ahead, forward)
+        behind = min(behind, TWO_PI - forward)
+    return (ahead - behind) / 2.0

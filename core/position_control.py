@@ -1,0 +1,137 @@
+"""LQR position control with integral action (Section III-B, eqs. (6)-(9)).
+
+The gains are computed once with python-control's ``lqr`` on the translational
+model linearised about hover, eq. (6): X = [x, y, z, vx, vy, vz] (world frame,
+m and m/s), U = [phi, theta, psi, T] (rad, rad, rad, N deviation from m g),
+augmented with the integral of the position error.  Pure code: the caller
+passes dt and the states, the controller returns U.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+from numpy.typing import NDArray
+
+from uavswarm.core.constants import G, MAMBO, VehicleParams
+
+Vec3 = tuple[float, float, float]
+
+
+def linear_model(vehicle: VehicleParams = MAMBO) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A (6x6) and B (6x4) of eq. (6); B_lin rows give eq. (7)."""
+    a = np.zeros((6, 6))
+    a[0:3, 3:6] = np.eye(3)
+    b = np.zeros((6, 4))
+    b[3, 1] = G  # x'' = theta g
+    b[4, 0] = -G  # y'' = -phi g
+    b[5, 3] = 1.0 / vehicle.mass  # z'' = T / m
+    return a, b
+
+
+@dataclass(frozen=True, slots=True)
+class LqrWeights:
+    """Diagonal LQR weights.
+
+    ``q`` weighs [x, y, z, vx, vy, vz, ix, iy, iz] (m, m/s, m s); ``r`` weighs the
+    inputs [phi, theta, psi, T] (rad, rad, rad, N).  The defaults were tuned in
+    simulation of the nonlinear model for a ~1.5 s position response without
+    saturating the 20 degree tilt limit on a 1 m step.
+    """
+
+    q: tuple[float, ...] = (6.0, 6.0, 10.0, 2.5, 2.5, 3.0, 4.0, 4.0, 3.0)
+    r: tuple[float, ...] = (40.0, 40.0, 1.0, 4000.0)
+
+    def __post_init__(self) -> None:
+        if len(self.q) != 9:
+            raise ValueError(f"LQR q needs 9 diagonal entries, got {len(self.q)}")
+        if len(self.r) != 4:
+            raise ValueError(f"LQR r needs 4 diagonal entries, got {len(self.r)}")
+        if any(not (math.isfinite(v) and v >= 0.0) for v in self.q):
+            raise ValueError(f"LQR q entries must be finite and >= 0, got {self.q}")
+        if any(not (math.isfinite(v) and v > 0.0) for v in self.r):
+            raise ValueError(f"LQR r entries must be finite and > 0, got {self.r}")
+
+
+@dataclass(frozen=True)
+class LqrGains:
+    """K of eq. (9) split by role: U = U_eq - K_x (X - X_ref) - K_i z, z' = xi - xi_ref."""
+
+    k_state: NDArray[np.float64]
+    """4x6 gain on the state error [K_P K_D] of eq. (9)."""
+    k_int: NDArray[np.float64]
+    """4x3 gain on the integral of the position error, K_I of eq. (9)."""
+    closed_loop_poles: NDArray[np.complex128]
+
+
+def design_lqr(weights: LqrWeights = LqrWeights(), vehicle: VehicleParams = MAMBO) -> LqrGains:
+    """LQR gains with integral action on the linearised model (6) via control.lqr."""
+    a, b = linear_model(vehicle)
+    c = np.hstack([np.eye(3), np.zeros((3, 3))])  # integrate the position error
+    a_aug = np.block([[a, np.zeros((6, 3))], [c, np.zeros((3, 3))]])
+    b_aug = np.vstack([b, np.zeros((3, 4))])
+    k, _s, poles = control.lqr(a_aug, b_aug, np.diag(weights.q), np.diag(weights.r))
+    k = np.asarray(k, dtype=float)
+    return LqrGains(k_state=k[:, :6], k_int=k[:, 6:], closed_loop_poles=np.asarray(poles))
+
+
+@dataclass
+class PositionController:
+    """Eq. (9) with saturation and anti-windup, one vehicle.
+
+    ``update`` takes the measured and reference state and the elapsed time dt [s]
+    and returns U = [phi, theta, psi, T] (rad, rad, rad, N, absolute thrust)
+    before the repulsive term of eq. (22) is added by the caller.
+    """
+
+    gains: LqrGains
+    vehicle: VehicleParams = MAMBO
+    integral_limit: float = 2.0
+    """Bound on each integral state [m s], so that a long obstruction cannot wind it up."""
+    _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def reset(self) -> None:
+        self._integral = [0.0, 0.0, 0.0]
+
+    def update(
+        self,
+        pos: Vec3,
+        vel: Vec3,
+        ref_pos: Vec3,
+        ref_vel: Vec3,
+        dt: float,
+        extra_accel_xy: tuple[float, float] = (0.0, 0.0),
+        integrate: bool = True,
+    ) -> tuple[float, float, float, float]:
+        """U = U_eq + K(X_ref - X) - K_I z, plus eq. (22), saturated.
+
+        ``extra_accel_xy`` is the repulsive force F_rep_i of eq. (21) [m/s^2]; it
+        enters as [-F_y/g, F_x/g, 0, 0] on the attitude commands, eq. (22).
+        """
+        err = [pos[0] - ref_pos[0], pos[1] - ref_pos[1], pos[2] - ref_pos[2],
+               vel[0] - ref_vel[0], vel[1] - ref_vel[1], vel[2] - ref_vel[2]]
+        if integrate:
+            lim = self.integral_limit
+            for i in range(3):
+                self._integral[i] = min(lim, max(-lim, self._integral[i] + err[i] * dt))
+        ks, ki, z = self.gains.k_state, self.gains.k_int, self._integral
+        u = [0.0, 0.0, 0.0, 0.0]
+        for row in range(4):
+            acc = 0.0
+            for col in range(6):
+                acc += ks[row, col] * err[col]
+            for col in range(3):
+                acc += ki[row, col] * z[col]
+            u[row] = -acc
+        u[0] += -extra_accel_xy[1] / G
+        u[1] += extra_accel_xy[0] / G
+        tilt = self.vehicle.max_tilt
+        roll = min(tilt, max(-tilt, u[0]))
+        pitch = min(tilt, max(-tilt, u[1]))
+        # Tilting loses vertical thrust: divide by cos to keep the altitude.
+        thrust = (self.vehicle.hover_thrust + u[3]) / max(0.5, math.cos(roll) * math.cos(pitch))
+        thrust = min(self.vehicle.max_thrust, max(0.0, thrust))
+        return roll, pitch, 0.0, thrust

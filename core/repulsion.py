@@ -1,0 +1,81 @@
+"""Repulsive potential fields against collisions (Section V, eqs. (18)-(21)).
+
+Positions in metres and velocities in m/s, world frame.  The force is in the
+units of eq. (22): it is added to the commanded acceleration [m/s^2].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from uavswarm.core.constants import RHO_0
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class RepulsionParams:
+    k_rep: float = 0.08
+    """K_rep of eq. (18) [m^4/s^2 in the acceleration units of eq. (22)]."""
+    k_rep_v: float = 0.4
+    """K_rep^v of eq. (20) [1/s]."""
+    rho_0: float = RHO_0
+    """Influence distance rho_0 [m]."""
+    max_accel: float = 6.0
+    """Bound on |F_rep_i| [m/s^2]; the tilt saturation would clip it anyway."""
+    min_distance: float = 0.05
+    """Distances below this are treated as this [m], so that eq. (19) stays finite."""
+
+    def __post_init__(self) -> None:
+        for name in ("k_rep", "k_rep_v", "max_accel"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"RepulsionParams.{name} must be finite and >= 0, got {v}")
+        if not (math.isfinite(self.rho_0) and self.rho_0 > self.min_distance > 0.0):
+            raise ValueError(
+                f"RepulsionParams needs rho_0 > min_distance > 0, got {self.rho_0}, {self.min_distance}"
+            )
+
+
+def potential(rho: float, params: RepulsionParams) -> float:
+    """V_rep(rho_ij), eq. (18)."""
+    if rho > params.rho_0:
+        return 0.0
+    return 0.5 * params.k_rep * (1.0 / rho - 1.0 / params.rho_0) ** 2
+
+
+def pair_force(
+    pos_i: Vec3, vel_i: Vec3, pos_j: Vec3, vel_j: Vec3, params: RepulsionParams
+) -> Vec3:
+    """F~_rep(rho_ij, v_i, v_j), eq. (20), built on F_rep of eq. (19)."""
+    dx, dy, dz = pos_i[0] - pos_j[0], pos_i[1] - pos_j[1], pos_i[2] - pos_j[2]
+    rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if rho > params.rho_0:
+        return 0.0, 0.0, 0.0
+    rho = max(rho, params.min_distance)
+    scale = params.k_rep * (1.0 / rho - 1.0 / params.rho_0) / rho**3
+    kv = params.k_rep_v
+    return (
+        scale * dx - kv * (vel_i[0] - vel_j[0]),
+        scale * dy - kv * (vel_i[1] - vel_j[1]),
+        scale * dz - kv * (vel_i[2] - vel_j[2]),
+    )
+
+
+def total_force(
+    pos_i: Vec3, vel_i: Vec3, others: Iterable[tuple[Vec3, Vec3]], params: RepulsionParams
+) -> Vec3:
+    """F_rep_i = sum over heard neighbours of eq. (20), eq. (21), bounded in norm."""
+    fx = fy = fz = 0.0
+    for pos_j, vel_j in others:
+        px, py, pz = pair_force(pos_i, vel_i, pos_j, vel_j, params)
+        fx += px
+        fy += py
+        fz += pz
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    if norm > params.max_accel:
+        s = params.max_accel / norm
+        fx, fy, fz = fx * s, fy * s, fz * s
+    return fx, fy, fz

@@ -1,0 +1,113 @@
+"""In-process closed loop: the same World and AgentController the processes run, no zenoh.
+
+A simulated clock drives N agent controllers at the control rate and the world at
+its physics rate; the radio medium is the world's link model (range, loss).
+Used by the tests and by ``operator sim``.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uavswarm.agent.controller import AgentConfig, AgentController, Measurement, Neighbour
+from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, VehicleStatus
+from uavswarm.core.laws import PhaseLaw
+from uavswarm.core.radio import RadioParams, delivered
+from uavswarm.world.sim import Layout, World, WorldConfig
+
+
+@dataclass(frozen=True, slots=True)
+class SimSpec:
+    agents: int
+    timeline: tuple[tuple[float, FormationCommand], ...]
+    """(time [s], command) pairs, in time order."""
+    duration: float
+    law: PhaseLaw = PhaseLaw()
+    layout: Layout = Layout.PAPER
+    seed: int = 0
+    radio: RadioParams = RadioParams()
+    control_rate: float = 100.0
+    sample_rate: float = 20.0
+    neighbour_timeout: float = 0.3
+
+
+@dataclass
+class SimResult:
+    times: list[float] = field(default_factory=list)
+    positions: list[np.ndarray] = field(default_factory=list)
+    """Each (n, 3) [m]."""
+    modes: list[list[AgentMode]] = field(default_factory=list)
+    phases: list[list[float]] = field(default_factory=list)
+    status: list[list[VehicleStatus]] = field(default_factory=list)
+
+    def positions_array(self) -> np.ndarray:
+        return np.stack(self.positions)
+
+
+def simulate(spec: SimSpec) -> SimResult:
+    world = World(WorldConfig(agents=spec.agents, layout=spec.layout, seed=spec.seed, radio=spec.radio))
+    agents = [AgentController(AgentConfig(id=i, law=spec.law)) for i in world.ids]
+    inboxes: list[dict[int, Neighbour]] = [{} for _ in agents]
+    rng = random.Random(spec.seed)
+    steps_per_tick = round(world.config.physics_rate / spec.control_rate)
+    tick_dt = steps_per_tick * world.dt
+    sample_every = max(1, round(spec.control_rate / spec.sample_rate))
+    timeline = list(spec.timeline)
+    result = SimResult()
+    ticks = math.ceil(spec.duration / tick_dt)
+    for k in range(ticks):
+        now = k * tick_dt
+        while timeline and timeline[0][0] <= now + 1e-9:
+            _, cmd = timeline.pop(0)
+            for a in agents:
+                a.offer_command(cmd)
+        states: list[AgentState | None] = []
+        for idx, agent in enumerate(agents):
+            vid = idx + 1
+            m = world.measurement(vid)
+            inbox = inboxes[idx]
+            for stale in [j for j, n in inbox.items() if now - n.heard_at > spec.neighbour_timeout]:
+                del inbox[stale]
+            out = agent.step(
+                now,
+                Measurement(t=m.t, pos=m.pos, vel=m.vel, airborne=m.status is VehicleStatus.FLYING),
+                inbox,
+            )
+            if out.u is not None:
+                world.apply_control(vid, out.u)
+            states.append(out.state)
+        links = world.links()
+        for tx, st in enumerate(states):
+            if st is None:
+                continue
+            for rx in np.nonzero(links[tx])[0]:
+                if delivered(spec.radio, rng):
+                    inboxes[int(rx)][tx + 1] = Neighbour(state=st, heard_at=now)
+        for _ in range(steps_per_tick):
+            world.step()
+        if k % sample_every == 0:
+            result.times.append(world.t)
+            result.positions.append(world.fleet.pos.copy())
+            result.modes.append([a.mode for a in agents])
+            result.phases.append([a.phase if a.phase is not None else math.nan for a in agents])
+            result.status.append(list(world.status))
+    return result
+
+
+def paper_scenario_2(radius: float = 0.8, altitude: float = 0.8, target: tuple[float, float] = (0.0, 0.0),
+                     alpha_f: float = math.pi / 4, alpha_s: float = 3 * math.pi / 2,
+                     times: Sequence[float] = (15.0, 30.0, 50.0)) -> tuple[tuple[float, FormationCommand], ...]:
+    """The timeline of Section VI-C: circle at 15 s, line at 30 s, sector at 50 s."""
+    from uavswarm.core.formation import Formation, Shape
+
+    shapes = ((Shape.CIRCLE, 0.0), (Shape.LINE, alpha_f), (Shape.SECTOR, alpha_s))
+    return tuple(
+        (t, FormationCommand(epoch=k + 1, formation=Formation(shape=s, radius=radius, alpha=a,
+                                                               target=target, altitude=altitude)))
+        for k, (t, (s, a)) in enumerate(zip(times, shapes, strict=True))
+    )

@@ -1,0 +1,65 @@
+"""``uav-world``: simulates the quadrotors and is the radio medium."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+
+from uavswarm.common.keys import Keys
+from uavswarm.common.runtime import install_stop_handlers, setup_logging
+from uavswarm.common.session import add_network_arguments, open_session, options_from_args
+from uavswarm.core.constants import RHO_COMM
+from uavswarm.core.radio import RadioParams
+from uavswarm.world.node import WorldNode, WorldNodeOptions
+from uavswarm.world.sim import Layout, World, WorldConfig
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="uav-world",
+        description="Simulated quadrotors (eqs. (4)-(5)) and the range-limited radio medium.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--agents", type=int, required=True, help="number of vehicles N (ids 1..N)")
+    p.add_argument("--layout", choices=[x.value for x in Layout], default=Layout.PAPER.value,
+                   help="take-off positions: paper (bunched, disadvantageous), grid or random")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random layout and of radio loss")
+    p.add_argument("--physics-rate", type=float, default=500.0, help="fixed physics step rate [Hz], >= 500")
+    p.add_argument("--measure-rate", type=float, default=100.0, help="rate of measured states to agents [Hz]")
+    p.add_argument("--truth-rate", type=float, default=50.0, help="rate of world/truth [Hz]")
+    p.add_argument("--rho-comm", type=float, default=RHO_COMM, help="radio range, 2-D [m]")
+    p.add_argument("--loss", type=float, default=0.0, help="probability that a radio delivery is lost")
+    p.add_argument("--latency", type=float, default=0.0, help="latency added to radio deliveries [s]")
+    p.add_argument("--failsafe-timeout", type=float, default=0.5,
+                   help="a vehicle without commands for this long lands itself [s]")
+    p.add_argument("--log-level", default="INFO", help="logging level")
+    add_network_arguments(p)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        net = options_from_args(args)
+        config = WorldConfig(
+            agents=args.agents,
+            layout=Layout(args.layout),
+            seed=args.seed,
+            physics_rate=args.physics_rate,
+            failsafe_timeout=args.failsafe_timeout,
+            radio=RadioParams(rho_comm=args.rho_comm, loss=args.loss, latency=args.latency),
+        )
+        options = WorldNodeOptions(measure_rate=args.measure_rate, truth_rate=args.truth_rate)
+    except ValueError as exc:
+        parser.error(str(exc))
+    setup_logging("world", args.log_level)
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    with open_session(net) as session:
+        return WorldNode(session, Keys(net.swarm), World(config), options).run(stop)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,209 @@
+"""The world's simulation, pure: vehicles, their autopilots, ground truth, radio links.
+
+``World.step(dt)`` advances the physics by a fixed step; the caller owns the clock
+(world/node.py paces it to real time, the in-process simulator runs it as fast
+as it can).  Vehicle ids are 1-based; index ``id - 1`` in the arrays.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from uavswarm.common.messages import Truth, VehicleMeasurement, VehicleStatus, VehicleTruth
+from uavswarm.core.constants import G, MAMBO, VehicleParams
+from uavswarm.core.dynamics import FleetState, QuadrotorModel
+from uavswarm.core.radio import RadioParams, link_matrix
+
+
+class Layout(Enum):
+    PAPER = "paper"
+    GRID = "grid"
+    RANDOM = "random"
+
+
+def initial_positions(layout: Layout, n: int, seed: int = 0) -> np.ndarray:
+    """Take-off positions (n, 2) [m, world frame]."""
+    if n < 1:
+        raise ValueError(f"need at least one vehicle, got {n}")
+    if layout is Layout.PAPER:
+        # A deliberately disadvantageous start: a tight two-row block (0.45 m pitch)
+        # beside the target, so that vehicles stand radially behind one another and
+        # the first circle makes them pass each other.
+        cols = math.ceil(n / 2)
+        pitch = 0.45
+        pts = [(0.3 + pitch * (k // 2 - (cols - 1) / 2), 0.1 + pitch * (k % 2)) for k in range(n)]
+        return np.array(pts, dtype=float)
+    if layout is Layout.GRID:
+        side = math.ceil(math.sqrt(n))
+        pitch = 1.0
+        off = pitch * (side - 1) / 2
+        return np.array([(pitch * (k % side) - off, pitch * (k // side) - off) for k in range(n)], dtype=float)
+    rng = random.Random(seed)
+    half = max(1.5, 0.5 * math.sqrt(n))
+    pts: list[tuple[float, float]] = []
+    while len(pts) < n:
+        p = (rng.uniform(-half, half), rng.uniform(-half, half))
+        if all(math.dist(p, q) >= 0.4 for q in pts):
+            pts.append(p)
+    return np.array(pts, dtype=float)
+
+
+@dataclass(frozen=True, slots=True)
+class WorldConfig:
+    agents: int
+    layout: Layout = Layout.PAPER
+    seed: int = 0
+    physics_rate: float = 500.0
+    """Fixed integration rate [Hz], >= 500."""
+    failsafe_timeout: float = 0.5
+    """A vehicle whose agent sends no command for this long lands by itself [s]."""
+    failsafe_descent: float = 0.5
+    """Descent speed of the failsafe landing [m/s]."""
+    radio: RadioParams = RadioParams()
+    vehicle: VehicleParams = MAMBO
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.agents <= 1024:
+            raise ValueError(f"agents must be in [1, 1024], got {self.agents}")
+        if self.physics_rate < 500.0:
+            raise ValueError(f"physics rate must be >= 500 Hz, got {self.physics_rate}")
+        if not self.failsafe_timeout > 0.0:
+            raise ValueError(f"failsafe timeout must be positive, got {self.failsafe_timeout}")
+
+
+@dataclass
+class World:
+    config: WorldConfig
+    t: float = 0.0
+    """Simulation time [s]."""
+    fleet: FleetState = field(init=False)
+    status: list[VehicleStatus] = field(init=False)
+    _model: QuadrotorModel = field(init=False)
+    _commands: np.ndarray = field(init=False)
+    _last_command_t: list[float | None] = field(init=False)
+    _failed: set[int] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        n = self.config.agents
+        self.fleet = FleetState.landed_at(initial_positions(self.config.layout, n, self.config.seed))
+        self.status = [VehicleStatus.LANDED] * n
+        self._model = QuadrotorModel(self.config.vehicle)
+        self._commands = np.zeros((n, 4))
+        self._last_command_t = [None] * n
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.config.physics_rate
+
+    @property
+    def ids(self) -> range:
+        return range(1, self.config.agents + 1)
+
+    def _index(self, vehicle_id: int) -> int:
+        if not 1 <= vehicle_id <= self.config.agents:
+            raise ValueError(f"no vehicle {vehicle_id} in a world of {self.config.agents}")
+        return vehicle_id - 1
+
+    def apply_control(self, vehicle_id: int, u: tuple[float, float, float, float]) -> None:
+        """The agent's command U reaches vehicle ``vehicle_id`` now."""
+        i = self._index(vehicle_id)
+        if vehicle_id in self._failed:
+            return
+        self._commands[i] = u
+        self._last_command_t[i] = self.t
+        if self.status[i] is VehicleStatus.LANDING or (
+            self.status[i] is VehicleStatus.LANDED and u[3] > self.config.vehicle.hover_thrust
+        ):
+            self.status[i] = VehicleStatus.FLYING
+
+    def fail(self, vehicle_id: int) -> None:
+        """Radio dead and the vehicle leaves the formation: it lands in place."""
+        self._failed.add(vehicle_id)
+        i = self._index(vehicle_id)
+        self.status[i] = VehicleStatus.FAILED
+
+    def recover(self, vehicle_id: int) -> None:
+        self._failed.discard(vehicle_id)
+        i = self._index(vehicle_id)
+        self._last_command_t[i] = None
+        self.status[i] = VehicleStatus.LANDED if self.fleet.pos[i, 2] <= 0.0 else VehicleStatus.LANDING
+
+    def is_failed(self, vehicle_id: int) -> bool:
+        return vehicle_id in self._failed
+
+    def step(self) -> None:
+        """Advance the physics by one fixed step."""
+        v = self.config.vehicle
+        cmds = self._commands.copy()
+        for i, status in enumerate(self.status):
+            last = self._last_command_t[i]
+            stale = last is None or self.t - last > self.config.failsafe_timeout
+            if status is VehicleStatus.FLYING and stale:
+                self.status[i] = status = VehicleStatus.LANDING
+            if status in (VehicleStatus.LANDING, VehicleStatus.FAILED) or (
+                status is VehicleStatus.LANDED and stale
+            ):
+                cmds[i] = self._failsafe_command(i)
+        self._model.step(self.fleet, cmds, self.dt)
+        self.t += self.dt
+        on_ground = self.fleet.pos[:, 2] <= 0.0
+        for i, status in enumerate(self.status):
+            if on_ground[i] and cmds[i, 3] <= v.hover_thrust and status in (
+                VehicleStatus.FLYING,
+                VehicleStatus.LANDING,
+            ):
+                self.status[i] = VehicleStatus.LANDED
+
+    def _failsafe_command(self, i: int) -> np.ndarray:
+        """The autopilot's own landing: level, damp horizontal speed, descend slowly."""
+        v = self.config.vehicle
+        vel = self.fleet.vel[i]
+        if self.fleet.pos[i, 2] <= 0.0:
+            return np.zeros(4)
+        ax, ay = -1.5 * vel[0], -1.5 * vel[1]
+        az = 3.0 * (-self.config.failsafe_descent - vel[2])
+        thrust = v.mass * (G + az)
+        return np.array([-ay / G, ax / G, 0.0, thrust])
+
+    def measurement(self, vehicle_id: int) -> VehicleMeasurement:
+        i = self._index(vehicle_id)
+        f = self.fleet
+        return VehicleMeasurement(
+            id=vehicle_id,
+            t=self.t,
+            pos=(float(f.pos[i, 0]), float(f.pos[i, 1]), float(f.pos[i, 2])),
+            vel=(float(f.vel[i, 0]), float(f.vel[i, 1]), float(f.vel[i, 2])),
+            euler=(float(f.euler[i, 0]), float(f.euler[i, 1]), float(f.euler[i, 2])),
+            status=self.status[i],
+        )
+
+    def radio_up(self, alive: set[int] | None = None) -> np.ndarray:
+        """Which radios work: not failed and, when ``alive`` is given, with a live agent."""
+        up = np.array([vid not in self._failed for vid in self.ids])
+        if alive is not None:
+            up &= np.array([vid in alive for vid in self.ids])
+        return up
+
+    def links(self, alive: set[int] | None = None) -> np.ndarray:
+        """links[i, j] between indices, per the radio model."""
+        return link_matrix(self.fleet.pos[:, :2], self.radio_up(alive), self.config.radio.rho_comm)
+
+    def truth(self, alive: set[int] | None = None) -> Truth:
+        f = self.fleet
+        links = self.links(alive)
+        pairs = tuple((int(i) + 1, int(j) + 1) for i, j in zip(*np.nonzero(np.triu(links)), strict=True))
+        vehicles = tuple(
+            VehicleTruth(
+                id=i + 1,
+                pos=(float(f.pos[i, 0]), float(f.pos[i, 1]), float(f.pos[i, 2])),
+                vel=(float(f.vel[i, 0]), float(f.vel[i, 1]), float(f.vel[i, 2])),
+                status=self.status[i],
+            )
+            for i in range(f.count)
+        )
+        return Truth(t=self.t, vehicles=vehicles, links=pairs)

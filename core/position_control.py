@@ -42,7 +42,7 @@ class LqrWeights:
     saturating the 20 degree tilt limit on a 1 m step.
     """
 
-    q: tuple[float, ...] = (6.0, 6.0, 10.0, 2.5, 2.5, 3.0, 4.0, 4.0, 3.0)
+    q: tuple[float, ...] = (6.0, 6.0, 10.0, 2.5, 2.5, 3.0, 10.0, 10.0, 3.0)
     r: tuple[float, ...] = (40.0, 40.0, 1.0, 4000.0)
 
     def __post_init__(self) -> None:

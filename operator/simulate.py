@@ -17,7 +17,9 @@ import numpy as np
 from uavswarm.agent.controller import AgentConfig, AgentController, Measurement, Neighbour
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, VehicleStatus
 from uavswarm.core.laws import PhaseLaw
+from uavswarm.core.position_control import LqrWeights
 from uavswarm.core.radio import RadioParams, delivered
+from uavswarm.core.repulsion import RepulsionParams
 from uavswarm.world.sim import Layout, World, WorldConfig
 
 
@@ -34,6 +36,8 @@ class SimSpec:
     control_rate: float = 100.0
     sample_rate: float = 20.0
     neighbour_timeout: float = 0.3
+    lqr: LqrWeights = LqrWeights()
+    repulsion: RepulsionParams = RepulsionParams()
 
 
 @dataclass
@@ -51,7 +55,10 @@ class SimResult:
 
 def simulate(spec: SimSpec) -> SimResult:
     world = World(WorldConfig(agents=spec.agents, layout=spec.layout, seed=spec.seed, radio=spec.radio))
-    agents = [AgentController(AgentConfig(id=i, law=spec.law)) for i in world.ids]
+    agents = [
+        AgentController(AgentConfig(id=i, law=spec.law, lqr=spec.lqr, repulsion=spec.repulsion))
+        for i in world.ids
+    ]
     inboxes: list[dict[int, Neighbour]] = [{} for _ in agents]
     rng = random.Random(spec.seed)
     steps_per_tick = round(world.config.physics_rate / spec.control_rate)

@@ -1,0 +1,133 @@
+"""``operator``: reconfigure, inspect and run a swarm.
+
+Network flags (--swarm, --connect, --listen, --config, ...) are accepted before
+or after the subcommand.  Negative numbers are values: ``--target 0.5 -0.3``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from uavswarm.common.session import add_network_arguments
+from uavswarm.core.formation import Shape
+from uavswarm.core.laws import LawName
+from uavswarm.world.sim import Layout
+
+MIN_ALTITUDE = 0.2
+MAX_ALTITUDE = 10.0
+MAX_RADIUS = 100.0
+MAX_TARGET = 1000.0
+
+
+class ArgumentError(ValueError):
+    pass
+
+
+def _finite(name: str):  # type: ignore[no-untyped-def]
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        return v
+
+    return parse
+
+
+def _add_formation_args(p: argparse.ArgumentParser, *, prefix: str = "") -> None:
+    p.add_argument(f"--{prefix}radius", type=_finite("--radius"), default=0.8,
+                   help=f"formation radius R [m], in (0, {MAX_RADIUS}] (default: %(default)s)")
+    p.add_argument(f"--{prefix}target", type=_finite("--target"), nargs=2, metavar=("X", "Y"),
+                   default=[0.0, 0.0], help="formation centre p_T [m] (default: 0 0)")
+    p.add_argument(f"--{prefix}altitude", type=_finite("--altitude"), default=0.8,
+                   help=f"hover altitude [m], in [{MIN_ALTITUDE}, {MAX_ALTITUDE}] (default: %(default)s)")
+
+
+def check_formation_args(radius: float, target: list[float], altitude: float, alpha: float | None,
+                         shape: Shape) -> None:
+    if not 0.0 < radius <= MAX_RADIUS:
+        raise ArgumentError(f"--radius must be in (0, {MAX_RADIUS}] m, got {radius}")
+    if not MIN_ALTITUDE <= altitude <= MAX_ALTITUDE:
+        raise ArgumentError(f"--altitude must be in [{MIN_ALTITUDE}, {MAX_ALTITUDE}] m, got {altitude}")
+    if any(abs(c) > MAX_TARGET for c in target):
+        raise ArgumentError(f"--target coordinates must be within +-{MAX_TARGET} m, got {target}")
+    if alpha is not None and shape is Shape.SECTOR and not 0.0 < alpha <= 2 * math.pi:
+        raise ArgumentError(f"--alpha (alpha_S of a sector) must be in (0, 2 pi] rad, got {alpha}")
+    if alpha is not None and abs(alpha) > 4 * math.pi:
+        raise ArgumentError(f"--alpha must be within +-4 pi rad, got {alpha}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="operator",
+        description="Command and watch a distributed UAV formation swarm over zenoh.",
+    )
+    add_network_arguments(parser)
+    parser.add_argument("--log-level", default="WARNING", help="logging level (default: %(default)s)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def subcommand(name: str, help_text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        add_network_arguments(p, suppress_defaults=True)
+        return p
+
+    p = subcommand("set-formation", "put one formation command with a fresh epoch")
+    p.add_argument("shape", choices=[s.value for s in Shape])
+    p.add_argument("--alpha", type=_finite("--alpha"), default=None,
+                   help="alpha_F of a line (default 0) or alpha_S of a sector (default 3 pi/2) [rad]")
+    _add_formation_args(p)
+    p.add_argument("--wait", type=float, default=5.0,
+                   help="how long to look for live agents before giving up [s] (default: %(default)s)")
+
+    p = subcommand("status", "show the live agents and how far the formation is from even spacing")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--wait", type=float, default=2.0, help="how long to listen [s] (default: %(default)s)")
+
+    def scenario_args(p: argparse.ArgumentParser) -> None:
+        _add_formation_args(p)
+        p.add_argument("--line-alpha", type=_finite("--line-alpha"), default=math.pi / 4,
+                       help="alpha_F of the line phase [rad] (default: pi/4)")
+        p.add_argument("--sector-alpha", type=_finite("--sector-alpha"), default=3 * math.pi / 2,
+                       help="alpha_S of the sector phase [rad] (default: 3 pi/2)")
+        p.add_argument("--json", action="store_true", help="print the report as JSON")
+
+    p = subcommand("scenario", "run a paper scenario against a running swarm and report")
+    p.add_argument("name", choices=["paper-2"])
+    scenario_args(p)
+    p.add_argument("--agents", type=int, default=None,
+                   help="wait for this many live agents before starting (default: those alive)")
+
+    p = subcommand("up", "start a world and N agent processes here; optionally run a scenario")
+    p.add_argument("--agents", type=int, required=True, help="number of agent processes N")
+    p.add_argument("--scenario", choices=["paper-2"], default=None, help="scenario to run, then stop")
+    p.add_argument("--out", default=None, help="directory for logs and the report (default: runs/<time>)")
+    p.add_argument("--layout", choices=[x.value for x in Layout], default=Layout.PAPER.value,
+                   help="take-off layout (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="world seed (default: %(default)s)")
+    p.add_argument("--law", choices=[n.value for n in LawName], default=None,
+                   help="virtual-phase law of every agent (default: the agents' default)")
+    p.add_argument("--ready-timeout", type=float, default=90.0,
+                   help="how long to wait for every process to come up [s] (default: %(default)s)")
+    scenario_args(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from uavswarm.operator import commands
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return commands.dispatch(args)
+    except ArgumentError as exc:
+        parser.error(str(exc))
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,197 @@
+"""The operator's subcommands; operator/cli.py parses, this module acts."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import threading
+import time
+from pathlib import Path
+
+from uavswarm.common.keys import Keys
+from uavswarm.common.messages import AgentMode
+from uavswarm.common.runtime import install_stop_handlers, setup_logging
+from uavswarm.common.session import NetworkOptions, open_session, options_from_args
+from uavswarm.core.formation import Formation, Shape, expected_spacing
+from uavswarm.core.metrics import spacing
+from uavswarm.operator.cli import ArgumentError, check_formation_args
+from uavswarm.operator.launcher import LocalSwarm
+from uavswarm.operator.observer import SwarmObserver
+from uavswarm.operator.report import RunReport
+from uavswarm.operator.scenario import SCENARIOS, ScenarioParams, run_scenario
+
+LOG = logging.getLogger("operator")
+
+
+def dispatch(args: argparse.Namespace) -> int:
+    setup_logging("operator", args.log_level)
+    try:
+        net = options_from_args(args)
+    except ValueError as exc:
+        raise ArgumentError(str(exc)) from None
+    handler = {"set-formation": set_formation, "status": status, "scenario": scenario, "up": up}[args.command]
+    return handler(args, net)
+
+
+def _formation(args: argparse.Namespace) -> Formation:
+    shape = Shape(args.shape)
+    check_formation_args(args.radius, args.target, args.altitude, args.alpha, shape)
+    alpha = args.alpha
+    if alpha is None:
+        alpha = 3 * math.pi / 2 if shape is Shape.SECTOR else 0.0
+    return Formation(shape=shape, radius=args.radius, alpha=alpha, target=tuple(args.target), altitude=args.altitude)
+
+
+def _scenario_params(args: argparse.Namespace) -> ScenarioParams:
+    check_formation_args(args.radius, args.target, args.altitude, args.line_alpha, Shape.LINE)
+    check_formation_args(args.radius, args.target, args.altitude, args.sector_alpha, Shape.SECTOR)
+    return ScenarioParams(radius=args.radius, altitude=args.altitude, target=tuple(args.target),
+                          line_alpha=args.line_alpha, sector_alpha=args.sector_alpha)
+
+
+def _err(text: str) -> None:
+    print(f"operator: {text}", file=sys.stderr)
+
+
+def set_formation(args: argparse.Namespace, net: NetworkOptions) -> int:
+    formation = _formation(args)
+    with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
+        if not obs.wait_until(lambda o: bool(o.alive_agents), args.wait):
+            _err(f"no live agent in swarm {net.swarm!r} after {args.wait:.1f} s; nothing was sent")
+            return 1
+        # Hear every live agent once, so that the new epoch is newer than any applied.
+        obs.wait_until(lambda o: set(o.live_states()) >= o.alive_agents, 1.0)
+        n = len(obs.alive_agents)
+        cmd = obs.command(formation)
+        applied = obs.wait_until(lambda o: o.applied_by(cmd.epoch) >= o.alive_agents, 3.0)
+        ids = sorted(obs.applied_by(cmd.epoch))
+        lam = expected_spacing(formation, n) if n >= 2 else math.nan
+        print(f"epoch {cmd.epoch}: {formation.shape.value} R={formation.radius:g} m alpha={formation.alpha:.4g} rad "
+              f"target=({formation.target[0]:g}, {formation.target[1]:g}) altitude={formation.altitude:g} m; "
+              f"lambda for N={n}: {lam:.3f} m; applied by {len(ids)}/{n} agents {ids}")
+        if not applied:
+            _err(f"warning: agents {sorted(obs.alive_agents - set(ids))} did not report epoch {cmd.epoch} in 3 s")
+    return 0
+
+
+def _status_table(obs: SwarmObserver) -> dict[str, object]:
+    states = obs.live_states()
+    agents = []
+    for i in sorted(states):
+        s = states[i]
+        agents.append({
+            "id": i, "mode": s.mode.value, "pos": [round(c, 3) for c in s.pos], "phase": round(s.phase, 4),
+            "epoch": s.epoch, "neighbours": list(s.neighbours),
+        })
+    in_formation = [s for s in states.values() if s.mode is AgentMode.IN_FORMATION and s.command is not None]
+    formation: dict[str, object] | None = None
+    if len(in_formation) >= 2:
+        newest = max(in_formation, key=lambda s: s.epoch).command
+        assert newest is not None
+        sp = spacing(newest.formation, [(s.pos[0], s.pos[1]) for s in in_formation])
+        formation = {
+            "epoch": newest.epoch, "shape": newest.formation.shape.value, "agents": len(in_formation),
+            "lambda": round(sp.expected, 4), "adjacent_distances": [round(d, 4) for d in sp.distances],
+            "max_spacing_error": round(sp.max_error, 4),
+        }
+    return {"swarm": obs.keys.swarm, "world": obs.world_alive, "alive": sorted(obs.alive_agents),
+            "agents": agents, "formation": formation}
+
+
+def status(args: argparse.Namespace, net: NetworkOptions) -> int:
+    with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
+        obs.wait_until(lambda o: bool(o.alive_agents) and set(o.live_states()) >= o.alive_agents, args.wait)
+        table = _status_table(obs)
+    if args.json:
+        print(json.dumps(table, indent=2))
+        return 0
+    print(f"swarm {table['swarm']}: world {'up' if table['world'] else 'not seen'}, agents alive {table['alive']}")
+    print(f"{'id':>3} {'mode':<13}{'x':>8}{'y':>8}{'z':>7}{'phase':>9}{'epoch':>18}  neighbours")
+    for a in table["agents"]:  # type: ignore[attr-defined]
+        x, y, z = a["pos"]
+        print(f"{a['id']:>3} {a['mode']:<13}{x:>8.3f}{y:>8.3f}{z:>7.3f}{a['phase']:>9.3f}{a['epoch']:>18}  {a['neighbours']}")
+    f = table["formation"]
+    if f is None:
+        print("formation: none (fewer than two agents in formation)")
+    else:
+        print(f"formation: {f['shape']} (epoch {f['epoch']}), N={f['agents']}, lambda {f['lambda']:.3f} m, "  # type: ignore[index]
+              f"adjacent {f['adjacent_distances']}, max error {100 * f['max_spacing_error']:.1f} %")  # type: ignore[index]
+    return 0
+
+
+def _print_report(report: RunReport, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(report.to_json(), indent=2, default=str))
+    else:
+        print(report.render())
+
+
+def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
+    sc = SCENARIOS[args.name](_scenario_params(args))
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
+        want = args.agents
+        ok = obs.wait_until(lambda o: len(o.alive_agents) >= (want or 1), 30.0)
+        if not ok:
+            _err(f"no {want or 1} live agents in swarm {net.swarm!r} after 30 s")
+            return 1
+        report = run_scenario(obs, sc, stop)
+    _print_report(report, args.json)
+    return 0 if report.passed else 1
+
+
+def up(args: argparse.Namespace, net: NetworkOptions) -> int:
+    if not 1 <= args.agents <= 256:
+        raise ArgumentError(f"--agents must be in [1, 256], got {args.agents}")
+    sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
+    out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+    world_args = ["--layout", args.layout, "--seed", str(args.seed)]
+    agent_args = ["--law", args.law] if args.law else []
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    code = 0
+    with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
+        swarm = LocalSwarm(agents=args.agents, net=net, out_dir=out, world_args=world_args, agent_args=agent_args)
+        with swarm:
+            print(f"started world and {args.agents} agents (swarm {net.swarm}); logs in {out}/", file=sys.stderr)
+            ready = obs.wait_until(
+                lambda o: (o.world_alive and len(o.alive_agents) >= args.agents) or bool(swarm.crashed()),
+                args.ready_timeout,
+            )
+            if not ready or swarm.crashed():
+                _err(f"the swarm did not come up in {args.ready_timeout:.0f} s "
+                     f"(world {'up' if obs.world_alive else 'missing'}, agents {sorted(obs.alive_agents)})")
+                print(swarm.tail_logs(), file=sys.stderr)
+                return 1
+            if sc is not None:
+                report = run_scenario(obs, sc, stop)
+                (out / "report.json").write_text(json.dumps(report.to_json(), indent=2, default=str))
+                (out / "report.txt").write_text(report.render() + "\n")
+                _print_report(report, args.json)
+                code = 0 if report.passed else 1
+            else:
+                print("running; Ctrl-C lands the agents and stops", file=sys.stderr)
+                while not stop.wait(2.0):
+                    t = _status_table(obs)
+                    f = t["formation"]
+                    extra = "" if f is None else f", {f['shape']} max spacing error {100 * f['max_spacing_error']:.1f} %"  # type: ignore[index]
+                    print(f"agents alive {t['alive']}{extra}", file=sys.stderr, flush=True)
+                    if swarm.crashed():
+                        break
+            crashed = [c.name for c in swarm.crashed()]
+            codes = swarm.stop()
+        if crashed:
+            _err(f"processes exited early: {crashed}")
+            print(swarm.tail_logs(), file=sys.stderr)
+            code = 1
+        bad = {k: v for k, v in codes.items() if v != 0}
+        if bad:
+            _err(f"processes exited with errors: {bad}")
+            code = 1
+        else:
+            print(f"stopped: all {len(codes)} processes exited 0; logs in {out}/", file=sys.stderr)
+    return code

@@ -1,0 +1,163 @@
+"""The per-phase report of a scenario run: spacing against lambda, settling time,
+minimum pairwise distance against rho_c, tracking error, and a pass/fail per
+objective of Section II-C.  Pure: it reads recorded samples, nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+from uavswarm.common.messages import AgentState, FormationCommand, Truth, VehicleStatus
+from uavswarm.core.constants import RHO_C
+from uavswarm.core.metrics import min_pairwise_distance, settling_time, spacing
+
+SPACING_TOLERANCE = 0.05
+"""Objective 2 holds when every adjacent distance is within 5 % of lambda."""
+SETTLE_LIMIT = 15.0
+"""... within this long after the command [s]."""
+TRACKING_LIMIT = 0.10
+"""Objective 1 holds when every vehicle is this close to its reference at the end of a phase [m]."""
+AIRBORNE_Z = 0.05
+"""Vehicles above this height count for the minimum distance [m]."""
+
+
+@dataclass(frozen=True, slots=True)
+class Phase:
+    start: float
+    """Time of the command [s, scenario clock]."""
+    end: float
+    command: FormationCommand
+
+
+@dataclass(frozen=True, slots=True)
+class PhaseReport:
+    shape: str
+    start: float
+    end: float
+    agents: int
+    expected_spacing: float
+    adjacent_distances: list[float]
+    max_spacing_error: float
+    settle_time: float | None
+    min_distance: float
+    tracking_error: float | None
+    objective_1: bool
+    objective_2: bool
+    objective_3: bool
+
+    @property
+    def passed(self) -> bool:
+        return self.objective_1 and self.objective_2 and self.objective_3
+
+
+@dataclass(frozen=True, slots=True)
+class RunReport:
+    scenario: str
+    phases: list[PhaseReport]
+    min_distance: float
+    rho_c: float = RHO_C
+
+    @property
+    def passed(self) -> bool:
+        return all(p.passed for p in self.phases) and self.min_distance > self.rho_c
+
+    def to_json(self) -> dict[str, object]:
+        out = asdict(self)
+        out["passed"] = self.passed
+        for p, d in zip(self.phases, out["phases"], strict=True):  # type: ignore[arg-type]
+            d["passed"] = p.passed
+        return out
+
+    def render(self) -> str:
+        lines = [
+            f"scenario {self.scenario}: {'PASS' if self.passed else 'FAIL'}"
+            f"  (min pairwise distance {self.min_distance:.3f} m, rho_c {self.rho_c} m)",
+            f"{'phase':<8}{'N':>3}{'lambda':>9}  {'adjacent distances (m)':<34}{'max err':>8}"
+            f"{'settle':>9}{'min dist':>10}{'track':>8}  O1 O2 O3",
+        ]
+        for p in self.phases:
+            dists = " ".join(f"{d:.3f}" for d in p.adjacent_distances)
+            settle = "never" if p.settle_time is None else f"{p.settle_time:.1f} s"
+            track = "-" if p.tracking_error is None else f"{p.tracking_error:.3f}"
+            flags = "  ".join("ok" if ok else "NO" for ok in (p.objective_1, p.objective_2, p.objective_3))
+            lines.append(
+                f"{p.shape:<8}{p.agents:>3}{p.expected_spacing:>9.3f}  {dists:<34}"
+                f"{100 * p.max_spacing_error:>7.1f}%{settle:>9}{p.min_distance:>10.3f}{track:>8}  {flags}"
+            )
+        return "\n".join(lines)
+
+
+def _flying(truth: Truth) -> list[tuple[float, float, float]]:
+    return [v.pos for v in truth.vehicles if v.status is VehicleStatus.FLYING]
+
+
+def _airborne(truth: Truth) -> list[tuple[float, float, float]]:
+    return [v.pos for v in truth.vehicles if v.pos[2] > AIRBORNE_Z]
+
+
+def evaluate(
+    scenario: str,
+    phases: Sequence[Phase],
+    truths: Sequence[tuple[float, Truth]],
+    states: Sequence[tuple[float, AgentState]],
+) -> RunReport:
+    """The report from samples timed on the scenario clock [s]."""
+    reports = []
+    overall = math.inf
+    for ph in phases:
+        f = ph.command.formation
+        window = [(t, tr) for t, tr in truths if ph.start <= t < ph.end]
+        times: list[float] = []
+        errors: list[float] = []
+        min_d = math.inf
+        last = None
+        last_n = 0
+        for t, tr in window:
+            air = _airborne(tr)
+            if len(air) >= 2:
+                min_d = min(min_d, min_pairwise_distance(air))
+            flying = _flying(tr)
+            if len(flying) >= 2:
+                sp = spacing(f, [(p[0], p[1]) for p in flying])
+                times.append(t)
+                errors.append(sp.max_error)
+                last, last_n = sp, len(flying)
+        overall = min(overall, min_d)
+        settle = settling_time(times, errors, SPACING_TOLERANCE, ph.start) if times else None
+        tracking = _tracking_error(states, ph)
+        reports.append(
+            PhaseReport(
+                shape=f.shape.value,
+                start=ph.start,
+                end=ph.end,
+                agents=last_n,
+                expected_spacing=last.expected if last else math.nan,
+                adjacent_distances=[round(d, 4) for d in last.distances] if last else [],
+                max_spacing_error=last.max_error if last else math.inf,
+                settle_time=settle,
+                min_distance=min_d,
+                tracking_error=tracking,
+                objective_1=tracking is not None and tracking <= TRACKING_LIMIT,
+                objective_2=settle is not None and settle <= SETTLE_LIMIT,
+                objective_3=min_d > RHO_C,
+            )
+        )
+    before = [tr for t, tr in truths if phases and t < phases[0].start]
+    for tr in before:
+        air = _airborne(tr)
+        if len(air) >= 2:
+            overall = min(overall, min_pairwise_distance(air))
+    return RunReport(scenario=scenario, phases=reports, min_distance=overall)
+
+
+def _tracking_error(states: Sequence[tuple[float, AgentState]], ph: Phase) -> float | None:
+    """Largest |xi - xi_ref| over the agents, from each one's last state in the phase's final second."""
+    last: dict[int, AgentState] = {}
+    for t, s in states:
+        if ph.end - 1.0 <= t < ph.end and s.epoch == ph.command.epoch:
+            last[s.id] = s
+    if not last:
+        return None
+    return max(math.dist(s.pos, s.ref) for s in last.values())

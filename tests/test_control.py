@@ -1,0 +1,137 @@
+"""LQR with integral action, repulsion and the vehicle model against closed forms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uavswarm.core.constants import G, MAMBO
+from uavswarm.core.dynamics import FleetState, QuadrotorModel, rotation_matrices
+from uavswarm.core.position_control import LqrWeights, PositionController, design_lqr, linear_model
+from uavswarm.core.repulsion import RepulsionParams, pair_force, potential, total_force
+
+
+def test_linear_model_is_eq_6_and_7() -> None:
+    a, b = linear_model()
+    assert a[0:3, 3:6] == pytest.approx(np.eye(3))
+    assert b[3, 1] == pytest.approx(G)  # x'' = theta g
+    assert b[4, 0] == pytest.approx(-G)  # y'' = -phi g
+    assert b[5, 3] == pytest.approx(1 / MAMBO.mass)  # z'' = T / m
+
+
+def test_lqr_closed_loop_poles_in_left_half_plane() -> None:
+    gains = design_lqr()
+    assert gains.closed_loop_poles.shape == (9,)
+    assert np.all(gains.closed_loop_poles.real < 0.0)
+    a, b = linear_model()
+    a_aug = np.block([[a, np.zeros((6, 3))], [np.hstack([np.eye(3), np.zeros((3, 3))]), np.zeros((3, 3))]])
+    b_aug = np.vstack([b, np.zeros((3, 4))])
+    k = np.hstack([gains.k_state, gains.k_int])
+    eig = np.linalg.eigvals(a_aug - b_aug @ k)
+    assert np.sort_complex(eig) == pytest.approx(np.sort_complex(gains.closed_loop_poles))
+
+
+def test_lqr_weights_validation() -> None:
+    with pytest.raises(ValueError, match="9 diagonal"):
+        LqrWeights(q=(1.0, 2.0))
+    with pytest.raises(ValueError, match="> 0"):
+        LqrWeights(r=(1.0, 1.0, 0.0, 1.0))
+
+
+def test_hover_command_is_u_eq() -> None:
+    ctrl = PositionController(design_lqr())
+    u = ctrl.update((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), 0.01)
+    assert u == pytest.approx((0.0, 0.0, 0.0, MAMBO.mass * G))
+
+
+def test_position_error_gives_eq_7_signs_and_saturation() -> None:
+    ctrl = PositionController(design_lqr())
+    # Reference ahead in +x: pitch up (x'' = theta g > 0); ahead in +y: roll negative.
+    roll, pitch, _, _ = ctrl.update((0, 0, 1), (0, 0, 0), (0.1, 0.0, 1), (0, 0, 0), 0.0, integrate=False)
+    assert pitch > 0 and roll == pytest.approx(0.0)
+    roll, pitch, _, _ = ctrl.update((0, 0, 1), (0, 0, 0), (0.0, 0.1, 1), (0, 0, 0), 0.0, integrate=False)
+    assert roll < 0 and pitch == pytest.approx(0.0)
+    roll, pitch, _, thrust = ctrl.update((0, 0, 1), (0, 0, 0), (50.0, -50.0, 30), (0, 0, 0), 0.0, integrate=False)
+    assert pitch == pytest.approx(MAMBO.max_tilt) and roll == pytest.approx(MAMBO.max_tilt)
+    assert thrust <= MAMBO.max_thrust
+
+
+def test_repulsion_eq_22_mapping() -> None:
+    ctrl = PositionController(design_lqr())
+    roll, pitch, _, _ = ctrl.update((0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, extra_accel_xy=(0.5, 0.0))
+    assert pitch == pytest.approx(0.5 / G)
+    roll, pitch, _, _ = ctrl.update((0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, extra_accel_xy=(0.0, 0.5))
+    assert roll == pytest.approx(-0.5 / G)
+
+
+@pytest.mark.parametrize("rho", [0.2, 0.35, 0.6, 0.95])
+def test_repulsive_force_is_minus_gradient_of_eq_18(rho: float) -> None:
+    p = RepulsionParams(k_rep_v=0.0)
+    direction = np.array([0.6, -0.3, 0.2])
+    direction /= np.linalg.norm(direction)
+    xi = tuple(rho * direction)
+    xj = (0.0, 0.0, 0.0)
+    f = pair_force(xi, (0, 0, 0), xj, (0, 0, 0), p)  # type: ignore[arg-type]
+    h = 1e-6
+    grad = []
+    for k in range(3):
+        plus = np.array(xi)
+        minus = np.array(xi)
+        plus[k] += h
+        minus[k] -= h
+        grad.append((potential(float(np.linalg.norm(plus)), p) - potential(float(np.linalg.norm(minus)), p)) / (2 * h))
+    assert f == pytest.approx(tuple(-g for g in grad), rel=1e-5)
+
+
+def test_repulsion_vanishes_beyond_rho0_and_damps_relative_velocity() -> None:
+    p = RepulsionParams()
+    assert pair_force((1.2, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0), p) == (0.0, 0.0, 0.0)
+    approaching = pair_force((0.5, 0, 0), (-1.0, 0, 0), (0, 0, 0), (0, 0, 0), p)
+    static = pair_force((0.5, 0, 0), (0.0, 0, 0), (0, 0, 0), (0, 0, 0), p)
+    assert approaching[0] == pytest.approx(static[0] + p.k_rep_v * 1.0)  # eq. (20)
+    big = total_force((0.06, 0, 0), (0, 0, 0), [((0, 0, 0), (0, 0, 0))] * 3, p)
+    assert math.hypot(*big) == pytest.approx(p.max_accel)
+
+
+def test_rotation_matrix_is_orthonormal_eq_4() -> None:
+    e = np.array([[0.1, -0.2, 0.7], [0.0, 0.0, 0.0]])
+    r = rotation_matrices(e)
+    for m in r:
+        assert m @ m.T == pytest.approx(np.eye(3), abs=1e-12)
+        assert np.linalg.det(m) == pytest.approx(1.0)
+    assert r[1] == pytest.approx(np.eye(3))
+
+
+def test_dynamics_hold_hover_with_u_eq() -> None:
+    state = FleetState.landed_at(np.array([[0.3, -0.4], [1.0, 1.0]]))
+    state.pos[:, 2] = 1.0
+    model = QuadrotorModel()
+    u = np.tile([0.0, 0.0, 0.0, MAMBO.hover_thrust], (2, 1))
+    for _ in range(2500):  # 5 s at 500 Hz
+        model.step(state, u, 0.002)
+    assert state.pos[:, 2] == pytest.approx([1.0, 1.0], abs=1e-9)
+    assert state.pos[:, :2] == pytest.approx(np.array([[0.3, -0.4], [1.0, 1.0]]), abs=1e-9)
+
+
+def test_dynamics_pitch_accelerates_along_x_as_eq_7() -> None:
+    state = FleetState.landed_at(np.zeros((1, 2)))
+    state.pos[:, 2] = 5.0
+    model = QuadrotorModel()
+    theta = 0.05
+    u = np.array([[0.0, theta, 0.0, MAMBO.hover_thrust / math.cos(theta)]])
+    for _ in range(1000):  # 2 s
+        model.step(state, u, 0.002)
+    # After the attitude loop settles (~0.3 s), x'' = g tan(theta): v_x ~ g tan(theta) (2 - lag).
+    assert state.vel[0, 0] == pytest.approx(G * math.tan(theta) * 2.0, rel=0.12)
+    assert state.euler[0, 1] == pytest.approx(theta, abs=1e-3)
+    assert state.pos[0, 2] == pytest.approx(5.0, abs=0.02)
+
+
+def test_ground_holds_a_landed_vehicle() -> None:
+    state = FleetState.landed_at(np.zeros((1, 2)))
+    model = QuadrotorModel()
+    for _ in range(100):
+        model.step(state, np.array([[0.0, 0.0, 0.0, 0.5 * MAMBO.hover_thrust]]), 0.002)
+    assert state.pos[0, 2] == 0.0 and np.all(state.vel == 0.0)

@@ -1,0 +1,102 @@
+"""Virtual-phase laws on the virtual system alone, against the measured findings."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import pytest
+
+from uavswarm.core.formation import TWO_PI, Formation, Shape, map_phase, wrap
+from uavswarm.core.laws import LawName, PhaseLaw, kuramoto_rate, ring_rate
+from uavswarm.core.metrics import spacing
+
+
+def integrate(law: PhaseLaw, phases: list[float], formation: Formation, seconds: float, dt: float = 0.01) -> list[float]:
+    """All-to-all virtual system with ideal tracking (each robot hears every other)."""
+    fixed = law.fixed_phase(formation)
+    ph = list(phases)
+    for _ in range(int(seconds / dt)):
+        rates = [
+            law.rate(i + 1, ph[i], [(j + 1, ph[j]) for j in range(len(ph)) if j != i], fixed)
+            for i in range(len(ph))
+        ]
+        ph = [wrap(p + dt * r) for p, r in zip(ph, rates, strict=True)]
+    return ph
+
+
+def final_spread(law: PhaseLaw, n: int, shape: Shape, seed: int, seconds: float = 60.0) -> float:
+    rng = random.Random(seed)
+    alpha = {Shape.CIRCLE: 0.0, Shape.LINE: math.pi / 4, Shape.SECTOR: 3 * math.pi / 2}[shape]
+    f = Formation(shape=shape, radius=0.8, alpha=alpha)
+    ph = integrate(law, [rng.uniform(-math.pi, math.pi) for _ in range(n)], f, seconds)
+    fixed = law.fixed_phase(f)
+    refs = [map_phase(f, p, fixed if fixed is not None else math.pi) for p in ph]
+    return spacing(f, refs).spread
+
+
+@pytest.mark.parametrize("n", [3, 4, 5, 6])
+@pytest.mark.parametrize("shape", list(Shape))
+def test_default_law_spreads_evenly(n: int, shape: Shape) -> None:
+    for seed in range(3):
+        assert final_spread(PhaseLaw(), n, shape, seed, seconds=20.0) < 0.01
+
+
+def test_paper_law_as_printed_leaves_n4_circle_uneven() -> None:
+    """Findings section 1: floor(|N_i|/2) = 1 harmonic for N = 4 admits unbalanced equilibria."""
+    spreads = [final_spread(PhaseLaw.named(LawName.PAPER), 4, Shape.CIRCLE, seed) for seed in range(8)]
+    assert max(spreads) > 0.5
+
+
+def test_paper_law_counting_self_reaches_even_n4_circle() -> None:
+    spreads = [final_spread(PhaseLaw.named(LawName.PAPER_SELF), 4, Shape.CIRCLE, seed) for seed in range(8)]
+    assert max(spreads) < 0.01
+
+
+def test_kuramoto_harmonic_bound() -> None:
+    # One neighbour, as printed: floor(1/2) = 0 harmonics, no motion.
+    assert kuramoto_rate(0.3, [0.1], None, count_self=False) == 0.0
+    # Counting self: floor(2/2) = 1 harmonic: sin(0.2).
+    assert kuramoto_rate(0.3, [0.1], None, count_self=True) == pytest.approx(math.sin(0.2))
+    # No neighbour keeps the phase (eq. 13 divides by |N_i|).
+    assert kuramoto_rate(0.3, [], None, count_self=True) == 0.0
+
+
+def test_ring_rate_moves_to_midpoint() -> None:
+    # Ahead at +1.0, behind at -0.4: midpoint offset (1.0 - 0.4) / 2 = 0.3.
+    assert ring_rate(1, 0.0, [(2, 1.0), (3, -0.4)], None) == pytest.approx(0.3)
+    # One neighbour: toward the antipode.
+    assert ring_rate(1, 0.0, [(2, 1.0)], None) == pytest.approx(1.0 - math.pi)
+    assert ring_rate(1, 0.0, [], None) == 0.0
+
+
+def test_ring_rate_orders_equal_phases_by_id() -> None:
+    # Two robots on the same phase are pushed apart in opposite directions.
+    a = ring_rate(1, 0.5, [(2, 0.5)], None)
+    b = ring_rate(2, 0.5, [(1, 0.5)], None)
+    assert a == pytest.approx(-math.pi) and b == pytest.approx(math.pi)
+
+
+def test_unrolled_fixed_node_is_perpendicular_to_line() -> None:
+    f = Formation(shape=Shape.LINE, radius=0.8, alpha=0.3)
+    fixed = PhaseLaw().fixed_phase(f)
+    assert fixed is not None
+    assert math.cos(fixed - (0.3 + math.pi / 2)) == pytest.approx(1.0)
+    assert PhaseLaw.named(LawName.RING).fixed_phase(f) == pytest.approx(math.pi)
+    assert PhaseLaw().fixed_phase(Formation(shape=Shape.CIRCLE, radius=1.0)) is None
+
+
+def test_ring_keeps_cyclic_order() -> None:
+    rng = random.Random(7)
+    f = Formation(shape=Shape.LINE, radius=0.8, alpha=math.pi / 4)
+    start = sorted(rng.uniform(-math.pi, math.pi) for _ in range(6))
+    end = integrate(PhaseLaw(), start, f, 5.0)
+    order_start = sorted(range(6), key=lambda i: start[i] % TWO_PI)
+    rot = sorted(range(6), key=lambda i: end[i] % TWO_PI)
+    k = rot.index(order_start[0])
+    assert rot[k:] + rot[:k] == order_start
+
+
+def test_law_gain_validation() -> None:
+    with pytest.raises(ValueError, match="gain"):
+        PhaseLaw(gain=0.0)

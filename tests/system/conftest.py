@@ -1,0 +1,102 @@
+"""Fixtures for system tests: real processes over real zenoh sessions on loopback.
+
+Every test gets its own swarm name, waits on observed conditions (liveliness
+tokens, states on the network) with deadlines, prints the processes' logs when
+it fails, and stops every process it started, by PID.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from uavswarm.common.keys import Keys
+from uavswarm.common.session import NetworkOptions, open_session
+from uavswarm.operator.launcher import LocalSwarm
+from uavswarm.operator.observer import SwarmObserver
+
+BIN = Path(sys.executable).parent
+_counter = itertools.count()
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Iterator[None]:
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, f"rep_{rep.when}", rep)
+
+
+def failed(request: pytest.FixtureRequest) -> bool:
+    rep = getattr(request.node, "rep_call", None)
+    return rep is None or rep.failed
+
+
+@pytest.fixture
+def swarm_name() -> str:
+    return f"t{os.getpid()}-{next(_counter)}"
+
+
+def operator_cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
+    """Run the installed ``operator`` console script."""
+    return subprocess.run(
+        [str(BIN / "operator"), *args], capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL
+    )
+
+
+class RunningSwarm:
+    def __init__(self, local: LocalSwarm, observer: SwarmObserver) -> None:
+        self.local = local
+        self.observer = observer
+
+    @property
+    def name(self) -> str:
+        return self.local.net.swarm
+
+    def wait(self, predicate: Callable[[SwarmObserver], bool], timeout: float, what: str) -> None:
+        if not self.observer.wait_until(predicate, timeout):
+            raise AssertionError(f"timed out after {timeout:.0f} s waiting for: {what}")
+
+
+@pytest.fixture
+def start_swarm(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Callable[..., RunningSwarm]]:
+    """Start a world and N agents; stop them at the end, printing logs on failure."""
+    started: list[tuple[LocalSwarm, object, SwarmObserver]] = []
+
+    def start(agents: int, name: str, world_args: list[str] | None = None,
+              agent_args: list[str] | None = None) -> RunningSwarm:
+        net = NetworkOptions(swarm=name)
+        session = open_session(net)
+        observer = SwarmObserver(session, Keys(name), record=True).__enter__()
+        local = LocalSwarm(agents=agents, net=net, out_dir=tmp_path / name,
+                           world_args=world_args or [], agent_args=agent_args or []).__enter__()
+        started.append((local, session, observer))
+        running = RunningSwarm(local, observer)
+        running.wait(lambda o: o.world_alive and len(o.alive_agents) >= agents, 90.0,
+                     f"world and {agents} agents alive")
+        return running
+
+    yield start
+    for local, session, observer in started:
+        codes = local.stop()
+        observer.__exit__(None, None, None)
+        session.close()  # type: ignore[attr-defined]
+        if failed(request):
+            print(local.tail_logs(60))
+        for c in local.children:
+            assert c.process.poll() is not None, f"{c.name} (pid {c.pid}) still running"
+        assert all(code == 0 for code in codes.values()), codes
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str, poll: float = 0.05) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:.0f} s waiting for: {what}")
+        time.sleep(poll)

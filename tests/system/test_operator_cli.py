@@ -1,0 +1,116 @@
+"""The operator CLI against a live swarm of four agent processes."""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from collections.abc import Callable
+
+import pytest
+import zenoh
+
+from uavswarm.common.keys import Keys
+from uavswarm.common.messages import AgentMode, VehicleStatus
+from uavswarm.common.session import NetworkOptions, open_session
+from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.metrics import spacing
+from uavswarm.operator.observer import SwarmObserver
+
+from .conftest import RunningSwarm, operator_cli, wait_for
+
+pytestmark = pytest.mark.system
+
+
+def spaced(formation: Formation, n: int, tol: float = 0.05) -> Callable[[SwarmObserver], bool]:
+    def check(o: SwarmObserver) -> bool:
+        if o.truth is None:
+            return False
+        flying = [v.pos for v in o.truth.truth.vehicles if v.status is VehicleStatus.FLYING]
+        return len(flying) == n and spacing(formation, [(p[0], p[1]) for p in flying]).max_error <= tol
+
+    return check
+
+
+def test_set_formation_status_and_stop(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
+    swarm = start_swarm(4, swarm_name)
+    swarm.wait(lambda o: len(o.live_states()) == 4 and all(
+        s.mode is AgentMode.HOVERING for s in o.live_states().values()), 30.0, "four agents hovering")
+
+    # Exactly as the design card writes it, swarm flag after the subcommand.
+    r = operator_cli("set-formation", "line", "--alpha", "0.785", "--swarm", swarm_name)
+    assert r.returncode == 0, r.stderr
+    assert "applied by 4/4 agents [1, 2, 3, 4]" in r.stdout
+    epoch_line = int(r.stdout.split()[1].rstrip(":"))
+    swarm.wait(spaced(Formation(shape=Shape.LINE, radius=0.8, alpha=0.785), 4), 20.0, "even line")
+
+    # Swarm flag before the subcommand; negative numbers as values.
+    r = operator_cli("--swarm", swarm_name, "set-formation", "circle", "--radius", "0.7",
+                     "--target", "0.5", "-0.3", "--altitude", "1.0")
+    assert r.returncode == 0, r.stderr
+    epoch_circle = int(r.stdout.split()[1].rstrip(":"))
+    assert epoch_circle > epoch_line
+    circle = Formation(shape=Shape.CIRCLE, radius=0.7, target=(0.5, -0.3), altitude=1.0)
+    swarm.wait(spaced(circle, 4), 20.0, "even circle about (0.5, -0.3)")
+    swarm.wait(lambda o: o.truth is not None and all(
+        abs(v.pos[2] - 1.0) < 0.05 for v in o.truth.truth.vehicles), 10.0, "altitude 1.0 m")
+
+    r = operator_cli("status", "--json", "--swarm", swarm_name)
+    assert r.returncode == 0, r.stderr
+    table = json.loads(r.stdout)
+    assert table["alive"] == [1, 2, 3, 4] and table["world"] is True
+    assert {a["mode"] for a in table["agents"]} == {"in_formation"}
+    assert table["formation"]["shape"] == "circle" and table["formation"]["epoch"] == epoch_circle
+    assert table["formation"]["lambda"] == pytest.approx(2 * 0.7 * math.sin(math.pi / 4), abs=1e-3)
+    assert table["formation"]["max_spacing_error"] < 0.05
+    for a in table["agents"]:
+        assert sorted(a["neighbours"]) == sorted({1, 2, 3, 4} - {a["id"]})
+
+    # SIGTERM: every agent lands and exits 0 (checked by the fixture); the vehicles rest landed.
+    for child in swarm.local.agent_children:
+        child.process.terminate()
+    for child in swarm.local.agent_children:
+        assert child.process.wait(20.0) == 0
+    swarm.wait(lambda o: o.truth is not None and all(
+        v.status is VehicleStatus.LANDED and v.pos[2] == 0.0 for v in o.truth.truth.vehicles), 10.0, "all landed")
+
+
+def test_refused_formation_puts_nothing(swarm_name: str) -> None:
+    seen: list[str] = []
+    got = threading.Event()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        seen.append(str(sample.key_expr))
+        got.set()
+
+    with open_session(NetworkOptions(swarm=swarm_name)) as session:
+        sub = session.declare_subscriber(Keys(swarm_name).all, on_sample)
+        for args, needle in [
+            (["sector", "--alpha", "-0.6"], "--alpha"),
+            (["circle", "--radius", "0"], "--radius"),
+            (["circle", "--radius", "nan"], "--radius"),
+            (["line", "--alpha", "inf"], "--alpha"),
+            (["circle", "--altitude", "50"], "--altitude"),
+            (["hexagon"], "invalid choice"),
+        ]:
+            r = operator_cli("set-formation", *args, "--swarm", swarm_name)
+            assert r.returncode == 2, (args, r.stderr)
+            assert needle in r.stderr.splitlines()[-1], r.stderr
+        # A valid command with no swarm present: exit 1, nothing sent.
+        r = operator_cli("set-formation", "circle", "--wait", "1", "--swarm", swarm_name)
+        assert r.returncode == 1
+        assert "no live agent" in r.stderr and "nothing was sent" in r.stderr
+        assert not got.wait(0.5), seen
+        sub.undeclare()
+
+
+def test_agent_rejects_bad_flags() -> None:
+    import subprocess
+
+    from .conftest import BIN
+
+    r = subprocess.run([str(BIN / "uav-agent"), "--id", "0"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "agent id must be >= 1" in r.stderr
+    r = subprocess.run([str(BIN / "uav-world"), "--agents", "2", "--physics-rate", "100"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "physics rate must be >= 500 Hz" in r.stderr

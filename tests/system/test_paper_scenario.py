@@ -1,0 +1,69 @@
+"""Acceptance of issue #2: ``operator up --agents N --scenario paper-2`` over real zenoh."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from uavswarm.core.constants import RHO_C
+from uavswarm.core.formation import Formation, Shape, expected_spacing
+
+from .conftest import BIN
+
+pytestmark = pytest.mark.system
+
+CASES = {
+    # N: scenario flags (the paper's for N = 4; other radii, targets, altitudes and angles otherwise)
+    4: [],
+    3: ["--radius", "0.9", "--target", "0.3", "-0.2", "--altitude", "1.0", "--line-alpha", "-0.6",
+        "--sector-alpha", "4.0"],
+    5: ["--radius", "0.7", "--target", "0.5", "0.5", "--altitude", "0.6", "--line-alpha", "2.0",
+        "--sector-alpha", "4.5"],
+    6: ["--radius", "1.0", "--target", "-0.4", "0.5", "--altitude", "1.2", "--line-alpha", "1.2"],
+}
+
+
+def _flag(flags: list[str], name: str, default: float) -> float:
+    return float(flags[flags.index(name) + 1]) if name in flags else default
+
+
+@pytest.mark.parametrize("n", list(CASES), ids=[f"N{n}" for n in CASES])
+def test_up_runs_paper_scenario_2(n: int, swarm_name: str, tmp_path: Path) -> None:
+    flags = CASES[n]
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [str(BIN / "operator"), "up", "--agents", str(n), "--scenario", "paper-2", "--json",
+         "--out", str(out), "--swarm", swarm_name, *flags],
+        capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL,
+    )
+    try:
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        report = json.loads(proc.stdout)
+        radius = _flag(flags, "--radius", 0.8)
+        alphas = {"circle": 0.0, "line": _flag(flags, "--line-alpha", math.pi / 4),
+                  "sector": _flag(flags, "--sector-alpha", 3 * math.pi / 2)}
+        assert [p["shape"] for p in report["phases"]] == ["circle", "line", "sector"]
+        for phase in report["phases"]:
+            f = Formation(shape=Shape(phase["shape"]), radius=radius, alpha=alphas[phase["shape"]])
+            lam = expected_spacing(f, n)
+            assert phase["agents"] == n
+            assert phase["expected_spacing"] == pytest.approx(lam)
+            assert phase["settle_time"] is not None and phase["settle_time"] <= 15.0, phase
+            assert all(abs(d - lam) <= 0.05 * lam for d in phase["adjacent_distances"]), phase
+            assert phase["min_distance"] > RHO_C
+        if n == 4:
+            lams = [p["expected_spacing"] for p in report["phases"]]
+            assert lams == pytest.approx([1.131, 1.005, 0.726], abs=5e-4)
+        assert report["min_distance"] > RHO_C
+        assert report["passed"] is True
+        assert f"all {n + 1} processes exited 0" in proc.stderr
+        assert (out / "report.json").exists()
+    except AssertionError:
+        print(proc.stderr[-4000:])
+        for log in sorted(out.glob("*.log")):
+            print(f"--- {log.name}\n" + "\n".join(log.read_text().splitlines()[-40:]))
+        raise

@@ -1,0 +1,53 @@
+"""The agents' controller and the world's vehicles in one process, paper scenario 2.
+
+The same AgentController and World the processes run; these pin the closed-loop
+behaviour so that a regression shows without starting processes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from uavswarm.common.messages import VehicleStatus
+from uavswarm.core.constants import RHO_C
+from uavswarm.core.laws import LawName, PhaseLaw
+from uavswarm.core.metrics import min_pairwise_distance, settling_time, spacing
+from uavswarm.operator.simulate import SimSpec, paper_scenario_2, simulate
+from uavswarm.world.sim import Layout
+
+
+def run(n: int, law: PhaseLaw, **params: float | tuple[float, float]) -> tuple[list[float | None], float]:
+    tl = paper_scenario_2(**params)  # type: ignore[arg-type]
+    r = simulate(SimSpec(agents=n, timeline=tl, duration=70.0, law=law, layout=Layout.PAPER))
+    pos, t = r.positions_array(), np.array(r.times)
+    airborne = [k for k in range(len(t)) if np.all(pos[k, :, 2] > 0.05)]
+    min_d = min(min_pairwise_distance([tuple(p) for p in pos[k]]) for k in airborne)
+    settle: list[float | None] = []
+    for (tc, cmd), te in zip(tl, (30.0, 50.0, 70.0), strict=True):
+        ks = [k for k in range(len(t)) if tc <= t[k] < te]
+        errs = [spacing(cmd.formation, [(p[0], p[1]) for p in pos[k]]).max_error for k in ks]
+        settle.append(settling_time([float(t[k]) for k in ks], errs, 0.05, tc))
+    assert all(s is VehicleStatus.FLYING for s in r.status[-1])
+    return settle, min_d
+
+
+@pytest.mark.parametrize(
+    ("n", "params"),
+    [
+        (4, {}),
+        (6, {"radius": 0.9, "target": (0.4, -0.3), "altitude": 1.1, "alpha_f": -0.6, "alpha_s": 4.0}),
+    ],
+)
+def test_default_law_reaches_every_objective(n: int, params: dict[str, float]) -> None:
+    settle, min_d = run(n, PhaseLaw(), **params)
+    assert all(s is not None and s <= 15.0 for s in settle), settle
+    assert min_d > RHO_C
+
+
+def test_paper_law_as_printed_fails_n4() -> None:
+    """The printed harmonic bound leaves the N = 4 circle uneven (findings, section 1)."""
+    settle, _ = run(4, PhaseLaw.named(LawName.PAPER))
+    assert settle[0] is None

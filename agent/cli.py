@@ -38,21 +38,43 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--id", type=int, required=True, help="this UAV's id, 1-based")
     p.add_argument("--rate", type=float, default=100.0, help="control rate [Hz]")
-    p.add_argument("--law", choices=[n.value for n in LawName], default=LawName.RING_UNROLLED.value,
-                   help="virtual-phase law (docs/formation-laws.md)")
-    p.add_argument("--gain", type=float, default=None,
-                   help="law gain k [1/s] (default per law: "
-                   + ", ".join(f"{k.value} {v}" for k, v in DEFAULT_GAINS.items()) + ")")
-    p.add_argument("--radio", choices=[m.value for m in RadioMode], default=RadioMode.WORLD.value,
-                   help="hear neighbours through the world's radio medium, or directly")
-    p.add_argument("--range", type=float, default=None, dest="direct_range",
-                   help="direct radio only: ignore peers farther than this 2-D distance [m]")
-    p.add_argument("--neighbour-timeout", type=float, default=0.3,
-                   help="drop a neighbour not heard for this long [s]")
-    p.add_argument("--takeoff-altitude", type=float, default=0.8, help="hover altitude before any formation [m]")
+    p.add_argument(
+        "--law",
+        choices=[n.value for n in LawName],
+        default=LawName.RING_UNROLLED.value,
+        help="virtual-phase law (docs/formation-laws.md)",
+    )
+    p.add_argument(
+        "--gain",
+        type=float,
+        default=None,
+        help="law gain k [1/s] (default per law: "
+        + ", ".join(f"{k.value} {v}" for k, v in DEFAULT_GAINS.items())
+        + ")",
+    )
+    p.add_argument(
+        "--radio",
+        choices=[m.value for m in RadioMode],
+        default=RadioMode.WORLD.value,
+        help="hear neighbours through the world's radio medium, or directly",
+    )
+    p.add_argument(
+        "--range",
+        type=float,
+        default=None,
+        dest="direct_range",
+        help="direct radio only: ignore peers farther than this 2-D distance [m]",
+    )
+    p.add_argument(
+        "--neighbour-timeout", type=float, default=0.3, help="drop a neighbour not heard for this long [s]"
+    )
+    p.add_argument(
+        "--takeoff-altitude", type=float, default=0.8, help="hover altitude before any formation [m]"
+    )
     default_lqr = LqrWeights()
-    p.add_argument("--lqr-q", type=_floats(9), default=default_lqr.q,
-                   help="LQR Q diagonal: x,y,z,vx,vy,vz,ix,iy,iz")
+    p.add_argument(
+        "--lqr-q", type=_floats(9), default=default_lqr.q, help="LQR Q diagonal: x,y,z,vx,vy,vz,ix,iy,iz"
+    )
     p.add_argument("--lqr-r", type=_floats(4), default=default_lqr.r, help="LQR R diagonal: phi,theta,psi,T")
     rep = RepulsionParams()
     p.add_argument("--k-rep", type=float, default=rep.k_rep, help="K_rep of eq. (18)")

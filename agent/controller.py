@@ -170,9 +170,12 @@ class AgentController:
             self._hold_xy = (m.pos[0], m.pos[1])
             self._z_ref = m.pos[2]
             self._controller.reset()
-        elif self.mode is AgentMode.TAKING_OFF:
-            if m.pos[2] > 0.9 * self.config.takeoff_altitude and self._z_ref >= self.config.takeoff_altitude:
-                self.mode = AgentMode.HOVERING
+        elif (
+            self.mode is AgentMode.TAKING_OFF
+            and m.pos[2] > 0.9 * self.config.takeoff_altitude
+            and self._z_ref >= self.config.takeoff_altitude
+        ):
+            self.mode = AgentMode.HOVERING
         if self.mode is AgentMode.HOVERING and self.command is not None:
             self.mode = AgentMode.IN_FORMATION
             if self.phase is None:

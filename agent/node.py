@@ -21,10 +21,9 @@ from dataclasses import dataclass
 from enum import Enum
 
 import zenoh
-
 from uavswarm.agent.controller import AgentController, Measurement, Neighbour
 from uavswarm.common import messages as msg
-from uavswarm.common.keys import Keys, KeyError_
+from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.runtime import PeriodicClock, RejectCounter
 
 LOG = logging.getLogger("uav-agent")
@@ -101,7 +100,7 @@ class AgentNode:
                 sender = self.keys.id_in(key, "agent")
             state = msg.decode_agent_state(sample.payload.to_bytes())
             msg.check_sender(state.id, sender)
-        except (msg.MessageError, KeyError_) as exc:
+        except (msg.MessageError, KeyExprError) as exc:
             self.rejects.reject(key, str(exc))
             return
         if sender == self.id:
@@ -139,7 +138,9 @@ class AgentNode:
 
     def run(self, stop: threading.Event) -> int:
         keys, s = self.keys, self.session
-        radio_key = keys.radio_inbox(self.id) if self.options.radio is RadioMode.WORLD else keys.agent_state_any
+        radio_key = (
+            keys.radio_inbox(self.id) if self.options.radio is RadioMode.WORLD else keys.agent_state_any
+        )
         subs = [
             s.declare_subscriber(keys.vehicle_measured(self.id), self._on_measurement),
             s.declare_subscriber(keys.formation_command, self._on_command),
@@ -149,9 +150,14 @@ class AgentNode:
         state_pub = s.declare_publisher(keys.agent_state(self.id))
         control_pub = s.declare_publisher(keys.vehicle_control(self.id), express=True)
         token = s.liveliness().declare_token(keys.alive_agent(self.id))
-        LOG.info("agent %d up: swarm %s, radio %s, %.0f Hz, law %s",
-                 self.id, keys.swarm, self.options.radio.value, self.options.rate_hz,
-                 self.controller.config.law.name.value)
+        LOG.info(
+            "agent %d up: swarm %s, radio %s, %.0f Hz, law %s",
+            self.id,
+            keys.swarm,
+            self.options.radio.value,
+            self.options.rate_hz,
+            self.controller.config.law.name.value,
+        )
         clock = PeriodicClock(1.0 / self.options.rate_hz)
         mode = self.controller.mode
         landing_since: float | None = None
@@ -187,5 +193,7 @@ class AgentNode:
             token.undeclare()
             for sub in subs:
                 sub.undeclare()
-        LOG.info("agent %d stopped (%d late ticks, %d messages dropped)", self.id, clock.late, self.rejects.total)
+        LOG.info(
+            "agent %d stopped (%d late ticks, %d messages dropped)", self.id, clock.late, self.rejects.total
+        )
         return 0

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 _SWARM_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
 
-class KeyError_(ValueError):
+class KeyExprError(ValueError):
     """A key that does not belong to the protocol."""
 
 
@@ -106,17 +106,17 @@ class Keys:
         """The id in ``swarm/<s>/<kind>/<id>/...`` (kind: agent, vehicle, alive/agent)."""
         prefix = f"{self.root}/{kind}/"
         if not key.startswith(prefix):
-            raise KeyError_(f"key {key!r} is not under {prefix!r}")
-        head = key[len(prefix):].split("/", 1)[0]
+            raise KeyExprError(f"key {key!r} is not under {prefix!r}")
+        head = key[len(prefix) :].split("/", 1)[0]
         if not head.isdigit() or head.startswith("0"):
-            raise KeyError_(f"key {key!r} has no valid id after {prefix!r}")
+            raise KeyExprError(f"key {key!r} has no valid id after {prefix!r}")
         return int(head)
 
     def radio_sender(self, key: str) -> int:
         """tx of ``swarm/<s>/radio/<rx>/from/<tx>``."""
         parts = key.split("/")
         if len(parts) != 6 or "/".join(parts[:2]) != self.root or parts[2] != "radio" or parts[4] != "from":
-            raise KeyError_(f"key {key!r} is not a radio delivery of swarm {self.swarm!r}")
+            raise KeyExprError(f"key {key!r} is not a radio delivery of swarm {self.swarm!r}")
         if not parts[5].isdigit() or parts[5].startswith("0"):
-            raise KeyError_(f"key {key!r} has no valid sender id")
+            raise KeyExprError(f"key {key!r} has no valid sender id")
         return int(parts[5])

@@ -15,7 +15,6 @@ from enum import Enum
 from typing import Any
 
 import msgpack
-
 from uavswarm.core.formation import Formation, Shape
 
 Vec3 = tuple[float, float, float]
@@ -258,7 +257,7 @@ def _enum(value: Any, name: str, enum: type[Enum]) -> Any:
     try:
         return enum(value)
     except ValueError:
-        allowed = ", ".join(m.value for m in enum)  # type: ignore[attr-defined]
+        allowed = ", ".join(str(m.value) for m in enum)
         raise MessageError(f"field {name!r}={value!r} is not one of {allowed}") from None
 
 

@@ -14,7 +14,6 @@ import logging
 from dataclasses import dataclass
 
 import zenoh
-
 from uavswarm.common.keys import validate_swarm
 
 LOG = logging.getLogger(__name__)
@@ -67,9 +66,7 @@ def add_network_arguments(parser: argparse.ArgumentParser, *, suppress_defaults:
         default=default,
         help=f"zenoh endpoint to listen on (repeatable; default: {DEFAULT_LISTEN})",
     )
-    group.add_argument(
-        "--config", metavar="FILE", default=default, help="zenoh JSON5 configuration file"
-    )
+    group.add_argument("--config", metavar="FILE", default=default, help="zenoh JSON5 configuration file")
     group.add_argument(
         "--lease-ms",
         type=int,

@@ -42,8 +42,7 @@ class VehicleParams:
                 raise ValueError(f"VehicleParams.{name} must be positive, got {getattr(self, name)}")
         if self.max_thrust <= self.mass * G:
             raise ValueError(
-                f"VehicleParams.max_thrust={self.max_thrust} N cannot lift the weight "
-                f"{self.mass * G:.4f} N"
+                f"VehicleParams.max_thrust={self.max_thrust} N cannot lift the weight {self.mass * G:.4f} N"
             )
 
     @property

@@ -15,8 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from uavswarm.core.constants import G, MAMBO, VehicleParams
+from uavswarm.core.constants import MAMBO, G, VehicleParams
 
 Array = NDArray[np.float64]
 
@@ -75,7 +74,9 @@ class QuadrotorModel:
         self._kp = wn * wn
         self._kd = 2.0 * zeta * wn
 
-    def step(self, state: FleetState, commands: Array, dt: float, accel_disturbance: Array | None = None) -> None:
+    def step(
+        self, state: FleetState, commands: Array, dt: float, accel_disturbance: Array | None = None
+    ) -> None:
         """Advance ``state`` in place by dt [s] under ``commands`` (n, 4) = U per vehicle.
 
         ``accel_disturbance`` (n, 3) [m/s^2] adds external forces per unit mass (wind).

@@ -8,6 +8,7 @@ sector's axis for the sector (N - 1 pairs).  Distances are 2-D [m].
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ def adjacent_distances(formation: Formation, positions: Sequence[XY]) -> list[fl
     if n < 2:
         return []
     order = formation_order(formation, positions)
-    pairs = list(zip(order, order[1:], strict=False))
+    pairs = list(itertools.pairwise(order))
     if formation.shape is Shape.CIRCLE and n > 2:
         pairs.append((order[-1], order[0]))
     return [math.dist(positions[i], positions[j]) for i, j in pairs]
@@ -61,7 +62,9 @@ class Spacing:
 
 def spacing(formation: Formation, positions: Sequence[XY]) -> Spacing:
     n = len(positions)
-    return Spacing(expected=expected_spacing(formation, n), distances=tuple(adjacent_distances(formation, positions)))
+    return Spacing(
+        expected=expected_spacing(formation, n), distances=tuple(adjacent_distances(formation, positions))
+    )
 
 
 def min_pairwise_distance(positions: Sequence[tuple[float, ...]]) -> float:
@@ -73,7 +76,9 @@ def min_pairwise_distance(positions: Sequence[tuple[float, ...]]) -> float:
     return best
 
 
-def settling_time(times: Sequence[float], errors: Sequence[float], tolerance: float, start: float) -> float | None:
+def settling_time(
+    times: Sequence[float], errors: Sequence[float], tolerance: float, start: float
+) -> float | None:
     """Time after ``start`` from which ``errors`` stays <= tolerance to the end, or None."""
     settled: float | None = None
     for t, e in zip(times, errors, strict=True):

@@ -15,8 +15,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 from numpy.typing import NDArray
-
-from uavswarm.core.constants import G, MAMBO, VehicleParams
+from uavswarm.core.constants import MAMBO, G, VehicleParams
 
 Vec3 = tuple[float, float, float]
 
@@ -111,8 +110,14 @@ class PositionController:
         ``extra_accel_xy`` is the repulsive force F_rep_i of eq. (21) [m/s^2]; it
         enters as [-F_y/g, F_x/g, 0, 0] on the attitude commands, eq. (22).
         """
-        err = [pos[0] - ref_pos[0], pos[1] - ref_pos[1], pos[2] - ref_pos[2],
-               vel[0] - ref_vel[0], vel[1] - ref_vel[1], vel[2] - ref_vel[2]]
+        err = [
+            pos[0] - ref_pos[0],
+            pos[1] - ref_pos[1],
+            pos[2] - ref_pos[2],
+            vel[0] - ref_vel[0],
+            vel[1] - ref_vel[1],
+            vel[2] - ref_vel[2],
+        ]
         if integrate:
             lim = self.integral_limit
             for i in range(3):

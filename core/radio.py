@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
 from uavswarm.core.constants import RHO_COMM
 
 
@@ -36,13 +35,15 @@ class RadioParams:
             raise ValueError(f"radio latency must be in [0, 10] s, got {self.latency}")
 
 
-def link_matrix(positions_xy: NDArray[np.float64], up: NDArray[np.bool_], rho_comm: float) -> NDArray[np.bool_]:
+def link_matrix(
+    positions_xy: NDArray[np.float64], up: NDArray[np.bool_], rho_comm: float
+) -> NDArray[np.bool_]:
     """links[i, j]: radios i and j are both up and within rho_comm (2-D), i != j."""
     diff = positions_xy[:, None, :] - positions_xy[None, :, :]
     dist2 = np.einsum("ijk,ijk->ij", diff, diff)
     links = (dist2 < rho_comm * rho_comm) & up[:, None] & up[None, :]
     np.fill_diagonal(links, False)
-    return links
+    return np.asarray(links, dtype=np.bool_)
 
 
 def delivered(params: RadioParams, rng: random.Random) -> bool:

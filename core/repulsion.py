@@ -46,9 +46,7 @@ def potential(rho: float, params: RepulsionParams) -> float:
     return 0.5 * params.k_rep * (1.0 / rho - 1.0 / params.rho_0) ** 2
 
 
-def pair_force(
-    pos_i: Vec3, vel_i: Vec3, pos_j: Vec3, vel_j: Vec3, params: RepulsionParams
-) -> Vec3:
+def pair_force(pos_i: Vec3, vel_i: Vec3, pos_j: Vec3, vel_j: Vec3, params: RepulsionParams) -> Vec3:
     """F~_rep(rho_ij, v_i, v_j), eq. (20), built on F_rep of eq. (19)."""
     dx, dy, dz = pos_i[0] - pos_j[0], pos_i[1] - pos_j[1], pos_i[2] - pos_j[2]
     rho = math.sqrt(dx * dx + dy * dy + dz * dz)

@@ -39,16 +39,31 @@ def _finite(name: str):  # type: ignore[no-untyped-def]
 
 
 def _add_formation_args(p: argparse.ArgumentParser, *, prefix: str = "") -> None:
-    p.add_argument(f"--{prefix}radius", type=_finite("--radius"), default=0.8,
-                   help=f"formation radius R [m], in (0, {MAX_RADIUS}] (default: %(default)s)")
-    p.add_argument(f"--{prefix}target", type=_finite("--target"), nargs=2, metavar=("X", "Y"),
-                   default=[0.0, 0.0], help="formation centre p_T [m] (default: 0 0)")
-    p.add_argument(f"--{prefix}altitude", type=_finite("--altitude"), default=0.8,
-                   help=f"hover altitude [m], in [{MIN_ALTITUDE}, {MAX_ALTITUDE}] (default: %(default)s)")
+    p.add_argument(
+        f"--{prefix}radius",
+        type=_finite("--radius"),
+        default=0.8,
+        help=f"formation radius R [m], in (0, {MAX_RADIUS}] (default: %(default)s)",
+    )
+    p.add_argument(
+        f"--{prefix}target",
+        type=_finite("--target"),
+        nargs=2,
+        metavar=("X", "Y"),
+        default=[0.0, 0.0],
+        help="formation centre p_T [m] (default: 0 0)",
+    )
+    p.add_argument(
+        f"--{prefix}altitude",
+        type=_finite("--altitude"),
+        default=0.8,
+        help=f"hover altitude [m], in [{MIN_ALTITUDE}, {MAX_ALTITUDE}] (default: %(default)s)",
+    )
 
 
-def check_formation_args(radius: float, target: list[float], altitude: float, alpha: float | None,
-                         shape: Shape) -> None:
+def check_formation_args(
+    radius: float, target: list[float], altitude: float, alpha: float | None, shape: Shape
+) -> None:
     if not 0.0 < radius <= MAX_RADIUS:
         raise ArgumentError(f"--radius must be in (0, {MAX_RADIUS}] m, got {radius}")
     if not MIN_ALTITUDE <= altitude <= MAX_ALTITUDE:
@@ -77,11 +92,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = subcommand("set-formation", "put one formation command with a fresh epoch")
     p.add_argument("shape", choices=[s.value for s in Shape])
-    p.add_argument("--alpha", type=_finite("--alpha"), default=None,
-                   help="alpha_F of a line (default 0) or alpha_S of a sector (default 3 pi/2) [rad]")
+    p.add_argument(
+        "--alpha",
+        type=_finite("--alpha"),
+        default=None,
+        help="alpha_F of a line (default 0) or alpha_S of a sector (default 3 pi/2) [rad]",
+    )
     _add_formation_args(p)
-    p.add_argument("--wait", type=float, default=5.0,
-                   help="how long to look for live agents before giving up [s] (default: %(default)s)")
+    p.add_argument(
+        "--wait",
+        type=float,
+        default=5.0,
+        help="how long to look for live agents before giving up [s] (default: %(default)s)",
+    )
 
     p = subcommand("status", "show the live agents and how far the formation is from even spacing")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -89,29 +112,53 @@ def build_parser() -> argparse.ArgumentParser:
 
     def scenario_args(p: argparse.ArgumentParser) -> None:
         _add_formation_args(p)
-        p.add_argument("--line-alpha", type=_finite("--line-alpha"), default=math.pi / 4,
-                       help="alpha_F of the line phase [rad] (default: pi/4)")
-        p.add_argument("--sector-alpha", type=_finite("--sector-alpha"), default=3 * math.pi / 2,
-                       help="alpha_S of the sector phase [rad] (default: 3 pi/2)")
+        p.add_argument(
+            "--line-alpha",
+            type=_finite("--line-alpha"),
+            default=math.pi / 4,
+            help="alpha_F of the line phase [rad] (default: pi/4)",
+        )
+        p.add_argument(
+            "--sector-alpha",
+            type=_finite("--sector-alpha"),
+            default=3 * math.pi / 2,
+            help="alpha_S of the sector phase [rad] (default: 3 pi/2)",
+        )
         p.add_argument("--json", action="store_true", help="print the report as JSON")
 
     p = subcommand("scenario", "run a paper scenario against a running swarm and report")
     p.add_argument("name", choices=["paper-2"])
     scenario_args(p)
-    p.add_argument("--agents", type=int, default=None,
-                   help="wait for this many live agents before starting (default: those alive)")
+    p.add_argument(
+        "--agents",
+        type=int,
+        default=None,
+        help="wait for this many live agents before starting (default: those alive)",
+    )
 
     p = subcommand("up", "start a world and N agent processes here; optionally run a scenario")
     p.add_argument("--agents", type=int, required=True, help="number of agent processes N")
     p.add_argument("--scenario", choices=["paper-2"], default=None, help="scenario to run, then stop")
     p.add_argument("--out", default=None, help="directory for logs and the report (default: runs/<time>)")
-    p.add_argument("--layout", choices=[x.value for x in Layout], default=Layout.PAPER.value,
-                   help="take-off layout (default: %(default)s)")
+    p.add_argument(
+        "--layout",
+        choices=[x.value for x in Layout],
+        default=Layout.PAPER.value,
+        help="take-off layout (default: %(default)s)",
+    )
     p.add_argument("--seed", type=int, default=0, help="world seed (default: %(default)s)")
-    p.add_argument("--law", choices=[n.value for n in LawName], default=None,
-                   help="virtual-phase law of every agent (default: the agents' default)")
-    p.add_argument("--ready-timeout", type=float, default=90.0,
-                   help="how long to wait for every process to come up [s] (default: %(default)s)")
+    p.add_argument(
+        "--law",
+        choices=[n.value for n in LawName],
+        default=None,
+        help="virtual-phase law of every agent (default: the agents' default)",
+    )
+    p.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=90.0,
+        help="how long to wait for every process to come up [s] (default: %(default)s)",
+    )
     scenario_args(p)
     return parser
 

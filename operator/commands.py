@@ -10,6 +10,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 from uavswarm.common.keys import Keys
 from uavswarm.common.messages import AgentMode
@@ -42,14 +43,21 @@ def _formation(args: argparse.Namespace) -> Formation:
     alpha = args.alpha
     if alpha is None:
         alpha = 3 * math.pi / 2 if shape is Shape.SECTOR else 0.0
-    return Formation(shape=shape, radius=args.radius, alpha=alpha, target=tuple(args.target), altitude=args.altitude)
+    return Formation(
+        shape=shape, radius=args.radius, alpha=alpha, target=tuple(args.target), altitude=args.altitude
+    )
 
 
 def _scenario_params(args: argparse.Namespace) -> ScenarioParams:
     check_formation_args(args.radius, args.target, args.altitude, args.line_alpha, Shape.LINE)
     check_formation_args(args.radius, args.target, args.altitude, args.sector_alpha, Shape.SECTOR)
-    return ScenarioParams(radius=args.radius, altitude=args.altitude, target=tuple(args.target),
-                          line_alpha=args.line_alpha, sector_alpha=args.sector_alpha)
+    return ScenarioParams(
+        radius=args.radius,
+        altitude=args.altitude,
+        target=tuple(args.target),
+        line_alpha=args.line_alpha,
+        sector_alpha=args.sector_alpha,
+    )
 
 
 def _err(text: str) -> None:
@@ -69,36 +77,56 @@ def set_formation(args: argparse.Namespace, net: NetworkOptions) -> int:
         applied = obs.wait_until(lambda o: o.applied_by(cmd.epoch) >= o.alive_agents, 3.0)
         ids = sorted(obs.applied_by(cmd.epoch))
         lam = expected_spacing(formation, n) if n >= 2 else math.nan
-        print(f"epoch {cmd.epoch}: {formation.shape.value} R={formation.radius:g} m alpha={formation.alpha:.4g} rad "
-              f"target=({formation.target[0]:g}, {formation.target[1]:g}) altitude={formation.altitude:g} m; "
-              f"lambda for N={n}: {lam:.3f} m; applied by {len(ids)}/{n} agents {ids}")
+        print(
+            f"epoch {cmd.epoch}: {formation.shape.value} R={formation.radius:g} m "
+            f"alpha={formation.alpha:.4g} rad "
+            f"target=({formation.target[0]:g}, {formation.target[1]:g}) altitude={formation.altitude:g} m; "
+            f"lambda for N={n}: {lam:.3f} m; applied by {len(ids)}/{n} agents {ids}"
+        )
         if not applied:
-            _err(f"warning: agents {sorted(obs.alive_agents - set(ids))} did not report epoch {cmd.epoch} in 3 s")
+            _err(
+                f"warning: agents {sorted(obs.alive_agents - set(ids))} "
+                f"did not report epoch {cmd.epoch} in 3 s"
+            )
     return 0
 
 
-def _status_table(obs: SwarmObserver) -> dict[str, object]:
+def _status_table(obs: SwarmObserver) -> dict[str, Any]:
     states = obs.live_states()
     agents = []
     for i in sorted(states):
         s = states[i]
-        agents.append({
-            "id": i, "mode": s.mode.value, "pos": [round(c, 3) for c in s.pos], "phase": round(s.phase, 4),
-            "epoch": s.epoch, "neighbours": list(s.neighbours),
-        })
+        agents.append(
+            {
+                "id": i,
+                "mode": s.mode.value,
+                "pos": [round(c, 3) for c in s.pos],
+                "phase": round(s.phase, 4),
+                "epoch": s.epoch,
+                "neighbours": list(s.neighbours),
+            }
+        )
     in_formation = [s for s in states.values() if s.mode is AgentMode.IN_FORMATION and s.command is not None]
-    formation: dict[str, object] | None = None
+    formation: dict[str, Any] | None = None
     if len(in_formation) >= 2:
         newest = max(in_formation, key=lambda s: s.epoch).command
         assert newest is not None
         sp = spacing(newest.formation, [(s.pos[0], s.pos[1]) for s in in_formation])
         formation = {
-            "epoch": newest.epoch, "shape": newest.formation.shape.value, "agents": len(in_formation),
-            "lambda": round(sp.expected, 4), "adjacent_distances": [round(d, 4) for d in sp.distances],
+            "epoch": newest.epoch,
+            "shape": newest.formation.shape.value,
+            "agents": len(in_formation),
+            "lambda": round(sp.expected, 4),
+            "adjacent_distances": [round(d, 4) for d in sp.distances],
             "max_spacing_error": round(sp.max_error, 4),
         }
-    return {"swarm": obs.keys.swarm, "world": obs.world_alive, "alive": sorted(obs.alive_agents),
-            "agents": agents, "formation": formation}
+    return {
+        "swarm": obs.keys.swarm,
+        "world": obs.world_alive,
+        "alive": sorted(obs.alive_agents),
+        "agents": agents,
+        "formation": formation,
+    }
 
 
 def status(args: argparse.Namespace, net: NetworkOptions) -> int:
@@ -108,17 +136,25 @@ def status(args: argparse.Namespace, net: NetworkOptions) -> int:
     if args.json:
         print(json.dumps(table, indent=2))
         return 0
-    print(f"swarm {table['swarm']}: world {'up' if table['world'] else 'not seen'}, agents alive {table['alive']}")
+    print(
+        f"swarm {table['swarm']}: world {'up' if table['world'] else 'not seen'}, "
+        f"agents alive {table['alive']}"
+    )
     print(f"{'id':>3} {'mode':<13}{'x':>8}{'y':>8}{'z':>7}{'phase':>9}{'epoch':>18}  neighbours")
-    for a in table["agents"]:  # type: ignore[attr-defined]
+    for a in table["agents"]:
         x, y, z = a["pos"]
-        print(f"{a['id']:>3} {a['mode']:<13}{x:>8.3f}{y:>8.3f}{z:>7.3f}{a['phase']:>9.3f}{a['epoch']:>18}  {a['neighbours']}")
+        print(
+            f"{a['id']:>3} {a['mode']:<13}{x:>8.3f}{y:>8.3f}{z:>7.3f}{a['phase']:>9.3f}"
+            f"{a['epoch']:>18}  {a['neighbours']}"
+        )
     f = table["formation"]
     if f is None:
         print("formation: none (fewer than two agents in formation)")
     else:
-        print(f"formation: {f['shape']} (epoch {f['epoch']}), N={f['agents']}, lambda {f['lambda']:.3f} m, "  # type: ignore[index]
-              f"adjacent {f['adjacent_distances']}, max error {100 * f['max_spacing_error']:.1f} %")  # type: ignore[index]
+        print(
+            f"formation: {f['shape']} (epoch {f['epoch']}), N={f['agents']}, lambda {f['lambda']:.3f} m, "
+            f"adjacent {f['adjacent_distances']}, max error {100 * f['max_spacing_error']:.1f} %"
+        )
     return 0
 
 
@@ -155,16 +191,22 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     install_stop_handlers(stop)
     code = 0
     with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
-        swarm = LocalSwarm(agents=args.agents, net=net, out_dir=out, world_args=world_args, agent_args=agent_args)
+        swarm = LocalSwarm(
+            agents=args.agents, net=net, out_dir=out, world_args=world_args, agent_args=agent_args
+        )
         with swarm:
-            print(f"started world and {args.agents} agents (swarm {net.swarm}); logs in {out}/", file=sys.stderr)
+            print(
+                f"started world and {args.agents} agents (swarm {net.swarm}); logs in {out}/", file=sys.stderr
+            )
             ready = obs.wait_until(
                 lambda o: (o.world_alive and len(o.alive_agents) >= args.agents) or bool(swarm.crashed()),
                 args.ready_timeout,
             )
             if not ready or swarm.crashed():
-                _err(f"the swarm did not come up in {args.ready_timeout:.0f} s "
-                     f"(world {'up' if obs.world_alive else 'missing'}, agents {sorted(obs.alive_agents)})")
+                _err(
+                    f"the swarm did not come up in {args.ready_timeout:.0f} s "
+                    f"(world {'up' if obs.world_alive else 'missing'}, agents {sorted(obs.alive_agents)})"
+                )
                 print(swarm.tail_logs(), file=sys.stderr)
                 return 1
             if sc is not None:
@@ -178,7 +220,11 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                 while not stop.wait(2.0):
                     t = _status_table(obs)
                     f = t["formation"]
-                    extra = "" if f is None else f", {f['shape']} max spacing error {100 * f['max_spacing_error']:.1f} %"  # type: ignore[index]
+                    extra = (
+                        ""
+                        if f is None
+                        else f", {f['shape']} max spacing error {100 * f['max_spacing_error']:.1f} %"
+                    )
                     print(f"agents alive {t['alive']}{extra}", file=sys.stderr, flush=True)
                     if swarm.crashed():
                         break

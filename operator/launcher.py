@@ -49,7 +49,9 @@ class LocalSwarm:
     def __enter__(self) -> LocalSwarm:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         net = as_argv(self.net)
-        self._spawn("world", ["-m", "uavswarm.world.cli", "--agents", str(self.agents), *net, *self.world_args])
+        self._spawn(
+            "world", ["-m", "uavswarm.world.cli", "--agents", str(self.agents), *net, *self.world_args]
+        )
         for i in range(1, self.agents + 1):
             self._spawn(f"agent-{i}", ["-m", "uavswarm.agent.cli", "--id", str(i), *net, *self.agent_args])
         return self
@@ -113,5 +115,7 @@ class LocalSwarm:
         for c in self.children:
             c.log_file.flush()
             text = c.log_path.read_text(errors="replace").splitlines()[-lines:]
-            out.append(f"--- {c.name} (pid {c.pid}, exit {c.process.poll()}) {c.log_path}\n" + "\n".join(text))
+            out.append(
+                f"--- {c.name} (pid {c.pid}, exit {c.process.poll()}) {c.log_path}\n" + "\n".join(text)
+            )
         return "\n".join(out)

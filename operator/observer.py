@@ -14,9 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import zenoh
-
 from uavswarm.common import messages as msg
-from uavswarm.common.keys import Keys, KeyError_
+from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.runtime import RejectCounter
 from uavswarm.core.formation import Formation
 
@@ -83,7 +82,7 @@ class SwarmObserver:
             sender = self.keys.id_in(key, "agent")
             state = msg.decode_agent_state(sample.payload.to_bytes())
             msg.check_sender(state.id, sender)
-        except (msg.MessageError, KeyError_) as exc:
+        except (msg.MessageError, KeyExprError) as exc:
             self.rejects.reject(key, str(exc))
             return
         now = time.monotonic()
@@ -96,7 +95,7 @@ class SwarmObserver:
     def _on_agent_alive(self, sample: zenoh.Sample) -> None:
         try:
             vid = self.keys.id_in(str(sample.key_expr), "alive/agent")
-        except KeyError_:
+        except KeyExprError:
             return
         with self._cond:
             if sample.kind == zenoh.SampleKind.PUT:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 from uavswarm.common.messages import AgentState, FormationCommand, Truth, VehicleStatus
 from uavswarm.core.constants import RHO_C
@@ -63,10 +64,10 @@ class RunReport:
     def passed(self) -> bool:
         return all(p.passed for p in self.phases) and self.min_distance > self.rho_c
 
-    def to_json(self) -> dict[str, object]:
+    def to_json(self) -> dict[str, Any]:
         out = asdict(self)
         out["passed"] = self.passed
-        for p, d in zip(self.phases, out["phases"], strict=True):  # type: ignore[arg-type]
+        for p, d in zip(self.phases, out["phases"], strict=True):
             d["passed"] = p.passed
         return out
 

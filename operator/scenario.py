@@ -44,7 +44,11 @@ def paper_2(p: ScenarioParams = ScenarioParams()) -> Scenario:
 
     return Scenario(
         name="paper-2",
-        events=((15.0, f(Shape.CIRCLE)), (30.0, f(Shape.LINE, p.line_alpha)), (50.0, f(Shape.SECTOR, p.sector_alpha))),
+        events=(
+            (15.0, f(Shape.CIRCLE)),
+            (30.0, f(Shape.LINE, p.line_alpha)),
+            (50.0, f(Shape.SECTOR, p.sector_alpha)),
+        ),
         end=70.0,
     )
 
@@ -74,8 +78,14 @@ def run_scenario(
             if phases:
                 phases[-1] = Phase(phases[-1].start, t, phases[-1].command)
             phases.append(Phase(start=t, end=end, command=cmd))
-            LOG.info("t=%5.1f s: %s R=%.3f alpha=%.3f (epoch %d)", t, formation.shape.value,
-                     formation.radius, formation.alpha, cmd.epoch)
+            LOG.info(
+                "t=%5.1f s: %s R=%.3f alpha=%.3f (epoch %d)",
+                t,
+                formation.shape.value,
+                formation.radius,
+                formation.alpha,
+                cmd.epoch,
+            )
         if t >= end:
             break
         if progress and t >= next_progress:
@@ -95,4 +105,8 @@ def _print_progress(observer: SwarmObserver, t: float, end: float) -> None:
     for s in states.values():
         modes[s.mode.value] = modes.get(s.mode.value, 0) + 1
     summary = ", ".join(f"{n} {m}" for m, n in sorted(modes.items())) or "no agent heard"
-    print(f"[{t:5.1f}/{end:.0f} s] {len(observer.alive_agents)} agents alive: {summary}", file=sys.stderr, flush=True)
+    print(
+        f"[{t:5.1f}/{end:.0f} s] {len(observer.alive_agents)} agents alive: {summary}",
+        file=sys.stderr,
+        flush=True,
+    )

@@ -13,7 +13,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from uavswarm.agent.controller import AgentConfig, AgentController, Measurement, Neighbour
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, VehicleStatus
 from uavswarm.core.laws import PhaseLaw
@@ -106,15 +105,25 @@ def simulate(spec: SimSpec) -> SimResult:
     return result
 
 
-def paper_scenario_2(radius: float = 0.8, altitude: float = 0.8, target: tuple[float, float] = (0.0, 0.0),
-                     alpha_f: float = math.pi / 4, alpha_s: float = 3 * math.pi / 2,
-                     times: Sequence[float] = (15.0, 30.0, 50.0)) -> tuple[tuple[float, FormationCommand], ...]:
+def paper_scenario_2(
+    radius: float = 0.8,
+    altitude: float = 0.8,
+    target: tuple[float, float] = (0.0, 0.0),
+    alpha_f: float = math.pi / 4,
+    alpha_s: float = 3 * math.pi / 2,
+    times: Sequence[float] = (15.0, 30.0, 50.0),
+) -> tuple[tuple[float, FormationCommand], ...]:
     """The timeline of Section VI-C: circle at 15 s, line at 30 s, sector at 50 s."""
     from uavswarm.core.formation import Formation, Shape
 
     shapes = ((Shape.CIRCLE, 0.0), (Shape.LINE, alpha_f), (Shape.SECTOR, alpha_s))
     return tuple(
-        (t, FormationCommand(epoch=k + 1, formation=Formation(shape=s, radius=radius, alpha=a,
-                                                               target=target, altitude=altitude)))
+        (
+            t,
+            FormationCommand(
+                epoch=k + 1,
+                formation=Formation(shape=s, radius=radius, alpha=a, target=target, altitude=altitude),
+            ),
+        )
         for k, (t, (s, a)) in enumerate(zip(times, shapes, strict=True))
     )

@@ -6,11 +6,8 @@ behaviour so that a regression shows without starting processes.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
-
 from uavswarm.common.messages import VehicleStatus
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.laws import LawName, PhaseLaw

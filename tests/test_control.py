@@ -6,8 +6,7 @@ import math
 
 import numpy as np
 import pytest
-
-from uavswarm.core.constants import G, MAMBO
+from uavswarm.core.constants import MAMBO, G
 from uavswarm.core.dynamics import FleetState, QuadrotorModel, rotation_matrices
 from uavswarm.core.position_control import LqrWeights, PositionController, design_lqr, linear_model
 from uavswarm.core.repulsion import RepulsionParams, pair_force, potential, total_force
@@ -53,16 +52,22 @@ def test_position_error_gives_eq_7_signs_and_saturation() -> None:
     assert pitch > 0 and roll == pytest.approx(0.0)
     roll, pitch, _, _ = ctrl.update((0, 0, 1), (0, 0, 0), (0.0, 0.1, 1), (0, 0, 0), 0.0, integrate=False)
     assert roll < 0 and pitch == pytest.approx(0.0)
-    roll, pitch, _, thrust = ctrl.update((0, 0, 1), (0, 0, 0), (50.0, -50.0, 30), (0, 0, 0), 0.0, integrate=False)
+    roll, pitch, _, thrust = ctrl.update(
+        (0, 0, 1), (0, 0, 0), (50.0, -50.0, 30), (0, 0, 0), 0.0, integrate=False
+    )
     assert pitch == pytest.approx(MAMBO.max_tilt) and roll == pytest.approx(MAMBO.max_tilt)
     assert thrust <= MAMBO.max_thrust
 
 
 def test_repulsion_eq_22_mapping() -> None:
     ctrl = PositionController(design_lqr())
-    roll, pitch, _, _ = ctrl.update((0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, extra_accel_xy=(0.5, 0.0))
+    roll, pitch, _, _ = ctrl.update(
+        (0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, extra_accel_xy=(0.5, 0.0)
+    )
     assert pitch == pytest.approx(0.5 / G)
-    roll, pitch, _, _ = ctrl.update((0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, extra_accel_xy=(0.0, 0.5))
+    roll, pitch, _, _ = ctrl.update(
+        (0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, extra_accel_xy=(0.0, 0.5)
+    )
     assert roll == pytest.approx(-0.5 / G)
 
 
@@ -81,7 +86,9 @@ def test_repulsive_force_is_minus_gradient_of_eq_18(rho: float) -> None:
         minus = np.array(xi)
         plus[k] += h
         minus[k] -= h
-        grad.append((potential(float(np.linalg.norm(plus)), p) - potential(float(np.linalg.norm(minus)), p)) / (2 * h))
+        grad.append(
+            (potential(float(np.linalg.norm(plus)), p) - potential(float(np.linalg.norm(minus)), p)) / (2 * h)
+        )
     assert f == pytest.approx(tuple(-g for g in grad), rel=1e-5)
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import pytest
-
 from uavswarm.core.formation import Formation, Shape, even_phases, expected_spacing, map_phase, wrap
 from uavswarm.core.laws import LawName, PhaseLaw
 from uavswarm.core.metrics import adjacent_distances, settling_time, spacing
@@ -15,7 +14,9 @@ def circle(r: float = 0.8) -> Formation:
     return Formation(shape=Shape.CIRCLE, radius=r)
 
 
-@pytest.mark.parametrize(("n", "r", "lam"), [(4, 0.8, 1.131), (3, 0.8, 1.386), (5, 0.8, 0.940), (6, 0.8, 0.800)])
+@pytest.mark.parametrize(
+    ("n", "r", "lam"), [(4, 0.8, 1.131), (3, 0.8, 1.386), (5, 0.8, 0.940), (6, 0.8, 0.800)]
+)
 def test_circle_lambda_closed_form(n: int, r: float, lam: float) -> None:
     assert expected_spacing(circle(r), n) == pytest.approx(2 * r * math.sin(math.pi / n))
     assert expected_spacing(circle(r), n) == pytest.approx(lam, abs=5e-4)

@@ -6,13 +6,14 @@ import math
 import random
 
 import pytest
-
 from uavswarm.core.formation import TWO_PI, Formation, Shape, map_phase, wrap
 from uavswarm.core.laws import LawName, PhaseLaw, kuramoto_rate, ring_rate
 from uavswarm.core.metrics import spacing
 
 
-def integrate(law: PhaseLaw, phases: list[float], formation: Formation, seconds: float, dt: float = 0.01) -> list[float]:
+def integrate(
+    law: PhaseLaw, phases: list[float], formation: Formation, seconds: float, dt: float = 0.01
+) -> list[float]:
     """All-to-all virtual system with ideal tracking (each robot hears every other)."""
     fixed = law.fixed_phase(formation)
     ph = list(phases)

@@ -30,15 +30,26 @@ def test_import_operator_with_repo_root_on_pythonpath_is_stdlib() -> None:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     out = subprocess.run(
         [sys.executable, "-c", "import operator; print(operator.__file__)"],
-        cwd=ROOT, env=env, capture_output=True, text=True, check=True,
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout.strip()
     assert Path(out).resolve() == STDLIB_DIR / "operator.py"
 
 
 def test_project_operator_lives_under_the_import_root() -> None:
     out = subprocess.run(
-        [sys.executable, "-c", "import uavswarm.operator.cli as c, operator; print(c.__file__); print(operator.__file__)"],
-        cwd=ROOT, capture_output=True, text=True, check=True,
+        [
+            sys.executable,
+            "-c",
+            "import uavswarm.operator.cli as c, operator; print(c.__file__); print(operator.__file__)",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout.splitlines()
     assert Path(out[0]).resolve() == ROOT / "operator" / "cli.py"
     assert Path(out[1]).resolve() == STDLIB_DIR / "operator.py"
@@ -51,7 +62,9 @@ def test_no_generic_top_level_names_are_installed() -> None:
         "    spec = importlib.util.find_spec(name)\n"
         "    print(name, None if spec is None else list(spec.submodule_search_locations or []))\n"
     )
-    out = subprocess.run([sys.executable, "-I", "-c", code], cwd="/", capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-I", "-c", code], cwd="/", capture_output=True, text=True, check=True
+    )
     for line in out.stdout.splitlines():
         assert line.endswith("None"), line
 

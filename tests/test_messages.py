@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 
@@ -9,19 +10,27 @@ import msgpack
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from uavswarm.common import messages as msg
-from uavswarm.common.keys import Keys, KeyError_, validate_swarm
+from uavswarm.common.keys import KeyExprError, Keys, validate_swarm
 from uavswarm.core.formation import Formation, Shape
 
 CMD = msg.FormationCommand(
     epoch=17, formation=Formation(shape=Shape.LINE, radius=0.8, alpha=0.785, target=(0.5, -0.3), altitude=0.9)
 )
 STATE = msg.AgentState(
-    id=3, t=12.5, pos=(0.1, 0.2, 0.8), vel=(0.0, -0.1, 0.0), phase=1.2, mode=msg.AgentMode.IN_FORMATION,
-    ref=(0.1, 0.25, 0.8), command=CMD, neighbours=(1, 2),
+    id=3,
+    t=12.5,
+    pos=(0.1, 0.2, 0.8),
+    vel=(0.0, -0.1, 0.0),
+    phase=1.2,
+    mode=msg.AgentMode.IN_FORMATION,
+    ref=(0.1, 0.25, 0.8),
+    command=CMD,
+    neighbours=(1, 2),
 )
-MEAS = msg.VehicleMeasurement(id=2, t=3.0, pos=(1, 2, 3), vel=(0, 0, 0), euler=(0.1, 0, 0), status=msg.VehicleStatus.FLYING)
+MEAS = msg.VehicleMeasurement(
+    id=2, t=3.0, pos=(1, 2, 3), vel=(0, 0, 0), euler=(0.1, 0, 0), status=msg.VehicleStatus.FLYING
+)
 TRUTH = msg.Truth(
     t=4.0,
     vehicles=(msg.VehicleTruth(id=1, pos=(0, 0, 0.8), vel=(0, 0, 0), status=msg.VehicleStatus.FLYING),),
@@ -105,17 +114,43 @@ DECODERS: list[Callable[[bytes], object]] = [
 ]
 
 msgpack_values = st.recursive(
-    st.none() | st.booleans() | st.integers(min_value=-(2**63), max_value=2**64 - 1) | st.floats()
-    | st.text(max_size=8) | st.binary(max_size=8),
-    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=6),
+    st.none()
+    | st.booleans()
+    | st.integers(min_value=-(2**63), max_value=2**64 - 1)
+    | st.floats()
+    | st.text(max_size=8)
+    | st.binary(max_size=8),
+    lambda children: (
+        st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=6)
+    ),
     max_leaves=20,
 )
 near_valid = st.fixed_dictionaries(
     {},
     optional={
         k: msgpack_values
-        for k in ("id", "t", "pos", "vel", "phase", "mode", "epoch", "ref", "formation", "neighbours", "euler",
-                  "status", "u", "vehicles", "links", "shape", "radius", "alpha", "target", "altitude")
+        for k in (
+            "id",
+            "t",
+            "pos",
+            "vel",
+            "phase",
+            "mode",
+            "epoch",
+            "ref",
+            "formation",
+            "neighbours",
+            "euler",
+            "status",
+            "u",
+            "vehicles",
+            "links",
+            "shape",
+            "radius",
+            "alpha",
+            "target",
+            "altitude",
+        )
     },
 )
 
@@ -124,20 +159,16 @@ near_valid = st.fixed_dictionaries(
 @settings(max_examples=150, deadline=None)
 @given(data=st.binary(max_size=256))
 def test_decoders_on_arbitrary_bytes(decode: Callable[[bytes], object], data: bytes) -> None:
-    try:
+    with contextlib.suppress(msg.MessageError):
         decode(data)
-    except msg.MessageError:
-        pass
 
 
 @pytest.mark.parametrize("decode", DECODERS)
 @settings(max_examples=150, deadline=None)
 @given(value=st.one_of(msgpack_values, near_valid))
 def test_decoders_on_arbitrary_msgpack(decode: Callable[[bytes], object], value: object) -> None:
-    try:
+    with contextlib.suppress(msg.MessageError):
         decode(msgpack.packb(value))
-    except msg.MessageError:
-        pass
 
 
 def test_keys_are_the_public_contract() -> None:
@@ -148,9 +179,9 @@ def test_keys_are_the_public_contract() -> None:
     assert k.id_in("swarm/lab/agent/12/state", "agent") == 12
     assert k.radio_sender(k.radio_delivery(2, 5)) == 5
     for bad in ("swarm/lab/agent/x/state", "swarm/lab/agent/01/state", "swarm/other/agent/1/state"):
-        with pytest.raises(KeyError_):
+        with pytest.raises(KeyExprError):
             k.id_in(bad, "agent")
-    with pytest.raises(KeyError_):
+    with pytest.raises(KeyExprError):
         k.radio_sender("swarm/lab/radio/2/from/x")
     with pytest.raises(ValueError, match="positive integer"):
         k.agent_state(0)

@@ -44,6 +44,8 @@ def test_pure_modules_import_without_zenoh() -> None:
 
 
 def test_blocker_really_blocks() -> None:
-    out = subprocess.run([sys.executable, "-c", BLOCKER, "uavswarm.common.session"], capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-c", BLOCKER, "uavswarm.common.session"], capture_output=True, text=True
+    )
     assert out.returncode != 0
     assert "zenoh is blocked" in out.stderr

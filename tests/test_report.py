@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import math
 
-from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, Truth, VehicleStatus, VehicleTruth
+from uavswarm.common.messages import (
+    AgentMode,
+    AgentState,
+    FormationCommand,
+    Truth,
+    VehicleStatus,
+    VehicleTruth,
+)
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.operator.report import Phase, evaluate
 
@@ -24,8 +31,16 @@ def square(scale: float, z: float = 0.8) -> Truth:
 
 
 def state(i: int, err: float) -> AgentState:
-    return AgentState(id=i, t=0.0, pos=(0.0, 0.0, 0.8), vel=(0, 0, 0), phase=0.0, mode=AgentMode.IN_FORMATION,
-                      ref=(err, 0.0, 0.8), command=CIRCLE)
+    return AgentState(
+        id=i,
+        t=0.0,
+        pos=(0.0, 0.0, 0.8),
+        vel=(0, 0, 0),
+        phase=0.0,
+        mode=AgentMode.IN_FORMATION,
+        ref=(err, 0.0, 0.8),
+        command=CIRCLE,
+    )
 
 
 def test_settled_phase_passes() -> None:
@@ -43,9 +58,14 @@ def test_unsettled_or_close_phase_fails() -> None:
     truths = [(t * 0.1, square(1.3)) for t in range(200)]
     r = evaluate("x", [Phase(0.0, 20.0, CIRCLE)], truths, [(19.5, state(1, 0.5))])
     assert not r.phases[0].objective_2 and not r.phases[0].objective_1 and not r.passed
-    near = Truth(t=0.0, vehicles=tuple(
-        VehicleTruth(id=i + 1, pos=(0.1 * i, 0.0, 0.8), vel=(0, 0, 0), status=VehicleStatus.FLYING) for i in range(3)
-    ), links=())
+    near = Truth(
+        t=0.0,
+        vehicles=tuple(
+            VehicleTruth(id=i + 1, pos=(0.1 * i, 0.0, 0.8), vel=(0, 0, 0), status=VehicleStatus.FLYING)
+            for i in range(3)
+        ),
+        links=(),
+    )
     close = [(t * 0.1, near) for t in range(10)]
     r = evaluate("x", [Phase(0.0, 1.0, CIRCLE)], close, [])
     assert not r.phases[0].objective_3 and math.isclose(r.min_distance, 0.1)

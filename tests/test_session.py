@@ -6,8 +6,13 @@ import argparse
 import json
 
 import pytest
-
-from uavswarm.common.session import NetworkOptions, add_network_arguments, as_argv, build_config, options_from_args
+from uavswarm.common.session import (
+    NetworkOptions,
+    add_network_arguments,
+    as_argv,
+    build_config,
+    options_from_args,
+)
 
 
 def test_default_config_stays_on_loopback() -> None:

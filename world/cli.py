@@ -22,8 +22,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--agents", type=int, required=True, help="number of vehicles N (ids 1..N)")
-    p.add_argument("--layout", choices=[x.value for x in Layout], default=Layout.PAPER.value,
-                   help="take-off positions: paper (bunched, disadvantageous), grid or random")
+    p.add_argument(
+        "--layout",
+        choices=[x.value for x in Layout],
+        default=Layout.PAPER.value,
+        help="take-off positions: paper (bunched, disadvantageous), grid or random",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the random layout and of radio loss")
     p.add_argument("--physics-rate", type=float, default=500.0, help="fixed physics step rate [Hz], >= 500")
     p.add_argument("--measure-rate", type=float, default=100.0, help="rate of measured states to agents [Hz]")
@@ -31,8 +35,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rho-comm", type=float, default=RHO_COMM, help="radio range, 2-D [m]")
     p.add_argument("--loss", type=float, default=0.0, help="probability that a radio delivery is lost")
     p.add_argument("--latency", type=float, default=0.0, help="latency added to radio deliveries [s]")
-    p.add_argument("--failsafe-timeout", type=float, default=0.5,
-                   help="a vehicle without commands for this long lands itself [s]")
+    p.add_argument(
+        "--failsafe-timeout",
+        type=float,
+        default=0.5,
+        help="a vehicle without commands for this long lands itself [s]",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_network_arguments(p)
     return p

@@ -21,9 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import zenoh
-
 from uavswarm.common import messages as msg
-from uavswarm.common.keys import Keys, KeyError_
+from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.runtime import RejectCounter
 from uavswarm.core.radio import delivered
 from uavswarm.world.sim import World
@@ -72,7 +71,7 @@ class WorldNode:
             msg.check_sender(c.id, vid)
             if not 1 <= vid <= self.world.config.agents:
                 raise msg.MessageError(f"no vehicle {vid} in this world")
-        except (msg.MessageError, KeyError_) as exc:
+        except (msg.MessageError, KeyExprError) as exc:
             self.rejects.reject(key, str(exc))
             return
         with self._lock:
@@ -86,7 +85,7 @@ class WorldNode:
             tx = self.keys.id_in(key, "agent")
             state = msg.decode_agent_state(payload)
             msg.check_sender(state.id, tx)
-        except (msg.MessageError, KeyError_) as exc:
+        except (msg.MessageError, KeyExprError) as exc:
             self.rejects.reject(key, str(exc))
             return
         radio = self.world.config.radio
@@ -96,7 +95,9 @@ class WorldNode:
             with self._lock:
                 for rx in receivers:
                     if delivered(radio, self._rng):
-                        heapq.heappush(self._delayed, (due, next(self._seq), self.keys.radio_delivery(rx, tx), payload))
+                        heapq.heappush(
+                            self._delayed, (due, next(self._seq), self.keys.radio_delivery(rx, tx), payload)
+                        )
             return
         for rx in receivers:
             if delivered(radio, self._rng):
@@ -106,7 +107,7 @@ class WorldNode:
     def _on_agent_liveliness(self, sample: zenoh.Sample) -> None:
         try:
             vid = self.keys.id_in(str(sample.key_expr), "alive/agent")
-        except KeyError_:
+        except KeyExprError:
             return
         with self._lock:
             if sample.kind == zenoh.SampleKind.PUT:
@@ -145,8 +146,14 @@ class WorldNode:
         measured_pubs = {vid: s.declare_publisher(k.vehicle_measured(vid), express=True) for vid in w.ids}
         truth_pub = s.declare_publisher(k.truth)
         token = s.liveliness().declare_token(k.alive_world)
-        LOG.info("world up: swarm %s, %d vehicles, layout %s, physics %.0f Hz, rho_comm %.2f m",
-                 k.swarm, w.config.agents, w.config.layout.value, w.config.physics_rate, w.config.radio.rho_comm)
+        LOG.info(
+            "world up: swarm %s, %d vehicles, layout %s, physics %.0f Hz, rho_comm %.2f m",
+            k.swarm,
+            w.config.agents,
+            w.config.layout.value,
+            w.config.physics_rate,
+            w.config.radio.rho_comm,
+        )
         dt = w.dt
         measure_every = max(1, round(w.config.physics_rate / self.options.measure_rate))
         truth_every = max(1, round(w.config.physics_rate / self.options.truth_rate))
@@ -184,5 +191,10 @@ class WorldNode:
                 sub.undeclare()
         if dropped > 0.0:
             LOG.warning("fell behind real time: dropped %.3f s of simulation", dropped)
-        LOG.info("world stopped at t=%.2f s (%d relayed, %d messages dropped)", w.t, self._relayed, self.rejects.total)
+        LOG.info(
+            "world stopped at t=%.2f s (%d relayed, %d messages dropped)",
+            w.t,
+            self._relayed,
+            self.rejects.total,
+        )
         return 0

@@ -13,9 +13,8 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
-
 from uavswarm.common.messages import Truth, VehicleMeasurement, VehicleStatus, VehicleTruth
-from uavswarm.core.constants import G, MAMBO, VehicleParams
+from uavswarm.core.constants import MAMBO, G, VehicleParams
 from uavswarm.core.dynamics import FleetState, QuadrotorModel
 from uavswarm.core.radio import RadioParams, link_matrix
 
@@ -36,13 +35,15 @@ def initial_positions(layout: Layout, n: int, seed: int = 0) -> np.ndarray:
         # the first circle makes them pass each other.
         cols = math.ceil(n / 2)
         pitch = 0.45
-        pts = [(0.3 + pitch * (k // 2 - (cols - 1) / 2), 0.1 + pitch * (k % 2)) for k in range(n)]
-        return np.array(pts, dtype=float)
+        block = [(0.3 + pitch * (k // 2 - (cols - 1) / 2), 0.1 + pitch * (k % 2)) for k in range(n)]
+        return np.array(block, dtype=float)
     if layout is Layout.GRID:
         side = math.ceil(math.sqrt(n))
         pitch = 1.0
         off = pitch * (side - 1) / 2
-        return np.array([(pitch * (k % side) - off, pitch * (k // side) - off) for k in range(n)], dtype=float)
+        return np.array(
+            [(pitch * (k % side) - off, pitch * (k // side) - off) for k in range(n)], dtype=float
+        )
     rng = random.Random(seed)
     half = max(1.5, 0.5 * math.sqrt(n))
     pts: list[tuple[float, float]] = []
@@ -153,9 +154,14 @@ class World:
         self.t += self.dt
         on_ground = self.fleet.pos[:, 2] <= 0.0
         for i, status in enumerate(self.status):
-            if on_ground[i] and cmds[i, 3] <= v.hover_thrust and status in (
-                VehicleStatus.FLYING,
-                VehicleStatus.LANDING,
+            if (
+                on_ground[i]
+                and cmds[i, 3] <= v.hover_thrust
+                and status
+                in (
+                    VehicleStatus.FLYING,
+                    VehicleStatus.LANDING,
+                )
             ):
                 self.status[i] = VehicleStatus.LANDED
 

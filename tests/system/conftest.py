@@ -16,7 +16,6 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-
 from uavswarm.common.keys import Keys
 from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.operator.launcher import LocalSwarm
@@ -46,7 +45,11 @@ def swarm_name() -> str:
 def operator_cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
     """Run the installed ``operator`` console script."""
     return subprocess.run(
-        [str(BIN / "operator"), *args], capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL
+        [str(BIN / "operator"), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
     )
 
 
@@ -69,17 +72,26 @@ def start_swarm(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Call
     """Start a world and N agents; stop them at the end, printing logs on failure."""
     started: list[tuple[LocalSwarm, object, SwarmObserver]] = []
 
-    def start(agents: int, name: str, world_args: list[str] | None = None,
-              agent_args: list[str] | None = None) -> RunningSwarm:
+    def start(
+        agents: int, name: str, world_args: list[str] | None = None, agent_args: list[str] | None = None
+    ) -> RunningSwarm:
         net = NetworkOptions(swarm=name)
         session = open_session(net)
         observer = SwarmObserver(session, Keys(name), record=True).__enter__()
-        local = LocalSwarm(agents=agents, net=net, out_dir=tmp_path / name,
-                           world_args=world_args or [], agent_args=agent_args or []).__enter__()
+        local = LocalSwarm(
+            agents=agents,
+            net=net,
+            out_dir=tmp_path / name,
+            world_args=world_args or [],
+            agent_args=agent_args or [],
+        ).__enter__()
         started.append((local, session, observer))
         running = RunningSwarm(local, observer)
-        running.wait(lambda o: o.world_alive and len(o.alive_agents) >= agents, 90.0,
-                     f"world and {agents} agents alive")
+        running.wait(
+            lambda o: o.world_alive and len(o.alive_agents) >= agents,
+            90.0,
+            f"world and {agents} agents alive",
+        )
         return running
 
     yield start

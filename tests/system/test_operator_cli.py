@@ -9,7 +9,6 @@ from collections.abc import Callable
 
 import pytest
 import zenoh
-
 from uavswarm.common.keys import Keys
 from uavswarm.common.messages import AgentMode, VehicleStatus
 from uavswarm.common.session import NetworkOptions, open_session
@@ -17,7 +16,7 @@ from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
 from uavswarm.operator.observer import SwarmObserver
 
-from .conftest import RunningSwarm, operator_cli, wait_for
+from .conftest import RunningSwarm, operator_cli
 
 pytestmark = pytest.mark.system
 
@@ -34,8 +33,13 @@ def spaced(formation: Formation, n: int, tol: float = 0.05) -> Callable[[SwarmOb
 
 def test_set_formation_status_and_stop(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
     swarm = start_swarm(4, swarm_name)
-    swarm.wait(lambda o: len(o.live_states()) == 4 and all(
-        s.mode is AgentMode.HOVERING for s in o.live_states().values()), 30.0, "four agents hovering")
+    swarm.wait(
+        lambda o: (
+            len(o.live_states()) == 4 and all(s.mode is AgentMode.HOVERING for s in o.live_states().values())
+        ),
+        30.0,
+        "four agents hovering",
+    )
 
     # Exactly as the design card writes it, swarm flag after the subcommand.
     r = operator_cli("set-formation", "line", "--alpha", "0.785", "--swarm", swarm_name)
@@ -45,15 +49,29 @@ def test_set_formation_status_and_stop(start_swarm: Callable[..., RunningSwarm],
     swarm.wait(spaced(Formation(shape=Shape.LINE, radius=0.8, alpha=0.785), 4), 20.0, "even line")
 
     # Swarm flag before the subcommand; negative numbers as values.
-    r = operator_cli("--swarm", swarm_name, "set-formation", "circle", "--radius", "0.7",
-                     "--target", "0.5", "-0.3", "--altitude", "1.0")
+    r = operator_cli(
+        "--swarm",
+        swarm_name,
+        "set-formation",
+        "circle",
+        "--radius",
+        "0.7",
+        "--target",
+        "0.5",
+        "-0.3",
+        "--altitude",
+        "1.0",
+    )
     assert r.returncode == 0, r.stderr
     epoch_circle = int(r.stdout.split()[1].rstrip(":"))
     assert epoch_circle > epoch_line
     circle = Formation(shape=Shape.CIRCLE, radius=0.7, target=(0.5, -0.3), altitude=1.0)
     swarm.wait(spaced(circle, 4), 20.0, "even circle about (0.5, -0.3)")
-    swarm.wait(lambda o: o.truth is not None and all(
-        abs(v.pos[2] - 1.0) < 0.05 for v in o.truth.truth.vehicles), 10.0, "altitude 1.0 m")
+    swarm.wait(
+        lambda o: o.truth is not None and all(abs(v.pos[2] - 1.0) < 0.05 for v in o.truth.truth.vehicles),
+        10.0,
+        "altitude 1.0 m",
+    )
 
     r = operator_cli("status", "--json", "--swarm", swarm_name)
     assert r.returncode == 0, r.stderr
@@ -71,8 +89,14 @@ def test_set_formation_status_and_stop(start_swarm: Callable[..., RunningSwarm],
         child.process.terminate()
     for child in swarm.local.agent_children:
         assert child.process.wait(20.0) == 0
-    swarm.wait(lambda o: o.truth is not None and all(
-        v.status is VehicleStatus.LANDED and v.pos[2] == 0.0 for v in o.truth.truth.vehicles), 10.0, "all landed")
+    swarm.wait(
+        lambda o: (
+            o.truth is not None
+            and all(v.status is VehicleStatus.LANDED and v.pos[2] == 0.0 for v in o.truth.truth.vehicles)
+        ),
+        10.0,
+        "all landed",
+    )
 
 
 def test_refused_formation_puts_nothing(swarm_name: str) -> None:
@@ -111,6 +135,10 @@ def test_agent_rejects_bad_flags() -> None:
 
     r = subprocess.run([str(BIN / "uav-agent"), "--id", "0"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "agent id must be >= 1" in r.stderr
-    r = subprocess.run([str(BIN / "uav-world"), "--agents", "2", "--physics-rate", "100"],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [str(BIN / "uav-world"), "--agents", "2", "--physics-rate", "100"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and "physics rate must be >= 500 Hz" in r.stderr

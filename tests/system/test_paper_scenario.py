@@ -8,7 +8,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import Formation, Shape, expected_spacing
 
@@ -19,10 +18,32 @@ pytestmark = pytest.mark.system
 CASES = {
     # N: scenario flags (the paper's for N = 4; other radii, targets, altitudes and angles otherwise)
     4: [],
-    3: ["--radius", "0.9", "--target", "0.3", "-0.2", "--altitude", "1.0", "--line-alpha", "-0.6",
-        "--sector-alpha", "4.0"],
-    5: ["--radius", "0.7", "--target", "0.5", "0.5", "--altitude", "0.6", "--line-alpha", "2.0",
-        "--sector-alpha", "4.5"],
+    3: [
+        "--radius",
+        "0.9",
+        "--target",
+        "0.3",
+        "-0.2",
+        "--altitude",
+        "1.0",
+        "--line-alpha",
+        "-0.6",
+        "--sector-alpha",
+        "4.0",
+    ],
+    5: [
+        "--radius",
+        "0.7",
+        "--target",
+        "0.5",
+        "0.5",
+        "--altitude",
+        "0.6",
+        "--line-alpha",
+        "2.0",
+        "--sector-alpha",
+        "4.5",
+    ],
     6: ["--radius", "1.0", "--target", "-0.4", "0.5", "--altitude", "1.2", "--line-alpha", "1.2"],
 }
 
@@ -36,16 +57,34 @@ def test_up_runs_paper_scenario_2(n: int, swarm_name: str, tmp_path: Path) -> No
     flags = CASES[n]
     out = tmp_path / "run"
     proc = subprocess.run(
-        [str(BIN / "operator"), "up", "--agents", str(n), "--scenario", "paper-2", "--json",
-         "--out", str(out), "--swarm", swarm_name, *flags],
-        capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL,
+        [
+            str(BIN / "operator"),
+            "up",
+            "--agents",
+            str(n),
+            "--scenario",
+            "paper-2",
+            "--json",
+            "--out",
+            str(out),
+            "--swarm",
+            swarm_name,
+            *flags,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        stdin=subprocess.DEVNULL,
     )
     try:
         assert proc.returncode == 0, proc.stderr[-3000:]
         report = json.loads(proc.stdout)
         radius = _flag(flags, "--radius", 0.8)
-        alphas = {"circle": 0.0, "line": _flag(flags, "--line-alpha", math.pi / 4),
-                  "sector": _flag(flags, "--sector-alpha", 3 * math.pi / 2)}
+        alphas = {
+            "circle": 0.0,
+            "line": _flag(flags, "--line-alpha", math.pi / 4),
+            "sector": _flag(flags, "--sector-alpha", 3 * math.pi / 2),
+        }
         assert [p["shape"] for p in report["phases"]] == ["circle", "line", "sector"]
         for phase in report["phases"]:
             f = Formation(shape=Shape(phase["shape"]), radius=radius, alpha=alphas[phase["shape"]])

@@ -1,0 +1,45 @@
+# The two commands of the README:
+#   make demo   set up, then run the paper's scenario 2 with four agent processes
+#   make test   set up, then lint, type-check and run every test
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test unit system lint typecheck clean
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is needed, found " + sys.version)'
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/operator up --agents 4 --scenario paper-2 --out runs/paper-2
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+typecheck: $(STAMP)
+	@mkdir -p .typecheck && ln -sfn .. .typecheck/uavswarm
+	$(BIN)/mypy -p uavswarm.core -p uavswarm.common -p uavswarm.agent -p uavswarm.world -p uavswarm.operator
+
+# pytest exits 5 when it collects nothing: that is a broken suite, not a pass.
+define run_pytest
+	$(BIN)/python -m pytest $(1); rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
+endef
+
+unit: $(STAMP)
+	@$(call run_pytest,-m "not system")
+
+system: $(STAMP)
+	@$(call run_pytest,-m system)
+
+test: lint typecheck
+	@$(call run_pytest,)
+
+clean:
+	rm -rf $(VENV) .typecheck .mypy_cache .ruff_cache .pytest_cache runs

@@ -109,7 +109,7 @@ class AgentController:
         dt = 0.0 if self._last_now is None else max(0.0, min(0.1, now - self._last_now))
         self._last_now = now
         if measurement is None:
-            return StepOutput(u=None, state=None, done=self._land_requested)
+            return StepOutput(u=None, state=None, done=self._land_requested and self.mode is AgentMode.LANDED)
         for n in neighbours.values():
             if n.state.command is not None:
                 self.offer_command(n.state.command)

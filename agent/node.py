@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import zenoh
+
 from uavswarm.agent.controller import AgentController, Measurement, Neighbour
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
@@ -46,6 +47,8 @@ class NodeOptions:
     """In direct mode, ignore peers farther than this (2-D) [m]; None hears all."""
     landing_timeout: float = 15.0
     """On stop, give up waiting for touch-down after this long [s]."""
+    world_silence_on_stop: float = 2.0
+    """On stop, exit when no measurement has come for this long [s]."""
 
     def __post_init__(self) -> None:
         if not 1.0 <= self.rate_hz <= 1000.0:
@@ -161,10 +164,11 @@ class AgentNode:
         clock = PeriodicClock(1.0 / self.options.rate_hz)
         mode = self.controller.mode
         landing_since: float | None = None
+        last_measured = time.monotonic()
         stale_logged = False
         try:
             while True:
-                now = clock.wait(stop)
+                now = clock.wait()
                 if stop.is_set() and landing_since is None:
                     LOG.info("stop requested: landing")
                     self.controller.request_landing()
@@ -174,7 +178,9 @@ class AgentNode:
                     if self.controller.offer_command(cmd):
                         LOG.info("formation command epoch %d: %s", cmd.epoch, cmd.formation)
                 measurement, neighbours = self._snapshot(now)
-                if measurement is None and not stale_logged:
+                if measurement is not None:
+                    last_measured = now
+                elif not stale_logged:
                     LOG.warning("no measurement of vehicle %d: waiting for the world", self.id)
                 stale_logged = measurement is None
                 out = self.controller.step(now, measurement, neighbours)
@@ -185,9 +191,15 @@ class AgentNode:
                 if self.controller.mode is not mode:
                     LOG.info("mode %s -> %s", mode.value, self.controller.mode.value)
                     mode = self.controller.mode
+                # On stop: exit once landed, or when the world has been silent for
+                # a while (there is no vehicle to land), or after a timeout.
                 if landing_since is not None and (
-                    out.done or measurement is None or now - landing_since > self.options.landing_timeout
+                    out.done
+                    or now - last_measured > self.options.world_silence_on_stop
+                    or now - landing_since > self.options.landing_timeout
                 ):
+                    if not out.done:
+                        LOG.warning("stopping before touch-down was seen")
                     break
         finally:
             token.undeclare()

@@ -15,6 +15,7 @@ from enum import Enum
 from typing import Any
 
 import msgpack
+
 from uavswarm.core.formation import Formation, Shape
 
 Vec3 = tuple[float, float, float]

@@ -57,17 +57,27 @@ class PeriodicClock:
     and counts the ticks as late.
     """
 
-    def __init__(self, period: float, now: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        period: float,
+        now: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
         if not period > 0.0:
             raise ValueError(f"period must be positive, got {period}")
         self.period = period
         self._now = now
+        self._sleep = sleep
         self._start = now()
         self._k = 0
         self.late = 0
 
-    def wait(self, stop: threading.Event) -> float:
-        """Sleep until the next deadline (or until ``stop`` is set); return the time."""
+    def wait(self) -> float:
+        """Sleep until the next deadline; return the time.
+
+        It sleeps whatever else happens (a stop request included): a loop that
+        keeps running while it lands must keep its rate, not spin.
+        """
         self._k += 1
         deadline = self._start + self._k * self.period
         now = self._now()
@@ -76,7 +86,7 @@ class PeriodicClock:
             self._k = int((now - self._start) / self.period)
             return now
         if deadline > now:
-            stop.wait(deadline - now)
+            self._sleep(deadline - now)
         return self._now()
 
 

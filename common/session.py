@@ -14,6 +14,7 @@ import logging
 from dataclasses import dataclass
 
 import zenoh
+
 from uavswarm.common.keys import validate_swarm
 
 LOG = logging.getLogger(__name__)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
 from uavswarm.core.constants import MAMBO, G, VehicleParams
 
 Array = NDArray[np.float64]

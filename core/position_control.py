@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 from numpy.typing import NDArray
+
 from uavswarm.core.constants import MAMBO, G, VehicleParams
 
 Vec3 = tuple[float, float, float]

@@ -70,9 +70,8 @@ def set_formation(args: argparse.Namespace, net: NetworkOptions) -> int:
         if not obs.wait_until(lambda o: bool(o.alive_agents), args.wait):
             _err(f"no live agent in swarm {net.swarm!r} after {args.wait:.1f} s; nothing was sent")
             return 1
-        # Hear every live agent once, so that the new epoch is newer than any applied.
-        obs.wait_until(lambda o: set(o.live_states()) >= o.alive_agents, 1.0)
-        n = len(obs.alive_agents)
+        # Hear every live agent, so that the new epoch is newer than any applied.
+        n = len(obs.discover(timeout=args.wait))
         cmd = obs.command(formation)
         applied = obs.wait_until(lambda o: o.applied_by(cmd.epoch) >= o.alive_agents, 3.0)
         ids = sorted(obs.applied_by(cmd.epoch))
@@ -131,7 +130,8 @@ def _status_table(obs: SwarmObserver) -> dict[str, Any]:
 
 def status(args: argparse.Namespace, net: NetworkOptions) -> int:
     with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
-        obs.wait_until(lambda o: bool(o.alive_agents) and set(o.live_states()) >= o.alive_agents, args.wait)
+        if obs.wait_until(lambda o: bool(o.alive_agents), args.wait):
+            obs.discover(timeout=args.wait)
         table = _status_table(obs)
     if args.json:
         print(json.dumps(table, indent=2))
@@ -195,8 +195,12 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
             agents=args.agents, net=net, out_dir=out, world_args=world_args, agent_args=agent_args
         )
         with swarm:
+            pids = {c.name: c.pid for c in swarm.children}
+            (out / "processes.json").write_text(json.dumps(pids, indent=2))
             print(
-                f"started world and {args.agents} agents (swarm {net.swarm}); logs in {out}/", file=sys.stderr
+                f"started world and {args.agents} agents (swarm {net.swarm}), pids {list(pids.values())}; "
+                f"logs in {out}/",
+                file=sys.stderr,
             )
             ready = obs.wait_until(
                 lambda o: (o.world_alive and len(o.alive_agents) >= args.agents) or bool(swarm.crashed()),

@@ -14,12 +14,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import zenoh
+
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.runtime import RejectCounter
 from uavswarm.core.formation import Formation
 
 LOG = logging.getLogger("operator")
+
+STATE_LOG_PERIOD = 0.05
+"""Recorded agent states are thinned to one per agent every this long [s]."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,10 +44,13 @@ class SwarmObserver:
         self._cond = threading.Condition()
         self.alive_agents: set[int] = set()
         self.world_alive = False
-        self.states: dict[int, tuple[float, msg.AgentState]] = {}
+        # Agent states arrive at N x 100 Hz: keep the bytes, decode on demand.
+        self._raw: dict[int, tuple[float, bytes]] = {}
+        self._decoded: dict[int, tuple[bytes, msg.AgentState | None]] = {}
+        self._raw_log: list[tuple[float, int, bytes]] = []
+        self._last_logged: dict[int, float] = {}
         self.truth: TruthSample | None = None
         self.truth_log: list[TruthSample] = []
-        self.state_log: list[tuple[float, msg.AgentState]] = []
         self._handles: list[object] = []
 
     def __enter__(self) -> SwarmObserver:
@@ -53,6 +60,7 @@ class SwarmObserver:
             s.declare_subscriber(k.agent_state_any, self._on_state),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_alive, history=True),
             s.liveliness().declare_subscriber(k.alive_world, self._on_world_alive, history=True),
+            s.liveliness().declare_token(k.alive_observer(str(s.zid()))),
         ]
         return self
 
@@ -80,17 +88,45 @@ class SwarmObserver:
         key = str(sample.key_expr)
         try:
             sender = self.keys.id_in(key, "agent")
-            state = msg.decode_agent_state(sample.payload.to_bytes())
-            msg.check_sender(state.id, sender)
-        except (msg.MessageError, KeyExprError) as exc:
+        except KeyExprError as exc:
             self.rejects.reject(key, str(exc))
             return
         now = time.monotonic()
+        raw = sample.payload.to_bytes()
         with self._cond:
-            self.states[state.id] = (now, state)
-            if self.record:
-                self.state_log.append((now, state))
-            self._cond.notify_all()
+            self._raw[sender] = (now, raw)
+            if self.record and now - self._last_logged.get(sender, -1.0) >= STATE_LOG_PERIOD:
+                self._last_logged[sender] = now
+                self._raw_log.append((now, sender, raw))
+
+    def _decode(self, sender: int, raw: bytes) -> msg.AgentState | None:
+        cached = self._decoded.get(sender)
+        if cached is not None and cached[0] is raw:
+            return cached[1]
+        state: msg.AgentState | None
+        try:
+            state = msg.decode_agent_state(raw)
+            msg.check_sender(state.id, sender)
+        except msg.MessageError as exc:
+            self.rejects.reject(self.keys.agent_state(sender), str(exc))
+            state = None
+        self._decoded[sender] = (raw, state)
+        return state
+
+    @property
+    def state_log(self) -> list[tuple[float, msg.AgentState]]:
+        """Agent states recorded since ``record`` was set, every STATE_LOG_PERIOD per agent."""
+        with self._cond:
+            entries = list(self._raw_log)
+        out = []
+        for t, sender, raw in entries:
+            try:
+                state = msg.decode_agent_state(raw)
+                msg.check_sender(state.id, sender)
+            except msg.MessageError:
+                continue
+            out.append((t, state))
+        return out
 
     def _on_agent_alive(self, sample: zenoh.Sample) -> None:
         try:
@@ -102,7 +138,7 @@ class SwarmObserver:
                 self.alive_agents.add(vid)
             else:
                 self.alive_agents.discard(vid)
-                self.states.pop(vid, None)
+                self._raw.pop(vid, None)
             self._cond.notify_all()
 
     def _on_world_alive(self, sample: zenoh.Sample) -> None:
@@ -123,16 +159,43 @@ class SwarmObserver:
                 self._cond.wait(min(remaining, 0.1))
             return True
 
+    def discover(self, timeout: float, settle: float = 0.5) -> set[int]:
+        """The live agents, once discovery has settled.
+
+        Peers are found one by one, so the first liveliness token is not the
+        swarm. Done when every agent alive has been heard, every neighbour they
+        report is alive too, and the set has not changed for ``settle`` [s].
+        """
+        deadline = time.monotonic() + timeout
+        last: set[int] = set()
+        since = time.monotonic()
+        while time.monotonic() < deadline:
+            states = self.live_states()
+            with self._cond:
+                alive = set(self.alive_agents)
+            reported = {j for s in states.values() for j in s.neighbours}
+            complete = bool(alive) and set(states) >= alive and alive >= reported
+            if alive != last:
+                last, since = alive, time.monotonic()
+            elif complete and time.monotonic() - since >= settle:
+                return alive
+            time.sleep(0.05)
+        return last
+
     def live_states(self, max_age: float = 0.5) -> dict[int, msg.AgentState]:
+        """The latest state of each live agent heard within ``max_age`` [s]."""
         now = time.monotonic()
+        out = {}
         with self._cond:
-            return {
-                i: s for i, (t, s) in self.states.items() if i in self.alive_agents and now - t <= max_age
-            }
+            for i, (t, raw) in self._raw.items():
+                if i in self.alive_agents and now - t <= max_age:
+                    state = self._decode(i, raw)
+                    if state is not None:
+                        out[i] = state
+        return out
 
     def newest_epoch(self) -> int:
-        with self._cond:
-            return max((s.epoch for _, s in self.states.values()), default=0)
+        return max((s.epoch for s in self.live_states(max_age=5.0).values()), default=0)
 
     def command(self, formation: Formation) -> msg.FormationCommand:
         """Put ``formation`` with an epoch newer than the wall clock and any seen."""

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from uavswarm.agent.controller import AgentConfig, AgentController, Measurement, Neighbour
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, VehicleStatus
 from uavswarm.core.laws import PhaseLaw

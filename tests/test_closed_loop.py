@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from uavswarm.common.messages import VehicleStatus
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.laws import LawName, PhaseLaw

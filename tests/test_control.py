@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from uavswarm.core.constants import MAMBO, G
 from uavswarm.core.dynamics import FleetState, QuadrotorModel, rotation_matrices
 from uavswarm.core.position_control import LqrWeights, PositionController, design_lqr, linear_model

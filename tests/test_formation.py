@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from uavswarm.core.formation import Formation, Shape, even_phases, expected_spacing, map_phase, wrap
 from uavswarm.core.laws import LawName, PhaseLaw
 from uavswarm.core.metrics import adjacent_distances, settling_time, spacing

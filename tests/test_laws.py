@@ -6,6 +6,7 @@ import math
 import random
 
 import pytest
+
 from uavswarm.core.formation import TWO_PI, Formation, Shape, map_phase, wrap
 from uavswarm.core.laws import LawName, PhaseLaw, kuramoto_rate, ring_rate
 from uavswarm.core.metrics import spacing

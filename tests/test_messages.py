@@ -10,6 +10,7 @@ import msgpack
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys, validate_swarm
 from uavswarm.core.formation import Formation, Shape

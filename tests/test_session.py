@@ -6,6 +6,7 @@ import argparse
 import json
 
 import pytest
+
 from uavswarm.common.session import (
     NetworkOptions,
     add_network_arguments,

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import zenoh
+
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.runtime import RejectCounter
@@ -57,9 +58,10 @@ class WorldNode:
         self._alive: set[int] = set()
         self._receivers: dict[int, tuple[int, ...]] = {}
         self._rng = random.Random(world.config.seed)
-        self._delayed: list[tuple[float, int, str, bytes]] = []
+        self._delayed: list[tuple[float, int, int, int, bytes]] = []
         self._seq = itertools.count()
         self._relayed = 0
+        self._publishers: dict[tuple[int, int], zenoh.Publisher] = {}
 
     # Callbacks (zenoh threads) -------------------------------------------------
 
@@ -78,31 +80,41 @@ class WorldNode:
             self.world.apply_control(vid, c.u)
 
     def _on_state(self, sample: zenoh.Sample) -> None:
-        """The radio medium: relay the state to the agents in range, unchanged."""
+        """The radio medium: relay the state to the agents in range, unchanged.
+
+        The payload is not decoded here (the receivers validate it, sender id
+        against key included); the hot path is one put per receiver on a
+        publisher declared once per link.
+        """
         key = str(sample.key_expr)
-        payload = sample.payload.to_bytes()
         try:
             tx = self.keys.id_in(key, "agent")
-            state = msg.decode_agent_state(payload)
-            msg.check_sender(state.id, tx)
-        except (msg.MessageError, KeyExprError) as exc:
+        except KeyExprError as exc:
             self.rejects.reject(key, str(exc))
             return
+        receivers = self._receivers.get(tx)
+        if not receivers:
+            return
+        payload = sample.payload.to_bytes()
         radio = self.world.config.radio
-        receivers = self._receivers.get(tx, ())
         if radio.latency > 0.0:
             due = time.monotonic() + radio.latency
             with self._lock:
                 for rx in receivers:
                     if delivered(radio, self._rng):
-                        heapq.heappush(
-                            self._delayed, (due, next(self._seq), self.keys.radio_delivery(rx, tx), payload)
-                        )
+                        heapq.heappush(self._delayed, (due, next(self._seq), rx, tx, payload))
             return
         for rx in receivers:
             if delivered(radio, self._rng):
-                self.session.put(self.keys.radio_delivery(rx, tx), payload)
+                self._link_publisher(rx, tx).put(payload)
                 self._relayed += 1
+
+    def _link_publisher(self, rx: int, tx: int) -> zenoh.Publisher:
+        pub = self._publishers.get((rx, tx))
+        if pub is None:
+            pub = self.session.declare_publisher(self.keys.radio_delivery(rx, tx), express=True)
+            self._publishers[(rx, tx)] = pub
+        return pub
 
     def _on_agent_liveliness(self, sample: zenoh.Sample) -> None:
         try:
@@ -132,8 +144,8 @@ class WorldNode:
             with self._lock:
                 if not self._delayed or self._delayed[0][0] > now:
                     return
-                _, _, key, payload = heapq.heappop(self._delayed)
-            self.session.put(key, payload)
+                _, _, rx, tx, payload = heapq.heappop(self._delayed)
+            self._link_publisher(rx, tx).put(payload)
             self._relayed += 1
 
     def run(self, stop: threading.Event) -> int:

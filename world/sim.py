@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
+
 from uavswarm.common.messages import Truth, VehicleMeasurement, VehicleStatus, VehicleTruth
 from uavswarm.core.constants import MAMBO, G, VehicleParams
 from uavswarm.core.dynamics import FleetState, QuadrotorModel

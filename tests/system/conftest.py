@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+
 from uavswarm.common.keys import Keys
 from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.operator.launcher import LocalSwarm

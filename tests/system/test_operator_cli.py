@@ -9,6 +9,7 @@ from collections.abc import Callable
 
 import pytest
 import zenoh
+
 from uavswarm.common.keys import Keys
 from uavswarm.common.messages import AgentMode, VehicleStatus
 from uavswarm.common.session import NetworkOptions, open_session

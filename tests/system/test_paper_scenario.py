@@ -8,6 +8,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import Formation, Shape, expected_spacing
 

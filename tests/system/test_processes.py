@@ -1,0 +1,79 @@
+"""Process-level behaviour: direct radio mode, and Ctrl-C of ``operator up``."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from uavswarm.core.formation import Formation, Shape
+
+from .conftest import BIN, RunningSwarm, operator_cli, wait_for
+from .test_operator_cli import spaced
+
+pytestmark = pytest.mark.system
+
+
+def test_direct_radio_mode_forms_a_circle(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
+    """Agents that hear agent/*/state themselves (as on real vehicles), range-filtered."""
+    swarm = start_swarm(4, swarm_name, agent_args=["--radio", "direct", "--range", "2.0"])
+    swarm.wait(lambda o: len(o.live_states()) == 4, 30.0, "four agents publishing")
+    r = operator_cli("set-formation", "circle", "--radius", "0.8", "--swarm", swarm_name)
+    assert r.returncode == 0, r.stderr
+    swarm.wait(spaced(Formation(shape=Shape.CIRCLE, radius=0.8), 4), 25.0, "even circle")
+    states = swarm.observer.live_states()
+    assert all(len(s.neighbours) == 3 for s in states.values())
+    log = (swarm.local.out_dir / "agent-1.log").read_text()
+    assert "radio direct" in log
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_ctrl_c_of_up_lands_and_leaves_nothing_running(swarm_name: str, tmp_path: Path) -> None:
+    out = tmp_path / "up"
+    proc = subprocess.Popen(
+        [str(BIN / "operator"), "up", "--agents", "3", "--out", str(out), "--swarm", swarm_name],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    pids: list[int] = []
+    try:
+        wait_for(lambda: (out / "processes.json").exists(), 30.0, "processes.json")
+        pids = [int(p) for p in json.loads((out / "processes.json").read_text()).values()]
+        r_status: dict[str, object] = {}
+
+        def all_hovering() -> bool:
+            r = operator_cli("status", "--json", "--swarm", swarm_name, "--wait", "1")
+            r_status.update(json.loads(r.stdout) if r.returncode == 0 else {})
+            return [a["mode"] for a in r_status.get("agents", [])] == ["hovering"] * 3  # type: ignore[attr-defined]
+
+        wait_for(all_hovering, 90.0, "three agents hovering", poll=0.5)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=60)
+        assert proc.returncode == 0, stderr
+        assert "all 4 processes exited 0" in stderr
+        for pid in pids:
+            assert _gone(pid), f"pid {pid} still running"
+        for i in (1, 2, 3):
+            log = (out / f"agent-{i}.log").read_text()
+            assert "mode landing -> landed" in log, log[-2000:]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in pids:
+            if not _gone(pid):
+                os.kill(pid, signal.SIGKILL)

@@ -1,0 +1,107 @@
+"""The world's pure simulation: failsafe, ground, radio links and failures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from uavswarm.common.messages import VehicleStatus
+from uavswarm.core.constants import MAMBO
+from uavswarm.core.radio import RadioParams, link_matrix
+from uavswarm.world.sim import Layout, World, WorldConfig, initial_positions
+
+HOVER = (0.0, 0.0, 0.0, MAMBO.hover_thrust)
+CLIMB = (0.0, 0.0, 0.0, 1.3 * MAMBO.hover_thrust)
+
+
+def fly(world: World, vid: int, seconds: float, u: tuple[float, float, float, float]) -> None:
+    for _ in range(round(seconds / world.dt)):
+        world.apply_control(vid, u)
+        world.step()
+
+
+def test_takes_off_on_thrust_and_lands_itself_without_commands() -> None:
+    w = World(WorldConfig(agents=1))
+    assert w.status == [VehicleStatus.LANDED]
+    fly(w, 1, 0.6, CLIMB)
+    fly(w, 1, 1.0, HOVER)
+    assert w.status[0] is VehicleStatus.FLYING and w.fleet.pos[0, 2] > 0.3
+    # Commands stop: after the 0.5 s failsafe timeout the autopilot lands it.
+    t_stop = w.t
+    while w.status[0] is VehicleStatus.FLYING:
+        w.step()
+    assert w.t - t_stop == pytest.approx(0.5, abs=2 * w.dt)
+    assert w.status[0] is VehicleStatus.LANDING
+    for _ in range(round(10.0 / w.dt)):
+        w.step()
+    assert w.status[0] is VehicleStatus.LANDED and w.fleet.pos[0, 2] == 0.0
+
+
+def test_radio_links_are_2d_range_limited() -> None:
+    xy = np.array([[0.0, 0.0], [1.9, 0.0], [2.1, 0.0], [0.0, 1.0]])
+    links = link_matrix(xy, np.ones(4, dtype=bool), 2.0)
+    assert links[0, 1] and not links[0, 2] and links[1, 2] and links[0, 3]
+    assert not links.diagonal().any() and (links == links.T).all()
+    down = link_matrix(xy, np.array([True, False, True, True]), 2.0)
+    assert not down[0, 1] and not down[1].any()
+
+
+def test_failed_vehicle_has_no_links_and_ignores_commands() -> None:
+    w = World(WorldConfig(agents=3, layout=Layout.GRID))
+    assert w.links().sum() > 0
+    w.fail(2)
+    links = w.links()
+    assert not links[1].any() and not links[:, 1].any()
+    w.apply_control(2, CLIMB)
+    w.step()
+    assert w.status[1] is VehicleStatus.FAILED and w.fleet.pos[1, 2] == 0.0
+    truth = w.truth()
+    assert all(2 not in pair for pair in truth.links)
+    assert truth.vehicles[1].status is VehicleStatus.FAILED
+
+
+def test_links_only_between_live_agents() -> None:
+    w = World(WorldConfig(agents=3, layout=Layout.GRID))
+    links = w.links(alive={1, 3})
+    assert not links[1].any()
+
+
+@pytest.mark.parametrize("layout", list(Layout))
+@pytest.mark.parametrize("n", [1, 3, 4, 6, 16])
+def test_layouts_are_separated(layout: Layout, n: int) -> None:
+    pts = initial_positions(layout, n, seed=3)
+    assert pts.shape == (n, 2)
+    if n > 1:
+        d = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(n) * 10
+        assert d.min() >= 0.4
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ValueError, match="physics rate"):
+        WorldConfig(agents=2, physics_rate=100.0)
+    with pytest.raises(ValueError, match="loss"):
+        RadioParams(loss=1.0)
+    with pytest.raises(ValueError, match="no vehicle 5"):
+        World(WorldConfig(agents=2)).apply_control(5, HOVER)
+
+
+def test_periodic_clock_keeps_its_rate_and_counts_late_ticks() -> None:
+    from uavswarm.common.runtime import PeriodicClock
+
+    t = [0.0]
+    slept: list[float] = []
+
+    def sleep(d: float) -> None:
+        slept.append(d)
+        t[0] += d
+
+    clock = PeriodicClock(0.01, now=lambda: t[0], sleep=sleep)
+    for _ in range(5):
+        t[0] += 0.003  # work of 3 ms per tick: sleeps 7 ms, no drift
+        clock.wait()
+    assert t[0] == pytest.approx(0.05) and clock.late == 0
+    t[0] += 0.05  # a stall of five periods: skip ahead, count it late
+    clock.wait()
+    assert clock.late == 1
+    clock.wait()
+    assert t[0] == pytest.approx(round(t[0] / 0.01) * 0.01, abs=1e-9)

@@ -13,10 +13,41 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, Vec3
-from uavswarm.core.formation import Formation, map_phase, wrap
+from uavswarm.core.formation import TWO_PI, Formation, map_phase, wrap
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.position_control import LqrWeights, PositionController, design_lqr
 from uavswarm.core.repulsion import RepulsionParams, total_force
+
+FROZEN_GAP = 0.5
+"""A gap this long between two ticks means the process was frozen [s]."""
+JOIN_WAIT = 0.5
+"""How long a (re)joining agent listens for the phases in use before choosing its own [s]."""
+
+
+def command_order(cmd: FormationCommand) -> tuple[object, ...]:
+    """A total order on commands that every agent evaluates alike: the newest epoch
+    wins, and two different commands with the same epoch are ordered by content."""
+    f = cmd.formation
+    return (cmd.epoch, f.shape.value, f.radius, f.alpha, f.target, f.altitude)
+
+
+def joining_phase(bearing: float, phases: list[float], fixed_phase: float | None) -> float:
+    """The phase of a robot entering a formation.
+
+    Alone, it is the bearing of the vehicle from the target, the paper's natural
+    initial phase. Otherwise it is the middle of the gap, between the phases in
+    use (the fixed node included), that contains the bearing: it never lands on
+    a phase already taken, and it stays on the robot's own side of the circle.
+    """
+    nodes = sorted(p % TWO_PI for p in [*phases, *([fixed_phase] if fixed_phase is not None else [])])
+    if not nodes:
+        return wrap(bearing)
+    b = bearing % TWO_PI
+    for k, start in enumerate(nodes):
+        end = nodes[k + 1] if k + 1 < len(nodes) else nodes[0] + TWO_PI
+        if start <= b < end or start <= b + TWO_PI < end:
+            return wrap((start + end) / 2.0)
+    return wrap((nodes[-1] + nodes[0] + TWO_PI) / 2.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +114,7 @@ class AgentController:
     _hold_xy: tuple[float, float] | None = None
     _z_ref: float = 0.0
     _land_requested: bool = False
+    _join_deadline: float | None = None
     _last_ref: Vec3 = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
@@ -92,7 +124,7 @@ class AgentController:
 
     def offer_command(self, cmd: FormationCommand) -> bool:
         """Adopt ``cmd`` if it is newer than the one applied; True if adopted."""
-        if self.command is not None and cmd.epoch <= self.command.epoch:
+        if self.command is not None and command_order(cmd) <= command_order(self.command):
             return False
         self.command = cmd
         return True
@@ -106,6 +138,10 @@ class AgentController:
         self, now: float, measurement: Measurement | None, neighbours: Mapping[int, Neighbour]
     ) -> StepOutput:
         """One control tick at local time ``now`` [s]."""
+        if self._last_now is not None and now - self._last_now > FROZEN_GAP:
+            # This process was frozen (SIGSTOP, a long stall): its phase is stale
+            # and its neighbours have re-spaced without it. Rejoin.
+            self._leave_formation_slot(now)
         dt = 0.0 if self._last_now is None else max(0.0, min(0.1, now - self._last_now))
         self._last_now = now
         if measurement is None:
@@ -113,11 +149,13 @@ class AgentController:
         for n in neighbours.values():
             if n.state.command is not None:
                 self.offer_command(n.state.command)
-        self._advance_mode(measurement)
+        self._advance_mode(now, measurement)
         formation_peers = [
             (i, n.state.phase) for i, n in neighbours.items() if n.state.mode is AgentMode.IN_FORMATION
         ]
-        if self.mode is AgentMode.IN_FORMATION:
+        if self.mode is AgentMode.IN_FORMATION and self.phase is None:
+            self._pick_phase(now, measurement, formation_peers)
+        if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
             self._step_phase(dt, measurement, formation_peers)
         ref = self._reference(dt, measurement)
         self._last_ref = ref
@@ -155,7 +193,25 @@ class AgentController:
 
     # Internals ---------------------------------------------------------------
 
-    def _advance_mode(self, m: Measurement) -> None:
+    def _leave_formation_slot(self, now: float) -> None:
+        self.phase = None
+        self._join_deadline = now + JOIN_WAIT
+
+    def _pick_phase(self, now: float, m: Measurement, peers: list[tuple[int, float]]) -> None:
+        """Choose the phase with which to (re)join: see ``joining_phase``.
+
+        Waits up to JOIN_WAIT for the peers in formation to be heard, holding
+        position meanwhile, so that a rejoining robot does not take a slot
+        already taken.
+        """
+        if not peers and self._join_deadline is not None and now < self._join_deadline:
+            return
+        assert self.command is not None
+        fixed = self.config.law.fixed_phase(self.command.formation)
+        self.phase = joining_phase(self._bearing(m), [p for _, p in peers], fixed)
+        self._join_deadline = None
+
+    def _advance_mode(self, now: float, m: Measurement) -> None:
         """landed -> taking_off -> hovering -> in_formation -> landing -> landed."""
         if self._land_requested:
             if self.mode is not AgentMode.LANDED and self.mode is not AgentMode.LANDING:
@@ -165,6 +221,11 @@ class AgentController:
             if self.mode is AgentMode.LANDING and m.pos[2] < 0.03 and not m.airborne:
                 self.mode = AgentMode.LANDED
             return
+        if self.mode in (AgentMode.HOVERING, AgentMode.IN_FORMATION) and not m.airborne and m.pos[2] < 0.05:
+            # The vehicle is on the ground under us (failed, a failsafe landing, a
+            # restarted world): take off again and rejoin.
+            self.mode = AgentMode.LANDED
+            self._leave_formation_slot(now)
         if self.mode is AgentMode.LANDED:
             self.mode = AgentMode.TAKING_OFF
             self._hold_xy = (m.pos[0], m.pos[1])
@@ -178,9 +239,6 @@ class AgentController:
             self.mode = AgentMode.HOVERING
         if self.mode is AgentMode.HOVERING and self.command is not None:
             self.mode = AgentMode.IN_FORMATION
-            if self.phase is None:
-                # A natural initial phase: the bearing of the vehicle from the target.
-                self.phase = self._bearing(m)
 
     def _bearing(self, m: Measurement) -> float:
         tx, ty = self.command.formation.target if self.command is not None else (0.0, 0.0)
@@ -199,6 +257,9 @@ class AgentController:
     def _reference(self, dt: float, m: Measurement) -> Vec3:
         target_z = self.config.takeoff_altitude
         formation = self._formation()
+        if self.mode is AgentMode.TAKING_OFF:
+            # A vehicle held on the ground (failed) must not see its reference run away.
+            self._z_ref = min(self._z_ref, m.pos[2] + 0.3)
         if self.mode is AgentMode.IN_FORMATION and formation is not None and self.phase is not None:
             target_z = formation.altitude
             fixed = self.config.law.fixed_phase(formation)

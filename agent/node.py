@@ -118,6 +118,18 @@ class AgentNode:
                     return
             self._neighbours[sender] = Neighbour(state=state, heard_at=now)
 
+    def _on_peer_liveliness(self, sample: zenoh.Sample) -> None:
+        """A peer's token gone (killed, or its lease expired): drop it now, not after the timeout."""
+        if sample.kind != zenoh.SampleKind.DELETE:
+            return
+        try:
+            peer = self.keys.id_in(str(sample.key_expr), "alive/agent")
+        except KeyExprError:
+            return
+        with self._lock:
+            if self._neighbours.pop(peer, None) is not None:
+                LOG.info("neighbour %d gone", peer)
+
     def _on_world_liveliness(self, sample: zenoh.Sample) -> None:
         alive = sample.kind == zenoh.SampleKind.PUT
         if alive != self._world_alive:
@@ -149,6 +161,7 @@ class AgentNode:
             s.declare_subscriber(keys.formation_command, self._on_command),
             s.declare_subscriber(radio_key, self._on_radio),
             s.liveliness().declare_subscriber(keys.alive_world, self._on_world_liveliness, history=True),
+            s.liveliness().declare_subscriber(keys.alive_agent_any, self._on_peer_liveliness),
         ]
         state_pub = s.declare_publisher(keys.agent_state(self.id))
         control_pub = s.declare_publisher(keys.vehicle_control(self.id), express=True)

@@ -64,6 +64,10 @@ class Keys:
     def formation_command(self) -> str:
         return f"{self.root}/command/formation"
 
+    @property
+    def fault_command(self) -> str:
+        return f"{self.root}/command/fault"
+
     # World <-> vehicle links (the motion-capture feed and the radio link to the autopilot).
     def vehicle_measured(self, agent_id: int) -> str:
         return f"{self.root}/vehicle/{validate_id(agent_id)}/measured"

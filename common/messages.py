@@ -65,6 +65,19 @@ class FormationCommand:
     formation: Formation
 
 
+class FaultAction(Enum):
+    FAIL = "fail"
+    RECOVER = "recover"
+
+
+@dataclass(frozen=True, slots=True)
+class FaultCommand:
+    """Fault injection on purpose: kill or restore vehicle ``id``'s radio (the world obeys)."""
+
+    action: FaultAction
+    id: int
+
+
 @dataclass(frozen=True, slots=True)
 class AgentState:
     """What agent ``id`` publishes at its control rate on agent/<id>/state."""
@@ -153,6 +166,10 @@ def encode_formation_command(cmd: FormationCommand) -> bytes:
     return _pack(_formation_map(cmd))
 
 
+def encode_fault_command(c: FaultCommand) -> bytes:
+    return _pack({"action": c.action.value, "id": c.id})
+
+
 def encode_agent_state(s: AgentState) -> bytes:
     return _pack(
         {
@@ -223,6 +240,8 @@ def _field(obj: Mapping[str, Any], name: str) -> Any:
 
 
 def _number(value: Any, name: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+    if type(value) is float and lo <= value <= hi and value - value == 0.0:
+        return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise MessageError(f"field {name!r} must be a number, got {type(value).__name__}")
     x = float(value)
@@ -244,7 +263,14 @@ def _integer(value: Any, name: str, lo: int, hi: int) -> int:
 def _vector(value: Any, name: str, n: int, bound: float) -> tuple[float, ...]:
     if not isinstance(value, list) or len(value) != n:
         raise MessageError(f"field {name!r} must be a list of {n} numbers")
-    return tuple(_number(v, f"{name}[{i}]", -bound, bound) for i, v in enumerate(value))
+    out = []
+    for v in value:
+        # Fast path for the common case; the slow path names the culprit.
+        if type(v) is float and -bound <= v <= bound:  # NaN fails the comparison
+            out.append(v)
+        else:
+            out.append(_number(v, f"{name}[{len(out)}]", -bound, bound))
+    return tuple(out)
 
 
 def _vec3(value: Any, name: str, bound: float) -> Vec3:
@@ -266,9 +292,42 @@ def _id(value: Any, name: str = "id") -> int:
     return _integer(value, name, 1, MAX_ID)
 
 
+_FORMATION_CACHE: dict[tuple[Any, ...], FormationCommand] = {}
+_FORMATION_CACHE_SIZE = 64
+
+
 def _formation_from_map(obj: Any) -> FormationCommand:
+    """Validate a formation map; every agent state carries one, so remember the last few."""
     if not isinstance(obj, dict):
         raise MessageError("formation command must be a map")
+    target = obj.get("target")
+    try:
+        key = (
+            type(obj.get("epoch")),
+            obj.get("epoch"),
+            obj.get("shape"),
+            type(obj.get("radius")),
+            obj.get("radius"),
+            type(obj.get("alpha")),
+            obj.get("alpha"),
+            tuple((type(c), c) for c in target) if isinstance(target, list) else target,
+            type(obj.get("altitude")),
+            obj.get("altitude"),
+        )
+        hit = _FORMATION_CACHE.get(key)
+    except TypeError:  # an unhashable value: not a valid command anyway
+        key, hit = None, None
+    if hit is not None:
+        return hit
+    cmd = _validate_formation(obj)
+    if key is not None:
+        if len(_FORMATION_CACHE) >= _FORMATION_CACHE_SIZE:
+            _FORMATION_CACHE.clear()
+        _FORMATION_CACHE[key] = cmd
+    return cmd
+
+
+def _validate_formation(obj: dict[str, Any]) -> FormationCommand:
     epoch = _integer(_field(obj, "epoch"), "epoch", 1, MAX_EPOCH)
     shape = _enum(_field(obj, "shape"), "shape", Shape)
     radius = _number(_field(obj, "radius"), "radius", 0.0, MAX_RADIUS)
@@ -284,6 +343,11 @@ def _formation_from_map(obj: Any) -> FormationCommand:
 
 def decode_formation_command(payload: bytes) -> FormationCommand:
     return _formation_from_map(_unpack(payload))
+
+
+def decode_fault_command(payload: bytes) -> FaultCommand:
+    obj = _unpack(payload)
+    return FaultCommand(action=_enum(_field(obj, "action"), "action", FaultAction), id=_id(_field(obj, "id")))
 
 
 def decode_agent_state(payload: bytes) -> AgentState:

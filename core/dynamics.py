@@ -84,22 +84,29 @@ class QuadrotorModel:
         """
         v = self.vehicle
         tilt = v.max_tilt
+        # Small arrays: plain ufuncs with out= beat np.clip/np.cross by several times.
         cmd_att = commands[:, 0:3].copy()
-        np.clip(cmd_att[:, 0:2], -tilt, tilt, out=cmd_att[:, 0:2])
-        thrust = np.clip(commands[:, 3], 0.0, v.max_thrust)
+        np.minimum(cmd_att[:, 0:2], tilt, out=cmd_att[:, 0:2])
+        np.maximum(cmd_att[:, 0:2], -tilt, out=cmd_att[:, 0:2])
+        thrust = np.minimum(np.maximum(commands[:, 3], 0.0), v.max_thrust)
 
         # Onboard attitude loop: PD on the Euler angles, torques Gamma = J (kp e - kd Omega).
         att_err = cmd_att - state.euler
-        att_err[:, 2] = np.arctan2(np.sin(att_err[:, 2]), np.cos(att_err[:, 2]))
+        yaw_err = att_err[:, 2]
+        yaw_err -= 2.0 * np.pi * np.round(yaw_err / (2.0 * np.pi))
         torque = self._j * (self._kp * att_err - self._kd * state.rates)
-        j_omega = state.rates * self._j
+        w = state.rates
+        jw = w * self._j
         # Eq. (5d): J Omega' = -Omega x J Omega + Gamma.
-        omega_dot = (torque - np.cross(state.rates, j_omega)) / self._j
-        state.rates += dt * omega_dot
+        gyro = np.empty_like(w)
+        gyro[:, 0] = w[:, 1] * jw[:, 2] - w[:, 2] * jw[:, 1]
+        gyro[:, 1] = w[:, 2] * jw[:, 0] - w[:, 0] * jw[:, 2]
+        gyro[:, 2] = w[:, 0] * jw[:, 1] - w[:, 1] * jw[:, 0]
+        w += dt * (torque - gyro) / self._j
 
         # Eq. (5c) written with Z-Y-X Euler angle rates.
         phi, theta = state.euler[:, 0], state.euler[:, 1]
-        p, q, r = state.rates[:, 0], state.rates[:, 1], state.rates[:, 2]
+        p, q, r = w[:, 0], w[:, 1], w[:, 2]
         sf, cf = np.sin(phi), np.cos(phi)
         ct = np.cos(theta)
         tt = np.tan(theta)
@@ -107,10 +114,16 @@ class QuadrotorModel:
         state.euler[:, 1] += dt * (cf * q - sf * r)
         state.euler[:, 2] += dt * (sf / ct * q + cf / ct * r)
 
-        # Eq. (5b): m v' = -m g i3 + R T b3.
-        rot = rotation_matrices(state.euler)
-        accel = rot[:, :, 2] * (thrust / v.mass)[:, None]
-        accel[:, 2] -= G
+        # Eq. (5b): m v' = -m g i3 + R T b3, with R b3 the third column of eq. (4).
+        phi, theta, psi = state.euler[:, 0], state.euler[:, 1], state.euler[:, 2]
+        sf, cf = np.sin(phi), np.cos(phi)
+        st, ct = np.sin(theta), np.cos(theta)
+        sp, cp = np.sin(psi), np.cos(psi)
+        a = thrust / v.mass
+        accel = np.empty_like(state.vel)
+        accel[:, 0] = (cf * st * cp + sf * sp) * a
+        accel[:, 1] = (cf * st * sp - sf * cp) * a
+        accel[:, 2] = cf * ct * a - G
         if accel_disturbance is not None:
             accel += accel_disturbance
         state.vel += dt * accel

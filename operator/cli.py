@@ -38,7 +38,19 @@ def _finite(name: str):  # type: ignore[no-untyped-def]
     return parse
 
 
-def _add_formation_args(p: argparse.ArgumentParser, *, prefix: str = "") -> None:
+def _positive_id(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"ID must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"ID must be a positive integer (>= 1), got {value}")
+    return value
+
+
+def _add_formation_args(
+    p: argparse.ArgumentParser, *, prefix: str = "", altitude: float | None = 0.8
+) -> None:
     p.add_argument(
         f"--{prefix}radius",
         type=_finite("--radius"),
@@ -56,17 +68,18 @@ def _add_formation_args(p: argparse.ArgumentParser, *, prefix: str = "") -> None
     p.add_argument(
         f"--{prefix}altitude",
         type=_finite("--altitude"),
-        default=0.8,
-        help=f"hover altitude [m], in [{MIN_ALTITUDE}, {MAX_ALTITUDE}] (default: %(default)s)",
+        default=altitude,
+        help=f"hover altitude [m], in [{MIN_ALTITUDE}, {MAX_ALTITUDE}] "
+        + ("(default: %(default)s)" if altitude is not None else "(default: the paper's for the scenario)"),
     )
 
 
 def check_formation_args(
-    radius: float, target: list[float], altitude: float, alpha: float | None, shape: Shape
+    radius: float, target: list[float], altitude: float | None, alpha: float | None, shape: Shape
 ) -> None:
     if not 0.0 < radius <= MAX_RADIUS:
         raise ArgumentError(f"--radius must be in (0, {MAX_RADIUS}] m, got {radius}")
-    if not MIN_ALTITUDE <= altitude <= MAX_ALTITUDE:
+    if altitude is not None and not MIN_ALTITUDE <= altitude <= MAX_ALTITUDE:
         raise ArgumentError(f"--altitude must be in [{MIN_ALTITUDE}, {MAX_ALTITUDE}] m, got {altitude}")
     if any(abs(c) > MAX_TARGET for c in target):
         raise ArgumentError(f"--target coordinates must be within +-{MAX_TARGET} m, got {target}")
@@ -110,8 +123,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--wait", type=float, default=2.0, help="how long to listen [s] (default: %(default)s)")
 
+    for name, text in (
+        ("fail", "fault injection: kill vehicle ID's radio; it lands in place"),
+        ("recover", "restore vehicle ID's radio; it takes off and rejoins"),
+    ):
+        p = subcommand(name, text)
+        p.add_argument("id", type=_positive_id, metavar="ID", help="vehicle id, >= 1")
+        p.add_argument(
+            "--wait",
+            type=float,
+            default=5.0,
+            help="how long to look for the world [s] (default: %(default)s)",
+        )
+
     def scenario_args(p: argparse.ArgumentParser) -> None:
-        _add_formation_args(p)
+        _add_formation_args(p, altitude=None)
         p.add_argument(
             "--line-alpha",
             type=_finite("--line-alpha"),
@@ -127,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--json", action="store_true", help="print the report as JSON")
 
     p = subcommand("scenario", "run a paper scenario against a running swarm and report")
-    p.add_argument("name", choices=["paper-2"])
+    p.add_argument("name", choices=["paper-1", "paper-2"])
     scenario_args(p)
     p.add_argument(
         "--agents",
@@ -138,7 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = subcommand("up", "start a world and N agent processes here; optionally run a scenario")
     p.add_argument("--agents", type=int, required=True, help="number of agent processes N")
-    p.add_argument("--scenario", choices=["paper-2"], default=None, help="scenario to run, then stop")
+    p.add_argument(
+        "--scenario", choices=["paper-1", "paper-2"], default=None, help="scenario to run, then stop"
+    )
     p.add_argument("--out", default=None, help="directory for logs and the report (default: runs/<time>)")
     p.add_argument(
         "--layout",

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.common.messages import AgentMode
 from uavswarm.common.runtime import install_stop_handlers, setup_logging
@@ -33,7 +34,14 @@ def dispatch(args: argparse.Namespace) -> int:
         net = options_from_args(args)
     except ValueError as exc:
         raise ArgumentError(str(exc)) from None
-    handler = {"set-formation": set_formation, "status": status, "scenario": scenario, "up": up}[args.command]
+    handler = {
+        "set-formation": set_formation,
+        "status": status,
+        "scenario": scenario,
+        "up": up,
+        "fail": fault,
+        "recover": fault,
+    }[args.command]
     return handler(args, net)
 
 
@@ -87,6 +95,28 @@ def set_formation(args: argparse.Namespace, net: NetworkOptions) -> int:
                 f"warning: agents {sorted(obs.alive_agents - set(ids))} "
                 f"did not report epoch {cmd.epoch} in 3 s"
             )
+    return 0
+
+
+def fault(args: argparse.Namespace, net: NetworkOptions) -> int:
+    action = msg.FaultAction(args.command)
+    with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
+        if not obs.wait_until(lambda o: o.world_alive and o.truth is not None, args.wait):
+            _err(f"no world in swarm {net.swarm!r} after {args.wait:.1f} s; nothing was sent")
+            return 1
+        if obs.vehicle_status(args.id) is None:
+            _err(f"the world has no vehicle {args.id}; nothing was sent")
+            return 2
+        obs.fault(msg.FaultCommand(action=action, id=args.id))
+        failed = msg.VehicleStatus.FAILED
+        done = obs.wait_until(
+            lambda o: (o.vehicle_status(args.id) is failed) == (action is msg.FaultAction.FAIL), 3.0
+        )
+        status_now = obs.vehicle_status(args.id)
+    if not done:
+        _err(f"vehicle {args.id} still {status_now.value if status_now else 'unknown'} after 3 s")
+        return 1
+    print(f"vehicle {args.id}: {action.value} applied, status {status_now.value if status_now else '?'}")
     return 0
 
 

@@ -204,5 +204,15 @@ class SwarmObserver:
         self.session.put(self.keys.formation_command, msg.encode_formation_command(cmd))
         return cmd
 
+    def fault(self, cmd: msg.FaultCommand) -> None:
+        self.session.put(self.keys.fault_command, msg.encode_fault_command(cmd))
+
+    def vehicle_status(self, vehicle_id: int) -> msg.VehicleStatus | None:
+        with self._cond:
+            truth = self.truth
+        if truth is None:
+            return None
+        return next((v.status for v in truth.truth.vehicles if v.id == vehicle_id), None)
+
     def applied_by(self, epoch: int) -> set[int]:
         return {i for i, s in self.live_states().items() if s.epoch >= epoch}

@@ -30,10 +30,13 @@ class Phase:
     """Time of the command [s, scenario clock]."""
     end: float
     command: FormationCommand
+    label: str = ""
+    """What started the phase ("circle", "fail 1", ...); the shape when empty."""
 
 
 @dataclass(frozen=True, slots=True)
 class PhaseReport:
+    label: str
     shape: str
     start: float
     end: float
@@ -75,7 +78,7 @@ class RunReport:
         lines = [
             f"scenario {self.scenario}: {'PASS' if self.passed else 'FAIL'}"
             f"  (min pairwise distance {self.min_distance:.3f} m, rho_c {self.rho_c} m)",
-            f"{'phase':<8}{'N':>3}{'lambda':>9}  {'adjacent distances (m)':<34}{'max err':>8}"
+            f"{'phase':<10}{'N':>3}{'lambda':>9}  {'adjacent distances (m)':<34}{'max err':>8}"
             f"{'settle':>9}{'min dist':>10}{'track':>8}  O1 O2 O3",
         ]
         for p in self.phases:
@@ -84,7 +87,7 @@ class RunReport:
             track = "-" if p.tracking_error is None else f"{p.tracking_error:.3f}"
             flags = "  ".join("ok" if ok else "NO" for ok in (p.objective_1, p.objective_2, p.objective_3))
             lines.append(
-                f"{p.shape:<8}{p.agents:>3}{p.expected_spacing:>9.3f}  {dists:<34}"
+                f"{p.label:<10}{p.agents:>3}{p.expected_spacing:>9.3f}  {dists:<34}"
                 f"{100 * p.max_spacing_error:>7.1f}%{settle:>9}{p.min_distance:>10.3f}{track:>8}  {flags}"
             )
         return "\n".join(lines)
@@ -130,6 +133,7 @@ def evaluate(
         tracking = _tracking_error(states, ph)
         reports.append(
             PhaseReport(
+                label=ph.label or f.shape.value,
                 shape=f.shape.value,
                 start=ph.start,
                 end=ph.end,

@@ -116,6 +116,22 @@ class WorldNode:
             self._publishers[(rx, tx)] = pub
         return pub
 
+    def _on_fault(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            cmd = msg.decode_fault_command(sample.payload.to_bytes())
+            if not 1 <= cmd.id <= self.world.config.agents:
+                raise msg.MessageError(f"no vehicle {cmd.id} in a world of {self.world.config.agents}")
+        except msg.MessageError as exc:
+            self.rejects.reject(key, str(exc))
+            return
+        with self._lock:
+            if cmd.action is msg.FaultAction.FAIL:
+                self.world.fail(cmd.id)
+            else:
+                self.world.recover(cmd.id)
+        LOG.info("fault injection: %s vehicle %d", cmd.action.value, cmd.id)
+
     def _on_agent_liveliness(self, sample: zenoh.Sample) -> None:
         try:
             vid = self.keys.id_in(str(sample.key_expr), "alive/agent")
@@ -153,6 +169,7 @@ class WorldNode:
         subs = [
             s.declare_subscriber(k.vehicle_control_any, self._on_control),
             s.declare_subscriber(k.agent_state_any, self._on_state),
+            s.declare_subscriber(k.fault_command, self._on_fault),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_liveliness, history=True),
         ]
         measured_pubs = {vid: s.declare_publisher(k.vehicle_measured(vid), express=True) for vid in w.ids}
@@ -186,7 +203,8 @@ class WorldNode:
                     if steps % measure_every == 0:
                         self._update_radio()
                         with self._lock:
-                            ms = [w.measurement(vid) for vid in w.ids]
+                            # A failed vehicle's radio is dead: its agent hears nothing.
+                            ms = [w.measurement(vid) for vid in w.ids if not w.is_failed(vid)]
                         for m in ms:
                             measured_pubs[m.id].put(msg.encode_vehicle_measurement(m))
                     if steps % truth_every == 0:

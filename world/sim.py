@@ -125,13 +125,16 @@ class World:
 
     def fail(self, vehicle_id: int) -> None:
         """Radio dead and the vehicle leaves the formation: it lands in place."""
-        self._failed.add(vehicle_id)
         i = self._index(vehicle_id)
+        self._failed.add(vehicle_id)
         self.status[i] = VehicleStatus.FAILED
 
     def recover(self, vehicle_id: int) -> None:
-        self._failed.discard(vehicle_id)
+        """Radio back; the vehicle waits, landed, for its agent to take it off again."""
         i = self._index(vehicle_id)
+        if vehicle_id not in self._failed:
+            return
+        self._failed.discard(vehicle_id)
         self._last_command_t[i] = None
         self.status[i] = VehicleStatus.LANDED if self.fleet.pos[i, 2] <= 0.0 else VehicleStatus.LANDING
 

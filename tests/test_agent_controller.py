@@ -1,0 +1,138 @@
+"""The agent's pure controller: mode machine, command order, joining, failures."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from uavswarm.agent.controller import (
+    AgentConfig,
+    AgentController,
+    Measurement,
+    Neighbour,
+    command_order,
+    joining_phase,
+)
+from uavswarm.common.messages import AgentMode, AgentState, FormationCommand
+from uavswarm.core.formation import Formation, Shape
+
+CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
+
+
+def cmd(epoch: int, formation: Formation = CIRCLE) -> FormationCommand:
+    return FormationCommand(epoch=epoch, formation=formation)
+
+
+def meas(z: float, airborne: bool = True, xy: tuple[float, float] = (0.5, 0.0)) -> Measurement:
+    return Measurement(t=0.0, pos=(xy[0], xy[1], z), vel=(0.0, 0.0, 0.0), airborne=airborne)
+
+
+def peer(i: int, phase: float, mode: AgentMode = AgentMode.IN_FORMATION) -> Neighbour:
+    state = AgentState(
+        id=i,
+        t=0.0,
+        pos=(0.0, 0.0, 0.8),
+        vel=(0, 0, 0),
+        phase=phase,
+        mode=mode,
+        ref=(0.0, 0.0, 0.8),
+        command=cmd(1),
+    )
+    return Neighbour(state=state, heard_at=0.0)
+
+
+def test_newer_epochs_win_and_ties_are_ordered_by_content() -> None:
+    a = AgentController(AgentConfig(id=1))
+    assert a.offer_command(cmd(5))
+    assert not a.offer_command(cmd(4))
+    line = cmd(5, Formation(shape=Shape.LINE, radius=0.8, alpha=0.3))
+    b = AgentController(AgentConfig(id=2))
+    # Two operators, same epoch, arriving in opposite orders: both agents end on the same one.
+    a.offer_command(line)
+    b.offer_command(line)
+    b.offer_command(cmd(5))
+    assert a.command == b.command == max(cmd(5), line, key=command_order)
+
+
+def test_command_learned_from_a_peer() -> None:
+    a = AgentController(AgentConfig(id=3))
+    out = a.step(0.0, meas(0.0, airborne=False), {1: peer(1, 0.0)})
+    assert a.command == cmd(1) and out.state is not None and out.state.epoch == 1
+
+
+@pytest.mark.parametrize(
+    ("bearing", "phases", "fixed", "expected"),
+    [
+        (0.3, [], None, 0.3),
+        (0.3, [0.0, math.pi], None, math.pi / 2),  # the gap (0, pi) holds the bearing
+        (-0.3, [0.0, math.pi], None, -math.pi / 2),
+        (0.0, [0.0], None, math.pi),  # on a taken phase: the middle of the only gap
+        (3.0, [1.0], math.pi, (1.0 + math.pi) / 2),  # the fixed node bounds the gap
+    ],
+)
+def test_joining_phase(bearing: float, phases: list[float], fixed: float | None, expected: float) -> None:
+    assert math.cos(joining_phase(bearing, phases, fixed) - expected) == pytest.approx(1.0)
+
+
+def fly_to_formation(a: AgentController, t0: float = 0.0) -> float:
+    t = t0
+    a.step(t, meas(0.0, airborne=False), {})
+    assert a.mode is AgentMode.TAKING_OFF
+    z = 0.0
+    while a.mode is not AgentMode.HOVERING:
+        t += 0.01
+        z = min(0.8, z + 0.005)
+        a.step(t, meas(z), {})
+        assert t < t0 + 10.0
+    return t
+
+
+def test_mode_machine_takes_off_hovers_and_enters_formation() -> None:
+    a = AgentController(AgentConfig(id=1))
+    t = fly_to_formation(a)
+    a.offer_command(cmd(1))
+    out = a.step(t + 0.01, meas(0.8), {2: peer(2, 0.0)})
+    assert a.mode is AgentMode.IN_FORMATION
+    # Bearing of (0.5, 0) from the target is 0, taken by peer 2: it takes the other side.
+    assert a.phase is not None and abs(abs(a.phase) - math.pi) < 0.05
+    assert out.u is not None
+
+
+def test_vehicle_on_the_ground_under_a_flying_agent_takes_off_again() -> None:
+    a = AgentController(AgentConfig(id=1))
+    t = fly_to_formation(a)
+    a.offer_command(cmd(1))
+    a.step(t + 0.01, meas(0.8), {})
+    assert a.mode is AgentMode.IN_FORMATION
+    a.step(t + 0.02, meas(0.0, airborne=False), {})
+    assert a.mode is AgentMode.TAKING_OFF and a.phase is None
+
+
+def test_frozen_agent_picks_a_free_phase_on_resume() -> None:
+    a = AgentController(AgentConfig(id=1))
+    t = fly_to_formation(a)
+    a.offer_command(cmd(1))
+    a.step(t + 0.01, meas(0.8), {})
+    old = a.phase
+    assert old is not None
+    # Frozen for 3 s; the others now use old +- 0 and old + pi.
+    t += 3.0
+    a.step(t, meas(0.8), {})
+    assert a.phase is None  # listening first
+    a.step(t + 0.01, meas(0.8), {2: peer(2, old), 3: peer(3, old + math.pi)})
+    assert (
+        a.phase is not None
+        and min(abs(math.remainder(a.phase - p, 2 * math.pi)) for p in (old, old + math.pi)) > 1.0
+    )
+
+
+def test_landing_on_request_then_done() -> None:
+    a = AgentController(AgentConfig(id=1))
+    t = fly_to_formation(a)
+    a.request_landing()
+    out = a.step(t + 0.01, meas(0.8), {})
+    assert a.mode is AgentMode.LANDING and not out.done
+    out = a.step(t + 0.02, meas(0.0, airborne=False), {})
+    assert a.mode is AgentMode.LANDED and out.done and out.u is None
+    assert a.step(t + 0.03, None, {}).done

@@ -174,7 +174,7 @@ class AgentController:
                 ref,
                 (0.0, 0.0, 0.0),
                 dt,
-                extra_accel_xy=(rep[0], rep[1]),
+                repulsion=rep,
                 integrate=measurement.airborne and err < self.config.integrate_within,
             )
         state = AgentState(

@@ -103,13 +103,16 @@ class PositionController:
         ref_pos: Vec3,
         ref_vel: Vec3,
         dt: float,
-        extra_accel_xy: tuple[float, float] = (0.0, 0.0),
+        repulsion: tuple[float, float, float] = (0.0, 0.0, 0.0),
         integrate: bool = True,
     ) -> tuple[float, float, float, float]:
         """U = U_eq + K(X_ref - X) - K_I z, plus eq. (22), saturated.
 
-        ``extra_accel_xy`` is the repulsive force F_rep_i of eq. (21) [m/s^2]; it
-        enters as [-F_y/g, F_x/g, 0, 0] on the attitude commands, eq. (22).
+        ``repulsion`` is the repulsive force F_rep_i of eq. (21) [m/s^2]. Its x-y
+        part enters as [-F_y/g, F_x/g, 0, 0] on the attitude commands, eq. (22).
+        Its z part, which eq. (22) drops because the paper's robots share one
+        altitude, is added to the thrust as m F_z: it keeps a robot taking off or
+        landing from flying into one above or below it.
         """
         err = [
             pos[0] - ref_pos[0],
@@ -132,8 +135,9 @@ class PositionController:
             for col in range(3):
                 acc += ki[row, col] * z[col]
             u[row] = -acc
-        u[0] += -extra_accel_xy[1] / G
-        u[1] += extra_accel_xy[0] / G
+        u[0] += -repulsion[1] / G
+        u[1] += repulsion[0] / G
+        u[3] += self.vehicle.mass * repulsion[2]
         tilt = self.vehicle.max_tilt
         roll = min(tilt, max(-tilt, u[0]))
         pitch = min(tilt, max(-tilt, u[1]))

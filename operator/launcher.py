@@ -48,19 +48,38 @@ class LocalSwarm:
 
     def __enter__(self) -> LocalSwarm:
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        net = as_argv(self.net)
-        self._spawn(
-            "world", ["-m", "uavswarm.world.cli", "--agents", str(self.agents), *net, *self.world_args]
-        )
+        self.start_world()
         for i in range(1, self.agents + 1):
-            self._spawn(f"agent-{i}", ["-m", "uavswarm.agent.cli", "--id", str(i), *net, *self.agent_args])
+            self.start_agent(i)
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    def _spawn(self, name: str, args: list[str]) -> None:
-        log_path = self.out_dir / f"{name}.log"
+    def start_world(self) -> Child:
+        """Start a world (again, after one died: its vehicles start landed)."""
+        args = [
+            "-m",
+            "uavswarm.world.cli",
+            "--agents",
+            str(self.agents),
+            *as_argv(self.net),
+            *self.world_args,
+        ]
+        return self._spawn("world", args)
+
+    def start_agent(self, agent_id: int) -> Child:
+        """Start agent ``agent_id`` (again, after it died)."""
+        args = ["-m", "uavswarm.agent.cli", "--id", str(agent_id), *as_argv(self.net), *self.agent_args]
+        return self._spawn(f"agent-{agent_id}", args)
+
+    def child(self, name: str) -> Child:
+        """The newest process started under ``name``."""
+        return [c for c in self.children if c.name == name][-1]
+
+    def _spawn(self, name: str, args: list[str]) -> Child:
+        generation = sum(1 for c in self.children if c.name == name)
+        log_path = self.out_dir / (f"{name}.log" if generation == 0 else f"{name}.{generation}.log")
         log_file = log_path.open("wb")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         proc = subprocess.Popen(
@@ -71,26 +90,33 @@ class LocalSwarm:
             start_new_session=True,
             env=env,
         )
-        self.children.append(Child(name=name, process=proc, log_path=log_path, log_file=log_file))
+        child = Child(name=name, process=proc, log_path=log_path, log_file=log_file)
+        self.children.append(child)
         LOG.debug("started %s (pid %d)", name, proc.pid)
+        return child
 
     @property
     def agent_children(self) -> list[Child]:
-        return [c for c in self.children if c.name.startswith("agent-")]
-
-    @property
-    def world_child(self) -> Child:
-        return next(c for c in self.children if c.name == "world")
+        """The newest process of each agent."""
+        names = sorted(
+            {c.name for c in self.children if c.name.startswith("agent-")}, key=lambda n: int(n[6:])
+        )
+        return [self.child(n) for n in names]
 
     def crashed(self) -> list[Child]:
-        """Children that exited on their own while they should be running."""
-        return [c for c in self.children if c.process.poll() is not None]
+        """Newest processes that exited on their own while they should be running."""
+        names = {c.name for c in self.children}
+        return [self.child(n) for n in sorted(names) if self.child(n).process.poll() is not None]
 
     def stop(self, timeout: float = 20.0) -> dict[str, int]:
-        """SIGTERM the agents (they land and exit), then the world; SIGKILL stragglers."""
+        """SIGTERM the agents (they land and exit), then the world; SIGKILL stragglers.
+
+        Returns the exit status of each process that was still running.
+        """
         codes: dict[str, int] = {}
-        self._terminate(self.agent_children, timeout, codes)
-        self._terminate([c for c in self.children if c.name == "world"], 5.0, codes)
+        running = [c for c in self.children if c.process.poll() is None]
+        self._terminate([c for c in running if c.name != "world"], timeout, codes)
+        self._terminate([c for c in running if c.name == "world"], 5.0, codes)
         for c in self.children:
             c.log_file.close()
         return codes
@@ -98,8 +124,7 @@ class LocalSwarm:
     @staticmethod
     def _terminate(children: list[Child], timeout: float, codes: dict[str, int]) -> None:
         for c in children:
-            if c.process.poll() is None:
-                c.process.send_signal(signal.SIGTERM)
+            c.process.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + timeout
         for c in children:
             try:
@@ -113,7 +138,8 @@ class LocalSwarm:
     def tail_logs(self, lines: int = 30) -> str:
         out = []
         for c in self.children:
-            c.log_file.flush()
+            if not c.log_file.closed:
+                c.log_file.flush()
             text = c.log_path.read_text(errors="replace").splitlines()[-lines:]
             out.append(
                 f"--- {c.name} (pid {c.pid}, exit {c.process.poll()}) {c.log_path}\n" + "\n".join(text)

@@ -40,6 +40,12 @@ def test_lqr_weights_validation() -> None:
         LqrWeights(r=(1.0, 1.0, 0.0, 1.0))
 
 
+def test_vertical_repulsion_enters_the_thrust() -> None:
+    ctrl = PositionController(design_lqr())
+    _, _, _, thrust = ctrl.update((0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, repulsion=(0.0, 0.0, -2.0))
+    assert thrust == pytest.approx(MAMBO.mass * (G - 2.0))
+
+
 def test_hover_command_is_u_eq() -> None:
     ctrl = PositionController(design_lqr())
     u = ctrl.update((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), 0.01)
@@ -63,11 +69,11 @@ def test_position_error_gives_eq_7_signs_and_saturation() -> None:
 def test_repulsion_eq_22_mapping() -> None:
     ctrl = PositionController(design_lqr())
     roll, pitch, _, _ = ctrl.update(
-        (0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, extra_accel_xy=(0.5, 0.0)
+        (0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, repulsion=(0.5, 0.0, 0.0)
     )
     assert pitch == pytest.approx(0.5 / G)
     roll, pitch, _, _ = ctrl.update(
-        (0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, extra_accel_xy=(0.0, 0.5)
+        (0, 0, 1), (0, 0, 0), (0, 0, 1), (0, 0, 0), 0.0, repulsion=(0.0, 0.5, 0.0)
     )
     assert roll == pytest.approx(-0.5 / G)
 

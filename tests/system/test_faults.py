@@ -1,0 +1,273 @@
+"""Fault injection with real processes (issue #3): SIGKILL, SIGSTOP, world loss,
+late joiners, fail/recover, the paper's scenario 1, a killed operator."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from uavswarm.common.messages import AgentMode, VehicleStatus
+from uavswarm.core.constants import RHO_C
+from uavswarm.core.formation import Formation, Shape, expected_spacing
+from uavswarm.core.metrics import min_pairwise_distance
+from uavswarm.operator.observer import SwarmObserver
+
+from .conftest import BIN, RunningSwarm, operator_cli, wait_for
+from .test_operator_cli import spaced
+
+pytestmark = pytest.mark.system
+
+CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
+LINE = Formation(shape=Shape.LINE, radius=0.8, alpha=0.785)
+
+
+def min_distance(obs: SwarmObserver, since: float = 0.0) -> float:
+    """Minimum pairwise distance of airborne vehicles in the recorded truth [m]."""
+    best = math.inf
+    for s in list(obs.truth_log):
+        if s.received < since:
+            continue
+        air = [v.pos for v in s.truth.vehicles if v.pos[2] > 0.05]
+        if len(air) >= 2:
+            best = min(best, min_pairwise_distance(air))
+    return best
+
+
+def put(swarm: RunningSwarm, *args: str) -> None:
+    r = operator_cli(*args, "--swarm", swarm.name)
+    assert r.returncode == 0, r.stderr
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / 100.0  # utime + stime, clock ticks
+
+
+@pytest.mark.parametrize(
+    ("formation", "victim"),
+    [(CIRCLE, 3), (LINE, 1)],
+    ids=["circle-kill-3", "line-kill-1"],
+)
+def test_sigkill_then_restart(
+    start_swarm: Callable[..., RunningSwarm], swarm_name: str, formation: Formation, victim: int
+) -> None:
+    swarm = start_swarm(5, swarm_name)
+    obs = swarm.observer
+    args = ["set-formation", formation.shape.value, "--radius", "0.8"]
+    if formation.shape is Shape.LINE:
+        args += ["--alpha", str(formation.alpha)]
+    put(swarm, *args)
+    swarm.wait(spaced(formation, 5), 30.0, "five evenly spaced")
+    t_kill = time.monotonic()
+    swarm.local.child(f"agent-{victim}").process.send_signal(signal.SIGKILL)
+
+    # Survivors drop it (liveliness) and re-space for N = 4 within 15 s.
+    swarm.wait(
+        lambda o: (
+            all(victim not in s.neighbours for s in o.live_states().values()) and len(o.live_states()) == 4
+        ),
+        2.0,
+        f"survivors drop agent {victim}",
+    )
+    swarm.wait(
+        spaced(formation, 4), 15.0, f"four evenly spaced (lambda {expected_spacing(formation, 4):.3f})"
+    )
+    assert time.monotonic() - t_kill < 16.0
+    swarm.wait(
+        lambda o: o.vehicle_status(victim) in (VehicleStatus.LANDING, VehicleStatus.LANDED),
+        2.0,
+        "the dead agent's vehicle landing by itself",
+    )
+
+    # The same agent started again: it learns the formation from its peers within 1 s
+    # of its first state, takes off, and all five re-space within 20 s.
+    swarm.local.start_agent(victim)
+    swarm.wait(lambda o: victim in o.live_states(), 60.0, "restarted agent publishing")
+    first = time.monotonic()
+    epoch = max(s.epoch for s in obs.live_states().values())
+    swarm.wait(
+        lambda o: o.live_states().get(victim) is not None and o.live_states()[victim].epoch == epoch,
+        1.0,
+        "restarted agent adopts the current formation",
+    )
+    assert time.monotonic() - first <= 1.0
+    swarm.wait(lambda o: o.live_states()[victim].mode is AgentMode.IN_FORMATION, 15.0, "rejoined")
+    swarm.wait(spaced(formation, 5), 20.0, "five evenly spaced again")
+    assert min_distance(obs) > RHO_C
+    assert not swarm.local.crashed(), [c.name for c in swarm.local.crashed()]
+
+
+def test_sigstop_then_sigcont(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
+    swarm = start_swarm(4, swarm_name)
+    put(swarm, "set-formation", "circle")
+    swarm.wait(spaced(CIRCLE, 4), 30.0, "four evenly spaced")
+    frozen = swarm.local.child("agent-2").process
+    frozen.send_signal(signal.SIGSTOP)
+    try:
+        t0 = time.monotonic()
+        swarm.wait(
+            lambda o: all(2 not in s.neighbours for i, s in o.live_states().items() if i != 2),
+            1.0,
+            "peers drop the frozen agent within 1 s",
+        )
+        assert time.monotonic() - t0 <= 1.0
+        swarm.wait(spaced(CIRCLE, 3), 15.0, "three evenly spaced")
+        swarm.wait(
+            lambda o: o.vehicle_status(2) in (VehicleStatus.LANDING, VehicleStatus.LANDED),
+            2.0,
+            "the frozen agent's vehicle lands itself",
+        )
+    finally:
+        frozen.send_signal(signal.SIGCONT)
+    swarm.wait(spaced(CIRCLE, 4), 25.0, "four evenly spaced after SIGCONT")
+    assert frozen.poll() is None  # the same process came back
+    assert min_distance(swarm.observer) > RHO_C
+
+
+def test_world_killed_and_restarted(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
+    swarm = start_swarm(4, swarm_name)
+    put(swarm, "set-formation", "circle")
+    swarm.wait(spaced(CIRCLE, 4), 30.0, "four evenly spaced")
+    swarm.local.child("world").process.send_signal(signal.SIGKILL)
+    swarm.wait(lambda o: not o.world_alive, 2.0, "world gone")
+    agents = [c.process.pid for c in swarm.local.agent_children]
+    cpu0 = [cpu_seconds(p) for p in agents]
+    t0 = time.monotonic()
+    wait_for(lambda: time.monotonic() - t0 >= 3.0, 4.0, "three seconds without a world")
+    cpu = [cpu_seconds(p) - c for p, c in zip(agents, cpu0, strict=True)]
+    assert all(c < 1.0 for c in cpu), f"agents spin without a world: {cpu} s of CPU in 3 s"
+    for c in swarm.local.agent_children:
+        assert c.process.poll() is None, f"{c.name} exited without a world"
+        assert "world gone" in c.log_path.read_text()
+    swarm.local.start_world()
+    swarm.wait(lambda o: o.world_alive, 60.0, "new world")
+    swarm.wait(spaced(CIRCLE, 4), 40.0, "four evenly spaced with the new world")
+    since = swarm.observer.truth.received if swarm.observer.truth else 0.0
+    assert min_distance(swarm.observer, since) > RHO_C
+
+
+def test_fail_and_recover_commands(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
+    swarm = start_swarm(4, swarm_name)
+    put(swarm, "set-formation", "circle")
+    swarm.wait(spaced(CIRCLE, 4), 30.0, "four evenly spaced")
+    r = operator_cli("fail", "2", "--swarm", swarm.name)
+    assert r.returncode == 0 and "status failed" in r.stdout, r.stderr
+    swarm.wait(spaced(CIRCLE, 3), 15.0, "three evenly spaced")
+    swarm.wait(
+        lambda o: o.truth is not None and all(2 not in link for link in o.truth.truth.links),
+        1.0,
+        "no radio link to the failed vehicle",
+    )
+    swarm.wait(
+        lambda o: next(v for v in o.truth.truth.vehicles if v.id == 2).pos[2] < 0.05,
+        5.0,
+        "the failed vehicle landed, out of the formation plane",
+    )
+    r = operator_cli("recover", "2", "--swarm", swarm.name)
+    assert r.returncode == 0, r.stderr
+    swarm.wait(spaced(CIRCLE, 4), 20.0, "four evenly spaced after recover")
+    assert min_distance(swarm.observer) > RHO_C
+    for bad in (["fail", "0"], ["fail", "x"], ["recover", "-1"], ["fail", "1.5"]):
+        r = operator_cli(*bad, "--swarm", swarm.name)
+        assert r.returncode == 2 and "ID must be a positive integer" in r.stderr, (bad, r.stderr)
+    r = operator_cli("fail", "9", "--swarm", swarm.name)
+    assert r.returncode == 2 and "no vehicle 9" in r.stderr
+
+
+def test_conflicting_commands_end_on_one(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
+    swarm = start_swarm(4, swarm_name)
+    cmds = [
+        [str(BIN / "operator"), "set-formation", *a, "--swarm", swarm.name]
+        for a in (["circle", "--radius", "0.7"], ["line", "--alpha", "0.3"])
+    ]
+    procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in cmds]
+    for p in procs:
+        p.communicate(timeout=60)
+        assert p.returncode == 0
+
+    def agreed(o: SwarmObserver) -> bool:
+        states = o.live_states()
+        return len(states) == 4 and len({s.command for s in states.values()}) == 1
+
+    swarm.wait(agreed, 3.0, "every agent on the same command")
+    states = swarm.observer.live_states().values()
+    newest = max(s.epoch for s in states)
+    assert all(s.epoch == newest for s in states)
+
+
+def test_paper_scenario_1(swarm_name: str, tmp_path: Path) -> None:
+    """Fig. 7: 1.13 m with four, 1.39 m with three after UAV 1 leaves, 1.13 m when it returns."""
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [
+            str(BIN / "operator"),
+            "up",
+            "--agents",
+            "4",
+            "--scenario",
+            "paper-1",
+            "--json",
+            "--out",
+            str(out),
+            "--swarm",
+            swarm_name,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        stdin=subprocess.DEVNULL,
+    )
+    try:
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        report = json.loads(proc.stdout)
+        phases = report["phases"]
+        assert [p["label"] for p in phases] == ["circle", "fail 1", "recover 1"]
+        for p, n, lam in zip(phases, (4, 3, 4), (1.131, 1.386, 1.131), strict=True):
+            assert p["agents"] == n
+            assert p["expected_spacing"] == pytest.approx(lam, abs=5e-4)
+            assert all(abs(d - lam) <= 0.05 * lam for d in p["adjacent_distances"]), p
+            assert p["settle_time"] is not None
+        assert report["min_distance"] > RHO_C and report["passed"] is True
+    except AssertionError:
+        print(proc.stderr[-4000:])
+        for log in sorted(out.glob("*.log")):
+            print(f"--- {log.name}\n" + "\n".join(log.read_text().splitlines()[-30:]))
+        raise
+
+
+def test_killed_operator_leaves_last_formation(
+    start_swarm: Callable[..., RunningSwarm], swarm_name: str
+) -> None:
+    swarm = start_swarm(4, swarm_name)
+    scenario = subprocess.Popen(
+        [str(BIN / "operator"), "scenario", "paper-2", "--swarm", swarm.name],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        line = Formation(shape=Shape.LINE, radius=0.8, alpha=math.pi / 4)
+        swarm.wait(
+            lambda o: any(
+                s.command is not None and s.command.formation.shape is Shape.LINE
+                for s in o.live_states().values()
+            ),
+            45.0,
+            "the scenario's line command",
+        )
+        scenario.send_signal(signal.SIGKILL)
+        scenario.wait(10)
+        swarm.wait(spaced(line, 4), 15.0, "four in the line")
+        t0 = time.monotonic()
+        wait_for(lambda: time.monotonic() - t0 > 3.0, 5.0, "three more seconds")
+        assert spaced(line, 4)(swarm.observer), "the swarm left the last commanded formation"
+    finally:
+        if scenario.poll() is None:
+            scenario.kill()
+            scenario.wait()

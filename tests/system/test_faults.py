@@ -28,16 +28,30 @@ CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
 LINE = Formation(shape=Shape.LINE, radius=0.8, alpha=0.785)
 
 
-def min_distance(obs: SwarmObserver, since: float = 0.0) -> float:
+class Closest(float):
+    """A distance [m] that says when and between whom it happened."""
+
+    where: str = ""
+
+    def __repr__(self) -> str:
+        return f"{float(self):.3f} m ({self.where})"
+
+
+def min_distance(obs: SwarmObserver, since: float = 0.0) -> Closest:
     """Minimum pairwise distance of airborne vehicles in the recorded truth [m]."""
-    best = math.inf
+    best, where = math.inf, "no sample"
     for s in list(obs.truth_log):
         if s.received < since:
             continue
-        air = [v.pos for v in s.truth.vehicles if v.pos[2] > 0.05]
-        if len(air) >= 2:
-            best = min(best, min_pairwise_distance(air))
-    return best
+        air = [v for v in s.truth.vehicles if v.pos[2] > 0.05]
+        if len(air) >= 2 and min_pairwise_distance([v.pos for v in air]) < best:
+            best = min_pairwise_distance([v.pos for v in air])
+            where = f"t={s.truth.t:.2f} s: " + ", ".join(
+                f"{v.id} {v.status.value} ({v.pos[0]:.2f}, {v.pos[1]:.2f}, {v.pos[2]:.2f})" for v in air
+            )
+    c = Closest(best)
+    c.where = where
+    return c
 
 
 def put(swarm: RunningSwarm, *args: str) -> None:

@@ -196,6 +196,7 @@ class AgentController:
     def _leave_formation_slot(self, now: float) -> None:
         self.phase = None
         self._join_deadline = now + JOIN_WAIT
+        self._hold_xy = None  # hold where the vehicle is while listening
 
     def _pick_phase(self, now: float, m: Measurement, peers: list[tuple[int, float]]) -> None:
         """Choose the phase with which to (re)join: see ``joining_phase``.
@@ -265,7 +266,9 @@ class AgentController:
             fixed = self.config.law.fixed_phase(formation)
             x, y = map_phase(formation, self.phase, fixed if fixed is not None else math.pi)
         else:
-            x, y = self._hold_xy if self._hold_xy is not None else (m.pos[0], m.pos[1])
+            if self._hold_xy is None:
+                self._hold_xy = (m.pos[0], m.pos[1])
+            x, y = self._hold_xy
         if self.mode is AgentMode.LANDING:
             target_z = -0.2  # below ground, so that the vehicle settles with low thrust
         elif self.mode is AgentMode.LANDED:

@@ -118,8 +118,9 @@ def test_frozen_agent_picks_a_free_phase_on_resume() -> None:
     assert old is not None
     # Frozen for 3 s; the others now use old +- 0 and old + pi.
     t += 3.0
-    a.step(t, meas(0.8), {})
-    assert a.phase is None  # listening first
+    out = a.step(t, meas(0.8, xy=(0.1, 0.7)), {})
+    assert a.phase is None  # listening first, holding where it is
+    assert out.state is not None and out.state.ref[:2] == pytest.approx((0.1, 0.7))
     a.step(t + 0.01, meas(0.8), {2: peer(2, old), 3: peer(3, old + math.pi)})
     assert (
         a.phase is not None

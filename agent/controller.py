@@ -34,20 +34,33 @@ def command_order(cmd: FormationCommand) -> tuple[object, ...]:
 def joining_phase(bearing: float, phases: list[float], fixed_phase: float | None) -> float:
     """The phase of a robot entering a formation.
 
-    Alone, it is the bearing of the vehicle from the target, the paper's natural
-    initial phase. Otherwise it is the middle of the gap, between the phases in
-    use (the fixed node included), that contains the bearing: it never lands on
-    a phase already taken, and it stays on the robot's own side of the circle.
+    The paper's natural initial phase is the bearing of the vehicle from the
+    target, and it is kept when it is free: at least delta = pi / (n + 1) from
+    every phase in use (the fixed node included; n counts them and the robot),
+    about half the spacing the formation will settle to. Otherwise the robot
+    takes the point of the gap that holds its bearing nearest to the bearing and
+    delta from both ends (the gap's middle if the gap is narrower than 2 delta).
+    So it never takes a slot already taken, and it never goes around to the far
+    side of the circle, which would send it across the formation.
     """
     nodes = sorted(p % TWO_PI for p in [*phases, *([fixed_phase] if fixed_phase is not None else [])])
     if not nodes:
         return wrap(bearing)
+    delta = math.pi / (len(nodes) + 2)
     b = bearing % TWO_PI
     for k, start in enumerate(nodes):
         end = nodes[k + 1] if k + 1 < len(nodes) else nodes[0] + TWO_PI
-        if start <= b < end or start <= b + TWO_PI < end:
-            return wrap((start + end) / 2.0)
-    return wrap((nodes[-1] + nodes[0] + TWO_PI) / 2.0)
+        if start <= b < end:
+            offset = b - start
+        elif start <= b + TWO_PI < end:
+            offset = b + TWO_PI - start
+        else:
+            continue
+        width = end - start
+        if width <= 2.0 * delta:
+            return wrap(start + width / 2.0)
+        return wrap(start + min(max(offset, delta), width - delta))
+    return wrap(bearing)  # unreachable: the gaps cover the circle
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,6 +128,9 @@ class AgentController:
     _z_ref: float = 0.0
     _land_requested: bool = False
     _join_deadline: float | None = None
+    _rejoin: bool = False
+    """True when entering a formation already under way (restart, late join, after a
+    freeze or a failure), False when the command that starts it arrives while hovering."""
     _last_ref: Vec3 = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
@@ -195,6 +211,7 @@ class AgentController:
 
     def _leave_formation_slot(self, now: float) -> None:
         self.phase = None
+        self._rejoin = True
         self._join_deadline = now + JOIN_WAIT
         self._hold_xy = None  # hold where the vehicle is while listening
 
@@ -208,8 +225,13 @@ class AgentController:
         if not peers and self._join_deadline is not None and now < self._join_deadline:
             return
         assert self.command is not None
-        fixed = self.config.law.fixed_phase(self.command.formation)
-        self.phase = joining_phase(self._bearing(m), [p for _, p in peers], fixed)
+        if self._rejoin:
+            fixed = self.config.law.fixed_phase(self.command.formation)
+            self.phase = joining_phase(self._bearing(m), [p for _, p in peers], fixed)
+        else:
+            # The formation starts now, for everyone: the paper's natural initial
+            # phase, the bearing from the target (the others are doing the same).
+            self.phase = wrap(self._bearing(m))
         self._join_deadline = None
 
     def _advance_mode(self, now: float, m: Measurement) -> None:
@@ -238,6 +260,9 @@ class AgentController:
             and self._z_ref >= self.config.takeoff_altitude
         ):
             self.mode = AgentMode.HOVERING
+            if self.command is not None:  # a formation under way: join it, listening first
+                self._rejoin = True
+                self._join_deadline = now + JOIN_WAIT
         if self.mode is AgentMode.HOVERING and self.command is not None:
             self.mode = AgentMode.IN_FORMATION
 

@@ -36,6 +36,9 @@ class SimSpec:
     control_rate: float = 100.0
     sample_rate: float = 20.0
     neighbour_timeout: float = 0.3
+    command_delays: tuple[float, ...] = ()
+    """Extra delay of each command at agent i (index i - 1) [s]: the network never
+    delivers a put to every agent in the same tick."""
     lqr: LqrWeights = LqrWeights()
     repulsion: RepulsionParams = RepulsionParams()
 
@@ -64,15 +67,17 @@ def simulate(spec: SimSpec) -> SimResult:
     steps_per_tick = round(world.config.physics_rate / spec.control_rate)
     tick_dt = steps_per_tick * world.dt
     sample_every = max(1, round(spec.control_rate / spec.sample_rate))
-    timeline = list(spec.timeline)
+    delays = list(spec.command_delays) + [0.0] * (spec.agents - len(spec.command_delays))
+    timeline = sorted(
+        ((t + delays[i], i, cmd) for t, cmd in spec.timeline for i in range(spec.agents)), key=lambda e: e[0]
+    )
     result = SimResult()
     ticks = math.ceil(spec.duration / tick_dt)
     for k in range(ticks):
         now = k * tick_dt
         while timeline and timeline[0][0] <= now + 1e-9:
-            _, cmd = timeline.pop(0)
-            for a in agents:
-                a.offer_command(cmd)
+            _, i, cmd = timeline.pop(0)
+            agents[i].offer_command(cmd)
         states: list[AgentState | None] = []
         for idx, agent in enumerate(agents):
             vid = idx + 1

@@ -64,11 +64,14 @@ def test_command_learned_from_a_peer() -> None:
 @pytest.mark.parametrize(
     ("bearing", "phases", "fixed", "expected"),
     [
-        (0.3, [], None, 0.3),
-        (0.3, [0.0, math.pi], None, math.pi / 2),  # the gap (0, pi) holds the bearing
-        (-0.3, [0.0, math.pi], None, -math.pi / 2),
-        (0.0, [0.0], None, math.pi),  # on a taken phase: the middle of the only gap
-        (3.0, [1.0], math.pi, (1.0 + math.pi) / 2),  # the fixed node bounds the gap
+        (0.3, [], None, 0.3),  # alone: the bearing
+        (1.5, [0.0, math.pi], None, 1.5),  # free (delta = pi/4 from both): the bearing
+        (0.3, [0.0, math.pi], None, math.pi / 4),  # too close to 0: delta away from it
+        (-0.3, [0.0, math.pi], None, -math.pi / 4),
+        (0.0, [0.0], None, math.pi / 3),  # on a taken phase: delta = pi/3 past it, not the far side
+        (math.radians(53), [math.radians(46)], None, math.radians(46) + math.pi / 3),
+        (3.0, [1.0], math.pi, math.pi - math.pi / 4),  # delta short of the fixed node
+        (0.5, [0.0, 0.6], None, 0.3),  # a gap narrower than 2 delta: its middle
     ],
 )
 def test_joining_phase(bearing: float, phases: list[float], fixed: float | None, expected: float) -> None:
@@ -80,7 +83,7 @@ def fly_to_formation(a: AgentController, t0: float = 0.0) -> float:
     a.step(t, meas(0.0, airborne=False), {})
     assert a.mode is AgentMode.TAKING_OFF
     z = 0.0
-    while a.mode is not AgentMode.HOVERING:
+    while a.mode not in (AgentMode.HOVERING, AgentMode.IN_FORMATION):
         t += 0.01
         z = min(0.8, z + 0.005)
         a.step(t, meas(z), {})
@@ -94,9 +97,19 @@ def test_mode_machine_takes_off_hovers_and_enters_formation() -> None:
     a.offer_command(cmd(1))
     out = a.step(t + 0.01, meas(0.8), {2: peer(2, 0.0)})
     assert a.mode is AgentMode.IN_FORMATION
-    # Bearing of (0.5, 0) from the target is 0, taken by peer 2: it takes the other side.
-    assert a.phase is not None and abs(abs(a.phase) - math.pi) < 0.05
+    # The command that starts the formation came while hovering: the bearing, as in the paper.
+    assert a.phase is not None and a.phase == pytest.approx(0.0, abs=0.1)
     assert out.u is not None
+
+
+def test_late_joiner_takes_a_free_phase() -> None:
+    a = AgentController(AgentConfig(id=1))
+    a.offer_command(cmd(1))  # known before it is airborne: the formation is under way
+    t = fly_to_formation(a)
+    a.step(t + 0.01, meas(0.8), {2: peer(2, 0.0)})
+    assert a.mode is AgentMode.IN_FORMATION
+    # Bearing 0 is taken by peer 2: it moves delta = pi/3 past it, not to the far side.
+    assert a.phase is not None and a.phase == pytest.approx(math.pi / 3, abs=0.1)
 
 
 def test_vehicle_on_the_ground_under_a_flying_agent_takes_off_again() -> None:
@@ -122,9 +135,9 @@ def test_frozen_agent_picks_a_free_phase_on_resume() -> None:
     assert a.phase is None  # listening first, holding where it is
     assert out.state is not None and out.state.ref[:2] == pytest.approx((0.1, 0.7))
     a.step(t + 0.01, meas(0.8), {2: peer(2, old), 3: peer(3, old + math.pi)})
+    assert a.phase is not None
     assert (
-        a.phase is not None
-        and min(abs(math.remainder(a.phase - p, 2 * math.pi)) for p in (old, old + math.pi)) > 1.0
+        min(abs(math.remainder(a.phase - p, 2 * math.pi)) for p in (old, old + math.pi)) > math.pi / 4 - 0.05
     )
 
 

@@ -45,6 +45,16 @@ def test_default_law_reaches_every_objective(n: int, params: dict[str, float]) -
     assert min_d > RHO_C
 
 
+@pytest.mark.parametrize("order", [(0, 1, 2, 3), (3, 2, 1, 0), (1, 3, 0, 2)])
+def test_staggered_command_delivery_keeps_rho_c(order: tuple[int, ...]) -> None:
+    """A put reaches the agents ticks apart; the formation still starts without a near miss."""
+    tl = paper_scenario_2(altitude=0.9)[:1]
+    r = simulate(SimSpec(agents=4, timeline=tl, duration=25.0, command_delays=tuple(0.01 * k for k in order)))
+    pos, t = r.positions_array(), np.array(r.times)
+    airborne = [k for k in range(len(t)) if np.all(pos[k, :, 2] > 0.05)]
+    assert min(min_pairwise_distance([tuple(p) for p in pos[k]]) for k in airborne) > 2 * RHO_C
+
+
 def test_paper_law_as_printed_fails_n4() -> None:
     """The printed harmonic bound leaves the N = 4 circle uneven (findings, section 1)."""
     settle, _ = run(4, PhaseLaw.named(LawName.PAPER))

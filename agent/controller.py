@@ -22,6 +22,9 @@ FROZEN_GAP = 0.5
 """A gap this long between two ticks means the process was frozen [s]."""
 JOIN_WAIT = 0.5
 """How long a (re)joining agent listens for the phases in use before choosing its own [s]."""
+JOIN_ALTITUDE = 0.5
+"""A robot joining a formation under way leaves its take-off column at this fraction of
+the take-off altitude, climbing the rest of the way to its slot."""
 
 
 def command_order(cmd: FormationCommand) -> tuple[object, ...]:
@@ -254,10 +257,15 @@ class AgentController:
             self._hold_xy = (m.pos[0], m.pos[1])
             self._z_ref = m.pos[2]
             self._controller.reset()
-        elif (
-            self.mode is AgentMode.TAKING_OFF
-            and m.pos[2] > 0.9 * self.config.takeoff_altitude
-            and self._z_ref >= self.config.takeoff_altitude
+        elif self.mode is AgentMode.TAKING_OFF and (
+            (m.pos[2] > 0.9 * self.config.takeoff_altitude and self._z_ref >= self.config.takeoff_altitude)
+            # Joining a formation under way: head for a free slot while still
+            # climbing, rather than climb into the robot that may hover right above.
+            or (
+                self.command is not None
+                and m.airborne
+                and m.pos[2] > JOIN_ALTITUDE * self.config.takeoff_altitude
+            )
         ):
             self.mode = AgentMode.HOVERING
             if self.command is not None:  # a formation under way: join it, listening first

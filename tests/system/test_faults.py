@@ -55,6 +55,15 @@ def min_distance(obs: SwarmObserver, since: float = 0.0) -> Closest:
 
 
 def put(swarm: RunningSwarm, *args: str) -> None:
+    """Put a command once every agent hovers (the faults, not the take-off, are under test)."""
+    swarm.wait(
+        lambda o: (
+            len(o.live_states()) == len(o.alive_agents) > 0
+            and all(s.mode in (AgentMode.HOVERING, AgentMode.IN_FORMATION) for s in o.live_states().values())
+        ),
+        30.0,
+        "every agent hovering",
+    )
     r = operator_cli(*args, "--swarm", swarm.name)
     assert r.returncode == 0, r.stderr
 

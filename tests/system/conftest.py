@@ -7,6 +7,7 @@ it fails, and stops every process it started, by PID.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import subprocess
@@ -41,6 +42,44 @@ def failed(request: pytest.FixtureRequest) -> bool:
 @pytest.fixture
 def swarm_name() -> str:
     return f"t{os.getpid()}-{next(_counter)}"
+
+
+def up_scenario(
+    scenario: str, agents: int, swarm: str, out: Path, *flags: str
+) -> subprocess.CompletedProcess[str]:
+    """``operator up --agents N --scenario NAME --json``, as a user runs it."""
+    return subprocess.run(
+        [
+            str(BIN / "operator"),
+            "up",
+            "--agents",
+            str(agents),
+            "--scenario",
+            scenario,
+            "--json",
+            "--out",
+            str(out),
+            "--swarm",
+            swarm,
+            *flags,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        stdin=subprocess.DEVNULL,
+    )
+
+
+@contextlib.contextmanager
+def logs_on_failure(proc: subprocess.CompletedProcess[str], out: Path) -> Iterator[None]:
+    """Print the operator's stderr and every process log if an assertion fails."""
+    try:
+        yield
+    except AssertionError:
+        print(proc.stderr[-4000:])
+        for log in sorted(out.glob("*.log")):
+            print(f"--- {log.name}\n" + "\n".join(log.read_text().splitlines()[-40:]))
+        raise
 
 
 def operator_cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:

@@ -19,7 +19,7 @@ from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.core.metrics import min_pairwise_distance
 from uavswarm.operator.observer import SwarmObserver
 
-from .conftest import BIN, RunningSwarm, operator_cli, wait_for
+from .conftest import BIN, RunningSwarm, logs_on_failure, operator_cli, up_scenario, wait_for
 from .test_operator_cli import spaced
 
 pytestmark = pytest.mark.system
@@ -228,26 +228,8 @@ def test_conflicting_commands_end_on_one(start_swarm: Callable[..., RunningSwarm
 def test_paper_scenario_1(swarm_name: str, tmp_path: Path) -> None:
     """Fig. 7: 1.13 m with four, 1.39 m with three after UAV 1 leaves, 1.13 m when it returns."""
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [
-            str(BIN / "operator"),
-            "up",
-            "--agents",
-            "4",
-            "--scenario",
-            "paper-1",
-            "--json",
-            "--out",
-            str(out),
-            "--swarm",
-            swarm_name,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        stdin=subprocess.DEVNULL,
-    )
-    try:
+    proc = up_scenario("paper-1", 4, swarm_name, out)
+    with logs_on_failure(proc, out):
         assert proc.returncode == 0, proc.stderr[-3000:]
         report = json.loads(proc.stdout)
         phases = report["phases"]
@@ -258,11 +240,6 @@ def test_paper_scenario_1(swarm_name: str, tmp_path: Path) -> None:
             assert all(abs(d - lam) <= 0.05 * lam for d in p["adjacent_distances"]), p
             assert p["settle_time"] is not None
         assert report["min_distance"] > RHO_C and report["passed"] is True
-    except AssertionError:
-        print(proc.stderr[-4000:])
-        for log in sorted(out.glob("*.log")):
-            print(f"--- {log.name}\n" + "\n".join(log.read_text().splitlines()[-30:]))
-        raise
 
 
 def test_killed_operator_leaves_last_formation(

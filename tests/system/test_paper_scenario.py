@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -12,7 +11,7 @@ import pytest
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import Formation, Shape, expected_spacing
 
-from .conftest import BIN
+from .conftest import logs_on_failure, up_scenario
 
 pytestmark = pytest.mark.system
 
@@ -57,27 +56,8 @@ def _flag(flags: list[str], name: str, default: float) -> float:
 def test_up_runs_paper_scenario_2(n: int, swarm_name: str, tmp_path: Path) -> None:
     flags = CASES[n]
     out = tmp_path / "run"
-    proc = subprocess.run(
-        [
-            str(BIN / "operator"),
-            "up",
-            "--agents",
-            str(n),
-            "--scenario",
-            "paper-2",
-            "--json",
-            "--out",
-            str(out),
-            "--swarm",
-            swarm_name,
-            *flags,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        stdin=subprocess.DEVNULL,
-    )
-    try:
+    proc = up_scenario("paper-2", n, swarm_name, out, *flags)
+    with logs_on_failure(proc, out):
         assert proc.returncode == 0, proc.stderr[-3000:]
         report = json.loads(proc.stdout)
         radius = _flag(flags, "--radius", 0.8)
@@ -102,8 +82,3 @@ def test_up_runs_paper_scenario_2(n: int, swarm_name: str, tmp_path: Path) -> No
         assert report["passed"] is True
         assert f"all {n + 1} processes exited 0" in proc.stderr
         assert (out / "report.json").exists()
-    except AssertionError:
-        print(proc.stderr[-4000:])
-        for log in sorted(out.glob("*.log")):
-            print(f"--- {log.name}\n" + "\n".join(log.read_text().splitlines()[-40:]))
-        raise

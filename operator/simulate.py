@@ -9,17 +9,18 @@ from __future__ import annotations
 
 import math
 import random
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from uavswarm.agent.controller import AgentConfig, AgentController, Measurement, Neighbour
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, VehicleStatus
+from uavswarm.core.formation import Formation
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.position_control import LqrWeights
 from uavswarm.core.radio import RadioParams, delivered
 from uavswarm.core.repulsion import RepulsionParams
+from uavswarm.operator.timelines import ScenarioParams, paper_2
 from uavswarm.world.sim import Layout, World, WorldConfig
 
 
@@ -117,19 +118,14 @@ def paper_scenario_2(
     target: tuple[float, float] = (0.0, 0.0),
     alpha_f: float = math.pi / 4,
     alpha_s: float = 3 * math.pi / 2,
-    times: Sequence[float] = (15.0, 30.0, 50.0),
 ) -> tuple[tuple[float, FormationCommand], ...]:
-    """The timeline of Section VI-C: circle at 15 s, line at 30 s, sector at 50 s."""
-    from uavswarm.core.formation import Formation, Shape
-
-    shapes = ((Shape.CIRCLE, 0.0), (Shape.LINE, alpha_f), (Shape.SECTOR, alpha_s))
+    """The timeline of Section VI-C (operator/timelines.py) as epoch-numbered commands."""
+    params = ScenarioParams(
+        radius=radius, altitude=altitude, target=target, line_alpha=alpha_f, sector_alpha=alpha_s
+    )
+    events = paper_2(params).events
     return tuple(
-        (
-            t,
-            FormationCommand(
-                epoch=k + 1,
-                formation=Formation(shape=s, radius=radius, alpha=a, target=target, altitude=altitude),
-            ),
-        )
-        for k, (t, (s, a)) in enumerate(zip(times, shapes, strict=True))
+        (t, FormationCommand(epoch=k + 1, formation=f))
+        for k, (t, f) in enumerate(events)
+        if isinstance(f, Formation)
     )

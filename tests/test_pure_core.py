@@ -18,6 +18,7 @@ PURE = [
     "uavswarm.agent.controller",
     "uavswarm.world.sim",
     "uavswarm.operator.simulate",
+    "uavswarm.operator.timelines",
     "uavswarm.operator.report",
 ]
 

@@ -78,6 +78,9 @@ class AgentConfig:
     """Speed of the altitude reference during take-off, altitude changes and landing [m/s]."""
     integrate_within: float = 0.4
     """The integral action of eq. (9) runs only while |position error| < this [m]."""
+    max_tracking_error: float | None = 0.2
+    """The LQR sees a horizontal reference at most this far away [m], so a robot far
+    from its slot flies to it at a bounded speed (about 0.5 m/s); None: unbounded."""
 
     def __post_init__(self) -> None:
         if self.id < 1:
@@ -180,11 +183,22 @@ class AgentController:
         self._last_ref = ref
         u: tuple[float, float, float, float] | None = None
         if self.mode is not AgentMode.LANDED:
+            spacing = None
+            if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
+                spacing = min(
+                    (
+                        math.hypot(ref[0] - n.state.ref[0], ref[1] - n.state.ref[1])
+                        for n in neighbours.values()
+                        if n.state.mode is AgentMode.IN_FORMATION
+                    ),
+                    default=None,
+                )
             rep = total_force(
                 measurement.pos,
                 measurement.vel,
                 ((n.state.pos, n.state.vel) for n in neighbours.values()),
                 self.config.repulsion,
+                self.config.repulsion.influence(spacing),
             )
             err = math.dist(measurement.pos, ref)
             u = self._controller.update(
@@ -195,6 +209,7 @@ class AgentController:
                 dt,
                 repulsion=rep,
                 integrate=measurement.airborne and err < self.config.integrate_within,
+                max_error_xy=self.config.max_tracking_error,
             )
         state = AgentState(
             id=self.config.id,
@@ -232,9 +247,9 @@ class AgentController:
             fixed = self.config.law.fixed_phase(self.command.formation)
             self.phase = joining_phase(self._bearing(m), [p for _, p in peers], fixed)
         else:
-            # The formation starts now, for everyone: the paper's natural initial
-            # phase, the bearing from the target (the others are doing the same).
-            self.phase = wrap(self._bearing(m))
+            # The formation starts now, for everyone: the law's initial phase (the
+            # paper's is the bearing from the target; the others do the same).
+            self.phase = wrap(self.config.law.initial_phase(self.command.formation, (m.pos[0], m.pos[1])))
         self._join_deadline = None
 
     def _advance_mode(self, now: float, m: Measurement) -> None:
@@ -283,7 +298,8 @@ class AgentController:
         law = self.config.law
         fixed = law.fixed_phase(self.command.formation)
         rate = law.rate(self.config.id, self.phase, peers, fixed)
-        self.phase = wrap(self.phase + dt * rate)
+        limit = law.max_rate(self.command.formation)
+        self.phase = wrap(self.phase + dt * max(-limit, min(limit, rate)))
 
     def _formation(self) -> Formation | None:
         return self.command.formation if self.command is not None else None

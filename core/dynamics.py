@@ -74,6 +74,13 @@ class QuadrotorModel:
         wn, zeta = vehicle.attitude_bandwidth, vehicle.attitude_damping
         self._kp = wn * wn
         self._kd = 2.0 * zeta * wn
+        self._inv_j = 1.0 / self._j
+        self._att_max = np.array([vehicle.max_tilt, vehicle.max_tilt, np.inf])
+        self._att_min = -self._att_max
+        self._two_pi = 2.0 * np.pi
+        self._inv_two_pi = 1.0 / self._two_pi
+        self._p1 = np.array([1, 2, 0])
+        self._p2 = np.array([2, 0, 1])
 
     def step(
         self, state: FleetState, commands: Array, dt: float, accel_disturbance: Array | None = None
@@ -81,58 +88,67 @@ class QuadrotorModel:
         """Advance ``state`` in place by dt [s] under ``commands`` (n, 4) = U per vehicle.
 
         ``accel_disturbance`` (n, 3) [m/s^2] adds external forces per unit mass (wind).
+        Written for few numpy calls (each costs ~1 us whatever the size): the world
+        and the in-process simulator spend most of their time here.
         """
         v = self.vehicle
         tilt = v.max_tilt
-        # Small arrays: plain ufuncs with out= beat np.clip/np.cross by several times.
-        cmd_att = commands[:, 0:3].copy()
-        np.minimum(cmd_att[:, 0:2], tilt, out=cmd_att[:, 0:2])
-        np.maximum(cmd_att[:, 0:2], -tilt, out=cmd_att[:, 0:2])
+        cmd_att = np.minimum(commands[:, 0:3], self._att_max)
+        np.maximum(cmd_att, self._att_min, out=cmd_att)
         thrust = np.minimum(np.maximum(commands[:, 3], 0.0), v.max_thrust)
+        del tilt
 
         # Onboard attitude loop: PD on the Euler angles, torques Gamma = J (kp e - kd Omega).
-        att_err = cmd_att - state.euler
+        euler, w = state.euler, state.rates
+        att_err = cmd_att - euler
         yaw_err = att_err[:, 2]
-        yaw_err -= 2.0 * np.pi * np.round(yaw_err / (2.0 * np.pi))
-        torque = self._j * (self._kp * att_err - self._kd * state.rates)
-        w = state.rates
+        yaw_err -= self._two_pi * np.round(yaw_err * self._inv_two_pi)
+        # Eq. (5d): J Omega' = -Omega x J Omega + Gamma, divided through by J.
         jw = w * self._j
-        # Eq. (5d): J Omega' = -Omega x J Omega + Gamma.
-        gyro = np.empty_like(w)
-        gyro[:, 0] = w[:, 1] * jw[:, 2] - w[:, 2] * jw[:, 1]
-        gyro[:, 1] = w[:, 2] * jw[:, 0] - w[:, 0] * jw[:, 2]
-        gyro[:, 2] = w[:, 0] * jw[:, 1] - w[:, 1] * jw[:, 0]
-        w += dt * (torque - gyro) / self._j
+        gyro = w[:, self._p1] * jw[:, self._p2]
+        gyro -= w[:, self._p2] * jw[:, self._p1]
+        acc_w = att_err * self._kp
+        acc_w -= w * self._kd
+        acc_w -= gyro * self._inv_j
+        acc_w *= dt
+        w += acc_w
 
         # Eq. (5c) written with Z-Y-X Euler angle rates.
-        phi, theta = state.euler[:, 0], state.euler[:, 1]
+        s = np.sin(euler[:, 0:2])
+        c = np.cos(euler[:, 0:2])
+        sf, cf, st, ct = s[:, 0], c[:, 0], s[:, 1], c[:, 1]
         p, q, r = w[:, 0], w[:, 1], w[:, 2]
-        sf, cf = np.sin(phi), np.cos(phi)
-        ct = np.cos(theta)
-        tt = np.tan(theta)
-        state.euler[:, 0] += dt * (p + sf * tt * q + cf * tt * r)
-        state.euler[:, 1] += dt * (cf * q - sf * r)
-        state.euler[:, 2] += dt * (sf / ct * q + cf / ct * r)
+        yz = sf * q
+        yz += cf * r  # sf q + cf r
+        rates = np.empty_like(euler)
+        rates[:, 0] = p + yz * (st / ct)
+        rates[:, 1] = cf * q - sf * r
+        rates[:, 2] = yz / ct
+        rates *= dt
+        euler += rates
 
         # Eq. (5b): m v' = -m g i3 + R T b3, with R b3 the third column of eq. (4).
-        phi, theta, psi = state.euler[:, 0], state.euler[:, 1], state.euler[:, 2]
-        sf, cf = np.sin(phi), np.cos(phi)
-        st, ct = np.sin(theta), np.cos(theta)
-        sp, cp = np.sin(psi), np.cos(psi)
-        a = thrust / v.mass
-        accel = np.empty_like(state.vel)
-        accel[:, 0] = (cf * st * cp + sf * sp) * a
-        accel[:, 1] = (cf * st * sp - sf * cp) * a
-        accel[:, 2] = cf * ct * a - G
+        s = np.sin(euler)
+        c = np.cos(euler)
+        sf, st, sp = s[:, 0], s[:, 1], s[:, 2]
+        cf, ct, cp = c[:, 0], c[:, 1], c[:, 2]
+        a = thrust * (dt / v.mass)
+        cfst = cf * st
+        dv = np.empty_like(state.vel)
+        dv[:, 0] = (cfst * cp + sf * sp) * a
+        dv[:, 1] = (cfst * sp - sf * cp) * a
+        dv[:, 2] = cf * ct * a
+        dv[:, 2] -= G * dt
         if accel_disturbance is not None:
-            accel += accel_disturbance
-        state.vel += dt * accel
+            dv += accel_disturbance * dt
+        state.vel += dv
         # Eq. (5a).
-        state.pos += dt * state.vel
+        state.pos += state.vel * dt
 
         # Ground contact: a vehicle cannot go below z = 0; resting on the ground it is level.
-        grounded = state.pos[:, 2] <= 0.0
-        if np.any(grounded):
+        z = state.pos[:, 2]
+        if z.min() <= 0.0:
+            grounded = z <= 0.0
             state.pos[grounded, 2] = 0.0
             state.vel[grounded] = 0.0
             resting = grounded & (thrust <= v.hover_thrust)

@@ -114,3 +114,26 @@ def even_phases(n: int, fixed_phase: float | None, offset: float = 0.0) -> list[
     if fixed_phase is None:
         return [wrap(offset + TWO_PI * i / n) for i in range(n)]
     return [wrap(fixed_phase + TWO_PI * i / (n + 1)) for i in range(1, n + 1)]
+
+
+def natural_phase(formation: Formation, xy: tuple[float, float], fixed_phase: float = math.pi) -> float:
+    """The phase whose reference lies nearest the robot at ``xy``: the inverse of ``map_phase``.
+
+    Circle: the bearing from the target, the paper's initial phase (Section IV-B.1).
+    Line: the position s = (p - p_T) . [cos alpha_F, sin alpha_F] along the line,
+    psi = pi tanh(s / (pi R)) (about s / R near the target, and never past the
+    ends), so the robots keep their order along the line and their paths do not cross.
+    Sector: the bearing, psi = atan2, as the paper starts it; eq. (17) compresses it
+    into the sector keeping the robots' angular order.
+    Both are monotone, so two robots never get the same phase by being clipped.
+    """
+    tx, ty = formation.target
+    dx, dy = xy[0] - tx, xy[1] - ty
+    if formation.shape is Shape.CIRCLE:
+        return math.atan2(dy, dx)
+    if formation.shape is Shape.LINE:
+        along = dx * math.cos(formation.alpha) + dy * math.sin(formation.alpha)
+        psi = math.pi * math.tanh(along / (math.pi * formation.radius))
+    else:
+        psi = math.atan2(dy, dx)
+    return wrap(psi + fixed_phase - math.pi)

@@ -25,7 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 
-from uavswarm.core.formation import TWO_PI, Formation, Shape
+from uavswarm.core.formation import TWO_PI, Formation, Shape, natural_phase
 
 PAPER_FIXED_PHASE = math.pi
 """phi_vl = pi, the paper's fixed virtual node (Section IV-B.2)."""
@@ -49,6 +49,16 @@ DEFAULT_GAINS = {
     LawName.RING_UNROLLED: 3.0,
 }
 
+DEFAULT_MAX_SPEED: dict[LawName, float | None] = {
+    LawName.PAPER: None,
+    LawName.PAPER_SELF: None,
+    LawName.RING: None,
+    # The references move at most 0.3 m/s: robots that start far apart, out of
+    # radio range, can otherwise see their references swept past each other faster
+    # than the vehicles follow (docs/formation-laws.md).
+    LawName.RING_UNROLLED: 0.3,
+}
+
 
 @dataclass(frozen=True, slots=True)
 class PhaseLaw:
@@ -60,16 +70,37 @@ class PhaseLaw:
 
     name: LawName = DEFAULT_LAW
     gain: float = 3.0
+    max_speed: float | None = 0.3
+    """Bound on the speed of the reference the phase moves [m/s]: |dphi/dt| <= max_speed / R.
+    None: unbounded, as in the paper."""
 
     @classmethod
     def named(cls, name: LawName | str, gain: float | None = None) -> PhaseLaw:
-        """The law ``name`` with its default gain unless ``gain`` is given."""
+        """The law ``name`` with its default gain and speed bound unless ``gain`` is given."""
         law = LawName(name)
-        return cls(law, DEFAULT_GAINS[law] if gain is None else gain)
+        return cls(law, DEFAULT_GAINS[law] if gain is None else gain, DEFAULT_MAX_SPEED[law])
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.gain) and self.gain > 0.0):
             raise ValueError(f"law gain must be positive and finite, got {self.gain}")
+        if self.max_speed is not None and not (math.isfinite(self.max_speed) and self.max_speed > 0.0):
+            raise ValueError(f"law max_speed must be positive and finite, got {self.max_speed}")
+
+    def max_rate(self, formation: Formation) -> float:
+        """The bound on |dphi/dt| [rad/s] (inf when unbounded)."""
+        return math.inf if self.max_speed is None else self.max_speed / formation.radius
+
+    def initial_phase(self, formation: Formation, xy: tuple[float, float]) -> float:
+        """The phase of a robot at ``xy`` when a formation starts while it hovers.
+
+        The paper's laws take the bearing from the target (Section IV-B); the
+        default law takes ``natural_phase``, the phase whose reference is nearest the
+        robot, which for the line keeps the robots' order along it.
+        """
+        if self.name is LawName.RING_UNROLLED:
+            fixed = self.fixed_phase(formation)
+            return natural_phase(formation, xy, math.pi if fixed is None else fixed)
+        return math.atan2(xy[1] - formation.target[1], xy[0] - formation.target[0])
 
     def fixed_phase(self, formation: Formation) -> float | None:
         """phi_vl of the fixed virtual node, or None for the circle."""

@@ -20,6 +20,9 @@ from uavswarm.core.constants import MAMBO, G, VehicleParams
 
 Vec3 = tuple[float, float, float]
 
+INTEGRAL_LIMIT = 2.0
+"""Bound on each integral state of eq. (9) [m s], so that a long obstruction cannot wind it up."""
+
 
 def linear_model(vehicle: VehicleParams = MAMBO) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """A (6x6) and B (6x4) of eq. (6); B_lin rows give eq. (7)."""
@@ -89,7 +92,7 @@ class PositionController:
 
     gains: LqrGains
     vehicle: VehicleParams = MAMBO
-    integral_limit: float = 2.0
+    integral_limit: float = INTEGRAL_LIMIT
     """Bound on each integral state [m s], so that a long obstruction cannot wind it up."""
     _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
@@ -105,9 +108,11 @@ class PositionController:
         dt: float,
         repulsion: tuple[float, float, float] = (0.0, 0.0, 0.0),
         integrate: bool = True,
+        max_error_xy: float | None = None,
     ) -> tuple[float, float, float, float]:
         """U = U_eq + K(X_ref - X) - K_I z, plus eq. (22), saturated.
 
+        ``max_error_xy`` bounds the horizontal position error the gains see [m].
         ``repulsion`` is the repulsive force F_rep_i of eq. (21) [m/s^2]. Its x-y
         part enters as [-F_y/g, F_x/g, 0, 0] on the attitude commands, eq. (22).
         Its z part, which eq. (22) drops because the paper's robots share one
@@ -122,11 +127,23 @@ class PositionController:
             vel[1] - ref_vel[1],
             vel[2] - ref_vel[2],
         ]
+        if max_error_xy is not None:
+            # A reference far away is followed at a bounded speed: the LQR sees it at
+            # most max_error_xy away (the integral below still sees the true error).
+            e = math.hypot(err[0], err[1])
+            if e > max_error_xy:
+                s = max_error_xy / e
+                err_xy = (err[0] * s, err[1] * s)
+            else:
+                err_xy = (err[0], err[1])
+        else:
+            err_xy = (err[0], err[1])
         if integrate:
             lim = self.integral_limit
             for i in range(3):
                 self._integral[i] = min(lim, max(-lim, self._integral[i] + err[i] * dt))
         ks, ki, z = self.gains.k_state, self.gains.k_int, self._integral
+        err[0], err[1] = err_xy
         u = [0.0, 0.0, 0.0, 0.0]
         for row in range(4):
             acc = 0.0

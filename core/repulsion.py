@@ -27,6 +27,20 @@ class RepulsionParams:
     """Bound on |F_rep_i| [m/s^2]; the tilt saturation would clip it anyway."""
     min_distance: float = 0.05
     """Distances below this are treated as this [m], so that eq. (19) stays finite."""
+    spacing_fraction: float | None = 0.8
+    """When set, the influence distance shrinks to this fraction of the spacing the
+    robot's formation is forming (the distance from its reference to the nearest
+    reference it hears), bounded by ``rho_0_floor`` and ``rho_0``: so the
+    repulsion is zero in the evenly spaced formation and does not fight it when
+    lambda < rho_0.  None: the paper's fixed rho_0."""
+    rho_0_floor: float = 0.25
+    """Smallest influence distance when it follows the spacing [m] (> rho_c)."""
+
+    def influence(self, spacing: float | None) -> float:
+        """The influence distance [m] given the spacing being formed (None: not in formation)."""
+        if self.spacing_fraction is None or spacing is None:
+            return self.rho_0
+        return min(self.rho_0, max(self.rho_0_floor, self.spacing_fraction * spacing))
 
     def __post_init__(self) -> None:
         for name in ("k_rep", "k_rep_v", "max_accel"):
@@ -46,14 +60,20 @@ def potential(rho: float, params: RepulsionParams) -> float:
     return 0.5 * params.k_rep * (1.0 / rho - 1.0 / params.rho_0) ** 2
 
 
-def pair_force(pos_i: Vec3, vel_i: Vec3, pos_j: Vec3, vel_j: Vec3, params: RepulsionParams) -> Vec3:
-    """F~_rep(rho_ij, v_i, v_j), eq. (20), built on F_rep of eq. (19)."""
+def pair_force(
+    pos_i: Vec3, vel_i: Vec3, pos_j: Vec3, vel_j: Vec3, params: RepulsionParams, rho_0: float | None = None
+) -> Vec3:
+    """F~_rep(rho_ij, v_i, v_j), eq. (20), built on F_rep of eq. (19).
+
+    ``rho_0`` overrides ``params.rho_0`` (see ``RepulsionParams.influence``).
+    """
+    r0 = params.rho_0 if rho_0 is None else rho_0
     dx, dy, dz = pos_i[0] - pos_j[0], pos_i[1] - pos_j[1], pos_i[2] - pos_j[2]
     rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if rho > params.rho_0:
+    if rho > r0:
         return 0.0, 0.0, 0.0
     rho = max(rho, params.min_distance)
-    scale = params.k_rep * (1.0 / rho - 1.0 / params.rho_0) / rho**3
+    scale = params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3
     kv = params.k_rep_v
     return (
         scale * dx - kv * (vel_i[0] - vel_j[0]),
@@ -63,12 +83,16 @@ def pair_force(pos_i: Vec3, vel_i: Vec3, pos_j: Vec3, vel_j: Vec3, params: Repul
 
 
 def total_force(
-    pos_i: Vec3, vel_i: Vec3, others: Iterable[tuple[Vec3, Vec3]], params: RepulsionParams
+    pos_i: Vec3,
+    vel_i: Vec3,
+    others: Iterable[tuple[Vec3, Vec3]],
+    params: RepulsionParams,
+    rho_0: float | None = None,
 ) -> Vec3:
     """F_rep_i = sum over heard neighbours of eq. (20), eq. (21), bounded in norm."""
     fx = fy = fz = 0.0
     for pos_j, vel_j in others:
-        px, py, pz = pair_force(pos_i, vel_i, pos_j, vel_j, params)
+        px, py, pz = pair_force(pos_i, vel_i, pos_j, vel_j, params, rho_0)
         fx += px
         fy += py
         fz += pz

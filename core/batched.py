@@ -1,0 +1,177 @@
+"""The control law's formulas over arrays: many robots, many runs at once.
+
+The agent process runs the scalar forms (core/laws.py, core/formation.py,
+core/repulsion.py, core/position_control.py), written in plain floats because
+numpy costs more than it saves on three-element vectors at 100 Hz.  The
+in-process simulator (operator/batchsim.py) runs thousands of flights and needs
+the same formulas over arrays of shape (runs, robots[, heard]).  Each function
+here is the array form of one scalar function, named in its docstring, and
+tests/test_batched.py checks, on random inputs, that the two agree to rounding.
+
+Shapes: ``own`` (..., N) is one value per robot; ``heard`` (..., N, N) holds in
+[..., i, j] what robot i last heard from robot j, valid where ``valid`` is True
+(the diagonal must be False).  Pure code: no clock, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavswarm.core.constants import G, VehicleParams
+from uavswarm.core.formation import TWO_PI, Formation, Shape
+from uavswarm.core.laws import LawName, PhaseLaw
+from uavswarm.core.position_control import LqrGains
+from uavswarm.core.repulsion import RepulsionParams
+
+Array = NDArray[np.float64]
+Mask = NDArray[np.bool_]
+
+
+def wrap(angle: Array) -> Array:
+    """core.formation.wrap over an array: to (-pi, pi]."""
+    a = np.fmod(angle + math.pi, TWO_PI)
+    a = np.where(a <= 0.0, a + TWO_PI, a)
+    return np.asarray(a - math.pi)
+
+
+def ring_rates(own: Array, heard: Array, valid: Mask, fixed_phase: float | None) -> Array:
+    """core.laws.ring_rate for every robot: (gap ahead - gap behind) / 2, gain 1.
+
+    Robot ids are the 1-based indices along the last axis; ties of equal phase
+    are ordered by id, the fixed node counting as the largest id.
+    """
+    n = own.shape[-1]
+    forward = np.mod(heard - own[..., :, None], TWO_PI)
+    ids = np.arange(n)
+    lower = ids[None, :] < ids[:, None]  # [i, j]: j has the lower id
+    forward = np.where((forward == 0.0) & lower, TWO_PI, forward)
+    ahead = np.where(valid, forward, TWO_PI).min(axis=-1)
+    behind = np.where(valid, TWO_PI - forward, TWO_PI).min(axis=-1)
+    if fixed_phase is not None:
+        f = np.mod(fixed_phase - own, TWO_PI)
+        ahead = np.minimum(ahead, f)
+        behind = np.minimum(behind, TWO_PI - f)
+    return np.asarray((ahead - behind) / 2.0)
+
+
+def kuramoto_rates(
+    own: Array, heard: Array, valid: Mask, fixed_phase: float | None, *, count_self: bool
+) -> Array:
+    """core.laws.kuramoto_rate for every robot: eq. (13) or (15), gain 1."""
+    count = valid.sum(axis=-1) + (0 if fixed_phase is None else 1)
+    harmonics = (count + 1) // 2 if count_self else count // 2
+    diff = own[..., :, None] - heard
+    top = int(harmonics.max()) if harmonics.size else 0
+    total = np.zeros(own.shape)
+    for m in range(1, top + 1):
+        use = harmonics >= m
+        term = np.where(valid, np.sin(m * diff), 0.0).sum(axis=-1)
+        if fixed_phase is not None:
+            term = term + np.sin(m * (own - fixed_phase))
+        total += np.where(use, term / m, 0.0)
+    return np.asarray(np.where(count > 0, total / np.maximum(count, 1), 0.0))
+
+
+def phase_rates(law: PhaseLaw, own: Array, heard: Array, valid: Mask, fixed_phase: float | None) -> Array:
+    """PhaseLaw.rate for every robot [rad/s]."""
+    if law.name in (LawName.PAPER, LawName.PAPER_SELF):
+        rates = kuramoto_rates(own, heard, valid, fixed_phase, count_self=law.name is LawName.PAPER_SELF)
+    else:
+        rates = ring_rates(own, heard, valid, fixed_phase)
+    return np.asarray(law.gain * rates)
+
+
+def map_phases(formation: Formation, phases: Array, fixed_phase: float = math.pi) -> Array:
+    """core.formation.map_phase for every phase: references (..., 2) [m], eqs. (10)-(17)."""
+    tx, ty = formation.target
+    if formation.shape is Shape.CIRCLE:
+        ang, rad = phases, np.full_like(phases, formation.radius)
+    else:
+        psi = wrap(phases - fixed_phase + math.pi)
+        if formation.shape is Shape.LINE:
+            ang, rad = np.full_like(phases, formation.alpha), formation.radius * psi
+        else:
+            ang, rad = psi * formation.alpha / TWO_PI, np.full_like(phases, formation.radius)
+    return np.stack([tx + rad * np.cos(ang), ty + rad * np.sin(ang)], axis=-1)
+
+
+def repulsion_forces(
+    pos: Array,
+    vel: Array,
+    heard_pos: Array,
+    heard_vel: Array,
+    valid: Mask,
+    params: RepulsionParams,
+    rho_0: Array | None = None,
+) -> Array:
+    """core.repulsion.total_force for every robot: eqs. (19)-(21), bounded [m/s^2].
+
+    ``pos``, ``vel`` (..., N, 3); ``heard_pos``, ``heard_vel`` (..., N, N, 3).
+    """
+    r0 = np.full(pos.shape[:-1], params.rho_0) if rho_0 is None else rho_0
+    r0 = r0[..., None]
+    d = pos[..., :, None, :] - heard_pos
+    rho = np.sqrt(np.einsum("...k,...k->...", d, d))
+    active = valid & (rho <= r0)
+    rho = np.maximum(rho, params.min_distance)
+    scale = np.where(active, params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3, 0.0)
+    dv = vel[..., :, None, :] - heard_vel
+    f = (scale[..., None] * d - np.where(active[..., None], params.k_rep_v * dv, 0.0)).sum(axis=-2)
+    norm = np.sqrt(np.einsum("...k,...k->...", f, f))
+    shrink = np.where(norm > params.max_accel, params.max_accel / np.maximum(norm, 1e-300), 1.0)
+    return np.asarray(f * shrink[..., None])
+
+
+def lqr_inputs(
+    gains: LqrGains, vehicle: VehicleParams, err: Array, integral: Array, repulsion: Array
+) -> Array:
+    """PositionController.update after its integral step, for every robot: eq. (9) + (22).
+
+    ``err`` (..., 6) = [pos - ref, vel - ref_vel]; ``integral`` (..., 3) [m s];
+    ``repulsion`` (..., 3) [m/s^2].  Returns U (..., 4) = [phi, theta, psi, T].
+    """
+    u = -(err @ gains.k_state.T + integral @ gains.k_int.T)
+    tilt = vehicle.max_tilt
+    roll = np.clip(u[..., 0] - repulsion[..., 1] / G, -tilt, tilt)
+    pitch = np.clip(u[..., 1] + repulsion[..., 0] / G, -tilt, tilt)
+    thrust = (vehicle.hover_thrust + u[..., 3] + vehicle.mass * repulsion[..., 2]) / np.maximum(
+        0.5, np.cos(roll) * np.cos(pitch)
+    )
+    thrust = np.clip(thrust, 0.0, vehicle.max_thrust)
+    return np.stack([roll, pitch, np.zeros_like(roll), thrust], axis=-1)
+
+
+def natural_phases(formation: Formation, xy: Array, fixed_phase: float = math.pi) -> Array:
+    """core.formation.natural_phase for every robot: xy (..., 2) -> (...) [rad]."""
+    tx, ty = formation.target
+    dx, dy = xy[..., 0] - tx, xy[..., 1] - ty
+    if formation.shape is Shape.CIRCLE:
+        return np.asarray(np.arctan2(dy, dx))
+    if formation.shape is Shape.LINE:
+        along = dx * math.cos(formation.alpha) + dy * math.sin(formation.alpha)
+        psi = math.pi * np.tanh(along / (math.pi * formation.radius))
+    else:
+        psi = np.arctan2(dy, dx)
+    return wrap(psi + fixed_phase - math.pi)
+
+
+def expected_spacings(formation: Formation, n: NDArray[np.int64]) -> Array:
+    """core.formation.expected_spacing for an array of robot counts (>= 2 used)."""
+    k = np.maximum(n, 2).astype(float)
+    r = formation.radius
+    if formation.shape is Shape.CIRCLE:
+        return np.asarray(2.0 * r * np.sin(math.pi / k))
+    if formation.shape is Shape.LINE:
+        return np.asarray(TWO_PI * r / (k + 1.0))
+    return np.asarray(2.0 * r * np.sin(formation.alpha / (2.0 * (k + 1.0))))
+
+
+def initial_phases(law: PhaseLaw, formation: Formation, xy: Array) -> Array:
+    """PhaseLaw.initial_phase for every robot: xy (..., 2) -> (...) [rad]."""
+    if law.name is LawName.RING_UNROLLED:
+        fixed = law.fixed_phase(formation)
+        return natural_phases(formation, xy, math.pi if fixed is None else fixed)
+    return np.asarray(np.arctan2(xy[..., 1] - formation.target[1], xy[..., 0] - formation.target[0]))

@@ -1,0 +1,431 @@
+"""The fast in-process simulator: many flights of N robots at once, on a simulated clock.
+
+Every robot runs the agent's control law (the array forms in core/batched.py of
+the formulas the agent process runs, checked equal by tests/test_batched.py):
+the virtual-phase law of its neighbours' phases, the mapping to its reference,
+repulsion from the neighbours it hears, LQR with integral action, all at the
+control rate; the vehicles fly the world's model (core/dynamics.py) at the
+physics rate; the radio is the world's link model (core/radio.py: range in the
+X-Y plane) with loss and latency.  ``runs`` independent flights (one seed each)
+are stacked along the first axis, so a sweep cell of 50 seeds costs about what
+one flight costs.
+
+What it leaves out of the agent: take-off, landing and the failure modes of
+agent/controller.py.  Each flight starts hovering at its start positions when
+the first command arrives; for take-off, faults and the paper's scenarios with
+the exact AgentController and World, use operator/simulate.py (slower).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavswarm.agent.controller import AgentConfig
+from uavswarm.core import batched
+from uavswarm.core.constants import MAMBO, RHO_C, RHO_COMM, VehicleParams
+from uavswarm.core.dynamics import FleetState, QuadrotorModel
+from uavswarm.core.formation import Formation, Shape, expected_spacing
+from uavswarm.core.position_control import INTEGRAL_LIMIT, design_lqr
+from uavswarm.world.sim import Layout, initial_positions
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class Disturbance:
+    """What the real world adds: a lossy, late radio and wind gusts."""
+
+    loss: float = 0.0
+    """Probability that one delivery is lost [-]."""
+    latency: float = 0.0
+    """Delay of every delivery [s], rounded to control ticks."""
+    gust_accel: float = 0.0
+    """Peak acceleration of one gust [m/s^2] (a 1 - cos gust, random direction)."""
+    gust_rate: float = 0.0
+    """Gusts per second per vehicle (Poisson)."""
+    gust_duration: tuple[float, float] = (1.0, 3.0)
+    """A gust lasts a uniform random time in this range [s]."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.loss < 1.0:
+            raise ValueError(f"loss must be in [0, 1), got {self.loss}")
+        if not (math.isfinite(self.latency) and 0.0 <= self.latency <= 2.0):
+            raise ValueError(f"latency must be in [0, 2] s, got {self.latency}")
+        if not (self.gust_accel >= 0.0 and self.gust_rate >= 0.0):
+            raise ValueError("gust acceleration and rate must be >= 0")
+
+    @property
+    def any(self) -> bool:
+        return self.loss > 0.0 or self.latency > 0.0 or (self.gust_accel > 0.0 and self.gust_rate > 0.0)
+
+
+NO_DISTURBANCE = Disturbance()
+DISTURBED = Disturbance(loss=0.2, latency=0.05, gust_accel=0.3, gust_rate=0.1)
+"""The study's disturbance: 20 % loss, 50 ms latency, and 0.3 m/s^2 gusts of 1-3 s
+about once every 10 s per vehicle (about a 0.5 m/s gust on a 63 g quadrotor)."""
+
+
+@dataclass(frozen=True, slots=True)
+class BatchSpec:
+    agents: int
+    timeline: tuple[tuple[float, Formation], ...]
+    """(time [s], formation) in time order; the first is the first formation."""
+    duration: float
+    runs: int = 1
+    seed: int = 0
+    """Run r uses seed + r for its start positions, losses and gusts."""
+    controller: AgentConfig = AgentConfig(id=1)
+    """The agents' configuration (its ``id`` is unused): law, gains, repulsion, bounds."""
+    layout: Layout = Layout.RANDOM
+    rho_comm: float = RHO_COMM
+    disturbance: Disturbance = NO_DISTURBANCE
+    control_rate: float = 100.0
+    physics_rate: float = 500.0
+    sample_rate: float = 20.0
+    neighbour_timeout: float = 0.3
+    """A neighbour not heard for this long is forgotten [s], as agent/node.py does."""
+    vehicle: VehicleParams = MAMBO
+    start_positions: tuple[tuple[float, float], ...] | None = None
+    """Start positions of all runs (overrides ``layout``)."""
+    record: bool = False
+    """Keep positions, references and phases at every sample (for plots and traces)."""
+
+    def __post_init__(self) -> None:
+        if self.agents < 2:
+            raise ValueError(f"a formation needs at least 2 agents, got {self.agents}")
+        if self.runs < 1:
+            raise ValueError(f"runs must be >= 1, got {self.runs}")
+        if not self.timeline:
+            raise ValueError("the timeline needs at least one formation")
+        if any(b[0] < a[0] for a, b in zip(self.timeline, self.timeline[1:], strict=False)):
+            raise ValueError("the timeline must be in time order")
+        if not (math.isfinite(self.duration) and self.duration > self.timeline[-1][0]):
+            raise ValueError("the duration must end after the last command")
+        steps = self.physics_rate / self.control_rate
+        if abs(steps - round(steps)) > 1e-9 or steps < 1:
+            raise ValueError("the physics rate must be a whole multiple of the control rate")
+
+
+@dataclass
+class PhaseResult:
+    """One formation of the timeline, for every run."""
+
+    formation: Formation
+    start: float
+    end: float
+    lam: float
+    """lambda [m]."""
+    adjacent: Array
+    """Adjacent distances at the end, in formation order (runs, pairs) [m]."""
+    errors: Array
+    """max |d - lambda| / lambda at each sample (runs, samples) [-]."""
+    times: Array
+    """Sample times (samples,) [s]."""
+    min_distance: Array
+    """Smallest 3-D distance between two vehicles during the phase (runs,) [m]."""
+
+    @property
+    def spread(self) -> Array:
+        """(max d - min d) / lambda at the end (runs,) [-]."""
+        return np.asarray((self.adjacent.max(axis=1) - self.adjacent.min(axis=1)) / self.lam)
+
+    @property
+    def final_error(self) -> Array:
+        return np.asarray(np.abs(self.adjacent - self.lam).max(axis=1) / self.lam)
+
+    def converge_s(self, tolerance: float) -> Array:
+        """Time after the command from which the error stays <= tolerance (runs,) [s]; NaN if never."""
+        ok = self.errors <= tolerance
+        out = np.full(ok.shape[0], np.nan)
+        # Last sample that was out of tolerance; settled from the sample after it.
+        for r in range(ok.shape[0]):
+            if not ok[r, -1]:
+                continue
+            bad = np.nonzero(~ok[r])[0]
+            k = 0 if bad.size == 0 else bad[-1] + 1
+            out[r] = self.times[k] - self.start
+        return out
+
+
+@dataclass
+class BatchResult:
+    spec: BatchSpec
+    phases: list[PhaseResult] = field(default_factory=list)
+    min_distance: Array = field(default_factory=lambda: np.zeros(0))
+    """Smallest 3-D distance over the whole run (runs,) [m]."""
+    rho_c_violations: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """Pairs that came closer than rho_c at least once (runs,)."""
+    final_positions: Array = field(default_factory=lambda: np.zeros(0))
+    """(runs, N, 3) [m]."""
+    sim_seconds: float = 0.0
+    times: Array = field(default_factory=lambda: np.zeros(0))
+    """Sample times when recorded (samples,) [s]."""
+    positions: Array = field(default_factory=lambda: np.zeros(0))
+    """(samples, runs, N, 3) [m] when recorded."""
+    references: Array = field(default_factory=lambda: np.zeros(0))
+    """(samples, runs, N, 2) [m] when recorded."""
+    phases_trace: Array = field(default_factory=lambda: np.zeros(0))
+    """(samples, runs, N) [rad] when recorded."""
+
+    def to_json(self, run: int = 0) -> dict[str, object]:
+        """The result of one run as plain JSON values."""
+
+        def num(x: float) -> float | None:
+            return None if not math.isfinite(x) else round(float(x), 6)
+
+        phases = [
+            {
+                "shape": ph.formation.shape.value,
+                "radius": ph.formation.radius,
+                "alpha": ph.formation.alpha,
+                "start_s": ph.start,
+                "lambda": num(ph.lam),
+                "adjacent_distances": [num(d) for d in ph.adjacent[run]],
+                "spread": num(ph.spread[run]),
+                "max_error": num(ph.final_error[run]),
+                "converge_s": {"2%": num(ph.converge_s(0.02)[run]), "5%": num(ph.converge_s(0.05)[run])},
+                "min_distance": num(ph.min_distance[run]),
+            }
+            for ph in self.phases
+        ]
+        last = phases[-1]
+        return {
+            "agents": self.spec.agents,
+            "law": self.spec.controller.law.name.value,
+            "seed": self.spec.seed + run,
+            "adjacent_distances": last["adjacent_distances"],
+            "lambda": last["lambda"],
+            "spread": last["spread"],
+            "converge_s": last["converge_s"],
+            "min_distance": num(self.min_distance[run]),
+            "rho_c": RHO_C,
+            "rho_c_violations": int(self.rho_c_violations[run]),
+            "phases": phases,
+        }
+
+
+def adjacent_distances(formation: Formation, xy: Array) -> Array:
+    """core.metrics.adjacent_distances for every run: xy (runs, N, 2) -> (runs, pairs) [m]."""
+    tx, ty = formation.target
+    rel = xy - np.array([tx, ty])
+    if formation.shape is Shape.LINE:
+        key = rel[..., 0] * math.cos(formation.alpha) + rel[..., 1] * math.sin(formation.alpha)
+    else:
+        key = np.arctan2(rel[..., 1], rel[..., 0])
+    order = np.argsort(key, axis=-1, kind="stable")
+    s = np.take_along_axis(xy, order[..., None], axis=-2)
+    if formation.shape is Shape.CIRCLE and xy.shape[-2] > 2:
+        s = np.concatenate([s, s[..., :1, :]], axis=-2)
+    d = np.diff(s, axis=-2)
+    return np.asarray(np.sqrt((d * d).sum(axis=-1)))
+
+
+def start_positions(spec: BatchSpec) -> Array:
+    """(runs, N, 2) start positions [m]."""
+    if spec.start_positions is not None:
+        p = np.asarray(spec.start_positions, dtype=float)
+        if p.shape != (spec.agents, 2):
+            raise ValueError(f"start_positions must be {spec.agents} (x, y) pairs")
+        return np.broadcast_to(p, (spec.runs, spec.agents, 2)).copy()
+    return np.stack([initial_positions(spec.layout, spec.agents, spec.seed + r) for r in range(spec.runs)])
+
+
+def simulate_batch(spec: BatchSpec) -> BatchResult:
+    """Fly ``spec.runs`` flights of the timeline and measure each formation."""
+    m, n = spec.runs, spec.agents
+    rng = np.random.default_rng(spec.seed)
+    cfg = spec.controller
+    gains = design_lqr(cfg.lqr, spec.vehicle)
+    model = QuadrotorModel(spec.vehicle)
+    law = cfg.law
+    repulsion = cfg.repulsion
+    vehicle = spec.vehicle
+    dist = spec.disturbance
+
+    tick = 1.0 / spec.control_rate
+    substeps = round(spec.physics_rate / spec.control_rate)
+    h = tick / substeps
+    ticks = math.ceil(spec.duration / tick - 1e-9)
+    sample_every = max(1, round(spec.control_rate / spec.sample_rate))
+    delay_ticks = round(dist.latency / tick)
+
+    xy0 = start_positions(spec)
+    first = spec.timeline[0][1]
+    fleet = FleetState.landed_at(xy0.reshape(m * n, 2))
+    fleet.pos[:, 2] = first.altitude
+    pos = fleet.pos.reshape(m, n, 3)  # views: the model updates them in place
+    vel = fleet.vel.reshape(m, n, 3)
+
+    phase = np.zeros((m, n))
+    integral = np.zeros((m, n, 3))
+    z_ref = pos[..., 2].copy()
+    heard_phase = np.zeros((m, n, n))
+    heard_pos = np.zeros((m, n, n, 3))
+    heard_vel = np.zeros((m, n, n, 3))
+    heard_t = np.full((m, n, n), -np.inf)
+    heard_ref = np.zeros((m, n, n, 2))
+    # Published states waiting out the radio's latency: a ring of delay_ticks + 1 slots.
+    ring = delay_ticks + 1
+    pub_phase = np.zeros((ring, m, n))
+    pub_pos = np.zeros((ring, m, n, 3))
+    pub_vel = np.zeros((ring, m, n, 3))
+    pub_ref = np.zeros((ring, m, n, 2))
+    pub_ok = np.zeros(ring, dtype=bool)
+    eye = np.eye(n, dtype=bool)
+
+    gust = np.zeros((m * n, 3))
+    gust_left = np.zeros(m * n)
+    gust_len = np.ones(m * n)
+    gust_dir = np.zeros((m * n, 3))
+
+    command_ticks = [round(t / tick) for t, _ in spec.timeline]
+    ends = [*command_ticks[1:], ticks]
+    phase_errors: list[list[Array]] = [[] for _ in spec.timeline]
+    phase_times: list[list[float]] = [[] for _ in spec.timeline]
+    phase_min = [np.full(m, np.inf) for _ in spec.timeline]
+    run_min = np.full(m, np.inf)
+    violated = np.zeros((m, n, n), dtype=bool)
+    triu = np.triu(np.ones((n, n), dtype=bool), 1)
+    phase_final: list[Array] = [np.zeros((m, max(1, n - 1)))] * len(spec.timeline)
+
+    rec_t: list[float] = []
+    rec_pos: list[Array] = []
+    rec_ref: list[Array] = []
+    rec_phase: list[Array] = []
+    current = -1
+    formation: Formation | None = None
+    fixed: float | None = None
+    lam = 0.0
+    for k in range(ticks):
+        now = k * tick
+        while current + 1 < len(command_ticks) and command_ticks[current + 1] <= k:
+            current += 1
+            formation = spec.timeline[current][1]
+            fixed = law.fixed_phase(formation)
+            lam = expected_spacing(formation, n)
+            if current == 0:
+                # The formation starts while everyone hovers: each robot's phase is its
+                # bearing from the target (AgentController._pick_phase).
+                phase = batched.initial_phases(law, formation, pos[..., 0:2])
+        assert formation is not None
+        dt = tick if k > 0 else 0.0
+        valid = (now - heard_t <= spec.neighbour_timeout) & ~eye
+
+        rates = batched.phase_rates(law, phase, heard_phase, valid, fixed)
+        limit = law.max_rate(formation)
+        if math.isfinite(limit):
+            rates = np.clip(rates, -limit, limit)
+        phase = batched.wrap(phase + dt * rates)
+        ref_xy = batched.map_phases(formation, phase, fixed if fixed is not None else math.pi)
+        step = cfg.vertical_speed * dt
+        z_ref = z_ref + np.clip(formation.altitude - z_ref, -step, step)
+
+        rho_0 = None
+        if repulsion.spacing_fraction is not None:
+            # RepulsionParams.influence of the distance to the nearest heard reference.
+            dr = ref_xy[..., :, None, :] - heard_ref
+            near = np.where(valid, np.sqrt((dr * dr).sum(axis=-1)), np.inf).min(axis=-1)
+            rho_0 = np.where(
+                np.isfinite(near),
+                np.minimum(repulsion.rho_0, np.maximum(repulsion.rho_0_floor, repulsion.spacing_fraction * near)),
+                repulsion.rho_0,
+            )
+        rep = batched.repulsion_forces(pos, vel, heard_pos, heard_vel, valid, repulsion, rho_0)
+        err = np.empty((m, n, 6))
+        err[..., 0:2] = pos[..., 0:2] - ref_xy
+        err[..., 2] = pos[..., 2] - z_ref
+        err[..., 3:6] = vel
+        close = np.sqrt((err[..., 0:3] ** 2).sum(axis=-1)) < cfg.integrate_within
+        if cfg.max_tracking_error is not None:
+            e = np.sqrt((err[..., 0:2] ** 2).sum(axis=-1))
+            err[..., 0:2] *= np.minimum(1.0, cfg.max_tracking_error / np.maximum(e, 1e-12))[..., None]
+        lim = INTEGRAL_LIMIT
+        integral = np.where(close[..., None], np.clip(integral + err[..., 0:3] * dt, -lim, lim), integral)
+        u = batched.lqr_inputs(gains, vehicle, err, integral, rep)
+
+        # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.
+        slot = k % ring
+        pub_phase[slot], pub_pos[slot], pub_vel[slot], pub_ok[slot] = phase, pos, vel, True
+        pub_ref[slot] = ref_xy
+        out = (k - delay_ticks) % ring
+        if k >= delay_ticks and pub_ok[out]:
+            d = pos[:, :, None, 0:2] - pos[:, None, :, 0:2]
+            links = ((d * d).sum(axis=-1) < spec.rho_comm**2) & ~eye
+            if dist.loss > 0.0:
+                links &= rng.random((m, n, n)) >= dist.loss
+            heard_phase = np.where(links, pub_phase[out][:, None, :], heard_phase)
+            heard_pos = np.where(links[..., None], pub_pos[out][:, None, :, :], heard_pos)
+            heard_vel = np.where(links[..., None], pub_vel[out][:, None, :, :], heard_vel)
+            heard_t = np.where(links, now, heard_t)
+            heard_ref = np.where(links[..., None], pub_ref[out][:, None, :, :], heard_ref)
+
+        cmds = u.reshape(m * n, 4)
+        for _ in range(substeps):
+            accel = None
+            if dist.gust_accel > 0.0 and dist.gust_rate > 0.0:
+                start = (gust_left <= 0.0) & (rng.random(m * n) < dist.gust_rate * h)
+                if start.any():
+                    c = int(start.sum())
+                    gust_len[start] = rng.uniform(*dist.gust_duration, size=c)
+                    gust_left[start] = gust_len[start]
+                    ang = rng.uniform(0.0, 2.0 * math.pi, size=c)
+                    gust_dir[start] = np.stack([np.cos(ang), np.sin(ang), np.zeros(c)], axis=-1)
+                active = gust_left > 0.0
+                frac = np.where(active, 1.0 - gust_left / gust_len, 0.0)
+                amp = np.where(active, 0.5 * dist.gust_accel * (1.0 - np.cos(2.0 * math.pi * frac)), 0.0)
+                np.multiply(gust_dir, amp[:, None], out=gust)
+                gust_left -= h
+                accel = gust
+            model.step(fleet, cmds, h, accel)
+
+        # Measure on the true positions after the physics step.
+        dpos = pos[:, :, None, :] - pos[:, None, :, :]
+        pair = np.sqrt((dpos * dpos).sum(axis=-1))
+        pair[:, eye] = np.inf
+        closest = pair.min(axis=(1, 2))
+        np.minimum(run_min, closest, out=run_min)
+        np.minimum(phase_min[current], closest, out=phase_min[current])
+        violated |= (pair < RHO_C) & triu
+        last_of_phase = k + 1 == ends[current]
+        if k % sample_every == 0 or last_of_phase:
+            adj = adjacent_distances(formation, pos[..., 0:2])
+            phase_errors[current].append(np.abs(adj - lam).max(axis=-1) / lam)
+            phase_times[current].append(now + tick)
+            if last_of_phase:
+                phase_final[current] = adj
+            if spec.record:
+                rec_t.append(now + tick)
+                rec_pos.append(pos.copy())
+                rec_ref.append(ref_xy.copy())
+                rec_phase.append(phase.copy())
+
+    result = BatchResult(
+        spec=spec,
+        min_distance=run_min,
+        rho_c_violations=violated.sum(axis=(1, 2)),
+        final_positions=pos.copy(),
+        sim_seconds=ticks * tick,
+    )
+    if spec.record:
+        result.times = np.array(rec_t)
+        result.positions = np.stack(rec_pos)
+        result.references = np.stack(rec_ref)
+        result.phases_trace = np.stack(rec_phase)
+    for c, (t0, f) in enumerate(spec.timeline):
+        result.phases.append(
+            PhaseResult(
+                formation=f,
+                start=t0,
+                end=ends[c] * tick,
+                lam=expected_spacing(f, n),
+                adjacent=phase_final[c],
+                errors=np.stack(phase_errors[c], axis=1),
+                times=np.array(phase_times[c]),
+                min_distance=phase_min[c],
+            )
+        )
+    return result

@@ -91,6 +91,8 @@ class BatchSpec:
     vehicle: VehicleParams = MAMBO
     start_positions: tuple[tuple[float, float], ...] | None = None
     """Start positions of all runs (overrides ``layout``)."""
+    settle_window: float = 2.0
+    """The end of each phase over which positions are averaged [s]."""
     record: bool = False
     """Keep positions, references and phases at every sample (for plots and traces)."""
 
@@ -127,6 +129,14 @@ class PhaseResult:
     """Sample times (samples,) [s]."""
     min_distance: Array
     """Smallest 3-D distance between two vehicles during the phase (runs,) [m]."""
+    adjacent_mean: Array
+    """Adjacent distances of the positions averaged over the last ``settle_window``
+    seconds of the phase (runs, pairs) [m]: the formation without the gusts' jitter."""
+
+    @property
+    def spread_mean(self) -> Array:
+        """(max d - min d) / lambda of the averaged positions (runs,) [-]."""
+        return np.asarray((self.adjacent_mean.max(axis=1) - self.adjacent_mean.min(axis=1)) / self.lam)
 
     @property
     def spread(self) -> Array:
@@ -186,6 +196,7 @@ class BatchResult:
                 "lambda": num(ph.lam),
                 "adjacent_distances": [num(d) for d in ph.adjacent[run]],
                 "spread": num(ph.spread[run]),
+                "spread_mean": num(ph.spread_mean[run]),
                 "max_error": num(ph.final_error[run]),
                 "converge_s": {"2%": num(ph.converge_s(0.02)[run]), "5%": num(ph.converge_s(0.05)[run])},
                 "min_distance": num(ph.min_distance[run]),
@@ -222,6 +233,20 @@ def adjacent_distances(formation: Formation, xy: Array) -> Array:
         s = np.concatenate([s, s[..., :1, :]], axis=-2)
     d = np.diff(s, axis=-2)
     return np.asarray(np.sqrt((d * d).sum(axis=-1)))
+
+
+def pair_distances2(pos: Array) -> tuple[Array, Array]:
+    """Squared X-Y and 3-D distances between the vehicles of each run (runs, N, N) [m^2];
+    the diagonal is inf."""
+    d = pos[:, :, None, :] - pos[:, None, :, :]
+    d *= d
+    xy2 = d[..., 0] + d[..., 1]
+    d2 = xy2 + d[..., 2]
+    n = pos.shape[1]
+    idx = np.arange(n)
+    xy2[:, idx, idx] = np.inf
+    d2[:, idx, idx] = np.inf
+    return xy2, d2
 
 
 def start_positions(spec: BatchSpec) -> Array:
@@ -263,17 +288,13 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     phase = np.zeros((m, n))
     integral = np.zeros((m, n, 3))
     z_ref = pos[..., 2].copy()
-    heard_phase = np.zeros((m, n, n))
-    heard_pos = np.zeros((m, n, n, 3))
-    heard_vel = np.zeros((m, n, n, 3))
+    # What robot i last heard from robot j, packed: [phase, pos (3), vel (3), ref (2)].
+    heard = np.zeros((m, n, n, 9))
+    heard_phase, heard_pos, heard_vel, heard_ref = heard[..., 0], heard[..., 1:4], heard[..., 4:7], heard[..., 7:9]
     heard_t = np.full((m, n, n), -np.inf)
-    heard_ref = np.zeros((m, n, n, 2))
     # Published states waiting out the radio's latency: a ring of delay_ticks + 1 slots.
     ring = delay_ticks + 1
-    pub_phase = np.zeros((ring, m, n))
-    pub_pos = np.zeros((ring, m, n, 3))
-    pub_vel = np.zeros((ring, m, n, 3))
-    pub_ref = np.zeros((ring, m, n, 2))
+    pub = np.zeros((ring, m, n, 9))
     pub_ok = np.zeros(ring, dtype=bool)
     eye = np.eye(n, dtype=bool)
 
@@ -291,11 +312,17 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     violated = np.zeros((m, n, n), dtype=bool)
     triu = np.triu(np.ones((n, n), dtype=bool), 1)
     phase_final: list[Array] = [np.zeros((m, max(1, n - 1)))] * len(spec.timeline)
+    phase_mean: list[Array] = [np.zeros((m, max(1, n - 1)))] * len(spec.timeline)
+    window_ticks = max(1, round(spec.settle_window / tick))
+    pos_sum = np.zeros((m, n, 3))
+    pos_count = 0
 
     rec_t: list[float] = []
     rec_pos: list[Array] = []
     rec_ref: list[Array] = []
     rec_phase: list[Array] = []
+    rho_comm2 = spec.rho_comm**2
+    xy2, _ = pair_distances2(pos)
     current = -1
     formation: Formation | None = None
     fixed: float | None = None
@@ -349,19 +376,15 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
 
         # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.
         slot = k % ring
-        pub_phase[slot], pub_pos[slot], pub_vel[slot], pub_ok[slot] = phase, pos, vel, True
-        pub_ref[slot] = ref_xy
+        pub[slot, ..., 0], pub[slot, ..., 1:4], pub[slot, ..., 4:7], pub[slot, ..., 7:9] = phase, pos, vel, ref_xy
+        pub_ok[slot] = True
         out = (k - delay_ticks) % ring
         if k >= delay_ticks and pub_ok[out]:
-            d = pos[:, :, None, 0:2] - pos[:, None, :, 0:2]
-            links = ((d * d).sum(axis=-1) < spec.rho_comm**2) & ~eye
+            links = (xy2 < rho_comm2) & ~eye
             if dist.loss > 0.0:
                 links &= rng.random((m, n, n)) >= dist.loss
-            heard_phase = np.where(links, pub_phase[out][:, None, :], heard_phase)
-            heard_pos = np.where(links[..., None], pub_pos[out][:, None, :, :], heard_pos)
-            heard_vel = np.where(links[..., None], pub_vel[out][:, None, :, :], heard_vel)
-            heard_t = np.where(links, now, heard_t)
-            heard_ref = np.where(links[..., None], pub_ref[out][:, None, :, :], heard_ref)
+            np.copyto(heard, pub[out][:, None, :, :], where=links[..., None])
+            heard_t[links] = now
 
         cmds = u.reshape(m * n, 4)
         for _ in range(substeps):
@@ -383,14 +406,20 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             model.step(fleet, cmds, h, accel)
 
         # Measure on the true positions after the physics step.
-        dpos = pos[:, :, None, :] - pos[:, None, :, :]
-        pair = np.sqrt((dpos * dpos).sum(axis=-1))
-        pair[:, eye] = np.inf
-        closest = pair.min(axis=(1, 2))
+        xy2, d2 = pair_distances2(pos)
+        closest = np.sqrt(d2.min(axis=(1, 2)))
         np.minimum(run_min, closest, out=run_min)
         np.minimum(phase_min[current], closest, out=phase_min[current])
-        violated |= (pair < RHO_C) & triu
+        if closest.min() < RHO_C:
+            violated |= (d2 < RHO_C**2) & triu
         last_of_phase = k + 1 == ends[current]
+        if k + 1 > ends[current] - window_ticks:
+            pos_sum += pos
+            pos_count += 1
+        if last_of_phase:
+            phase_mean[current] = adjacent_distances(formation, pos_sum[..., 0:2] / max(1, pos_count))
+            pos_sum[:] = 0.0
+            pos_count = 0
         if k % sample_every == 0 or last_of_phase:
             adj = adjacent_distances(formation, pos[..., 0:2])
             phase_errors[current].append(np.abs(adj - lam).max(axis=-1) / lam)
@@ -426,6 +455,7 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
                 errors=np.stack(phase_errors[c], axis=1),
                 times=np.array(phase_times[c]),
                 min_distance=phase_min[c],
+                adjacent_mean=phase_mean[c],
             )
         )
     return result

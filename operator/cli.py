@@ -188,17 +188,28 @@ def build_parser() -> argparse.ArgumentParser:
         help="how long to wait for every process to come up [s] (default: %(default)s)",
     )
     scenario_args(p)
+
+    from uavswarm.operator.offline import add_sim_parser, add_study_parser
+
+    add_sim_parser(sub)
+    add_study_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     from uavswarm.operator import commands
 
+    from uavswarm.operator import offline
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.command == "sim":
+            return offline.sim(args)
+        if args.command == "study":
+            return offline.study(args)
         return commands.dispatch(args)
-    except ArgumentError as exc:
+    except (ArgumentError, offline.OfflineError) as exc:
         parser.error(str(exc))
     except KeyboardInterrupt:
         return 130

@@ -1,0 +1,194 @@
+"""``operator sim`` and ``operator study``: the fast simulator and the law study, no network."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from uavswarm.agent.controller import AgentConfig
+from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.laws import LawName, PhaseLaw
+from uavswarm.operator.batchsim import BatchResult, BatchSpec, Disturbance, simulate_batch
+from uavswarm.operator.timelines import ScenarioParams, paper_2
+from uavswarm.world.sim import Layout
+
+MAX_SIM_AGENTS = 1024
+
+
+class OfflineError(ValueError):
+    """A refused argument: the message names it and the allowed range."""
+
+
+def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    text = "fly N simulated agents in this process on a simulated clock (no network), and measure"
+    p = sub.add_parser("sim", help=text, description=text)
+    p.add_argument("--agents", type=int, required=True, help=f"number of agents N, in [2, {MAX_SIM_AGENTS}]")
+    form = p.add_mutually_exclusive_group()
+    form.add_argument("--shape", choices=[s.value for s in Shape], default=None, help="one formation")
+    form.add_argument(
+        "--scenario",
+        choices=["paper-2"],
+        default=None,
+        help="the paper's scenario-2 timeline (circle, line, sector) from hover",
+    )
+    p.add_argument("--law", choices=[n.value for n in LawName], default=None, help="phase law (default: default)")
+    p.add_argument("--radius", type=float, default=0.8, help="R [m] (default: %(default)s)")
+    p.add_argument("--alpha", type=float, default=None, help="alpha_F / alpha_S [rad]")
+    p.add_argument("--target", type=float, nargs=2, default=[0.0, 0.0], metavar=("X", "Y"))
+    p.add_argument("--altitude", type=float, default=0.8, help="[m] (default: %(default)s)")
+    p.add_argument("--duration", type=float, default=None, help="[s] (default: 40, or the scenario's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--runs", type=int, default=1, help="flights, seeds seed..seed+runs-1 (default: 1)")
+    p.add_argument("--layout", choices=[x.value for x in Layout], default=None, help="start positions")
+    p.add_argument("--rho-comm", type=float, default=2.0, help="radio range [m] (default: %(default)s)")
+    p.add_argument("--loss", type=float, default=0.0, help="radio loss probability (default: 0)")
+    p.add_argument("--latency", type=float, default=0.0, help="radio latency [s] (default: 0)")
+    p.add_argument("--gusts", type=float, default=0.0, help="peak gust acceleration [m/s^2] (default: 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    text = "run the formation-law sweep and write docs/formation-laws.md"
+    p = sub.add_parser("study", help=text, description=text)
+    p.add_argument("--laws", nargs="+", choices=[n.value for n in LawName], default=None)
+    p.add_argument("--n", nargs="+", type=int, default=None, help="robot counts (default: 2 3 4 5 6 8 12 16)")
+    p.add_argument("--seeds", type=int, default=50, help="flights per cell (default: %(default)s)")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
+    p.add_argument("--results", default="docs/formation-laws.json", help="JSON of every cell")
+    p.add_argument("--out", default="docs/formation-laws.md", help="the document to write")
+    p.add_argument("--render-only", action="store_true", help="only re-render --out from --results")
+    p.add_argument(
+        "--merge", action="store_true", help="keep the cells of --results that this run does not redo"
+    )
+
+
+def _check(ok: bool, message: str) -> None:
+    if not ok:
+        raise OfflineError(message)
+
+
+def sim_spec(args: argparse.Namespace) -> BatchSpec:
+    _check(2 <= args.agents <= MAX_SIM_AGENTS, f"--agents must be in [2, {MAX_SIM_AGENTS}], got {args.agents}")
+    _check(1 <= args.runs <= 10_000, f"--runs must be in [1, 10000], got {args.runs}")
+    for name in ("radius", "altitude", "rho_comm"):
+        v = getattr(args, name)
+        _check(math.isfinite(v) and v > 0.0, f"--{name.replace('_', '-')} must be positive and finite, got {v}")
+    _check(0.0 <= args.loss < 1.0, f"--loss must be in [0, 1), got {args.loss}")
+    _check(0.0 <= args.latency <= 2.0, f"--latency must be in [0, 2] s, got {args.latency}")
+    _check(0.0 <= args.gusts <= 5.0, f"--gusts must be in [0, 5] m/s^2, got {args.gusts}")
+    law = PhaseLaw.named(args.law) if args.law else PhaseLaw()
+    target = (float(args.target[0]), float(args.target[1]))
+    if args.scenario == "paper-2":
+        alpha_f = math.pi / 4 if args.alpha is None else args.alpha
+        events = paper_2(ScenarioParams(radius=args.radius, altitude=args.altitude, target=target, line_alpha=alpha_f)).events
+        t0 = events[0][0]
+        timeline = tuple((t - t0, f) for t, f in events if isinstance(f, Formation))
+        duration = args.duration if args.duration is not None else paper_2().end - t0
+        layout = Layout(args.layout) if args.layout else Layout.PAPER
+    else:
+        shape = Shape(args.shape or "circle")
+        alpha = args.alpha
+        if alpha is None:
+            alpha = 3 * math.pi / 2 if shape is Shape.SECTOR else 0.0
+        try:
+            f = Formation(shape, args.radius, alpha, target=target, altitude=args.altitude)
+        except ValueError as exc:
+            raise OfflineError(str(exc)) from None
+        timeline = ((0.0, f),)
+        duration = args.duration if args.duration is not None else 40.0
+        layout = Layout(args.layout) if args.layout else Layout.RANDOM
+    _check(math.isfinite(duration) and duration > timeline[-1][0], f"--duration must be > {timeline[-1][0]} s")
+    gusts = Disturbance(loss=args.loss, latency=args.latency, gust_accel=args.gusts, gust_rate=0.1 if args.gusts else 0.0)
+    return BatchSpec(
+        agents=args.agents,
+        timeline=timeline,
+        duration=duration,
+        runs=args.runs,
+        seed=args.seed,
+        controller=AgentConfig(id=1, law=law),
+        layout=layout,
+        rho_comm=args.rho_comm,
+        disturbance=gusts,
+    )
+
+
+def sim(args: argparse.Namespace) -> int:
+    spec = sim_spec(args)
+    t0 = time.perf_counter()
+    result = simulate_batch(spec)
+    wall = time.perf_counter() - t0
+    runs = [result.to_json(r) for r in range(spec.runs)]
+    speed = {"wall_s": round(wall, 3), "x_real_time": round(result.sim_seconds * spec.runs / wall, 1)}
+    if args.json:
+        out = dict(runs[0]) if spec.runs == 1 else {"agents": spec.agents, "runs": runs}
+        out.update(speed)
+        print(json.dumps(out))
+        return 0
+    print(render_sim(result, runs, speed))
+    return 0
+
+
+def render_sim(result: BatchResult, runs: list[dict[str, object]], speed: dict[str, float]) -> str:
+    lines = []
+    for k, ph in enumerate(result.phases):
+        lines.append(
+            f"{ph.formation.shape.value:<7} from {ph.start:5.1f} s  lambda {ph.lam:.3f} m  "
+            f"spread max {ph.spread.max() * 100:6.2f} %  "
+            f"within 5 % after {_fmt(np.nanmax(ph.converge_s(0.05)))} s, 2 % after "
+            f"{_fmt(np.nanmax(ph.converge_s(0.02)))} s (worst run)  min distance {ph.min_distance.min():.3f} m"
+        )
+        if len(runs) == 1:
+            phases = runs[0]["phases"]
+            assert isinstance(phases, list)
+            lines.append(f"        adjacent distances: {phases[k]['adjacent_distances']}")
+    viol = int(result.rho_c_violations.sum())
+    lines.append(
+        f"min distance over the run {result.min_distance.min():.3f} m; pairs closer than rho_c: {viol}; "
+        f"{speed['x_real_time']}x real time ({speed['wall_s']} s)"
+    )
+    return "\n".join(lines)
+
+
+def _fmt(v: float) -> str:
+    return "never" if not math.isfinite(v) else f"{v:.1f}"
+
+
+def study(args: argparse.Namespace) -> int:
+    from uavswarm.operator import study as st
+    from uavswarm.operator.study_doc import render
+
+    results = Path(args.results)
+    if not args.render_only:
+        laws = args.laws or st.law_names()
+        ns = args.n or list(st.ALL_N)
+        _check(all(2 <= n <= 64 for n in ns), "--n values must be in [2, 64]")
+        _check(1 <= args.seeds <= 1000, f"--seeds must be in [1, 1000], got {args.seeds}")
+        _check(1 <= args.jobs <= 64, f"--jobs must be in [1, 64], got {args.jobs}")
+        t0 = time.perf_counter()
+        rows = st.sweep(st.cells(laws, ns), args.seeds, args.jobs)
+        meta = {
+            **st.machine(),
+            "wall_s": round(time.perf_counter() - t0, 1),
+            "date": datetime.now(UTC).strftime("%Y-%m-%d"),
+            "command": "operator study " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "operator study",
+            "jobs": args.jobs,
+        }
+        if args.merge and results.exists():
+            old_meta, old_rows = st.load(results)
+            done = {(r["law"], r["n"]) for r in rows}
+            rows = [r for r in old_rows if (r["law"], r["n"]) not in done] + rows
+            meta["wall_s"] = round(float(meta["wall_s"]) + float(old_meta.get("wall_s", 0.0)), 1)  # type: ignore[arg-type]
+        st.save(rows, results, meta)
+    _check(results.exists(), f"--results {results} does not exist: run the sweep first")
+    meta, rows = st.load(results)
+    render(rows, meta, Path(args.out))
+    print(f"wrote {args.out} ({len(rows)} rows) from {results}")
+    return 0

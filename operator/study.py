@@ -1,0 +1,178 @@
+"""The formation-law study: a sweep of the fast simulator, and the document it writes.
+
+``operator study`` flies every cell of the sweep (law x N x sizing x start x
+disturbance, ``seeds`` flights each) with operator/batchsim.py, keeps the
+per-cell summary as JSON, and renders docs/formation-laws.md with its tables and
+plots from that JSON.  Cells run in parallel over ``jobs`` processes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import time
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from uavswarm.agent.controller import AgentConfig
+from uavswarm.core.constants import PAPER_RADIUS, RHO_C, RHO_COMM
+from uavswarm.core.formation import Formation, Shape, expected_spacing
+from uavswarm.core.laws import DEFAULT_LAW, LawName, PhaseLaw
+from uavswarm.operator.batchsim import DISTURBED, NO_DISTURBANCE, BatchSpec, simulate_batch
+
+LINE_ALPHA = math.pi / 4
+SECTOR_ALPHA = 3 * math.pi / 2
+ALTITUDE = 0.8
+SHAPES = (Shape.CIRCLE, Shape.LINE, Shape.SECTOR)
+ALL_N = (2, 3, 4, 5, 6, 8, 12, 16)
+STARTS = ("transitions", "random-circle", "random-line", "random-sector")
+SIZINGS = ("R=0.8", "lambda=1")
+
+
+@dataclass(frozen=True, slots=True)
+class Cell:
+    law: str
+    n: int
+    sizing: str
+    """"R=0.8" (the paper's radius) or "lambda=1" (R chosen so that lambda = 1 m)."""
+    start: str
+    """"transitions": circle, line, sector in turn, phases carried over (Section VI-C);
+    "random-<shape>": that shape straight from random hover positions."""
+    disturbed: bool
+
+
+def phase_seconds(n: int) -> float:
+    """How long each formation is given [s]: the ring laws slow down as N grows."""
+    return 30.0 if n <= 6 else 45.0 if n <= 8 else 60.0
+
+
+def formation(shape: Shape, n: int, sizing: str) -> Formation:
+    alpha = LINE_ALPHA if shape is Shape.LINE else SECTOR_ALPHA if shape is Shape.SECTOR else 0.0
+    radius = PAPER_RADIUS
+    if sizing == "lambda=1":
+        # expected_spacing is linear in R: scale the unit-radius spacing to 1 m.
+        unit = expected_spacing(Formation(shape, 1.0, alpha), n)
+        radius = 1.0 / unit
+    return Formation(shape, radius, alpha, altitude=ALTITUDE)
+
+
+def cell_spec(cell: Cell, seeds: int, seed: int = 0) -> BatchSpec:
+    length = phase_seconds(cell.n)
+    if cell.start == "transitions":
+        timeline = tuple((k * length, formation(s, cell.n, cell.sizing)) for k, s in enumerate(SHAPES))
+    else:
+        shape = Shape(cell.start.removeprefix("random-"))
+        timeline = ((0.0, formation(shape, cell.n, cell.sizing)),)
+    return BatchSpec(
+        agents=cell.n,
+        timeline=timeline,
+        duration=len(timeline) * length,
+        runs=seeds,
+        seed=seed,
+        controller=AgentConfig(id=1, law=PhaseLaw.named(cell.law)),
+        disturbance=DISTURBED if cell.disturbed else NO_DISTURBANCE,
+    )
+
+
+def _finite(values: np.ndarray) -> list[float]:
+    return [float(v) for v in values if math.isfinite(float(v))]
+
+
+def run_cell(cell: Cell, seeds: int) -> list[dict[str, object]]:
+    """One row per formation of the cell's timeline."""
+    spec = cell_spec(cell, seeds, seed=1000 * cell.n + (7 if cell.disturbed else 0))
+    t0 = time.perf_counter()
+    result = simulate_batch(spec)
+    wall = time.perf_counter() - t0
+    rows: list[dict[str, object]] = []
+    for ph in result.phases:
+        c2, c5 = ph.converge_s(0.02), ph.converge_s(0.05)
+        rows.append(
+            {
+                **asdict(cell),
+                "shape": ph.formation.shape.value,
+                "radius": ph.formation.radius,
+                "lambda": ph.lam,
+                "seeds": seeds,
+                "spread_max": float(ph.spread_mean.max()),
+                "spread_median": float(np.median(ph.spread_mean)),
+                "spread_instant_max": float(ph.spread.max()),
+                "error_max": float(ph.final_error.max()),
+                "converged_2": int(np.isfinite(c2).sum()),
+                "converged_5": int(np.isfinite(c5).sum()),
+                "converge_2_median": float(np.median(_finite(c2))) if np.isfinite(c2).any() else None,
+                "converge_2_max": max(_finite(c2)) if np.isfinite(c2).any() else None,
+                "converge_5_median": float(np.median(_finite(c5))) if np.isfinite(c5).any() else None,
+                "converge_5_max": max(_finite(c5)) if np.isfinite(c5).any() else None,
+                "min_distance": float(ph.min_distance.min()),
+                "min_distance_p5": float(np.percentile(ph.min_distance, 5)),
+                "runs_below_rho_c": int((ph.min_distance < RHO_C).sum()),
+                "wall_s": wall / len(result.phases),
+                "sim_s": result.sim_seconds * seeds / len(result.phases),
+            }
+        )
+    return rows
+
+
+def cells(laws: Iterable[str], ns: Iterable[int], disturbances: Iterable[bool] = (False, True)) -> list[Cell]:
+    return [
+        Cell(law, n, sizing, start, disturbed)
+        for law in laws
+        for n in ns
+        for sizing in SIZINGS
+        for start in STARTS
+        for disturbed in disturbances
+    ]
+
+
+def sweep(todo: Sequence[Cell], seeds: int, jobs: int, log: bool = True) -> list[dict[str, object]]:
+    """Run the cells, the largest first so that the pool ends evenly."""
+    order = sorted(todo, key=lambda c: -c.n * c.n * phase_seconds(c.n))
+    rows: list[dict[str, object]] = []
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        for k, out in enumerate(pool.map(run_cell, order, [seeds] * len(order))):
+            rows.extend(out)
+            if log:
+                c = order[k]
+                worst = max(float(r["spread_max"]) for r in out)  # type: ignore[arg-type]
+                closest = min(float(r["min_distance"]) for r in out)  # type: ignore[arg-type]
+                print(
+                    f"[{k + 1}/{len(order)}] {c.law} N={c.n} {c.sizing} {c.start}"
+                    f"{' disturbed' if c.disturbed else ''}: spread <= {worst:.3f}, min {closest:.3f} m",
+                    flush=True,
+                )
+    return rows
+
+
+def machine() -> dict[str, object]:
+    import os
+
+    return {
+        "python": platform.python_version(),
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "numpy": np.__version__,
+    }
+
+
+def save(rows: list[dict[str, object]], path: Path, meta: dict[str, object]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+
+
+def load(path: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
+    data = json.loads(path.read_text())
+    return data["meta"], data["rows"]
+
+
+def law_names() -> list[str]:
+    return [law.value for law in LawName]
+
+
+DEFAULT = DEFAULT_LAW.value
+__all__ = ["RHO_COMM", "Cell", "cells", "load", "run_cell", "save", "sweep"]

@@ -1,0 +1,149 @@
+"""The array forms of core/batched.py equal the scalar forms the agent runs, on random inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from uavswarm.core import batched
+from uavswarm.core.constants import MAMBO
+from uavswarm.core.formation import Formation, Shape, map_phase, natural_phase
+from uavswarm.core.laws import LawName, PhaseLaw, kuramoto_rate, ring_rate
+from uavswarm.core.metrics import adjacent_distances
+from uavswarm.core.position_control import PositionController, design_lqr
+from uavswarm.core.repulsion import RepulsionParams, total_force
+from uavswarm.operator.batchsim import adjacent_distances as batch_adjacent
+
+angles = st.floats(-math.pi, math.pi, allow_nan=False)
+FORMATIONS = [
+    Formation(Shape.CIRCLE, 0.8, target=(0.3, -0.2)),
+    Formation(Shape.LINE, 1.1, math.pi / 4, target=(-0.5, 0.4)),
+    Formation(Shape.LINE, 0.7, -2.0),
+    Formation(Shape.SECTOR, 0.9, 3 * math.pi / 2, target=(0.1, 0.1)),
+    Formation(Shape.SECTOR, 1.3, 1.0),
+]
+
+
+@st.composite
+def heard_sets(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    n = draw(st.integers(2, 7))
+    # Phases on a coarse grid as well, so that ties (equal phases) occur.
+    grid = draw(st.booleans())
+    ph = st.sampled_from([k * math.pi / 4 - math.pi for k in range(8)]) if grid else angles
+    own = np.array([draw(ph) for _ in range(n)])
+    mask = np.array([[draw(st.booleans()) and i != j for j in range(n)] for i in range(n)])
+    # What i heard of j is j's phase, possibly stale: perturb some.
+    heard = np.array([[own[j] + (draw(st.floats(-0.3, 0.3)) if not grid else 0.0) for j in range(n)] for i in range(n)])
+    return own, heard, mask
+
+
+@settings(max_examples=300, deadline=None)
+@given(heard_sets(), st.sampled_from([None, math.pi, 0.7, -2.0]))
+def test_ring_rates_equal_ring_rate(case: tuple[np.ndarray, np.ndarray, np.ndarray], fixed: float | None) -> None:
+    own, heard, mask = case
+    got = batched.ring_rates(own, heard, mask, fixed)
+    for i in range(own.size):
+        peers = [(j + 1, float(heard[i, j])) for j in range(own.size) if mask[i, j]]
+        assert got[i] == pytest.approx(ring_rate(i + 1, float(own[i]), peers, fixed), abs=1e-12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(heard_sets(), st.sampled_from([None, math.pi, 0.7]), st.booleans())
+def test_kuramoto_rates_equal_kuramoto_rate(
+    case: tuple[np.ndarray, np.ndarray, np.ndarray], fixed: float | None, count_self: bool
+) -> None:
+    own, heard, mask = case
+    got = batched.kuramoto_rates(own, heard, mask, fixed, count_self=count_self)
+    for i in range(own.size):
+        peers = [float(heard[i, j]) for j in range(own.size) if mask[i, j]]
+        want = kuramoto_rate(float(own[i]), peers, fixed, count_self=count_self)
+        assert got[i] == pytest.approx(want, abs=1e-12)
+
+
+@pytest.mark.parametrize("formation", FORMATIONS)
+def test_mappings_equal(formation: Formation) -> None:
+    rng = np.random.default_rng(3)
+    phases = rng.uniform(-math.pi, math.pi, 200)
+    xy = rng.uniform(-4.0, 4.0, (200, 2))
+    for law in (PhaseLaw(), PhaseLaw.named(LawName.PAPER)):
+        fixed = law.fixed_phase(formation)
+        f = math.pi if fixed is None else fixed
+        refs = batched.map_phases(formation, phases, f)
+        starts = batched.initial_phases(law, formation, xy)
+        for k in range(200):
+            assert tuple(refs[k]) == pytest.approx(map_phase(formation, float(phases[k]), f), abs=1e-12)
+            assert starts[k] == pytest.approx(law.initial_phase(formation, (xy[k, 0], xy[k, 1])), abs=1e-12)
+        nat = batched.natural_phases(formation, xy, f)
+        assert [natural_phase(formation, (p[0], p[1]), f) for p in xy] == pytest.approx(list(nat), abs=1e-12)
+
+
+def test_natural_phase_keeps_order_along_a_line() -> None:
+    """Robots scattered across a line get phases in their order along it: no crossing paths."""
+    f = Formation(Shape.LINE, 0.8, math.pi / 4)
+    law = PhaseLaw()
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-3, 3, (50, 2))
+    along = xy @ np.array([math.cos(f.alpha), math.sin(f.alpha)])
+    refs = batched.map_phases(f, batched.initial_phases(law, f, xy), law.fixed_phase(f) or math.pi)
+    ref_along = refs @ np.array([math.cos(f.alpha), math.sin(f.alpha)])
+    assert list(np.argsort(along)) == list(np.argsort(ref_along))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 6), st.integers(0, 10_000), st.sampled_from([None, 0.3, 0.6]))
+def test_repulsion_forces_equal_total_force(n_others: int, seed: int, rho_0: float | None) -> None:
+    rng = np.random.default_rng(seed)
+    params = RepulsionParams()
+    pos = rng.uniform(-0.6, 0.6, 3)
+    vel = rng.normal(0, 0.5, 3)
+    others = rng.uniform(-0.6, 0.6, (n_others, 3))
+    ovel = rng.normal(0, 0.5, (n_others, 3))
+    mask = rng.random(n_others) < 0.8
+    got = batched.repulsion_forces(
+        pos[None, :],
+        vel[None, :],
+        others[None, :, :],
+        ovel[None, :, :],
+        mask[None, :],
+        params,
+        None if rho_0 is None else np.array([rho_0]),
+    )[0]
+    want = total_force(
+        tuple(pos),  # type: ignore[arg-type]
+        tuple(vel),  # type: ignore[arg-type]
+        [(tuple(o), tuple(v)) for o, v, m in zip(others, ovel, mask, strict=True) if m],  # type: ignore[misc]
+        params,
+        rho_0,
+    )
+    assert tuple(got) == pytest.approx(want, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_lqr_inputs_equal_position_controller(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    gains = design_lqr()
+    pos, vel, ref = rng.uniform(-1, 1, 3), rng.normal(0, 0.5, 3), rng.uniform(-1, 1, 3)
+    rep = rng.normal(0, 1.0, 3)
+    integral = rng.uniform(-0.5, 0.5, 3)
+    pc = PositionController(gains)
+    pc._integral = list(integral)
+    want = pc.update(tuple(pos), tuple(vel), tuple(ref), (0.0, 0.0, 0.0), 0.01, tuple(rep), integrate=False, max_error_xy=0.2)  # type: ignore[arg-type]
+    err = np.concatenate([pos - ref, vel])
+    e = math.hypot(err[0], err[1])
+    if e > 0.2:
+        err[0:2] *= 0.2 / e
+    got = batched.lqr_inputs(gains, MAMBO, err[None, :], integral[None, :], rep[None, :])[0]
+    assert tuple(got) == pytest.approx(want, abs=1e-12)
+
+
+@pytest.mark.parametrize("formation", FORMATIONS)
+def test_adjacent_distances_equal(formation: Formation) -> None:
+    rng = np.random.default_rng(11)
+    xy = rng.uniform(-2, 2, (6, 7, 2))
+    got = batch_adjacent(formation, xy)
+    for r in range(6):
+        assert list(got[r]) == pytest.approx(adjacent_distances(formation, [tuple(p) for p in xy[r]]), abs=1e-12)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import threading
 
@@ -80,6 +81,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--k-rep", type=float, default=rep.k_rep, help="K_rep of eq. (18)")
     p.add_argument("--k-rep-v", type=float, default=rep.k_rep_v, help="K_rep^v of eq. (20)")
     p.add_argument("--rho0", type=float, default=RHO_0, help="repulsion influence distance rho_0 [m]")
+    p.add_argument(
+        "--rho0-spacing",
+        type=float,
+        default=rep.spacing_fraction,
+        help="shrink rho_0 to this fraction of the spacing being formed (0: the paper's fixed rho_0)",
+    )
+    p.add_argument(
+        "--reference-speed",
+        type=float,
+        default=None,
+        help="bound on the reference speed the phase law moves [m/s] (0: none; default: the law's)",
+    )
+    p.add_argument(
+        "--max-tracking-error",
+        type=float,
+        default=AgentConfig(id=1).max_tracking_error,
+        help="horizontal error the LQR sees at most [m] (0: unbounded)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_network_arguments(p)
     return p
@@ -90,12 +109,21 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         net = options_from_args(args)
+        law = PhaseLaw.named(args.law, args.gain)
+        if args.reference_speed is not None:
+            law = dataclasses.replace(law, max_speed=args.reference_speed or None)
         config = AgentConfig(
             id=args.id,
-            law=PhaseLaw.named(args.law, args.gain),
+            law=law,
             lqr=LqrWeights(q=tuple(args.lqr_q), r=tuple(args.lqr_r)),
-            repulsion=RepulsionParams(k_rep=args.k_rep, k_rep_v=args.k_rep_v, rho_0=args.rho0),
+            repulsion=RepulsionParams(
+                k_rep=args.k_rep,
+                k_rep_v=args.k_rep_v,
+                rho_0=args.rho0,
+                spacing_fraction=args.rho0_spacing or None,
+            ),
             takeoff_altitude=args.takeoff_altitude,
+            max_tracking_error=args.max_tracking_error or None,
         )
         options = NodeOptions(
             rate_hz=args.rate,

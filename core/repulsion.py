@@ -47,6 +47,12 @@ class RepulsionParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"RepulsionParams.{name} must be finite and >= 0, got {v}")
+        if self.spacing_fraction is not None and not (
+            math.isfinite(self.spacing_fraction) and self.spacing_fraction > 0.0
+        ):
+            raise ValueError(f"RepulsionParams.spacing_fraction must be > 0, got {self.spacing_fraction}")
+        if not (math.isfinite(self.rho_0_floor) and self.rho_0_floor > self.min_distance):
+            raise ValueError(f"RepulsionParams.rho_0_floor must exceed min_distance, got {self.rho_0_floor}")
         if not (math.isfinite(self.rho_0) and self.rho_0 > self.min_distance > 0.0):
             raise ValueError(
                 f"RepulsionParams needs rho_0 > min_distance > 0, got {self.rho_0}, {self.min_distance}"

@@ -290,7 +290,12 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     z_ref = pos[..., 2].copy()
     # What robot i last heard from robot j, packed: [phase, pos (3), vel (3), ref (2)].
     heard = np.zeros((m, n, n, 9))
-    heard_phase, heard_pos, heard_vel, heard_ref = heard[..., 0], heard[..., 1:4], heard[..., 4:7], heard[..., 7:9]
+    heard_phase, heard_pos, heard_vel, heard_ref = (
+        heard[..., 0],
+        heard[..., 1:4],
+        heard[..., 4:7],
+        heard[..., 7:9],
+    )
     heard_t = np.full((m, n, n), -np.inf)
     # Published states waiting out the radio's latency: a ring of delay_ticks + 1 slots.
     ring = delay_ticks + 1
@@ -358,7 +363,9 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             near = np.where(valid, np.sqrt((dr * dr).sum(axis=-1)), np.inf).min(axis=-1)
             rho_0 = np.where(
                 np.isfinite(near),
-                np.minimum(repulsion.rho_0, np.maximum(repulsion.rho_0_floor, repulsion.spacing_fraction * near)),
+                np.minimum(
+                    repulsion.rho_0, np.maximum(repulsion.rho_0_floor, repulsion.spacing_fraction * near)
+                ),
                 repulsion.rho_0,
             )
         rep = batched.repulsion_forces(pos, vel, heard_pos, heard_vel, valid, repulsion, rho_0)
@@ -376,7 +383,12 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
 
         # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.
         slot = k % ring
-        pub[slot, ..., 0], pub[slot, ..., 1:4], pub[slot, ..., 4:7], pub[slot, ..., 7:9] = phase, pos, vel, ref_xy
+        pub[slot, ..., 0], pub[slot, ..., 1:4], pub[slot, ..., 4:7], pub[slot, ..., 7:9] = (
+            phase,
+            pos,
+            vel,
+            ref_xy,
+        )
         pub_ok[slot] = True
         out = (k - delay_ticks) % ring
         if k >= delay_ticks and pub_ok[out]:

@@ -197,9 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from uavswarm.operator import commands
-
-    from uavswarm.operator import offline
+    from uavswarm.operator import commands, offline
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -39,7 +39,9 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
         default=None,
         help="the paper's scenario-2 timeline (circle, line, sector) from hover",
     )
-    p.add_argument("--law", choices=[n.value for n in LawName], default=None, help="phase law (default: default)")
+    p.add_argument(
+        "--law", choices=[n.value for n in LawName], default=None, help="phase law (default: default)"
+    )
     p.add_argument("--radius", type=float, default=0.8, help="R [m] (default: %(default)s)")
     p.add_argument("--alpha", type=float, default=None, help="alpha_F / alpha_S [rad]")
     p.add_argument("--target", type=float, nargs=2, default=[0.0, 0.0], metavar=("X", "Y"))
@@ -60,6 +62,13 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p = sub.add_parser("study", help=text, description=text)
     p.add_argument("--laws", nargs="+", choices=[n.value for n in LawName], default=None)
     p.add_argument("--n", nargs="+", type=int, default=None, help="robot counts (default: 2 3 4 5 6 8 12 16)")
+    p.add_argument("--sizings", nargs="+", choices=["R=0.8", "lambda=1"], default=None, help="(default: both)")
+    p.add_argument(
+        "--disturbance",
+        choices=["both", "none", "on"],
+        default="both",
+        help="cells without and/or with disturbance (default: %(default)s)",
+    )
     p.add_argument("--seeds", type=int, default=50, help="flights per cell (default: %(default)s)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
     p.add_argument("--results", default="docs/formation-laws.json", help="JSON of every cell")
@@ -76,11 +85,15 @@ def _check(ok: bool, message: str) -> None:
 
 
 def sim_spec(args: argparse.Namespace) -> BatchSpec:
-    _check(2 <= args.agents <= MAX_SIM_AGENTS, f"--agents must be in [2, {MAX_SIM_AGENTS}], got {args.agents}")
+    _check(
+        2 <= args.agents <= MAX_SIM_AGENTS, f"--agents must be in [2, {MAX_SIM_AGENTS}], got {args.agents}"
+    )
     _check(1 <= args.runs <= 10_000, f"--runs must be in [1, 10000], got {args.runs}")
     for name in ("radius", "altitude", "rho_comm"):
         v = getattr(args, name)
-        _check(math.isfinite(v) and v > 0.0, f"--{name.replace('_', '-')} must be positive and finite, got {v}")
+        _check(
+            math.isfinite(v) and v > 0.0, f"--{name.replace('_', '-')} must be positive and finite, got {v}"
+        )
     _check(0.0 <= args.loss < 1.0, f"--loss must be in [0, 1), got {args.loss}")
     _check(0.0 <= args.latency <= 2.0, f"--latency must be in [0, 2] s, got {args.latency}")
     _check(0.0 <= args.gusts <= 5.0, f"--gusts must be in [0, 5] m/s^2, got {args.gusts}")
@@ -88,7 +101,9 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
     target = (float(args.target[0]), float(args.target[1]))
     if args.scenario == "paper-2":
         alpha_f = math.pi / 4 if args.alpha is None else args.alpha
-        events = paper_2(ScenarioParams(radius=args.radius, altitude=args.altitude, target=target, line_alpha=alpha_f)).events
+        events = paper_2(
+            ScenarioParams(radius=args.radius, altitude=args.altitude, target=target, line_alpha=alpha_f)
+        ).events
         t0 = events[0][0]
         timeline = tuple((t - t0, f) for t, f in events if isinstance(f, Formation))
         duration = args.duration if args.duration is not None else paper_2().end - t0
@@ -105,8 +120,12 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
         timeline = ((0.0, f),)
         duration = args.duration if args.duration is not None else 40.0
         layout = Layout(args.layout) if args.layout else Layout.RANDOM
-    _check(math.isfinite(duration) and duration > timeline[-1][0], f"--duration must be > {timeline[-1][0]} s")
-    gusts = Disturbance(loss=args.loss, latency=args.latency, gust_accel=args.gusts, gust_rate=0.1 if args.gusts else 0.0)
+    _check(
+        math.isfinite(duration) and duration > timeline[-1][0], f"--duration must be > {timeline[-1][0]} s"
+    )
+    gusts = Disturbance(
+        loss=args.loss, latency=args.latency, gust_accel=args.gusts, gust_rate=0.1 if args.gusts else 0.0
+    )
     return BatchSpec(
         agents=args.agents,
         timeline=timeline,
@@ -142,8 +161,8 @@ def render_sim(result: BatchResult, runs: list[dict[str, object]], speed: dict[s
         lines.append(
             f"{ph.formation.shape.value:<7} from {ph.start:5.1f} s  lambda {ph.lam:.3f} m  "
             f"spread max {ph.spread.max() * 100:6.2f} %  "
-            f"within 5 % after {_fmt(np.nanmax(ph.converge_s(0.05)))} s, 2 % after "
-            f"{_fmt(np.nanmax(ph.converge_s(0.02)))} s (worst run)  min distance {ph.min_distance.min():.3f} m"
+            f"within 5 % after {_worst(ph.converge_s(0.05))} s, 2 % after "
+            f"{_worst(ph.converge_s(0.02))} s (worst run)  min distance {ph.min_distance.min():.3f} m"
         )
         if len(runs) == 1:
             phases = runs[0]["phases"]
@@ -157,8 +176,9 @@ def render_sim(result: BatchResult, runs: list[dict[str, object]], speed: dict[s
     return "\n".join(lines)
 
 
-def _fmt(v: float) -> str:
-    return "never" if not math.isfinite(v) else f"{v:.1f}"
+def _worst(times: np.ndarray) -> str:
+    """The slowest run's convergence time, or "never" if some run never converged."""
+    return "never" if not np.isfinite(times).all() else f"{float(times.max()):.1f}"
 
 
 def study(args: argparse.Namespace) -> int:
@@ -173,7 +193,9 @@ def study(args: argparse.Namespace) -> int:
         _check(1 <= args.seeds <= 1000, f"--seeds must be in [1, 1000], got {args.seeds}")
         _check(1 <= args.jobs <= 64, f"--jobs must be in [1, 64], got {args.jobs}")
         t0 = time.perf_counter()
-        rows = st.sweep(st.cells(laws, ns), args.seeds, args.jobs)
+        disturbances = {"both": (False, True), "none": (False,), "on": (True,)}[args.disturbance]
+        todo = st.cells(laws, ns, disturbances, args.sizings or st.SIZINGS)
+        rows = st.sweep(todo, args.seeds, args.jobs)
         meta = {
             **st.machine(),
             "wall_s": round(time.perf_counter() - t0, 1),
@@ -183,8 +205,9 @@ def study(args: argparse.Namespace) -> int:
         }
         if args.merge and results.exists():
             old_meta, old_rows = st.load(results)
-            done = {(r["law"], r["n"]) for r in rows}
-            rows = [r for r in old_rows if (r["law"], r["n"]) not in done] + rows
+            key = ("law", "n", "sizing", "start", "disturbed")
+            done = {tuple(r[k] for k in key) for r in rows}
+            rows = [r for r in old_rows if tuple(r[k] for k in key) not in done] + rows
             meta["wall_s"] = round(float(meta["wall_s"]) + float(old_meta.get("wall_s", 0.0)), 1)  # type: ignore[arg-type]
         st.save(rows, results, meta)
     _check(results.exists(), f"--results {results} does not exist: run the sweep first")

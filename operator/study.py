@@ -119,12 +119,19 @@ def run_cell(cell: Cell, seeds: int) -> list[dict[str, object]]:
     return rows
 
 
-def cells(laws: Iterable[str], ns: Iterable[int], disturbances: Iterable[bool] = (False, True)) -> list[Cell]:
+def cells(
+    laws: Iterable[str],
+    ns: Iterable[int],
+    disturbances: Iterable[bool] = (False, True),
+    sizings: Iterable[str] = SIZINGS,
+) -> list[Cell]:
+    sizings = list(sizings)
+    disturbances = list(disturbances)
     return [
         Cell(law, n, sizing, start, disturbed)
         for law in laws
         for n in ns
-        for sizing in SIZINGS
+        for sizing in sizings
         for start in STARTS
         for disturbed in disturbances
     ]

@@ -86,25 +86,41 @@ stayed within the tolerance before the next command.
 """
 
 
+def _num(r: Row, key: str) -> float:
+    v = r[key]
+    if not isinstance(v, int | float):
+        raise TypeError(f"{key} is not a number: {v!r}")
+    return float(v)
+
+
+def _int(r: Row, key: str) -> int:
+    v = r[key]
+    if not isinstance(v, int):
+        raise TypeError(f"{key} is not an integer: {v!r}")
+    return v
+
+
 def _f(v: object, digits: int = 1, scale: float = 1.0) -> str:
     if v is None:
         return "-"
-    x = float(v) * scale  # type: ignore[arg-type]
+    if not isinstance(v, int | float):
+        return str(v)
+    x = float(v) * scale
     return "-" if not math.isfinite(x) else f"{x:.{digits}f}"
 
 
 def _cell_text(r: Row) -> str:
-    seeds = int(r["seeds"])  # type: ignore[call-overload]
-    t5 = r["converge_5_max"] if int(r["converged_5"]) == seeds else None  # type: ignore[call-overload]
-    t2 = r["converge_2_max"] if int(r["converged_2"]) == seeds else None  # type: ignore[call-overload]
-    mark = " **!**" if float(r["min_distance"]) < RHO_C else ""  # type: ignore[arg-type]
+    seeds = _int(r, "seeds")
+    t5 = r["converge_5_max"] if _int(r, "converged_5") == seeds else None
+    t2 = r["converge_2_max"] if _int(r, "converged_2") == seeds else None
+    mark = " **!**" if _num(r, "min_distance") < RHO_C else ""
     return f"{_f(r['spread_max'], 1, 100)} / {_f(t5)} / {_f(t2)} / {_f(r['min_distance'], 2)}{mark}"
 
 
 def _table(rows: list[Row], ns: list[int]) -> list[str]:
     by: dict[tuple[str, str], dict[int, Row]] = defaultdict(dict)
     for r in rows:
-        by[(str(r["start"]), str(r["shape"]))][int(r["n"])] = r  # type: ignore[call-overload]
+        by[(str(r["start"]), str(r["shape"]))][_int(r, "n")] = r
     out = [
         "| start | shape | " + " | ".join(f"N={n}" for n in ns) + " |",
         "|---|---|" + "---|" * len(ns),
@@ -124,18 +140,18 @@ def _summary(rows: list[Row]) -> dict[str, object]:
     windy = [r for r in rows if r["disturbed"]]
 
     def worst(rs: Iterable[Row], key: str) -> float:
-        return max((float(r[key]) for r in rs), default=math.nan)  # type: ignore[arg-type]
+        return max((_num(r, key) for r in rs), default=math.nan)
 
-    flights = sum(int(r["seeds"]) for r in rows if r["shape"] in ("circle",) or r["start"] != "transitions")  # type: ignore[call-overload]
+    flights = sum(_int(r, "seeds") for r in rows if r["shape"] in ("circle",) or r["start"] != "transitions")
     return {
         "spread_calm": worst(calm, "spread_max"),
         "spread_windy": worst(windy, "spread_max"),
-        "min_distance": min((float(r["min_distance"]) for r in rows), default=math.nan),  # type: ignore[arg-type]
-        "below": sum(int(r["runs_below_rho_c"]) for r in rows),  # type: ignore[call-overload]
+        "min_distance": min((_num(r, "min_distance") for r in rows), default=math.nan),
+        "below": sum(_int(r, "runs_below_rho_c") for r in rows),
         "flights": flights,
-        "cells_calm_over_2": sum(1 for r in calm if float(r["spread_max"]) > 0.02),  # type: ignore[arg-type]
+        "cells_calm_over_2": sum(1 for r in calm if _num(r, "spread_max") > 0.02),
         "cells_calm": len(calm),
-        "cells_windy_over_5": sum(1 for r in windy if float(r["spread_max"]) > 0.05),  # type: ignore[arg-type]
+        "cells_windy_over_5": sum(1 for r in windy if _num(r, "spread_max") > 0.05),
         "cells_windy": len(windy),
     }
 
@@ -161,9 +177,13 @@ def _plots(rows: list[Row], figures: Path) -> list[str]:
                 pts: dict[int, float] = {}
                 for r in rows:
                     if r["law"] == law and r["shape"] == shape and not r["disturbed"]:
-                        n = int(r["n"])  # type: ignore[call-overload]
-                        v = float(r[key]) * scale  # type: ignore[arg-type]
-                        pts[n] = max(pts.get(n, -math.inf), v) if key == "spread_max" else min(pts.get(n, math.inf), v)
+                        n = _int(r, "n")
+                        v = _num(r, key) * scale
+                        pts[n] = (
+                            max(pts.get(n, -math.inf), v)
+                            if key == "spread_max"
+                            else min(pts.get(n, math.inf), v)
+                        )
                 ns = sorted(pts)
                 ax.plot(ns, [max(pts[n], 1e-3) if logy else pts[n] for n in ns], marker="o", label=law)
             if key == "min_distance":
@@ -207,9 +227,10 @@ def render(rows: list[Row], meta: dict[str, object], out: Path) -> None:
     for law in laws:
         lr = [r for r in rows if r["law"] == law]
         s = _summary(lr)
-        ns = sorted({int(r["n"]) for r in lr})  # type: ignore[call-overload]
+        ns = sorted({_int(r, "n") for r in lr})
         text.append(
-            f"| `{law}` | N in {ns} | {_f(s['spread_calm'], 2, 100)} % | {s['cells_calm_over_2']} of {s['cells_calm']} "
+            f"| `{law}` | N in {ns} | {_f(s['spread_calm'], 2, 100)} % "
+            f"| {s['cells_calm_over_2']} of {s['cells_calm']} "
             f"| {_f(s['spread_windy'], 2, 100)} % | {s['cells_windy_over_5']} of {s['cells_windy']} "
             f"| {_f(s['min_distance'], 3)} m | {s['below']} | {s['flights']} |"
         )
@@ -221,7 +242,7 @@ def render(rows: list[Row], meta: dict[str, object], out: Path) -> None:
     text.extend(p + "\n" for p in _plots(rows, out.parent / "figures"))
     for law in laws:
         lr = [r for r in rows if r["law"] == law]
-        ns = sorted({int(r["n"]) for r in lr})  # type: ignore[call-overload]
+        ns = sorted({_int(r, "n") for r in lr})
         text.append(f"## `{law}`\n")
         text.append(
             "Each entry: worst spread [%] / worst t5 [s] / worst t2 [s] / closest approach [m] "
@@ -232,10 +253,9 @@ def render(rows: list[Row], meta: dict[str, object], out: Path) -> None:
                 cell_rows = [r for r in lr if r["sizing"] == sizing and bool(r["disturbed"]) is disturbed]
                 if not cell_rows:
                     continue
-                seeds = sorted({int(r["seeds"]) for r in cell_rows})  # type: ignore[call-overload]
-                text.append(
-                    f"### {sizing}, {'disturbed' if disturbed else 'no disturbance'} ({seeds[0]} seeds per cell)\n"
-                )
+                seeds = sorted({_int(r, "seeds") for r in cell_rows})
+                kind = "disturbed" if disturbed else "no disturbance"
+                text.append(f"### {sizing}, {kind} ({seeds[0]} seeds per cell)\n")
                 text.extend(_table(cell_rows, ns))
                 text.append("")
     out.write_text("\n".join(text).rstrip() + "\n")

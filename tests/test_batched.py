@@ -37,13 +37,17 @@ def heard_sets(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     own = np.array([draw(ph) for _ in range(n)])
     mask = np.array([[draw(st.booleans()) and i != j for j in range(n)] for i in range(n)])
     # What i heard of j is j's phase, possibly stale: perturb some.
-    heard = np.array([[own[j] + (draw(st.floats(-0.3, 0.3)) if not grid else 0.0) for j in range(n)] for i in range(n)])
+    heard = np.array(
+        [[own[j] + (draw(st.floats(-0.3, 0.3)) if not grid else 0.0) for j in range(n)] for i in range(n)]
+    )
     return own, heard, mask
 
 
 @settings(max_examples=300, deadline=None)
 @given(heard_sets(), st.sampled_from([None, math.pi, 0.7, -2.0]))
-def test_ring_rates_equal_ring_rate(case: tuple[np.ndarray, np.ndarray, np.ndarray], fixed: float | None) -> None:
+def test_ring_rates_equal_ring_rate(
+    case: tuple[np.ndarray, np.ndarray, np.ndarray], fixed: float | None
+) -> None:
     own, heard, mask = case
     got = batched.ring_rates(own, heard, mask, fixed)
     for i in range(own.size):
@@ -131,7 +135,16 @@ def test_lqr_inputs_equal_position_controller(seed: int) -> None:
     integral = rng.uniform(-0.5, 0.5, 3)
     pc = PositionController(gains)
     pc._integral = list(integral)
-    want = pc.update(tuple(pos), tuple(vel), tuple(ref), (0.0, 0.0, 0.0), 0.01, tuple(rep), integrate=False, max_error_xy=0.2)  # type: ignore[arg-type]
+    want = pc.update(
+        tuple(pos),
+        tuple(vel),
+        tuple(ref),
+        (0.0, 0.0, 0.0),
+        0.01,
+        tuple(rep),
+        integrate=False,
+        max_error_xy=0.2,
+    )  # type: ignore[arg-type]
     err = np.concatenate([pos - ref, vel])
     e = math.hypot(err[0], err[1])
     if e > 0.2:
@@ -146,4 +159,6 @@ def test_adjacent_distances_equal(formation: Formation) -> None:
     xy = rng.uniform(-2, 2, (6, 7, 2))
     got = batch_adjacent(formation, xy)
     for r in range(6):
-        assert list(got[r]) == pytest.approx(adjacent_distances(formation, [tuple(p) for p in xy[r]]), abs=1e-12)
+        assert list(got[r]) == pytest.approx(
+            adjacent_distances(formation, [tuple(p) for p in xy[r]]), abs=1e-12
+        )

@@ -1,0 +1,105 @@
+"""A few cells of the formation-law study (docs/formation-laws.md), pinned so that regressions show.
+
+Small N and few seeds; the full sweep is `operator study`.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from uavswarm.core.constants import RHO_C
+from uavswarm.operator.study import Cell, run_cell
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_default_law_transitions_end_even_and_apart(n: int) -> None:
+    rows = run_cell(Cell("ring-unrolled", n, "R=0.8", "transitions", False), seeds=4)
+    assert [r["shape"] for r in rows] == ["circle", "line", "sector"]
+    for r in rows:
+        assert r["spread_max"] <= 0.02, r
+        assert r["converged_2"] == 4, r
+        assert r["min_distance"] > RHO_C, r
+
+
+def test_default_law_random_line_keeps_order() -> None:
+    """From scattered hover positions the line forms without anyone crossing it (start phase)."""
+    rows = run_cell(Cell("ring-unrolled", 4, "R=0.8", "random-line", False), seeds=8)
+    assert rows[0]["spread_max"] <= 0.02
+    assert rows[0]["min_distance"] > 1.5 * RHO_C
+
+
+def test_paper_law_as_printed_leaves_even_n_circles_uneven() -> None:
+    """Findings, section 1: with floor(|N_i|/2) harmonics, N = 4 and 6 keep non-even equilibria."""
+    for n in (4, 6):
+        rows = run_cell(Cell("paper", n, "R=0.8", "random-circle", False), seeds=8)
+        assert rows[0]["spread_max"] > 0.5, rows[0]
+        assert rows[0]["converged_5"] < 8
+
+
+def test_paper_law_counting_the_agent_evens_the_circle() -> None:
+    rows = run_cell(Cell("paper-self", 4, "R=0.8", "random-circle", False), seeds=8)
+    assert rows[0]["spread_max"] <= 0.02
+
+
+def test_paper_law_line_under_range_limit_stays_uneven() -> None:
+    """Findings, section 2: under rho_comm = 2 m the N = 4 line of R = 0.8 is not evenly spaced."""
+    rows = run_cell(Cell("paper-self", 4, "R=0.8", "transitions", False), seeds=8)
+    line = rows[1]
+    assert line["shape"] == "line"
+    assert line["spread_max"] > 0.1, line
+
+
+def test_operator_sim_json() -> None:
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "uavswarm.operator.cli",
+            "sim",
+            "--agents",
+            "4",
+            "--shape",
+            "circle",
+            "--duration",
+            "15",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout)
+    assert r["lambda"] == pytest.approx(1.131371, abs=1e-5)
+    assert len(r["adjacent_distances"]) == 4
+    assert all(abs(d - r["lambda"]) / r["lambda"] < 0.02 for d in r["adjacent_distances"])
+    assert r["spread"] < 0.02
+    assert r["converge_s"]["5%"] is not None and r["converge_s"]["5%"] < 15
+    assert r["min_distance"] > RHO_C
+    assert r["rho_c_violations"] == 0
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--agents", "1"], "--agents must be in [2, 1024]"),
+        (["--agents", "4", "--radius", "0"], "--radius must be positive"),
+        (["--agents", "4", "--loss", "1.5"], "--loss must be in [0, 1)"),
+        (["--agents", "4", "--shape", "sector", "--alpha", "7"], "sector alpha_S must be in (0, 2 pi]"),
+    ],
+)
+def test_operator_sim_refuses_nonsense(argv: list[str], needle: str) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "uavswarm.operator.cli", "sim", *argv],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert out.returncode == 2
+    assert needle in out.stderr

@@ -22,6 +22,8 @@ Vec3 = tuple[float, float, float]
 
 INTEGRAL_LIMIT = 2.0
 """Bound on each integral state of eq. (9) [m s], so that a long obstruction cannot wind it up."""
+INTEGRAL_LEAK = 0.5
+"""Time constant with which the integral decays while it does not integrate [s]."""
 
 
 def linear_model(vehicle: VehicleParams = MAMBO) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -142,6 +144,12 @@ class PositionController:
             lim = self.integral_limit
             for i in range(3):
                 self._integral[i] = min(lim, max(-lim, self._integral[i] + err[i] * dt))
+        elif dt > 0.0:
+            # Away from the reference the integral bleeds off instead of freezing: a
+            # frozen, saturated integral would outpull the bounded error above it and
+            # fly the vehicle away from its reference.
+            keep = math.exp(-dt / INTEGRAL_LEAK)
+            self._integral = [v * keep for v in self._integral]
         ks, ki, z = self.gains.k_state, self.gains.k_int, self._integral
         err[0], err[1] = err_xy
         u = [0.0, 0.0, 0.0, 0.0]

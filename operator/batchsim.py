@@ -29,7 +29,7 @@ from uavswarm.core import batched
 from uavswarm.core.constants import MAMBO, RHO_C, RHO_COMM, VehicleParams
 from uavswarm.core.dynamics import FleetState, QuadrotorModel
 from uavswarm.core.formation import Formation, Shape, expected_spacing
-from uavswarm.core.position_control import INTEGRAL_LIMIT, design_lqr
+from uavswarm.core.position_control import INTEGRAL_LEAK, INTEGRAL_LIMIT, design_lqr
 from uavswarm.world.sim import Layout, initial_positions
 
 Array = NDArray[np.float64]
@@ -378,7 +378,11 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             e = np.sqrt((err[..., 0:2] ** 2).sum(axis=-1))
             err[..., 0:2] *= np.minimum(1.0, cfg.max_tracking_error / np.maximum(e, 1e-12))[..., None]
         lim = INTEGRAL_LIMIT
-        integral = np.where(close[..., None], np.clip(integral + err[..., 0:3] * dt, -lim, lim), integral)
+        integral = np.where(
+            close[..., None],
+            np.clip(integral + err[..., 0:3] * dt, -lim, lim),
+            integral * math.exp(-dt / INTEGRAL_LEAK),
+        )
         u = batched.lqr_inputs(gains, vehicle, err, integral, rep)
 
         # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.

@@ -62,7 +62,9 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p = sub.add_parser("study", help=text, description=text)
     p.add_argument("--laws", nargs="+", choices=[n.value for n in LawName], default=None)
     p.add_argument("--n", nargs="+", type=int, default=None, help="robot counts (default: 2 3 4 5 6 8 12 16)")
-    p.add_argument("--sizings", nargs="+", choices=["R=0.8", "lambda=1"], default=None, help="(default: both)")
+    p.add_argument(
+        "--sizings", nargs="+", choices=["R=0.8", "lambda=1"], default=None, help="(default: both)"
+    )
     p.add_argument(
         "--disturbance",
         choices=["both", "none", "on"],

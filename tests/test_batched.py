@@ -140,7 +140,7 @@ def test_lqr_inputs_equal_position_controller(seed: int) -> None:
         tuple(vel),
         tuple(ref),
         (0.0, 0.0, 0.0),
-        0.01,
+        0.0,  # no integral step, no leak: lqr_inputs alone
         tuple(rep),
         integrate=False,
         max_error_xy=0.2,

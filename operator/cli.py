@@ -154,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = subcommand("scenario", "run a paper scenario against a running swarm and report")
     p.add_argument("name", choices=["paper-1", "paper-2"])
+    p.add_argument("--out", default=None, help="directory for the report, flight.json.gz and run.rrd")
     scenario_args(p)
     p.add_argument(
         "--agents",
@@ -189,6 +190,30 @@ def build_parser() -> argparse.ArgumentParser:
     )
     scenario_args(p)
 
+    p = subcommand("watch", "stream the swarm to a rerun viewer (needs the viz extra)")
+    p.add_argument("--spawn", action="store_true", help="start a local viewer")
+    p.add_argument(
+        "--connect-viewer",
+        metavar="URL",
+        default=None,
+        help="a viewer elsewhere, rerun+http://HOST:9876/proxy",
+    )
+    p.add_argument(
+        "--serve-web", action="store_true", help="serve the web viewer (for a machine without a display)"
+    )
+    p.add_argument("--web-port", type=int, default=9090, help="web viewer port (default: %(default)s)")
+    p.add_argument(
+        "--grpc-port", type=int, default=9876, help="gRPC port the web viewer reads (default: %(default)s)"
+    )
+    p.add_argument("--save", metavar="FILE.rrd", default=None, help="also record to this file")
+    p.add_argument("--duration", type=float, default=None, help="stop after this long [s] (default: Ctrl-C)")
+
+    text = "the paper's figures (Figs. 6-10) as PNGs and a summary from a recorded run"
+    p = sub.add_parser("report", help=text, description=text)
+    p.add_argument("run", metavar="RUN", help="a run directory (with flight.json.gz) or a flight.json.gz")
+    p.add_argument("--out", default=None, help="directory for the figures (default: RUN/figures)")
+    p.add_argument("--vehicle", type=int, default=None, help="the vehicle of Fig. 10 (default: the first)")
+
     from uavswarm.operator.offline import add_sim_parser, add_study_parser
 
     add_sim_parser(sub)
@@ -206,6 +231,10 @@ def main(argv: list[str] | None = None) -> int:
             return offline.sim(args)
         if args.command == "study":
             return offline.study(args)
+        if args.command == "report":
+            from uavswarm.operator.watch import report
+
+            return report(args)
         return commands.dispatch(args)
     except (ArgumentError, offline.OfflineError) as exc:
         parser.error(str(exc))

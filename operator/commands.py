@@ -20,6 +20,7 @@ from uavswarm.common.session import NetworkOptions, open_session, options_from_a
 from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.core.metrics import spacing
 from uavswarm.operator.cli import ArgumentError, check_formation_args
+from uavswarm.operator.flightlog import FlightLog
 from uavswarm.operator.launcher import LocalSwarm
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.report import RunReport
@@ -41,6 +42,7 @@ def dispatch(args: argparse.Namespace) -> int:
         "up": up,
         "fail": fault,
         "recover": fault,
+        "watch": _watch,
     }[args.command]
     return handler(args, net)
 
@@ -205,9 +207,31 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
         if not ok:
             _err(f"no {want or 1} live agents in swarm {net.swarm!r} after 30 s")
             return 1
-        report = run_scenario(obs, sc, stop)
+        report, flight = run_scenario(obs, sc, stop)
+    if args.out:
+        _save_run(Path(args.out), report, flight)
     _print_report(report, args.json)
     return 0 if report.passed else 1
+
+
+def _watch(args: argparse.Namespace, net: NetworkOptions) -> int:
+    from uavswarm.operator.watch import watch
+
+    return watch(args, net)
+
+
+def _save_run(out: Path, report: RunReport, flight: FlightLog) -> None:
+    """report.json, report.txt, flight.json.gz and, with rerun-sdk installed, run.rrd."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(json.dumps(report.to_json(), indent=2, default=str))
+    (out / "report.txt").write_text(report.render() + "\n")
+    flight.save(out / "flight.json.gz")
+    try:
+        from uavswarm.operator.recording import write_rrd
+    except ImportError:  # pragma: no cover - the viz extra is not installed
+        print(f"flight log in {out}/flight.json.gz (install '.[viz]' for run.rrd)", file=sys.stderr)
+        return
+    write_rrd(flight, out / "run.rrd")
 
 
 def up(args: argparse.Namespace, net: NetworkOptions) -> int:
@@ -244,9 +268,8 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                 print(swarm.tail_logs(), file=sys.stderr)
                 return 1
             if sc is not None:
-                report = run_scenario(obs, sc, stop)
-                (out / "report.json").write_text(json.dumps(report.to_json(), indent=2, default=str))
-                (out / "report.txt").write_text(report.render() + "\n")
+                report, flight = run_scenario(obs, sc, stop)
+                _save_run(out, report, flight)
                 _print_report(report, args.json)
                 code = 0 if report.passed else 1
             else:

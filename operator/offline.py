@@ -211,6 +211,8 @@ def study(args: argparse.Namespace) -> int:
             done = {tuple(r[k] for k in key) for r in rows}
             rows = [r for r in old_rows if tuple(r[k] for k in key) not in done] + rows
             meta["wall_s"] = round(float(meta["wall_s"]) + float(old_meta.get("wall_s", 0.0)), 1)  # type: ignore[arg-type]
+            earlier = old_meta.get("commands") or [old_meta.get("command", "operator study")]
+            meta["commands"] = [*earlier, meta["command"]]  # type: ignore[misc]
         st.save(rows, results, meta)
     _check(results.exists(), f"--results {results} does not exist: run the sweep first")
     meta, rows = st.load(results)

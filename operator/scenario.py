@@ -9,6 +9,7 @@ import threading
 import time
 
 from uavswarm.common import messages as msg
+from uavswarm.operator.flightlog import FlightLog
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.report import Phase, RunReport, evaluate
 from uavswarm.operator.timelines import SCENARIOS, Fault, Scenario, ScenarioParams
@@ -24,11 +25,12 @@ def run_scenario(
     stop: threading.Event,
     *,
     progress: bool = True,
-) -> RunReport:
-    """Play the timeline against the swarm, then report."""
+) -> tuple[RunReport, FlightLog]:
+    """Play the timeline against the swarm, then report; also the run's flight log."""
     observer.record = True
     start = time.monotonic()
     phases: list[Phase] = []
+    events: list[tuple[float, str]] = []
     pending = list(scenario.events)
     end = scenario.end
     next_progress = 0.0
@@ -43,10 +45,12 @@ def run_scenario(
                     continue
                 cmd = phases[-1].command
                 label = f"{event.action.value} {event.id}"
+                events.append((t, f"UAV {event.id}: {event.action.value}"))
             else:
                 cmd = observer.command(event)
                 LOG.info("t=%5.1f s: %s (epoch %d)", t, event, cmd.epoch)
                 label = event.shape.value
+                events.append((t, f"formation {event.shape.value} R={event.radius:g} (epoch {cmd.epoch})"))
             if phases:
                 phases[-1] = Phase(phases[-1].start, t, phases[-1].command, phases[-1].label)
             phases.append(Phase(start=t, end=end, command=cmd, label=label))
@@ -61,7 +65,8 @@ def run_scenario(
         phases[-1] = Phase(last.start, min(time.monotonic() - start, end), last.command, last.label)
     truths = [(s.received - start, s.truth) for s in observer.truth_log]
     states = [(t - start, s) for t, s in observer.state_log]
-    return evaluate(scenario.name, phases, truths, states)
+    report = evaluate(scenario.name, phases, truths, states)
+    return report, FlightLog.from_run(scenario.name, phases, truths, states, events)
 
 
 def _print_progress(observer: SwarmObserver, t: float, end: float) -> None:

@@ -1,0 +1,182 @@
+"""``operator report RUN``: the paper's Figs. 6-10 as PNGs from a run's flight log.
+
+- fig6-8-trajectories.png: 2-D trajectories per phase with the commanded formation
+  drawn (Figs. 6 and 8);
+- fig7-adjacent.png: adjacent distances over time with lambda (Fig. 7);
+- fig9-pairwise.png: every pairwise distance with rho_c (Fig. 9);
+- fig10-tracking.png: one vehicle's x, y, z against its reference (Fig. 10);
+- summary.md: the phases with their numbers, and the figures.
+
+Needs matplotlib (``pip install -e '.[viz]'``).  Pure file-in, files-out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+from uavswarm.core.constants import RHO_C
+from uavswarm.core.formation import expected_spacing
+from uavswarm.core.metrics import adjacent_distances
+from uavswarm.operator.flightlog import FlightLog
+from uavswarm.operator.recording import colour, outline
+
+FIGURES = ("fig6-8-trajectories.png", "fig7-adjacent.png", "fig9-pairwise.png", "fig10-tracking.png")
+
+
+@dataclass(frozen=True, slots=True)
+class FigureSet:
+    paths: list[Path]
+    series: dict[str, int]
+    """Lines drawn per figure (data series, not guides), for checks."""
+
+
+def _rgb(vehicle_id: int) -> tuple[float, float, float]:
+    r, g, b = colour(vehicle_id)
+    return r / 255, g / 255, b / 255
+
+
+def _flying(row: tuple[int, float, float, float, str]) -> bool:
+    return row[4] == "flying"
+
+
+def make_figures(flight: FlightLog, out: Path, vehicle: int | None = None) -> FigureSet:
+    out.mkdir(parents=True, exist_ok=True)
+    ids = flight.ids
+    series: dict[str, int] = {}
+    paths: list[Path] = []
+
+    # Figs. 6 and 8: trajectories per phase, the commanded shape drawn.
+    phases = flight.phases or []
+    cols = max(1, len(phases))
+    fig, axes = plt.subplots(1, cols, figsize=(4.2 * cols, 4.2), squeeze=False)
+    drawn = 0
+    for ax, ph in zip(axes[0], phases, strict=False):
+        xs = [(r.t, {v[0]: v for v in r.vehicles}) for r in flight.truth if ph.start <= r.t < ph.end]
+        for i in ids:
+            pts = [(vs[i][1], vs[i][2]) for _, vs in xs if i in vs and vs[i][3] > 0.05]
+            if not pts:
+                continue
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], color=_rgb(i), linewidth=1, label=f"UAV {i}")
+            ax.plot(*pts[-1], marker="o", color=_rgb(i))
+            drawn += 1
+        shape = outline(ph.formation)
+        ax.plot([p[0] for p in shape], [p[1] for p in shape], "k--", linewidth=0.8, label="commanded")
+        ax.plot(*ph.formation.target, "k+", markersize=10)
+        ax.set_title(f"{ph.label}, t = {ph.start:.0f}-{ph.end:.0f} s")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x [m]")
+        ax.grid(True, alpha=0.3)
+    axes[0][0].set_ylabel("y [m]")
+    axes[0][0].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    paths.append(out / FIGURES[0])
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    series[FIGURES[0]] = drawn
+
+    # Fig. 7: adjacent distances with lambda.
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    tracks: dict[int, list[tuple[float, float]]] = {}
+    lam: list[tuple[float, float]] = []
+    for r in flight.truth:
+        now = flight.phase_at(r.t)
+        flying = [v for v in r.vehicles if _flying(v)]
+        if now is None or len(flying) < 2:
+            continue
+        lam.append((r.t, expected_spacing(now.formation, len(flying))))
+        for k, d in enumerate(adjacent_distances(now.formation, [(v[1], v[2]) for v in flying])):
+            tracks.setdefault(k, []).append((r.t, d))
+    for k, pts in sorted(tracks.items()):
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], linewidth=1, label=f"pair {k + 1}")
+    if lam:
+        ax.plot([p[0] for p in lam], [p[1] for p in lam], "k--", linewidth=1.2, label="lambda")
+    for ph in phases:
+        ax.axvline(ph.start, color="grey", linewidth=0.6)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("adjacent distance [m]")
+    ax.legend(fontsize=7, ncol=4)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    paths.append(out / FIGURES[1])
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    series[FIGURES[1]] = len(tracks)
+
+    # Fig. 9: every pairwise distance with rho_c.
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    pairs = [(a, b) for k, a in enumerate(ids) for b in ids[k + 1 :]]
+    for a, b in pairs:
+        pts = []
+        for r in flight.truth:
+            vs = {v[0]: v for v in r.vehicles}
+            if a in vs and b in vs and vs[a][3] > 0.05 and vs[b][3] > 0.05:
+                pts.append((r.t, math.dist(vs[a][1:4], vs[b][1:4])))
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], linewidth=0.9, label=f"{a}-{b}")
+    ax.axhline(RHO_C, color="red", linestyle="--", label="rho_c")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance [m]")
+    ax.legend(fontsize=6, ncol=6)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    paths.append(out / FIGURES[2])
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    series[FIGURES[2]] = len(pairs)
+
+    # Fig. 10: one vehicle's x, y, z against its reference.
+    who = vehicle if vehicle is not None else (ids[0] if ids else 1)
+    rows = [s for s in flight.states if s.id == who]
+    fig, axes2 = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
+    for k, (ax, name) in enumerate(zip(axes2, "xyz", strict=True)):
+        ax.plot([s.t for s in rows], [s.pos[k] for s in rows], label=f"{name}")
+        ax.plot([s.t for s in rows], [s.ref[k] for s in rows], "--", label=f"{name} ref")
+        ax.set_ylabel(f"{name} [m]")
+        ax.legend(fontsize=7, loc="right")
+        ax.grid(True, alpha=0.3)
+    axes2[0].set_title(f"UAV {who}")
+    axes2[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    paths.append(out / FIGURES[3])
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+    series[FIGURES[3]] = 6
+
+    (out / "summary.md").write_text(summary(flight, paths))
+    return FigureSet(paths=paths, series=series)
+
+
+def summary(flight: FlightLog, paths: list[Path]) -> str:
+    lines = [f"# {flight.scenario}: {len(flight.ids)} vehicles, {flight.duration():.0f} s", ""]
+    lines += [
+        "| phase | from [s] | lambda [m] | final adjacent distances [m] | max error | min distance [m] |"
+    ]
+    lines += ["|---|---|---|---|---|---|"]
+    for ph in flight.phases:
+        window = [r for r in flight.truth if ph.start <= r.t < ph.end]
+        last = window[-1] if window else None
+        flying = [v for v in last.vehicles if _flying(v)] if last else []
+        air = [[v for v in r.vehicles if v[3] > 0.05] for r in window]
+        min_d = min(
+            (math.dist(a[1:4], b[1:4]) for vs in air for k, a in enumerate(vs) for b in vs[k + 1 :]),
+            default=math.inf,
+        )
+        if len(flying) >= 2:
+            lam = expected_spacing(ph.formation, len(flying))
+            d = adjacent_distances(ph.formation, [(v[1], v[2]) for v in flying])
+            err = max(abs(x - lam) for x in d) / lam
+            lines.append(
+                f"| {ph.label} | {ph.start:.1f} | {lam:.3f} | {', '.join(f'{x:.3f}' for x in d)} "
+                f"| {err * 100:.1f} % | {min_d:.3f} |"
+            )
+        else:
+            lines.append(f"| {ph.label} | {ph.start:.1f} | - | - | - | {min_d:.3f} |")
+    lines += ["", f"rho_c = {RHO_C} m.", ""]
+    lines += [f"![{p.stem}]({p.name})" for p in paths]
+    return "\n".join(lines) + "\n"

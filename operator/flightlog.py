@@ -1,0 +1,198 @@
+"""The compact record of a run: ground truth, agent states and events, as gzipped JSON.
+
+``operator up --out DIR`` and ``operator scenario --out DIR`` write DIR/flight.json.gz;
+``operator report`` and the rerun recorder read it.  Pure: no zenoh.
+
+Layout (version 1): ``truth`` is a list of [t, [[id, x, y, z, status], ...], [[i, j], ...]]
+(the world's ground truth at its rate, links as id pairs); ``states`` a list of
+[t, id, phase, mode, x, y, z, ref_x, ref_y, ref_z, epoch] (agent states, thinned);
+``phases`` a list of {start, end, label, shape, radius, alpha, target, altitude,
+epoch}; ``events`` a list of [t, text].  Times are seconds on the run's clock.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from uavswarm.common.messages import AgentMode, AgentState, Truth
+from uavswarm.core.formation import Formation, Shape
+from uavswarm.operator.report import Phase
+
+VERSION = 1
+
+
+class FlightLogError(ValueError):
+    """The file is not a flight log this version can read."""
+
+
+@dataclass(frozen=True, slots=True)
+class TruthRow:
+    t: float
+    vehicles: tuple[tuple[int, float, float, float, str], ...]
+    """(id, x, y, z, status)."""
+    links: tuple[tuple[int, int], ...]
+
+
+@dataclass(frozen=True, slots=True)
+class StateRow:
+    t: float
+    id: int
+    phase: float
+    mode: str
+    pos: tuple[float, float, float]
+    ref: tuple[float, float, float]
+    epoch: int
+
+
+@dataclass(frozen=True, slots=True)
+class PhaseRow:
+    start: float
+    end: float
+    label: str
+    formation: Formation
+    epoch: int
+
+
+@dataclass
+class FlightLog:
+    scenario: str
+    truth: list[TruthRow] = field(default_factory=list)
+    states: list[StateRow] = field(default_factory=list)
+    phases: list[PhaseRow] = field(default_factory=list)
+    events: list[tuple[float, str]] = field(default_factory=list)
+
+    @classmethod
+    def from_run(
+        cls,
+        scenario: str,
+        phases: Sequence[Phase],
+        truths: Sequence[tuple[float, Truth]],
+        states: Sequence[tuple[float, AgentState]],
+        events: Sequence[tuple[float, str]] = (),
+    ) -> FlightLog:
+        log = cls(scenario=scenario)
+        for t, tr in truths:
+            log.truth.append(
+                TruthRow(
+                    t=round(t, 4),
+                    vehicles=tuple(
+                        (v.id, round(v.pos[0], 4), round(v.pos[1], 4), round(v.pos[2], 4), v.status.value)
+                        for v in tr.vehicles
+                    ),
+                    links=tr.links,
+                )
+            )
+        for t, s in states:
+            log.states.append(
+                StateRow(
+                    t=round(t, 4),
+                    id=s.id,
+                    phase=round(s.phase, 5),
+                    mode=s.mode.value,
+                    pos=(round(s.pos[0], 4), round(s.pos[1], 4), round(s.pos[2], 4)),
+                    ref=(round(s.ref[0], 4), round(s.ref[1], 4), round(s.ref[2], 4)),
+                    epoch=s.epoch,
+                )
+            )
+        for ph in phases:
+            log.phases.append(
+                PhaseRow(
+                    ph.start,
+                    ph.end,
+                    ph.label or ph.command.formation.shape.value,
+                    ph.command.formation,
+                    ph.command.epoch,
+                )
+            )
+        log.events = list(events) or [(ph.start, ph.label) for ph in log.phases]
+        return log
+
+    # Files -----------------------------------------------------------------
+
+    def save(self, path: Path) -> None:
+        data = {
+            "version": VERSION,
+            "scenario": self.scenario,
+            "truth": [[r.t, [list(v) for v in r.vehicles], [list(p) for p in r.links]] for r in self.truth],
+            "states": [[s.t, s.id, s.phase, s.mode, *s.pos, *s.ref, s.epoch] for s in self.states],
+            "phases": [
+                {
+                    "start": p.start,
+                    "end": p.end,
+                    "label": p.label,
+                    "shape": p.formation.shape.value,
+                    "radius": p.formation.radius,
+                    "alpha": p.formation.alpha,
+                    "target": list(p.formation.target),
+                    "altitude": p.formation.altitude,
+                    "epoch": p.epoch,
+                }
+                for p in self.phases
+            ],
+            "events": [[t, text] for t, text in self.events],
+        }
+        with gzip.open(path, "wt", encoding="utf-8") as f:
+            json.dump(data, f, separators=(",", ":"))
+
+    @classmethod
+    def load(cls, path: Path) -> FlightLog:
+        try:
+            with gzip.open(path, "rt", encoding="utf-8") as f:
+                data = json.load(f)
+        except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise FlightLogError(f"{path}: not a gzipped JSON flight log ({exc})") from None
+        if not isinstance(data, dict) or data.get("version") != VERSION:
+            raise FlightLogError(f"{path}: not a version {VERSION} flight log")
+        try:
+            log = cls(scenario=str(data["scenario"]))
+            for t, vehicles, links in data["truth"]:
+                log.truth.append(
+                    TruthRow(
+                        float(t),
+                        tuple(
+                            (int(v[0]), float(v[1]), float(v[2]), float(v[3]), str(v[4])) for v in vehicles
+                        ),
+                        tuple((int(a), int(b)) for a, b in links),
+                    )
+                )
+            for row in data["states"]:
+                t, vid, phase, mode, x, y, z, rx, ry, rz, epoch = row
+                AgentMode(mode)  # refuse unknown modes
+                log.states.append(
+                    StateRow(float(t), int(vid), float(phase), mode, (x, y, z), (rx, ry, rz), int(epoch))
+                )
+            for p in data["phases"]:
+                formation = Formation(
+                    Shape(p["shape"]),
+                    float(p["radius"]),
+                    float(p["alpha"]),
+                    (float(p["target"][0]), float(p["target"][1])),
+                    float(p["altitude"]),
+                )
+                log.phases.append(
+                    PhaseRow(float(p["start"]), float(p["end"]), str(p["label"]), formation, int(p["epoch"]))
+                )
+            log.events = [(float(t), str(text)) for t, text in data["events"]]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FlightLogError(f"{path}: malformed flight log ({exc})") from None
+        return log
+
+    # Views -----------------------------------------------------------------
+
+    @property
+    def ids(self) -> list[int]:
+        return sorted({v[0] for r in self.truth for v in r.vehicles})
+
+    def duration(self) -> float:
+        last = [r.t for r in self.truth[-1:]] + [s.t for s in self.states[-1:]]
+        return max(last, default=0.0)
+
+    def phase_at(self, t: float) -> PhaseRow | None:
+        for p in self.phases:
+            if p.start <= t < p.end:
+                return p
+        return None

@@ -1,0 +1,147 @@
+"""``operator watch``: one more zenoh peer that streams the swarm to a rerun viewer,
+and ``operator report``: the paper's figures from a recorded run."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+import time
+from pathlib import Path
+
+import zenoh
+
+from uavswarm.common import messages as msg
+from uavswarm.common.keys import Keys
+from uavswarm.common.runtime import install_stop_handlers
+from uavswarm.common.session import NetworkOptions, open_session
+from uavswarm.operator.flightlog import FlightLog, FlightLogError, PhaseRow, StateRow, TruthRow
+from uavswarm.operator.observer import SwarmObserver
+
+LOG = logging.getLogger("operator")
+
+
+class ViewerError(RuntimeError):
+    pass
+
+
+def truth_row(t: float, truth: msg.Truth) -> TruthRow:
+    return TruthRow(
+        t=t,
+        vehicles=tuple((v.id, v.pos[0], v.pos[1], v.pos[2], v.status.value) for v in truth.vehicles),
+        links=truth.links,
+    )
+
+
+def state_row(t: float, s: msg.AgentState) -> StateRow:
+    return StateRow(t=t, id=s.id, phase=s.phase, mode=s.mode.value, pos=s.pos, ref=s.ref, epoch=s.epoch)
+
+
+def watch(args: argparse.Namespace, net: NetworkOptions) -> int:
+    try:
+        import rerun as rr
+
+        from uavswarm.operator.recording import Recorder, blueprint
+    except ImportError:
+        print("operator watch needs rerun-sdk: pip install -e '.[viz]'", file=sys.stderr)
+        return 1
+    if not (args.spawn or args.connect_viewer or args.serve_web or args.save):
+        print(
+            "operator watch: give at least one of --spawn, --connect-viewer, --serve-web, --save",
+            file=sys.stderr,
+        )
+        return 2
+    rec = rr.RecordingStream("uavswarm", recording_id=f"watch-{net.swarm}-{int(time.time())}")
+    sinks: list[object] = []
+    if args.save:
+        sinks.append(rr.FileSink(args.save))
+    if args.connect_viewer:
+        sinks.append(rr.GrpcSink(args.connect_viewer))
+    if args.serve_web:
+        sinks.append(rr.GrpcServerSink(bind_ip="127.0.0.1", port=args.grpc_port))
+    if sinks:
+        rr.set_sinks(*sinks, default_blueprint=blueprint(), recording=rec)  # type: ignore[arg-type]
+    if args.spawn:
+        rec.spawn(default_blueprint=blueprint())
+    if args.serve_web:
+        url = f"rerun+http://127.0.0.1:{args.grpc_port}/proxy"
+        rr.serve_web_viewer(web_port=args.web_port, open_browser=False, connect_to=url)
+        print(f"web viewer on http://127.0.0.1:{args.web_port}/?url={url}", file=sys.stderr, flush=True)
+    recorder = Recorder(rec)
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    keys = Keys(net.swarm)
+    events: list[tuple[str, bytes]] = []
+    lock = threading.Lock()
+
+    def on_command(sample: zenoh.Sample) -> None:
+        with lock:
+            events.append((str(sample.key_expr), bytes(sample.payload.to_bytes())))
+
+    start = time.monotonic()
+    deadline = None if args.duration is None else start + args.duration
+    with open_session(net) as session, SwarmObserver(session, keys) as obs:
+        subs = [
+            session.declare_subscriber(keys.formation_command, on_command),
+            session.declare_subscriber(keys.fault_command, on_command),
+        ]
+        print(f"watching swarm {net.swarm!r}; Ctrl-C to stop", file=sys.stderr, flush=True)
+        last_truth_t = None
+        while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+            now = time.monotonic() - start
+            with lock:
+                pending, events[:] = list(events), []
+            for key, raw in pending:
+                try:
+                    if key == keys.formation_command:
+                        cmd = msg.decode_formation_command(raw)
+                        f = cmd.formation
+                        recorder.formation(PhaseRow(now, now, f.shape.value, f, cmd.epoch))
+                        recorder.event(now, f"formation {f.shape.value} R={f.radius:g} (epoch {cmd.epoch})")
+                    else:
+                        fault = msg.decode_fault_command(raw)
+                        recorder.event(now, f"UAV {fault.id}: {fault.action.value}")
+                except msg.MessageError as exc:
+                    recorder.event(now, f"rejected command on {key}: {exc}")
+            sample = obs.truth
+            if sample is not None and sample.truth.t != last_truth_t:
+                last_truth_t = sample.truth.t
+                recorder.truth(truth_row(sample.received - start, sample.truth))
+            states = obs.live_states()
+            if recorder.phase is None:
+                cmds = [s.command for s in states.values() if s.command is not None]
+                if cmds:
+                    cmd = max(cmds, key=lambda c: c.epoch)
+                    recorder.formation(
+                        PhaseRow(now, now, cmd.formation.shape.value, cmd.formation, cmd.epoch)
+                    )
+            recorder.states(state_row(now, s) for s in states.values())
+            stop.wait(0.05)
+        for s in subs:
+            s.undeclare()
+    rec.flush()
+    return 0
+
+
+def report(args: argparse.Namespace) -> int:
+    from uavswarm.operator.figures import make_figures
+
+    run = Path(args.run)
+    path = run / "flight.json.gz" if run.is_dir() else run
+    if not path.exists():
+        print(
+            f"operator report: {path} not found (give a run directory or its flight.json.gz)", file=sys.stderr
+        )
+        return 2
+    try:
+        flight = FlightLog.load(path)
+    except FlightLogError as exc:
+        print(f"operator report: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else path.parent / "figures"
+    figs = make_figures(flight, out, vehicle=args.vehicle)
+    for p in figs.paths:
+        print(p)
+    print(out / "summary.md")
+    return 0

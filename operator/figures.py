@@ -131,7 +131,8 @@ def make_figures(flight: FlightLog, out: Path, vehicle: int | None = None) -> Fi
     series[FIGURES[2]] = len(pairs)
 
     # Fig. 10: one vehicle's x, y, z against its reference.
-    who = vehicle if vehicle is not None else (ids[0] if ids else 1)
+    # The paper shows UAV 4 (Fig. 10); the first vehicle when there is no UAV 4.
+    who = vehicle if vehicle is not None else (4 if 4 in ids else (ids[0] if ids else 1))
     rows = [s for s in flight.states if s.id == who]
     fig, axes2 = plt.subplots(3, 1, figsize=(9, 6), sharex=True)
     for k, (ax, name) in enumerate(zip(axes2, "xyz", strict=True)):

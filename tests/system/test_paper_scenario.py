@@ -82,3 +82,29 @@ def test_up_runs_paper_scenario_2(n: int, swarm_name: str, tmp_path: Path) -> No
         assert report["passed"] is True
         assert f"all {n + 1} processes exited 0" in proc.stderr
         assert (out / "report.json").exists()
+        check_recording_and_figures(out, n)
+
+
+def check_recording_and_figures(out: Path, n: int) -> None:
+    """Issue #5: up --out writes run.rrd and flight.json.gz; report makes the five figures."""
+    assert (out / "flight.json.gz").stat().st_size > 1000
+    rr = pytest.importorskip("rerun", reason="the viz extra (rerun-sdk) is not installed")
+    from .test_viz import EXPECTED, entities, verify
+
+    verify(out / "run.rrd")
+    found = entities(out / "run.rrd")
+    assert found >= EXPECTED
+    assert {f"/plots/phase/{i}" for i in range(1, n + 1)} <= found
+    assert len([e for e in found if e.startswith("/plots/pairwise/") and "-" in e]) == n * (n - 1) // 2
+    del rr
+    from uavswarm.operator.figures import FIGURES, make_figures
+    from uavswarm.operator.flightlog import FlightLog
+
+    figs = make_figures(FlightLog.load(out / "flight.json.gz"), out / "figures")
+    assert [p.name for p in figs.paths] == list(FIGURES)
+    assert all(p.stat().st_size > 10_000 for p in figs.paths)
+    assert figs.series["fig6-8-trajectories.png"] == 3 * n  # every vehicle in each of the 3 phases
+    assert figs.series["fig7-adjacent.png"] == n  # the circle's N pairs (line and sector N - 1)
+    assert figs.series["fig9-pairwise.png"] == n * (n - 1) // 2
+    summary = (out / "figures" / "summary.md").read_text()
+    assert summary.count("| circle |") == 1 and "![fig7-adjacent]" in summary

@@ -57,6 +57,10 @@ class NodeOptions:
             raise ValueError(f"neighbour timeout must be positive, got {self.neighbour_timeout}")
 
 
+DIAGNOSTICS_PERIOD = 1.0
+"""How often the counts of dropped messages are published [s]."""
+
+
 class AgentNode:
     def __init__(
         self, session: zenoh.Session, keys: Keys, controller: AgentController, options: NodeOptions
@@ -164,6 +168,8 @@ class AgentNode:
             s.liveliness().declare_subscriber(keys.alive_agent_any, self._on_peer_liveliness),
         ]
         state_pub = s.declare_publisher(keys.agent_state(self.id))
+        diag_pub = s.declare_publisher(keys.diagnostics("agent", self.id))
+        next_diag = 0.0
         control_pub = s.declare_publisher(keys.vehicle_control(self.id), express=True)
         token = s.liveliness().declare_token(keys.alive_agent(self.id))
         LOG.info(
@@ -201,6 +207,10 @@ class AgentNode:
                     control_pub.put(msg.encode_control_input(msg.ControlInput(id=self.id, u=out.u)))
                 if out.state is not None:
                     state_pub.put(msg.encode_agent_state(out.state))
+                if now >= next_diag:
+                    next_diag = now + DIAGNOSTICS_PERIOD
+                    diag = msg.Diagnostics("agent", self.id, self.rejects.snapshot(), clock.late)
+                    diag_pub.put(msg.encode_diagnostics(diag))
                 if self.controller.mode is not mode:
                     LOG.info("mode %s -> %s", mode.value, self.controller.mode.value)
                     mode = self.controller.mode

@@ -60,6 +60,16 @@ class Keys:
     def agent_state_any(self) -> str:
         return f"{self.root}/agent/*/state"
 
+    def diagnostics(self, role: str, process_id: int) -> str:
+        """Where a process publishes its counts of dropped messages (docs/protocol.md)."""
+        if role not in ("agent", "world"):
+            raise KeyExprError(f"diagnostics role must be agent or world, got {role!r}")
+        return f"{self.root}/diag/{role}/{int(process_id)}"
+
+    @property
+    def diagnostics_any(self) -> str:
+        return f"{self.root}/diag/*/*"
+
     @property
     def formation_command(self) -> str:
         return f"{self.root}/command/formation"

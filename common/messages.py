@@ -143,6 +143,23 @@ class Truth:
     links: tuple[tuple[int, int], ...]
 
 
+@dataclass(frozen=True, slots=True)
+class Diagnostics:
+    """What a process has dropped, published once a second on diag/<role>/<id>."""
+
+    role: str
+    """"agent" or "world"."""
+    id: int
+    """The agent's id; 0 for the world."""
+    rejected: tuple[tuple[str, int], ...]
+    """(key expression, messages dropped there) since the process started."""
+    late_ticks: int = 0
+
+
+MAX_DIAG_KEYS = 64
+"""Keys per diagnostics message (the busiest ones)."""
+
+
 # Encoding ---------------------------------------------------------------------
 
 
@@ -214,6 +231,13 @@ def encode_truth(t: Truth) -> bytes:
             ],
             "links": [[i, j] for i, j in t.links],
         }
+    )
+
+
+def encode_diagnostics(d: Diagnostics) -> bytes:
+    top = sorted(d.rejected, key=lambda kv: -kv[1])[:MAX_DIAG_KEYS]
+    return _pack(
+        {"role": d.role, "id": d.id, "rejected": [[k, n] for k, n in top], "late_ticks": d.late_ticks}
     )
 
 
@@ -425,3 +449,23 @@ def check_sender(claimed: int, from_key: int) -> None:
 
 def as_vec3(values: Sequence[float]) -> Vec3:
     return float(values[0]), float(values[1]), float(values[2])
+
+
+def decode_diagnostics(payload: bytes) -> Diagnostics:
+    obj = _unpack(payload)
+    role = _field(obj, "role")
+    if role not in ("agent", "world"):
+        raise MessageError(f"field 'role' must be 'agent' or 'world', got {role!r}")
+    pid = _integer(_field(obj, "id"), "id", 0, MAX_ID)
+    raw = _field(obj, "rejected")
+    if not isinstance(raw, list) or len(raw) > MAX_DIAG_KEYS:
+        raise MessageError(f"field 'rejected' must be a list of at most {MAX_DIAG_KEYS} pairs")
+    rejected = []
+    for item in raw:
+        if not (
+            isinstance(item, list) and len(item) == 2 and isinstance(item[0], str) and len(item[0]) <= 256
+        ):
+            raise MessageError("field 'rejected' must hold [key, count] pairs")
+        rejected.append((item[0], _integer(item[1], "rejected count", 0, 2**62)))
+    late = _integer(obj.get("late_ticks", 0), "late_ticks", 0, 2**62)
+    return Diagnostics(role=role, id=pid, rejected=tuple(rejected), late_ticks=late)

@@ -48,6 +48,10 @@ class RejectCounter:
         with self._lock:
             return sum(self.counts.values())
 
+    def snapshot(self) -> tuple[tuple[str, int], ...]:
+        with self._lock:
+            return tuple(self.counts.items())
+
 
 class PeriodicClock:
     """Ticks at a fixed period against the monotonic clock, with drift correction.

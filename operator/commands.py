@@ -151,12 +151,23 @@ def _status_table(obs: SwarmObserver) -> dict[str, Any]:
             "adjacent_distances": [round(d, 4) for d in sp.distances],
             "max_spacing_error": round(sp.max_error, 4),
         }
+    with obs._cond:
+        diags = dict(obs.diagnostics)
+    dropped = {
+        f"{role} {pid}" if role == "agent" else role: {
+            "total": sum(n for _, n in d.rejected),
+            "by_key": dict(d.rejected),
+            "late_ticks": d.late_ticks,
+        }
+        for (role, pid), d in sorted(diags.items())
+    }
     return {
         "swarm": obs.keys.swarm,
         "world": obs.world_alive,
         "alive": sorted(obs.alive_agents),
         "agents": agents,
         "formation": formation,
+        "dropped": dropped,
     }
 
 
@@ -187,6 +198,14 @@ def status(args: argparse.Namespace, net: NetworkOptions) -> int:
             f"formation: {f['shape']} (epoch {f['epoch']}), N={f['agents']}, lambda {f['lambda']:.3f} m, "
             f"adjacent {f['adjacent_distances']}, max error {100 * f['max_spacing_error']:.1f} %"
         )
+    dropped = table["dropped"]
+    if dropped:
+        parts = [f"{who} {d['total']}" for who, d in dropped.items()]
+        print("messages dropped (malformed, out of range, wrong sender): " + ", ".join(parts))
+        for who, d in dropped.items():
+            if d["total"]:
+                worst = sorted(d["by_key"].items(), key=lambda kv: -kv[1])[:3]
+                print(f"  {who}: " + ", ".join(f"{k} {n}" for k, n in worst))
     return 0
 
 

@@ -51,6 +51,8 @@ class SwarmObserver:
         self._last_logged: dict[int, float] = {}
         self.truth: TruthSample | None = None
         self.truth_log: list[TruthSample] = []
+        self.diagnostics: dict[tuple[str, int], msg.Diagnostics] = {}
+        """The latest counts of dropped messages of each process, by (role, id)."""
         self._handles: list[object] = []
 
     def __enter__(self) -> SwarmObserver:
@@ -58,6 +60,7 @@ class SwarmObserver:
         self._handles = [
             s.declare_subscriber(k.truth, self._on_truth),
             s.declare_subscriber(k.agent_state_any, self._on_state),
+            s.declare_subscriber(k.diagnostics_any, self._on_diagnostics),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_alive, history=True),
             s.liveliness().declare_subscriber(k.alive_world, self._on_world_alive, history=True),
             s.liveliness().declare_token(k.alive_observer(str(s.zid()))),
@@ -70,6 +73,18 @@ class SwarmObserver:
         self._handles = []
 
     # Callbacks ---------------------------------------------------------------
+
+    def _on_diagnostics(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            d = msg.decode_diagnostics(sample.payload.to_bytes())
+            if key != self.keys.diagnostics(d.role, d.id):
+                raise msg.MessageError(f"diagnostics of {d.role} {d.id} on {key}")
+        except (msg.MessageError, KeyExprError) as exc:
+            self.rejects.reject(key, str(exc))
+            return
+        with self._cond:
+            self.diagnostics[(d.role, d.id)] = d
 
     def _on_truth(self, sample: zenoh.Sample) -> None:
         try:

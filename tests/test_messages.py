@@ -112,6 +112,7 @@ DECODERS: list[Callable[[bytes], object]] = [
     msg.decode_vehicle_measurement,
     msg.decode_control_input,
     msg.decode_truth,
+    msg.decode_diagnostics,
 ]
 
 msgpack_values = st.recursive(
@@ -192,3 +193,19 @@ def test_keys_are_the_public_contract() -> None:
 def test_swarm_names_rejected(name: str) -> None:
     with pytest.raises(ValueError, match="swarm name"):
         validate_swarm(name)
+
+
+def test_diagnostics_round_trip_and_refusals() -> None:
+    d = msg.Diagnostics("agent", 3, (("swarm/s/radio/3/from/2", 12), ("swarm/s/command/formation", 1)), 4)
+    assert msg.decode_diagnostics(msg.encode_diagnostics(d)) == d
+    w = msg.Diagnostics("world", 0, ())
+    assert msg.decode_diagnostics(msg.encode_diagnostics(w)) == w
+    for bad in (
+        {"role": "operator", "id": 1, "rejected": []},
+        {"role": "agent", "id": -1, "rejected": []},
+        {"role": "agent", "id": 1, "rejected": [["k", -5]]},
+        {"role": "agent", "id": 1, "rejected": [[1, 5]]},
+        {"role": "agent", "id": 1, "rejected": [["k", 1]] * 65},
+    ):
+        with pytest.raises(msg.MessageError):
+            msg.decode_diagnostics(msgpack.packb(bad))

@@ -174,6 +174,8 @@ class WorldNode:
         ]
         measured_pubs = {vid: s.declare_publisher(k.vehicle_measured(vid), express=True) for vid in w.ids}
         truth_pub = s.declare_publisher(k.truth)
+        diag_pub = s.declare_publisher(k.diagnostics("world", 0))
+        next_diag = 0.0
         token = s.liveliness().declare_token(k.alive_world)
         LOG.info(
             "world up: swarm %s, %d vehicles, layout %s, physics %.0f Hz, rho_comm %.2f m",
@@ -213,6 +215,9 @@ class WorldNode:
                         truth_pub.put(msg.encode_truth(truth))
                 if self._delayed:
                     self._flush_delayed(now)
+                if now >= next_diag:
+                    next_diag = now + 1.0
+                    diag_pub.put(msg.encode_diagnostics(msg.Diagnostics("world", 0, self.rejects.snapshot())))
                 next_due = start + dropped + (steps + 1) * dt
                 stop.wait(max(0.0, next_due - time.monotonic()))
         finally:

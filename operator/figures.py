@@ -91,8 +91,12 @@ def make_figures(flight: FlightLog, out: Path, vehicle: int | None = None) -> Fi
         if now is None or len(flying) < 2:
             continue
         lam.append((r.t, expected_spacing(now.formation, len(flying))))
-        for k, d in enumerate(adjacent_distances(now.formation, [(v[1], v[2]) for v in flying])):
+        dists = adjacent_distances(now.formation, [(v[1], v[2]) for v in flying])
+        for k, d in enumerate(dists):
             tracks.setdefault(k, []).append((r.t, d))
+        for k in tracks:
+            if k >= len(dists):  # fewer robots now: break the line rather than join across
+                tracks[k].append((r.t, math.nan))
     for k, pts in sorted(tracks.items()):
         ax.plot([p[0] for p in pts], [p[1] for p in pts], linewidth=1, label=f"pair {k + 1}")
     if lam:

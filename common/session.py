@@ -3,7 +3,10 @@
 Layering, lowest first: built-in defaults that keep every packet on this machine
 (peer mode, listen on 127.0.0.1, multicast scouting on the loopback interface
 only), then the JSON5 file of ``--config`` (which replaces the defaults when
-given), then ``--mode``, ``--connect`` and ``--listen``, then ``--lease-ms``.
+given), then ``--mode``, ``--connect`` and ``--listen``, then ``--lease-ms``, then
+``--user`` / ``--password-file`` (zenoh's user/password authentication; the
+dictionary of accepted users and the access-control rules come from the
+``--config`` file, see deploy/acl/ and docs/protocol.md).
 """
 
 from __future__ import annotations
@@ -25,13 +28,16 @@ DEFAULT_LISTEN = "tcp/127.0.0.1:0"
 @dataclass(frozen=True, slots=True)
 class NetworkOptions:
     swarm: str = "default"
-    mode: str = "peer"
+    mode: str | None = None
+    """zenoh's session mode; None: the --config file's, or peer without one."""
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     config: str | None = None
     lease_ms: int | None = None
     """Zenoh transport lease [ms]; peers see this process gone this long after it freezes."""
     no_multicast: bool = False
+    user: str | None = None
+    password_file: str | None = None
 
 
 def add_network_arguments(parser: argparse.ArgumentParser, *, suppress_defaults: bool = False) -> None:
@@ -50,8 +56,8 @@ def add_network_arguments(parser: argparse.ArgumentParser, *, suppress_defaults:
     group.add_argument(
         "--mode",
         choices=("peer", "client"),
-        default=default if suppress_defaults else "peer",
-        help="zenoh session mode (default: peer)",
+        default=default if suppress_defaults else None,
+        help="zenoh session mode (default: the --config file's, else peer)",
     )
     group.add_argument(
         "--connect",
@@ -76,6 +82,12 @@ def add_network_arguments(parser: argparse.ArgumentParser, *, suppress_defaults:
         help="zenoh transport lease in ms (zenoh's default is 10000)",
     )
     group.add_argument(
+        "--user", metavar="NAME", default=default, help="zenoh user (user/password authentication)"
+    )
+    group.add_argument(
+        "--password-file", metavar="FILE", default=default, help="file whose first line is the zenoh password"
+    )
+    group.add_argument(
         "--no-multicast",
         action="store_true",
         default=default if suppress_defaults else False,
@@ -86,13 +98,17 @@ def add_network_arguments(parser: argparse.ArgumentParser, *, suppress_defaults:
 def options_from_args(args: argparse.Namespace) -> NetworkOptions:
     opts = NetworkOptions(
         swarm=validate_swarm(getattr(args, "swarm", None) or "default"),
-        mode=getattr(args, "mode", None) or "peer",
+        mode=getattr(args, "mode", None),
         connect=tuple(getattr(args, "connect", None) or ()),
         listen=tuple(getattr(args, "listen", None) or ()),
         config=getattr(args, "config", None),
         lease_ms=getattr(args, "lease_ms", None),
         no_multicast=bool(getattr(args, "no_multicast", False)),
+        user=getattr(args, "user", None),
+        password_file=getattr(args, "password_file", None),
     )
+    if (opts.user is None) != (opts.password_file is None):
+        raise ValueError("--user and --password-file go together")
     if opts.lease_ms is not None and opts.lease_ms < 100:
         raise ValueError(f"--lease-ms must be >= 100, got {opts.lease_ms}")
     return opts
@@ -100,7 +116,9 @@ def options_from_args(args: argparse.Namespace) -> NetworkOptions:
 
 def as_argv(opts: NetworkOptions) -> list[str]:
     """The command-line flags that reproduce ``opts`` in a child process."""
-    argv = ["--swarm", opts.swarm, "--mode", opts.mode]
+    argv = ["--swarm", opts.swarm]
+    if opts.mode is not None:
+        argv += ["--mode", opts.mode]
     for e in opts.connect:
         argv += ["--connect", e]
     for e in opts.listen:
@@ -111,6 +129,8 @@ def as_argv(opts: NetworkOptions) -> list[str]:
         argv += ["--lease-ms", str(opts.lease_ms)]
     if opts.no_multicast:
         argv.append("--no-multicast")
+    if opts.user is not None and opts.password_file is not None:
+        argv += ["--user", opts.user, "--password-file", opts.password_file]
     return argv
 
 
@@ -123,7 +143,8 @@ def build_config(opts: NetworkOptions) -> zenoh.Config:
         cfg.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
         # zenoh's default scouts on the first non-loopback interface: keep it on lo.
         cfg.insert_json5("scouting/multicast/interface", json.dumps("lo"))
-    cfg.insert_json5("mode", json.dumps(opts.mode))
+    if opts.mode is not None or not opts.config:
+        cfg.insert_json5("mode", json.dumps(opts.mode or "peer"))
     if opts.connect:
         cfg.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
     if opts.listen:
@@ -132,6 +153,16 @@ def build_config(opts: NetworkOptions) -> zenoh.Config:
         cfg.insert_json5("scouting/multicast/enabled", "false")
     if opts.lease_ms is not None:
         cfg.insert_json5("transport/link/tx/lease", str(opts.lease_ms))
+    if opts.user is not None and opts.password_file is not None:
+        try:
+            with open(opts.password_file, encoding="utf-8") as f:
+                password = f.readline().strip()
+        except OSError as exc:
+            raise ValueError(f"--password-file {opts.password_file}: {exc.strerror}") from None
+        if not password:
+            raise ValueError(f"--password-file {opts.password_file} is empty")
+        cfg.insert_json5("transport/auth/usrpwd/user", json.dumps(opts.user))
+        cfg.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
     return cfg
 
 

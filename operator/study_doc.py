@@ -227,23 +227,29 @@ def render(rows: list[Row], meta: dict[str, object], out: Path) -> None:
     text.append("## Results in brief\n")
     text.append(
         "| law | cells | worst spread, no disturbance | cells > 2 % | worst spread, disturbed | cells > 5 % "
-        "| closest approach | flights below rho_c | flights |"
+        "| closest approach | formations below rho_c | flights |"
     )
     text.append("|---|---|---|---|---|---|---|---|---|")
     for law in laws:
         lr = [r for r in rows if r["law"] == law]
         s = _summary(lr)
         ns = sorted({_int(r, "n") for r in lr})
+        windy = (
+            f"| {_f(s['spread_windy'], 2, 100)} % | {s['cells_windy_over_5']} of {s['cells_windy']} "
+            if s["cells_windy"]
+            else "| not run | - "
+        )
         text.append(
             f"| `{law}` | N in {ns} | {_f(s['spread_calm'], 2, 100)} % "
             f"| {s['cells_calm_over_2']} of {s['cells_calm']} "
-            f"| {_f(s['spread_windy'], 2, 100)} % | {s['cells_windy_over_5']} of {s['cells_windy']} "
-            f"| {_f(s['min_distance'], 3)} m | {s['below']} | {s['flights']} |"
+            + windy
+            + f"| {_f(s['min_distance'], 3)} m | {s['below']} | {s['flights']} |"
         )
     text.append("")
     text.append(
         "A cell is one (law, N, sizing, start, disturbance) with its seeds; a transitions flight "
-        "counts once for its three formations. rho_c = 0.16 m.\n"
+        'counts once for its three formations; "formations below rho_c" counts each (flight, formation) in '
+        'which two vehicles came closer than rho_c = 0.16 m. "not run": no disturbed cells for that law.\n'
     )
     text.extend(p + "\n" for p in _plots(rows, out.parent / "figures"))
     for law in laws:

@@ -1,0 +1,50 @@
+"""``uav-router``: a zenoh router for deployments that route through one node.
+
+Run it with the access-control profile (deploy/acl/router.json5) so that the
+router, which every client connects to, authenticates each one by user and
+password and enforces the rules on what each may put; or without ``--config``
+as a plain router on 127.0.0.1:7447. It declares nothing itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+
+import zenoh
+
+from uavswarm.common.runtime import install_stop_handlers, setup_logging
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="uav-router", description=__doc__.splitlines()[0])
+    p.add_argument("--config", metavar="FILE", default=None, help="zenoh JSON5 configuration (mode router)")
+    p.add_argument(
+        "--listen", metavar="ENDPOINT", action="append", default=None, help="default tcp/127.0.0.1:7447"
+    )
+    p.add_argument("--log-level", default="INFO")
+    args = p.parse_args(argv)
+    log = setup_logging("router", args.log_level)
+    try:
+        cfg = zenoh.Config.from_file(args.config) if args.config else zenoh.Config()
+    except Exception as exc:  # zenoh raises its own error type for a bad file
+        p.error(f"--config {args.config}: {exc}")
+    cfg.insert_json5("mode", json.dumps("router"))
+    if args.listen or not args.config:
+        cfg.insert_json5("listen/endpoints", json.dumps(args.listen or ["tcp/127.0.0.1:7447"]))
+    if not args.config:
+        cfg.insert_json5("scouting/multicast/enabled", "false")
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    zenoh.try_init_log_from_env()
+    with zenoh.open(cfg) as session:
+        log.info("router %s up", session.zid())
+        stop.wait()
+    log.info("router stopped")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -69,18 +69,36 @@ def _add_formation_args(
         f"--{prefix}altitude",
         type=_finite("--altitude"),
         default=altitude,
-        help=f"hover altitude [m], in [{MIN_ALTITUDE}, {MAX_ALTITUDE}] "
+        help="hover altitude [m], within --safe-altitude "
         + ("(default: %(default)s)" if altitude is not None else "(default: the paper's for the scenario)"),
+    )
+    p.add_argument(
+        f"--{prefix}safe-altitude",
+        type=_finite("--safe-altitude"),
+        nargs=2,
+        metavar=("LO", "HI"),
+        default=[MIN_ALTITUDE, MAX_ALTITUDE],
+        help=f"the altitudes this operator may command [m] (default: {MIN_ALTITUDE} {MAX_ALTITUDE})",
     )
 
 
 def check_formation_args(
-    radius: float, target: list[float], altitude: float | None, alpha: float | None, shape: Shape
+    radius: float,
+    target: list[float],
+    altitude: float | None,
+    alpha: float | None,
+    shape: Shape,
+    safe_altitude: tuple[float, float] = (MIN_ALTITUDE, MAX_ALTITUDE),
 ) -> None:
+    lo, hi = safe_altitude
+    if not (MIN_ALTITUDE <= lo < hi <= MAX_ALTITUDE):
+        raise ArgumentError(
+            f"--safe-altitude must be LO < HI within [{MIN_ALTITUDE}, {MAX_ALTITUDE}] m, got {lo} {hi}"
+        )
     if not 0.0 < radius <= MAX_RADIUS:
         raise ArgumentError(f"--radius must be in (0, {MAX_RADIUS}] m, got {radius}")
-    if altitude is not None and not MIN_ALTITUDE <= altitude <= MAX_ALTITUDE:
-        raise ArgumentError(f"--altitude must be in [{MIN_ALTITUDE}, {MAX_ALTITUDE}] m, got {altitude}")
+    if altitude is not None and not lo <= altitude <= hi:
+        raise ArgumentError(f"--altitude must be in [{lo}, {hi}] m (the safe range), got {altitude}")
     if any(abs(c) > MAX_TARGET for c in target):
         raise ArgumentError(f"--target coordinates must be within +-{MAX_TARGET} m, got {target}")
     if alpha is not None and shape is Shape.SECTOR and not 0.0 < alpha <= 2 * math.pi:

@@ -49,7 +49,9 @@ def dispatch(args: argparse.Namespace) -> int:
 
 def _formation(args: argparse.Namespace) -> Formation:
     shape = Shape(args.shape)
-    check_formation_args(args.radius, args.target, args.altitude, args.alpha, shape)
+    check_formation_args(
+        args.radius, args.target, args.altitude, args.alpha, shape, tuple(args.safe_altitude)
+    )
     alpha = args.alpha
     if alpha is None:
         alpha = 3 * math.pi / 2 if shape is Shape.SECTOR else 0.0
@@ -59,8 +61,9 @@ def _formation(args: argparse.Namespace) -> Formation:
 
 
 def _scenario_params(args: argparse.Namespace) -> ScenarioParams:
-    check_formation_args(args.radius, args.target, args.altitude, args.line_alpha, Shape.LINE)
-    check_formation_args(args.radius, args.target, args.altitude, args.sector_alpha, Shape.SECTOR)
+    safe = tuple(args.safe_altitude)
+    check_formation_args(args.radius, args.target, args.altitude, args.line_alpha, Shape.LINE, safe)
+    check_formation_args(args.radius, args.target, args.altitude, args.sector_alpha, Shape.SECTOR, safe)
     return ScenarioParams(
         radius=args.radius,
         altitude=args.altitude,
@@ -175,6 +178,14 @@ def status(args: argparse.Namespace, net: NetworkOptions) -> int:
     with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
         if obs.wait_until(lambda o: bool(o.alive_agents), args.wait):
             obs.discover(timeout=args.wait)
+
+        def counted(o: SwarmObserver) -> bool:
+            # Every process publishes its drop counts once a second: wait for them all.
+            return all(("agent", i) in o.diagnostics for i in o.alive_agents) and (
+                not o.world_alive or ("world", 0) in o.diagnostics
+            )
+
+        obs.wait_until(counted, 1.5)
         table = _status_table(obs)
     if args.json:
         print(json.dumps(table, indent=2))

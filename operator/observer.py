@@ -85,6 +85,7 @@ class SwarmObserver:
             return
         with self._cond:
             self.diagnostics[(d.role, d.id)] = d
+            self._cond.notify_all()
 
     def _on_truth(self, sample: zenoh.Sample) -> None:
         try:

@@ -116,6 +116,11 @@ def test_refused_formation_puts_nothing(swarm_name: str) -> None:
             (["circle", "--radius", "nan"], "--radius"),
             (["line", "--alpha", "inf"], "--alpha"),
             (["circle", "--altitude", "50"], "--altitude"),
+            (
+                ["circle", "--altitude", "3", "--safe-altitude", "0.5", "2"],
+                "--altitude must be in [0.5, 2.0] m",
+            ),
+            (["circle", "--safe-altitude", "2", "1"], "--safe-altitude"),
             (["hexagon"], "invalid choice"),
         ]:
             r = operator_cli("set-formation", *args, "--swarm", swarm_name)

@@ -108,6 +108,7 @@ def test_check_sender() -> None:
 
 DECODERS: list[Callable[[bytes], object]] = [
     msg.decode_formation_command,
+    msg.decode_fault_command,
     msg.decode_agent_state,
     msg.decode_vehicle_measurement,
     msg.decode_control_input,

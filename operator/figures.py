@@ -20,6 +20,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import expected_spacing
@@ -40,6 +41,13 @@ class FigureSet:
 def _rgb(vehicle_id: int) -> tuple[float, float, float]:
     r, g, b = colour(vehicle_id)
     return r / 255, g / 255, b / 255
+
+
+def _save(fig: Figure, path: Path, paths: list[Path]) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    paths.append(path)
 
 
 def _flying(row: tuple[int, float, float, float, str]) -> bool:
@@ -75,10 +83,7 @@ def make_figures(flight: FlightLog, out: Path, vehicle: int | None = None) -> Fi
         ax.grid(True, alpha=0.3)
     axes[0][0].set_ylabel("y [m]")
     axes[0][0].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    paths.append(out / FIGURES[0])
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    _save(fig, out / FIGURES[0], paths)
     series[FIGURES[0]] = drawn
 
     # Fig. 7: adjacent distances with lambda.
@@ -107,10 +112,7 @@ def make_figures(flight: FlightLog, out: Path, vehicle: int | None = None) -> Fi
     ax.set_ylabel("adjacent distance [m]")
     ax.legend(fontsize=7, ncol=4)
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    paths.append(out / FIGURES[1])
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    _save(fig, out / FIGURES[1], paths)
     series[FIGURES[1]] = len(tracks)
 
     # Fig. 9: every pairwise distance with rho_c.
@@ -128,10 +130,7 @@ def make_figures(flight: FlightLog, out: Path, vehicle: int | None = None) -> Fi
     ax.set_ylabel("distance [m]")
     ax.legend(fontsize=6, ncol=6)
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    paths.append(out / FIGURES[2])
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    _save(fig, out / FIGURES[2], paths)
     series[FIGURES[2]] = len(pairs)
 
     # Fig. 10: one vehicle's x, y, z against its reference.
@@ -147,10 +146,7 @@ def make_figures(flight: FlightLog, out: Path, vehicle: int | None = None) -> Fi
         ax.grid(True, alpha=0.3)
     axes2[0].set_title(f"UAV {who}")
     axes2[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    paths.append(out / FIGURES[3])
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    _save(fig, out / FIGURES[3], paths)
     series[FIGURES[3]] = 6
 
     (out / "summary.md").write_text(summary(flight, paths))

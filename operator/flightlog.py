@@ -57,6 +57,32 @@ class PhaseRow:
     epoch: int
 
 
+def _r3(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    return round(v[0], 4), round(v[1], 4), round(v[2], 4)
+
+
+def truth_row(t: float, truth: Truth) -> TruthRow:
+    """A world truth message as a row (positions to 0.1 mm), received at ``t`` [s]."""
+    return TruthRow(
+        t=round(t, 4),
+        vehicles=tuple((v.id, *_r3(v.pos), v.status.value) for v in truth.vehicles),
+        links=truth.links,
+    )
+
+
+def state_row(t: float, s: AgentState) -> StateRow:
+    """An agent state as a row, received at ``t`` [s]."""
+    return StateRow(
+        t=round(t, 4),
+        id=s.id,
+        phase=round(s.phase, 5),
+        mode=s.mode.value,
+        pos=_r3(s.pos),
+        ref=_r3(s.ref),
+        epoch=s.epoch,
+    )
+
+
 @dataclass
 class FlightLog:
     scenario: str
@@ -75,29 +101,8 @@ class FlightLog:
         events: Sequence[tuple[float, str]] = (),
     ) -> FlightLog:
         log = cls(scenario=scenario)
-        for t, tr in truths:
-            log.truth.append(
-                TruthRow(
-                    t=round(t, 4),
-                    vehicles=tuple(
-                        (v.id, round(v.pos[0], 4), round(v.pos[1], 4), round(v.pos[2], 4), v.status.value)
-                        for v in tr.vehicles
-                    ),
-                    links=tr.links,
-                )
-            )
-        for t, s in states:
-            log.states.append(
-                StateRow(
-                    t=round(t, 4),
-                    id=s.id,
-                    phase=round(s.phase, 5),
-                    mode=s.mode.value,
-                    pos=(round(s.pos[0], 4), round(s.pos[1], 4), round(s.pos[2], 4)),
-                    ref=(round(s.ref[0], 4), round(s.ref[1], 4), round(s.ref[2], 4)),
-                    epoch=s.epoch,
-                )
-            )
+        log.truth = [truth_row(t, tr) for t, tr in truths]
+        log.states = [state_row(t, s) for t, s in states]
         for ph in phases:
             log.phases.append(
                 PhaseRow(

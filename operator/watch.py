@@ -16,7 +16,7 @@ from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import install_stop_handlers
 from uavswarm.common.session import NetworkOptions, open_session
-from uavswarm.operator.flightlog import FlightLog, FlightLogError, PhaseRow, StateRow, TruthRow
+from uavswarm.operator.flightlog import FlightLog, FlightLogError, PhaseRow, state_row, truth_row
 from uavswarm.operator.observer import SwarmObserver
 
 LOG = logging.getLogger("operator")
@@ -24,18 +24,6 @@ LOG = logging.getLogger("operator")
 
 class ViewerError(RuntimeError):
     pass
-
-
-def truth_row(t: float, truth: msg.Truth) -> TruthRow:
-    return TruthRow(
-        t=t,
-        vehicles=tuple((v.id, v.pos[0], v.pos[1], v.pos[2], v.status.value) for v in truth.vehicles),
-        links=truth.links,
-    )
-
-
-def state_row(t: float, s: msg.AgentState) -> StateRow:
-    return StateRow(t=t, id=s.id, phase=s.phase, mode=s.mode.value, pos=s.pos, ref=s.ref, epoch=s.epoch)
 
 
 def watch(args: argparse.Namespace, net: NetworkOptions) -> int:

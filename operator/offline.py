@@ -16,7 +16,8 @@ import numpy as np
 from uavswarm.agent.controller import AgentConfig
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.laws import LawName, PhaseLaw
-from uavswarm.operator.batchsim import BatchResult, BatchSpec, Disturbance, simulate_batch
+from uavswarm.operator.batchresult import BatchResult
+from uavswarm.operator.batchsim import BatchSpec, Disturbance, simulate_batch
 from uavswarm.operator.timelines import ScenarioParams, paper_2
 from uavswarm.world.sim import Layout
 

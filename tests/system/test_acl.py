@@ -9,7 +9,6 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -126,15 +125,15 @@ def _run(acl: Path, swarm_name: str, tmp_path: Path) -> None:
                     swarm_name,
                     *creds(acl, "observer"),
                 )
-                window = time.monotonic() + 3.0
-                while time.monotonic() < window:
-                    st = obs.live_states()
-                    assert {s.epoch for s in st.values()} == applied, (r.stdout, r.stderr)
-                    assert all(
-                        s.command is not None and s.command.formation.shape is Shape.CIRCLE
+
+                def intruder_applied(o: SwarmObserver) -> bool:
+                    st = o.live_states()
+                    return {s.epoch for s in st.values()} != applied or any(
+                        s.command is None or s.command.formation.shape is not Shape.CIRCLE
                         for s in st.values()
                     )
-                    time.sleep(0.05)
+
+                assert not obs.wait_until(intruder_applied, 3.0), (r.stdout, r.stderr, obs.live_states())
 
                 # A wrong password: the router refuses the link, so a client cannot even open.
                 bad = NetworkOptions(

@@ -116,7 +116,7 @@ def test_flood_of_hostile_messages(start_swarm: Callable[..., RunningSwarm], swa
                 air = [v.pos for v in truth.truth.vehicles if v.pos[2] > 0.05]
                 if len(air) >= 2:
                     closest = min(closest, min_pairwise_distance(air))
-            time.sleep(0.01)
+            time.sleep(0.01)  # the flood's pace (~100 rounds/s), not a wait for a condition
         # A replayed old command (a lower epoch than the one applied) changes nothing.
         old = msg.FormationCommand(epoch=max(1, applied - 1), formation=Formation(Shape.LINE, 0.8, 0.5))
         session.put(keys.formation_command, msg.encode_formation_command(old))
@@ -126,15 +126,16 @@ def test_flood_of_hostile_messages(start_swarm: Callable[..., RunningSwarm], swa
     assert not swarm.local.crashed(), swarm.local.tail_logs(40)
     assert closest > RHO_C, closest
     swarm.wait(even(0.05), 10.0, "still within 5 % of lambda after the flood")
+
     # For a second after the replay, every agent still applies the newer circle.
-    window = time.monotonic() + 1.0
-    while time.monotonic() < window:
+    def replay_applied(o: object) -> bool:
         states = obs.live_states()
-        assert len(states) == 4
-        for s in states.values():
-            assert s.epoch == applied and s.command is not None, s
-            assert s.command.formation.shape is Shape.CIRCLE, s
-        time.sleep(0.05)
+        return len(states) != 4 or any(
+            s.epoch != applied or s.command is None or s.command.formation.shape is not Shape.CIRCLE
+            for s in states.values()
+        )
+
+    assert not obs.wait_until(replay_applied, 1.0), obs.live_states()
 
     # operator status shows what every process dropped.
     r = operator_cli("status", "--json", "--swarm", swarm_name)

@@ -1,0 +1,158 @@
+"""What a batch of simulated flights measured (operator/batchsim.py): per formation and
+per run, adjacent distances, convergence, closest approaches; and the array forms of
+core/metrics.py the simulator measures with.  Pure code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavswarm.core.constants import RHO_C
+from uavswarm.core.formation import Formation, Shape
+
+if TYPE_CHECKING:
+    from uavswarm.operator.batchsim import BatchSpec
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class PhaseResult:
+    """One formation of the timeline, for every run."""
+
+    formation: Formation
+    start: float
+    end: float
+    lam: float
+    """lambda [m]."""
+    adjacent: Array
+    """Adjacent distances at the end, in formation order (runs, pairs) [m]."""
+    errors: Array
+    """max |d - lambda| / lambda at each sample (runs, samples) [-]."""
+    times: Array
+    """Sample times (samples,) [s]."""
+    min_distance: Array
+    """Smallest 3-D distance between two vehicles during the phase (runs,) [m]."""
+    adjacent_mean: Array
+    """Adjacent distances of the positions averaged over the last ``settle_window``
+    seconds of the phase (runs, pairs) [m]: the formation without the gusts' jitter."""
+
+    @property
+    def spread_mean(self) -> Array:
+        """(max d - min d) / lambda of the averaged positions (runs,) [-]."""
+        return np.asarray((self.adjacent_mean.max(axis=1) - self.adjacent_mean.min(axis=1)) / self.lam)
+
+    @property
+    def spread(self) -> Array:
+        """(max d - min d) / lambda at the end (runs,) [-]."""
+        return np.asarray((self.adjacent.max(axis=1) - self.adjacent.min(axis=1)) / self.lam)
+
+    @property
+    def final_error(self) -> Array:
+        return np.asarray(np.abs(self.adjacent - self.lam).max(axis=1) / self.lam)
+
+    def converge_s(self, tolerance: float) -> Array:
+        """Time after the command from which the error stays <= tolerance (runs,) [s]; NaN if never."""
+        ok = self.errors <= tolerance
+        out = np.full(ok.shape[0], np.nan)
+        # Last sample that was out of tolerance; settled from the sample after it.
+        for r in range(ok.shape[0]):
+            if not ok[r, -1]:
+                continue
+            bad = np.nonzero(~ok[r])[0]
+            k = 0 if bad.size == 0 else bad[-1] + 1
+            out[r] = self.times[k] - self.start
+        return out
+
+
+@dataclass
+class BatchResult:
+    spec: BatchSpec
+    phases: list[PhaseResult] = field(default_factory=list)
+    min_distance: Array = field(default_factory=lambda: np.zeros(0))
+    """Smallest 3-D distance over the whole run (runs,) [m]."""
+    rho_c_violations: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """Pairs that came closer than rho_c at least once (runs,)."""
+    final_positions: Array = field(default_factory=lambda: np.zeros(0))
+    """(runs, N, 3) [m]."""
+    sim_seconds: float = 0.0
+    times: Array = field(default_factory=lambda: np.zeros(0))
+    """Sample times when recorded (samples,) [s]."""
+    positions: Array = field(default_factory=lambda: np.zeros(0))
+    """(samples, runs, N, 3) [m] when recorded."""
+    references: Array = field(default_factory=lambda: np.zeros(0))
+    """(samples, runs, N, 2) [m] when recorded."""
+    phases_trace: Array = field(default_factory=lambda: np.zeros(0))
+    """(samples, runs, N) [rad] when recorded."""
+
+    def to_json(self, run: int = 0) -> dict[str, object]:
+        """The result of one run as plain JSON values."""
+
+        def num(x: float) -> float | None:
+            return None if not math.isfinite(x) else round(float(x), 6)
+
+        phases = [
+            {
+                "shape": ph.formation.shape.value,
+                "radius": ph.formation.radius,
+                "alpha": ph.formation.alpha,
+                "start_s": ph.start,
+                "lambda": num(ph.lam),
+                "adjacent_distances": [num(d) for d in ph.adjacent[run]],
+                "spread": num(ph.spread[run]),
+                "spread_mean": num(ph.spread_mean[run]),
+                "max_error": num(ph.final_error[run]),
+                "converge_s": {"2%": num(ph.converge_s(0.02)[run]), "5%": num(ph.converge_s(0.05)[run])},
+                "min_distance": num(ph.min_distance[run]),
+            }
+            for ph in self.phases
+        ]
+        last = phases[-1]
+        return {
+            "agents": self.spec.agents,
+            "law": self.spec.controller.law.name.value,
+            "seed": self.spec.seed + run,
+            "adjacent_distances": last["adjacent_distances"],
+            "lambda": last["lambda"],
+            "spread": last["spread"],
+            "converge_s": last["converge_s"],
+            "min_distance": num(self.min_distance[run]),
+            "rho_c": RHO_C,
+            "rho_c_violations": int(self.rho_c_violations[run]),
+            "phases": phases,
+        }
+
+
+def adjacent_distances(formation: Formation, xy: Array) -> Array:
+    """core.metrics.adjacent_distances for every run: xy (runs, N, 2) -> (runs, pairs) [m]."""
+    tx, ty = formation.target
+    rel = xy - np.array([tx, ty])
+    if formation.shape is Shape.LINE:
+        key = rel[..., 0] * math.cos(formation.alpha) + rel[..., 1] * math.sin(formation.alpha)
+    else:
+        key = np.arctan2(rel[..., 1], rel[..., 0])
+    order = np.argsort(key, axis=-1, kind="stable")
+    s = np.take_along_axis(xy, order[..., None], axis=-2)
+    if formation.shape is Shape.CIRCLE and xy.shape[-2] > 2:
+        s = np.concatenate([s, s[..., :1, :]], axis=-2)
+    d = np.diff(s, axis=-2)
+    return np.asarray(np.sqrt((d * d).sum(axis=-1)))
+
+
+def pair_distances2(pos: Array) -> tuple[Array, Array]:
+    """Squared X-Y and 3-D distances between the vehicles of each run (runs, N, N) [m^2];
+    the diagonal is inf."""
+    d = pos[:, :, None, :] - pos[:, None, :, :]
+    d *= d
+    xy2 = d[..., 0] + d[..., 1]
+    d2 = xy2 + d[..., 2]
+    n = pos.shape[1]
+    idx = np.arange(n)
+    xy2[:, idx, idx] = np.inf
+    d2[:, idx, idx] = np.inf
+    return xy2, d2

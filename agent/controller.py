@@ -138,6 +138,8 @@ class AgentController:
     """True when entering a formation already under way (restart, late join, after a
     freeze or a failure), False when the command that starts it arrives while hovering."""
     _last_ref: Vec3 = (0.0, 0.0, 0.0)
+    _phase_rate: float = 0.0
+    """d(phi_vi)/dt applied at the last tick [rad/s], published with the phase."""
 
     def __post_init__(self) -> None:
         self._controller = PositionController(design_lqr(self.config.lqr))
@@ -172,8 +174,13 @@ class AgentController:
             if n.state.command is not None:
                 self.offer_command(n.state.command)
         self._advance_mode(now, measurement)
+        # Each heard phase read at this measurement's time (both on the measurement
+        # source's clock), so that latency does not show a neighbour where it was.
+        law = self.config.law
         formation_peers = [
-            (i, n.state.phase) for i, n in neighbours.items() if n.state.mode is AgentMode.IN_FORMATION
+            (i, law.predicted(n.state.phase, n.state.phase_rate, measurement.t - n.state.t))
+            for i, n in neighbours.items()
+            if n.state.mode is AgentMode.IN_FORMATION
         ]
         if self.mode is AgentMode.IN_FORMATION and self.phase is None:
             self._pick_phase(now, measurement, formation_peers)
@@ -221,6 +228,7 @@ class AgentController:
             ref=ref,
             command=self.command,
             neighbours=tuple(sorted(neighbours)),
+            phase_rate=self._phase_rate if self.mode is AgentMode.IN_FORMATION else 0.0,
         )
         done = self._land_requested and self.mode is AgentMode.LANDED
         return StepOutput(u=u, state=state, done=done)
@@ -229,6 +237,7 @@ class AgentController:
 
     def _leave_formation_slot(self, now: float) -> None:
         self.phase = None
+        self._phase_rate = 0.0
         self._rejoin = True
         self._join_deadline = now + JOIN_WAIT
         self._hold_xy = None  # hold where the vehicle is while listening
@@ -299,7 +308,8 @@ class AgentController:
         fixed = law.fixed_phase(self.command.formation)
         rate = law.rate(self.config.id, self.phase, peers, fixed)
         limit = law.max_rate(self.command.formation)
-        self.phase = wrap(self.phase + dt * max(-limit, min(limit, rate)))
+        self._phase_rate = max(-limit, min(limit, rate))
+        self.phase = wrap(self.phase + dt * self._phase_rate)
 
     def _formation(self) -> Formation | None:
         return self.command.formation if self.command is not None else None

@@ -28,6 +28,8 @@ MAX_THRUST = 100.0
 """Largest accepted thrust [N]."""
 MAX_RADIUS = 100.0
 """Largest accepted formation radius [m]."""
+MAX_PHASE_RATE = 1.0e3
+"""Largest accepted |phase rate| [rad/s]."""
 MAX_ID = 1_000_000
 MAX_EPOCH = 2**63 - 1
 MAX_PAYLOAD = 64 * 1024
@@ -98,6 +100,9 @@ class AgentState:
     """The formation command being applied (None before the first one)."""
     neighbours: tuple[int, ...] = ()
     """Ids of the neighbours currently in its neighbour set."""
+    phase_rate: float = 0.0
+    """d(phi_vi)/dt [rad/s] applied at ``t``, so that a receiver can read ``phase`` at
+    its own time (core.laws.PhaseLaw.predicted); 0 outside a formation."""
 
     @property
     def epoch(self) -> int:
@@ -200,6 +205,7 @@ def encode_agent_state(s: AgentState) -> bytes:
             "ref": list(s.ref),
             "formation": _formation_map(s.command) if s.command is not None else None,
             "neighbours": list(s.neighbours),
+            "phase_rate": s.phase_rate,
         }
     )
 
@@ -394,6 +400,7 @@ def decode_agent_state(payload: bytes) -> AgentState:
         ref=_vec3(obj.get("ref", obj["pos"]), "ref", MAX_POSITION),
         command=command,
         neighbours=tuple(_id(n, "neighbours[]") for n in neighbours),
+        phase_rate=_number(obj.get("phase_rate", 0.0), "phase_rate", -MAX_PHASE_RATE, MAX_PHASE_RATE),
     )
 
 

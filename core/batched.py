@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from uavswarm.core.constants import G, VehicleParams
 from uavswarm.core.formation import TWO_PI, Formation, Shape
-from uavswarm.core.laws import LawName, PhaseLaw
+from uavswarm.core.laws import MAX_PREDICTION, LawName, PhaseLaw
 from uavswarm.core.position_control import LqrGains
 from uavswarm.core.repulsion import RepulsionParams
 
@@ -82,6 +82,13 @@ def phase_rates(law: PhaseLaw, own: Array, heard: Array, valid: Mask, fixed_phas
     else:
         rates = ring_rates(own, heard, valid, fixed_phase)
     return np.asarray(law.gain * rates)
+
+
+def predicted_phases(law: PhaseLaw, heard: Array, rates: Array, ages: Array) -> Array:
+    """PhaseLaw.predicted for every heard phase: heard + rates * clip(ages), wrapped [rad]."""
+    if not law.predicts:
+        return heard
+    return wrap(heard + rates * np.clip(ages, 0.0, MAX_PREDICTION))
 
 
 def map_phases(formation: Formation, phases: Array, fixed_phase: float = math.pi) -> Array:

@@ -16,6 +16,8 @@ Pure functions of their arguments: no clock, no I/O.
   perpendicular to the line, at alpha_F + pi/2, so that a circle becomes a line
   by unrolling it instead of sending the two robots beside pi across the
   formation to opposite ends (findings, section 4).  See docs/formation-laws.md.
+  It reads each heard phase as extrapolated to the present by the phase rate
+  its sender applied and the age of the message (``PhaseLaw.predicted``).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 
-from uavswarm.core.formation import TWO_PI, Formation, Shape, natural_phase
+from uavswarm.core.formation import TWO_PI, Formation, Shape, natural_phase, wrap
 
 PAPER_FIXED_PHASE = math.pi
 """phi_vl = pi, the paper's fixed virtual node (Section IV-B.2)."""
@@ -60,6 +62,22 @@ DEFAULT_MAX_SPEED: dict[LawName, float | None] = {
 }
 
 
+DEFAULT_PREDICTS = {
+    LawName.PAPER: False,
+    LawName.PAPER_SELF: False,
+    LawName.RING: False,
+    # A heard phase is latency seconds old.  Two robots whose phases are within
+    # (rate x latency) of each other each see the other on the wrong side and
+    # turn back, so the pair locks together instead of separating
+    # (docs/formation-laws.md, "Latency"): read the phase extrapolated to now.
+    LawName.RING_UNROLLED: True,
+}
+
+MAX_PREDICTION = 0.3
+"""The longest extrapolation of a heard phase [s]; older states count as this old
+(agent/node.py forgets a neighbour unheard for 0.3 s)."""
+
+
 @dataclass(frozen=True, slots=True)
 class PhaseLaw:
     """A virtual-phase law and its gain.
@@ -73,12 +91,16 @@ class PhaseLaw:
     max_speed: float | None = 0.3
     """Bound on the speed of the reference the phase moves [m/s]: |dphi/dt| <= max_speed / R.
     None: unbounded, as in the paper."""
+    predicts: bool = True
+    """Extrapolate each heard phase to the present (``predicted``); False: use it as heard."""
 
     @classmethod
     def named(cls, name: LawName | str, gain: float | None = None) -> PhaseLaw:
         """The law ``name`` with its default gain and speed bound unless ``gain`` is given."""
         law = LawName(name)
-        return cls(law, DEFAULT_GAINS[law] if gain is None else gain, DEFAULT_MAX_SPEED[law])
+        return cls(
+            law, DEFAULT_GAINS[law] if gain is None else gain, DEFAULT_MAX_SPEED[law], DEFAULT_PREDICTS[law]
+        )
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.gain) and self.gain > 0.0):
@@ -89,6 +111,18 @@ class PhaseLaw:
     def max_rate(self, formation: Formation) -> float:
         """The bound on |dphi/dt| [rad/s] (inf when unbounded)."""
         return math.inf if self.max_speed is None else self.max_speed / formation.radius
+
+    def predicted(self, phase: float, rate: float, age: float) -> float:
+        """A heard phase [rad] read at the present: phase + rate * age, wrapped.
+
+        ``rate`` [rad/s] is the phase rate its sender applied when it sent it and
+        ``age`` [s] how long ago that was, clipped to [0, MAX_PREDICTION].  The
+        phase moves at a bounded, piecewise constant rate, so this is exact until
+        the sender's rate changes.
+        """
+        if not self.predicts:
+            return phase
+        return wrap(phase + rate * min(max(age, 0.0), MAX_PREDICTION))
 
     def initial_phase(self, formation: Formation, xy: tuple[float, float]) -> float:
         """The phase of a robot at ``xy`` when a formation starts while it hovers.

@@ -152,18 +152,21 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     phase = np.zeros((m, n))
     integral = np.zeros((m, n, 3))
     z_ref = pos[..., 2].copy()
-    # What robot i last heard from robot j, packed: [phase, pos (3), vel (3), ref (2)].
-    heard = np.zeros((m, n, n, 9))
-    heard_phase, heard_pos, heard_vel, heard_ref = (
+    # What robot i last heard from robot j, packed: [phase, pos (3), vel (3), ref (2),
+    # phase rate, send time] (AgentState's phase, pos, vel, ref, phase_rate and t).
+    heard = np.zeros((m, n, n, 11))
+    heard_phase, heard_pos, heard_vel, heard_ref, heard_rate, heard_sent = (
         heard[..., 0],
         heard[..., 1:4],
         heard[..., 4:7],
         heard[..., 7:9],
+        heard[..., 9],
+        heard[..., 10],
     )
     heard_t = np.full((m, n, n), -np.inf)
     # Published states waiting out the radio's latency: a ring of delay_ticks + 1 slots.
     ring = delay_ticks + 1
-    pub = np.zeros((ring, m, n, 9))
+    pub = np.zeros((ring, m, n, 11))
     pub_ok = np.zeros(ring, dtype=bool)
     eye = np.eye(n, dtype=bool)
 
@@ -211,7 +214,9 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
         dt = tick if k > 0 else 0.0
         valid = (now - heard_t <= spec.neighbour_timeout) & ~eye
 
-        rates = batched.phase_rates(law, phase, heard_phase, valid, fixed)
+        # AgentController.step: each heard phase read at this tick's time.
+        seen = batched.predicted_phases(law, heard_phase, heard_rate, now - heard_sent)
+        rates = batched.phase_rates(law, phase, seen, valid, fixed)
         limit = law.max_rate(formation)
         if math.isfinite(limit):
             rates = np.clip(rates, -limit, limit)
@@ -257,6 +262,7 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             vel,
             ref_xy,
         )
+        pub[slot, ..., 9], pub[slot, ..., 10] = rates, now
         pub_ok[slot] = True
         out = (k - delay_ticks) % ring
         if k >= delay_ticks and pub_ok[out]:

@@ -174,11 +174,13 @@ class AgentController:
             if n.state.command is not None:
                 self.offer_command(n.state.command)
         self._advance_mode(now, measurement)
-        # Each heard phase read at this measurement's time (both on the measurement
-        # source's clock), so that latency does not show a neighbour where it was.
+        # Each heard phase read at this tick, so that latency does not show a
+        # neighbour where it was.  A state's phase is the one after its sender's step
+        # at t, held from t + one control period (dt); t and measurement.t are both
+        # on the measurement source's clock.
         law = self.config.law
         formation_peers = [
-            (i, law.predicted(n.state.phase, n.state.phase_rate, measurement.t - n.state.t))
+            (i, law.predicted(n.state.phase, n.state.phase_rate, measurement.t - n.state.t - dt))
             for i, n in neighbours.items()
             if n.state.mode is AgentMode.IN_FORMATION
         ]

@@ -101,8 +101,9 @@ class AgentState:
     neighbours: tuple[int, ...] = ()
     """Ids of the neighbours currently in its neighbour set."""
     phase_rate: float = 0.0
-    """d(phi_vi)/dt [rad/s] applied at ``t``, so that a receiver can read ``phase`` at
-    its own time (core.laws.PhaseLaw.predicted); 0 outside a formation."""
+    """d(phi_vi)/dt [rad/s] that took the phase to ``phase`` in the tick at ``t``, so
+    that a receiver can read ``phase`` at its own time (core.laws.PhaseLaw.predicted);
+    0 outside a formation."""
 
     @property
     def epoch(self) -> int:

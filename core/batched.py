@@ -85,10 +85,10 @@ def phase_rates(law: PhaseLaw, own: Array, heard: Array, valid: Mask, fixed_phas
 
 
 def predicted_phases(law: PhaseLaw, heard: Array, rates: Array, ages: Array) -> Array:
-    """PhaseLaw.predicted for every heard phase: heard + rates * clip(ages), wrapped [rad]."""
+    """PhaseLaw.predicted for every heard phase: heard + rates * min(ages, MAX), wrapped [rad]."""
     if not law.predicts:
         return heard
-    return wrap(heard + rates * np.clip(ages, 0.0, MAX_PREDICTION))
+    return np.asarray(np.where(ages > 0.0, wrap(heard + rates * np.minimum(ages, MAX_PREDICTION)), heard))
 
 
 def map_phases(formation: Formation, phases: Array, fixed_phase: float = math.pi) -> Array:

@@ -115,14 +115,15 @@ class PhaseLaw:
     def predicted(self, phase: float, rate: float, age: float) -> float:
         """A heard phase [rad] read at the present: phase + rate * age, wrapped.
 
-        ``rate`` [rad/s] is the phase rate its sender applied when it sent it and
-        ``age`` [s] how long ago that was, clipped to [0, MAX_PREDICTION].  The
-        phase moves at a bounded, piecewise constant rate, so this is exact until
-        the sender's rate changes.
+        ``rate`` [rad/s] is the phase rate its sender applied to reach ``phase``
+        and ``age`` [s] how long ago it started to hold it, clipped to
+        MAX_PREDICTION; ``phase`` as is when age <= 0.  Between two ticks a phase
+        moves at a constant, bounded rate, so this is exact until the sender's
+        rate changes.
         """
-        if not self.predicts:
+        if not self.predicts or age <= 0.0:
             return phase
-        return wrap(phase + rate * min(max(age, 0.0), MAX_PREDICTION))
+        return wrap(phase + rate * min(age, MAX_PREDICTION))
 
     def initial_phase(self, formation: Formation, xy: tuple[float, float]) -> float:
         """The phase of a robot at ``xy`` when a formation starts while it hovers.

@@ -214,8 +214,8 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
         dt = tick if k > 0 else 0.0
         valid = (now - heard_t <= spec.neighbour_timeout) & ~eye
 
-        # AgentController.step: each heard phase read at this tick's time.
-        seen = batched.predicted_phases(law, heard_phase, heard_rate, now - heard_sent)
+        # AgentController.step: each heard phase read at this tick (held from sent + tick).
+        seen = batched.predicted_phases(law, heard_phase, heard_rate, now - heard_sent - dt)
         rates = batched.phase_rates(law, phase, seen, valid, fixed)
         limit = law.max_rate(formation)
         if math.isfinite(limit):

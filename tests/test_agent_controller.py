@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -16,6 +17,7 @@ from uavswarm.agent.controller import (
 )
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand
 from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.laws import ring_rate
 
 CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
 
@@ -110,6 +112,29 @@ def test_late_joiner_takes_a_free_phase() -> None:
     assert a.mode is AgentMode.IN_FORMATION
     # Bearing 0 is taken by peer 2: it moves delta = pi/3 past it, not to the far side.
     assert a.phase is not None and a.phase == pytest.approx(math.pi / 3, abs=0.1)
+
+
+def test_heard_phase_is_read_at_the_measurement_time() -> None:
+    """The law sees a neighbour's phase moved on by its phase_rate over the age of its state."""
+    a = AgentController(AgentConfig(id=1))
+    t = fly_to_formation(a)
+    a.offer_command(cmd(1))
+    a.step(t + 0.01, meas(0.8), {})
+    assert a.phase is not None
+    own = a.phase
+    moving = peer(2, own + 0.2)
+    moving = Neighbour(state=dataclasses.replace(moving.state, t=1.0, phase_rate=0.3), heard_at=0.0)
+    still = peer(3, own - 0.2)
+    still = Neighbour(state=dataclasses.replace(still.state, t=1.0), heard_at=0.0)
+    m = Measurement(t=1.1, pos=(0.5, 0.0, 0.8), vel=(0.0, 0.0, 0.0), airborne=True)
+    out = a.step(t + 0.02, m, {2: moving, 3: still})
+    # Heard as is, the two peers are symmetric and the rate would be 0.  Peer 2's
+    # phase is held from its t + one tick (0.01 s): 0.09 s old at m.t.
+    want = a.config.law.gain * ring_rate(1, own, [(2, own + 0.2 + 0.3 * 0.09), (3, own - 0.2)], None)
+    assert 0.0 < want < a.config.law.max_rate(CIRCLE)
+    assert out.state is not None
+    assert out.state.phase_rate == pytest.approx(want)
+    assert a.phase == pytest.approx(own + 0.01 * out.state.phase_rate)
 
 
 def test_vehicle_on_the_ground_under_a_flying_agent_takes_off_again() -> None:

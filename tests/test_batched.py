@@ -162,3 +162,19 @@ def test_adjacent_distances_equal(formation: Formation) -> None:
         assert list(got[r]) == pytest.approx(
             adjacent_distances(formation, [tuple(p) for p in xy[r]]), abs=1e-12
         )
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(0, 10_000),
+    st.sampled_from([PhaseLaw(), PhaseLaw.named(LawName.RING), PhaseLaw.named(LawName.PAPER)]),
+)
+def test_predicted_phases_equal_predicted(seed: int, law: PhaseLaw) -> None:
+    rng = np.random.default_rng(seed)
+    heard = rng.uniform(-math.pi, math.pi, (3, 4))
+    rates = rng.uniform(-2.0, 2.0, (3, 4))
+    ages = rng.uniform(-0.2, 0.6, (3, 4))
+    got = batched.predicted_phases(law, heard, rates, ages)
+    for k in np.ndindex(heard.shape):
+        want = law.predicted(float(heard[k]), float(rates[k]), float(ages[k]))
+        assert got[k] == pytest.approx(want, abs=1e-12)

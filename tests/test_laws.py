@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 
 import pytest
 
 from uavswarm.core.formation import TWO_PI, Formation, Shape, map_phase, wrap
-from uavswarm.core.laws import LawName, PhaseLaw, kuramoto_rate, ring_rate
+from uavswarm.core.laws import MAX_PREDICTION, LawName, PhaseLaw, kuramoto_rate, ring_rate
 from uavswarm.core.metrics import spacing
 
 
@@ -102,3 +103,56 @@ def test_ring_keeps_cyclic_order() -> None:
 def test_law_gain_validation() -> None:
     with pytest.raises(ValueError, match="gain"):
         PhaseLaw(gain=0.0)
+
+
+def integrate_delayed(
+    law: PhaseLaw, phases: list[float], formation: Formation, seconds: float, delay: int, dt: float = 0.01
+) -> list[float]:
+    """As ``integrate``, but each robot hears (phase, applied rate) ``delay`` ticks old,
+    as the agent does over a late radio, and applies the law's rate bound."""
+    fixed = law.fixed_phase(formation)
+    limit = law.max_rate(formation)
+    ph = list(phases)
+    sent: list[tuple[list[float], list[float]]] = []
+    for _ in range(int(seconds / dt)):
+        heard = sent[-1 - delay] if len(sent) > delay else None
+        rates = []
+        for i in range(len(ph)):
+            peers = []
+            if heard is not None:
+                was, rate = heard
+                age = delay * dt
+                peers = [(j + 1, law.predicted(was[j], rate[j], age)) for j in range(len(ph)) if j != i]
+            rates.append(max(-limit, min(limit, law.rate(i + 1, ph[i], peers, fixed))))
+        ph = [wrap(p + dt * r) for p, r in zip(ph, rates, strict=True)]
+        sent.append((ph, rates))
+    return ph
+
+
+def gaps(law: PhaseLaw, formation: Formation, phases: list[float]) -> list[float]:
+    """The gaps between consecutive virtual nodes, the fixed node included [rad]."""
+    fixed = law.fixed_phase(formation)
+    assert fixed is not None
+    nodes = sorted((p - fixed) % TWO_PI for p in phases)
+    return [b - a for a, b in zip([0.0, *nodes], [*nodes, TWO_PI], strict=True)]
+
+
+def test_heard_phase_is_extrapolated_by_its_age() -> None:
+    law = PhaseLaw()
+    assert law.predicted(0.5, 0.2, 0.1) == pytest.approx(0.52)
+    assert law.predicted(3.1, 1.0, 0.1) == pytest.approx(wrap(3.2))
+    assert law.predicted(0.5, 0.2, -1.0) == 0.5  # a state from the future is taken as is
+    assert law.predicted(0.5, 0.2, 10.0) == pytest.approx(0.5 + 0.2 * MAX_PREDICTION)
+    assert PhaseLaw.named(LawName.PAPER).predicted(0.5, 0.2, 0.1) == 0.5  # as printed
+
+
+def test_latency_locks_two_close_phases_unless_extrapolated() -> None:
+    """With 50 ms old phases, two robots 0.01 rad apart each see the other on the wrong
+    side, turn back, and stay locked together; read at the present they separate."""
+    f = Formation(shape=Shape.LINE, radius=0.8, alpha=math.pi / 4)
+    start = [0.3, 0.31, 1.5, -2.0]
+    raw = dataclasses.replace(PhaseLaw(), predicts=False)
+    assert min(gaps(raw, f, integrate_delayed(raw, start, f, 10.0, delay=5))) < 0.01
+    even = TWO_PI / 5
+    got = gaps(PhaseLaw(), f, integrate_delayed(PhaseLaw(), start, f, 10.0, delay=5))
+    assert max(abs(g - even) for g in got) < 0.02

@@ -28,6 +28,7 @@ STATE = msg.AgentState(
     ref=(0.1, 0.25, 0.8),
     command=CMD,
     neighbours=(1, 2),
+    phase_rate=-0.25,
 )
 MEAS = msg.VehicleMeasurement(
     id=2, t=3.0, pos=(1, 2, 3), vel=(0, 0, 0), euler=(0.1, 0, 0), status=msg.VehicleStatus.FLYING
@@ -53,6 +54,12 @@ def test_truth_contract_shape() -> None:
     assert set(obj) == {"t", "vehicles", "links"}
     assert obj["vehicles"][0] == {"id": 1, "pos": [0, 0, 0.8], "vel": [0, 0, 0], "status": "flying"}
     assert obj["links"] == [[1, 2]]
+
+
+def test_state_without_phase_rate_decodes_as_zero() -> None:
+    obj = msgpack.unpackb(msg.encode_agent_state(STATE))
+    del obj["phase_rate"]
+    assert msg.decode_agent_state(msgpack.packb(obj)).phase_rate == 0.0
 
 
 def test_state_contract_has_required_fields() -> None:

@@ -32,6 +32,14 @@ def test_default_law_random_line_keeps_order() -> None:
     assert rows[0]["min_distance"] > 1.5 * RHO_C
 
 
+def test_default_law_random_line_under_latency_does_not_lock() -> None:
+    """Disturbed (20 % loss, 50 ms latency, gusts) random lines of N = 8: with the heard
+    phases used as heard, 5 of these 8 flights ended with two references locked
+    together (spread 130-420 %); read at the present, all end near even spacing."""
+    rows = run_cell(Cell("ring-unrolled", 8, "R=0.8", "random-line", True), seeds=8)
+    assert rows[0]["spread_max"] <= 0.1, rows[0]
+
+
 def test_paper_law_as_printed_leaves_even_n_circles_uneven() -> None:
     """Findings, section 1: with floor(|N_i|/2) harmonics, N = 4 and 6 keep non-even equilibria."""
     for n in (4, 6):

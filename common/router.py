@@ -3,7 +3,10 @@
 Run it with the access-control profile (deploy/acl/router.json5) so that the
 router, which every client connects to, authenticates each one by user and
 password and enforces the rules on what each may put; or without ``--config``
-as a plain router on 127.0.0.1:7447. It declares nothing itself.
+as a plain router on 127.0.0.1:7447. It declares nothing itself. It takes
+zenohd's ``-c`` and ``-l`` flags, so that the command of docker-compose.yml's
+router service (the eclipse/zenoh image) runs on it where there is no Docker
+(tests/system/test_netns.py).
 """
 
 from __future__ import annotations
@@ -20,17 +23,25 @@ from uavswarm.common.runtime import install_stop_handlers, setup_logging
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="uav-router", description=__doc__.splitlines()[0])
-    p.add_argument("--config", metavar="FILE", default=None, help="zenoh JSON5 configuration (mode router)")
+    # -c and -l are zenohd's own flags: the compose file's router command runs on either.
     p.add_argument(
-        "--listen", metavar="ENDPOINT", action="append", default=None, help="default tcp/127.0.0.1:7447"
+        "-c", "--config", metavar="FILE", default=None, help="zenoh JSON5 configuration (mode router)"
+    )
+    p.add_argument(
+        "-l",
+        "--listen",
+        metavar="ENDPOINT",
+        action="append",
+        default=None,
+        help="endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)",
     )
     p.add_argument("--log-level", default="INFO")
     args = p.parse_args(argv)
     log = setup_logging("router", args.log_level)
     try:
         cfg = zenoh.Config.from_file(args.config) if args.config else zenoh.Config()
-    except Exception as exc:  # zenoh raises its own error type for a bad file
-        p.error(f"--config {args.config}: {exc}")
+    except zenoh.ZError as exc:
+        p.error(f"--config {args.config}: {str(exc).split(' at /', 1)[0]}")
     cfg.insert_json5("mode", json.dumps("router"))
     if args.listen or not args.config:
         cfg.insert_json5("listen/endpoints", json.dumps(args.listen or ["tcp/127.0.0.1:7447"]))

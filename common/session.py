@@ -2,8 +2,9 @@
 
 Layering, lowest first: built-in defaults that keep every packet on this machine
 (peer mode, listen on 127.0.0.1, multicast scouting on the loopback interface
-only), then the JSON5 file of ``--config`` (which replaces the defaults when
-given), then ``--mode``, ``--connect`` and ``--listen``, then ``--lease-ms``, then
+only), then the JSON5 file of ``--config`` or, without it, of the ``ZENOH_CONFIG``
+environment variable (zenoh's own convention; the file replaces the defaults when
+given; docker-compose.yml sets it), then ``--mode``, ``--connect`` and ``--listen``, then ``--lease-ms``, then
 ``--user`` / ``--password-file`` (zenoh's user/password authentication; the
 dictionary of accepted users and the access-control rules come from the
 ``--config`` file, see deploy/acl/ and docs/protocol.md).
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 from dataclasses import dataclass
 
 import zenoh
@@ -23,6 +25,8 @@ from uavswarm.common.keys import validate_swarm
 LOG = logging.getLogger(__name__)
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:0"
+CONFIG_ENV = "ZENOH_CONFIG"
+"""Environment variable naming the zenoh configuration file when --config is not given."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,7 +77,12 @@ def add_network_arguments(parser: argparse.ArgumentParser, *, suppress_defaults:
         default=default,
         help=f"zenoh endpoint to listen on (repeatable; default: {DEFAULT_LISTEN})",
     )
-    group.add_argument("--config", metavar="FILE", default=default, help="zenoh JSON5 configuration file")
+    group.add_argument(
+        "--config",
+        metavar="FILE",
+        default=default,
+        help=f"zenoh JSON5 configuration file (default: ${CONFIG_ENV} if set)",
+    )
     group.add_argument(
         "--lease-ms",
         type=int,
@@ -101,7 +110,7 @@ def options_from_args(args: argparse.Namespace) -> NetworkOptions:
         mode=getattr(args, "mode", None),
         connect=tuple(getattr(args, "connect", None) or ()),
         listen=tuple(getattr(args, "listen", None) or ()),
-        config=getattr(args, "config", None),
+        config=getattr(args, "config", None) or os.environ.get(CONFIG_ENV) or None,
         lease_ms=getattr(args, "lease_ms", None),
         no_multicast=bool(getattr(args, "no_multicast", False)),
         user=getattr(args, "user", None),
@@ -111,6 +120,7 @@ def options_from_args(args: argparse.Namespace) -> NetworkOptions:
         raise ValueError("--user and --password-file go together")
     if opts.lease_ms is not None and opts.lease_ms < 100:
         raise ValueError(f"--lease-ms must be >= 100, got {opts.lease_ms}")
+    build_config(opts)  # a missing or broken configuration file is a usage error, now
     return opts
 
 
@@ -137,7 +147,12 @@ def as_argv(opts: NetworkOptions) -> list[str]:
 def build_config(opts: NetworkOptions) -> zenoh.Config:
     """The zenoh configuration of ``opts`` (see the module docstring for the layering)."""
     if opts.config:
-        cfg = zenoh.Config.from_file(opts.config)
+        try:
+            cfg = zenoh.Config.from_file(opts.config)
+        except zenoh.ZError as exc:
+            # zenoh's message ends with the Rust source location: not the user's business.
+            reason = str(exc).split(" at /", 1)[0]
+            raise ValueError(f"zenoh configuration {opts.config}: {reason}") from None
     else:
         cfg = zenoh.Config()
         cfg.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))

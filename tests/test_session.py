@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 import pytest
 
@@ -14,6 +15,8 @@ from uavswarm.common.session import (
     build_config,
     options_from_args,
 )
+
+DEPLOY = Path(__file__).resolve().parents[1] / "deploy" / "zenoh"
 
 
 def test_default_config_stays_on_loopback() -> None:
@@ -43,3 +46,36 @@ def test_bad_lease_rejected() -> None:
     add_network_arguments(p)
     with pytest.raises(ValueError, match="lease"):
         options_from_args(p.parse_args(["--lease-ms", "5"]))
+
+
+def _parse(argv: list[str]) -> NetworkOptions:
+    p = argparse.ArgumentParser()
+    add_network_arguments(p)
+    return options_from_args(p.parse_args(argv))
+
+
+def test_zenoh_config_environment_names_the_file(monkeypatch: pytest.MonkeyPatch) -> None:
+    client = str(DEPLOY / "router-client.json5")
+    monkeypatch.setenv("ZENOH_CONFIG", client)
+    opts = _parse([])
+    assert opts.config == client
+    cfg = build_config(opts)
+    assert json.loads(cfg.get_json("mode")) == "client"
+    assert json.loads(cfg.get_json("connect/endpoints")) == ["tcp/router:7447"]
+    # --config wins over the environment.
+    peer = str(DEPLOY / "lan-peer.json5")
+    assert _parse(["--config", peer]).config == peer
+    assert json.loads(build_config(_parse(["--config", peer])).get_json("mode")) == "peer"
+
+
+@pytest.mark.parametrize("content", [None, "{ mode: "], ids=["missing", "unparsable"])
+def test_bad_config_file_is_a_usage_error(
+    content: str | None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("ZENOH_CONFIG", raising=False)
+    path = tmp_path / "zenoh.json5"
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(ValueError, match=f"zenoh configuration {path}") as err:
+        _parse(["--config", str(path)])
+    assert ".rs:" not in str(err.value)

@@ -1,0 +1,20 @@
+# The image of every uavswarm process: uav-world, uav-agent, uav-router, operator.
+#   docker build -t uavswarm:dev .                      (agents, world, operator)
+#   docker build -t uavswarm:viz --build-arg EXTRAS='[viz]' .   (+ rerun, figures)
+# docker-compose.yml builds it and runs one container per process.
+FROM python:3.11-slim
+
+ARG EXTRAS=""
+ENV PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
+
+WORKDIR /app
+COPY . /app
+RUN pip install "/app${EXTRAS}" \
+    && useradd --system --uid 10001 --home-dir /app uav
+
+# deploy/ (zenoh configurations, access-control profile) stays in /app, the
+# working directory, so the relative paths of docker-compose.yml resolve here.
+USER uav
+CMD ["operator", "--help"]

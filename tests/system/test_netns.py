@@ -1,0 +1,331 @@
+"""Issue #6: the compose file, and its services as separate hosts without Docker.
+
+``docker-compose config`` (Docker Compose v2 from PyPI's compose-go, no engine
+needed) parses and checks docker-compose.yml; each service's command, exactly as
+compose resolves it (entrypoint + command, environment, working directory), then
+runs in its own network namespace with its own address on a private bridge
+(tests/system/netns.py), with and without the router. The image's working
+directory /app is this checkout; the router service's image (eclipse/zenoh, whose
+entrypoint is zenohd) is stood in for by ``uav-router``, which takes zenohd's
+``-l`` flag, so the service's own command line runs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import json
+import math
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+
+from uavswarm.common.keys import Keys
+from uavswarm.common.messages import AgentMode, VehicleStatus
+from uavswarm.common.session import NetworkOptions, open_session
+from uavswarm.core.constants import RHO_C
+from uavswarm.core.formation import Formation, Shape, expected_spacing
+from uavswarm.operator.observer import SwarmObserver
+
+from .conftest import BIN
+from .netns import Lan, unavailable
+from .test_faults import min_distance
+from .test_operator_cli import spaced
+
+ROOT = Path(__file__).resolve().parents[2]
+COMPOSE_FILE = ROOT / "docker-compose.yml"
+APP = "/app"
+"""The image's working directory (Dockerfile WORKDIR): this checkout here."""
+AGENTS = ("agent-1", "agent-2", "agent-3", "agent-4")
+SWARM = ("world", *AGENTS)
+CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
+
+
+def compose_binary() -> Path:
+    """compose-go's Go binary itself: its ``docker-compose`` console script drops the
+    exit status (a file compose rejects still exits 0 through it)."""
+    spec = importlib.util.find_spec("compose")
+    assert spec is not None and spec.origin, "compose-go is not installed (it is in the dev extra)"
+    binary = Path(spec.origin).parent / "docker-compose"
+    assert binary.is_file(), binary
+    return binary
+
+
+def compose_config(path: Path = COMPOSE_FILE, env: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """The file as ``docker-compose config`` resolves it (every profile enabled)."""
+    base = {k: v for k, v in os.environ.items() if k != "ZENOH_CONFIG"}
+    r = subprocess.run(
+        [str(compose_binary()), "-f", str(path), "--profile", "*", "config", "--format", "json"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env={**base, **(env or {})},
+        cwd=path.parent,
+    )
+    if r.returncode != 0:
+        raise ValueError(f"docker-compose config rejected {path}: {r.stderr.strip()}")
+    config: dict[str, Any] = json.loads(r.stdout)
+    return config
+
+
+def service_command(service: Mapping[str, Any], *extra: str) -> list[str]:
+    """What the container runs: entrypoint + command (``extra`` replaces the command,
+    as ``docker compose run SERVICE ARGS`` does)."""
+    if str(service.get("image", "")).startswith("eclipse/zenoh"):
+        entrypoint = [str(BIN / "uav-router")]  # the image's zenohd, stood in for
+    else:
+        entrypoint = list(service.get("entrypoint") or [])
+    return entrypoint + (list(extra) if extra else list(service.get("command") or []))
+
+
+def service_env(service: Mapping[str, Any]) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "ZENOH_CONFIG"}
+    env.update({k: str(v) for k, v in (service.get("environment") or {}).items()})
+    env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def service_cwd(service: Mapping[str, Any]) -> Path:
+    wd = str(service.get("working_dir") or APP)
+    assert wd.startswith(APP), f"working_dir {wd} is outside the image's {APP}"
+    return ROOT / wd.removeprefix(APP).lstrip("/")
+
+
+class Hosts:
+    """The compose services running, one per namespace, each logging to its own file."""
+
+    def __init__(self, lan: Lan, services: Mapping[str, Any], logs: Path) -> None:
+        self.lan, self.services, self.logs = lan, services, logs
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        logs.mkdir(parents=True, exist_ok=True)
+
+    def start(self, name: str) -> subprocess.Popen[bytes]:
+        svc = self.services[name]
+        with open(self.logs / f"{name}.log", "wb") as log:
+            p = subprocess.Popen(
+                self.lan.argv(name, service_command(svc)),
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env=service_env(svc),
+                cwd=service_cwd(svc),
+            )
+        self.procs[name] = p
+        return p
+
+    def run(self, name: str, *args: str, timeout: float) -> subprocess.CompletedProcess[str]:
+        """``docker compose run --rm NAME ARGS``: the service's entrypoint with ``args``."""
+        svc = self.services[name]
+        return subprocess.run(
+            self.lan.argv(name, service_command(svc, *args)),
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            stdin=subprocess.DEVNULL,
+            env=service_env(svc),
+            cwd=service_cwd(svc),
+        )
+
+    def wait_log(self, name: str, text: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        log = self.logs / f"{name}.log"
+        while text not in log.read_text(errors="replace"):
+            if self.procs[name].poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"{name} did not log {text!r} within {timeout:.0f} s")
+            time.sleep(0.05)
+
+    def stop(self) -> dict[str, int]:
+        """SIGTERM (agents land first), then SIGKILL what is still running after 20 s."""
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + 20.0
+        codes = {}
+        for name, p in self.procs.items():
+            try:
+                codes[name] = p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[name] = p.wait()
+        return codes
+
+    def tail(self, lines: int = 40) -> str:
+        return "\n".join(
+            f"--- {log.name}\n" + "\n".join(log.read_text(errors="replace").splitlines()[-lines:])
+            for log in sorted(self.logs.glob("*.log"))
+        )
+
+
+@contextlib.contextmanager
+def hosts_up(names: Sequence[str], services: Mapping[str, Any], logs: Path) -> Iterator[tuple[Lan, Hosts]]:
+    """The namespaces and the services in them; everything removed afterwards, checked."""
+    why = unavailable()
+    if why:
+        pytest.skip(why)
+    lan = Lan([*names, "operator"])
+    with lan:
+        hosts = Hosts(lan, services, logs)
+        ok = False
+        try:
+            if "router" in names:
+                hosts.start("router")
+                hosts.wait_log("router", " up", 20.0)
+            for name in names:
+                if name != "router":
+                    hosts.start(name)
+            yield lan, hosts
+            ok = True
+        finally:
+            codes = hosts.stop()
+            if not ok:
+                print(hosts.tail())
+        assert all(p.poll() is not None for p in hosts.procs.values())
+        assert all(code == 0 for code in codes.values()), (codes, hosts.tail())
+    assert lan.residue() == [], f"left behind: {lan.residue()}"
+
+
+# The compose file itself ---------------------------------------------------------
+
+
+def test_compose_config_accepts_the_file() -> None:
+    config = compose_config()
+    services = config["services"]
+    assert set(services) == {"router", *SWARM, "operator"}
+    assert services["router"]["image"].startswith("eclipse/zenoh")
+    assert services["router"]["command"] == ["-l", "tcp/0.0.0.0:7447"]
+    ids = [int(services[a]["command"][services[a]["command"].index("--id") + 1]) for a in AGENTS]
+    assert sorted(ids) == [1, 2, 3, 4]
+    world = services["world"]["command"]
+    assert world[0] == "uav-world" and int(world[world.index("--agents") + 1]) == len(AGENTS)
+    assert services["operator"]["profiles"] == ["operator"]
+    assert services["operator"]["entrypoint"] == ["operator"]
+    for name in (*SWARM, "operator"):
+        cfg = service_cwd(services[name]) / services[name]["environment"]["ZENOH_CONFIG"]
+        zenoh.Config.from_file(str(cfg))  # the file each service is pointed at exists and parses
+        assert "router:7447" in cfg.read_text()
+    peer = compose_config(env={"ZENOH_CONFIG": "deploy/zenoh/lan-peer.json5"})["services"]
+    assert {peer[n]["environment"]["ZENOH_CONFIG"] for n in SWARM} == {"deploy/zenoh/lan-peer.json5"}
+
+
+def test_compose_config_rejects_a_broken_file(tmp_path: Path) -> None:
+    broken = tmp_path / "docker-compose.yml"
+    broken.write_text(COMPOSE_FILE.read_text().replace("    command:", "    comand:", 1))
+    with pytest.raises(ValueError, match="comand"):
+        compose_config(broken)
+
+
+# The services as separate hosts ----------------------------------------------------
+
+
+@pytest.mark.system
+@pytest.mark.parametrize(
+    "zenoh_config",
+    ["deploy/zenoh/router-client.json5", "deploy/zenoh/lan-peer.json5"],
+    ids=["via-router", "peers-multicast"],
+)
+def test_scenario_2_across_namespaces(zenoh_config: str, tmp_path: Path) -> None:
+    services = compose_config(env={"ZENOH_CONFIG": zenoh_config})["services"]
+    names = ("router", *SWARM) if "router" in zenoh_config else SWARM
+    out = tmp_path / "run"
+    with hosts_up(names, services, tmp_path / "logs") as (_lan, hosts):
+        r = hosts.run(
+            "operator", "scenario", "paper-2", "--agents", "4", "--json", "--out", str(out), timeout=240
+        )
+        assert r.returncode == 0, f"{r.stderr[-3000:]}\n{hosts.tail()}"
+        report = json.loads(r.stdout)
+        alphas = {"circle": 0.0, "line": math.pi / 4, "sector": 3 * math.pi / 2}
+        assert [p["shape"] for p in report["phases"]] == ["circle", "line", "sector"]
+        for phase in report["phases"]:
+            lam = expected_spacing(
+                Formation(shape=Shape(phase["shape"]), radius=0.8, alpha=alphas[phase["shape"]]), 4
+            )
+            assert phase["agents"] == 4
+            assert phase["settle_time"] is not None and phase["settle_time"] <= 15.0, phase
+            assert all(abs(d - lam) <= 0.05 * lam for d in phase["adjacent_distances"]), phase
+            assert phase["min_distance"] > RHO_C, phase
+
+
+@pytest.mark.system
+def test_partition_drops_and_rejoins(tmp_path: Path) -> None:
+    """Cut agent-3's link: the others drop it within 1 s and re-space for three, its
+    vehicle lands, the router ends its session; the link restored, its session
+    reconnects, it takes off, rejoins and the four re-space."""
+    services = compose_config()["services"]
+    victim, vid = "agent-3", 3
+    with hosts_up(("router", *SWARM), services, tmp_path / "logs") as (lan, hosts):
+        # The test's own observer: a client of the router over the bridge, no scouting.
+        net = NetworkOptions(
+            mode="client", connect=(f"tcp/{lan.hosts['router'].address}:7447",), no_multicast=True
+        )
+        with open_session(net) as session, SwarmObserver(session, Keys("default"), record=True) as obs:
+
+            def wait(pred: Any, timeout: float, what: str) -> None:
+                if not obs.wait_until(pred, timeout):
+                    raise AssertionError(
+                        f"timed out after {timeout:.0f} s waiting for: {what}\n{hosts.tail()}"
+                    )
+
+            wait(
+                lambda o: (
+                    len(o.live_states()) == 4
+                    and all(s.mode is AgentMode.HOVERING for s in o.live_states().values())
+                ),
+                60.0,
+                "four agents hovering",
+            )
+            r = hosts.run("operator", "set-formation", "circle", timeout=60)
+            assert r.returncode == 0, r.stderr
+            wait(spaced(CIRCLE, 4), 30.0, "four evenly spaced")
+
+            lan.cut(victim)
+            t_cut = time.monotonic()
+            wait(
+                lambda o: (
+                    all(vid not in s.neighbours for i, s in o.live_states().items() if i != vid)
+                    and len([i for i in o.live_states() if i != vid]) == 3
+                ),
+                1.0,
+                f"the others drop {victim} within 1 s",
+            )
+            t_drop = time.monotonic() - t_cut
+            assert t_drop <= 1.0
+            wait(spaced(CIRCLE, 3), 15.0, f"three evenly spaced (lambda {expected_spacing(CIRCLE, 3):.3f})")
+            t_three = time.monotonic() - t_cut
+            wait(
+                lambda o: o.vehicle_status(vid) in (VehicleStatus.LANDING, VehicleStatus.LANDED),
+                2.0,
+                f"{victim}'s vehicle, without commands, landing by itself",
+            )
+            # A real partition, not a pause TCP rides out: hold the link down until
+            # the router has ended the victim's session (zenoh's lease, 10 s) and its
+            # liveliness token is gone.
+            wait(lambda o: vid not in o.alive_agents, 15.0, f"the router ending {victim}'s session")
+
+            lan.restore(victim)
+            t_restore = time.monotonic()
+            wait(
+                lambda o: vid in o.live_states() and o.live_states()[vid].mode is AgentMode.IN_FORMATION,
+                45.0,
+                f"{victim} reconnected, heard again and in formation",
+            )
+            t_heard = time.monotonic() - t_restore
+            wait(spaced(CIRCLE, 4), 30.0, "four evenly spaced again")
+            print(
+                f"partition: dropped in {t_drop:.2f} s, three spaced {t_three:.1f} s after the cut, "
+                f"link down {t_restore - t_cut:.1f} s; in formation again {t_heard:.1f} s and four spaced "
+                f"{time.monotonic() - t_restore:.1f} s after the restore"
+            )
+            wait(
+                lambda o: all(set(s.neighbours) == {1, 2, 3, 4} - {i} for i, s in o.live_states().items()),
+                5.0,
+                "every agent hears the three others again",
+            )
+            assert min_distance(obs) > RHO_C

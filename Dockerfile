@@ -16,5 +16,5 @@ RUN pip install "/app${EXTRAS}" \
 
 # deploy/ (zenoh configurations, access-control profile) stays in /app, the
 # working directory, so the relative paths of docker-compose.yml resolve here.
-USER uav
+USER 10001
 CMD ["operator", "--help"]

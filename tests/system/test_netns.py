@@ -48,6 +48,7 @@ APP = "/app"
 AGENTS = ("agent-1", "agent-2", "agent-3", "agent-4")
 SWARM = ("world", *AGENTS)
 CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
+LINE = Formation(shape=Shape.LINE, radius=0.8, alpha=0.785)
 
 
 def compose_binary() -> Path:
@@ -308,6 +309,11 @@ def test_partition_drops_and_rejoins(tmp_path: Path) -> None:
                 60.0,
                 "four agents hovering",
             )
+            # The issue's own command line: docker compose run --rm operator set-formation line ...
+            r = hosts.run("operator", "set-formation", "line", "--alpha", "0.785", timeout=60)
+            assert r.returncode == 0, r.stderr
+            assert "applied by 4/4 agents" in r.stdout, r.stdout
+            wait(spaced(LINE, 4), 30.0, "an even line")
             r = hosts.run("operator", "set-formation", "circle", timeout=60)
             assert r.returncode == 0, r.stderr
             wait(spaced(CIRCLE, 4), 30.0, "four evenly spaced")

@@ -8,7 +8,7 @@ import sys
 import threading
 
 from uavswarm.agent.controller import AgentConfig, AgentController
-from uavswarm.agent.node import AgentNode, NodeOptions, RadioMode
+from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions, RadioMode
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import install_stop_handlers, setup_logging
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
@@ -99,6 +99,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=AgentConfig(id=1).max_tracking_error,
         help="horizontal error the LQR sees at most [m] (0: unbounded)",
     )
+    p.add_argument(
+        "--clock",
+        choices=[c.value for c in ClockMode],
+        default=ClockMode.REALTIME.value,
+        help="realtime: tick on the monotonic clock; lockstep: tick on each measurement, on its "
+        "timestamp, and reply to every tick (the world needs --clock lockstep too)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_network_arguments(p)
     return p
@@ -130,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             neighbour_timeout=args.neighbour_timeout,
             radio=RadioMode(args.radio),
             direct_range=args.direct_range,
+            clock=ClockMode(args.clock),
         )
         controller = AgentController(config)
     except ValueError as exc:

@@ -8,6 +8,11 @@ controller and publishes.  Two radio modes:
   them, on radio/<id>/from/<tx>;
 - ``direct``: the agent hears agent/*/state itself, as on real vehicles, with an
   optional range filter on the positions heard (for testing).
+
+Two clocks: ``realtime`` ticks against the monotonic clock (PeriodicClock);
+``lockstep`` ticks on each new measurement, takes its time from the
+measurement's timestamp (the world's simulated time) and replies to every tick
+with a ``control`` carrying the tick's number, so that the world can advance.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import math
 import queue
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 
 import zenoh
@@ -25,7 +30,7 @@ import zenoh
 from uavswarm.agent.controller import AgentController, Measurement, Neighbour
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
-from uavswarm.common.runtime import PeriodicClock, RejectCounter
+from uavswarm.common.runtime import LatencyMeter, PeriodicClock, RejectCounter, TickMeter
 
 LOG = logging.getLogger("uav-agent")
 
@@ -33,6 +38,11 @@ LOG = logging.getLogger("uav-agent")
 class RadioMode(Enum):
     WORLD = "world"
     DIRECT = "direct"
+
+
+class ClockMode(Enum):
+    REALTIME = "realtime"
+    LOCKSTEP = "lockstep"
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,6 +59,7 @@ class NodeOptions:
     """On stop, give up waiting for touch-down after this long [s]."""
     world_silence_on_stop: float = 2.0
     """On stop, exit when no measurement has come for this long [s]."""
+    clock: ClockMode = ClockMode.REALTIME
 
     def __post_init__(self) -> None:
         if not 1.0 <= self.rate_hz <= 1000.0:
@@ -72,7 +83,14 @@ class AgentNode:
         self.id = controller.config.id
         self.rejects = RejectCounter(LOG)
         self._lock = threading.Lock()
+        self._lockstep = options.clock is ClockMode.LOCKSTEP
         self._measurement: tuple[float, msg.VehicleMeasurement] | None = None
+        """(receipt time on the run's clock, the measurement)."""
+        self._fresh = threading.Condition(self._lock)
+        """Lockstep: notified when a measurement arrives."""
+        self._fresh_seq = 0
+        self._clock_mismatch_logged = False
+        self.latency = LatencyMeter()
         self._neighbours: dict[int, Neighbour] = {}
         self._commands: queue.SimpleQueue[msg.FormationCommand] = queue.SimpleQueue()
         self._world_alive: bool | None = None
@@ -87,8 +105,24 @@ class AgentNode:
         except msg.MessageError as exc:
             self.rejects.reject(key, str(exc))
             return
+        if (m.tick is not None) != self._lockstep and not self._clock_mismatch_logged:
+            self._clock_mismatch_logged = True
+            LOG.warning(
+                "the world's clock is %s but this agent's is %s: start both with the same --clock",
+                "lockstep" if m.tick is not None else "realtime",
+                self.options.clock.value,
+            )
         with self._lock:
-            self._measurement = (time.monotonic(), m)
+            self._measurement = (m.t if self._lockstep else time.monotonic(), m)
+            self._fresh_seq += 1
+            self._fresh.notify_all()
+
+    def _now(self) -> float:
+        """Now on the run's clock [s]: the latest measurement's time in lockstep, else monotonic."""
+        if self._lockstep:
+            latest = self._measurement
+            return latest[1].t if latest is not None else 0.0
+        return time.monotonic()
 
     def _on_command(self, sample: zenoh.Sample) -> None:
         try:
@@ -112,7 +146,9 @@ class AgentNode:
             return
         if sender == self.id:
             return
-        now = time.monotonic()
+        if state.sent is not None:
+            self.latency.add(time.monotonic() - state.sent)
+        now = self._now()
         with self._lock:
             if self.options.radio is RadioMode.DIRECT and self.options.direct_range is not None:
                 if self._measurement is None:
@@ -155,6 +191,15 @@ class AgentNode:
         airborne = m.status is msg.VehicleStatus.FLYING
         return Measurement(t=m.t, pos=m.pos, vel=m.vel, airborne=airborne), neighbours
 
+    def _wait_measurement(self, seen: int, timeout: float) -> tuple[int, msg.VehicleMeasurement] | None:
+        """Lockstep: the newest measurement once one newer than number ``seen`` has come."""
+        with self._lock:
+            if self._fresh_seq == seen:
+                self._fresh.wait(timeout)
+            if self._fresh_seq == seen or self._measurement is None:
+                return None
+            return self._fresh_seq, self._measurement[1]
+
     def run(self, stop: threading.Event) -> int:
         keys, s = self.keys, self.session
         radio_key = (
@@ -167,27 +212,56 @@ class AgentNode:
             s.liveliness().declare_subscriber(keys.alive_world, self._on_world_liveliness, history=True),
             s.liveliness().declare_subscriber(keys.alive_agent_any, self._on_peer_liveliness),
         ]
-        state_pub = s.declare_publisher(keys.agent_state(self.id))
+        # Express in lockstep: the state must leave before the reply that lets the world go on.
+        state_pub = s.declare_publisher(keys.agent_state(self.id), express=self._lockstep)
         diag_pub = s.declare_publisher(keys.diagnostics("agent", self.id))
         next_diag = 0.0
         control_pub = s.declare_publisher(keys.vehicle_control(self.id), express=True)
         token = s.liveliness().declare_token(keys.alive_agent(self.id))
         LOG.info(
-            "agent %d up: swarm %s, radio %s, %.0f Hz, law %s",
+            "agent %d up: swarm %s, radio %s, %.0f Hz, clock %s, law %s",
             self.id,
             keys.swarm,
             self.options.radio.value,
             self.options.rate_hz,
+            self.options.clock.value,
             self.controller.config.law.name.value,
         )
         clock = PeriodicClock(1.0 / self.options.rate_hz)
+        meter = TickMeter(1.0 / self.options.rate_hz)
         mode = self.controller.mode
         landing_since: float | None = None
         last_measured = time.monotonic()
+        last_wall_measured = time.monotonic()
         stale_logged = False
+        seen = 0
+        last_reply: tuple[int, bytes] | None = None
         try:
             while True:
-                now = clock.wait()
+                if self._lockstep:
+                    tick_m = self._wait_measurement(seen, 0.1)
+                    wall = time.monotonic()
+                    if tick_m is None:
+                        # The world is silent (not started, paused, gone): no tick to answer.
+                        if stop.is_set() and wall - last_wall_measured > self.options.world_silence_on_stop:
+                            LOG.warning("stopping before touch-down was seen: no world")
+                            break
+                        if stop.is_set() and landing_since is None:
+                            self.controller.request_landing()
+                            landing_since = self._now()
+                        continue
+                    seen, tick_meas = tick_m
+                    last_wall_measured = wall
+                    if last_reply is not None and tick_meas.tick == last_reply[0]:
+                        # The world asks again (our reply was lost or slow): same answer.
+                        control_pub.put(last_reply[1])
+                        continue
+                    now = tick_meas.t
+                    tick = tick_meas.tick
+                else:
+                    now = clock.wait()
+                    tick = None
+                meter.start(time.monotonic())
                 if stop.is_set() and landing_since is None:
                     LOG.info("stop requested: landing")
                     self.controller.request_landing()
@@ -203,13 +277,26 @@ class AgentNode:
                     LOG.warning("no measurement of vehicle %d: waiting for the world", self.id)
                 stale_logged = measurement is None
                 out = self.controller.step(now, measurement, neighbours)
-                if out.u is not None:
-                    control_pub.put(msg.encode_control_input(msg.ControlInput(id=self.id, u=out.u)))
+                # The state first: in lockstep the reply lets the world advance, and the
+                # state, relayed by then, reaches the neighbours for the next tick.
                 if out.state is not None:
-                    state_pub.put(msg.encode_agent_state(out.state))
-                if now >= next_diag:
-                    next_diag = now + DIAGNOSTICS_PERIOD
-                    diag = msg.Diagnostics("agent", self.id, self.rejects.snapshot(), clock.late)
+                    state_pub.put(msg.encode_agent_state(replace(out.state, sent=time.monotonic())))
+                if out.u is not None or tick is not None:
+                    control_pub.put(
+                        msg.encode_control_input(msg.ControlInput(id=self.id, u=out.u, tick=tick))
+                    )
+                wall = time.monotonic()
+                meter.done(wall)
+                if wall >= next_diag:
+                    next_diag = wall + DIAGNOSTICS_PERIOD
+                    diag = msg.Diagnostics(
+                        "agent",
+                        self.id,
+                        self.rejects.snapshot(),
+                        clock.late,
+                        ticks=meter.window(wall),
+                        radio_latency=self.latency.window(),
+                    )
                     diag_pub.put(msg.encode_diagnostics(diag))
                 if self.controller.mode is not mode:
                     LOG.info("mode %s -> %s", mode.value, self.controller.mode.value)

@@ -98,6 +98,9 @@ class AgentState:
     """The formation command being applied (None before the first one)."""
     neighbours: tuple[int, ...] = ()
     """Ids of the neighbours currently in its neighbour set."""
+    sent: float | None = None
+    """When it was published [s, the sender's monotonic clock]: on one host, the
+    receiver's monotonic clock minus this is the radio's latency; None: not stamped."""
 
     @property
     def epoch(self) -> int:
@@ -116,14 +119,26 @@ class VehicleMeasurement:
     euler: Vec3
     """Z-Y-X Euler angles [phi, theta, psi] [rad]."""
     status: VehicleStatus
+    tick: int | None = None
+    """Lockstep clock only: the number of the control period this measurement opens;
+    the world waits for every live agent's reply to it before advancing. None: real time."""
 
 
 @dataclass(frozen=True, slots=True)
 class ControlInput:
-    """U = [phi, theta, psi, T] (rad, rad, rad, N) sent by agent ``id`` to its vehicle."""
+    """U = [phi, theta, psi, T] (rad, rad, rad, N) sent by agent ``id`` to its vehicle.
+
+    In lockstep mode it is also the agent's reply to measurement ``tick``; ``u`` is
+    then None when the agent has nothing to command (landed), and only then.
+    """
 
     id: int
-    u: tuple[float, float, float, float]
+    u: tuple[float, float, float, float] | None
+    tick: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.u is None and self.tick is None:
+            raise ValueError("a control input without u must be a lockstep reply (carry a tick)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,6 +169,45 @@ class Diagnostics:
     rejected: tuple[tuple[str, int], ...]
     """(key expression, messages dropped there) since the process started."""
     late_ticks: int = 0
+    ticks: TickStats | None = None
+    """The process's loop over the last diagnostics window; None: not measured."""
+    radio_latency: LatencyStats | None = None
+    """Agents: latency of the neighbours' states heard in the last window; None: none heard."""
+    sim_time: float | None = None
+    """The world: its simulation time [s]."""
+
+
+@dataclass(frozen=True, slots=True)
+class TickStats:
+    """A loop's timing over one diagnostics window (wall clock, monotonic) [s].
+
+    An agent's tick is one control period; the world's is one measurement period
+    (its physics steps, measurements, radio update and truth for that period).
+    """
+
+    window: float
+    """Length of the window [s]."""
+    count: int
+    """Ticks in the window."""
+    late: int
+    """Ticks that started more than 1.5 nominal periods after the previous one."""
+    period_p50: float
+    period_p99: float
+    period_max: float
+    """Intervals between the starts of successive ticks [s]."""
+    work_p50: float
+    work_p99: float
+    """Time spent computing and publishing in one tick [s]."""
+
+
+@dataclass(frozen=True, slots=True)
+class LatencyStats:
+    """Publish -> receive latencies over one window [s]."""
+
+    count: int
+    p50: float
+    p99: float
+    max: float
 
 
 MAX_DIAG_KEYS = 64
@@ -200,6 +254,7 @@ def encode_agent_state(s: AgentState) -> bytes:
             "ref": list(s.ref),
             "formation": _formation_map(s.command) if s.command is not None else None,
             "neighbours": list(s.neighbours),
+            **({} if s.sent is None else {"sent": s.sent}),
         }
     )
 
@@ -213,12 +268,16 @@ def encode_vehicle_measurement(m: VehicleMeasurement) -> bytes:
             "vel": list(m.vel),
             "euler": list(m.euler),
             "status": m.status.value,
+            **({} if m.tick is None else {"tick": m.tick}),
         }
     )
 
 
 def encode_control_input(c: ControlInput) -> bytes:
-    return _pack({"id": c.id, "u": list(c.u)})
+    obj: dict[str, Any] = {"id": c.id, "u": None if c.u is None else list(c.u)}
+    if c.tick is not None:
+        obj["tick"] = c.tick
+    return _pack(obj)
 
 
 def encode_truth(t: Truth) -> bytes:
@@ -234,11 +293,25 @@ def encode_truth(t: Truth) -> bytes:
     )
 
 
+_TICK_FIELDS = ("window", "count", "late", "period_p50", "period_p99", "period_max", "work_p50", "work_p99")
+_LATENCY_FIELDS = ("count", "p50", "p99", "max")
+
+
 def encode_diagnostics(d: Diagnostics) -> bytes:
     top = sorted(d.rejected, key=lambda kv: -kv[1])[:MAX_DIAG_KEYS]
-    return _pack(
-        {"role": d.role, "id": d.id, "rejected": [[k, n] for k, n in top], "late_ticks": d.late_ticks}
-    )
+    obj: dict[str, Any] = {
+        "role": d.role,
+        "id": d.id,
+        "rejected": [[k, n] for k, n in top],
+        "late_ticks": d.late_ticks,
+    }
+    if d.ticks is not None:
+        obj["ticks"] = {name: getattr(d.ticks, name) for name in _TICK_FIELDS}
+    if d.radio_latency is not None:
+        obj["radio_latency"] = {name: getattr(d.radio_latency, name) for name in _LATENCY_FIELDS}
+    if d.sim_time is not None:
+        obj["sim_time"] = d.sim_time
+    return _pack(obj)
 
 
 # Decoding and validation -------------------------------------------------------
@@ -394,7 +467,17 @@ def decode_agent_state(payload: bytes) -> AgentState:
         ref=_vec3(obj.get("ref", obj["pos"]), "ref", MAX_POSITION),
         command=command,
         neighbours=tuple(_id(n, "neighbours[]") for n in neighbours),
+        sent=_optional_number(obj.get("sent"), "sent", 0.0, 1e12),
     )
+
+
+def _optional_number(value: Any, name: str, lo: float, hi: float) -> float | None:
+    return None if value is None else _number(value, name, lo, hi)
+
+
+def _optional_tick(obj: Mapping[str, Any]) -> int | None:
+    tick = obj.get("tick")
+    return None if tick is None else _integer(tick, "tick", 0, 2**62)
 
 
 def decode_vehicle_measurement(payload: bytes) -> VehicleMeasurement:
@@ -406,13 +489,20 @@ def decode_vehicle_measurement(payload: bytes) -> VehicleMeasurement:
         vel=_vec3(_field(obj, "vel"), "vel", MAX_SPEED),
         euler=_vec3(_field(obj, "euler"), "euler", 4 * math.pi),
         status=_enum(_field(obj, "status"), "status", VehicleStatus),
+        tick=_optional_tick(obj),
     )
 
 
 def decode_control_input(payload: bytes) -> ControlInput:
     obj = _unpack(payload)
-    u = _vector(_field(obj, "u"), "u", 4, MAX_THRUST)
-    return ControlInput(id=_id(_field(obj, "id")), u=(u[0], u[1], u[2], u[3]))
+    tick = _optional_tick(obj)
+    raw_u = _field(obj, "u")
+    if raw_u is None:
+        if tick is None:
+            raise MessageError("field 'u' may be nil only in a lockstep reply (with a 'tick')")
+        return ControlInput(id=_id(_field(obj, "id")), u=None, tick=tick)
+    u = _vector(raw_u, "u", 4, MAX_THRUST)
+    return ControlInput(id=_id(_field(obj, "id")), u=(u[0], u[1], u[2], u[3]), tick=tick)
 
 
 def decode_truth(payload: bytes) -> Truth:
@@ -468,4 +558,36 @@ def decode_diagnostics(payload: bytes) -> Diagnostics:
             raise MessageError("field 'rejected' must hold [key, count] pairs")
         rejected.append((item[0], _integer(item[1], "rejected count", 0, 2**62)))
     late = _integer(obj.get("late_ticks", 0), "late_ticks", 0, 2**62)
-    return Diagnostics(role=role, id=pid, rejected=tuple(rejected), late_ticks=late)
+    return Diagnostics(
+        role=role,
+        id=pid,
+        rejected=tuple(rejected),
+        late_ticks=late,
+        ticks=_decode_tick_stats(obj.get("ticks")),
+        radio_latency=_decode_latency_stats(obj.get("radio_latency")),
+        sim_time=_optional_number(obj.get("sim_time"), "sim_time", 0.0, 1e12),
+    )
+
+
+def _stats_map(raw: Any, name: str, fields: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(raw, dict):
+        raise MessageError(f"field {name!r} must be a map")
+    return {f: _field(raw, f) for f in fields}
+
+
+def _decode_tick_stats(raw: Any) -> TickStats | None:
+    if raw is None:
+        return None
+    m = _stats_map(raw, "ticks", _TICK_FIELDS)
+    seconds = {f: _number(m[f], f"ticks.{f}", 0.0, 1e6) for f in _TICK_FIELDS if f not in ("count", "late")}
+    count = _integer(m["count"], "ticks.count", 0, 2**62)
+    late = _integer(m["late"], "ticks.late", 0, count)
+    return TickStats(count=count, late=late, **seconds)
+
+
+def _decode_latency_stats(raw: Any) -> LatencyStats | None:
+    if raw is None:
+        return None
+    m = _stats_map(raw, "radio_latency", _LATENCY_FIELDS)
+    seconds = {f: _number(m[f], f"radio_latency.{f}", 0.0, 1e6) for f in ("p50", "p99", "max")}
+    return LatencyStats(count=_integer(m["count"], "radio_latency.count", 0, 2**62), **seconds)

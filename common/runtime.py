@@ -12,6 +12,8 @@ from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from uavswarm.common.messages import LatencyStats, TickStats
+
 
 def setup_logging(name: str, level: str = "INFO") -> logging.Logger:
     logging.basicConfig(
@@ -92,6 +94,84 @@ class PeriodicClock:
         if deadline > now:
             self._sleep(deadline - now)
         return self._now()
+
+
+def _quantile(sorted_values: list[float], q: float) -> float:
+    """The q-quantile of sorted values, nearest rank (0.0 for none)."""
+    if not sorted_values:
+        return 0.0
+    return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
+
+
+class TickMeter:
+    """Times a loop for the diagnostics: period between tick starts, work per tick.
+
+    ``start(now)`` at the top of a tick, ``done(now)`` when its work is published;
+    ``window(now)`` returns the statistics since the previous window and starts a new one.
+    Times are the monotonic clock [s], whatever clock the loop itself runs on.
+    """
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self._periods: list[float] = []
+        self._work: list[float] = []
+        self._late = 0
+        self._last_start: float | None = None
+        self._tick_start = 0.0
+        self._window_start: float | None = None
+
+    def start(self, now: float) -> None:
+        if self._window_start is None:
+            self._window_start = now
+        if self._last_start is not None:
+            gap = now - self._last_start
+            self._periods.append(gap)
+            if gap > 1.5 * self.period:
+                self._late += 1
+        self._last_start = now
+        self._tick_start = now
+
+    def done(self, now: float) -> None:
+        self._work.append(now - self._tick_start)
+
+    def window(self, now: float) -> TickStats | None:
+        if self._window_start is None:
+            return None
+        periods, work = sorted(self._periods), sorted(self._work)
+        stats = TickStats(
+            window=max(0.0, now - self._window_start),
+            count=len(periods),
+            late=self._late,
+            period_p50=_quantile(periods, 0.5),
+            period_p99=_quantile(periods, 0.99),
+            period_max=periods[-1] if periods else 0.0,
+            work_p50=_quantile(work, 0.5),
+            work_p99=_quantile(work, 0.99),
+        )
+        self._periods, self._work, self._late = [], [], 0
+        self._window_start = now
+        return stats
+
+
+class LatencyMeter:
+    """Collects latencies [s] (from any thread) and summarises them per window."""
+
+    def __init__(self) -> None:
+        self._values: list[float] = []
+        self._lock = threading.Lock()
+
+    def add(self, latency: float) -> None:
+        with self._lock:
+            self._values.append(latency)
+
+    def window(self) -> LatencyStats | None:
+        with self._lock:
+            values, self._values = sorted(self._values), []
+        if not values:
+            return None
+        return LatencyStats(
+            count=len(values), p50=_quantile(values, 0.5), p99=_quantile(values, 0.99), max=values[-1]
+        )
 
 
 def install_stop_handlers(stop: threading.Event) -> None:

@@ -169,6 +169,13 @@ def build_parser() -> argparse.ArgumentParser:
             help="alpha_S of the sector phase [rad] (default: 3 pi/2)",
         )
         p.add_argument("--json", action="store_true", help="print the report as JSON")
+        p.add_argument(
+            "--clock",
+            choices=["realtime", "lockstep"],
+            default="realtime",
+            help="realtime: the timeline runs on the wall clock; lockstep: on the world's simulated "
+            "time (up starts the world and agents with --clock lockstep) (default: %(default)s)",
+        )
 
     p = subcommand("scenario", "run a paper scenario against a running swarm and report")
     p.add_argument("name", choices=["paper-1", "paper-2"])

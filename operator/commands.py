@@ -237,7 +237,7 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
         if not ok:
             _err(f"no {want or 1} live agents in swarm {net.swarm!r} after 30 s")
             return 1
-        report, flight = run_scenario(obs, sc, stop)
+        report, flight = run_scenario(obs, sc, stop, sim_clock=args.clock == "lockstep")
     if args.out:
         _save_run(Path(args.out), report, flight)
     _print_report(report, args.json)
@@ -269,8 +269,8 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
         raise ArgumentError(f"--agents must be in [1, 256], got {args.agents}")
     sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
     out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
-    world_args = ["--layout", args.layout, "--seed", str(args.seed)]
-    agent_args = ["--law", args.law] if args.law else []
+    world_args = ["--layout", args.layout, "--seed", str(args.seed), "--clock", args.clock]
+    agent_args = [*(["--law", args.law] if args.law else []), "--clock", args.clock]
     stop = threading.Event()
     install_stop_handlers(stop)
     code = 0
@@ -298,7 +298,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                 print(swarm.tail_logs(), file=sys.stderr)
                 return 1
             if sc is not None:
-                report, flight = run_scenario(obs, sc, stop)
+                report, flight = run_scenario(obs, sc, stop, sim_clock=args.clock == "lockstep")
                 _save_run(out, report, flight)
                 _print_report(report, args.json)
                 code = 0 if report.passed else 1

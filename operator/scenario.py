@@ -7,6 +7,7 @@ import logging
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 from uavswarm.common import messages as msg
 from uavswarm.operator.flightlog import FlightLog
@@ -19,23 +20,47 @@ __all__ = ["SCENARIOS", "Scenario", "ScenarioParams", "run_scenario"]
 LOG = logging.getLogger("operator")
 
 
+class _SimClock:
+    """The world's simulated time, as its ground truth reports it [s]."""
+
+    def __init__(self, observer: SwarmObserver) -> None:
+        self.observer = observer
+
+    def __call__(self) -> float:
+        truth = self.observer.truth
+        return truth.truth.t if truth is not None else 0.0
+
+
+def _later_than(clock: Callable[[], float], t: float) -> Callable[[SwarmObserver], bool]:
+    return lambda _o: clock() > t
+
+
 def run_scenario(
     observer: SwarmObserver,
     scenario: Scenario,
     stop: threading.Event,
     *,
     progress: bool = True,
+    sim_clock: bool = False,
 ) -> tuple[RunReport, FlightLog]:
-    """Play the timeline against the swarm, then report; also the run's flight log."""
+    """Play the timeline against the swarm, then report; also the run's flight log.
+
+    ``sim_clock``: the timeline runs on the world's simulated time (lockstep runs),
+    and the recorded truths and states are placed on it too, so that the report
+    means the same whatever the run's speed; otherwise on the monotonic clock.
+    """
     observer.record = True
-    start = time.monotonic()
+    clock = _SimClock(observer) if sim_clock else time.monotonic
+    if sim_clock:
+        observer.wait_until(lambda o: o.truth is not None, 30.0)
+    start = clock()
     phases: list[Phase] = []
     events: list[tuple[float, str]] = []
     pending = list(scenario.events)
     end = scenario.end
     next_progress = 0.0
     while not stop.is_set():
-        t = time.monotonic() - start
+        t = clock() - start
         if pending and t >= pending[0][0]:
             _, event = pending.pop(0)
             if isinstance(event, Fault):
@@ -59,12 +84,20 @@ def run_scenario(
         if progress and t >= next_progress:
             _print_progress(observer, t, end)
             next_progress += 5.0
-        stop.wait(0.02)
+        if sim_clock:
+            # The next ground truth (every 20 ms of simulated time), however fast that comes.
+            observer.wait_until(_later_than(clock, start + t), 0.1)
+        else:
+            stop.wait(0.02)
     if phases:
         last = phases[-1]
-        phases[-1] = Phase(last.start, min(time.monotonic() - start, end), last.command, last.label)
-    truths = [(s.received - start, s.truth) for s in observer.truth_log]
-    states = [(t - start, s) for t, s in observer.state_log]
+        phases[-1] = Phase(last.start, min(clock() - start, end), last.command, last.label)
+    if sim_clock:
+        truths = [(s.truth.t - start, s.truth) for s in observer.truth_log]
+        states = [(s.t - start, s) for _, s in observer.state_log]
+    else:
+        truths = [(s.received - start, s.truth) for s in observer.truth_log]
+        states = [(t - start, s) for t, s in observer.state_log]
     report = evaluate(scenario.name, phases, truths, states)
     return report, FlightLog.from_run(scenario.name, phases, truths, states, events)
 

@@ -11,7 +11,7 @@ from uavswarm.common.runtime import install_stop_handlers, setup_logging
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
 from uavswarm.core.constants import RHO_COMM
 from uavswarm.core.radio import RadioParams
-from uavswarm.world.node import WorldNode, WorldNodeOptions
+from uavswarm.world.node import ClockMode, WorldNode, WorldNodeOptions
 from uavswarm.world.sim import Layout, World, WorldConfig
 
 
@@ -41,6 +41,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.5,
         help="a vehicle without commands for this long lands itself [s]",
     )
+    p.add_argument(
+        "--clock",
+        choices=[c.value for c in ClockMode],
+        default=ClockMode.REALTIME.value,
+        help="realtime: pace the physics to the wall clock; lockstep: advance one control period "
+        "when every live agent has replied to it (agents need --clock lockstep too)",
+    )
+    p.add_argument(
+        "--lockstep-timeout",
+        type=float,
+        default=WorldNodeOptions().lockstep_timeout,
+        help="lockstep: go on without a live agent's reply after this long [s, wall]",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_network_arguments(p)
     return p
@@ -59,7 +72,12 @@ def main(argv: list[str] | None = None) -> int:
             failsafe_timeout=args.failsafe_timeout,
             radio=RadioParams(rho_comm=args.rho_comm, loss=args.loss, latency=args.latency),
         )
-        options = WorldNodeOptions(measure_rate=args.measure_rate, truth_rate=args.truth_rate)
+        options = WorldNodeOptions(
+            measure_rate=args.measure_rate,
+            truth_rate=args.truth_rate,
+            clock=ClockMode(args.clock),
+            lockstep_timeout=args.lockstep_timeout,
+        )
     except ValueError as exc:
         parser.error(str(exc))
     setup_logging("world", args.log_level)

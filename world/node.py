@@ -7,6 +7,14 @@
   for each other live agent rx whose vehicle is within rho_comm (2-D), and to no
   one else; nothing from or to a failed vehicle; optional loss and latency;
 - world/truth for observers (public contract, docs/protocol.md).
+
+Two clocks: ``realtime`` (the default) paces the physics to the monotonic clock;
+``lockstep`` advances simulated time by one measurement period only when every
+live agent has replied to that period's measurement (a ``control`` carrying its
+tick), so that a few agents run faster than real time and many stay exact.  An
+agent whose liveliness token goes is dropped from the wait at once; one that is
+alive but silent is waited for at most ``lockstep_timeout`` (a frozen process
+keeps its token until the zenoh lease expires).
 """
 
 from __future__ import annotations
@@ -18,17 +26,28 @@ import random
 import threading
 import time
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 import zenoh
 
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
-from uavswarm.common.runtime import RejectCounter
+from uavswarm.common.runtime import RejectCounter, TickMeter
 from uavswarm.core.radio import delivered
 from uavswarm.world.sim import World
 
 LOG = logging.getLogger("uav-world")
+
+DIAGNOSTICS_PERIOD = 1.0
+"""How often the world publishes its diagnostics [s, wall clock]."""
+LOCKSTEP_RESEND = 0.2
+"""Lockstep: resend a tick's measurement to an agent that has not replied after this long [s, wall]."""
+
+
+class ClockMode(Enum):
+    REALTIME = "realtime"
+    LOCKSTEP = "lockstep"
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,8 +58,13 @@ class WorldNodeOptions:
     """Rate of world/truth [Hz], >= 20."""
     max_catch_up: float = 0.1
     """Largest backlog of physics the loop integrates at once before dropping time [s]."""
+    clock: ClockMode = ClockMode.REALTIME
+    lockstep_timeout: float = 2.0
+    """Lockstep: the longest wait for a live agent's reply to a tick before going on without it [s, wall]."""
 
     def __post_init__(self) -> None:
+        if not self.lockstep_timeout > 0.0:
+            raise ValueError(f"lockstep timeout must be positive, got {self.lockstep_timeout}")
         if not 20.0 <= self.truth_rate <= 1000.0:
             raise ValueError(f"truth rate must be in [20, 1000] Hz, got {self.truth_rate}")
         if not 1.0 <= self.measure_rate <= 1000.0:
@@ -55,6 +79,13 @@ class WorldNode:
         self.options = options
         self.rejects = RejectCounter(LOG)
         self._lock = threading.Lock()
+        self._tick_cond = threading.Condition(self._lock)
+        """Notified (under ``_lock``) on every lockstep reply and liveliness change."""
+        self._tick: int | None = None
+        """Lockstep: the tick whose replies are awaited."""
+        self._replied: set[int] = set()
+        self._resent = 0
+        """Lockstep: measurements sent again to agents slow to reply."""
         self._alive: set[int] = set()
         self._receivers: dict[int, tuple[int, ...]] = {}
         self._rng = random.Random(world.config.seed)
@@ -77,7 +108,17 @@ class WorldNode:
             self.rejects.reject(key, str(exc))
             return
         with self._lock:
-            self.world.apply_control(vid, c.u)
+            if c.u is not None:
+                self.world.apply_control(vid, c.u)
+            if c.tick is not None and c.tick == self._tick:
+                self._replied.add(vid)
+                self._tick_cond.notify_all()
+
+    def _clock(self) -> float:
+        """Now on the run's clock [s]: simulation time in lockstep, else monotonic."""
+        if self.options.clock is ClockMode.LOCKSTEP:
+            return self.world.t
+        return time.monotonic()
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         """The radio medium: relay the state to the agents in range, unchanged.
@@ -98,7 +139,7 @@ class WorldNode:
         payload = sample.payload.to_bytes()
         radio = self.world.config.radio
         if radio.latency > 0.0:
-            due = time.monotonic() + radio.latency
+            due = self._clock() + radio.latency
             with self._lock:
                 for rx in receivers:
                     if delivered(radio, self._rng):
@@ -144,6 +185,7 @@ class WorldNode:
             else:
                 self._alive.discard(vid)
                 LOG.info("agent %d gone", vid)
+            self._tick_cond.notify_all()
 
     # The loop ----------------------------------------------------------------
 
@@ -164,6 +206,26 @@ class WorldNode:
             self._link_publisher(rx, tx).put(payload)
             self._relayed += 1
 
+    def _publish_measurements(self, tick: int | None, only: set[int] | None = None) -> None:
+        """Every live vehicle's measurement (``only``: those vehicles', for a lockstep resend)."""
+        if only is None:
+            self._update_radio()
+        w = self.world
+        with self._lock:
+            # A failed vehicle's radio is dead: its agent hears nothing.
+            ms = [
+                w.measurement(vid, tick)
+                for vid in w.ids
+                if not w.is_failed(vid) and (only is None or vid in only)
+            ]
+        for m in ms:
+            self._measured_pubs[m.id].put(msg.encode_vehicle_measurement(m))
+
+    def _publish_truth(self) -> None:
+        with self._lock:
+            truth = self.world.truth(set(self._alive))
+        self._truth_pub.put(msg.encode_truth(truth))
+
     def run(self, stop: threading.Event) -> int:
         k, s, w = self.keys, self.session, self.world
         subs = [
@@ -172,60 +234,32 @@ class WorldNode:
             s.declare_subscriber(k.fault_command, self._on_fault),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_liveliness, history=True),
         ]
-        measured_pubs = {vid: s.declare_publisher(k.vehicle_measured(vid), express=True) for vid in w.ids}
-        truth_pub = s.declare_publisher(k.truth)
-        diag_pub = s.declare_publisher(k.diagnostics("world", 0))
-        next_diag = 0.0
+        self._measured_pubs = {
+            vid: s.declare_publisher(k.vehicle_measured(vid), express=True) for vid in w.ids
+        }
+        self._truth_pub = s.declare_publisher(k.truth)
+        self._diag_pub = s.declare_publisher(k.diagnostics("world", 0))
         token = s.liveliness().declare_token(k.alive_world)
         LOG.info(
-            "world up: swarm %s, %d vehicles, layout %s, physics %.0f Hz, rho_comm %.2f m",
+            "world up: swarm %s, %d vehicles, layout %s, physics %.0f Hz, rho_comm %.2f m, clock %s",
             k.swarm,
             w.config.agents,
             w.config.layout.value,
             w.config.physics_rate,
             w.config.radio.rho_comm,
+            self.options.clock.value,
         )
-        dt = w.dt
-        measure_every = max(1, round(w.config.physics_rate / self.options.measure_rate))
-        truth_every = max(1, round(w.config.physics_rate / self.options.truth_rate))
-        start = time.monotonic()
-        steps = 0
-        dropped = 0.0
+        self._meter = TickMeter(1.0 / self.options.measure_rate)
+        self._next_diag = 0.0
         try:
-            while not stop.is_set():
-                now = time.monotonic()
-                due = int((now - start - dropped) / dt)
-                if due - steps > self.options.max_catch_up / dt:
-                    dropped += (due - steps) * dt - self.options.max_catch_up
-                    due = int((now - start - dropped) / dt)
-                while steps < due:
-                    with self._lock:
-                        w.step()
-                    steps += 1
-                    if steps % measure_every == 0:
-                        self._update_radio()
-                        with self._lock:
-                            # A failed vehicle's radio is dead: its agent hears nothing.
-                            ms = [w.measurement(vid) for vid in w.ids if not w.is_failed(vid)]
-                        for m in ms:
-                            measured_pubs[m.id].put(msg.encode_vehicle_measurement(m))
-                    if steps % truth_every == 0:
-                        with self._lock:
-                            truth = w.truth(set(self._alive))
-                        truth_pub.put(msg.encode_truth(truth))
-                if self._delayed:
-                    self._flush_delayed(now)
-                if now >= next_diag:
-                    next_diag = now + 1.0
-                    diag_pub.put(msg.encode_diagnostics(msg.Diagnostics("world", 0, self.rejects.snapshot())))
-                next_due = start + dropped + (steps + 1) * dt
-                stop.wait(max(0.0, next_due - time.monotonic()))
+            if self.options.clock is ClockMode.LOCKSTEP:
+                self._run_lockstep(stop)
+            else:
+                self._run_realtime(stop)
         finally:
             token.undeclare()
             for sub in subs:
                 sub.undeclare()
-        if dropped > 0.0:
-            LOG.warning("fell behind real time: dropped %.3f s of simulation", dropped)
         LOG.info(
             "world stopped at t=%.2f s (%d relayed, %d messages dropped)",
             w.t,
@@ -233,3 +267,118 @@ class WorldNode:
             self.rejects.total,
         )
         return 0
+
+    def _diagnostics(self, now: float) -> None:
+        """Once a second [wall clock]: drop counts, loop timing and simulation time."""
+        if now < self._next_diag:
+            return
+        self._next_diag = now + DIAGNOSTICS_PERIOD
+        d = msg.Diagnostics(
+            "world", 0, self.rejects.snapshot(), ticks=self._meter.window(now), sim_time=self.world.t
+        )
+        self._diag_pub.put(msg.encode_diagnostics(d))
+
+    def _run_realtime(self, stop: threading.Event) -> None:
+        w = self.world
+        dt = w.dt
+        measure_every = max(1, round(w.config.physics_rate / self.options.measure_rate))
+        truth_every = max(1, round(w.config.physics_rate / self.options.truth_rate))
+        start = time.monotonic()
+        steps = 0
+        dropped = 0.0
+        while not stop.is_set():
+            now = time.monotonic()
+            due = int((now - start - dropped) / dt)
+            if due - steps > self.options.max_catch_up / dt:
+                dropped += (due - steps) * dt - self.options.max_catch_up
+                due = int((now - start - dropped) / dt)
+            while steps < due:
+                if steps % measure_every == 0:
+                    self._meter.start(time.monotonic())
+                with self._lock:
+                    w.step()
+                steps += 1
+                if steps % measure_every == 0:
+                    self._publish_measurements(None)
+                    self._meter.done(time.monotonic())
+                if steps % truth_every == 0:
+                    self._publish_truth()
+            if self._delayed:
+                self._flush_delayed(now)
+            self._diagnostics(now)
+            next_due = start + dropped + (steps + 1) * dt
+            stop.wait(max(0.0, next_due - time.monotonic()))
+        if dropped > 0.0:
+            LOG.warning("fell behind real time: dropped %.3f s of simulation", dropped)
+
+    def _run_lockstep(self, stop: threading.Event) -> None:
+        """Tick k: measurements stamped k, wait for every live agent's reply, step one period."""
+        w = self.world
+        period = 1.0 / self.options.measure_rate
+        measure_every = max(1, round(w.config.physics_rate / self.options.measure_rate))
+        truth_every = max(1, round(w.config.physics_rate / self.options.truth_rate))
+        want = w.config.agents
+        LOG.info("lockstep: the clock starts when all %d agents are alive", want)
+        with self._lock:
+            while not stop.is_set() and len(self._alive) < want:
+                self._tick_cond.wait(0.1)
+                self._diagnostics(time.monotonic())
+        LOG.info("lockstep: clock started")
+        steps = 0
+        tick = 0
+        overdue: set[int] = set()
+        while not stop.is_set():
+            self._meter.start(time.monotonic())
+            with self._lock:
+                expected = {vid for vid in self._alive if not w.is_failed(vid)}
+                self._tick = tick
+                self._replied = set()
+            self._publish_measurements(tick)
+            if expected:
+                overdue |= self._await_replies(expected, stop)
+            else:
+                # No agent to wait for (none alive, or only failed vehicles'): real time.
+                stop.wait(period)
+            for _ in range(measure_every):
+                with self._lock:
+                    w.step()
+                steps += 1
+                if steps % truth_every == 0:
+                    self._publish_truth()
+            if self._delayed:
+                self._flush_delayed(w.t)
+            tick += 1
+            now = time.monotonic()
+            self._meter.done(now)
+            self._diagnostics(now)
+        LOG.info("lockstep: %d ticks, %d measurements resent", tick, self._resent)
+        if overdue:
+            LOG.warning("lockstep: went on without the reply of agents %s at least once", sorted(overdue))
+
+    def _await_replies(self, expected: set[int], stop: threading.Event) -> set[int]:
+        """Wait until every expected agent still alive has replied; the ones timed out.
+
+        The tick's measurement is sent again to the agents that have not replied
+        every LOCKSTEP_RESEND [s]: a lost message costs that, not the timeout (an
+        agent answers a tick it has answered with the same reply).
+        """
+        start = time.monotonic()
+        deadline = start + self.options.lockstep_timeout
+        resend_at = start + LOCKSTEP_RESEND
+        while not stop.is_set():
+            with self._lock:
+                missing = (expected & self._alive) - self._replied
+                if not missing:
+                    return set()
+                now = time.monotonic()
+                if now >= deadline:
+                    LOG.warning("lockstep tick %s: no reply from agents %s", self._tick, sorted(missing))
+                    return missing
+                if now < resend_at:
+                    self._tick_cond.wait(min(deadline, resend_at) - now)
+                    continue
+                tick = self._tick
+            resend_at = now + LOCKSTEP_RESEND
+            self._resent += len(missing)
+            self._publish_measurements(tick, only=missing)
+        return set()

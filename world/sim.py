@@ -180,7 +180,8 @@ class World:
         thrust = v.mass * (G + az)
         return np.array([-ay / G, ax / G, 0.0, thrust])
 
-    def measurement(self, vehicle_id: int) -> VehicleMeasurement:
+    def measurement(self, vehicle_id: int, tick: int | None = None) -> VehicleMeasurement:
+        """Vehicle ``vehicle_id`` now; ``tick`` stamps it in the lockstep clock."""
         i = self._index(vehicle_id)
         f = self.fleet
         return VehicleMeasurement(
@@ -190,6 +191,7 @@ class World:
             vel=(float(f.vel[i, 0]), float(f.vel[i, 1]), float(f.vel[i, 2])),
             euler=(float(f.euler[i, 0]), float(f.euler[i, 1]), float(f.euler[i, 2])),
             status=self.status[i],
+            tick=tick,
         )
 
     def radio_up(self, alive: set[int] | None = None) -> np.ndarray:

@@ -1,0 +1,121 @@
+"""The lockstep clock's and the benchmark's additions to the protocol, and the loop meters."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import msgpack
+import pytest
+
+from uavswarm.common import messages as msg
+from uavswarm.common.runtime import LatencyMeter, TickMeter
+
+MEAS = msg.VehicleMeasurement(
+    id=2, t=3.0, pos=(1, 2, 3), vel=(0, 0, 0), euler=(0.1, 0, 0), status=msg.VehicleStatus.FLYING
+)
+
+
+def test_measurement_tick_round_trip_and_absent_in_real_time() -> None:
+    stamped = dataclasses.replace(MEAS, tick=41)
+    assert msg.decode_vehicle_measurement(msg.encode_vehicle_measurement(stamped)) == stamped
+    assert "tick" not in msgpack.unpackb(msg.encode_vehicle_measurement(MEAS))
+
+
+@pytest.mark.parametrize(
+    "control",
+    [
+        msg.ControlInput(id=4, u=(0.01, -0.02, 0.0, 0.6), tick=7),
+        msg.ControlInput(id=4, u=None, tick=0),
+        msg.ControlInput(id=4, u=(0.0, 0.0, 0.0, 0.5)),
+    ],
+)
+def test_control_reply_round_trips(control: msg.ControlInput) -> None:
+    assert msg.decode_control_input(msg.encode_control_input(control)) == control
+
+
+def test_control_without_u_must_be_a_lockstep_reply() -> None:
+    with pytest.raises(ValueError, match="lockstep reply"):
+        msg.ControlInput(id=1, u=None)
+    with pytest.raises(msg.MessageError, match="nil only in a lockstep reply"):
+        msg.decode_control_input(msgpack.packb({"id": 1, "u": None}))
+    with pytest.raises(msg.MessageError, match="'tick'"):
+        msg.decode_control_input(msgpack.packb({"id": 1, "u": None, "tick": -1}))
+    with pytest.raises(msg.MessageError, match="'tick'"):
+        msg.decode_control_input(msgpack.packb({"id": 1, "u": [0.0, 0.0, 0.0, 0.5], "tick": True}))
+
+
+def test_state_send_stamp_is_optional() -> None:
+    state = msg.AgentState(
+        id=3,
+        t=1.0,
+        pos=(0.0, 0.0, 0.8),
+        vel=(0.0, 0.0, 0.0),
+        phase=0.5,
+        mode=msg.AgentMode.HOVERING,
+        ref=(0.0, 0.0, 0.8),
+        command=None,
+    )
+    assert "sent" not in msgpack.unpackb(msg.encode_agent_state(state))
+    stamped = dataclasses.replace(state, sent=12345.678)
+    assert msg.decode_agent_state(msg.encode_agent_state(stamped)) == stamped
+
+
+def test_diagnostics_with_loop_stats_round_trip_and_refusals() -> None:
+    d = msg.Diagnostics(
+        "world",
+        0,
+        (),
+        ticks=msg.TickStats(
+            window=1.0,
+            count=99,
+            late=1,
+            period_p50=0.01,
+            period_p99=0.013,
+            period_max=0.02,
+            work_p50=0.001,
+            work_p99=0.002,
+        ),
+        radio_latency=msg.LatencyStats(count=300, p50=0.0003, p99=0.001, max=0.002),
+        sim_time=12.5,
+    )
+    assert msg.decode_diagnostics(msg.encode_diagnostics(d)) == d
+    plain = msg.Diagnostics("agent", 2, (("k", 1),), 3)
+    assert msg.decode_diagnostics(msg.encode_diagnostics(plain)) == plain
+    obj = msgpack.unpackb(msg.encode_diagnostics(d))
+    obj["ticks"]["late"] = 100  # more late ticks than ticks
+    with pytest.raises(msg.MessageError, match=r"ticks\.late"):
+        msg.decode_diagnostics(msgpack.packb(obj))
+    obj = msgpack.unpackb(msg.encode_diagnostics(d))
+    del obj["radio_latency"]["p99"]
+    with pytest.raises(msg.MessageError, match="p99"):
+        msg.decode_diagnostics(msgpack.packb(obj))
+
+
+def test_tick_meter_counts_late_ticks_and_resets_per_window() -> None:
+    meter = TickMeter(0.01)
+    assert meter.window(0.0) is None
+    t = 0.0
+    for gap in [0.01] * 98 + [0.02]:  # one tick 2 periods after the previous one
+        meter.start(t)
+        meter.done(t + 0.001)
+        t += gap
+    meter.start(t)
+    stats = meter.window(t)
+    assert stats is not None
+    assert (stats.count, stats.late) == (99, 1)
+    assert stats.period_p50 == pytest.approx(0.01)
+    assert stats.period_max == pytest.approx(0.02)
+    assert stats.work_p50 == pytest.approx(0.001)
+    again = meter.window(t + 1.0)
+    assert again is not None and again.count == 0 and again.window == pytest.approx(1.0)
+
+
+def test_latency_meter() -> None:
+    meter = LatencyMeter()
+    assert meter.window() is None
+    for k in range(100):
+        meter.add(k * 1e-5)
+    stats = meter.window()
+    assert stats is not None
+    assert stats.count == 100 and stats.p50 == pytest.approx(50e-5) and stats.max == pytest.approx(99e-5)
+    assert meter.window() is None

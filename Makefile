@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test unit system lint typecheck clean
+.PHONY: demo test unit system lint typecheck bench clean
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is needed, found " + sys.version)'
@@ -17,6 +17,11 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/operator up --agents 4 --scenario paper-2 --out runs/paper-2
+
+# Real-time scale at N = 4, 16, 32, 64, radio latency, message cost, the simulators
+# (under 10 minutes); writes docs/benchmarks.md and docs/benchmarks.json.
+bench: $(STAMP)
+	$(BIN)/operator bench $(BENCH_FLAGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -96,6 +96,11 @@ class Keys:
     def radio_inbox(self, rx: int) -> str:
         return f"{self.root}/radio/{validate_id(rx)}/from/*"
 
+    # The benchmark's raw-zenoh baseline (operator bench): stamped states, no world between.
+    @property
+    def bench_raw(self) -> str:
+        return f"{self.root}/bench/raw"
+
     # Liveliness tokens.
     def alive_agent(self, agent_id: int) -> str:
         return f"{self.root}/alive/agent/{validate_id(agent_id)}"

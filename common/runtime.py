@@ -132,7 +132,12 @@ class TickMeter:
         self._tick_start = now
 
     def done(self, now: float) -> None:
+        """The tick's work ends now (it started at ``start``)."""
         self._work.append(now - self._tick_start)
+
+    def worked(self, seconds: float) -> None:
+        """The tick's work took ``seconds`` in all (a loop that sleeps within a tick)."""
+        self._work.append(seconds)
 
     def window(self, now: float) -> TickStats | None:
         if self._window_start is None:

@@ -243,6 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sim_parser(sub)
     add_study_parser(sub)
+    from uavswarm.operator.bench import add_bench_parser
+
+    add_bench_parser(sub)
     return parser
 
 

@@ -43,6 +43,7 @@ def dispatch(args: argparse.Namespace) -> int:
         "fail": fault,
         "recover": fault,
         "watch": _watch,
+        "bench": _bench,
     }[args.command]
     return handler(args, net)
 
@@ -242,6 +243,12 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
         _save_run(Path(args.out), report, flight)
     _print_report(report, args.json)
     return 0 if report.passed else 1
+
+
+def _bench(args: argparse.Namespace, net: NetworkOptions) -> int:
+    from uavswarm.operator.bench import bench
+
+    return bench(args, net)
 
 
 def _watch(args: argparse.Namespace, net: NetworkOptions) -> int:

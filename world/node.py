@@ -286,6 +286,8 @@ class WorldNode:
         start = time.monotonic()
         steps = 0
         dropped = 0.0
+        busy = 0.0
+        """Time spent stepping and publishing in the current measurement period [s]."""
         while not stop.is_set():
             now = time.monotonic()
             due = int((now - start - dropped) / dt)
@@ -293,16 +295,20 @@ class WorldNode:
                 dropped += (due - steps) * dt - self.options.max_catch_up
                 due = int((now - start - dropped) / dt)
             while steps < due:
+                busy_from = time.monotonic()
                 if steps % measure_every == 0:
-                    self._meter.start(time.monotonic())
+                    self._meter.start(busy_from)
+                    busy = 0.0
                 with self._lock:
                     w.step()
                 steps += 1
-                if steps % measure_every == 0:
-                    self._publish_measurements(None)
-                    self._meter.done(time.monotonic())
                 if steps % truth_every == 0:
                     self._publish_truth()
+                if steps % measure_every == 0:
+                    self._publish_measurements(None)
+                    self._meter.worked(busy + time.monotonic() - busy_from)
+                else:
+                    busy += time.monotonic() - busy_from
             if self._delayed:
                 self._flush_delayed(now)
             self._diagnostics(now)

@@ -1,0 +1,746 @@
+"""``operator bench``: how many agents in real time, how fast the radio, how fast the simulators.
+
+One run measures, on this machine (issue #7):
+
+1. real-time scale: for each N, a world and N agent processes at 100 Hz flying from
+   the paper's bunched start to a circle of lambda = 1 m: the agents' tick period (median, p99) and late
+   ticks (> 1.5 periods) from their diagnostics, the world's work per measurement
+   period and real-time factor, CPU and RSS of every process from /proc, and whether
+   the circle formed (every adjacent distance within 5 % of lambda);
+2. radio latency: agent publish -> neighbour receive through the world (the agents'
+   own measurement, from the ``sent`` stamp of the states they hear) against raw
+   zenoh publish -> receive of the same payload at the same rate, in the same run;
+3. message cost: messages and bytes per second on the swarm's keys, by kind;
+4. the in-process simulator (``operator sim``) and the lockstep clock, as x real time.
+
+It writes docs/benchmarks.json and docs/benchmarks.md. Linux only (/proc).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from uavswarm.common import messages as msg
+from uavswarm.common.keys import KeyExprError, Keys
+from uavswarm.common.session import NetworkOptions, as_argv, open_session
+from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.metrics import spacing
+from uavswarm.operator.launcher import LocalSwarm
+from uavswarm.operator.observer import SwarmObserver
+
+LOG = logging.getLogger("operator")
+
+SIZES = (4, 16, 32, 64)
+SIM_SIZES = (4, 64, 256)
+QUICK_SIZES = (4,)
+QUICK_SIM_SIZES = (4, 64)
+SPACING = 1.0
+"""The circle's lambda [m] at every N (R = lambda / (2 sin(pi / N))): within radio range."""
+SPACING_TOLERANCE = 0.05
+LATE_TARGET = 0.01
+"""Largest fraction of late ticks for an N to count as held in real time."""
+
+
+@dataclass(frozen=True, slots=True)
+class BenchOptions:
+    sizes: tuple[int, ...] = SIZES
+    sim_sizes: tuple[int, ...] = SIM_SIZES
+    lockstep_agents: int = 4
+    """N of the lockstep run; 0 skips it."""
+    measure: float = 15.0
+    """Window of tick, latency and CPU statistics after the formation command [s]."""
+    traffic: float = 2.0
+    """Window of the message count, after the statistics window [s]."""
+    converge: float = 60.0
+    """Longest wait for the circle to form after the command [s]."""
+    lockstep_duration: float = 20.0
+    """Wall time of the lockstep run after its command [s]."""
+    out_dir: Path = Path("docs")
+    runs_dir: Path = Path("runs/bench")
+
+    def __post_init__(self) -> None:
+        if any(not 2 <= n <= 256 for n in (*self.sizes, *self.sim_sizes)):
+            raise ValueError("benchmark sizes must be in [2, 256]")
+        if self.lockstep_agents and not 2 <= self.lockstep_agents <= 256:
+            raise ValueError(f"--lockstep-agents must be 0 or in [2, 256], got {self.lockstep_agents}")
+        if not (self.measure > 0.0 and self.traffic > 0.0 and self.converge >= self.measure):
+            raise ValueError("--measure and the traffic window must be positive, --converge >= --measure")
+
+
+def circle(n: int) -> Formation:
+    return Formation(shape=Shape.CIRCLE, radius=SPACING / (2.0 * math.sin(math.pi / n)))
+
+
+# The machine ------------------------------------------------------------------
+
+
+def machine() -> dict[str, Any]:
+    cpu = platform.processor() or platform.machine()
+    ram_kb = 0
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal:"):
+                ram_kb = int(line.split()[1])
+    except OSError:
+        pass
+    versions = {}
+    for dist in ("eclipse-zenoh", "numpy", "scipy", "control", "msgpack"):
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            versions[dist] = "absent"
+    return {
+        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "ram_gb": round(ram_kb / 1024 / 1024, 1),
+        "os": f"{platform.system()} {platform.release()}",
+        "python": platform.python_version(),
+        "packages": versions,
+        "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
+    }
+
+
+# Processes, from /proc ---------------------------------------------------------
+
+_TICKS = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of ``pid`` [s]."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / _TICKS
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+# Statistics ----------------------------------------------------------------------
+
+
+def _ms(x: float) -> float:
+    return round(1e3 * x, 3)
+
+
+def _median(xs: list[float]) -> float:
+    return statistics.median(xs) if xs else math.nan
+
+
+@dataclass
+class Collector:
+    """Diagnostics windows and raw-probe latencies as they arrive (zenoh threads)."""
+
+    keys: Keys
+    diags: list[tuple[float, msg.Diagnostics]] = field(default_factory=list)
+    raw: list[float] = field(default_factory=list)
+    traffic: Counter[str] = field(default_factory=Counter)
+    traffic_bytes: Counter[str] = field(default_factory=Counter)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def on_diag(self, sample: zenoh.Sample) -> None:
+        try:
+            d = msg.decode_diagnostics(sample.payload.to_bytes())
+        except msg.MessageError:
+            return
+        with self._lock:
+            self.diags.append((time.monotonic(), d))
+
+    def on_raw(self, sample: zenoh.Sample) -> None:
+        now = time.monotonic()
+        try:
+            state = msg.decode_agent_state(sample.payload.to_bytes())
+        except msg.MessageError:
+            return
+        if state.sent is not None:
+            with self._lock:
+                self.raw.append(now - state.sent)
+
+    def on_any(self, sample: zenoh.Sample) -> None:
+        kind = _kind(self.keys, str(sample.key_expr))
+        size = len(sample.payload.to_bytes())
+        with self._lock:
+            self.traffic[kind] += 1
+            self.traffic_bytes[kind] += size
+
+    def windows(self, role: str, t0: float, t1: float) -> dict[int, list[msg.Diagnostics]]:
+        out: dict[int, list[msg.Diagnostics]] = {}
+        with self._lock:
+            for t, d in self.diags:
+                if d.role == role and t0 < t <= t1:
+                    out.setdefault(d.id, []).append(d)
+        return out
+
+
+def _kind(keys: Keys, key: str) -> str:
+    parts = key[len(keys.root) + 1 :].split("/")
+    if parts[0] == "vehicle" and len(parts) == 3:
+        return parts[2]  # measured, control
+    if parts[0] == "agent":
+        return "state"
+    if parts[0] in ("radio", "diag"):
+        return parts[0]
+    if parts[0] == "world":
+        return "truth"
+    return parts[0]
+
+
+def _quantile(xs: list[float], q: float) -> float:
+    if not xs:
+        return math.nan
+    s = sorted(xs)
+    return s[min(len(s) - 1, int(q * len(s)))]
+
+
+def agent_tick_summary(windows: dict[int, list[msg.Diagnostics]]) -> dict[str, Any]:
+    """Per agent: the median over windows of its per-window median and p99; then over agents."""
+    p50s, p99s, work50, work99, worst = [], [], [], [], []
+    ticks = late = 0
+    for ws in windows.values():
+        stats = [d.ticks for d in ws if d.ticks is not None and d.ticks.count > 0]
+        if not stats:
+            continue
+        p50s.append(_median([s.period_p50 for s in stats]))
+        p99s.append(_median([s.period_p99 for s in stats]))
+        worst.append(max(s.period_max for s in stats))
+        work50.append(_median([s.work_p50 for s in stats]))
+        work99.append(_median([s.work_p99 for s in stats]))
+        ticks += sum(s.count for s in stats)
+        late += sum(s.late for s in stats)
+    return {
+        "agents_reporting": len(p50s),
+        "period_p50_ms": _ms(_median(p50s)),
+        "period_p99_ms_median_agent": _ms(_median(p99s)),
+        "period_p99_ms_worst_agent": _ms(max(p99s, default=math.nan)),
+        "period_max_ms": _ms(max(worst, default=math.nan)),
+        "work_p50_ms": _ms(_median(work50)),
+        "work_p99_ms": _ms(_median(work99)),
+        "ticks": ticks,
+        "late_ticks": late,
+        "late_fraction": round(late / ticks, 5) if ticks else math.nan,
+    }
+
+
+def radio_summary(windows: dict[int, list[msg.Diagnostics]]) -> dict[str, Any]:
+    stats = [d.radio_latency for ws in windows.values() for d in ws if d.radio_latency is not None]
+    count = sum(s.count for s in stats)
+    return {
+        "deliveries": count,
+        "p50_ms": _ms(_median([s.p50 for s in stats])),
+        "p99_ms": _ms(_median([s.p99 for s in stats])),
+        "p99_ms_worst_second": _ms(max((s.p99 for s in stats), default=math.nan)),
+    }
+
+
+def world_summary(diags: list[msg.Diagnostics], t_first: float, t_last: float) -> dict[str, Any]:
+    stats = [d.ticks for d in diags if d.ticks is not None and d.ticks.count > 0]
+    sims = [d.sim_time for d in diags if d.sim_time is not None]
+    rtf = (sims[-1] - sims[0]) / (t_last - t_first) if len(sims) >= 2 and t_last > t_first else math.nan
+    return {
+        "work_p50_ms": _ms(_median([s.work_p50 for s in stats])),
+        "work_p99_ms": _ms(_median([s.work_p99 for s in stats])),
+        "period_p99_ms": _ms(_median([s.period_p99 for s in stats])),
+        "late_fraction": round(sum(s.late for s in stats) / max(1, sum(s.count for s in stats)), 5),
+        "real_time_factor": round(rtf, 3),
+    }
+
+
+# Runs ----------------------------------------------------------------------------
+
+
+@contextmanager
+def _observed(net: NetworkOptions) -> Iterator[tuple[SwarmObserver, Collector]]:
+    keys = Keys(net.swarm)
+    with open_session(net) as session, SwarmObserver(session, keys) as obs:
+        col = Collector(keys)
+        subs = [
+            session.declare_subscriber(keys.diagnostics_any, col.on_diag),
+            session.declare_subscriber(keys.bench_raw, col.on_raw),
+        ]
+        try:
+            yield obs, col
+        finally:
+            for s in subs:
+                s.undeclare()
+
+
+def _spaced(formation: Formation, n: int) -> Any:
+    def check(o: SwarmObserver) -> bool:
+        if o.truth is None:
+            return False
+        flying = [v.pos for v in o.truth.truth.vehicles if v.status is msg.VehicleStatus.FLYING]
+        return (
+            len(flying) == n
+            and spacing(formation, [(p[0], p[1]) for p in flying]).max_error <= SPACING_TOLERANCE
+        )
+
+    return check
+
+
+def _hovering(n: int) -> Any:
+    def check(o: SwarmObserver) -> bool:
+        states = o.live_states()
+        return len(states) == n and all(s.mode is msg.AgentMode.HOVERING for s in states.values())
+
+    return check
+
+
+def _progress(text: str) -> None:
+    print(f"[bench {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
+
+
+def _start(n: int, net: NetworkOptions, out: Path, clock: str) -> LocalSwarm:
+    swarm = LocalSwarm(
+        agents=n,
+        net=net,
+        out_dir=out,
+        world_args=["--clock", clock, "--log-level", "WARNING"],
+        agent_args=["--clock", clock, "--log-level", "WARNING"],
+    )
+    return swarm
+
+
+def _bring_up(obs: SwarmObserver, swarm: LocalSwarm, n: int) -> float:
+    """Start the processes; the seconds until all hover."""
+    t0 = time.monotonic()
+    swarm.__enter__()
+    up = obs.wait_until(
+        lambda o: (o.world_alive and len(o.alive_agents) >= n) or bool(swarm.crashed()), 30.0 + 3.0 * n
+    )
+    if not up or swarm.crashed():
+        raise RuntimeError(f"the swarm of {n} did not come up:\n{swarm.tail_logs()}")
+    if not obs.wait_until(_hovering(n), 60.0):
+        raise RuntimeError(f"the {n} agents did not all hover within 60 s:\n{swarm.tail_logs()}")
+    return time.monotonic() - t0
+
+
+def _stop(swarm: LocalSwarm) -> dict[str, int]:
+    crashed = [c.name for c in swarm.crashed()]
+    codes = swarm.stop()
+    if crashed:
+        LOG.warning("processes exited early: %s", crashed)
+    return codes
+
+
+def realtime_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any]:
+    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-rt{n}")
+    formation = circle(n)
+    _progress(f"real time, N = {n}: starting a world and {n} agents")
+    with _observed(net) as (obs, col):
+        swarm = _start(n, net, opts.runs_dir / f"realtime-{n}", "realtime")
+        try:
+            startup = _bring_up(obs, swarm, n)
+            _progress(f"N = {n}: all hover after {startup:.1f} s; circle R = {formation.radius:.2f} m")
+            pids = {c.name: c.pid for c in swarm.children}
+            probe = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "uavswarm.operator.benchprobe",
+                    "--swarm",
+                    net.swarm,
+                    "--duration",
+                    str(opts.measure),
+                    *_net_argv(net),
+                ],
+                stdin=subprocess.DEVNULL,
+            )
+            cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+            t_cmd = time.monotonic()
+            obs.command(formation)
+            converged = obs.wait_until(_spaced(formation, n), opts.measure)
+            # A fixed window on purpose: this is a measurement, not a test condition.
+            time.sleep(max(0.0, t_cmd + opts.measure - time.monotonic()))
+            t_end = time.monotonic()
+            cpu = {
+                name: 100.0 * (cpu_seconds(pid) - cpu0[name]) / (t_end - t_cmd) for name, pid in pids.items()
+            }
+            rss = {name: rss_mb(pid) for name, pid in pids.items()}
+            probe.wait(10.0)
+            sub = obs.session.declare_subscriber(Keys(net.swarm).all, col.on_any)
+            t_traffic = time.monotonic()
+            time.sleep(opts.traffic)
+            sub.undeclare()
+            traffic_s = time.monotonic() - t_traffic
+            if not converged:
+                converged = obs.wait_until(_spaced(formation, n), t_cmd + opts.converge - time.monotonic())
+            converge_s = time.monotonic() - t_cmd if converged else None
+        finally:
+            codes = _stop(swarm)
+    agents = col.windows("agent", t_cmd, t_end)
+    worlds = [d for t, d in col.diags if d.role == "world" and t_cmd < t <= t_end]
+    world_times = [t for t, d in col.diags if d.role == "world" and t_cmd < t <= t_end]
+    agent_cpu = [v for k, v in cpu.items() if k != "world"]
+    agent_rss = [v for k, v in rss.items() if k != "world"]
+    radio = radio_summary(agents)
+    raw = {
+        "deliveries": len(col.raw),
+        "p50_ms": _ms(_quantile(col.raw, 0.5)),
+        "p99_ms": _ms(_quantile(col.raw, 0.99)),
+    }
+    return {
+        "agents": n,
+        "lambda_m": SPACING,
+        "radius_m": round(formation.radius, 3),
+        "startup_to_hover_s": round(startup, 1),
+        "agent_ticks": agent_tick_summary(agents),
+        "world": world_summary(
+            worlds, world_times[0] if world_times else 0.0, world_times[-1] if world_times else 0.0
+        )
+        | {"cpu_percent": round(cpu["world"], 1), "rss_mb": round(rss["world"], 1)},
+        "agent_cpu_percent": {"mean": round(statistics.fmean(agent_cpu), 1), "max": round(max(agent_cpu), 1)},
+        "agent_rss_mb": {"mean": round(statistics.fmean(agent_rss), 1), "max": round(max(agent_rss), 1)},
+        "radio_latency": radio,
+        "raw_zenoh_latency": raw,
+        "radio_over_raw": {
+            "p50": round(radio["p50_ms"] / raw["p50_ms"], 2) if raw["deliveries"] else None,
+            "p99": round(radio["p99_ms"] / raw["p99_ms"], 2) if raw["deliveries"] else None,
+        },
+        "traffic_per_s": {
+            "messages": round(sum(col.traffic.values()) / traffic_s),
+            "bytes": round(sum(col.traffic_bytes.values()) / traffic_s),
+            "by_kind": {
+                k: {
+                    "messages": round(col.traffic[k] / traffic_s),
+                    "bytes": round(col.traffic_bytes[k] / traffic_s),
+                }
+                for k in sorted(col.traffic)
+            },
+        },
+        "converged": converged,
+        "converge_s": round(converge_s, 1) if converge_s is not None else None,
+        "exit_codes_ok": all(c == 0 for c in codes.values()),
+    }
+
+
+def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any]:
+    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-ls{n}")
+    formation = circle(n)
+    _progress(f"lockstep, N = {n}")
+    with _observed(net) as (obs, _col):
+        swarm = _start(n, net, opts.runs_dir / f"lockstep-{n}", "lockstep")
+        try:
+            _bring_up(obs, swarm, n)
+            truth = obs.truth
+            sim0 = truth.truth.t if truth is not None else 0.0
+            pids = {c.name: c.pid for c in swarm.children}
+            cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+            t0 = time.monotonic()
+            obs.command(formation)
+            formed = obs.wait_until(_spaced(formation, n), opts.lockstep_duration)
+            formed_sim = (obs.truth.truth.t - sim0) if formed and obs.truth is not None else None
+            time.sleep(max(0.0, t0 + opts.lockstep_duration - time.monotonic()))
+            wall = time.monotonic() - t0
+            truth = obs.truth
+            sim = (truth.truth.t if truth is not None else sim0) - sim0
+            cpu = {name: cpu_seconds(pid) - cpu0[name] for name, pid in pids.items()}
+        finally:
+            codes = _stop(swarm)
+    ticks = max(1.0, sim * 100.0)
+    agent_cpu = [v for k, v in cpu.items() if k != "world"]
+    return {
+        "agents": n,
+        "wall_s": round(wall, 1),
+        "simulated_s": round(sim, 1),
+        "x_real_time": round(sim / wall, 2),
+        "formed": formed,
+        "formed_after_simulated_s": round(formed_sim, 1) if formed_sim is not None else None,
+        "cpu_ms_per_tick": {
+            "world": round(1e3 * cpu["world"] / ticks, 3),
+            "agent_mean": round(1e3 * statistics.fmean(agent_cpu) / ticks, 3),
+            "all": round(1e3 * sum(cpu.values()) / ticks, 3),
+        },
+        "wall_ms_per_tick": round(1e3 * wall / ticks, 3),
+        "exit_codes_ok": all(c == 0 for c in codes.values()),
+    }
+
+
+SIM_DURATION = {4: 20.0, 64: 10.0}
+"""Simulated seconds per in-process run (larger N: 5 s, the simulator being slower there)."""
+
+
+def sim_run(n: int) -> dict[str, Any]:
+    duration = SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
+    _progress(f"in-process simulator, N = {n}, {duration:g} s simulated")
+    f = circle(n)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "uavswarm.operator.cli",
+            "sim",
+            "--agents",
+            str(n),
+            "--shape",
+            "circle",
+            "--radius",
+            f"{f.radius:.6f}",
+            "--duration",
+            str(duration),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        stdin=subprocess.DEVNULL,
+        check=True,
+    )
+    out = json.loads(proc.stdout)
+    return {
+        "agents": n,
+        "simulated_s": duration,
+        "wall_s": out["wall_s"],
+        "x_real_time": out["x_real_time"],
+    }
+
+
+def _net_argv(net: NetworkOptions) -> list[str]:
+    """The network flags of ``net`` but the swarm's."""
+    argv = as_argv(net)
+    return argv[2:] if argv[:1] == ["--swarm"] else argv
+
+
+# The document ------------------------------------------------------------------------
+
+
+def largest_held(realtime: list[dict[str, Any]]) -> int | None:
+    held = [
+        r["agents"] for r in realtime if r["converged"] and r["agent_ticks"]["late_fraction"] <= LATE_TARGET
+    ]
+    return max(held, default=None)
+
+
+def render(doc: dict[str, Any]) -> str:
+    m = doc["machine"]
+    pk = m["packages"]
+    lines = [
+        "# Benchmarks",
+        "",
+        "Written by `operator bench` (`make bench`); rerun it to reproduce. Figures are",
+        "from one run on the machine below; other load on the machine changes them.",
+        "",
+        f"Machine: {m['cpu']}, {m['cores']} cores, {m['ram_gb']} GB RAM, {m['os']}; Python {m['python']},",
+        f"eclipse-zenoh {pk['eclipse-zenoh']}, numpy {pk['numpy']}, scipy {pk['scipy']}, control {pk['control']};",
+        f"load average at start {m['load_average_at_start']}; {m['date']}; the run took {doc['wall_s']:.0f} s.",
+        "",
+    ]
+    rt = doc["realtime"]
+    if rt:
+        lines += [
+            "## Real time: N agent processes and the world, 100 Hz control",
+            "",
+            f"From the paper's bunched start (two rows, 0.45 m apart) to a circle of lambda = {SPACING:g} m; statistics over the first"
+            f" {doc['options']['measure']:g} s after the command.",
+            "Tick period: interval between the starts of successive control ticks (median over",
+            "agents of each agent's per-second median and p99); late: ticks > 1.5 periods after",
+            "the previous one. World: work per 10 ms measurement period (5 physics steps, the",
+            "measurements, the radio's links, truth) and simulated / wall time.",
+            "",
+            "| N | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
+            "| world work p50 / p99 (ms) | world real-time factor | CPU % per agent (mean / max) | world CPU % "
+            "| RSS per agent (MB) | world RSS (MB) | circle formed (s) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in rt:
+            a, w = r["agent_ticks"], r["world"]
+            formed = f"{r['converge_s']}" if r["converged"] else "no"
+            lines.append(
+                f"| {r['agents']} | {a['period_p50_ms']:.2f} | {a['period_p99_ms_median_agent']:.2f} / "
+                f"{a['period_p99_ms_worst_agent']:.2f} | {100 * a['late_fraction']:.2f} % | "
+                f"{a['work_p50_ms']:.2f} / {a['work_p99_ms']:.2f} | {w['work_p50_ms']:.2f} / {w['work_p99_ms']:.2f} | "
+                f"{w['real_time_factor']:.3f} | {r['agent_cpu_percent']['mean']:.1f} / "
+                f"{r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | {r['agent_rss_mb']['mean']:.0f} | "
+                f"{w['rss_mb']:.0f} | {formed} |"
+            )
+        held = largest_held(rt)
+        lines += [
+            "",
+            f"Largest N measured with late ticks <= {100 * LATE_TARGET:g} % and the circle formed: "
+            f"{held if held is not None else 'none'}.",
+            "",
+            "## Radio latency: agent publish -> neighbour receive",
+            "",
+            "Through the world's radio medium (each receiving agent times the states it hears",
+            "from their `sent` stamp) against raw zenoh: one process putting the same kind of",
+            "state payload at 100 Hz, received and decoded by the benchmark, in the same run.",
+            "",
+            "| N | radio p50 (ms) | radio p99 (ms) | raw zenoh p50 (ms) | raw zenoh p99 (ms) | ratio p50 | ratio p99 |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in rt:
+            ra, raw, q = r["radio_latency"], r["raw_zenoh_latency"], r["radio_over_raw"]
+            lines.append(
+                f"| {r['agents']} | {ra['p50_ms']:.3f} | {ra['p99_ms']:.3f} | {raw['p50_ms']:.3f} | "
+                f"{raw['p99_ms']:.3f} | {q['p50']} | {q['p99']} |"
+            )
+        lines += [
+            "",
+            "## Message cost on the network",
+            "",
+            f"Every put on the swarm's keys, counted by one more subscriber for {doc['options']['traffic']:g} s"
+            " after the statistics window.",
+            "",
+            "| N | messages/s | kB/s | by kind (messages/s) |",
+            "|---|---|---|---|",
+        ]
+        for r in rt:
+            t = r["traffic_per_s"]
+            kinds = ", ".join(f"{k} {v['messages']}" for k, v in t["by_kind"].items())
+            lines.append(f"| {r['agents']} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} |")
+    if doc["simulator"]:
+        lines += [
+            "",
+            "## The in-process simulator (`operator sim`, one flight, circle of lambda = 1 m)",
+            "",
+            "| N | simulated (s) | wall (s) | x real time |",
+            "|---|---|---|---|",
+        ]
+        lines += [
+            f"| {s['agents']} | {s['simulated_s']:g} | {s['wall_s']:.2f} | {s['x_real_time']} |"
+            for s in doc["simulator"]
+        ]
+    if doc["lockstep"]:
+        ls = doc["lockstep"]
+        lines += [
+            "",
+            "## The lockstep clock (`operator up --clock lockstep`)",
+            "",
+            f"N = {ls['agents']} agent processes and the world: {ls['simulated_s']:g} s simulated in"
+            f" {ls['wall_s']:g} s of wall clock after the command, **{ls['x_real_time']}x real time**;"
+            f" circle formed: {'yes, after ' + str(ls['formed_after_simulated_s']) + ' s simulated' if ls['formed'] else 'no'}.",
+            f"Per 10 ms tick: {ls['wall_ms_per_tick']} ms of wall clock; CPU {ls['cpu_ms_per_tick']['world']} ms in the world,"
+            f" {ls['cpu_ms_per_tick']['agent_mean']} ms per agent, {ls['cpu_ms_per_tick']['all']} ms in all"
+            f" (the tick's critical path is world -> agents -> world, the cores are {doc['machine']['cores']}).",
+        ]
+    lines.append("")
+    return "\n".join(lines)
+
+
+def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
+    t0 = time.monotonic()
+    doc: dict[str, Any] = {
+        "machine": machine(),
+        "options": {
+            "sizes": list(opts.sizes),
+            "sim_sizes": list(opts.sim_sizes),
+            "lockstep_agents": opts.lockstep_agents,
+            "measure": opts.measure,
+            "traffic": opts.traffic,
+            "converge": opts.converge,
+        },
+        "realtime": [],
+        "simulator": [],
+        "lockstep": None,
+    }
+    for n in opts.sizes:
+        doc["realtime"].append(realtime_run(n, base, opts))
+        _progress(json.dumps(doc["realtime"][-1]["agent_ticks"]))
+    if opts.lockstep_agents:
+        doc["lockstep"] = lockstep_run(opts.lockstep_agents, base, opts)
+        _progress(json.dumps(doc["lockstep"]))
+    for n in opts.sim_sizes:
+        doc["simulator"].append(sim_run(n))
+    doc["wall_s"] = round(time.monotonic() - t0, 1)
+    doc["largest_n_held"] = largest_held(doc["realtime"])
+    opts.out_dir.mkdir(parents=True, exist_ok=True)
+    (opts.out_dir / "benchmarks.json").write_text(json.dumps(doc, indent=2) + "\n")
+    (opts.out_dir / "benchmarks.md").write_text(render(doc))
+    _progress(f"wrote {opts.out_dir}/benchmarks.md and benchmarks.json in {doc['wall_s']:.0f} s")
+    return doc
+
+
+# The command line -----------------------------------------------------------------------
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(p) for p in text.replace(",", " ").split())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of integers: {text!r}") from None
+    return values
+
+
+def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    text = "measure real-time scale, radio latency, message cost and simulator speed; write docs/benchmarks.*"
+    p = sub.add_parser("bench", help=text, description=text)
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"N = {','.join(map(str, QUICK_SIZES))} only, simulator at {','.join(map(str, QUICK_SIM_SIZES))}, "
+        "shorter windows",
+    )
+    p.add_argument(
+        "--sizes",
+        type=_sizes,
+        default=None,
+        help=f"agent counts of the real-time runs (default: {','.join(map(str, SIZES))}; '' for none)",
+    )
+    p.add_argument(
+        "--sim-sizes",
+        type=_sizes,
+        default=None,
+        help=f"agent counts of the in-process simulator (default: {','.join(map(str, SIM_SIZES))})",
+    )
+    p.add_argument(
+        "--lockstep-agents", type=int, default=4, help="N of the lockstep run, 0: skip (default: 4)"
+    )
+    p.add_argument(
+        "--measure", type=float, default=None, help="statistics window per N [s] (default: 15, quick 8)"
+    )
+    p.add_argument("--out", default="docs", help="directory of benchmarks.md and .json (default: docs)")
+    p.add_argument("--runs-dir", default="runs/bench", help="process logs (default: runs/bench)")
+
+
+def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
+    quick = bool(args.quick)
+    measure = args.measure if args.measure is not None else (8.0 if quick else 15.0)
+    try:
+        opts = BenchOptions(
+            sizes=args.sizes if args.sizes is not None else (QUICK_SIZES if quick else SIZES),
+            sim_sizes=args.sim_sizes
+            if args.sim_sizes is not None
+            else (QUICK_SIM_SIZES if quick else SIM_SIZES),
+            lockstep_agents=args.lockstep_agents,
+            measure=measure,
+            converge=max(measure, 30.0 if quick else 60.0),
+            lockstep_duration=10.0 if quick else 20.0,
+            out_dir=Path(args.out),
+            runs_dir=Path(args.runs_dir),
+        )
+    except ValueError as exc:
+        print(f"operator bench: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        run(opts, net)
+    except (RuntimeError, subprocess.SubprocessError, KeyExprError) as exc:
+        print(f"operator bench: {exc}", file=sys.stderr)
+        return 1
+    return 0

@@ -1,7 +1,8 @@
 """LQR position control with integral action (Section III-B, eqs. (6)-(9)).
 
-The gains are computed once with python-control's ``lqr`` on the translational
-model linearised about hover, eq. (6): X = [x, y, z, vx, vy, vz] (world frame,
+The gains are computed once with an LQR (core/lqr.py, pinned equal to
+python-control's ``lqr`` by tests/test_lqr.py) on the translational model
+linearised about hover, eq. (6): X = [x, y, z, vx, vy, vz] (world frame,
 m and m/s), U = [phi, theta, psi, T] (rad, rad, rad, N deviation from m g),
 augmented with the integral of the position error.  Pure code: the caller
 passes dt and the states, the controller returns U.
@@ -12,11 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import control
 import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.constants import MAMBO, G, VehicleParams
+from uavswarm.core.lqr import lqr
 
 Vec3 = tuple[float, float, float]
 
@@ -73,12 +74,12 @@ class LqrGains:
 
 
 def design_lqr(weights: LqrWeights = LqrWeights(), vehicle: VehicleParams = MAMBO) -> LqrGains:
-    """LQR gains with integral action on the linearised model (6) via control.lqr."""
+    """LQR gains with integral action on the linearised model (6) (as control.lqr gives them)."""
     a, b = linear_model(vehicle)
     c = np.hstack([np.eye(3), np.zeros((3, 3))])  # integrate the position error
     a_aug = np.block([[a, np.zeros((6, 3))], [c, np.zeros((3, 3))]])
     b_aug = np.vstack([b, np.zeros((3, 4))])
-    k, _s, poles = control.lqr(a_aug, b_aug, np.diag(weights.q), np.diag(weights.r))
+    k, _s, poles = lqr(a_aug, b_aug, np.diag(weights.q), np.diag(weights.r))
     k = np.asarray(k, dtype=float)
     return LqrGains(k_state=k[:, :6], k_int=k[:, 6:], closed_loop_poles=np.asarray(poles))
 

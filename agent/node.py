@@ -22,7 +22,7 @@ import math
 import queue
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from enum import Enum
 
 import zenoh
@@ -280,7 +280,7 @@ class AgentNode:
                 # The state first: in lockstep the reply lets the world advance, and the
                 # state, relayed by then, reaches the neighbours for the next tick.
                 if out.state is not None:
-                    state_pub.put(msg.encode_agent_state(replace(out.state, sent=time.monotonic())))
+                    state_pub.put(msg.encode_agent_state(out.state, sent=time.monotonic()))
                 if out.u is not None or tick is not None:
                     control_pub.put(
                         msg.encode_control_input(msg.ControlInput(id=self.id, u=out.u, tick=tick))

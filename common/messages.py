@@ -241,7 +241,11 @@ def encode_fault_command(c: FaultCommand) -> bytes:
     return _pack({"action": c.action.value, "id": c.id})
 
 
-def encode_agent_state(s: AgentState) -> bytes:
+def encode_agent_state(s: AgentState, *, sent: float | None = None) -> bytes:
+    """``sent`` [s, monotonic], when given, stamps the payload in place of ``s.sent``
+    (the publisher stamps each put without copying the state)."""
+    if sent is None:
+        sent = s.sent
     return _pack(
         {
             "id": s.id,
@@ -254,7 +258,7 @@ def encode_agent_state(s: AgentState) -> bytes:
             "ref": list(s.ref),
             "formation": _formation_map(s.command) if s.command is not None else None,
             "neighbours": list(s.neighbours),
-            **({} if s.sent is None else {"sent": s.sent}),
+            **({} if sent is None else {"sent": sent}),
         }
     )
 

@@ -98,6 +98,12 @@ class PositionController:
     integral_limit: float = INTEGRAL_LIMIT
     """Bound on each integral state [m s], so that a long obstruction cannot wind it up."""
     _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    _gain_rows: list[tuple[list[float], list[float]]] = field(init=False)
+    """Rows of K_x and K_I as floats: indexing numpy arrays element by element costs
+    more than the whole product in plain Python at this size."""
+
+    def __post_init__(self) -> None:
+        self._gain_rows = list(zip(self.gains.k_state.tolist(), self.gains.k_int.tolist(), strict=True))
 
     def reset(self) -> None:
         self._integral = [0.0, 0.0, 0.0]
@@ -151,16 +157,24 @@ class PositionController:
             # fly the vehicle away from its reference.
             keep = math.exp(-dt / INTEGRAL_LEAK)
             self._integral = [v * keep for v in self._integral]
-        ks, ki, z = self.gains.k_state, self.gains.k_int, self._integral
+        z = self._integral
         err[0], err[1] = err_xy
-        u = [0.0, 0.0, 0.0, 0.0]
-        for row in range(4):
-            acc = 0.0
-            for col in range(6):
-                acc += ks[row, col] * err[col]
-            for col in range(3):
-                acc += ki[row, col] * z[col]
-            u[row] = -acc
+        e0, e1, e2, e3, e4, e5 = err
+        z0, z1, z2 = z
+        u = [
+            -(
+                ks[0] * e0
+                + ks[1] * e1
+                + ks[2] * e2
+                + ks[3] * e3
+                + ks[4] * e4
+                + ks[5] * e5
+                + ki[0] * z0
+                + ki[1] * z1
+                + ki[2] * z2
+            )
+            for ks, ki in self._gain_rows
+        ]
         u[0] += -repulsion[1] / G
         u[1] += repulsion[0] / G
         u[3] += self.vehicle.mass * repulsion[2]

@@ -8,7 +8,6 @@ state, for the benchmark to receive and time against the radio in the same run.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import threading
 import time
@@ -64,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         clock = PeriodicClock(1.0 / args.rate)
         end = time.monotonic() + args.duration
         while not stop.is_set() and clock.wait() < end:
-            pub.put(msg.encode_agent_state(dataclasses.replace(PROBE_STATE, sent=time.monotonic())))
+            pub.put(msg.encode_agent_state(PROBE_STATE, sent=time.monotonic()))
     return 0
 
 

@@ -43,7 +43,7 @@ import zenoh
 
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
-from uavswarm.common.session import NetworkOptions, as_argv, open_session
+from uavswarm.common.session import NetworkOptions, add_network_arguments, as_argv, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
 from uavswarm.operator.launcher import LocalSwarm
@@ -533,7 +533,9 @@ def _net_argv(net: NetworkOptions) -> list[str]:
 
 def largest_held(realtime: list[dict[str, Any]]) -> int | None:
     held = [
-        r["agents"] for r in realtime if r["converged"] and r["agent_ticks"]["late_fraction"] <= LATE_TARGET
+        r["agents"]
+        for r in realtime
+        if "error" not in r and r["converged"] and r["agent_ticks"]["late_fraction"] <= LATE_TARGET
     ]
     return max(held, default=None)
 
@@ -552,7 +554,10 @@ def render(doc: dict[str, Any]) -> str:
         f"load average at start {m['load_average_at_start']}; {m['date']}; the run took {doc['wall_s']:.0f} s.",
         "",
     ]
-    rt = doc["realtime"]
+    failed = [r for r in doc["realtime"] if "error" in r]
+    rt = [r for r in doc["realtime"] if "error" not in r]
+    if failed:
+        lines += [f"N = {r['agents']} did not run: {r['error']}." for r in failed] + [""]
     if rt:
         lines += [
             "## Real time: N agent processes and the world, 100 Hz control",
@@ -661,11 +666,21 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         "lockstep": None,
     }
     for n in opts.sizes:
-        doc["realtime"].append(realtime_run(n, base, opts))
+        try:
+            doc["realtime"].append(realtime_run(n, base, opts))
+        except RuntimeError as exc:
+            # Up until it breaks (issue #7): a size that does not come up is a result too.
+            first_line = str(exc).splitlines()[0]
+            _progress(f"N = {n} failed: {exc}")
+            doc["realtime"].append({"agents": n, "error": first_line})
+            continue
         _progress(json.dumps(doc["realtime"][-1]["agent_ticks"]))
     if opts.lockstep_agents:
-        doc["lockstep"] = lockstep_run(opts.lockstep_agents, base, opts)
-        _progress(json.dumps(doc["lockstep"]))
+        try:
+            doc["lockstep"] = lockstep_run(opts.lockstep_agents, base, opts)
+            _progress(json.dumps(doc["lockstep"]))
+        except RuntimeError as exc:
+            _progress(f"lockstep failed: {exc}")
     for n in opts.sim_sizes:
         doc["simulator"].append(sim_run(n))
     doc["wall_s"] = round(time.monotonic() - t0, 1)
@@ -691,6 +706,7 @@ def _sizes(text: str) -> tuple[int, ...]:
 def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     text = "measure real-time scale, radio latency, message cost and simulator speed; write docs/benchmarks.*"
     p = sub.add_parser("bench", help=text, description=text)
+    add_network_arguments(p, suppress_defaults=True)
     p.add_argument(
         "--quick",
         action="store_true",

@@ -1,0 +1,133 @@
+"""operator bench's arithmetic and document, on synthetic diagnostics (no processes)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from uavswarm.common import messages as msg
+from uavswarm.common.keys import Keys
+from uavswarm.operator import bench
+
+
+def ticks(p50: float, p99: float, late: int, count: int = 100) -> msg.TickStats:
+    return msg.TickStats(
+        window=1.0,
+        count=count,
+        late=late,
+        period_p50=p50,
+        period_p99=p99,
+        period_max=2 * p99,
+        work_p50=0.0002,
+        work_p99=0.001,
+    )
+
+
+def agent_windows() -> dict[int, list[msg.Diagnostics]]:
+    return {
+        i: [
+            msg.Diagnostics(
+                "agent",
+                i,
+                (),
+                ticks=ticks(0.010, 0.011 + 0.001 * i, late=k % 2),
+                radio_latency=msg.LatencyStats(count=300, p50=0.0005, p99=0.002, max=0.004),
+            )
+            for k in range(4)
+        ]
+        for i in (1, 2)
+    }
+
+
+def test_agent_and_radio_summaries() -> None:
+    a = bench.agent_tick_summary(agent_windows())
+    assert a["agents_reporting"] == 2
+    assert a["period_p50_ms"] == pytest.approx(10.0)
+    assert a["period_p99_ms_worst_agent"] == pytest.approx(13.0)
+    assert (a["ticks"], a["late_ticks"]) == (800, 4)
+    assert a["late_fraction"] == pytest.approx(0.005)
+    r = bench.radio_summary(agent_windows())
+    assert r["deliveries"] == 2400 and r["p50_ms"] == pytest.approx(0.5) and r["p99_ms"] == pytest.approx(2.0)
+
+
+def test_world_real_time_factor_from_simulation_time() -> None:
+    diags = [
+        msg.Diagnostics("world", 0, (), ticks=ticks(0.01, 0.012, 0), sim_time=t) for t in (1.0, 2.0, 3.0)
+    ]
+    w = bench.world_summary(diags, 10.0, 14.0)
+    assert w["real_time_factor"] == pytest.approx(0.5)
+
+
+def test_traffic_kinds() -> None:
+    k = Keys("s")
+    assert bench._kind(k, k.vehicle_measured(3)) == "measured"
+    assert bench._kind(k, k.vehicle_control(3)) == "control"
+    assert bench._kind(k, k.agent_state(3)) == "state"
+    assert bench._kind(k, k.radio_delivery(1, 2)) == "radio"
+    assert bench._kind(k, k.truth) == "truth"
+    assert bench._kind(k, k.diagnostics("agent", 2)) == "diag"
+
+
+def realtime_result(n: int, late: float, converged: bool) -> dict[str, Any]:
+    lat = {"deliveries": 10, "p50_ms": 0.5, "p99_ms": 2.0, "p99_ms_worst_second": 3.0}
+    return {
+        "agents": n,
+        "agent_ticks": bench.agent_tick_summary(agent_windows()) | {"late_fraction": late},
+        "world": bench.world_summary([], 0.0, 0.0) | {"cpu_percent": 20.0, "rss_mb": 50.0},
+        "agent_cpu_percent": {"mean": 8.0, "max": 9.0},
+        "agent_rss_mb": {"mean": 52.0, "max": 53.0},
+        "radio_latency": lat,
+        "raw_zenoh_latency": {"deliveries": 10, "p50_ms": 0.2, "p99_ms": 0.4},
+        "radio_over_raw": {"p50": 2.5, "p99": 5.0},
+        "traffic_per_s": {
+            "messages": 2400,
+            "bytes": 560000,
+            "by_kind": {"state": {"messages": 400, "bytes": 1}},
+        },
+        "converged": converged,
+        "converge_s": 12.0 if converged else None,
+    }
+
+
+def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> None:
+    doc: dict[str, Any] = {
+        "machine": bench.machine(),
+        "options": {"measure": 15.0, "traffic": 2.0},
+        "wall_s": 300.0,
+        "realtime": [
+            realtime_result(4, 0.0, True),
+            realtime_result(16, 0.005, True),
+            realtime_result(32, 0.2, True),
+            {"agents": 64, "error": "the swarm of 64 did not come up"},
+        ],
+        "simulator": [{"agents": 4, "simulated_s": 20.0, "wall_s": 0.04, "x_real_time": 500.0}],
+        "lockstep": {
+            "agents": 4,
+            "wall_s": 20.0,
+            "simulated_s": 100.0,
+            "x_real_time": 5.0,
+            "formed": True,
+            "formed_after_simulated_s": 6.4,
+            "cpu_ms_per_tick": {"world": 1.0, "agent_mean": 0.5, "all": 3.0},
+            "wall_ms_per_tick": 2.0,
+        },
+    }
+    assert bench.largest_held(doc["realtime"]) == 16
+    text = bench.render(doc)
+    assert "late ticks <= 1 % and the circle formed: 16." in text
+    assert "N = 64 did not run: the swarm of 64 did not come up." in text
+    assert "**5.0x real time**" in text
+    assert "| 4 | 20 | 0.04 | 500.0 |" in text
+    json.dumps(doc)  # the JSON beside it
+
+
+def test_options_refused() -> None:
+    with pytest.raises(ValueError, match="sizes"):
+        bench.BenchOptions(sizes=(1,))
+    with pytest.raises(ValueError, match="lockstep"):
+        bench.BenchOptions(lockstep_agents=1)
+    assert bench.circle(4).radius == pytest.approx(bench.SPACING / math.sqrt(2))

@@ -1,7 +1,8 @@
 """LQR position control with integral action (Section III-B, eqs. (6)-(9)).
 
-The gains are computed once with python-control's ``lqr`` on the translational
-model linearised about hover, eq. (6): X = [x, y, z, vx, vy, vz] (world frame,
+The gains are computed once with an LQR (core/lqr.py, pinned equal to
+python-control's ``lqr`` by tests/test_lqr.py) on the translational model
+linearised about hover, eq. (6): X = [x, y, z, vx, vy, vz] (world frame,
 m and m/s), U = [phi, theta, psi, T] (rad, rad, rad, N deviation from m g),
 augmented with the integral of the position error.  Pure code: the caller
 passes dt and the states, the controller returns U.
@@ -12,11 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import control
 import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.constants import MAMBO, G, VehicleParams
+from uavswarm.core.lqr import lqr
 
 Vec3 = tuple[float, float, float]
 
@@ -73,12 +74,12 @@ class LqrGains:
 
 
 def design_lqr(weights: LqrWeights = LqrWeights(), vehicle: VehicleParams = MAMBO) -> LqrGains:
-    """LQR gains with integral action on the linearised model (6) via control.lqr."""
+    """LQR gains with integral action on the linearised model (6) (as control.lqr gives them)."""
     a, b = linear_model(vehicle)
     c = np.hstack([np.eye(3), np.zeros((3, 3))])  # integrate the position error
     a_aug = np.block([[a, np.zeros((6, 3))], [c, np.zeros((3, 3))]])
     b_aug = np.vstack([b, np.zeros((3, 4))])
-    k, _s, poles = control.lqr(a_aug, b_aug, np.diag(weights.q), np.diag(weights.r))
+    k, _s, poles = lqr(a_aug, b_aug, np.diag(weights.q), np.diag(weights.r))
     k = np.asarray(k, dtype=float)
     return LqrGains(k_state=k[:, :6], k_int=k[:, 6:], closed_loop_poles=np.asarray(poles))
 
@@ -97,6 +98,12 @@ class PositionController:
     integral_limit: float = INTEGRAL_LIMIT
     """Bound on each integral state [m s], so that a long obstruction cannot wind it up."""
     _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    _gain_rows: list[tuple[list[float], list[float]]] = field(init=False)
+    """Rows of K_x and K_I as floats: indexing numpy arrays element by element costs
+    more than the whole product in plain Python at this size."""
+
+    def __post_init__(self) -> None:
+        self._gain_rows = list(zip(self.gains.k_state.tolist(), self.gains.k_int.tolist(), strict=True))
 
     def reset(self) -> None:
         self._integral = [0.0, 0.0, 0.0]
@@ -150,16 +157,24 @@ class PositionController:
             # fly the vehicle away from its reference.
             keep = math.exp(-dt / INTEGRAL_LEAK)
             self._integral = [v * keep for v in self._integral]
-        ks, ki, z = self.gains.k_state, self.gains.k_int, self._integral
+        z = self._integral
         err[0], err[1] = err_xy
-        u = [0.0, 0.0, 0.0, 0.0]
-        for row in range(4):
-            acc = 0.0
-            for col in range(6):
-                acc += ks[row, col] * err[col]
-            for col in range(3):
-                acc += ki[row, col] * z[col]
-            u[row] = -acc
+        e0, e1, e2, e3, e4, e5 = err
+        z0, z1, z2 = z
+        u = [
+            -(
+                ks[0] * e0
+                + ks[1] * e1
+                + ks[2] * e2
+                + ks[3] * e3
+                + ks[4] * e4
+                + ks[5] * e5
+                + ki[0] * z0
+                + ki[1] * z1
+                + ki[2] * z2
+            )
+            for ks, ki in self._gain_rows
+        ]
         u[0] += -repulsion[1] / G
         u[1] += repulsion[0] / G
         u[3] += self.vehicle.mass * repulsion[2]

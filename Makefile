@@ -43,8 +43,11 @@ unit: $(STAMP)
 system: $(STAMP)
 	@$(call run_pytest,-m system)
 
+# Unit tests on both cores (pytest-xdist), then the system tests one at a time:
+# they run real-time processes and must not share the CPU with each other.
 test: lint typecheck
-	@$(call run_pytest,)
+	@$(call run_pytest,-m "not system" -n 2)
+	@$(call run_pytest,-m system)
 
 clean:
 	rm -rf $(VENV) .typecheck .mypy_cache .ruff_cache .pytest_cache runs

@@ -338,7 +338,12 @@ def _bring_up(obs: SwarmObserver, swarm: LocalSwarm, n: int) -> float:
     if not up or swarm.crashed():
         raise RuntimeError(f"the swarm of {n} did not come up:\n{swarm.tail_logs()}")
     if not obs.wait_until(_hovering(n), 60.0):
-        raise RuntimeError(f"the {n} agents did not all hover within 60 s:\n{swarm.tail_logs()}")
+        states = obs.live_states()
+        hovering = sum(1 for s in states.values() if s.mode is msg.AgentMode.HOVERING)
+        raise RuntimeError(
+            f"{hovering} of the {n} agents hovered after 60 s ({len(states)} heard in the last 0.5 s)"
+            f"\n{swarm.tail_logs()}"
+        )
     return time.monotonic() - t0
 
 

@@ -16,9 +16,13 @@ from .conftest import logs_on_failure, up_scenario
 pytestmark = pytest.mark.system
 
 CASES = {
-    # N: scenario flags (the paper's for N = 4; other radii, targets, altitudes and angles otherwise)
+    # N: scenario flags (the paper's for N = 4; other radii, targets, altitudes and angles
+    # otherwise). N = 3 and 5 run on the lockstep clock (issue #7): the same report from
+    # the world's simulated time, faster than real time on few agents.
     4: [],
     3: [
+        "--clock",
+        "lockstep",
         "--radius",
         "0.9",
         "--target",
@@ -32,6 +36,8 @@ CASES = {
         "4.0",
     ],
     5: [
+        "--clock",
+        "lockstep",
         "--radius",
         "0.7",
         "--target",

@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test unit system lint typecheck clean
+.PHONY: demo test unit system lint typecheck bench clean
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is needed, found " + sys.version)'
@@ -17,6 +17,11 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/operator up --agents 4 --scenario paper-2 --out runs/paper-2
+
+# Real-time scale at N = 4, 16, 32, 64, radio latency, message cost, the simulators
+# (under 10 minutes); writes docs/benchmarks.md and docs/benchmarks.json.
+bench: $(STAMP)
+	$(BIN)/operator bench $(BENCH_FLAGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -38,8 +43,11 @@ unit: $(STAMP)
 system: $(STAMP)
 	@$(call run_pytest,-m system)
 
+# Unit tests on both cores (pytest-xdist), then the system tests one at a time:
+# they run real-time processes and must not share the CPU with each other.
 test: lint typecheck
-	@$(call run_pytest,)
+	@$(call run_pytest,-m "not system" -n 2)
+	@$(call run_pytest,-m system)
 
 clean:
 	rm -rf $(VENV) .typecheck .mypy_cache .ruff_cache .pytest_cache runs

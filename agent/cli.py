@@ -94,6 +94,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="bound on the reference speed the phase law moves [m/s] (0: none; default: the law's)",
     )
     p.add_argument(
+        "--predict-phases",
+        action="store_true",
+        help="read each heard phase extrapolated to the present (phase + phase_rate * age): "
+        "tolerates radio latency (issue #4); off by default until the law study is rerun with it",
+    )
+    p.add_argument(
         "--max-tracking-error",
         type=float,
         default=AgentConfig(id=1).max_tracking_error,
@@ -119,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
         law = PhaseLaw.named(args.law, args.gain)
         if args.reference_speed is not None:
             law = dataclasses.replace(law, max_speed=args.reference_speed or None)
+        if args.predict_phases:
+            law = dataclasses.replace(law, predicts=True)
         config = AgentConfig(
             id=args.id,
             law=law,

@@ -68,9 +68,11 @@ DEFAULT_PREDICTS = {
     LawName.RING: False,
     # A heard phase is latency seconds old.  Two robots whose phases are within
     # (rate x latency) of each other each see the other on the wrong side and
-    # turn back, so the pair locks together instead of separating
-    # (docs/formation-laws.md, "Latency"): read the phase extrapolated to now.
-    LawName.RING_UNROLLED: True,
+    # turn back, so the pair locks together instead of separating: read the phase
+    # extrapolated to now.  Opt-in (uav-agent / operator sim --predict-phases) until
+    # docs/formation-laws.md is regenerated with it; measured on 48 disturbed cells
+    # (issue #4's note): worst spread 598 % -> 15 %, calm cells unchanged.
+    LawName.RING_UNROLLED: False,
 }
 
 MAX_PREDICTION = 0.3
@@ -91,7 +93,7 @@ class PhaseLaw:
     max_speed: float | None = 0.3
     """Bound on the speed of the reference the phase moves [m/s]: |dphi/dt| <= max_speed / R.
     None: unbounded, as in the paper."""
-    predicts: bool = True
+    predicts: bool = False
     """Extrapolate each heard phase to the present (``predicted``); False: use it as heard."""
 
     @classmethod

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -42,6 +43,11 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     )
     p.add_argument(
         "--law", choices=[n.value for n in LawName], default=None, help="phase law (default: default)"
+    )
+    p.add_argument(
+        "--predict-phases",
+        action="store_true",
+        help="the law reads heard phases extrapolated to the present (uav-agent's flag)",
     )
     p.add_argument("--radius", type=float, default=0.8, help="R [m] (default: %(default)s)")
     p.add_argument("--alpha", type=float, default=None, help="alpha_F / alpha_S [rad]")
@@ -101,6 +107,8 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
     _check(0.0 <= args.latency <= 2.0, f"--latency must be in [0, 2] s, got {args.latency}")
     _check(0.0 <= args.gusts <= 5.0, f"--gusts must be in [0, 5] m/s^2, got {args.gusts}")
     law = PhaseLaw.named(args.law) if args.law else PhaseLaw()
+    if args.predict_phases:
+        law = dataclasses.replace(law, predicts=True)
     target = (float(args.target[0]), float(args.target[1]))
     if args.scenario == "paper-2":
         alpha_f = math.pi / 4 if args.alpha is None else args.alpha

@@ -61,7 +61,8 @@ def formation(shape: Shape, n: int, sizing: str) -> Formation:
     return Formation(shape, radius, alpha, altitude=ALTITUDE)
 
 
-def cell_spec(cell: Cell, seeds: int, seed: int = 0) -> BatchSpec:
+def cell_spec(cell: Cell, seeds: int, seed: int = 0, law: PhaseLaw | None = None) -> BatchSpec:
+    """The batch of a cell; ``law`` overrides the cell's named law (its options, e.g. predicts)."""
     length = phase_seconds(cell.n)
     if cell.start == "transitions":
         timeline = tuple((k * length, formation(s, cell.n, cell.sizing)) for k, s in enumerate(SHAPES))
@@ -74,7 +75,7 @@ def cell_spec(cell: Cell, seeds: int, seed: int = 0) -> BatchSpec:
         duration=len(timeline) * length,
         runs=seeds,
         seed=seed,
-        controller=AgentConfig(id=1, law=PhaseLaw.named(cell.law)),
+        controller=AgentConfig(id=1, law=law or PhaseLaw.named(cell.law)),
         disturbance=DISTURBED if cell.disturbed else NO_DISTURBANCE,
     )
 
@@ -83,9 +84,9 @@ def _finite(values: np.ndarray) -> list[float]:
     return [float(v) for v in values if math.isfinite(float(v))]
 
 
-def run_cell(cell: Cell, seeds: int) -> list[dict[str, object]]:
+def run_cell(cell: Cell, seeds: int, law: PhaseLaw | None = None) -> list[dict[str, object]]:
     """One row per formation of the cell's timeline."""
-    spec = cell_spec(cell, seeds, seed=1000 * cell.n + (7 if cell.disturbed else 0))
+    spec = cell_spec(cell, seeds, seed=1000 * cell.n + (7 if cell.disturbed else 0), law=law)
     t0 = time.perf_counter()
     result = simulate_batch(spec)
     wall = time.perf_counter() - t0

@@ -35,7 +35,7 @@ agent hears from its radio neighbours; none has a central node.
 | `paper` | eq. (13) / (15) as printed: harmonics m = 1..floor(\\|N_i*\\|/2) | pi / pi | bearing | none |
 | `paper-self` | the same, harmonics 1..floor((\\|N_i*\\|+1)/2) (the agent counted) | pi / pi | bearing | none |
 | `ring` | toward the midpoint of the nearest node ahead and behind, k (gap_a - gap_b)/2, k = 1 /s | pi / pi | bearing | none |
-| `ring-unrolled` (default) | as `ring`, k = 3 /s, each heard phase extrapolated to the present by its sender's phase rate | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s |
+| `ring-unrolled` (default) | as `ring`, k = 3 /s | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s |
 
 Every law runs with the same position loop and safety layer (agent/controller.py):
 LQR with integral action (eq. 9), the horizontal error the LQR sees bounded to
@@ -60,11 +60,6 @@ Why the default differs from the paper's law:
 - The reference speed bound: robots that start out of each other's radio range
   see their phases cross (neither hears the other), and unbounded phase dynamics
   sweep references past each other faster than the vehicles follow.
-- The heard phases extrapolated to the present (`phase + phase_rate * age`, the
-  age from the states' measurement times): with 50 ms old phases, two robots
-  whose phases are within (rate x latency) of each other each see the other on
-  the wrong side, turn back, and stay locked together, one reference on the
-  other (random starts under disturbance ended at up to 660 % spread without it).
 
 ## How the study flies
 

@@ -167,7 +167,9 @@ def test_adjacent_distances_equal(formation: Formation) -> None:
 @settings(max_examples=200, deadline=None)
 @given(
     st.integers(0, 10_000),
-    st.sampled_from([PhaseLaw(), PhaseLaw.named(LawName.RING), PhaseLaw.named(LawName.PAPER)]),
+    st.sampled_from(
+        [PhaseLaw(), PhaseLaw(predicts=True), PhaseLaw.named(LawName.RING), PhaseLaw.named(LawName.PAPER)]
+    ),
 )
 def test_predicted_phases_equal_predicted(seed: int, law: PhaseLaw) -> None:
     rng = np.random.default_rng(seed)

@@ -138,7 +138,8 @@ def gaps(law: PhaseLaw, formation: Formation, phases: list[float]) -> list[float
 
 
 def test_heard_phase_is_extrapolated_by_its_age() -> None:
-    law = PhaseLaw()
+    assert PhaseLaw().predicted(0.5, 0.2, 0.1) == 0.5  # opt-in (--predict-phases)
+    law = PhaseLaw(predicts=True)
     assert law.predicted(0.5, 0.2, 0.1) == pytest.approx(0.52)
     assert law.predicted(3.1, 1.0, 0.1) == pytest.approx(wrap(3.2))
     assert law.predicted(0.5, 0.2, -1.0) == 0.5  # a state from the future is taken as is
@@ -151,8 +152,9 @@ def test_latency_locks_two_close_phases_unless_extrapolated() -> None:
     side, turn back, and stay locked together; read at the present they separate."""
     f = Formation(shape=Shape.LINE, radius=0.8, alpha=math.pi / 4)
     start = [0.3, 0.31, 1.5, -2.0]
-    raw = dataclasses.replace(PhaseLaw(), predicts=False)
+    raw = PhaseLaw()
     assert min(gaps(raw, f, integrate_delayed(raw, start, f, 10.0, delay=5))) < 0.01
     even = TWO_PI / 5
-    got = gaps(PhaseLaw(), f, integrate_delayed(PhaseLaw(), start, f, 10.0, delay=5))
+    predicting = dataclasses.replace(PhaseLaw(), predicts=True)
+    got = gaps(predicting, f, integrate_delayed(predicting, start, f, 10.0, delay=5))
     assert max(abs(g - even) for g in got) < 0.02

@@ -5,6 +5,7 @@ Small N and few seeds; the full sweep is `operator study`.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -12,6 +13,7 @@ import sys
 import pytest
 
 from uavswarm.core.constants import RHO_C
+from uavswarm.core.laws import PhaseLaw
 from uavswarm.operator.study import Cell, run_cell
 
 
@@ -32,11 +34,14 @@ def test_default_law_random_line_keeps_order() -> None:
     assert rows[0]["min_distance"] > 1.5 * RHO_C
 
 
-def test_default_law_random_line_under_latency_does_not_lock() -> None:
+def test_default_law_random_line_under_latency_locks_unless_predicted() -> None:
     """Disturbed (20 % loss, 50 ms latency, gusts) random lines of N = 8: with the heard
-    phases used as heard, 5 of these 8 flights ended with two references locked
-    together (spread 130-420 %); read at the present, all end near even spacing."""
-    rows = run_cell(Cell("ring-unrolled", 8, "R=0.8", "random-line", True), seeds=8)
+    phases used as heard (the default today), some flights end with two references
+    locked together (spread 130-420 %); read at the present (--predict-phases), all
+    end near even spacing."""
+    cell = Cell("ring-unrolled", 8, "R=0.8", "random-line", True)
+    assert run_cell(cell, seeds=8)[0]["spread_max"] > 0.5
+    rows = run_cell(cell, seeds=8, law=dataclasses.replace(PhaseLaw(), predicts=True))
     assert rows[0]["spread_max"] <= 0.1, rows[0]
 
 

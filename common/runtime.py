@@ -3,6 +3,7 @@ accounting, a drift-free periodic clock and signal handling."""
 
 from __future__ import annotations
 
+import faulthandler
 import logging
 import signal
 import sys
@@ -180,10 +181,13 @@ class LatencyMeter:
 
 
 def install_stop_handlers(stop: threading.Event) -> None:
-    """SIGINT and SIGTERM set ``stop`` instead of raising."""
+    """SIGINT and SIGTERM set ``stop`` instead of raising; SIGQUIT writes every
+    thread's Python traceback to stderr (the process's log) and carries on, so
+    that a process that does not stop can say where it is before it is killed."""
 
     def handler(signum: int, _frame: object) -> None:
         stop.set()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
+    faulthandler.register(signal.SIGQUIT, all_threads=True)

@@ -8,6 +8,7 @@ agents first and stops the world last.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
@@ -116,7 +117,7 @@ class LocalSwarm:
         codes: dict[str, int] = {}
         running = [c for c in self.children if c.process.poll() is None]
         self._terminate([c for c in running if c.name != "world"], timeout, codes)
-        self._terminate([c for c in running if c.name == "world"], 5.0, codes)
+        self._terminate([c for c in running if c.name == "world"], 10.0, codes)
         for c in self.children:
             c.log_file.close()
         return codes
@@ -130,7 +131,16 @@ class LocalSwarm:
             try:
                 c.process.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                LOG.warning("%s (pid %d) did not stop in %.0f s: killing it", c.name, c.pid, timeout)
+                LOG.warning(
+                    "%s (pid %d) did not stop in %.0f s: its threads' tracebacks are in %s; killing it",
+                    c.name,
+                    c.pid,
+                    timeout,
+                    c.log_path,
+                )
+                c.process.send_signal(signal.SIGQUIT)  # faulthandler: every thread's traceback
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    c.process.wait(0.5)
                 c.process.kill()
                 c.process.wait()
             codes[c.name] = c.process.returncode

@@ -257,6 +257,7 @@ class WorldNode:
             else:
                 self._run_realtime(stop)
         finally:
+            LOG.info("loop ended at t=%.2f s: leaving the network", w.t)
             token.undeclare()
             for sub in subs:
                 sub.undeclare()

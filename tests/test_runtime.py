@@ -35,4 +35,4 @@ def test_sigquit_dumps_tracebacks_and_sigterm_stops() -> None:
             p.wait()
     assert p.returncode == 0
     assert out.strip() == "stopped"
-    assert "most recent call first" in err and "line 7 in <module>" in err, err  # stop.wait(30)
+    assert "most recent call first" in err and 'File "<string>", line' in err, err

@@ -46,6 +46,7 @@ from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.session import NetworkOptions, add_network_arguments, as_argv, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
+from uavswarm.operator.benchdoc import SPACING, largest_held, render
 from uavswarm.operator.launcher import LocalSwarm
 from uavswarm.operator.observer import SwarmObserver
 
@@ -55,11 +56,7 @@ SIZES = (4, 16, 32, 64)
 SIM_SIZES = (4, 64, 256)
 QUICK_SIZES = (4,)
 QUICK_SIM_SIZES = (4, 64)
-SPACING = 1.0
-"""The circle's lambda [m] at every N (R = lambda / (2 sin(pi / N))): within radio range."""
 SPACING_TOLERANCE = 0.05
-LATE_TARGET = 0.01
-"""Largest fraction of late ticks for an N to count as held in real time."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -536,124 +533,6 @@ def _net_argv(net: NetworkOptions) -> list[str]:
 # The document ------------------------------------------------------------------------
 
 
-def largest_held(realtime: list[dict[str, Any]]) -> int | None:
-    held = [
-        r["agents"]
-        for r in realtime
-        if "error" not in r and r["converged"] and r["agent_ticks"]["late_fraction"] <= LATE_TARGET
-    ]
-    return max(held, default=None)
-
-
-def render(doc: dict[str, Any]) -> str:
-    m = doc["machine"]
-    pk = m["packages"]
-    lines = [
-        "# Benchmarks",
-        "",
-        "Written by `operator bench` (`make bench`); rerun it to reproduce. Figures are",
-        "from one run on the machine below; other load on the machine changes them.",
-        "",
-        f"Machine: {m['cpu']}, {m['cores']} cores, {m['ram_gb']} GB RAM, {m['os']}; Python {m['python']},",
-        f"eclipse-zenoh {pk['eclipse-zenoh']}, numpy {pk['numpy']}, scipy {pk['scipy']}, control {pk['control']};",
-        f"load average at start {m['load_average_at_start']}; {m['date']}; the run took {doc['wall_s']:.0f} s.",
-        "",
-    ]
-    failed = [r for r in doc["realtime"] if "error" in r]
-    rt = [r for r in doc["realtime"] if "error" not in r]
-    if failed:
-        lines += [f"N = {r['agents']} did not run: {r['error']}." for r in failed] + [""]
-    if rt:
-        lines += [
-            "## Real time: N agent processes and the world, 100 Hz control",
-            "",
-            f"From the paper's bunched start (two rows, 0.45 m apart) to a circle of lambda = {SPACING:g} m; statistics over the first"
-            f" {doc['options']['measure']:g} s after the command.",
-            "Tick period: interval between the starts of successive control ticks (median over",
-            "agents of each agent's per-second median and p99); late: ticks > 1.5 periods after",
-            "the previous one. World: work per 10 ms measurement period (5 physics steps, the",
-            "measurements, the radio's links, truth) and simulated / wall time.",
-            "",
-            "| N | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
-            "| world work p50 / p99 (ms) | world real-time factor | CPU % per agent (mean / max) | world CPU % "
-            "| RSS per agent (MB) | world RSS (MB) | circle formed (s) |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in rt:
-            a, w = r["agent_ticks"], r["world"]
-            formed = f"{r['converge_s']}" if r["converged"] else "no"
-            lines.append(
-                f"| {r['agents']} | {a['period_p50_ms']:.2f} | {a['period_p99_ms_median_agent']:.2f} / "
-                f"{a['period_p99_ms_worst_agent']:.2f} | {100 * a['late_fraction']:.2f} % | "
-                f"{a['work_p50_ms']:.2f} / {a['work_p99_ms']:.2f} | {w['work_p50_ms']:.2f} / {w['work_p99_ms']:.2f} | "
-                f"{w['real_time_factor']:.3f} | {r['agent_cpu_percent']['mean']:.1f} / "
-                f"{r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | {r['agent_rss_mb']['mean']:.0f} | "
-                f"{w['rss_mb']:.0f} | {formed} |"
-            )
-        held = largest_held(rt)
-        lines += [
-            "",
-            f"Largest N measured with late ticks <= {100 * LATE_TARGET:g} % and the circle formed: "
-            f"{held if held is not None else 'none'}.",
-            "",
-            "## Radio latency: agent publish -> neighbour receive",
-            "",
-            "Through the world's radio medium (each receiving agent times the states it hears",
-            "from their `sent` stamp) against raw zenoh: one process putting the same kind of",
-            "state payload at 100 Hz, received and decoded by the benchmark, in the same run.",
-            "",
-            "| N | radio p50 (ms) | radio p99 (ms) | raw zenoh p50 (ms) | raw zenoh p99 (ms) | ratio p50 | ratio p99 |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for r in rt:
-            ra, raw, q = r["radio_latency"], r["raw_zenoh_latency"], r["radio_over_raw"]
-            lines.append(
-                f"| {r['agents']} | {ra['p50_ms']:.3f} | {ra['p99_ms']:.3f} | {raw['p50_ms']:.3f} | "
-                f"{raw['p99_ms']:.3f} | {q['p50']} | {q['p99']} |"
-            )
-        lines += [
-            "",
-            "## Message cost on the network",
-            "",
-            f"Every put on the swarm's keys, counted by one more subscriber for {doc['options']['traffic']:g} s"
-            " after the statistics window.",
-            "",
-            "| N | messages/s | kB/s | by kind (messages/s) |",
-            "|---|---|---|---|",
-        ]
-        for r in rt:
-            t = r["traffic_per_s"]
-            kinds = ", ".join(f"{k} {v['messages']}" for k, v in t["by_kind"].items())
-            lines.append(f"| {r['agents']} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} |")
-    if doc["simulator"]:
-        lines += [
-            "",
-            "## The in-process simulator (`operator sim`, one flight, circle of lambda = 1 m)",
-            "",
-            "| N | simulated (s) | wall (s) | x real time |",
-            "|---|---|---|---|",
-        ]
-        lines += [
-            f"| {s['agents']} | {s['simulated_s']:g} | {s['wall_s']:.2f} | {s['x_real_time']} |"
-            for s in doc["simulator"]
-        ]
-    if doc["lockstep"]:
-        ls = doc["lockstep"]
-        lines += [
-            "",
-            "## The lockstep clock (`operator up --clock lockstep`)",
-            "",
-            f"N = {ls['agents']} agent processes and the world: {ls['simulated_s']:g} s simulated in"
-            f" {ls['wall_s']:g} s of wall clock after the command, **{ls['x_real_time']}x real time**;"
-            f" circle formed: {'yes, after ' + str(ls['formed_after_simulated_s']) + ' s simulated' if ls['formed'] else 'no'}.",
-            f"Per 10 ms tick: {ls['wall_ms_per_tick']} ms of wall clock; CPU {ls['cpu_ms_per_tick']['world']} ms in the world,"
-            f" {ls['cpu_ms_per_tick']['agent_mean']} ms per agent, {ls['cpu_ms_per_tick']['all']} ms in all"
-            f" (the tick's critical path is world -> agents -> world, the cores are {doc['machine']['cores']}).",
-        ]
-    lines.append("")
-    return "\n".join(lines)
-
-
 def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
     t0 = time.monotonic()
     doc: dict[str, Any] = {
@@ -715,8 +594,8 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p.add_argument(
         "--quick",
         action="store_true",
-        help=f"N = {','.join(map(str, QUICK_SIZES))} only, simulator at {','.join(map(str, QUICK_SIM_SIZES))}, "
-        "shorter windows",
+        help=f"N = {','.join(map(str, QUICK_SIZES))} only, "
+        f"simulator at {','.join(map(str, QUICK_SIM_SIZES))}, shorter windows",
     )
     p.add_argument(
         "--sizes",

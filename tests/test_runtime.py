@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+import select
 import signal
 import subprocess
 import sys
-import time
 
 PROGRAM = """
 import threading, sys
@@ -25,10 +25,16 @@ def test_sigquit_dumps_tracebacks_and_sigterm_stops() -> None:
     try:
         assert p.stdout is not None and p.stdout.readline().strip() == "ready"
         p.send_signal(signal.SIGQUIT)
-        time.sleep(0.3)  # faulthandler writes at once; the process must still be running
-        assert p.poll() is None
+        assert p.stderr is not None
+        ready, _, _ = select.select([p.stderr], [], [], 10.0)
+        assert ready, "no traceback on stderr within 10 s of SIGQUIT"
+        dump = [p.stderr.readline()]
+        while dump[-1] and 'File "<string>"' not in dump[-1]:  # down to the program's own frame
+            dump.append(p.stderr.readline())
+        err = "".join(dump)
+        assert p.poll() is None  # it dumped its threads and carries on
         p.send_signal(signal.SIGTERM)
-        out, err = p.communicate(timeout=10)
+        out, _ = p.communicate(timeout=10)
     finally:
         if p.poll() is None:
             p.kill()

@@ -36,7 +36,7 @@ from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.operator.observer import SwarmObserver
 
-from .conftest import BIN
+from .conftest import BIN, wait_for
 from .netns import Lan, unavailable
 from .test_faults import min_distance
 from .test_operator_cli import spaced
@@ -138,12 +138,13 @@ class Hosts:
         )
 
     def wait_log(self, name: str, text: str, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
         log = self.logs / f"{name}.log"
-        while text not in log.read_text(errors="replace"):
-            if self.procs[name].poll() is not None or time.monotonic() > deadline:
-                raise AssertionError(f"{name} did not log {text!r} within {timeout:.0f} s")
-            time.sleep(0.05)
+        wait_for(
+            lambda: text in log.read_text(errors="replace") or self.procs[name].poll() is not None,
+            timeout,
+            f"{name} logging {text!r}",
+        )
+        assert self.procs[name].poll() is None, f"{name} exited:\n{log.read_text(errors='replace')}"
 
     def stop(self) -> dict[str, int]:
         """SIGTERM (agents land first), then SIGKILL what is still running after 20 s."""

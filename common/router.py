@@ -19,6 +19,7 @@ import threading
 import zenoh
 
 from uavswarm.common.runtime import install_stop_handlers, setup_logging
+from uavswarm.common.session import zenoh_reason
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = zenoh.Config.from_file(args.config) if args.config else zenoh.Config()
     except zenoh.ZError as exc:
-        p.error(f"--config {args.config}: {str(exc).split(' at /', 1)[0]}")
+        p.error(f"--config {args.config}: {zenoh_reason(exc)}")
     cfg.insert_json5("mode", json.dumps("router"))
     if args.listen or not args.config:
         cfg.insert_json5("listen/endpoints", json.dumps(args.listen or ["tcp/127.0.0.1:7447"]))

@@ -144,15 +144,18 @@ def as_argv(opts: NetworkOptions) -> list[str]:
     return argv
 
 
+def zenoh_reason(exc: Exception) -> str:
+    """zenoh's error message without the Rust source location it ends with."""
+    return str(exc).split(" at /", 1)[0]
+
+
 def build_config(opts: NetworkOptions) -> zenoh.Config:
     """The zenoh configuration of ``opts`` (see the module docstring for the layering)."""
     if opts.config:
         try:
             cfg = zenoh.Config.from_file(opts.config)
         except zenoh.ZError as exc:
-            # zenoh's message ends with the Rust source location: not the user's business.
-            reason = str(exc).split(" at /", 1)[0]
-            raise ValueError(f"zenoh configuration {opts.config}: {reason}") from None
+            raise ValueError(f"zenoh configuration {opts.config}: {zenoh_reason(exc)}") from None
     else:
         cfg = zenoh.Config()
         cfg.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))

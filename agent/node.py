@@ -5,7 +5,7 @@ control loop on the main thread reads the latest values, calls the pure
 controller and publishes.  Two radio modes:
 
 - ``world``: neighbours' states arrive only as the world's radio medium relays
-  them, on radio/<id>/from/<tx>;
+  them, on radio/<id> (one or more states per delivery);
 - ``direct``: the agent hears agent/*/state itself, as on real vehicles, with an
   optional range filter on the positions heard (for testing).
 
@@ -134,15 +134,30 @@ class AgentNode:
 
     def _on_radio(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
+        payload = sample.payload.to_bytes()
+        if self.options.radio is RadioMode.WORLD:
+            try:
+                states = msg.decode_radio_delivery(payload)
+            except msg.MessageError as exc:
+                self.rejects.reject(key, str(exc))
+                return
+            for sender, state in states:
+                self._hear(sender, state, f"{key} from {sender}")
+            return
         try:
-            if self.options.radio is RadioMode.WORLD:
-                sender = self.keys.radio_sender(key)
-            else:
-                sender = self.keys.id_in(key, "agent")
-            state = msg.decode_agent_state(sample.payload.to_bytes())
-            msg.check_sender(state.id, sender)
-        except (msg.MessageError, KeyExprError) as exc:
+            sender = self.keys.id_in(key, "agent")
+        except KeyExprError as exc:
             self.rejects.reject(key, str(exc))
+            return
+        self._hear(sender, payload, key)
+
+    def _hear(self, sender: int, payload: bytes, where: str) -> None:
+        """A neighbour's state heard: decoded, its id checked against ``sender``, stored."""
+        try:
+            state = msg.decode_agent_state(payload)
+            msg.check_sender(state.id, sender)
+        except msg.MessageError as exc:
+            self.rejects.reject(where, str(exc))
             return
         if sender == self.id:
             return
@@ -203,7 +218,7 @@ class AgentNode:
     def run(self, stop: threading.Event) -> int:
         keys, s = self.keys, self.session
         radio_key = (
-            keys.radio_inbox(self.id) if self.options.radio is RadioMode.WORLD else keys.agent_state_any
+            keys.radio_delivery(self.id) if self.options.radio is RadioMode.WORLD else keys.agent_state_any
         )
         subs = [
             s.declare_subscriber(keys.vehicle_measured(self.id), self._on_measurement),

@@ -89,12 +89,9 @@ class Keys:
     def vehicle_control_any(self) -> str:
         return f"{self.root}/vehicle/*/control"
 
-    # The radio medium: the world relays agent <tx>'s state to agent <rx>.
-    def radio_delivery(self, rx: int, tx: int) -> str:
-        return f"{self.root}/radio/{validate_id(rx)}/from/{validate_id(tx)}"
-
-    def radio_inbox(self, rx: int) -> str:
-        return f"{self.root}/radio/{validate_id(rx)}/from/*"
+    # The radio medium: the world delivers to agent <rx> the states it hears.
+    def radio_delivery(self, rx: int) -> str:
+        return f"{self.root}/radio/{validate_id(rx)}"
 
     # The benchmark's raw-zenoh baseline (operator bench): stamped states, no world between.
     @property
@@ -130,12 +127,3 @@ class Keys:
         if not head.isdigit() or head.startswith("0"):
             raise KeyExprError(f"key {key!r} has no valid id after {prefix!r}")
         return int(head)
-
-    def radio_sender(self, key: str) -> int:
-        """tx of ``swarm/<s>/radio/<rx>/from/<tx>``."""
-        parts = key.split("/")
-        if len(parts) != 6 or "/".join(parts[:2]) != self.root or parts[2] != "radio" or parts[4] != "from":
-            raise KeyExprError(f"key {key!r} is not a radio delivery of swarm {self.swarm!r}")
-        if not parts[5].isdigit() or parts[5].startswith("0"):
-            raise KeyExprError(f"key {key!r} has no valid sender id")
-        return int(parts[5])

@@ -33,6 +33,13 @@ MAX_PHASE_RATE = 1.0e3
 MAX_ID = 1_000_000
 MAX_EPOCH = 2**63 - 1
 MAX_PAYLOAD = 64 * 1024
+MAX_RADIO_BATCH = 128
+"""Most states in one radio delivery."""
+MAX_RELAYED_STATE = 16 * 1024
+"""The largest state payload the world relays [bytes]; a radio delivery of states
+no larger than this, at most ``MAX_RELAYED_STATE * 3`` bytes of them, stays under
+MAX_PAYLOAD (the world starts a new delivery before it would not)."""
+RADIO_BATCH_BYTES = 3 * MAX_RELAYED_STATE
 """Largest accepted payload [bytes]."""
 
 
@@ -270,6 +277,12 @@ def encode_agent_state(s: AgentState, *, sent: float | None = None) -> bytes:
     )
 
 
+def encode_radio_delivery(states: Sequence[tuple[int, bytes]]) -> bytes:
+    """What the world's radio delivers to one agent at once: (sender, state payload) pairs,
+    the payloads as the senders put them (the receiver decodes and checks each)."""
+    return _pack({"states": [[tx, payload] for tx, payload in states]})
+
+
 def encode_vehicle_measurement(m: VehicleMeasurement) -> bytes:
     return _pack(
         {
@@ -490,6 +503,19 @@ def _optional_number(value: Any, name: str, lo: float, hi: float) -> float | Non
 def _optional_tick(obj: Mapping[str, Any]) -> int | None:
     tick = obj.get("tick")
     return None if tick is None else _integer(tick, "tick", 0, 2**62)
+
+
+def decode_radio_delivery(payload: bytes) -> list[tuple[int, bytes]]:
+    """The (sender, state payload) pairs of a radio delivery; the payloads are not decoded."""
+    raw = _field(_unpack(payload), "states")
+    if not isinstance(raw, list) or not 1 <= len(raw) <= MAX_RADIO_BATCH:
+        raise MessageError(f"field 'states' must be a list of 1 to {MAX_RADIO_BATCH} [sender, state] pairs")
+    out = []
+    for item in raw:
+        if not (isinstance(item, list) and len(item) == 2 and isinstance(item[1], bytes)):
+            raise MessageError("field 'states' must hold [sender, bytes] pairs")
+        out.append((_id(item[0], "sender"), item[1]))
+    return out
 
 
 def decode_vehicle_measurement(payload: bytes) -> VehicleMeasurement:

@@ -67,7 +67,7 @@ def test_traffic_kinds() -> None:
     assert bench._kind(k, k.vehicle_measured(3)) == "measured"
     assert bench._kind(k, k.vehicle_control(3)) == "control"
     assert bench._kind(k, k.agent_state(3)) == "state"
-    assert bench._kind(k, k.radio_delivery(1, 2)) == "radio"
+    assert bench._kind(k, k.radio_delivery(1)) == "radio"
     assert bench._kind(k, k.truth) == "truth"
     assert bench._kind(k, k.diagnostics("agent", 2)) == "diag"
 

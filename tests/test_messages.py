@@ -47,6 +47,29 @@ def test_round_trips() -> None:
     c = msg.ControlInput(id=4, u=(0.01, -0.02, 0.0, 0.6))
     assert msg.decode_control_input(msg.encode_control_input(c)) == c
     assert msg.decode_truth(msg.encode_truth(TRUTH)) == TRUTH
+    state = msg.encode_agent_state(STATE)
+    assert msg.decode_radio_delivery(msg.encode_radio_delivery([(3, state), (5, b"\xc1")])) == [
+        (3, state),
+        (5, b"\xc1"),
+    ]
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [
+        ({"states": []}, "1 to 128"),
+        ({"states": [[2, b""]] * 129}, "1 to 128"),
+        ({"states": "x"}, "1 to 128"),
+        ({"states": [[2, "text"]]}, r"\[sender, bytes\] pairs"),
+        ({"states": [[2, b"", 3]]}, r"\[sender, bytes\] pairs"),
+        ({"states": [[0, b""]]}, "sender"),
+        ({"states": [[True, b""]]}, "sender"),
+        ({"state": [[2, b""]]}, "states"),
+    ],
+)
+def test_radio_delivery_rejections(value: object, match: str) -> None:
+    with pytest.raises(msg.MessageError, match=match):
+        msg.decode_radio_delivery(msgpack.packb(value))
 
 
 def test_truth_contract_shape() -> None:
@@ -121,6 +144,7 @@ DECODERS: list[Callable[[bytes], object]] = [
     msg.decode_control_input,
     msg.decode_truth,
     msg.decode_diagnostics,
+    msg.decode_radio_delivery,
 ]
 
 msgpack_values = st.recursive(
@@ -187,12 +211,10 @@ def test_keys_are_the_public_contract() -> None:
     assert k.agent_state(3) == "swarm/lab/agent/3/state"
     assert k.formation_command == "swarm/lab/command/formation"
     assert k.id_in("swarm/lab/agent/12/state", "agent") == 12
-    assert k.radio_sender(k.radio_delivery(2, 5)) == 5
+    assert k.radio_delivery(2) == "swarm/lab/radio/2"
     for bad in ("swarm/lab/agent/x/state", "swarm/lab/agent/01/state", "swarm/other/agent/1/state"):
         with pytest.raises(KeyExprError):
             k.id_in(bad, "agent")
-    with pytest.raises(KeyExprError):
-        k.radio_sender("swarm/lab/radio/2/from/x")
     with pytest.raises(ValueError, match="positive integer"):
         k.agent_state(0)
 

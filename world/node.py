@@ -3,9 +3,12 @@
 - physics at a fixed step (>= 500 Hz), caught up to the monotonic clock;
 - vehicle/<id>/measured to each agent at the measurement rate (motion capture);
 - vehicle/<id>/control from each agent, applied to its vehicle;
-- the radio: every agent/<tx>/state is relayed unchanged to radio/<rx>/from/<tx>
-  for each other live agent rx whose vehicle is within rho_comm (2-D), and to no
-  one else; nothing from or to a failed vehicle; optional loss and latency;
+- the radio: every agent/<tx>/state is relayed unchanged to radio/<rx> for each
+  other live agent rx whose vehicle is within rho_comm (2-D), and to no one else;
+  nothing from or to a failed vehicle; optional loss and latency.  The relay runs
+  on its own thread and batches naturally: it takes every state waiting, and
+  each receiver gets one delivery of the states meant for it; at low load that
+  is one state as soon as it came, under load fewer, larger messages;
 - world/truth for observers (public contract, docs/protocol.md).
 
 Two clocks: ``realtime`` (the default) paces the physics to the monotonic clock;
@@ -42,6 +45,8 @@ LOG = logging.getLogger("uav-world")
 DIAGNOSTICS_PERIOD = 1.0
 """How often the world publishes its diagnostics [s, wall clock]."""
 LOCKSTEP_RESEND = 0.2
+RELAY_QUEUE = 4096
+"""States the relay holds before the oldest are dropped (a ring, as a congested radio drops)."""
 """Lockstep: resend a tick's measurement to an agent that has not replied after this long [s, wall]."""
 
 
@@ -92,7 +97,12 @@ class WorldNode:
         self._delayed: list[tuple[float, int, int, int, bytes]] = []
         self._seq = itertools.count()
         self._relayed = 0
-        self._publishers: dict[tuple[int, int], zenoh.Publisher] = {}
+        """States delivered (one per receiver)."""
+        self._deliveries = 0
+        """Radio messages put (a delivery holds one or more states)."""
+        self._relaying = False
+        self._publishers: dict[int, zenoh.Publisher] = {}
+        """Per receiver; used by the relay thread, or with latency by the loop's delayed deliveries."""
 
     # Callbacks (zenoh threads) -------------------------------------------------
 
@@ -120,42 +130,84 @@ class WorldNode:
             return self.world.t
         return time.monotonic()
 
-    def _on_state(self, sample: zenoh.Sample) -> None:
-        """The radio medium: relay the state to the agents in range, unchanged.
+    def _relay_loop(self, sub: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]]) -> None:
+        """The radio medium's thread: take every state waiting, deliver per receiver.
 
-        The payload is not decoded here (the receivers validate it, sender id
-        against key included); the hot path is one put per receiver on a
-        publisher declared once per link.
+        Ends when the session closes (the channel then raises).  Nothing a sender
+        puts can end it: every sample is handled in ``_relay``, whose failures
+        are logged.
         """
-        key = str(sample.key_expr)
-        try:
-            tx = self.keys.id_in(key, "agent")
-        except KeyExprError as exc:
-            self.rejects.reject(key, str(exc))
-            return
-        receivers = self._receivers.get(tx)
-        if not receivers:
-            return
-        payload = sample.payload.to_bytes()
+        while True:
+            try:
+                samples = [sub.recv()]
+            except zenoh.ZError:
+                return
+            while len(samples) < RELAY_QUEUE and (more := sub.try_recv()) is not None:
+                samples.append(more)
+            if not self._relaying:
+                continue
+            try:
+                self._relay(samples)
+            except Exception:  # a process never dies of a message
+                LOG.exception("radio relay failed on %d states", len(samples))
+
+    def _relay(self, samples: list[zenoh.Sample]) -> None:
+        """The states of ``samples``, unchanged, to the agents in range (loss and latency drawn per delivery).
+
+        The payloads are not decoded here (each receiver validates them, sender
+        id against the key included); payloads too large to relay are dropped.
+        """
         radio = self.world.config.radio
-        if radio.latency > 0.0:
+        by_rx: dict[int, list[tuple[int, bytes]]] = {}
+        delayed: list[tuple[int, int, bytes]] = []
+        for sample in samples:
+            key = str(sample.key_expr)
+            try:
+                tx = self.keys.id_in(key, "agent")
+            except KeyExprError as exc:
+                self.rejects.reject(key, str(exc))
+                continue
+            receivers = self._receivers.get(tx)
+            if not receivers:
+                continue
+            payload = sample.payload.to_bytes()
+            if len(payload) > msg.MAX_RELAYED_STATE:
+                self.rejects.reject(key, f"state of {len(payload)} bytes exceeds {msg.MAX_RELAYED_STATE}")
+                continue
+            for rx in receivers:
+                if delivered(radio, self._rng):
+                    if radio.latency > 0.0:
+                        delayed.append((rx, tx, payload))
+                    else:
+                        by_rx.setdefault(rx, []).append((tx, payload))
+        if delayed:
             due = self._clock() + radio.latency
             with self._lock:
-                for rx in receivers:
-                    if delivered(radio, self._rng):
-                        heapq.heappush(self._delayed, (due, next(self._seq), rx, tx, payload))
-            return
-        for rx in receivers:
-            if delivered(radio, self._rng):
-                self._link_publisher(rx, tx).put(payload)
-                self._relayed += 1
+                for rx, tx, payload in delayed:
+                    heapq.heappush(self._delayed, (due, next(self._seq), rx, tx, payload))
+        self._deliver(by_rx)
 
-    def _link_publisher(self, rx: int, tx: int) -> zenoh.Publisher:
-        pub = self._publishers.get((rx, tx))
-        if pub is None:
-            pub = self.session.declare_publisher(self.keys.radio_delivery(rx, tx), express=True)
-            self._publishers[(rx, tx)] = pub
-        return pub
+    def _deliver(self, by_rx: dict[int, list[tuple[int, bytes]]]) -> None:
+        """One radio delivery per receiver (more if its states would not fit one message)."""
+        for rx, states in by_rx.items():
+            pub = self._publishers.get(rx)
+            if pub is None:
+                pub = self.session.declare_publisher(self.keys.radio_delivery(rx), express=True)
+                self._publishers[rx] = pub
+            start = 0
+            while start < len(states):
+                end, size = start, 0
+                while (
+                    end < len(states)
+                    and end - start < msg.MAX_RADIO_BATCH
+                    and size + len(states[end][1]) <= msg.RADIO_BATCH_BYTES
+                ):
+                    size += len(states[end][1])
+                    end += 1
+                pub.put(msg.encode_radio_delivery(states[start:end]))
+                self._deliveries += 1
+                start = end
+            self._relayed += len(states)
 
     def _on_fault(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -198,13 +250,12 @@ class WorldNode:
         }
 
     def _flush_delayed(self, now: float) -> None:
-        while True:
-            with self._lock:
-                if not self._delayed or self._delayed[0][0] > now:
-                    return
+        by_rx: dict[int, list[tuple[int, bytes]]] = {}
+        with self._lock:
+            while self._delayed and self._delayed[0][0] <= now:
                 _, _, rx, tx, payload = heapq.heappop(self._delayed)
-            self._link_publisher(rx, tx).put(payload)
-            self._relayed += 1
+                by_rx.setdefault(rx, []).append((tx, payload))
+        self._deliver(by_rx)
 
     def _publish_measurements(self, tick: int | None, only: set[int] | None = None) -> None:
         """Every live vehicle's measurement (``only``: those vehicles', for a lockstep resend)."""
@@ -230,7 +281,6 @@ class WorldNode:
         k, s, w = self.keys, self.session, self.world
         subs = [
             s.declare_subscriber(k.vehicle_control_any, self._on_control),
-            s.declare_subscriber(k.agent_state_any, self._on_state),
             s.declare_subscriber(k.fault_command, self._on_fault),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_liveliness, history=True),
         ]
@@ -239,6 +289,12 @@ class WorldNode:
         }
         self._truth_pub = s.declare_publisher(k.truth)
         self._diag_pub = s.declare_publisher(k.diagnostics("world", 0))
+        # The relay's subscriber is never undeclared here: its thread is blocked in
+        # recv(), and zenoh-python refuses an undeclare from another thread then; it
+        # goes with the session, which ends the thread.
+        relay_sub = s.declare_subscriber(k.agent_state_any, zenoh.handlers.RingChannel(RELAY_QUEUE))
+        self._relaying = True
+        threading.Thread(target=self._relay_loop, args=(relay_sub,), name="radio-relay", daemon=True).start()
         token = s.liveliness().declare_token(k.alive_world)
         LOG.info(
             "world up: swarm %s, %d vehicles, layout %s, physics %.0f Hz, rho_comm %.2f m, clock %s",
@@ -258,13 +314,15 @@ class WorldNode:
                 self._run_realtime(stop)
         finally:
             LOG.info("loop ended at t=%.2f s: leaving the network", w.t)
+            self._relaying = False
             token.undeclare()
             for sub in subs:
                 sub.undeclare()
         LOG.info(
-            "world stopped at t=%.2f s (%d relayed, %d messages dropped)",
+            "world stopped at t=%.2f s (%d states relayed in %d radio messages, %d messages dropped)",
             w.t,
             self._relayed,
+            self._deliveries,
             self.rejects.total,
         )
         return 0

@@ -73,6 +73,17 @@ def hostile_payloads(rng: random.Random) -> list[bytes]:
         msgpack.packb({"id": 2, "u": [0.0, 0.0, 0.0]}),
         msgpack.packb({"t": 1.0, "vehicles": [{"id": 1, "pos": [inf, 0, 0]}], "links": []}),
     ]
+    # Radio deliveries (as the world puts them): malformed, or carrying bad states.
+    good = msgpack.packb(state)
+    out += [
+        msgpack.packb({"states": []}),
+        msgpack.packb({"states": [[2, good]] * 200}),  # more states than one delivery holds
+        msgpack.packb({"states": [[0, good]]}),
+        msgpack.packb({"states": [["2", good]]}),
+        msgpack.packb({"states": [[2, "not bytes"]]}),
+        msgpack.packb({"states": [[3, good]]}),  # the state's id disagrees with its sender
+        msgpack.packb({"states": [[2, b"\xc1"], [2, msgpack.packb({**state, "phase": inf})]]}),
+    ]
     return out
 
 
@@ -98,7 +109,7 @@ def test_flood_of_hostile_messages(start_swarm: Callable[..., RunningSwarm], swa
     targets = [keys.formation_command, keys.fault_command, keys.truth]
     for i in (1, 2, 3, 4, 99):
         targets += [keys.agent_state(i), keys.vehicle_control(i), keys.vehicle_measured(i)]
-        targets += [keys.radio_delivery(rx, i) for rx in (1, 2, 3, 4) if rx != i]
+        targets += [keys.radio_delivery(i)]
         targets += [keys.diagnostics("agent", i)]
     rng = random.Random(7)
     payloads = hostile_payloads(rng)

@@ -1,0 +1,151 @@
+"""The world's radio relay without a network: who hears whom, batching per receiver,
+what is dropped, and deliveries split to fit one message."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, cast
+
+import numpy as np
+
+from uavswarm.common import messages as msg
+from uavswarm.common.keys import Keys
+from uavswarm.core.radio import RadioParams
+from uavswarm.world.node import WorldNode, WorldNodeOptions
+from uavswarm.world.sim import World, WorldConfig
+
+KEYS = Keys("t")
+
+
+class FakePublisher:
+    def __init__(self) -> None:
+        self.payloads: list[bytes] = []
+
+    def put(self, payload: bytes) -> None:
+        self.payloads.append(payload)
+
+
+class FakeSession:
+    def __init__(self) -> None:
+        self.publishers: dict[str, FakePublisher] = {}
+
+    def declare_publisher(self, key: str, **_: object) -> FakePublisher:
+        return self.publishers.setdefault(key, FakePublisher())
+
+
+@dataclass
+class FakePayload:
+    data: bytes
+
+    def to_bytes(self) -> bytes:
+        return self.data
+
+
+@dataclass
+class FakeSample:
+    key_expr: str
+    payload: FakePayload
+
+
+def state_sample(tx: int, size: int | None = None) -> FakeSample:
+    state = msg.AgentState(
+        id=tx,
+        t=1.0,
+        pos=(0.0, 0.0, 0.8),
+        vel=(0.0, 0.0, 0.0),
+        phase=0.1 * tx,
+        mode=msg.AgentMode.IN_FORMATION,
+        ref=(0.0, 0.0, 0.8),
+        command=None,
+    )
+    data = msg.encode_agent_state(state) if size is None else bytes(size)
+    return FakeSample(KEYS.agent_state(tx), FakePayload(data))
+
+
+def relay_node(
+    positions: list[tuple[float, float]], radio: RadioParams | None = None
+) -> tuple[WorldNode, FakeSession]:
+    session = FakeSession()
+    world = World(WorldConfig(agents=len(positions), radio=radio or RadioParams()))
+    world.fleet.pos[:, :2] = np.array(positions)
+    node = WorldNode(cast(Any, session), KEYS, world, WorldNodeOptions())
+    node._alive = set(world.ids)
+    node._update_radio()
+    return node, session
+
+
+def deliveries(session: FakeSession, rx: int) -> list[list[tuple[int, bytes]]]:
+    pub = session.publishers.get(KEYS.radio_delivery(rx))
+    return [msg.decode_radio_delivery(p) for p in pub.payloads] if pub is not None else []
+
+
+def test_each_receiver_gets_one_delivery_of_the_states_in_range() -> None:
+    # 1 and 2 are 1.5 m apart, 2 and 3 1.5 m, 1 and 3 3 m (> rho_comm = 2 m).
+    node, session = relay_node([(0.0, 0.0), (1.5, 0.0), (3.0, 0.0)])
+    samples = [state_sample(1), state_sample(2), state_sample(3)]
+    node._relay(cast(Any, samples))
+    payload = {tx: samples[tx - 1].payload.data for tx in (1, 2, 3)}
+    assert deliveries(session, 1) == [[(2, payload[2])]]
+    assert deliveries(session, 2) == [[(1, payload[1]), (3, payload[3])]]
+    assert deliveries(session, 3) == [[(2, payload[2])]]
+    assert node._relayed == 4
+    assert node._deliveries == 3
+
+
+def test_nothing_from_or_to_a_failed_or_absent_agent() -> None:
+    node, session = relay_node([(0.0, 0.0), (0.5, 0.0), (1.0, 0.0)])
+    node.world.fail(3)
+    node._alive.discard(2)
+    node._update_radio()
+    node._relay(cast(Any, [state_sample(1), state_sample(2), state_sample(3)]))
+    assert session.publishers == {}
+
+
+def test_bad_keys_and_oversized_states_are_dropped_and_counted_alone() -> None:
+    node, session = relay_node([(0.0, 0.0), (0.5, 0.0)])
+    bad_key = FakeSample("t/agent/x/state", FakePayload(b""))
+    big = state_sample(2, size=msg.MAX_RELAYED_STATE + 1)
+    good = state_sample(1)
+    node._relay(cast(Any, [bad_key, big, good]))
+    assert deliveries(session, 2) == [[(1, good.payload.data)]]
+    assert deliveries(session, 1) == []
+    assert node.rejects.total == 2
+
+
+def test_a_large_batch_is_split_into_deliveries_that_fit() -> None:
+    # 200 agents on one spot: each hears 199 states, more than one delivery holds.
+    node, session = relay_node([(0.0, 0.0)] * 200)
+    node._relay(cast(Any, [state_sample(tx) for tx in range(2, 201)]))
+    got = deliveries(session, 1)
+    assert [tx for d in got for tx, _ in d] == list(range(2, 201))
+    assert len(got) == 2 and all(len(d) <= msg.MAX_RADIO_BATCH for d in got)
+
+    node, session = relay_node([(0.0, 0.0)] * 8)
+    size = msg.MAX_RELAYED_STATE
+    node._relay(cast(Any, [state_sample(tx, size=size) for tx in range(2, 9)]))
+    pub = session.publishers[KEYS.radio_delivery(1)]
+    assert len(pub.payloads) == 3  # 7 states of 16 kB: 3 + 3 + 1
+    assert all(len(p) <= msg.MAX_PAYLOAD for p in pub.payloads)
+    assert [tx for d in deliveries(session, 1) for tx, _ in d] == list(range(2, 9))
+
+
+def test_latency_holds_deliveries_until_due_then_batches_them() -> None:
+    node, session = relay_node([(0.0, 0.0), (0.5, 0.0), (1.0, 0.0)], RadioParams(latency=0.05))
+    node._relay(cast(Any, [state_sample(2), state_sample(3)]))
+    assert session.publishers == {}
+    due = node._delayed[0][0]
+    node._flush_delayed(due - 0.01)
+    assert session.publishers == {}
+    node._flush_delayed(due)
+    assert [tx for d in deliveries(session, 1) for tx, _ in d] == [2, 3]
+    assert len(deliveries(session, 1)) == 1
+    assert not node._delayed
+
+
+def test_loss_drops_each_delivery_independently() -> None:
+    node, session = relay_node([(0.0, 0.0), (0.5, 0.0), (1.0, 0.0)], RadioParams(loss=0.5))
+    for _ in range(400):
+        node._relay(cast(Any, [state_sample(1)]))
+    heard = {rx: sum(len(d) for d in deliveries(session, rx)) for rx in (2, 3)}
+    # Binomial(400, 0.5): within +-60 of 200 with probability > 0.99999.
+    assert all(140 <= n <= 260 for n in heard.values()), heard

@@ -19,6 +19,7 @@ It writes docs/benchmarks.json and docs/benchmarks.md. Linux only (/proc).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import logging
@@ -161,6 +162,8 @@ class Collector:
     raw: list[float] = field(default_factory=list)
     traffic: Counter[str] = field(default_factory=Counter)
     traffic_bytes: Counter[str] = field(default_factory=Counter)
+    radio_states: int = 0
+    """States inside the radio deliveries counted in ``traffic``."""
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def on_diag(self, sample: zenoh.Sample) -> None:
@@ -183,10 +186,15 @@ class Collector:
 
     def on_any(self, sample: zenoh.Sample) -> None:
         kind = _kind(self.keys, str(sample.key_expr))
-        size = len(sample.payload.to_bytes())
+        payload = sample.payload.to_bytes()
+        states = 0
+        if kind == "radio":
+            with contextlib.suppress(msg.MessageError):
+                states = len(msg.decode_radio_delivery(payload))
         with self._lock:
             self.traffic[kind] += 1
-            self.traffic_bytes[kind] += size
+            self.traffic_bytes[kind] += len(payload)
+            self.radio_states += states
 
     def windows(self, role: str, t0: float, t1: float) -> dict[int, list[msg.Diagnostics]]:
         out: dict[int, list[msg.Diagnostics]] = {}
@@ -436,6 +444,7 @@ def realtime_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
                 }
                 for k in sorted(col.traffic)
             },
+            "radio_states": round(col.radio_states / traffic_s),
         },
         "converged": converged,
         "converge_s": round(converge_s, 1) if converge_s is not None else None,

@@ -90,15 +90,19 @@ def render(doc: dict[str, Any]) -> str:
             "## Message cost on the network",
             "",
             f"Every put on the swarm's keys, counted by one more subscriber for {doc['options']['traffic']:g} s"
-            " after the statistics window.",
+            " after the statistics window. The radio batches: a delivery carries every state",
+            "waiting for its receiver when the world's relay takes them (one when it keeps up).",
             "",
-            "| N | messages/s | kB/s | by kind (messages/s) |",
-            "|---|---|---|---|",
+            "| N | messages/s | kB/s | by kind (messages/s) | radio states/s (per delivery) |",
+            "|---|---|---|---|---|",
         ]
         for r in rt:
             t = r["traffic_per_s"]
             kinds = ", ".join(f"{k} {v['messages']}" for k, v in t["by_kind"].items())
-            lines.append(f"| {r['agents']} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} |")
+            states = t.get("radio_states")
+            deliveries = t["by_kind"].get("radio", {}).get("messages", 0)
+            per = f"{states} ({states / deliveries:.2f})" if states is not None and deliveries else "-"
+            lines.append(f"| {r['agents']} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} | {per} |")
     if doc["simulator"]:
         lines += [
             "",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pytest
 
@@ -72,6 +72,29 @@ def test_traffic_kinds() -> None:
     assert bench._kind(k, k.diagnostics("agent", 2)) == "diag"
 
 
+def test_traffic_counts_the_states_inside_radio_deliveries() -> None:
+    k = Keys("s")
+    col = bench.Collector(k)
+
+    class Payload:
+        def __init__(self, data: bytes) -> None:
+            self.data = data
+
+        def to_bytes(self) -> bytes:
+            return self.data
+
+    class Sample:
+        def __init__(self, key: str, data: bytes) -> None:
+            self.key_expr = key
+            self.payload = Payload(data)
+
+    col.on_any(cast(Any, Sample(k.radio_delivery(1), msg.encode_radio_delivery([(2, b"a"), (3, b"b")]))))
+    col.on_any(cast(Any, Sample(k.radio_delivery(2), b"not a delivery")))
+    col.on_any(cast(Any, Sample(k.agent_state(2), msg.encode_radio_delivery([(2, b"a")]))))
+    assert col.traffic["radio"] == 2
+    assert col.radio_states == 2
+
+
 def realtime_result(n: int, late: float, converged: bool) -> dict[str, Any]:
     lat = {"deliveries": 10, "p50_ms": 0.5, "p99_ms": 2.0, "p99_ms_worst_second": 3.0}
     return {
@@ -86,7 +109,8 @@ def realtime_result(n: int, late: float, converged: bool) -> dict[str, Any]:
         "traffic_per_s": {
             "messages": 2400,
             "bytes": 560000,
-            "by_kind": {"state": {"messages": 400, "bytes": 1}},
+            "by_kind": {"state": {"messages": 400, "bytes": 1}, "radio": {"messages": 500, "bytes": 1}},
+            "radio_states": 1000,
         },
         "converged": converged,
         "converge_s": 12.0 if converged else None,
@@ -122,6 +146,7 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     assert "N = 64 did not run: the swarm of 64 did not come up." in text
     assert "**5.0x real time**" in text
     assert "| 4 | 20 | 0.04 | 500.0 |" in text
+    assert "| 1000 (2.00) |" in text
     json.dumps(doc)  # the JSON beside it
 
 

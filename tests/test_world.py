@@ -66,6 +66,20 @@ def test_links_only_between_live_agents() -> None:
     assert not links[1].any()
 
 
+def test_receivers_and_measurements_agree_with_links_and_measurement() -> None:
+    w = World(WorldConfig(agents=9, layout=Layout.RANDOM, seed=3))
+    fly(w, 4, 0.3, CLIMB)
+    w.fail(6)
+    alive = {1, 2, 3, 4, 5, 6, 8, 9}
+    links = w.links(alive)
+    expected = {i + 1: tuple(int(j) + 1 for j in np.nonzero(links[i])[0]) for i in range(9)}
+    assert w.receivers(alive) == expected
+    assert sum(len(r) for r in expected.values()) > 0 and expected[7] == () and expected[6] == ()
+    assert w.measurements(tick=5) == [w.measurement(vid, 5) for vid in w.ids if vid != 6]
+    assert [m.id for m in w.measurements(only={2, 6, 9})] == [2, 9]
+    assert w.measurements()[3].pos[2] > 0.0
+
+
 @pytest.mark.parametrize("layout", list(Layout))
 @pytest.mark.parametrize("n", [1, 3, 4, 6, 16])
 def test_layouts_are_separated(layout: Layout, n: int) -> None:

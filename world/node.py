@@ -31,7 +31,6 @@ import time
 from dataclasses import dataclass
 from enum import Enum
 
-import numpy as np
 import zenoh
 
 from uavswarm.common import messages as msg
@@ -243,11 +242,7 @@ class WorldNode:
 
     def _update_radio(self) -> None:
         with self._lock:
-            alive = set(self._alive)
-            links = self.world.links(alive)
-        self._receivers = {
-            i + 1: tuple(int(j) + 1 for j in np.nonzero(links[i])[0]) for i in range(links.shape[0])
-        }
+            self._receivers = self.world.receivers(set(self._alive))
 
     def _flush_delayed(self, now: float) -> None:
         by_rx: dict[int, list[tuple[int, bytes]]] = {}
@@ -261,14 +256,9 @@ class WorldNode:
         """Every live vehicle's measurement (``only``: those vehicles', for a lockstep resend)."""
         if only is None:
             self._update_radio()
-        w = self.world
         with self._lock:
             # A failed vehicle's radio is dead: its agent hears nothing.
-            ms = [
-                w.measurement(vid, tick)
-                for vid in w.ids
-                if not w.is_failed(vid) and (only is None or vid in only)
-            ]
+            ms = self.world.measurements(tick, only)
         for m in ms:
             self._measured_pubs[m.id].put(msg.encode_vehicle_measurement(m))
 

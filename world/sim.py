@@ -194,6 +194,37 @@ class World:
             tick=tick,
         )
 
+    def measurements(self, tick: int | None = None, only: set[int] | None = None) -> list[VehicleMeasurement]:
+        """Every vehicle whose radio works (``only``: of those ids), as ``measurement`` gives them."""
+        f = self.fleet
+        pos, vel, euler = f.pos.tolist(), f.vel.tolist(), f.euler.tolist()
+        return [
+            VehicleMeasurement(
+                id=vid,
+                t=self.t,
+                pos=(pos[i][0], pos[i][1], pos[i][2]),
+                vel=(vel[i][0], vel[i][1], vel[i][2]),
+                euler=(euler[i][0], euler[i][1], euler[i][2]),
+                status=self.status[i],
+                tick=tick,
+            )
+            for i, vid in enumerate(self.ids)
+            if vid not in self._failed and (only is None or vid in only)
+        ]
+
+    def receivers(self, alive: set[int] | None = None) -> dict[int, tuple[int, ...]]:
+        """For each vehicle id, the ids its radio reaches now (``links`` as lists)."""
+        links = self.links(alive)
+        rows, cols = np.nonzero(links)
+        ends = np.cumsum(np.bincount(rows, minlength=links.shape[0])).tolist()
+        ids = (cols + 1).tolist()
+        start = 0
+        out: dict[int, tuple[int, ...]] = {}
+        for i, end in enumerate(ends):
+            out[i + 1] = tuple(ids[start:end])
+            start = end
+        return out
+
     def radio_up(self, alive: set[int] | None = None) -> np.ndarray:
         """Which radios work: not failed and, when ``alive`` is given, with a live agent."""
         up = np.array([vid not in self._failed for vid in self.ids])

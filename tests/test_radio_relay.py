@@ -149,3 +149,18 @@ def test_loss_drops_each_delivery_independently() -> None:
     heard = {rx: sum(len(d) for d in deliveries(session, rx)) for rx in (2, 3)}
     # Binomial(400, 0.5): within +-60 of 200 with probability > 0.99999.
     assert all(140 <= n <= 260 for n in heard.values()), heard
+
+
+def test_of_a_backlog_only_each_senders_newest_state_is_delivered() -> None:
+    node, session = relay_node([(0.0, 0.0), (0.5, 0.0), (1.0, 0.0)])
+    old, new, other = state_sample(2), state_sample(2, size=40), state_sample(3)
+    node._relay(cast(Any, [old, other, new]))
+    assert deliveries(session, 1) == [[(3, other.payload.data), (2, new.payload.data)]]
+    assert node._superseded == 1
+
+    node, session = relay_node([(0.0, 0.0), (0.5, 0.0)], RadioParams(latency=0.05))
+    node._relay(cast(Any, [state_sample(2)]))
+    node._relay(cast(Any, [new]))
+    node._flush_delayed(node._delayed[-1][0])
+    assert deliveries(session, 1) == [[(2, new.payload.data)]]
+    assert node._superseded == 1

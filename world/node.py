@@ -99,6 +99,8 @@ class WorldNode:
         """States delivered (one per receiver)."""
         self._deliveries = 0
         """Radio messages put (a delivery holds one or more states)."""
+        self._superseded = 0
+        """States not delivered because a newer one from the same sender was waiting with them."""
         self._relaying = False
         self._publishers: dict[int, zenoh.Publisher] = {}
         """Per receiver; used by the relay thread, or with latency by the loop's delayed deliveries."""
@@ -155,10 +157,12 @@ class WorldNode:
 
         The payloads are not decoded here (each receiver validates them, sender
         id against the key included); payloads too large to relay are dropped.
+        Of several states from one sender waiting together (the relay fell
+        behind), only the newest is delivered: an agent keeps only a neighbour's
+        latest state, and a backlog of stale ones would only grow the deliveries.
         """
         radio = self.world.config.radio
-        by_rx: dict[int, list[tuple[int, bytes]]] = {}
-        delayed: list[tuple[int, int, bytes]] = []
+        latest: dict[int, bytes] = {}
         for sample in samples:
             key = str(sample.key_expr)
             try:
@@ -166,14 +170,19 @@ class WorldNode:
             except KeyExprError as exc:
                 self.rejects.reject(key, str(exc))
                 continue
-            receivers = self._receivers.get(tx)
-            if not receivers:
+            if not self._receivers.get(tx):
                 continue
             payload = sample.payload.to_bytes()
             if len(payload) > msg.MAX_RELAYED_STATE:
                 self.rejects.reject(key, f"state of {len(payload)} bytes exceeds {msg.MAX_RELAYED_STATE}")
                 continue
-            for rx in receivers:
+            if latest.pop(tx, None) is not None:
+                self._superseded += 1
+            latest[tx] = payload
+        by_rx: dict[int, list[tuple[int, bytes]]] = {}
+        delayed: list[tuple[int, int, bytes]] = []
+        for tx, payload in latest.items():
+            for rx in self._receivers.get(tx, ()):
                 if delivered(radio, self._rng):
                     if radio.latency > 0.0:
                         delayed.append((rx, tx, payload))
@@ -245,12 +254,16 @@ class WorldNode:
             self._receivers = self.world.receivers(set(self._alive))
 
     def _flush_delayed(self, now: float) -> None:
-        by_rx: dict[int, list[tuple[int, bytes]]] = {}
+        """The delayed deliveries now due, per receiver, the newest state of each sender."""
+        due: dict[int, dict[int, bytes]] = {}
         with self._lock:
             while self._delayed and self._delayed[0][0] <= now:
                 _, _, rx, tx, payload = heapq.heappop(self._delayed)
-                by_rx.setdefault(rx, []).append((tx, payload))
-        self._deliver(by_rx)
+                heard = due.setdefault(rx, {})
+                if heard.pop(tx, None) is not None:
+                    self._superseded += 1
+                heard[tx] = payload
+        self._deliver({rx: list(heard.items()) for rx, heard in due.items()})
 
     def _publish_measurements(self, tick: int | None, only: set[int] | None = None) -> None:
         """Every live vehicle's measurement (``only``: those vehicles', for a lockstep resend)."""
@@ -309,10 +322,12 @@ class WorldNode:
             for sub in subs:
                 sub.undeclare()
         LOG.info(
-            "world stopped at t=%.2f s (%d states relayed in %d radio messages, %d messages dropped)",
+            "world stopped at t=%.2f s (%d states relayed in %d radio messages, %d superseded; "
+            "%d messages dropped)",
             w.t,
             self._relayed,
             self._deliveries,
+            self._superseded,
             self.rejects.total,
         )
         return 0

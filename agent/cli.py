@@ -14,7 +14,7 @@ from uavswarm.common.runtime import install_stop_handlers, setup_logging
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
 from uavswarm.core.constants import RHO_0
 from uavswarm.core.laws import DEFAULT_GAINS, LawName, PhaseLaw
-from uavswarm.core.position_control import LqrWeights
+from uavswarm.core.position_control import LqrWeights, ObserverParams
 from uavswarm.core.repulsion import RepulsionParams
 
 
@@ -100,6 +100,14 @@ def build_parser() -> argparse.ArgumentParser:
         "tolerates radio latency (issue #4); off by default until the law study is rerun with it",
     )
     p.add_argument(
+        "--gust-observer",
+        type=float,
+        default=ObserverParams().time_constant,
+        metavar="TAU",
+        help="time constant of the acceleration-disturbance observer whose estimate the "
+        "position loop feeds forward [s] (0: off, eq. (9) alone; default: %(default)s)",
+    )
+    p.add_argument(
         "--max-tracking-error",
         type=float,
         default=AgentConfig(id=1).max_tracking_error,
@@ -139,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
             ),
             takeoff_altitude=args.takeoff_altitude,
             max_tracking_error=args.max_tracking_error or None,
+            observer=ObserverParams(time_constant=args.gust_observer) if args.gust_observer else None,
         )
         options = NodeOptions(
             rate_hz=args.rate,

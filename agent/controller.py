@@ -15,7 +15,13 @@ from dataclasses import dataclass, field
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, Vec3
 from uavswarm.core.formation import TWO_PI, Formation, map_phase, wrap
 from uavswarm.core.laws import PhaseLaw
-from uavswarm.core.position_control import LqrWeights, PositionController, design_lqr
+from uavswarm.core.position_control import (
+    DisturbanceObserver,
+    LqrWeights,
+    ObserverParams,
+    PositionController,
+    design_lqr,
+)
 from uavswarm.core.repulsion import RepulsionParams, total_force
 
 FROZEN_GAP = 0.5
@@ -81,6 +87,9 @@ class AgentConfig:
     max_tracking_error: float | None = 0.2
     """The LQR sees a horizontal reference at most this far away [m], so a robot far
     from its slot flies to it at a bounded speed (about 0.5 m/s); None: unbounded."""
+    observer: ObserverParams | None = ObserverParams()
+    """Gust rejection: the horizontal acceleration-disturbance observer whose estimate
+    the position loop feeds forward (core/position_control.py); None: eq. (9) alone."""
 
     def __post_init__(self) -> None:
         if self.id < 1:
@@ -142,7 +151,8 @@ class AgentController:
     """d(phi_vi)/dt applied at the last tick [rad/s], published with the phase."""
 
     def __post_init__(self) -> None:
-        self._controller = PositionController(design_lqr(self.config.lqr))
+        observer = None if self.config.observer is None else DisturbanceObserver(self.config.observer)
+        self._controller = PositionController(design_lqr(self.config.lqr), observer=observer)
 
     # Inputs ------------------------------------------------------------------
 
@@ -219,6 +229,7 @@ class AgentController:
                 repulsion=rep,
                 integrate=measurement.airborne and err < self.config.integrate_within,
                 max_error_xy=self.config.max_tracking_error,
+                measured_at=measurement.t if measurement.airborne else None,
             )
         state = AgentState(
             id=self.config.id,

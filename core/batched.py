@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from uavswarm.core.constants import G, VehicleParams
 from uavswarm.core.formation import TWO_PI, Formation, Shape
 from uavswarm.core.laws import MAX_PREDICTION, LawName, PhaseLaw
-from uavswarm.core.position_control import LqrGains
+from uavswarm.core.position_control import LqrGains, ObserverParams
 from uavswarm.core.repulsion import RepulsionParams
 
 Array = NDArray[np.float64]
@@ -133,22 +133,50 @@ def repulsion_forces(
 
 
 def lqr_inputs(
-    gains: LqrGains, vehicle: VehicleParams, err: Array, integral: Array, repulsion: Array
+    gains: LqrGains,
+    vehicle: VehicleParams,
+    err: Array,
+    integral: Array,
+    repulsion: Array,
+    disturbance: Array | None = None,
 ) -> Array:
     """PositionController.update after its integral step, for every robot: eq. (9) + (22).
 
     ``err`` (..., 6) = [pos - ref, vel - ref_vel]; ``integral`` (..., 3) [m s];
-    ``repulsion`` (..., 3) [m/s^2].  Returns U (..., 4) = [phi, theta, psi, T].
+    ``repulsion`` (..., 3) [m/s^2]; ``disturbance`` (..., 2) the observer's
+    estimate [m/s^2], fed forward (None: no observer).  Returns U (..., 4) =
+    [phi, theta, psi, T].
     """
     u = -(err @ gains.k_state.T + integral @ gains.k_int.T)
+    fx, fy = repulsion[..., 0], repulsion[..., 1]
+    if disturbance is not None:
+        fx, fy = fx - disturbance[..., 0], fy - disturbance[..., 1]
     tilt = vehicle.max_tilt
-    roll = np.clip(u[..., 0] - repulsion[..., 1] / G, -tilt, tilt)
-    pitch = np.clip(u[..., 1] + repulsion[..., 0] / G, -tilt, tilt)
+    roll = np.clip(u[..., 0] - fy / G, -tilt, tilt)
+    pitch = np.clip(u[..., 1] + fx / G, -tilt, tilt)
     thrust = (vehicle.hover_thrust + u[..., 3] + vehicle.mass * repulsion[..., 2]) / np.maximum(
         0.5, np.cos(roll) * np.cos(pitch)
     )
     thrust = np.clip(thrust, 0.0, vehicle.max_thrust)
     return np.stack([roll, pitch, np.zeros_like(roll), thrust], axis=-1)
+
+
+def observe_disturbances(
+    params: ObserverParams, estimate: Array, applied: Array, vel_xy: Array, last_vel_xy: Array, h: float
+) -> Array:
+    """DisturbanceObserver.observe for every robot, measurements h [s] apart: the new estimate (..., 2)."""
+    keep = math.exp(-h / params.time_constant)
+    residual = (vel_xy - last_vel_xy) / h - applied
+    return np.asarray(np.clip(residual + (estimate - residual) * keep, -params.limit, params.limit))
+
+
+def lagged_accelerations(
+    params: ObserverParams, applied: Array, roll: Array, pitch: Array, dt: float
+) -> Array:
+    """DisturbanceObserver.command for every robot: the attitude-lag model's acceleration (..., 2)."""
+    keep = math.exp(-dt / params.attitude_lag)
+    target = np.stack([G * np.tan(pitch), -G * np.tan(roll)], axis=-1)
+    return np.asarray(target + (applied - target) * keep)
 
 
 def natural_phases(formation: Formation, xy: Array, fixed_phase: float = math.pi) -> Array:

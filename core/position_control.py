@@ -27,6 +27,31 @@ INTEGRAL_LEAK = 0.5
 """Time constant with which the integral decays while it does not integrate [s]."""
 
 
+@dataclass(frozen=True, slots=True)
+class ObserverParams:
+    """The horizontal acceleration-disturbance observer of ``DisturbanceObserver``.
+
+    Not in the paper: eq. (9)'s integral action removes a constant push, but a
+    gust of 1-3 s is over before the integral has grown, and it moves the vehicle
+    several centimetres off its reference.
+    """
+
+    time_constant: float = 0.1
+    """Low-pass time constant of the estimate [s]: shorter follows gusts more
+    closely, longer passes less measurement noise."""
+    attitude_lag: float = 0.08
+    """Time constant of the first-order model of the onboard attitude loop [s]
+    (2 zeta / omega_n of its PD loop, VehicleParams.attitude_damping/_bandwidth)."""
+    limit: float = 1.5
+    """Bound on each axis of the estimate [m/s^2]."""
+
+    def __post_init__(self) -> None:
+        for name in ("time_constant", "attitude_lag", "limit"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"ObserverParams.{name} must be positive and finite, got {v}")
+
+
 def linear_model(vehicle: VehicleParams = MAMBO) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """A (6x6) and B (6x4) of eq. (6); B_lin rows give eq. (7)."""
     a = np.zeros((6, 6))
@@ -85,6 +110,64 @@ def design_lqr(weights: LqrWeights = LqrWeights(), vehicle: VehicleParams = MAMB
 
 
 @dataclass
+class DisturbanceObserver:
+    """Estimate of the horizontal acceleration the commands do not explain [m/s^2, world x-y].
+
+    d_hat follows, through a first-order low-pass of ``time_constant``, the measured
+    acceleration (the difference of two measured velocities over their time
+    difference) less the acceleration the last commands give: eq. (7)'s
+    x'' = g theta, y'' = -g phi (with tan, as the thrust is raised by 1 / cos to
+    hold the altitude) through a first-order model of the attitude loop.  The
+    position controller subtracts d_hat from its commanded acceleration
+    (disturbance feedforward).  Because the repulsion of eq. (22) is part of the
+    command, it is not mistaken for a disturbance.  Pure code, plain floats.
+    """
+
+    params: ObserverParams = ObserverParams()
+    estimate: tuple[float, float] = (0.0, 0.0)
+    _applied: tuple[float, float] = (0.0, 0.0)
+    """The attitude-lag model's horizontal acceleration [m/s^2]."""
+    _last: tuple[float, float, float] | None = None
+    """(time [s], vx, vy) of the last measurement used."""
+
+    def reset(self) -> None:
+        self.estimate = (0.0, 0.0)
+        self._applied = (0.0, 0.0)
+        self._last = None
+
+    def observe(self, t: float, vel_x: float, vel_y: float) -> tuple[float, float]:
+        """Update from a measured velocity [m/s] at time ``t`` [s]; returns the estimate.
+
+        A measurement no newer than the last one changes nothing.
+        """
+        last = self._last
+        if last is not None and t <= last[0]:
+            return self.estimate
+        self._last = (t, vel_x, vel_y)
+        if last is None:
+            return self.estimate
+        h = t - last[0]
+        keep = math.exp(-h / self.params.time_constant)
+        lim = self.params.limit
+        ex, ey = self.estimate
+        rx = (vel_x - last[1]) / h - self._applied[0]
+        ry = (vel_y - last[2]) / h - self._applied[1]
+        self.estimate = (
+            min(lim, max(-lim, rx + (ex - rx) * keep)),
+            min(lim, max(-lim, ry + (ey - ry) * keep)),
+        )
+        return self.estimate
+
+    def command(self, roll: float, pitch: float, dt: float) -> None:
+        """Record the attitude just commanded [rad], held for dt [s]."""
+        if dt <= 0.0:
+            return
+        keep = math.exp(-dt / self.params.attitude_lag)
+        ax, ay = G * math.tan(pitch), -G * math.tan(roll)
+        self._applied = (ax + (self._applied[0] - ax) * keep, ay + (self._applied[1] - ay) * keep)
+
+
+@dataclass
 class PositionController:
     """Eq. (9) with saturation and anti-windup, one vehicle.
 
@@ -97,6 +180,8 @@ class PositionController:
     vehicle: VehicleParams = MAMBO
     integral_limit: float = INTEGRAL_LIMIT
     """Bound on each integral state [m s], so that a long obstruction cannot wind it up."""
+    observer: DisturbanceObserver | None = None
+    """Gust rejection: its estimate is fed forward (None: eq. (9) alone, as in the paper)."""
     _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     _gain_rows: list[tuple[list[float], list[float]]] = field(init=False)
     """Rows of K_x and K_I as floats: indexing numpy arrays element by element costs
@@ -107,6 +192,8 @@ class PositionController:
 
     def reset(self) -> None:
         self._integral = [0.0, 0.0, 0.0]
+        if self.observer is not None:
+            self.observer.reset()
 
     def update(
         self,
@@ -118,8 +205,14 @@ class PositionController:
         repulsion: tuple[float, float, float] = (0.0, 0.0, 0.0),
         integrate: bool = True,
         max_error_xy: float | None = None,
+        measured_at: float | None = None,
     ) -> tuple[float, float, float, float]:
         """U = U_eq + K(X_ref - X) - K_I z, plus eq. (22), saturated.
+
+        ``measured_at`` [s] is the time of the measurement ``vel``: with an
+        ``observer``, a newer one updates its estimate, which is subtracted from the
+        commanded horizontal acceleration like a repulsion (eq. (22)); None while
+        on the ground, where the contact forces are no wind (the estimate is reset).
 
         ``max_error_xy`` bounds the horizontal position error the gains see [m].
         ``repulsion`` is the repulsive force F_rep_i of eq. (21) [m/s^2]. Its x-y
@@ -175,12 +268,22 @@ class PositionController:
             )
             for ks, ki in self._gain_rows
         ]
-        u[0] += -repulsion[1] / G
-        u[1] += repulsion[0] / G
+        fx, fy = repulsion[0], repulsion[1]
+        obs = self.observer
+        if obs is not None:
+            if measured_at is None:
+                obs.reset()
+            else:
+                dx, dy = obs.observe(measured_at, vel[0], vel[1])
+                fx, fy = fx - dx, fy - dy
+        u[0] += -fy / G
+        u[1] += fx / G
         u[3] += self.vehicle.mass * repulsion[2]
         tilt = self.vehicle.max_tilt
         roll = min(tilt, max(-tilt, u[0]))
         pitch = min(tilt, max(-tilt, u[1]))
+        if obs is not None and measured_at is not None:
+            obs.command(roll, pitch, dt)
         # Tilting loses vertical thrust: divide by cos to keep the altitude.
         thrust = (self.vehicle.hover_thrust + u[3]) / max(0.5, math.cos(roll) * math.cos(pitch))
         thrust = min(self.vehicle.max_thrust, max(0.0, thrust))

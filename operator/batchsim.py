@@ -151,6 +151,10 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
 
     phase = np.zeros((m, n))
     integral = np.zeros((m, n, 3))
+    observer = cfg.observer
+    d_hat = np.zeros((m, n, 2))  # the observer's estimate, its attitude-lag model, the last velocity
+    applied = np.zeros((m, n, 2))
+    last_vel = np.zeros((m, n, 2))
     z_ref = pos[..., 2].copy()
     # What robot i last heard from robot j, packed: [phase, pos (3), vel (3), ref (2),
     # phase rate, send time] (AgentState's phase, pos, vel, ref, phase_rate and t).
@@ -252,7 +256,13 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             np.clip(integral + err[..., 0:3] * dt, -lim, lim),
             integral * math.exp(-dt / INTEGRAL_LEAK),
         )
-        u = batched.lqr_inputs(gains, vehicle, err, integral, rep)
+        if observer is not None:  # PositionController's DisturbanceObserver
+            if k > 0:
+                d_hat = batched.observe_disturbances(observer, d_hat, applied, vel[..., 0:2], last_vel, tick)
+            last_vel = vel[..., 0:2].copy()
+        u = batched.lqr_inputs(gains, vehicle, err, integral, rep, None if observer is None else d_hat)
+        if observer is not None:
+            applied = batched.lagged_accelerations(observer, applied, u[..., 0], u[..., 1], dt)
 
         # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.
         slot = k % ring

@@ -17,6 +17,7 @@ import numpy as np
 from uavswarm.agent.controller import AgentConfig
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.laws import LawName, PhaseLaw
+from uavswarm.core.position_control import ObserverParams
 from uavswarm.operator.batchresult import BatchResult
 from uavswarm.operator.batchsim import BatchSpec, Disturbance, simulate_batch
 from uavswarm.operator.timelines import ScenarioParams, paper_2
@@ -48,6 +49,14 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
         "--predict-phases",
         action="store_true",
         help="the law reads heard phases extrapolated to the present (uav-agent's flag)",
+    )
+    p.add_argument(
+        "--gust-observer",
+        type=float,
+        default=ObserverParams().time_constant,
+        metavar="TAU",
+        help="the position loop's disturbance observer time constant [s] (0: off; uav-agent's "
+        "flag; default: %(default)s)",
     )
     p.add_argument("--radius", type=float, default=0.8, help="R [m] (default: %(default)s)")
     p.add_argument("--alpha", type=float, default=None, help="alpha_F / alpha_S [rad]")
@@ -109,6 +118,11 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
     law = PhaseLaw.named(args.law) if args.law else PhaseLaw()
     if args.predict_phases:
         law = dataclasses.replace(law, predicts=True)
+    _check(
+        args.gust_observer == 0.0 or (math.isfinite(args.gust_observer) and args.gust_observer > 0.0),
+        f"--gust-observer must be 0 or a positive time constant, got {args.gust_observer}",
+    )
+    observer = ObserverParams(time_constant=args.gust_observer) if args.gust_observer else None
     target = (float(args.target[0]), float(args.target[1]))
     if args.scenario == "paper-2":
         alpha_f = math.pi / 4 if args.alpha is None else args.alpha
@@ -143,7 +157,7 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
         duration=duration,
         runs=args.runs,
         seed=args.seed,
-        controller=AgentConfig(id=1, law=law),
+        controller=AgentConfig(id=1, law=law, observer=observer),
         layout=layout,
         rho_comm=args.rho_comm,
         disturbance=gusts,

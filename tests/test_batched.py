@@ -14,7 +14,7 @@ from uavswarm.core.constants import MAMBO
 from uavswarm.core.formation import Formation, Shape, map_phase, natural_phase
 from uavswarm.core.laws import LawName, PhaseLaw, kuramoto_rate, ring_rate
 from uavswarm.core.metrics import adjacent_distances
-from uavswarm.core.position_control import PositionController, design_lqr
+from uavswarm.core.position_control import DisturbanceObserver, ObserverParams, PositionController, design_lqr
 from uavswarm.core.repulsion import RepulsionParams, total_force
 from uavswarm.operator.batchresult import adjacent_distances as batch_adjacent
 
@@ -180,3 +180,43 @@ def test_predicted_phases_equal_predicted(seed: int, law: PhaseLaw) -> None:
     for k in np.ndindex(heard.shape):
         want = law.predicted(float(heard[k]), float(rates[k]), float(ages[k]))
         assert got[k] == pytest.approx(want, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_observer_arrays_equal_disturbance_observer(seed: int) -> None:
+    """observe_disturbances / lagged_accelerations / lqr_inputs(disturbance=...) against
+    PositionController with its DisturbanceObserver, over a few ticks of random inputs."""
+    rng = np.random.default_rng(seed)
+    params = ObserverParams()
+    gains = design_lqr()
+    runs, tick = 3, 0.01
+    scalar = [PositionController(gains, observer=DisturbanceObserver(params)) for _ in range(runs)]
+    estimate, applied, last = np.zeros((runs, 2)), np.zeros((runs, 2)), np.zeros((runs, 2))
+    ref = (0.0, 0.0, 1.0)
+    for k in range(6):
+        pos = rng.uniform(-0.15, 0.15, (runs, 3)) + np.array(ref)
+        vel = rng.normal(0.0, 0.3, (runs, 3))
+        rep = rng.normal(0.0, 0.5, (runs, 3))
+        dt = tick if k else 0.0
+        want = [
+            pc.update(
+                tuple(pos[r]),  # type: ignore[arg-type]
+                tuple(vel[r]),  # type: ignore[arg-type]
+                ref,
+                (0.0, 0.0, 0.0),
+                dt,
+                tuple(rep[r]),  # type: ignore[arg-type]
+                integrate=False,
+                measured_at=k * tick,
+            )
+            for r, pc in enumerate(scalar)
+        ]
+        if k:
+            estimate = batched.observe_disturbances(params, estimate, applied, vel[:, 0:2], last, tick)
+        last = vel[:, 0:2].copy()
+        err = np.concatenate([pos - np.array(ref), vel], axis=-1)
+        got = batched.lqr_inputs(gains, MAMBO, err, np.zeros((runs, 3)), rep, estimate)
+        applied = batched.lagged_accelerations(params, applied, got[:, 0], got[:, 1], dt)
+        for r in range(runs):
+            assert tuple(got[r]) == pytest.approx(want[r], abs=1e-12)
+            assert tuple(estimate[r]) == pytest.approx(scalar[r].observer.estimate, abs=1e-12)  # type: ignore[union-attr]

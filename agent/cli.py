@@ -95,9 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--predict-phases",
-        action="store_true",
-        help="read each heard phase extrapolated to the present (phase + phase_rate * age): "
-        "tolerates radio latency (issue #4); off by default until the law study is rerun with it",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="read each heard phase extrapolated to the present (phase + phase_rate * age), which "
+        "tolerates radio latency (issue #4); default: the law's (on for ring-unrolled, off for the others)",
     )
     p.add_argument(
         "--gust-observer",
@@ -133,8 +134,8 @@ def main(argv: list[str] | None = None) -> int:
         law = PhaseLaw.named(args.law, args.gain)
         if args.reference_speed is not None:
             law = dataclasses.replace(law, max_speed=args.reference_speed or None)
-        if args.predict_phases:
-            law = dataclasses.replace(law, predicts=True)
+        if args.predict_phases is not None:
+            law = dataclasses.replace(law, predicts=args.predict_phases)
         config = AgentConfig(
             id=args.id,
             law=law,

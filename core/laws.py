@@ -17,7 +17,8 @@ Pure functions of their arguments: no clock, no I/O.
   by unrolling it instead of sending the two robots beside pi across the
   formation to opposite ends (findings, section 4).  See docs/formation-laws.md.
   It reads each heard phase as extrapolated to the present by the phase rate
-  its sender applied and the age of the message (``PhaseLaw.predicted``).
+  its sender applied and the age of the message (``PhaseLaw.predicted``); the
+  other three read it as heard.
 """
 
 from __future__ import annotations
@@ -69,10 +70,10 @@ DEFAULT_PREDICTS = {
     # A heard phase is latency seconds old.  Two robots whose phases are within
     # (rate x latency) of each other each see the other on the wrong side and
     # turn back, so the pair locks together instead of separating: read the phase
-    # extrapolated to now.  Opt-in (uav-agent / operator sim --predict-phases) until
-    # docs/formation-laws.md is regenerated with it; measured on 48 disturbed cells
-    # (issue #4's note): worst spread 598 % -> 15 %, calm cells unchanged.
-    LawName.RING_UNROLLED: False,
+    # extrapolated to now.  Over a radio without latency or loss every state is
+    # fresh and the law is unchanged.  Measured on 48 disturbed cells of the study
+    # (20 % loss, 50 ms latency, gusts; 50 seeds): worst spread 598 % -> 15 %.
+    LawName.RING_UNROLLED: True,
 }
 
 MAX_PREDICTION = 0.3
@@ -93,7 +94,7 @@ class PhaseLaw:
     max_speed: float | None = 0.3
     """Bound on the speed of the reference the phase moves [m/s]: |dphi/dt| <= max_speed / R.
     None: unbounded, as in the paper."""
-    predicts: bool = False
+    predicts: bool = True
     """Extrapolate each heard phase to the present (``predicted``); False: use it as heard."""
 
     @classmethod

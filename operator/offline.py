@@ -47,8 +47,10 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     )
     p.add_argument(
         "--predict-phases",
-        action="store_true",
-        help="the law reads heard phases extrapolated to the present (uav-agent's flag)",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="read each heard phase extrapolated to the present (phase + phase_rate * age), which "
+        "tolerates radio latency (issue #4); default: the law's (on for ring-unrolled, off for the others)",
     )
     p.add_argument(
         "--gust-observer",
@@ -116,8 +118,8 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
     _check(0.0 <= args.latency <= 2.0, f"--latency must be in [0, 2] s, got {args.latency}")
     _check(0.0 <= args.gusts <= 5.0, f"--gusts must be in [0, 5] m/s^2, got {args.gusts}")
     law = PhaseLaw.named(args.law) if args.law else PhaseLaw()
-    if args.predict_phases:
-        law = dataclasses.replace(law, predicts=True)
+    if args.predict_phases is not None:
+        law = dataclasses.replace(law, predicts=args.predict_phases)
     _check(
         args.gust_observer == 0.0 or (math.isfinite(args.gust_observer) and args.gust_observer > 0.0),
         f"--gust-observer must be 0 or a positive time constant, got {args.gust_observer}",

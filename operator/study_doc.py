@@ -30,16 +30,18 @@ The virtual-phase laws of `core/laws.py`, selectable with `uav-agent --law NAME`
 `operator up --law NAME` and `operator sim --law NAME`. All use only what an
 agent hears from its radio neighbours; none has a central node.
 
-| name | phase dynamics | fixed node (line / sector) | start phase | reference speed bound |
-|---|---|---|---|---|
-| `paper` | eq. (13) / (15) as printed: harmonics m = 1..floor(\\|N_i*\\|/2) | pi / pi | bearing | none |
-| `paper-self` | the same, harmonics 1..floor((\\|N_i*\\|+1)/2) (the agent counted) | pi / pi | bearing | none |
-| `ring` | toward the midpoint of the nearest node ahead and behind, k (gap_a - gap_b)/2, k = 1 /s | pi / pi | bearing | none |
-| `ring-unrolled` (default) | as `ring`, k = 3 /s | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s |
+| name | phase dynamics | fixed node (line / sector) | start phase | reference speed bound | heard phases |
+|---|---|---|---|---|---|
+| `paper` | eq. (13) / (15) as printed: harmonics m = 1..floor(\\|N_i*\\|/2) | pi / pi | bearing | none | as heard |
+| `paper-self` | the same, harmonics 1..floor((\\|N_i*\\|+1)/2) (the agent counted) | pi / pi | bearing | none | as heard |
+| `ring` | toward the midpoint of the nearest node ahead and behind, k (gap_a - gap_b)/2, k = 1 /s | pi / pi | bearing | none | as heard |
+| `ring-unrolled` (default) | as `ring`, k = 3 /s | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s | extrapolated to the present |
 
 Every law runs with the same position loop and safety layer (agent/controller.py):
 LQR with integral action (eq. 9), the horizontal error the LQR sees bounded to
-0.2 m (a far reference is approached at about 0.5 m/s), and the repulsion of
+0.2 m (a far reference is approached at about 0.5 m/s), an observer of the
+horizontal acceleration the commands do not explain (wind), low-passed over
+0.1 s and fed forward (core/position_control.py, `--gust-observer`), and the repulsion of
 eqs. (18)-(21) with its influence distance shrunk to 0.8 times the spacing the
 robot's formation is forming (the distance from its reference to the nearest
 reference it hears), between 0.25 m and rho_0 = 1 m, so that it is zero in the
@@ -60,6 +62,10 @@ Why the default differs from the paper's law:
 - The reference speed bound: robots that start out of each other's radio range
   see their phases cross (neither hears the other), and unbounded phase dynamics
   sweep references past each other faster than the vehicles follow.
+- Heard phases extrapolated to the present (phase + phase_rate x age, at most
+  0.3 s): over a late radio two robots whose phases are close each see the other
+  on the wrong side and turn back, and the pair locks together. Without latency
+  or loss every heard state is fresh and this changes nothing.
 
 ## How the study flies
 

@@ -17,7 +17,7 @@ from uavswarm.agent.controller import (
 )
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand
 from uavswarm.core.formation import Formation, Shape
-from uavswarm.core.laws import PhaseLaw, ring_rate
+from uavswarm.core.laws import ring_rate
 
 CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
 
@@ -115,9 +115,9 @@ def test_late_joiner_takes_a_free_phase() -> None:
 
 
 def test_heard_phase_is_read_at_the_measurement_time() -> None:
-    """With --predict-phases the law sees a neighbour's phase moved on by its phase_rate
-    over the age of its state."""
-    a = AgentController(AgentConfig(id=1, law=PhaseLaw(predicts=True)))
+    """The default law sees a neighbour's phase moved on by its phase_rate over the age
+    of its state (--predict-phases)."""
+    a = AgentController(AgentConfig(id=1))
     t = fly_to_formation(a)
     a.offer_command(cmd(1))
     a.step(t + 0.01, meas(0.8), {})

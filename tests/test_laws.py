@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import random
 
@@ -138,8 +137,10 @@ def gaps(law: PhaseLaw, formation: Formation, phases: list[float]) -> list[float
 
 
 def test_heard_phase_is_extrapolated_by_its_age() -> None:
-    assert PhaseLaw().predicted(0.5, 0.2, 0.1) == 0.5  # opt-in (--predict-phases)
-    law = PhaseLaw(predicts=True)
+    assert PhaseLaw(predicts=False).predicted(0.5, 0.2, 0.1) == 0.5  # --no-predict-phases
+    law = PhaseLaw()  # the default law predicts
+    assert law.predicts and PhaseLaw.named(LawName.RING_UNROLLED).predicts
+    assert not PhaseLaw.named(LawName.RING).predicts
     assert law.predicted(0.5, 0.2, 0.1) == pytest.approx(0.52)
     assert law.predicted(3.1, 1.0, 0.1) == pytest.approx(wrap(3.2))
     assert law.predicted(0.5, 0.2, -1.0) == 0.5  # a state from the future is taken as is
@@ -152,9 +153,9 @@ def test_latency_locks_two_close_phases_unless_extrapolated() -> None:
     side, turn back, and stay locked together; read at the present they separate."""
     f = Formation(shape=Shape.LINE, radius=0.8, alpha=math.pi / 4)
     start = [0.3, 0.31, 1.5, -2.0]
-    raw = PhaseLaw()
+    raw = PhaseLaw(predicts=False)
     assert min(gaps(raw, f, integrate_delayed(raw, start, f, 10.0, delay=5))) < 0.01
     even = TWO_PI / 5
-    predicting = dataclasses.replace(PhaseLaw(), predicts=True)
+    predicting = PhaseLaw()
     got = gaps(predicting, f, integrate_delayed(predicting, start, f, 10.0, delay=5))
     assert max(abs(g - even) for g in got) < 0.02

@@ -36,13 +36,14 @@ def test_default_law_random_line_keeps_order() -> None:
 
 def test_default_law_random_line_under_latency_locks_unless_predicted() -> None:
     """Disturbed (20 % loss, 50 ms latency, gusts) random lines of N = 8: with the heard
-    phases used as heard (the default today), some flights end with two references
-    locked together (spread 130-420 %); read at the present (--predict-phases), all
-    end near even spacing."""
+    phases used as heard (--no-predict-phases), some flights end with two references
+    locked together (spread 130-420 %); read at the present (the default), all end
+    within 5 %, the gusts rejected by the position loop's disturbance observer."""
     cell = Cell("ring-unrolled", 8, "R=0.8", "random-line", True)
-    assert run_cell(cell, seeds=8)[0]["spread_max"] > 0.5
-    rows = run_cell(cell, seeds=8, law=dataclasses.replace(PhaseLaw(), predicts=True))
-    assert rows[0]["spread_max"] <= 0.1, rows[0]
+    assert run_cell(cell, seeds=8, law=dataclasses.replace(PhaseLaw(), predicts=False))[0]["spread_max"] > 0.5
+    rows = run_cell(cell, seeds=8)
+    assert rows[0]["spread_max"] <= 0.05, rows[0]
+    assert rows[0]["min_distance"] > RHO_C, rows[0]
 
 
 def test_paper_law_as_printed_leaves_even_n_circles_uneven() -> None:

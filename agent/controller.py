@@ -195,7 +195,7 @@ class AgentController:
             if n.state.mode is AgentMode.IN_FORMATION
         ]
         if self.mode is AgentMode.IN_FORMATION and self.phase is None:
-            self._pick_phase(now, measurement, formation_peers)
+            self._pick_phase(now, measurement, formation_peers, neighbours)
         if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
             self._step_phase(dt, measurement, formation_peers)
         ref = self._reference(dt, measurement)
@@ -255,7 +255,13 @@ class AgentController:
         self._join_deadline = now + JOIN_WAIT
         self._hold_xy = None  # hold where the vehicle is while listening
 
-    def _pick_phase(self, now: float, m: Measurement, peers: list[tuple[int, float]]) -> None:
+    def _pick_phase(
+        self,
+        now: float,
+        m: Measurement,
+        peers: list[tuple[int, float]],
+        neighbours: Mapping[int, Neighbour],
+    ) -> None:
         """Choose the phase with which to (re)join: see ``joining_phase``.
 
         Waits up to JOIN_WAIT for the peers in formation to be heard, holding
@@ -269,9 +275,19 @@ class AgentController:
             fixed = self.config.law.fixed_phase(self.command.formation)
             self.phase = joining_phase(self._bearing(m), [p for _, p in peers], fixed)
         else:
-            # The formation starts now, for everyone: the law's initial phase (the
-            # paper's is the bearing from the target; the others do the same).
-            self.phase = wrap(self.config.law.initial_phase(self.command.formation, (m.pos[0], m.pos[1])))
+            # The formation starts now, for everyone: the law's start phase (the
+            # paper's is the bearing from the target), near ties with the hovering
+            # robots it hears broken alike by all of them.
+            hovering = [
+                (i, (n.state.pos[0], n.state.pos[1]))
+                for i, n in neighbours.items()
+                if n.state.mode in (AgentMode.HOVERING, AgentMode.IN_FORMATION)
+            ]
+            self.phase = wrap(
+                self.config.law.start_phase(
+                    self.command.formation, self.config.id, (m.pos[0], m.pos[1]), hovering
+                )
+            )
         self._join_deadline = None
 
     def _advance_mode(self, now: float, m: Measurement) -> None:

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from uavswarm.core.constants import G, VehicleParams
 from uavswarm.core.formation import TWO_PI, Formation, Shape
-from uavswarm.core.laws import MAX_PREDICTION, LawName, PhaseLaw
+from uavswarm.core.laws import MAX_PREDICTION, START_TIE, LawName, PhaseLaw
 from uavswarm.core.position_control import LqrGains, ObserverParams
 from uavswarm.core.repulsion import RepulsionParams
 
@@ -210,3 +210,26 @@ def initial_phases(law: PhaseLaw, formation: Formation, xy: Array) -> Array:
         fixed = law.fixed_phase(formation)
         return natural_phases(formation, xy, math.pi if fixed is None else fixed)
     return np.asarray(np.arctan2(xy[..., 1] - formation.target[1], xy[..., 0] - formation.target[0]))
+
+
+def start_phases(law: PhaseLaw, formation: Formation, xy: Array, hears: Mask) -> Array:
+    """PhaseLaw.start_phase for every robot: xy (..., N, 2), ``hears`` (..., N, N) [i, j]:
+    robot i hears robot j at the start (diagonal False) -> (..., N) [rad]."""
+    phases = initial_phases(law, formation, xy)
+    if law.name is not LawName.RING_UNROLLED:
+        return phases
+    fixed = law.fixed_phase(formation)
+    n = phases.shape[-1]
+    nodes = hears.sum(axis=-1) + 1 + (0 if fixed is None else 1)
+    delta = (math.pi / (2.0 * nodes))[..., None]
+    ref = math.pi if fixed is None else fixed
+    gap = wrap(phases[..., :, None] - phases[..., None, :])
+    ids = np.arange(n)
+    higher = ids[:, None] > ids[None, :]
+    side = np.where(np.abs(gap) > START_TIE, np.sign(gap), np.where(higher, 1.0, -1.0))
+    near = hears & (np.abs(gap) < delta)
+    push = np.where(near, side * (delta - np.abs(gap)) / 2.0, 0.0).sum(axis=-1)
+    psi = wrap(phases - ref + math.pi) + push
+    if fixed is not None:
+        psi = np.clip(psi, -math.pi + START_TIE, math.pi - START_TIE)
+    return wrap(psi + ref - math.pi)

@@ -76,6 +76,9 @@ DEFAULT_PREDICTS = {
     LawName.RING_UNROLLED: True,
 }
 
+START_TIE = 1e-3
+"""Start phases closer than this [rad] count as tied and are ordered by id (``start_phase``)."""
+
 MAX_PREDICTION = 0.3
 """The longest extrapolation of a heard phase [s]; older states count as this old
 (agent/node.py forgets a neighbour unheard for 0.3 s)."""
@@ -139,6 +142,27 @@ class PhaseLaw:
             fixed = self.fixed_phase(formation)
             return natural_phase(formation, xy, math.pi if fixed is None else fixed)
         return math.atan2(xy[1] - formation.target[1], xy[0] - formation.target[0])
+
+    def start_phase(
+        self,
+        formation: Formation,
+        own_id: int,
+        xy: tuple[float, float],
+        peers_xy: Sequence[tuple[int, tuple[float, float]]],
+    ) -> float:
+        """``initial_phase`` with near ties broken, given the hovering peers it hears (id, x-y).
+
+        The default law computes every heard peer's initial phase as the peer does
+        and moves its own away from those nearer than a quarter of the even gap
+        (``separated_start_phase``): two robots at the same point along a line, or
+        on one ray from the target, would otherwise head for one reference.  The
+        paper's laws start from the bearing as printed.
+        """
+        own = self.initial_phase(formation, xy)
+        if self.name is not LawName.RING_UNROLLED or not peers_xy:
+            return own
+        others = [(i, self.initial_phase(formation, p)) for i, p in peers_xy]
+        return separated_start_phase(own_id, own, others, self.fixed_phase(formation))
 
     def fixed_phase(self, formation: Formation) -> float | None:
         """phi_vl of the fixed virtual node, or None for the circle."""
@@ -217,3 +241,34 @@ def ring_rate(
         ahead = min(ahead, forward)
         behind = min(behind, TWO_PI - forward)
     return (ahead - behind) / 2.0
+
+
+def separated_start_phase(
+    own_id: int, own_phase: float, peers: Sequence[tuple[int, float]], fixed_phase: float | None
+) -> float:
+    """A start phase moved away from the heard start phases that nearly tie with it.
+
+    delta is a quarter of the even gap, pi / (2 n) for n virtual nodes (the robots
+    heard, this one and the fixed node).  Each peer phase within delta pushes this
+    one away by half the shortfall, (delta - |gap|) / 2, in the direction of the
+    gap, so that two robots alone end delta apart and keep their order; gaps under
+    START_TIE count as ties, and the robot with the higher id goes ahead (as
+    ``ring_rate`` orders equal phases).  Every robot evaluates this alike from the
+    same positions.  For line and sector the phase stays on its side of the fixed
+    node: it is never pushed past the end of the shape.
+    """
+    if not peers:
+        return own_phase
+    nodes = len(peers) + 1 + (0 if fixed_phase is None else 1)
+    delta = math.pi / (2 * nodes)
+    ref = math.pi if fixed_phase is None else fixed_phase
+    push = 0.0
+    for peer_id, phase in peers:
+        gap = wrap(own_phase - phase)
+        if abs(gap) < delta:
+            side = math.copysign(1.0, gap) if abs(gap) > START_TIE else (1.0 if own_id > peer_id else -1.0)
+            push += side * (delta - abs(gap)) / 2.0
+    psi = wrap(own_phase - ref + math.pi) + push
+    if fixed_phase is not None:
+        psi = min(math.pi - START_TIE, max(-math.pi + START_TIE, psi))
+    return wrap(psi + ref - math.pi)

@@ -212,8 +212,8 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             lam = expected_spacing(formation, n)
             if current == 0:
                 # The formation starts while everyone hovers: each robot's phase is its
-                # bearing from the target (AgentController._pick_phase).
-                phase = batched.initial_phases(law, formation, pos[..., 0:2])
+                # law's start phase among the robots in range (AgentController._pick_phase).
+                phase = batched.start_phases(law, formation, pos[..., 0:2], (xy2 < rho_comm2) & ~eye)
         assert formation is not None
         dt = tick if k > 0 else 0.0
         valid = (now - heard_t <= spec.neighbour_timeout) & ~eye

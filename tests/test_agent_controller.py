@@ -97,11 +97,27 @@ def test_mode_machine_takes_off_hovers_and_enters_formation() -> None:
     a = AgentController(AgentConfig(id=1))
     t = fly_to_formation(a)
     a.offer_command(cmd(1))
-    out = a.step(t + 0.01, meas(0.8), {2: peer(2, 0.0)})
+    opposite = peer(2, 0.0, AgentMode.HOVERING)
+    opposite = Neighbour(state=dataclasses.replace(opposite.state, pos=(-0.5, 0.0, 0.8)), heard_at=0.0)
+    out = a.step(t + 0.01, meas(0.8), {2: opposite})
     assert a.mode is AgentMode.IN_FORMATION
     # The command that starts the formation came while hovering: the bearing, as in the paper.
     assert a.phase is not None and a.phase == pytest.approx(0.0, abs=0.1)
     assert out.u is not None
+
+
+def test_start_phase_tie_with_a_hovering_peer_is_broken_by_id() -> None:
+    """A hovering peer on the same ray from the target has the same bearing: the robot
+    with the lower id starts behind it, a quarter of the even gap apart (pi/4 for two)."""
+    a = AgentController(AgentConfig(id=1))
+    t = fly_to_formation(a)
+    a.offer_command(cmd(1))
+    behind = peer(2, 0.0, AgentMode.HOVERING)
+    behind = Neighbour(state=dataclasses.replace(behind.state, pos=(1.0, 0.0, 0.8)), heard_at=0.0)
+    a.step(t + 0.01, meas(0.8), {2: behind})
+    assert a.phase is not None
+    start = a.phase - 0.01 * a._phase_rate  # before this tick's step of the law
+    assert start == pytest.approx(-math.pi / 8, abs=1e-9)
 
 
 def test_late_joiner_takes_a_free_phase() -> None:

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from uavswarm.core import batched
 from uavswarm.core.constants import MAMBO
-from uavswarm.core.formation import Formation, Shape, map_phase, natural_phase
+from uavswarm.core.formation import Formation, Shape, map_phase, natural_phase, wrap
 from uavswarm.core.laws import LawName, PhaseLaw, kuramoto_rate, ring_rate
 from uavswarm.core.metrics import adjacent_distances
 from uavswarm.core.position_control import DisturbanceObserver, ObserverParams, PositionController, design_lqr
@@ -220,3 +220,23 @@ def test_observer_arrays_equal_disturbance_observer(seed: int) -> None:
         for r in range(runs):
             assert tuple(got[r]) == pytest.approx(want[r], abs=1e-12)
             assert tuple(estimate[r]) == pytest.approx(scalar[r].observer.estimate, abs=1e-12)  # type: ignore[union-attr]
+
+
+@pytest.mark.parametrize("formation", FORMATIONS)
+@pytest.mark.parametrize("seed", range(4))
+def test_start_phases_equal_start_phase(formation: Formation, seed: int) -> None:
+    """Positions on a coarse grid (ties along a line or on a ray), random hearing."""
+    rng = np.random.default_rng(seed)
+    n = 6
+    xy = rng.integers(-3, 4, (5, n, 2)) * 0.3 + np.array(formation.target)
+    hears = rng.random((5, n, n)) < 0.7
+    hears &= ~np.eye(n, dtype=bool)
+    for law in (PhaseLaw(), PhaseLaw.named(LawName.PAPER)):
+        got = batched.start_phases(law, formation, xy, hears)
+        for r in range(5):
+            for i in range(n):
+                peers = [
+                    (j + 1, (float(xy[r, j, 0]), float(xy[r, j, 1]))) for j in range(n) if hears[r, i, j]
+                ]
+                want = law.start_phase(formation, i + 1, (float(xy[r, i, 0]), float(xy[r, i, 1])), peers)
+                assert abs(wrap(float(got[r, i]) - want)) < 1e-9

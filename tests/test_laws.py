@@ -8,7 +8,15 @@ import random
 import pytest
 
 from uavswarm.core.formation import TWO_PI, Formation, Shape, map_phase, wrap
-from uavswarm.core.laws import MAX_PREDICTION, LawName, PhaseLaw, kuramoto_rate, ring_rate
+from uavswarm.core.laws import (
+    MAX_PREDICTION,
+    START_TIE,
+    LawName,
+    PhaseLaw,
+    kuramoto_rate,
+    ring_rate,
+    separated_start_phase,
+)
 from uavswarm.core.metrics import spacing
 
 
@@ -159,3 +167,52 @@ def test_latency_locks_two_close_phases_unless_extrapolated() -> None:
     predicting = PhaseLaw()
     got = gaps(predicting, f, integrate_delayed(predicting, start, f, 10.0, delay=5))
     assert max(abs(g - even) for g in got) < 0.02
+
+
+def test_tied_start_phases_end_a_quarter_gap_apart_higher_id_ahead() -> None:
+    """Two robots at one phase (a circle: n = 2 nodes, delta = pi/4): each moves delta/2."""
+    delta = math.pi / 4
+    assert separated_start_phase(2, 0.5, [(1, 0.5)], None) == pytest.approx(0.5 + delta / 2)
+    assert separated_start_phase(1, 0.5, [(2, 0.5)], None) == pytest.approx(0.5 - delta / 2)
+    # Within START_TIE is a tie too, ordered by id whatever the sign of the gap.
+    assert separated_start_phase(1, 0.5 + START_TIE / 2, [(2, 0.5)], None) < 0.5
+
+
+def test_near_start_phases_keep_their_order_and_far_ones_stay() -> None:
+    delta = math.pi / 4
+    # 0.1 apart, the lower phase has the higher id: the order by phase is kept.
+    lo = separated_start_phase(5, 0.0, [(1, 0.1)], None)
+    hi = separated_start_phase(1, 0.1, [(5, 0.0)], None)
+    assert lo == pytest.approx(-(delta - 0.1) / 2) and hi == pytest.approx(0.1 + (delta - 0.1) / 2)
+    assert hi - lo == pytest.approx(delta)
+    assert separated_start_phase(1, 0.0, [(2, 1.0), (3, -2.0)], None) == 0.0
+    # Across the wrap at pi on a circle.
+    assert separated_start_phase(1, math.pi - 0.01, [(2, -math.pi + 0.01)], None) < math.pi - 0.01
+
+
+def test_start_phase_is_never_pushed_past_the_end_of_a_line() -> None:
+    """A line's phase next to the fixed node stays on its side (no jump to the other end)."""
+    fixed = math.pi
+    ahead = separated_start_phase(2, math.pi - 0.01, [(1, math.pi - 0.02)], fixed)
+    assert wrap(ahead - fixed) == pytest.approx(-START_TIE)
+    behind = separated_start_phase(1, math.pi - 0.02, [(2, math.pi - 0.01)], fixed)
+    assert behind == pytest.approx(math.pi - 0.02 - (math.pi / 6 - 0.01) / 2)
+
+
+def test_start_phase_breaks_the_tie_of_the_paper_block_line() -> None:
+    """The 2 x 2 paper block under a line at pi/4: robots 2 and 3 stand at one point along
+    it; the default law gives them distinct start phases, robot 3 ahead; the paper's law
+    keeps the bearing."""
+    f = Formation(Shape.LINE, 0.8, math.pi / 4)
+    block = {1: (0.075, 0.1), 2: (0.075, 0.55), 3: (0.525, 0.1), 4: (0.525, 0.55)}
+    law = PhaseLaw()
+    start = {
+        i: law.start_phase(f, i, xy, [(j, p) for j, p in block.items() if j != i]) for i, xy in block.items()
+    }
+    plain = {i: law.initial_phase(f, xy) for i, xy in block.items()}
+    assert plain[2] == pytest.approx(plain[3], abs=1e-12)
+    delta = math.pi / (2 * 5)
+    assert start[3] - start[2] >= delta - 1e-9
+    assert sorted(start, key=start.__getitem__) == [1, 2, 3, 4]
+    paper = PhaseLaw.named(LawName.PAPER)
+    assert paper.start_phase(f, 2, block[2], [(3, block[3])]) == paper.initial_phase(f, block[2])

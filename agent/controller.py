@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, Vec3
-from uavswarm.core.formation import TWO_PI, Formation, map_phase, wrap
+from uavswarm.core.formation import TWO_PI, Formation, expected_spacing, map_phase, wrap
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.position_control import (
     DisturbanceObserver,
@@ -202,22 +202,18 @@ class AgentController:
         self._last_ref = ref
         u: tuple[float, float, float, float] | None = None
         if self.mode is not AgentMode.LANDED:
-            spacing = None
+            spacing = lam = None
             if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
-                spacing = min(
-                    (
-                        math.hypot(ref[0] - n.state.ref[0], ref[1] - n.state.ref[1])
-                        for n in neighbours.values()
-                        if n.state.mode is AgentMode.IN_FORMATION
-                    ),
-                    default=None,
-                )
+                refs = [n.state.ref for n in neighbours.values() if n.state.mode is AgentMode.IN_FORMATION]
+                spacing = min((math.hypot(ref[0] - r[0], ref[1] - r[1]) for r in refs), default=None)
+                if refs and self.command is not None:
+                    lam = expected_spacing(self.command.formation, len(refs) + 1)
             rep = total_force(
                 measurement.pos,
                 measurement.vel,
                 ((n.state.pos, n.state.vel) for n in neighbours.values()),
                 self.config.repulsion,
-                self.config.repulsion.influence(spacing),
+                self.config.repulsion.influence(spacing, lam),
             )
             err = math.dist(measurement.pos, ref)
             u = self._controller.update(

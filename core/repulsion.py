@@ -34,13 +34,27 @@ class RepulsionParams:
     repulsion is zero in the evenly spaced formation and does not fight it when
     lambda < rho_0.  None: the paper's fixed rho_0."""
     rho_0_floor: float = 0.25
-    """Smallest influence distance when it follows the spacing [m] (> rho_c)."""
+    """Smallest influence distance when it follows the spacing [m] (> rho_c), lowered
+    to ``spacing_fraction`` x lambda in a formation whose even spacing lambda is
+    tighter than rho_0_floor / spacing_fraction (see ``influence``)."""
 
-    def influence(self, spacing: float | None) -> float:
-        """The influence distance [m] given the spacing being formed (None: not in formation)."""
+    def influence(self, spacing: float | None, formation_spacing: float | None = None) -> float:
+        """The influence distance [m] given the spacing being formed (None: not in formation).
+
+        ``spacing`` is the distance from the robot's reference to the nearest one it
+        hears; ``formation_spacing`` the even spacing lambda of its formation for the
+        robots it hears (eq. (2)).  The floor protects against references that
+        come close during a reconfiguration, but where lambda itself is below
+        rho_0_floor / spacing_fraction (N = 16 in a sector of R = 0.8 m: 0.22 m) a
+        floor of rho_0_floor would hold the evenly spaced neighbours apart and keep
+        the formation from forming, so it is lowered to spacing_fraction x lambda.
+        """
         if self.spacing_fraction is None or spacing is None:
             return self.rho_0
-        return min(self.rho_0, max(self.rho_0_floor, self.spacing_fraction * spacing))
+        floor = self.rho_0_floor
+        if formation_spacing is not None:
+            floor = min(floor, self.spacing_fraction * formation_spacing)
+        return min(self.rho_0, max(floor, self.spacing_fraction * spacing))
 
     def __post_init__(self) -> None:
         for name in ("k_rep", "k_rep_v", "max_accel"):

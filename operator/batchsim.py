@@ -234,11 +234,11 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             # RepulsionParams.influence of the distance to the nearest heard reference.
             dr = ref_xy[..., :, None, :] - heard_ref
             near = np.where(valid, np.sqrt((dr * dr).sum(axis=-1)), np.inf).min(axis=-1)
+            lam_heard = batched.expected_spacings(formation, valid.sum(axis=-1) + 1)
+            floor = np.minimum(repulsion.rho_0_floor, repulsion.spacing_fraction * lam_heard)
             rho_0 = np.where(
                 np.isfinite(near),
-                np.minimum(
-                    repulsion.rho_0, np.maximum(repulsion.rho_0_floor, repulsion.spacing_fraction * near)
-                ),
+                np.minimum(repulsion.rho_0, np.maximum(floor, repulsion.spacing_fraction * near)),
                 repulsion.rho_0,
             )
         rep = batched.repulsion_forces(pos, vel, heard_pos, heard_vel, valid, repulsion, rho_0)

@@ -191,7 +191,7 @@ class Recorder:
         rr.log("plots/adjacent/lambda", rr.Scalars(lam), recording=self.rec)
         for k, d in enumerate(adjacent_distances(f, [(pos[i][0], pos[i][1]) for i in flying])):
             rr.log(f"plots/adjacent/d{k + 1}", rr.Scalars(d), recording=self.rec)
-        radius = self.repulsion.influence(lam)
+        radius = self.repulsion.influence(lam, lam)
         near = [i for i in flying if any(j != i and math.dist(pos[i], pos[j]) < radius for j in flying)]
         circles = [
             [

@@ -149,3 +149,16 @@ def test_ground_holds_a_landed_vehicle() -> None:
     for _ in range(100):
         model.step(state, np.array([[0.0, 0.0, 0.0, 0.5 * MAMBO.hover_thrust]]), 0.002)
     assert state.pos[0, 2] == 0.0 and np.all(state.vel == 0.0)
+
+
+def test_influence_follows_the_spacing_and_its_floor_yields_to_a_tight_formation() -> None:
+    p = RepulsionParams()  # rho_0 = 1, fraction 0.8, floor 0.25
+    assert p.influence(None) == p.rho_0
+    assert p.influence(0.5) == pytest.approx(0.4)
+    assert p.influence(0.1) == pytest.approx(0.25)  # references close in a reconfiguration
+    assert p.influence(0.1, 0.41) == pytest.approx(0.25)  # lambda = 0.41 m: the floor stands
+    # N = 16 in a sector of R = 0.8 m: lambda = 0.22 m, the floor drops to 0.8 lambda, so the
+    # evenly spaced neighbours (0.22 m apart) are outside it.
+    assert p.influence(0.22, 0.22) == pytest.approx(0.176)
+    assert p.influence(0.05, 0.22) == pytest.approx(0.176)
+    assert RepulsionParams(spacing_fraction=None).influence(0.1, 0.22) == p.rho_0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import time
 from collections.abc import Callable
 
 import pytest
@@ -30,6 +31,22 @@ def spaced(formation: Formation, n: int, tol: float = 0.05) -> Callable[[SwarmOb
         return len(flying) == n and spacing(formation, [(p[0], p[1]) for p in flying]).max_error <= tol
 
     return check
+
+
+def held(check: Callable[[SwarmObserver], bool], seconds: float = 1.0) -> Callable[[SwarmObserver], bool]:
+    """``check`` true on every update for ``seconds``: a reconfiguration's transient can
+    pass within tolerance for an instant (the line -> circle below does, at about 4 s)."""
+    since: list[float | None] = [None]
+
+    def held_check(o: SwarmObserver) -> bool:
+        if not check(o):
+            since[0] = None
+            return False
+        if since[0] is None:
+            since[0] = time.monotonic()
+        return time.monotonic() - since[0] >= seconds
+
+    return held_check
 
 
 def test_set_formation_status_and_stop(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
@@ -67,7 +84,7 @@ def test_set_formation_status_and_stop(start_swarm: Callable[..., RunningSwarm],
     epoch_circle = int(r.stdout.split()[1].rstrip(":"))
     assert epoch_circle > epoch_line
     circle = Formation(shape=Shape.CIRCLE, radius=0.7, target=(0.5, -0.3), altitude=1.0)
-    swarm.wait(spaced(circle, 4), 20.0, "even circle about (0.5, -0.3)")
+    swarm.wait(held(spaced(circle, 4)), 20.0, "even circle about (0.5, -0.3), for 1 s")
     swarm.wait(
         lambda o: o.truth is not None and all(abs(v.pos[2] - 1.0) < 0.05 for v in o.truth.truth.vehicles),
         10.0,

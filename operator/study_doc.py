@@ -44,7 +44,8 @@ horizontal acceleration the commands do not explain (wind), low-passed over
 0.1 s and fed forward (core/position_control.py, `--gust-observer`), and the repulsion of
 eqs. (18)-(21) with its influence distance shrunk to 0.8 times the spacing the
 robot's formation is forming (the distance from its reference to the nearest
-reference it hears), between 0.25 m and rho_0 = 1 m, so that it is zero in the
+reference it hears), between 0.25 m (or 0.8 lambda where the formation's lambda
+for the robots it hears is below 0.31 m) and rho_0 = 1 m, so that it is zero in the
 evenly spaced formation.
 
 Why the default differs from the paper's law:

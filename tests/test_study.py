@@ -12,9 +12,11 @@ import sys
 
 import pytest
 
+from uavswarm.agent.controller import AgentConfig
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.laws import PhaseLaw
-from uavswarm.operator.study import Cell, run_cell
+from uavswarm.operator.batchsim import simulate_batch
+from uavswarm.operator.study import Cell, cell_spec, run_cell
 
 
 @pytest.mark.parametrize("n", [3, 4, 5])
@@ -44,6 +46,27 @@ def test_default_law_random_line_under_latency_locks_unless_predicted() -> None:
     rows = run_cell(cell, seeds=8)
     assert rows[0]["spread_max"] <= 0.05, rows[0]
     assert rows[0]["min_distance"] > RHO_C, rows[0]
+
+
+def test_gust_observer_holds_disturbed_sectors_within_5_percent() -> None:
+    """Disturbed random sectors of N = 8 (lambda = 0.41 m; 5 % is 2 cm): with eq. (9)
+    alone the gusts leave the vehicles beyond 5 %; with the observer's feedforward
+    (the default) within 3 %."""
+    cell = Cell("ring-unrolled", 8, "R=0.8", "random-sector", True)
+    spec = dataclasses.replace(cell_spec(cell, 4, seed=8007), controller=AgentConfig(id=1, observer=None))
+    assert simulate_batch(spec).phases[0].spread_mean.max() > 0.05
+    rows = run_cell(cell, seeds=4)
+    assert rows[0]["spread_max"] <= 0.03, rows[0]
+    assert rows[0]["min_distance"] > RHO_C, rows[0]
+
+
+def test_tight_sector_forms_once_the_repulsion_floor_yields() -> None:
+    """N = 16 in a sector of R = 0.8 m: lambda = 0.22 m, below the repulsion's floor of
+    0.25 m; with the floor lowered to 0.8 lambda the sector forms (it ended at 53-63 %
+    with the fixed floor). Its closest approaches stay below rho_c (README)."""
+    rows = run_cell(Cell("ring-unrolled", 16, "R=0.8", "transitions", False), seeds=2)
+    assert rows[2]["shape"] == "sector"
+    assert rows[2]["spread_max"] <= 0.02, rows[2]
 
 
 def test_paper_law_as_printed_leaves_even_n_circles_uneven() -> None:

@@ -14,7 +14,7 @@ from uavswarm.common.runtime import install_stop_handlers, setup_logging
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
 from uavswarm.core.constants import RHO_0
 from uavswarm.core.laws import DEFAULT_GAINS, LawName, PhaseLaw
-from uavswarm.core.position_control import LqrWeights
+from uavswarm.core.position_control import LqrWeights, ObserverParams
 from uavswarm.core.repulsion import RepulsionParams
 
 
@@ -95,9 +95,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--predict-phases",
-        action="store_true",
-        help="read each heard phase extrapolated to the present (phase + phase_rate * age): "
-        "tolerates radio latency (issue #4); off by default until the law study is rerun with it",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="read each heard phase extrapolated to the present (phase + phase_rate * age), which "
+        "tolerates radio latency (issue #4); default: the law's (on for ring-unrolled, off for the others)",
+    )
+    p.add_argument(
+        "--gust-observer",
+        type=float,
+        default=ObserverParams().time_constant,
+        metavar="TAU",
+        help="time constant of the acceleration-disturbance observer whose estimate the "
+        "position loop feeds forward [s] (0: off, eq. (9) alone; default: %(default)s)",
     )
     p.add_argument(
         "--max-tracking-error",
@@ -125,8 +134,8 @@ def main(argv: list[str] | None = None) -> int:
         law = PhaseLaw.named(args.law, args.gain)
         if args.reference_speed is not None:
             law = dataclasses.replace(law, max_speed=args.reference_speed or None)
-        if args.predict_phases:
-            law = dataclasses.replace(law, predicts=True)
+        if args.predict_phases is not None:
+            law = dataclasses.replace(law, predicts=args.predict_phases)
         config = AgentConfig(
             id=args.id,
             law=law,
@@ -139,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
             ),
             takeoff_altitude=args.takeoff_altitude,
             max_tracking_error=args.max_tracking_error or None,
+            observer=ObserverParams(time_constant=args.gust_observer) if args.gust_observer else None,
         )
         options = NodeOptions(
             rate_hz=args.rate,

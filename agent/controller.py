@@ -13,9 +13,15 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from uavswarm.common.messages import AgentMode, AgentState, FormationCommand, Vec3
-from uavswarm.core.formation import TWO_PI, Formation, map_phase, wrap
+from uavswarm.core.formation import TWO_PI, Formation, expected_spacing, map_phase, wrap
 from uavswarm.core.laws import PhaseLaw
-from uavswarm.core.position_control import LqrWeights, PositionController, design_lqr
+from uavswarm.core.position_control import (
+    DisturbanceObserver,
+    LqrWeights,
+    ObserverParams,
+    PositionController,
+    design_lqr,
+)
 from uavswarm.core.repulsion import RepulsionParams, total_force
 
 FROZEN_GAP = 0.5
@@ -81,6 +87,9 @@ class AgentConfig:
     max_tracking_error: float | None = 0.2
     """The LQR sees a horizontal reference at most this far away [m], so a robot far
     from its slot flies to it at a bounded speed (about 0.5 m/s); None: unbounded."""
+    observer: ObserverParams | None = ObserverParams()
+    """Gust rejection: the horizontal acceleration-disturbance observer whose estimate
+    the position loop feeds forward (core/position_control.py); None: eq. (9) alone."""
 
     def __post_init__(self) -> None:
         if self.id < 1:
@@ -142,7 +151,8 @@ class AgentController:
     """d(phi_vi)/dt applied at the last tick [rad/s], published with the phase."""
 
     def __post_init__(self) -> None:
-        self._controller = PositionController(design_lqr(self.config.lqr))
+        observer = None if self.config.observer is None else DisturbanceObserver(self.config.observer)
+        self._controller = PositionController(design_lqr(self.config.lqr), observer=observer)
 
     # Inputs ------------------------------------------------------------------
 
@@ -185,29 +195,25 @@ class AgentController:
             if n.state.mode is AgentMode.IN_FORMATION
         ]
         if self.mode is AgentMode.IN_FORMATION and self.phase is None:
-            self._pick_phase(now, measurement, formation_peers)
+            self._pick_phase(now, measurement, formation_peers, neighbours)
         if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
             self._step_phase(dt, measurement, formation_peers)
         ref = self._reference(dt, measurement)
         self._last_ref = ref
         u: tuple[float, float, float, float] | None = None
         if self.mode is not AgentMode.LANDED:
-            spacing = None
+            spacing = lam = None
             if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
-                spacing = min(
-                    (
-                        math.hypot(ref[0] - n.state.ref[0], ref[1] - n.state.ref[1])
-                        for n in neighbours.values()
-                        if n.state.mode is AgentMode.IN_FORMATION
-                    ),
-                    default=None,
-                )
+                refs = [n.state.ref for n in neighbours.values() if n.state.mode is AgentMode.IN_FORMATION]
+                spacing = min((math.hypot(ref[0] - r[0], ref[1] - r[1]) for r in refs), default=None)
+                if refs and self.command is not None:
+                    lam = expected_spacing(self.command.formation, len(refs) + 1)
             rep = total_force(
                 measurement.pos,
                 measurement.vel,
                 ((n.state.pos, n.state.vel) for n in neighbours.values()),
                 self.config.repulsion,
-                self.config.repulsion.influence(spacing),
+                self.config.repulsion.influence(spacing, lam),
             )
             err = math.dist(measurement.pos, ref)
             u = self._controller.update(
@@ -219,6 +225,7 @@ class AgentController:
                 repulsion=rep,
                 integrate=measurement.airborne and err < self.config.integrate_within,
                 max_error_xy=self.config.max_tracking_error,
+                measured_at=measurement.t if measurement.airborne else None,
             )
         state = AgentState(
             id=self.config.id,
@@ -244,7 +251,13 @@ class AgentController:
         self._join_deadline = now + JOIN_WAIT
         self._hold_xy = None  # hold where the vehicle is while listening
 
-    def _pick_phase(self, now: float, m: Measurement, peers: list[tuple[int, float]]) -> None:
+    def _pick_phase(
+        self,
+        now: float,
+        m: Measurement,
+        peers: list[tuple[int, float]],
+        neighbours: Mapping[int, Neighbour],
+    ) -> None:
         """Choose the phase with which to (re)join: see ``joining_phase``.
 
         Waits up to JOIN_WAIT for the peers in formation to be heard, holding
@@ -258,9 +271,19 @@ class AgentController:
             fixed = self.config.law.fixed_phase(self.command.formation)
             self.phase = joining_phase(self._bearing(m), [p for _, p in peers], fixed)
         else:
-            # The formation starts now, for everyone: the law's initial phase (the
-            # paper's is the bearing from the target; the others do the same).
-            self.phase = wrap(self.config.law.initial_phase(self.command.formation, (m.pos[0], m.pos[1])))
+            # The formation starts now, for everyone: the law's start phase (the
+            # paper's is the bearing from the target), near ties with the hovering
+            # robots it hears broken alike by all of them.
+            hovering = [
+                (i, (n.state.pos[0], n.state.pos[1]))
+                for i, n in neighbours.items()
+                if n.state.mode in (AgentMode.HOVERING, AgentMode.IN_FORMATION)
+            ]
+            self.phase = wrap(
+                self.config.law.start_phase(
+                    self.command.formation, self.config.id, (m.pos[0], m.pos[1]), hovering
+                )
+            )
         self._join_deadline = None
 
     def _advance_mode(self, now: float, m: Measurement) -> None:

@@ -151,6 +151,10 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
 
     phase = np.zeros((m, n))
     integral = np.zeros((m, n, 3))
+    observer = cfg.observer
+    d_hat = np.zeros((m, n, 2))  # the observer's estimate, its attitude-lag model, the last velocity
+    applied = np.zeros((m, n, 2))
+    last_vel = np.zeros((m, n, 2))
     z_ref = pos[..., 2].copy()
     # What robot i last heard from robot j, packed: [phase, pos (3), vel (3), ref (2),
     # phase rate, send time] (AgentState's phase, pos, vel, ref, phase_rate and t).
@@ -208,8 +212,8 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             lam = expected_spacing(formation, n)
             if current == 0:
                 # The formation starts while everyone hovers: each robot's phase is its
-                # bearing from the target (AgentController._pick_phase).
-                phase = batched.initial_phases(law, formation, pos[..., 0:2])
+                # law's start phase among the robots in range (AgentController._pick_phase).
+                phase = batched.start_phases(law, formation, pos[..., 0:2], (xy2 < rho_comm2) & ~eye)
         assert formation is not None
         dt = tick if k > 0 else 0.0
         valid = (now - heard_t <= spec.neighbour_timeout) & ~eye
@@ -230,11 +234,11 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             # RepulsionParams.influence of the distance to the nearest heard reference.
             dr = ref_xy[..., :, None, :] - heard_ref
             near = np.where(valid, np.sqrt((dr * dr).sum(axis=-1)), np.inf).min(axis=-1)
+            lam_heard = batched.expected_spacings(formation, valid.sum(axis=-1) + 1)
+            floor = np.minimum(repulsion.rho_0_floor, repulsion.spacing_fraction * lam_heard)
             rho_0 = np.where(
                 np.isfinite(near),
-                np.minimum(
-                    repulsion.rho_0, np.maximum(repulsion.rho_0_floor, repulsion.spacing_fraction * near)
-                ),
+                np.minimum(repulsion.rho_0, np.maximum(floor, repulsion.spacing_fraction * near)),
                 repulsion.rho_0,
             )
         rep = batched.repulsion_forces(pos, vel, heard_pos, heard_vel, valid, repulsion, rho_0)
@@ -252,7 +256,13 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             np.clip(integral + err[..., 0:3] * dt, -lim, lim),
             integral * math.exp(-dt / INTEGRAL_LEAK),
         )
-        u = batched.lqr_inputs(gains, vehicle, err, integral, rep)
+        if observer is not None:  # PositionController's DisturbanceObserver
+            if k > 0:
+                d_hat = batched.observe_disturbances(observer, d_hat, applied, vel[..., 0:2], last_vel, tick)
+            last_vel = vel[..., 0:2].copy()
+        u = batched.lqr_inputs(gains, vehicle, err, integral, rep, None if observer is None else d_hat)
+        if observer is not None:
+            applied = batched.lagged_accelerations(observer, applied, u[..., 0], u[..., 1], dt)
 
         # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.
         slot = k % ring

@@ -17,6 +17,7 @@ import numpy as np
 from uavswarm.agent.controller import AgentConfig
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.laws import LawName, PhaseLaw
+from uavswarm.core.position_control import ObserverParams
 from uavswarm.operator.batchresult import BatchResult
 from uavswarm.operator.batchsim import BatchSpec, Disturbance, simulate_batch
 from uavswarm.operator.timelines import ScenarioParams, paper_2
@@ -46,8 +47,18 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     )
     p.add_argument(
         "--predict-phases",
-        action="store_true",
-        help="the law reads heard phases extrapolated to the present (uav-agent's flag)",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="read each heard phase extrapolated to the present (phase + phase_rate * age), which "
+        "tolerates radio latency (issue #4); default: the law's (on for ring-unrolled, off for the others)",
+    )
+    p.add_argument(
+        "--gust-observer",
+        type=float,
+        default=ObserverParams().time_constant,
+        metavar="TAU",
+        help="the position loop's disturbance observer time constant [s] (0: off; uav-agent's "
+        "flag; default: %(default)s)",
     )
     p.add_argument("--radius", type=float, default=0.8, help="R [m] (default: %(default)s)")
     p.add_argument("--alpha", type=float, default=None, help="alpha_F / alpha_S [rad]")
@@ -107,8 +118,13 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
     _check(0.0 <= args.latency <= 2.0, f"--latency must be in [0, 2] s, got {args.latency}")
     _check(0.0 <= args.gusts <= 5.0, f"--gusts must be in [0, 5] m/s^2, got {args.gusts}")
     law = PhaseLaw.named(args.law) if args.law else PhaseLaw()
-    if args.predict_phases:
-        law = dataclasses.replace(law, predicts=True)
+    if args.predict_phases is not None:
+        law = dataclasses.replace(law, predicts=args.predict_phases)
+    _check(
+        args.gust_observer == 0.0 or (math.isfinite(args.gust_observer) and args.gust_observer > 0.0),
+        f"--gust-observer must be 0 or a positive time constant, got {args.gust_observer}",
+    )
+    observer = ObserverParams(time_constant=args.gust_observer) if args.gust_observer else None
     target = (float(args.target[0]), float(args.target[1]))
     if args.scenario == "paper-2":
         alpha_f = math.pi / 4 if args.alpha is None else args.alpha
@@ -143,7 +159,7 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
         duration=duration,
         runs=args.runs,
         seed=args.seed,
-        controller=AgentConfig(id=1, law=law),
+        controller=AgentConfig(id=1, law=law, observer=observer),
         layout=layout,
         rho_comm=args.rho_comm,
         disturbance=gusts,

@@ -65,6 +65,18 @@ def rotation_matrices(euler: Array) -> Array:
     return r
 
 
+@dataclass(frozen=True, slots=True)
+class HeldCommand:
+    """A command U as the vehicles apply it, clipped to their limits (``QuadrotorModel.hold``)."""
+
+    attitude: Array
+    """Commanded [phi, theta, psi] [rad], roll and pitch within the tilt limit, shape (n, 3)."""
+    thrust: Array
+    """Total thrust T within [0, max_thrust] [N], shape (n,)."""
+    accel_dt: Array
+    """T dt / m: the thrust's velocity change over one step [m/s], shape (n,)."""
+
+
 class QuadrotorModel:
     """Eq. (5a)-(5d) with an onboard attitude loop, integrated by semi-implicit Euler."""
 
@@ -82,27 +94,40 @@ class QuadrotorModel:
         self._p1 = np.array([1, 2, 0])
         self._p2 = np.array([2, 0, 1])
 
+    def hold(self, commands: Array, dt: float) -> HeldCommand:
+        """``commands`` (n, 4) = U per vehicle as the vehicles apply them over steps of dt [s]."""
+        v = self.vehicle
+        attitude = np.minimum(commands[:, 0:3], self._att_max)
+        np.maximum(attitude, self._att_min, out=attitude)
+        thrust = np.minimum(np.maximum(commands[:, 3], 0.0), v.max_thrust)
+        return HeldCommand(attitude=attitude, thrust=thrust, accel_dt=thrust * (dt / v.mass))
+
     def step(
         self, state: FleetState, commands: Array, dt: float, accel_disturbance: Array | None = None
     ) -> None:
         """Advance ``state`` in place by dt [s] under ``commands`` (n, 4) = U per vehicle.
 
         ``accel_disturbance`` (n, 3) [m/s^2] adds external forces per unit mass (wind).
+        """
+        self.step_held(state, self.hold(commands, dt), dt, accel_disturbance)
+
+    def step_held(
+        self, state: FleetState, held: HeldCommand, dt: float, accel_disturbance: Array | None = None
+    ) -> None:
+        """``step`` under a command from ``hold(commands, dt)``: the same command held over
+        several steps (the physics substeps of one control tick) is clipped only once.
+
         Written for few numpy calls (each costs ~1 us whatever the size): the world
         and the in-process simulator spend most of their time here.
         """
         v = self.vehicle
-        tilt = v.max_tilt
-        cmd_att = np.minimum(commands[:, 0:3], self._att_max)
-        np.maximum(cmd_att, self._att_min, out=cmd_att)
-        thrust = np.minimum(np.maximum(commands[:, 3], 0.0), v.max_thrust)
-        del tilt
+        cmd_att, thrust = held.attitude, held.thrust
 
         # Onboard attitude loop: PD on the Euler angles, torques Gamma = J (kp e - kd Omega).
         euler, w = state.euler, state.rates
         att_err = cmd_att - euler
         yaw_err = att_err[:, 2]
-        yaw_err -= self._two_pi * np.round(yaw_err * self._inv_two_pi)
+        yaw_err -= self._two_pi * np.rint(yaw_err * self._inv_two_pi)
         # Eq. (5d): J Omega' = -Omega x J Omega + Gamma, divided through by J.
         jw = w * self._j
         gyro = w[:, self._p1] * jw[:, self._p2]
@@ -132,7 +157,7 @@ class QuadrotorModel:
         c = np.cos(euler)
         sf, st, sp = s[:, 0], s[:, 1], s[:, 2]
         cf, ct, cp = c[:, 0], c[:, 1], c[:, 2]
-        a = thrust * (dt / v.mass)
+        a = held.accel_dt
         cfst = cf * st
         dv = np.empty_like(state.vel)
         dv[:, 0] = (cfst * cp + sf * sp) * a

@@ -10,7 +10,9 @@ tests/test_batched.py checks, on random inputs, that the two agree to rounding.
 
 Shapes: ``own`` (..., N) is one value per robot; ``heard`` (..., N, N) holds in
 [..., i, j] what robot i last heard from robot j, valid where ``valid`` is True
-(the diagonal must be False).  Pure code: no clock, no I/O.
+(the diagonal must be False).  ``heard`` may also be (..., N, K): K slots per
+robot (the simulator's neighbour table at large N), ring_rates then told whose
+each slot is.  Pure code: no clock, no I/O.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from uavswarm.core.repulsion import RepulsionParams
 
 Array = NDArray[np.float64]
 Mask = NDArray[np.bool_]
+Index = NDArray[np.intp]
 
 
 def wrap(angle: Array) -> Array:
@@ -37,16 +40,21 @@ def wrap(angle: Array) -> Array:
     return np.asarray(a - math.pi)
 
 
-def ring_rates(own: Array, heard: Array, valid: Mask, fixed_phase: float | None) -> Array:
+def ring_rates(
+    own: Array, heard: Array, valid: Mask, fixed_phase: float | None, *, heard_ids: Index | None = None
+) -> Array:
     """core.laws.ring_rate for every robot: (gap ahead - gap behind) / 2, gain 1.
 
-    Robot ids are the 1-based indices along the last axis; ties of equal phase
-    are ordered by id, the fixed node counting as the largest id.
+    Robot ids are the 1-based indices along the last axis of ``own``, and of
+    ``heard`` unless ``heard_ids`` (0-based, shaped like ``heard``) says whose each
+    heard phase is; ties of equal phase are ordered by id, the fixed node counting
+    as the largest id.
     """
     n = own.shape[-1]
     forward = np.mod(heard - own[..., :, None], TWO_PI)
     ids = np.arange(n)
-    lower = ids[None, :] < ids[:, None]  # [i, j]: j has the lower id
+    # [i, j]: the robot heard in j has a lower id than i.
+    lower = ids[None, :] < ids[:, None] if heard_ids is None else heard_ids < ids[:, None]
     forward = np.where((forward == 0.0) & lower, TWO_PI, forward)
     ahead = np.where(valid, forward, TWO_PI).min(axis=-1)
     behind = np.where(valid, TWO_PI - forward, TWO_PI).min(axis=-1)
@@ -75,12 +83,20 @@ def kuramoto_rates(
     return np.asarray(np.where(count > 0, total / np.maximum(count, 1), 0.0))
 
 
-def phase_rates(law: PhaseLaw, own: Array, heard: Array, valid: Mask, fixed_phase: float | None) -> Array:
-    """PhaseLaw.rate for every robot [rad/s]."""
+def phase_rates(
+    law: PhaseLaw,
+    own: Array,
+    heard: Array,
+    valid: Mask,
+    fixed_phase: float | None,
+    *,
+    heard_ids: Index | None = None,
+) -> Array:
+    """PhaseLaw.rate for every robot [rad/s]; ``heard_ids`` as in ``ring_rates``."""
     if law.name in (LawName.PAPER, LawName.PAPER_SELF):
         rates = kuramoto_rates(own, heard, valid, fixed_phase, count_self=law.name is LawName.PAPER_SELF)
     else:
-        rates = ring_rates(own, heard, valid, fixed_phase)
+        rates = ring_rates(own, heard, valid, fixed_phase, heard_ids=heard_ids)
     return np.asarray(law.gain * rates)
 
 
@@ -102,7 +118,10 @@ def map_phases(formation: Formation, phases: Array, fixed_phase: float = math.pi
             ang, rad = np.full_like(phases, formation.alpha), formation.radius * psi
         else:
             ang, rad = psi * formation.alpha / TWO_PI, np.full_like(phases, formation.radius)
-    return np.stack([tx + rad * np.cos(ang), ty + rad * np.sin(ang)], axis=-1)
+    out = np.empty((*phases.shape, 2))
+    out[..., 0] = tx + rad * np.cos(ang)
+    out[..., 1] = ty + rad * np.sin(ang)
+    return out
 
 
 def repulsion_forces(
@@ -142,13 +161,19 @@ def lqr_inputs(
     """
     u = -(err @ gains.k_state.T + integral @ gains.k_int.T)
     tilt = vehicle.max_tilt
-    roll = np.clip(u[..., 0] - repulsion[..., 1] / G, -tilt, tilt)
-    pitch = np.clip(u[..., 1] + repulsion[..., 0] / G, -tilt, tilt)
-    thrust = (vehicle.hover_thrust + u[..., 3] + vehicle.mass * repulsion[..., 2]) / np.maximum(
-        0.5, np.cos(roll) * np.cos(pitch)
+    # np.minimum(np.maximum(...)) is np.clip, without its Python-level overhead.
+    out = np.empty(u.shape)
+    roll, pitch, thrust = out[..., 0], out[..., 1], out[..., 3]
+    np.minimum(np.maximum(u[..., 0] - repulsion[..., 1] / G, -tilt), tilt, out=roll)
+    np.minimum(np.maximum(u[..., 1] + repulsion[..., 0] / G, -tilt), tilt, out=pitch)
+    np.divide(
+        vehicle.hover_thrust + u[..., 3] + vehicle.mass * repulsion[..., 2],
+        np.maximum(0.5, np.cos(roll) * np.cos(pitch)),
+        out=thrust,
     )
-    thrust = np.clip(thrust, 0.0, vehicle.max_thrust)
-    return np.stack([roll, pitch, np.zeros_like(roll), thrust], axis=-1)
+    np.minimum(np.maximum(thrust, 0.0), vehicle.max_thrust, out=thrust)
+    out[..., 2] = 0.0
+    return out
 
 
 def natural_phases(formation: Formation, xy: Array, fixed_phase: float = math.pi) -> Array:

@@ -31,6 +31,7 @@ from uavswarm.core.dynamics import FleetState, QuadrotorModel
 from uavswarm.core.formation import Formation, expected_spacing
 from uavswarm.core.position_control import INTEGRAL_LEAK, INTEGRAL_LIMIT, design_lqr
 from uavswarm.operator.batchresult import BatchResult, PhaseResult, adjacent_distances, pair_distances2
+from uavswarm.operator.neighbours import NeighbourTable
 from uavswarm.world.sim import Layout, initial_positions
 
 Array = NDArray[np.float64]
@@ -155,20 +156,15 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     # What robot i last heard from robot j, packed: [phase, pos (3), vel (3), ref (2),
     # phase rate, send time] (AgentState's phase, pos, vel, ref, phase_rate and t).
     heard = np.zeros((m, n, n, 11))
-    heard_phase, heard_pos, heard_vel, heard_ref, heard_rate, heard_sent = (
-        heard[..., 0],
-        heard[..., 1:4],
-        heard[..., 4:7],
-        heard[..., 7:9],
-        heard[..., 9],
-        heard[..., 10],
-    )
     heard_t = np.full((m, n, n), -np.inf)
+    heard_flat = heard.reshape(m * n * n, 11)
+    heard_t_flat = heard_t.reshape(m * n * n)
     # Published states waiting out the radio's latency: a ring of delay_ticks + 1 slots.
     ring = delay_ticks + 1
     pub = np.zeros((ring, m, n, 11))
     pub_ok = np.zeros(ring, dtype=bool)
     eye = np.eye(n, dtype=bool)
+    not_eye = ~eye
 
     gust = np.zeros((m * n, 3))
     gust_left = np.zeros(m * n)
@@ -182,6 +178,7 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     phase_min = [np.full(m, np.inf) for _ in spec.timeline]
     run_min = np.full(m, np.inf)
     violated = np.zeros((m, n, n), dtype=bool)
+    violated_flat = violated.reshape(m * n * n)
     triu = np.triu(np.ones((n, n), dtype=bool), 1)
     phase_final: list[Array] = [np.zeros((m, max(1, n - 1)))] * len(spec.timeline)
     phase_mean: list[Array] = [np.zeros((m, max(1, n - 1)))] * len(spec.timeline)
@@ -194,11 +191,38 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     rec_ref: list[Array] = []
     rec_phase: list[Array] = []
     rho_comm2 = spec.rho_comm**2
-    xy2, _ = pair_distances2(pos)
+    rho_c2 = RHO_C**2
+    leak = math.exp(-tick / INTEGRAL_LEAK)
+    lim = INTEGRAL_LIMIT
+    table = NeighbourTable(m, n, spec.rho_comm, spec.neighbour_timeout)
+    table.build(pos[..., 0:2], heard_t, 0.0)
+    pos_flat = fleet.pos
+    err = np.empty((m, n, 6))
+
+    def measure() -> tuple[Array, Array, Array]:
+        """Squared X-Y and 3-D distances over the table's pairs [m^2] and each run's
+        smallest 3-D distance [m] (all pairs' where the table cannot tell)."""
+        if table.dense:
+            xy2, d2 = pair_distances2(pos)
+            return xy2, d2, np.sqrt(d2.min(axis=(1, 2)))
+        d = pos[:, :, None, :] - pos_flat[table.sender]
+        d *= d
+        xy2 = d[..., 0] + d[..., 1]
+        xy2[table.pad] = np.inf
+        d2 = xy2 + d[..., 2]
+        closest = np.sqrt(d2.min(axis=(1, 2)))
+        # Outside the table every pair is at least rho_comm apart in X-Y: a closest pair
+        # in the table beyond rho_comm may not be the closest of all.
+        for r in np.nonzero(closest >= spec.rho_comm)[0]:
+            closest[r] = np.sqrt(pair_distances2(pos[r : r + 1])[1].min())
+        return xy2, d2, closest
+
+    xy2, _, _ = measure()
     current = -1
     formation: Formation | None = None
     fixed: float | None = None
     lam = 0.0
+    limit = math.inf
     for k in range(ticks):
         now = k * tick
         while current + 1 < len(command_ticks) and command_ticks[current + 1] <= k:
@@ -206,29 +230,38 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             formation = spec.timeline[current][1]
             fixed = law.fixed_phase(formation)
             lam = expected_spacing(formation, n)
+            limit = law.max_rate(formation)
             if current == 0:
                 # The formation starts while everyone hovers: each robot's phase is its
                 # bearing from the target (AgentController._pick_phase).
                 phase = batched.initial_phases(law, formation, pos[..., 0:2])
         assert formation is not None
         dt = tick if k > 0 else 0.0
-        valid = (now - heard_t <= spec.neighbour_timeout) & ~eye
+        if table.dense:
+            valid = (now - heard_t <= spec.neighbour_timeout) & not_eye
+            seen_state = heard
+            ids = None
+        else:
+            valid = now - heard_t_flat[table.flat] <= spec.neighbour_timeout
+            seen_state = heard_flat[table.flat]
+            ids = table.cols
 
         # AgentController.step: each heard phase read at this tick (held from sent + tick).
-        seen = batched.predicted_phases(law, heard_phase, heard_rate, now - heard_sent - dt)
-        rates = batched.phase_rates(law, phase, seen, valid, fixed)
-        limit = law.max_rate(formation)
+        seen = batched.predicted_phases(
+            law, seen_state[..., 0], seen_state[..., 9], now - seen_state[..., 10] - dt
+        )
+        rates = batched.phase_rates(law, phase, seen, valid, fixed, heard_ids=ids)
         if math.isfinite(limit):
-            rates = np.clip(rates, -limit, limit)
+            rates = np.minimum(np.maximum(rates, -limit), limit)
         phase = batched.wrap(phase + dt * rates)
         ref_xy = batched.map_phases(formation, phase, fixed if fixed is not None else math.pi)
         step = cfg.vertical_speed * dt
-        z_ref = z_ref + np.clip(formation.altitude - z_ref, -step, step)
+        z_ref = z_ref + np.minimum(np.maximum(formation.altitude - z_ref, -step), step)
 
         rho_0 = None
         if repulsion.spacing_fraction is not None:
             # RepulsionParams.influence of the distance to the nearest heard reference.
-            dr = ref_xy[..., :, None, :] - heard_ref
+            dr = ref_xy[..., :, None, :] - seen_state[..., 7:9]
             near = np.where(valid, np.sqrt((dr * dr).sum(axis=-1)), np.inf).min(axis=-1)
             rho_0 = np.where(
                 np.isfinite(near),
@@ -237,42 +270,49 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
                 ),
                 repulsion.rho_0,
             )
-        rep = batched.repulsion_forces(pos, vel, heard_pos, heard_vel, valid, repulsion, rho_0)
-        err = np.empty((m, n, 6))
-        err[..., 0:2] = pos[..., 0:2] - ref_xy
-        err[..., 2] = pos[..., 2] - z_ref
-        err[..., 3:6] = vel
-        close = np.sqrt((err[..., 0:3] ** 2).sum(axis=-1)) < cfg.integrate_within
-        if cfg.max_tracking_error is not None:
-            e = np.sqrt((err[..., 0:2] ** 2).sum(axis=-1))
-            err[..., 0:2] *= np.minimum(1.0, cfg.max_tracking_error / np.maximum(e, 1e-12))[..., None]
-        lim = INTEGRAL_LIMIT
-        integral = np.where(
-            close[..., None],
-            np.clip(integral + err[..., 0:3] * dt, -lim, lim),
-            integral * math.exp(-dt / INTEGRAL_LEAK),
+        rep = batched.repulsion_forces(
+            pos, vel, seen_state[..., 1:4], seen_state[..., 4:7], valid, repulsion, rho_0
         )
+        np.subtract(pos[..., 0:2], ref_xy, out=err[..., 0:2])
+        np.subtract(pos[..., 2], z_ref, out=err[..., 2])
+        err[..., 3:6] = vel
+        e3 = err[..., 0:3]
+        close = np.sqrt((e3 * e3).sum(axis=-1)) < cfg.integrate_within
+        if cfg.max_tracking_error is not None:
+            exy = err[..., 0:2]
+            e = np.sqrt((exy * exy).sum(axis=-1))
+            exy *= np.minimum(1.0, cfg.max_tracking_error / np.maximum(e, 1e-12))[..., None]
+        if dt > 0.0:
+            integral = np.where(
+                close[..., None],
+                np.minimum(np.maximum(integral + e3 * dt, -lim), lim),
+                integral * leak,
+            )
         u = batched.lqr_inputs(gains, vehicle, err, integral, rep)
 
         # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.
-        slot = k % ring
-        pub[slot, ..., 0], pub[slot, ..., 1:4], pub[slot, ..., 4:7], pub[slot, ..., 7:9] = (
-            phase,
-            pos,
-            vel,
-            ref_xy,
-        )
-        pub[slot, ..., 9], pub[slot, ..., 10] = rates, now
-        pub_ok[slot] = True
+        slot = pub[k % ring]
+        slot[..., 0], slot[..., 1:4], slot[..., 4:7], slot[..., 7:9] = phase, pos, vel, ref_xy
+        slot[..., 9], slot[..., 10] = rates, now
+        pub_ok[k % ring] = True
         out = (k - delay_ticks) % ring
         if k >= delay_ticks and pub_ok[out]:
-            links = (xy2 < rho_comm2) & ~eye
-            if dist.loss > 0.0:
-                links &= rng.random((m, n, n)) >= dist.loss
-            np.copyto(heard, pub[out][:, None, :, :], where=links[..., None])
-            heard_t[links] = now
+            links = xy2 < rho_comm2
+            if table.dense:
+                links &= not_eye
+                if dist.loss > 0.0:
+                    links &= rng.random((m, n, n)) >= dist.loss
+                np.copyto(heard, pub[out][:, None, :, :], where=links[..., None])
+                heard_t[links] = now
+            else:
+                if dist.loss > 0.0:
+                    # The same draws as over all pairs, so that runs do not depend on the table.
+                    links &= rng.random(m * n * n)[table.flat] >= dist.loss
+                to = table.flat[links]
+                heard_flat[to] = pub[out].reshape(m * n, 11)[table.sender[links]]
+                heard_t_flat[to] = now
 
-        cmds = u.reshape(m * n, 4)
+        held = model.hold(u.reshape(m * n, 4), h)
         for _ in range(substeps):
             accel = None
             if dist.gust_accel > 0.0 and dist.gust_rate > 0.0:
@@ -289,15 +329,20 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
                 np.multiply(gust_dir, amp[:, None], out=gust)
                 gust_left -= h
                 accel = gust
-            model.step(fleet, cmds, h, accel)
+            model.step_held(fleet, held, h, accel)
 
-        # Measure on the true positions after the physics step.
-        xy2, d2 = pair_distances2(pos)
-        closest = np.sqrt(d2.min(axis=(1, 2)))
+        # Measure on the true positions after the physics step (over a table that still
+        # holds every pair within rho_comm).
+        if table.stale(pos[..., 0:2]):
+            table.build(pos[..., 0:2], heard_t, now)
+        xy2, d2, closest = measure()
         np.minimum(run_min, closest, out=run_min)
         np.minimum(phase_min[current], closest, out=phase_min[current])
         if closest.min() < RHO_C:
-            violated |= (d2 < RHO_C**2) & triu
+            if table.dense:
+                violated |= (d2 < rho_c2) & triu
+            else:
+                violated_flat[table.flat[(d2 < rho_c2) & table.above]] = True
         last_of_phase = k + 1 == ends[current]
         if k + 1 > ends[current] - window_ticks:
             pos_sum += pos

@@ -11,6 +11,7 @@ the plane z = 0.  Pure code: ``step`` takes dt and returns nothing but the new s
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,8 @@ from numpy.typing import NDArray
 from uavswarm.core.constants import MAMBO, G, VehicleParams
 
 Array = NDArray[np.float64]
+Trig = tuple[Array, Array]
+"""Sines and cosines of a fleet's Euler angles, each (n, 3) or (n, 2) [-]."""
 
 
 @dataclass
@@ -114,8 +117,39 @@ class QuadrotorModel:
     def step_held(
         self, state: FleetState, held: HeldCommand, dt: float, accel_disturbance: Array | None = None
     ) -> None:
-        """``step`` under a command from ``hold(commands, dt)``: the same command held over
-        several steps (the physics substeps of one control tick) is clipped only once.
+        """``step`` under a command from ``hold(commands, dt)``."""
+        self._step(state, held, dt, accel_disturbance, None)
+
+    def advance(
+        self,
+        state: FleetState,
+        held: HeldCommand,
+        dt: float,
+        steps: int,
+        disturbance: Callable[[], Array | None] | None = None,
+    ) -> None:
+        """``steps`` calls of ``step_held`` under one held command (the physics substeps of
+        one control tick), each step's external acceleration [m/s^2] from ``disturbance()``.
+
+        The same numbers as calling ``step_held`` in a loop; cheaper because the
+        command is clipped once and each step reuses the previous step's sines and
+        cosines of the angles it ended with.
+        """
+        trig: Trig | None = None
+        for _ in range(steps):
+            trig = self._step(state, held, dt, None if disturbance is None else disturbance(), trig)
+
+    def _step(
+        self,
+        state: FleetState,
+        held: HeldCommand,
+        dt: float,
+        accel_disturbance: Array | None,
+        trig: Trig | None,
+    ) -> Trig | None:
+        """One step; ``trig`` is sin and cos of ``state.euler`` if known (what the previous
+        step returned, nothing having changed the angles since).  Returns those of the new
+        angles, or None when ground contact reset some.
 
         Written for few numpy calls (each costs ~1 us whatever the size): the world
         and the in-process simulator spend most of their time here.
@@ -139,8 +173,7 @@ class QuadrotorModel:
         w += acc_w
 
         # Eq. (5c) written with Z-Y-X Euler angle rates.
-        s = np.sin(euler[:, 0:2])
-        c = np.cos(euler[:, 0:2])
+        s, c = (np.sin(euler[:, 0:2]), np.cos(euler[:, 0:2])) if trig is None else trig
         sf, cf, st, ct = s[:, 0], c[:, 0], s[:, 1], c[:, 1]
         p, q, r = w[:, 0], w[:, 1], w[:, 2]
         yz = sf * q
@@ -179,3 +212,6 @@ class QuadrotorModel:
             resting = grounded & (thrust <= v.hover_thrust)
             state.euler[resting, 0:2] = 0.0
             state.rates[resting] = 0.0
+            if resting.any():
+                return None
+        return s, c

@@ -199,6 +199,24 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     pos_flat = fleet.pos
     err = np.empty((m, n, 6))
 
+    gusty = dist.gust_accel > 0.0 and dist.gust_rate > 0.0
+
+    def gusts() -> Array:
+        """This physics step's gust accelerations (m n, 3) [m/s^2]."""
+        start = (gust_left <= 0.0) & (rng.random(m * n) < dist.gust_rate * h)
+        if start.any():
+            c = int(start.sum())
+            gust_len[start] = rng.uniform(*dist.gust_duration, size=c)
+            gust_left[start] = gust_len[start]
+            ang = rng.uniform(0.0, 2.0 * math.pi, size=c)
+            gust_dir[start] = np.stack([np.cos(ang), np.sin(ang), np.zeros(c)], axis=-1)
+        active = gust_left > 0.0
+        frac = np.where(active, 1.0 - gust_left / gust_len, 0.0)
+        amp = np.where(active, 0.5 * dist.gust_accel * (1.0 - np.cos(2.0 * math.pi * frac)), 0.0)
+        np.multiply(gust_dir, amp[:, None], out=gust)
+        np.subtract(gust_left, h, out=gust_left)
+        return gust
+
     def measure() -> tuple[Array, Array, Array]:
         """Squared X-Y and 3-D distances over the table's pairs [m^2] and each run's
         smallest 3-D distance [m] (all pairs' where the table cannot tell)."""
@@ -312,24 +330,7 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
                 heard_flat[to] = pub[out].reshape(m * n, 11)[table.sender[links]]
                 heard_t_flat[to] = now
 
-        held = model.hold(u.reshape(m * n, 4), h)
-        for _ in range(substeps):
-            accel = None
-            if dist.gust_accel > 0.0 and dist.gust_rate > 0.0:
-                start = (gust_left <= 0.0) & (rng.random(m * n) < dist.gust_rate * h)
-                if start.any():
-                    c = int(start.sum())
-                    gust_len[start] = rng.uniform(*dist.gust_duration, size=c)
-                    gust_left[start] = gust_len[start]
-                    ang = rng.uniform(0.0, 2.0 * math.pi, size=c)
-                    gust_dir[start] = np.stack([np.cos(ang), np.sin(ang), np.zeros(c)], axis=-1)
-                active = gust_left > 0.0
-                frac = np.where(active, 1.0 - gust_left / gust_len, 0.0)
-                amp = np.where(active, 0.5 * dist.gust_accel * (1.0 - np.cos(2.0 * math.pi * frac)), 0.0)
-                np.multiply(gust_dir, amp[:, None], out=gust)
-                gust_left -= h
-                accel = gust
-            model.step_held(fleet, held, h, accel)
+        model.advance(fleet, model.hold(u.reshape(m * n, 4), h), h, substeps, gusts if gusty else None)
 
         # Measure on the true positions after the physics step (over a table that still
         # holds every pair within rho_comm).

@@ -11,6 +11,7 @@ the plane z = 0.  Pure code: ``step`` takes dt and returns nothing but the new s
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -80,6 +81,10 @@ class HeldCommand:
     """T dt / m: the thrust's velocity change over one step [m/s], shape (n,)."""
 
 
+SCALAR_FLEET = 16
+"""Up to this many vehicles ``QuadrotorModel.advance`` steps them in Python floats."""
+
+
 class QuadrotorModel:
     """Eq. (5a)-(5d) with an onboard attitude loop, integrated by semi-implicit Euler."""
 
@@ -126,18 +131,86 @@ class QuadrotorModel:
         held: HeldCommand,
         dt: float,
         steps: int,
-        disturbance: Callable[[], Array | None] | None = None,
+        disturbance: Callable[[], Array] | None = None,
     ) -> None:
         """``steps`` calls of ``step_held`` under one held command (the physics substeps of
-        one control tick), each step's external acceleration [m/s^2] from ``disturbance()``.
+        one control tick), each step's external acceleration (n, 3) [m/s^2] from
+        ``disturbance()``, which must not depend on the state.
 
-        The same numbers as calling ``step_held`` in a loop; cheaper because the
-        command is clipped once and each step reuses the previous step's sines and
-        cosines of the angles it ended with.
+        The same numbers as calling ``step_held`` in a loop, cheaper: the command is
+        clipped once, each step reuses the previous step's sines and cosines of the
+        angles it ended with, and a fleet of at most ``SCALAR_FLEET`` vehicles is
+        stepped in plain floats (the same IEEE operations in the same order, and
+        numpy's float64 sin and cos are the C library's: tests/test_control.py).
         """
+        if state.count <= SCALAR_FLEET:
+            winds = None if disturbance is None else [disturbance().tolist() for _ in range(steps)]
+            self._advance_scalar(state, held, dt, steps, winds)
+            return
         trig: Trig | None = None
         for _ in range(steps):
             trig = self._step(state, held, dt, None if disturbance is None else disturbance(), trig)
+
+    def _advance_scalar(
+        self,
+        state: FleetState,
+        held: HeldCommand,
+        dt: float,
+        steps: int,
+        winds: list[list[list[float]]] | None,
+    ) -> None:
+        """``advance`` one vehicle at a time in Python floats: numpy's ~1 us per call is
+        most of a step of a few vehicles.  Each line is the float form of ``_step``'s."""
+        v = self.vehicle
+        sin, cos = math.sin, math.cos
+        two_pi, inv_two_pi = float(self._two_pi), float(self._inv_two_pi)
+        kp, kd = float(self._kp), float(self._kd)
+        j0, j1, j2 = self._j.tolist()
+        ij0, ij1, ij2 = self._inv_j.tolist()
+        g_dt, hover = G * dt, v.hover_thrust
+        pos, vel, euler, rates = (a.tolist() for a in (state.pos, state.vel, state.euler, state.rates))
+        att, thrust, accel = held.attitude.tolist(), held.thrust.tolist(), held.accel_dt.tolist()
+        for i in range(state.count):
+            x, y, z = pos[i]
+            vx, vy, vz = vel[i]
+            f, t, ps = euler[i]
+            p, q, r = rates[i]
+            c0, c1, c2 = att[i]
+            a = accel[i]
+            sf, cf, st, ct = sin(f), cos(f), sin(t), cos(t)
+            for k in range(steps):
+                # Attitude loop and eq. (5d).
+                e0, e1, e2 = c0 - f, c1 - t, c2 - ps
+                e2 -= two_pi * round(e2 * inv_two_pi)
+                jw0, jw1, jw2 = p * j0, q * j1, r * j2
+                g0, g1, g2 = q * jw2 - r * jw1, r * jw0 - p * jw2, p * jw1 - q * jw0
+                p += (e0 * kp - p * kd - g0 * ij0) * dt
+                q += (e1 * kp - q * kd - g1 * ij1) * dt
+                r += (e2 * kp - r * kd - g2 * ij2) * dt
+                # Eq. (5c).
+                yz = sf * q + cf * r
+                f += (p + yz * (st / ct)) * dt
+                t += (cf * q - sf * r) * dt
+                ps += (yz / ct) * dt
+                # Eq. (5b) and (5a).
+                sf, cf, st, ct, sp, cp = sin(f), cos(f), sin(t), cos(t), sin(ps), cos(ps)
+                cfst = cf * st
+                d0, d1, d2 = (cfst * cp + sf * sp) * a, (cfst * sp - sf * cp) * a, cf * ct * a - g_dt
+                if winds is not None:
+                    w0, w1, w2 = winds[k][i]
+                    d0, d1, d2 = d0 + w0 * dt, d1 + w1 * dt, d2 + w2 * dt
+                vx, vy, vz = vx + d0, vy + d1, vz + d2
+                x, y, z = x + vx * dt, y + vy * dt, z + vz * dt
+                if z <= 0.0:
+                    z, vx, vy, vz = 0.0, 0.0, 0.0, 0.0
+                    if thrust[i] <= hover:
+                        f = t = p = q = r = 0.0
+                        sf, cf, st, ct = sin(f), cos(f), sin(t), cos(t)
+            pos[i], vel[i], euler[i], rates[i] = [x, y, z], [vx, vy, vz], [f, t, ps], [p, q, r]
+        state.pos[:] = pos
+        state.vel[:] = vel
+        state.euler[:] = euler
+        state.rates[:] = rates
 
     def _step(
         self,

@@ -149,3 +149,31 @@ def test_ground_holds_a_landed_vehicle() -> None:
     for _ in range(100):
         model.step(state, np.array([[0.0, 0.0, 0.0, 0.5 * MAMBO.hover_thrust]]), 0.002)
     assert state.pos[0, 2] == 0.0 and np.all(state.vel == 0.0)
+
+
+@pytest.mark.parametrize("vehicles", [1, 4, 16, 17, 40])
+@pytest.mark.parametrize("wind", [False, True])
+def test_advance_is_step_held_in_a_loop_bitwise(vehicles: int, wind: bool) -> None:
+    """QuadrotorModel.advance (plain floats up to SCALAR_FLEET vehicles, numpy above) gives
+    exactly what step_held gives step by step, through ground contact and yaw wrap."""
+    rng = np.random.default_rng(vehicles)
+    model = QuadrotorModel()
+    a = FleetState.landed_at(rng.uniform(-2.0, 2.0, (vehicles, 2)))
+    a.pos[:, 2] = rng.uniform(0.0, 0.01, vehicles)  # some touch the ground
+    a.vel[:] = rng.normal(0.0, 0.5, (vehicles, 3))
+    a.euler[:] = rng.normal(0.0, 0.2, (vehicles, 3))
+    a.euler[0, 2] = 3.1  # the yaw error wraps
+    a.rates[:] = rng.normal(0.0, 2.0, (vehicles, 3))
+    b = FleetState(a.pos.copy(), a.vel.copy(), a.euler.copy(), a.rates.copy())
+    gusts = [rng.normal(0.0, 0.5, (vehicles, 3)) for _ in range(50)]
+    for tick in range(10):
+        u = np.column_stack(
+            [rng.normal(0.0, 0.4, (vehicles, 2)), np.full(vehicles, -3.0), rng.uniform(0.0, 1.4, vehicles)]
+        )
+        held = model.hold(u, 0.002)
+        winds = iter(gusts[5 * tick : 5 * tick + 5])
+        model.advance(a, held, 0.002, 5, (lambda: next(winds)) if wind else None)
+        for k in range(5):
+            model.step_held(b, held, 0.002, gusts[5 * tick + k] if wind else None)
+    for x, y in ((a.pos, b.pos), (a.vel, b.vel), (a.euler, b.euler), (a.rates, b.rates)):
+        np.testing.assert_array_equal(x, y)

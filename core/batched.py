@@ -138,14 +138,32 @@ def repulsion_forces(
     ``pos``, ``vel`` (..., N, 3); ``heard_pos``, ``heard_vel`` (..., N, N, 3).
     """
     r0 = np.full(pos.shape[:-1], params.rho_0) if rho_0 is None else rho_0
-    r0 = r0[..., None]
     d = pos[..., :, None, :] - heard_pos
     rho = np.sqrt(np.einsum("...k,...k->...", d, d))
-    active = valid & (rho <= r0)
-    rho = np.maximum(rho, params.min_distance)
-    scale = np.where(active, params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3, 0.0)
-    dv = vel[..., :, None, :] - heard_vel
-    f = (scale[..., None] * d - np.where(active[..., None], params.k_rep_v * dv, 0.0)).sum(axis=-2)
+    active = valid & (rho <= r0[..., None])
+    hits = int(np.count_nonzero(active))
+    if hits == 0:
+        # Nobody within its influence distance (the usual case in formation).
+        return np.zeros(pos.shape)
+    if 8 * hits < active.size:
+        # Few pairs within rho_0: eq. (20) over those alone, summed per robot in the
+        # order of the slots as the sum over all slots adds them (bincount adds in order).
+        rows = np.flatnonzero(active) // active.shape[-1]
+        rho_a = np.maximum(rho[active], params.min_distance)
+        r0_a = r0.reshape(-1)[rows]
+        scale_a = params.k_rep * (1.0 / rho_a - 1.0 / r0_a) / rho_a**3
+        dv_a = vel.reshape(-1, 3)[rows] - heard_vel[active]
+        term = scale_a[:, None] * d[active] - params.k_rep_v * dv_a
+        f = np.empty(pos.shape)
+        f_rows = f.reshape(-1, 3)
+        for c in range(3):
+            f_rows[:, c] = np.bincount(rows, weights=term[:, c], minlength=f_rows.shape[0])
+    else:
+        r0 = r0[..., None]
+        rho = np.maximum(rho, params.min_distance)
+        scale = np.where(active, params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3, 0.0)
+        dv = vel[..., :, None, :] - heard_vel
+        f = (scale[..., None] * d - np.where(active[..., None], params.k_rep_v * dv, 0.0)).sum(axis=-2)
     norm = np.sqrt(np.einsum("...k,...k->...", f, f))
     shrink = np.where(norm > params.max_accel, params.max_accel / np.maximum(norm, 1e-300), 1.0)
     return np.asarray(f * shrink[..., None])

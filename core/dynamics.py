@@ -99,8 +99,7 @@ class QuadrotorModel:
         self._att_min = -self._att_max
         self._two_pi = 2.0 * np.pi
         self._inv_two_pi = 1.0 / self._two_pi
-        self._p1 = np.array([1, 2, 0])
-        self._p2 = np.array([2, 0, 1])
+        self._cyc = np.array([1, 2, 0, 1])
 
     def hold(self, commands: Array, dt: float) -> HeldCommand:
         """``commands`` (n, 4) = U per vehicle as the vehicles apply them over steps of dt [s]."""
@@ -237,8 +236,10 @@ class QuadrotorModel:
         yaw_err -= self._two_pi * np.rint(yaw_err * self._inv_two_pi)
         # Eq. (5d): J Omega' = -Omega x J Omega + Gamma, divided through by J.
         jw = w * self._j
-        gyro = w[:, self._p1] * jw[:, self._p2]
-        gyro -= w[:, self._p2] * jw[:, self._p1]
+        # Columns [1, 2, 0] and [2, 0, 1] as two slices of one gather of [1, 2, 0, 1].
+        w_c, jw_c = w[:, self._cyc], jw[:, self._cyc]
+        gyro = w_c[:, 0:3] * jw_c[:, 1:4]
+        gyro -= w_c[:, 1:4] * jw_c[:, 0:3]
         acc_w = att_err * self._kp
         acc_w -= w * self._kd
         acc_w -= gyro * self._inv_j

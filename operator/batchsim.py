@@ -280,7 +280,9 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
         if repulsion.spacing_fraction is not None:
             # RepulsionParams.influence of the distance to the nearest heard reference.
             dr = ref_xy[..., :, None, :] - seen_state[..., 7:9]
-            near = np.where(valid, np.sqrt((dr * dr).sum(axis=-1)), np.inf).min(axis=-1)
+            # sqrt is monotonic and correctly rounded: the root of the least square is the
+            # least root.
+            near = np.sqrt(np.where(valid, (dr * dr).sum(axis=-1), np.inf).min(axis=-1))
             rho_0 = np.where(
                 np.isfinite(near),
                 np.minimum(

@@ -172,7 +172,7 @@ def test_advance_is_step_held_in_a_loop_bitwise(vehicles: int, wind: bool) -> No
         )
         held = model.hold(u, 0.002)
         winds = iter(gusts[5 * tick : 5 * tick + 5])
-        model.advance(a, held, 0.002, 5, (lambda: next(winds)) if wind else None)
+        model.advance(a, held, 0.002, 5, winds.__next__ if wind else None)
         for k in range(5):
             model.step_held(b, held, 0.002, gusts[5 * tick + k] if wind else None)
     for x, y in ((a.pos, b.pos), (a.vel, b.vel), (a.euler, b.euler), (a.rates, b.rates)):

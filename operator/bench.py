@@ -11,7 +11,8 @@ One run measures, on this machine (issue #7):
    own measurement, from the ``sent`` stamp of the states they hear) against raw
    zenoh publish -> receive of the same payload at the same rate, in the same run;
 3. message cost: messages and bytes per second on the swarm's keys, by kind;
-4. the in-process simulator (``operator sim``) and the lockstep clock, as x real time.
+4. the in-process simulator (``operator sim``: one flight and stacked batches) and the
+   lockstep clock, as x real time.
 
 It writes docs/benchmarks.json and docs/benchmarks.md. Linux only (/proc).
 """
@@ -56,6 +57,9 @@ SIZES = (4, 16, 32, 64)
 SIM_SIZES = (4, 64, 256)
 QUICK_SIZES = (4,)
 QUICK_SIM_SIZES = (4, 64)
+SIM_STACKED = ((4, 50), (16, 50))
+"""(N, flights) of the stacked in-process batches: how the law study runs its cells
+(``--runs`` seeds in one array), at the study's smallest and largest N (its cells have 50 seeds)."""
 SPACING_TOLERANCE = 0.05
 
 
@@ -63,6 +67,8 @@ SPACING_TOLERANCE = 0.05
 class BenchOptions:
     sizes: tuple[int, ...] = SIZES
     sim_sizes: tuple[int, ...] = SIM_SIZES
+    sim_stacked: tuple[tuple[int, int], ...] = SIM_STACKED
+    """(N, flights) of the stacked simulator batches."""
     lockstep_agents: int = 4
     """N of the lockstep run; 0 skips it."""
     measure: float = 15.0
@@ -77,8 +83,10 @@ class BenchOptions:
     runs_dir: Path = Path("runs/bench")
 
     def __post_init__(self) -> None:
-        if any(not 2 <= n <= 256 for n in (*self.sizes, *self.sim_sizes)):
+        if any(not 2 <= n <= 256 for n in (*self.sizes, *self.sim_sizes, *(c[0] for c in self.sim_stacked))):
             raise ValueError("benchmark sizes must be in [2, 256]")
+        if any(not 1 <= c[1] <= 10_000 for c in self.sim_stacked):
+            raise ValueError("stacked simulator batches must have 1 to 10000 flights")
         if self.lockstep_agents and not 2 <= self.lockstep_agents <= 256:
             raise ValueError(f"--lockstep-agents must be 0 or in [2, 256], got {self.lockstep_agents}")
         if not (self.measure > 0.0 and self.traffic > 0.0 and self.converge >= self.measure):
@@ -488,10 +496,14 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
 SIM_DURATION = {4: 20.0, 64: 10.0}
 """Simulated seconds per in-process run (larger N: 5 s, the simulator being slower there)."""
 
+STACKED_DURATION = {4: 20.0, 16: 10.0}
+"""Simulated seconds per flight of a stacked batch (others: 5 s)."""
 
-def sim_run(n: int) -> dict[str, Any]:
-    duration = SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
-    _progress(f"in-process simulator, N = {n}, {duration:g} s simulated")
+
+def sim_run(n: int, runs: int = 1) -> dict[str, Any]:
+    """One ``operator sim`` of ``runs`` stacked flights of N = n on a circle of lambda = 1 m."""
+    duration = STACKED_DURATION.get(n, 5.0) if runs > 1 else SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
+    _progress(f"in-process simulator, N = {n}, {runs} flight(s), {duration:g} s simulated")
     f = circle(n)
     proc = subprocess.run(
         [
@@ -507,6 +519,8 @@ def sim_run(n: int) -> dict[str, Any]:
             f"{f.radius:.6f}",
             "--duration",
             str(duration),
+            "--runs",
+            str(runs),
             "--json",
         ],
         capture_output=True,
@@ -518,8 +532,10 @@ def sim_run(n: int) -> dict[str, Any]:
     out = json.loads(proc.stdout)
     return {
         "agents": n,
+        "runs": runs,
         "simulated_s": duration,
         "wall_s": out["wall_s"],
+        # Simulated seconds of all the flights per wall second.
         "x_real_time": out["x_real_time"],
     }
 
@@ -540,6 +556,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         "options": {
             "sizes": list(opts.sizes),
             "sim_sizes": list(opts.sim_sizes),
+            "sim_stacked": [list(c) for c in opts.sim_stacked],
             "lockstep_agents": opts.lockstep_agents,
             "measure": opts.measure,
             "traffic": opts.traffic,
@@ -567,6 +584,8 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             _progress(f"lockstep failed: {exc}")
     for n in opts.sim_sizes:
         doc["simulator"].append(sim_run(n))
+    for n, runs in opts.sim_stacked:
+        doc["simulator"].append(sim_run(n, runs))
     doc["wall_s"] = round(time.monotonic() - t0, 1)
     doc["largest_n_held"] = largest_held(doc["realtime"])
     opts.out_dir.mkdir(parents=True, exist_ok=True)
@@ -628,6 +647,7 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
             sim_sizes=args.sim_sizes
             if args.sim_sizes is not None
             else (QUICK_SIM_SIZES if quick else SIM_SIZES),
+            sim_stacked=SIM_STACKED[:1] if quick else SIM_STACKED,
             lockstep_agents=args.lockstep_agents,
             measure=measure,
             converge=max(measure, 30.0 if quick else 60.0),

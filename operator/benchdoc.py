@@ -102,13 +102,17 @@ def render(doc: dict[str, Any]) -> str:
     if doc["simulator"]:
         lines += [
             "",
-            "## The in-process simulator (`operator sim`, one flight, circle of lambda = 1 m)",
+            "## The in-process simulator (`operator sim`, circle of lambda = 1 m)",
             "",
-            "| N | simulated (s) | wall (s) | x real time |",
-            "|---|---|---|---|",
+            "One flight, and stacked batches (`--runs K`: K flights, one seed each, in one array,",
+            "as the law study runs its cells); x real time counts the simulated seconds of all",
+            "the flights per wall second.",
+            "",
+            "| N | flights | simulated per flight (s) | wall (s) | x real time |",
+            "|---|---|---|---|---|",
         ]
         lines += [
-            f"| {s['agents']} | {s['simulated_s']:g} | {s['wall_s']:.2f} | {s['x_real_time']} |"
+            f"| {s['agents']} | {s.get('runs', 1)} | {s['simulated_s']:g} | {s['wall_s']:.2f} | {s['x_real_time']} |"
             for s in doc["simulator"]
         ]
     if doc["lockstep"]:

@@ -104,7 +104,10 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             realtime_result(32, 0.2, True),
             {"agents": 64, "error": "the swarm of 64 did not come up"},
         ],
-        "simulator": [{"agents": 4, "simulated_s": 20.0, "wall_s": 0.04, "x_real_time": 500.0}],
+        "simulator": [
+            {"agents": 4, "simulated_s": 20.0, "wall_s": 0.04, "x_real_time": 500.0},
+            {"agents": 4, "runs": 50, "simulated_s": 20.0, "wall_s": 1.0, "x_real_time": 1000.0},
+        ],
         "lockstep": {
             "agents": 4,
             "wall_s": 20.0,
@@ -121,7 +124,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     assert "late ticks <= 1 % and the circle formed: 16." in text
     assert "N = 64 did not run: the swarm of 64 did not come up." in text
     assert "**5.0x real time**" in text
-    assert "| 4 | 20 | 0.04 | 500.0 |" in text
+    assert "| 4 | 1 | 20 | 0.04 | 500.0 |" in text
+    assert "| 4 | 50 | 20 | 1.00 | 1000.0 |" in text
     json.dumps(doc)  # the JSON beside it
 
 

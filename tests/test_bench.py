@@ -134,4 +134,8 @@ def test_options_refused() -> None:
         bench.BenchOptions(sizes=(1,))
     with pytest.raises(ValueError, match="lockstep"):
         bench.BenchOptions(lockstep_agents=1)
+    with pytest.raises(ValueError, match="flights"):
+        bench.BenchOptions(sim_stacked=((4, 0),))
+    with pytest.raises(ValueError, match="sizes"):
+        bench.BenchOptions(sim_stacked=((300, 2),))
     assert bench.circle(4).radius == pytest.approx(bench.SPACING / math.sqrt(2))

@@ -279,10 +279,12 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
         rho_0 = None
         if repulsion.spacing_fraction is not None:
             # RepulsionParams.influence of the distance to the nearest heard reference.
-            dr = ref_xy[..., :, None, :] - seen_state[..., 7:9]
-            # sqrt is monotonic and correctly rounded: the root of the least square is the
-            # least root.
-            near = np.sqrt(np.where(valid, (dr * dr).sum(axis=-1), np.inf).min(axis=-1))
+            dx = ref_xy[..., :, None, 0] - seen_state[..., 7]
+            dy = ref_xy[..., :, None, 1] - seen_state[..., 8]
+            # The squares' sum written out (numpy's sum over a last axis of 2 is slow; the
+            # same two additions).  sqrt is monotonic and correctly rounded: the root of
+            # the least square is the least root.
+            near = np.sqrt(np.where(valid, dx * dx + dy * dy, np.inf).min(axis=-1))
             rho_0 = np.where(
                 np.isfinite(near),
                 np.minimum(
@@ -297,10 +299,12 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
         np.subtract(pos[..., 2], z_ref, out=err[..., 2])
         err[..., 3:6] = vel
         e3 = err[..., 0:3]
-        close = np.sqrt((e3 * e3).sum(axis=-1)) < cfg.integrate_within
+        ex, ey, ez = err[..., 0], err[..., 1], err[..., 2]
+        exy2 = ex * ex + ey * ey
+        close = np.sqrt(exy2 + ez * ez) < cfg.integrate_within
         if cfg.max_tracking_error is not None:
             exy = err[..., 0:2]
-            e = np.sqrt((exy * exy).sum(axis=-1))
+            e = np.sqrt(exy2)
             exy *= np.minimum(1.0, cfg.max_tracking_error / np.maximum(e, 1e-12))[..., None]
         if dt > 0.0:
             integral = np.where(

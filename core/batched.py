@@ -33,6 +33,18 @@ Mask = NDArray[np.bool_]
 Index = NDArray[np.intp]
 
 
+def min_last(x: Array) -> Array:
+    """``x.min(axis=-1)``, the same values, faster for many rows of a few: numpy reduces a
+    short last axis row by row, a few ``np.minimum`` calls over its columns do not."""
+    k = x.shape[-1]
+    if not 2 <= k <= 8 or x.size < 64 * k:
+        return np.asarray(x.min(axis=-1))
+    out = np.minimum(x[..., 0], x[..., 1])
+    for j in range(2, k):
+        np.minimum(out, x[..., j], out=out)
+    return out
+
+
 def wrap(angle: Array) -> Array:
     """core.formation.wrap over an array: to (-pi, pi]."""
     a = np.fmod(angle + math.pi, TWO_PI)
@@ -56,8 +68,8 @@ def ring_rates(
     # [i, j]: the robot heard in j has a lower id than i.
     lower = ids[None, :] < ids[:, None] if heard_ids is None else heard_ids < ids[:, None]
     forward = np.where((forward == 0.0) & lower, TWO_PI, forward)
-    ahead = np.where(valid, forward, TWO_PI).min(axis=-1)
-    behind = np.where(valid, TWO_PI - forward, TWO_PI).min(axis=-1)
+    ahead = min_last(np.where(valid, forward, TWO_PI))
+    behind = min_last(np.where(valid, TWO_PI - forward, TWO_PI))
     if fixed_phase is not None:
         f = np.mod(fixed_phase - own, TWO_PI)
         ahead = np.minimum(ahead, f)

@@ -284,7 +284,7 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             # The squares' sum written out (numpy's sum over a last axis of 2 is slow; the
             # same two additions).  sqrt is monotonic and correctly rounded: the root of
             # the least square is the least root.
-            near = np.sqrt(np.where(valid, dx * dx + dy * dy, np.inf).min(axis=-1))
+            near = np.sqrt(batched.min_last(np.where(valid, dx * dx + dy * dy, np.inf)))
             rho_0 = np.where(
                 np.isfinite(near),
                 np.minimum(

@@ -180,3 +180,11 @@ def test_predicted_phases_equal_predicted(seed: int, law: PhaseLaw) -> None:
     for k in np.ndindex(heard.shape):
         want = law.predicted(float(heard[k]), float(rates[k]), float(ages[k]))
         assert got[k] == pytest.approx(want, abs=1e-12)
+
+
+@pytest.mark.parametrize("shape", [(50, 4, 4), (30, 6, 6), (3, 8, 8), (1, 4, 4), (2, 40, 12), (200, 1)])
+def test_min_last_is_min(shape: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(sum(shape))
+    x = rng.normal(size=shape)
+    x[rng.random(shape) < 0.3] = np.inf
+    np.testing.assert_array_equal(batched.min_last(x), x.min(axis=-1))

@@ -8,7 +8,9 @@ control rate; the vehicles fly the world's model (core/dynamics.py) at the
 physics rate; the radio is the world's link model (core/radio.py: range in the
 X-Y plane) with loss and latency.  ``runs`` independent flights (one seed each)
 are stacked along the first axis, so a sweep cell of 50 seeds costs about what
-one flight costs.
+one flight costs.  From N = 32 the terms over pairs run over each robot's
+neighbour table (operator/neighbours.py) instead of all N^2 pairs: the same
+numbers, for a fraction of the work.
 
 What it leaves out of the agent: take-off, landing and the failure modes of
 agent/controller.py.  Each flight starts hovering at its start positions when

@@ -496,7 +496,7 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
 SIM_DURATION = {4: 20.0, 64: 10.0}
 """Simulated seconds per in-process run (larger N: 5 s, the simulator being slower there)."""
 
-STACKED_DURATION = {4: 20.0, 16: 10.0}
+STACKED_DURATION = {4: 20.0, 16: 5.0}
 """Simulated seconds per flight of a stacked batch (others: 5 s)."""
 
 

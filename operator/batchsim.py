@@ -225,7 +225,7 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
         if table.dense:
             xy2, d2 = pair_distances2(pos)
             return xy2, d2, np.sqrt(d2.min(axis=(1, 2)))
-        d = pos[:, :, None, :] - pos_flat[table.sender]
+        d = pos[:, :, None, :] - np.take(pos_flat, table.sender, axis=0)
         d *= d
         xy2 = d[..., 0] + d[..., 1]
         xy2[table.pad] = np.inf
@@ -262,8 +262,9 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             seen_state = heard
             ids = None
         else:
-            valid = now - heard_t_flat[table.flat] <= spec.neighbour_timeout
-            seen_state = heard_flat[table.flat]
+            # np.take: the same gather as indexing, faster.
+            valid = now - np.take(heard_t_flat, table.flat) <= spec.neighbour_timeout
+            seen_state = np.take(heard_flat, table.flat, axis=0)
             ids = table.cols
 
         # AgentController.step: each heard phase read at this tick (held from sent + tick).
@@ -333,7 +334,7 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             else:
                 if dist.loss > 0.0:
                     # The same draws as over all pairs, so that runs do not depend on the table.
-                    links &= rng.random(m * n * n)[table.flat] >= dist.loss
+                    links &= np.take(rng.random(m * n * n), table.flat) >= dist.loss
                 to = table.flat[links]
                 heard_flat[to] = pub[out].reshape(m * n, 11)[table.sender[links]]
                 heard_t_flat[to] = now

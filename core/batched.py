@@ -10,7 +10,9 @@ tests/test_batched.py checks, on random inputs, that the two agree to rounding.
 
 Shapes: ``own`` (..., N) is one value per robot; ``heard`` (..., N, N) holds in
 [..., i, j] what robot i last heard from robot j, valid where ``valid`` is True
-(the diagonal must be False).  Pure code: no clock, no I/O.
+(the diagonal must be False).  ``heard`` may also be (..., N, K): K slots per
+robot (the simulator's neighbour table at large N), ring_rates then told whose
+each slot is.  Pure code: no clock, no I/O.
 """
 
 from __future__ import annotations
@@ -28,6 +30,19 @@ from uavswarm.core.repulsion import RepulsionParams
 
 Array = NDArray[np.float64]
 Mask = NDArray[np.bool_]
+Index = NDArray[np.intp]
+
+
+def min_last(x: Array) -> Array:
+    """``x.min(axis=-1)``, the same values, faster for many rows of a few: numpy reduces a
+    short last axis row by row, a few ``np.minimum`` calls over its columns do not."""
+    k = x.shape[-1]
+    if not 2 <= k <= 8 or x.size < 64 * k:
+        return np.asarray(x.min(axis=-1))
+    out = np.minimum(x[..., 0], x[..., 1])
+    for j in range(2, k):
+        np.minimum(out, x[..., j], out=out)
+    return out
 
 
 def wrap(angle: Array) -> Array:
@@ -37,19 +52,24 @@ def wrap(angle: Array) -> Array:
     return np.asarray(a - math.pi)
 
 
-def ring_rates(own: Array, heard: Array, valid: Mask, fixed_phase: float | None) -> Array:
+def ring_rates(
+    own: Array, heard: Array, valid: Mask, fixed_phase: float | None, *, heard_ids: Index | None = None
+) -> Array:
     """core.laws.ring_rate for every robot: (gap ahead - gap behind) / 2, gain 1.
 
-    Robot ids are the 1-based indices along the last axis; ties of equal phase
-    are ordered by id, the fixed node counting as the largest id.
+    Robot ids are the 1-based indices along the last axis of ``own``, and of
+    ``heard`` unless ``heard_ids`` (0-based, shaped like ``heard``) says whose each
+    heard phase is; ties of equal phase are ordered by id, the fixed node counting
+    as the largest id.
     """
     n = own.shape[-1]
     forward = np.mod(heard - own[..., :, None], TWO_PI)
     ids = np.arange(n)
-    lower = ids[None, :] < ids[:, None]  # [i, j]: j has the lower id
+    # [i, j]: the robot heard in j has a lower id than i.
+    lower = ids[None, :] < ids[:, None] if heard_ids is None else heard_ids < ids[:, None]
     forward = np.where((forward == 0.0) & lower, TWO_PI, forward)
-    ahead = np.where(valid, forward, TWO_PI).min(axis=-1)
-    behind = np.where(valid, TWO_PI - forward, TWO_PI).min(axis=-1)
+    ahead = min_last(np.where(valid, forward, TWO_PI))
+    behind = min_last(np.where(valid, TWO_PI - forward, TWO_PI))
     if fixed_phase is not None:
         f = np.mod(fixed_phase - own, TWO_PI)
         ahead = np.minimum(ahead, f)
@@ -75,12 +95,20 @@ def kuramoto_rates(
     return np.asarray(np.where(count > 0, total / np.maximum(count, 1), 0.0))
 
 
-def phase_rates(law: PhaseLaw, own: Array, heard: Array, valid: Mask, fixed_phase: float | None) -> Array:
-    """PhaseLaw.rate for every robot [rad/s]."""
+def phase_rates(
+    law: PhaseLaw,
+    own: Array,
+    heard: Array,
+    valid: Mask,
+    fixed_phase: float | None,
+    *,
+    heard_ids: Index | None = None,
+) -> Array:
+    """PhaseLaw.rate for every robot [rad/s]; ``heard_ids`` as in ``ring_rates``."""
     if law.name in (LawName.PAPER, LawName.PAPER_SELF):
         rates = kuramoto_rates(own, heard, valid, fixed_phase, count_self=law.name is LawName.PAPER_SELF)
     else:
-        rates = ring_rates(own, heard, valid, fixed_phase)
+        rates = ring_rates(own, heard, valid, fixed_phase, heard_ids=heard_ids)
     return np.asarray(law.gain * rates)
 
 
@@ -102,7 +130,10 @@ def map_phases(formation: Formation, phases: Array, fixed_phase: float = math.pi
             ang, rad = np.full_like(phases, formation.alpha), formation.radius * psi
         else:
             ang, rad = psi * formation.alpha / TWO_PI, np.full_like(phases, formation.radius)
-    return np.stack([tx + rad * np.cos(ang), ty + rad * np.sin(ang)], axis=-1)
+    out = np.empty((*phases.shape, 2))
+    out[..., 0] = tx + rad * np.cos(ang)
+    out[..., 1] = ty + rad * np.sin(ang)
+    return out
 
 
 def repulsion_forces(
@@ -119,14 +150,32 @@ def repulsion_forces(
     ``pos``, ``vel`` (..., N, 3); ``heard_pos``, ``heard_vel`` (..., N, N, 3).
     """
     r0 = np.full(pos.shape[:-1], params.rho_0) if rho_0 is None else rho_0
-    r0 = r0[..., None]
     d = pos[..., :, None, :] - heard_pos
     rho = np.sqrt(np.einsum("...k,...k->...", d, d))
-    active = valid & (rho <= r0)
-    rho = np.maximum(rho, params.min_distance)
-    scale = np.where(active, params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3, 0.0)
-    dv = vel[..., :, None, :] - heard_vel
-    f = (scale[..., None] * d - np.where(active[..., None], params.k_rep_v * dv, 0.0)).sum(axis=-2)
+    active = valid & (rho <= r0[..., None])
+    hits = int(np.count_nonzero(active))
+    if hits == 0:
+        # Nobody within its influence distance (the usual case in formation).
+        return np.zeros(pos.shape)
+    if 8 * hits < active.size:
+        # Few pairs within rho_0: eq. (20) over those alone, summed per robot in the
+        # order of the slots as the sum over all slots adds them (bincount adds in order).
+        rows = np.flatnonzero(active) // active.shape[-1]
+        rho_a = np.maximum(rho[active], params.min_distance)
+        r0_a = r0.reshape(-1)[rows]
+        scale_a = params.k_rep * (1.0 / rho_a - 1.0 / r0_a) / rho_a**3
+        dv_a = vel.reshape(-1, 3)[rows] - heard_vel[active]
+        term = scale_a[:, None] * d[active] - params.k_rep_v * dv_a
+        f = np.empty(pos.shape)
+        f_rows = f.reshape(-1, 3)
+        for c in range(3):
+            f_rows[:, c] = np.bincount(rows, weights=term[:, c], minlength=f_rows.shape[0])
+    else:
+        r0 = r0[..., None]
+        rho = np.maximum(rho, params.min_distance)
+        scale = np.where(active, params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3, 0.0)
+        dv = vel[..., :, None, :] - heard_vel
+        f = (scale[..., None] * d - np.where(active[..., None], params.k_rep_v * dv, 0.0)).sum(axis=-2)
     norm = np.sqrt(np.einsum("...k,...k->...", f, f))
     shrink = np.where(norm > params.max_accel, params.max_accel / np.maximum(norm, 1e-300), 1.0)
     return np.asarray(f * shrink[..., None])
@@ -147,18 +196,27 @@ def lqr_inputs(
     estimate [m/s^2], fed forward (None: no observer).  Returns U (..., 4) =
     [phi, theta, psi, T].
     """
-    u = -(err @ gains.k_state.T + integral @ gains.k_int.T)
+    # As one (robots, 6) matrix product: numpy's stacked matmul over (runs, N, 6) loops
+    # over runs in Python-level overhead (the same products, 4x slower at 50 runs).
+    lead = err.shape[:-1]
+    u = -(err.reshape(-1, 6) @ gains.k_state.T + integral.reshape(-1, 3) @ gains.k_int.T).reshape(*lead, 4)
     fx, fy = repulsion[..., 0], repulsion[..., 1]
     if disturbance is not None:
         fx, fy = fx - disturbance[..., 0], fy - disturbance[..., 1]
     tilt = vehicle.max_tilt
-    roll = np.clip(u[..., 0] - fy / G, -tilt, tilt)
-    pitch = np.clip(u[..., 1] + fx / G, -tilt, tilt)
-    thrust = (vehicle.hover_thrust + u[..., 3] + vehicle.mass * repulsion[..., 2]) / np.maximum(
-        0.5, np.cos(roll) * np.cos(pitch)
+    # np.minimum(np.maximum(...)) is np.clip, without its Python-level overhead.
+    out = np.empty(u.shape)
+    roll, pitch, thrust = out[..., 0], out[..., 1], out[..., 3]
+    np.minimum(np.maximum(u[..., 0] - fy / G, -tilt), tilt, out=roll)
+    np.minimum(np.maximum(u[..., 1] + fx / G, -tilt), tilt, out=pitch)
+    np.divide(
+        vehicle.hover_thrust + u[..., 3] + vehicle.mass * repulsion[..., 2],
+        np.maximum(0.5, np.cos(roll) * np.cos(pitch)),
+        out=thrust,
     )
-    thrust = np.clip(thrust, 0.0, vehicle.max_thrust)
-    return np.stack([roll, pitch, np.zeros_like(roll), thrust], axis=-1)
+    np.minimum(np.maximum(thrust, 0.0), vehicle.max_thrust, out=thrust)
+    out[..., 2] = 0.0
+    return out
 
 
 def observe_disturbances(

@@ -8,7 +8,9 @@ control rate; the vehicles fly the world's model (core/dynamics.py) at the
 physics rate; the radio is the world's link model (core/radio.py: range in the
 X-Y plane) with loss and latency.  ``runs`` independent flights (one seed each)
 are stacked along the first axis, so a sweep cell of 50 seeds costs about what
-one flight costs.
+one flight costs.  From N = 32 the terms over pairs run over each robot's
+neighbour table (operator/neighbours.py) instead of all N^2 pairs: the same
+numbers, for a fraction of the work.
 
 What it leaves out of the agent: take-off, landing and the failure modes of
 agent/controller.py.  Each flight starts hovering at its start positions when
@@ -31,6 +33,7 @@ from uavswarm.core.dynamics import FleetState, QuadrotorModel
 from uavswarm.core.formation import Formation, expected_spacing
 from uavswarm.core.position_control import INTEGRAL_LEAK, INTEGRAL_LIMIT, design_lqr
 from uavswarm.operator.batchresult import BatchResult, PhaseResult, adjacent_distances, pair_distances2
+from uavswarm.operator.neighbours import NeighbourTable
 from uavswarm.world.sim import Layout, initial_positions
 
 Array = NDArray[np.float64]
@@ -159,20 +162,15 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     # What robot i last heard from robot j, packed: [phase, pos (3), vel (3), ref (2),
     # phase rate, send time] (AgentState's phase, pos, vel, ref, phase_rate and t).
     heard = np.zeros((m, n, n, 11))
-    heard_phase, heard_pos, heard_vel, heard_ref, heard_rate, heard_sent = (
-        heard[..., 0],
-        heard[..., 1:4],
-        heard[..., 4:7],
-        heard[..., 7:9],
-        heard[..., 9],
-        heard[..., 10],
-    )
     heard_t = np.full((m, n, n), -np.inf)
+    heard_flat = heard.reshape(m * n * n, 11)
+    heard_t_flat = heard_t.reshape(m * n * n)
     # Published states waiting out the radio's latency: a ring of delay_ticks + 1 slots.
     ring = delay_ticks + 1
     pub = np.zeros((ring, m, n, 11))
     pub_ok = np.zeros(ring, dtype=bool)
     eye = np.eye(n, dtype=bool)
+    not_eye = ~eye
 
     gust = np.zeros((m * n, 3))
     gust_left = np.zeros(m * n)
@@ -186,6 +184,7 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     phase_min = [np.full(m, np.inf) for _ in spec.timeline]
     run_min = np.full(m, np.inf)
     violated = np.zeros((m, n, n), dtype=bool)
+    violated_flat = violated.reshape(m * n * n)
     triu = np.triu(np.ones((n, n), dtype=bool), 1)
     phase_final: list[Array] = [np.zeros((m, max(1, n - 1)))] * len(spec.timeline)
     phase_mean: list[Array] = [np.zeros((m, max(1, n - 1)))] * len(spec.timeline)
@@ -198,11 +197,56 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
     rec_ref: list[Array] = []
     rec_phase: list[Array] = []
     rho_comm2 = spec.rho_comm**2
-    xy2, _ = pair_distances2(pos)
+    rho_c2 = RHO_C**2
+    leak = math.exp(-tick / INTEGRAL_LEAK)
+    lim = INTEGRAL_LIMIT
+    table = NeighbourTable(m, n, spec.rho_comm, spec.neighbour_timeout)
+    table.build(pos[..., 0:2], heard_t, 0.0)
+    pos_flat = fleet.pos
+    err = np.empty((m, n, 6))
+
+    gusty = dist.gust_accel > 0.0 and dist.gust_rate > 0.0
+
+    def gusts() -> Array:
+        """This physics step's gust accelerations (m n, 3) [m/s^2]."""
+        start = (gust_left <= 0.0) & (rng.random(m * n) < dist.gust_rate * h)
+        if start.any():
+            c = int(start.sum())
+            gust_len[start] = rng.uniform(*dist.gust_duration, size=c)
+            gust_left[start] = gust_len[start]
+            ang = rng.uniform(0.0, 2.0 * math.pi, size=c)
+            gust_dir[start] = np.stack([np.cos(ang), np.sin(ang), np.zeros(c)], axis=-1)
+        active = gust_left > 0.0
+        frac = np.where(active, 1.0 - gust_left / gust_len, 0.0)
+        amp = np.where(active, 0.5 * dist.gust_accel * (1.0 - np.cos(2.0 * math.pi * frac)), 0.0)
+        np.multiply(gust_dir, amp[:, None], out=gust)
+        np.subtract(gust_left, h, out=gust_left)
+        return gust
+
+    def measure() -> tuple[Array, Array, Array]:
+        """Squared X-Y and 3-D distances over the table's pairs [m^2] and each run's
+        smallest 3-D distance [m] (all pairs' where the table cannot tell)."""
+        if table.dense:
+            xy2, d2 = pair_distances2(pos)
+            return xy2, d2, np.sqrt(d2.min(axis=(1, 2)))
+        d = pos[:, :, None, :] - np.take(pos_flat, table.sender, axis=0)
+        d *= d
+        xy2 = d[..., 0] + d[..., 1]
+        xy2[table.pad] = np.inf
+        d2 = xy2 + d[..., 2]
+        closest = np.sqrt(d2.min(axis=(1, 2)))
+        # Outside the table every pair is at least rho_comm apart in X-Y: a closest pair
+        # in the table beyond rho_comm may not be the closest of all.
+        for r in np.nonzero(closest >= spec.rho_comm)[0]:
+            closest[r] = np.sqrt(pair_distances2(pos[r : r + 1])[1].min())
+        return xy2, d2, closest
+
+    xy2, _, _ = measure()
     current = -1
     formation: Formation | None = None
     fixed: float | None = None
     lam = 0.0
+    limit = math.inf
     for k in range(ticks):
         now = k * tick
         while current + 1 < len(command_ticks) and command_ticks[current + 1] <= k:
@@ -210,30 +254,46 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             formation = spec.timeline[current][1]
             fixed = law.fixed_phase(formation)
             lam = expected_spacing(formation, n)
+            limit = law.max_rate(formation)
             if current == 0:
                 # The formation starts while everyone hovers: each robot's phase is its
                 # law's start phase among the robots in range (AgentController._pick_phase).
-                phase = batched.start_phases(law, formation, pos[..., 0:2], (xy2 < rho_comm2) & ~eye)
+                # (All pairs, once: the neighbour table's distances are over its slots.)
+                start_xy2 = xy2 if table.dense else pair_distances2(pos)[0]
+                phase = batched.start_phases(law, formation, pos[..., 0:2], (start_xy2 < rho_comm2) & not_eye)
         assert formation is not None
         dt = tick if k > 0 else 0.0
-        valid = (now - heard_t <= spec.neighbour_timeout) & ~eye
+        if table.dense:
+            valid = (now - heard_t <= spec.neighbour_timeout) & not_eye
+            seen_state = heard
+            ids = None
+        else:
+            # np.take: the same gather as indexing, faster.
+            valid = now - np.take(heard_t_flat, table.flat) <= spec.neighbour_timeout
+            seen_state = np.take(heard_flat, table.flat, axis=0)
+            ids = table.cols
 
         # AgentController.step: each heard phase read at this tick (held from sent + tick).
-        seen = batched.predicted_phases(law, heard_phase, heard_rate, now - heard_sent - dt)
-        rates = batched.phase_rates(law, phase, seen, valid, fixed)
-        limit = law.max_rate(formation)
+        seen = batched.predicted_phases(
+            law, seen_state[..., 0], seen_state[..., 9], now - seen_state[..., 10] - dt
+        )
+        rates = batched.phase_rates(law, phase, seen, valid, fixed, heard_ids=ids)
         if math.isfinite(limit):
-            rates = np.clip(rates, -limit, limit)
+            rates = np.minimum(np.maximum(rates, -limit), limit)
         phase = batched.wrap(phase + dt * rates)
         ref_xy = batched.map_phases(formation, phase, fixed if fixed is not None else math.pi)
         step = cfg.vertical_speed * dt
-        z_ref = z_ref + np.clip(formation.altitude - z_ref, -step, step)
+        z_ref = z_ref + np.minimum(np.maximum(formation.altitude - z_ref, -step), step)
 
         rho_0 = None
         if repulsion.spacing_fraction is not None:
             # RepulsionParams.influence of the distance to the nearest heard reference.
-            dr = ref_xy[..., :, None, :] - heard_ref
-            near = np.where(valid, np.sqrt((dr * dr).sum(axis=-1)), np.inf).min(axis=-1)
+            dx = ref_xy[..., :, None, 0] - seen_state[..., 7]
+            dy = ref_xy[..., :, None, 1] - seen_state[..., 8]
+            # The squares' sum written out (numpy's sum over a last axis of 2 is slow; the
+            # same two additions).  sqrt is monotonic and correctly rounded: the root of
+            # the least square is the least root.
+            near = np.sqrt(batched.min_last(np.where(valid, dx * dx + dy * dy, np.inf)))
             lam_heard = batched.expected_spacings(formation, valid.sum(axis=-1) + 1)
             floor = np.minimum(repulsion.rho_0_floor, repulsion.spacing_fraction * lam_heard)
             rho_0 = np.where(
@@ -241,21 +301,26 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
                 np.minimum(repulsion.rho_0, np.maximum(floor, repulsion.spacing_fraction * near)),
                 repulsion.rho_0,
             )
-        rep = batched.repulsion_forces(pos, vel, heard_pos, heard_vel, valid, repulsion, rho_0)
-        err = np.empty((m, n, 6))
-        err[..., 0:2] = pos[..., 0:2] - ref_xy
-        err[..., 2] = pos[..., 2] - z_ref
-        err[..., 3:6] = vel
-        close = np.sqrt((err[..., 0:3] ** 2).sum(axis=-1)) < cfg.integrate_within
-        if cfg.max_tracking_error is not None:
-            e = np.sqrt((err[..., 0:2] ** 2).sum(axis=-1))
-            err[..., 0:2] *= np.minimum(1.0, cfg.max_tracking_error / np.maximum(e, 1e-12))[..., None]
-        lim = INTEGRAL_LIMIT
-        integral = np.where(
-            close[..., None],
-            np.clip(integral + err[..., 0:3] * dt, -lim, lim),
-            integral * math.exp(-dt / INTEGRAL_LEAK),
+        rep = batched.repulsion_forces(
+            pos, vel, seen_state[..., 1:4], seen_state[..., 4:7], valid, repulsion, rho_0
         )
+        np.subtract(pos[..., 0:2], ref_xy, out=err[..., 0:2])
+        np.subtract(pos[..., 2], z_ref, out=err[..., 2])
+        err[..., 3:6] = vel
+        e3 = err[..., 0:3]
+        ex, ey, ez = err[..., 0], err[..., 1], err[..., 2]
+        exy2 = ex * ex + ey * ey
+        close = np.sqrt(exy2 + ez * ez) < cfg.integrate_within
+        if cfg.max_tracking_error is not None:
+            exy = err[..., 0:2]
+            e = np.sqrt(exy2)
+            exy *= np.minimum(1.0, cfg.max_tracking_error / np.maximum(e, 1e-12))[..., None]
+        if dt > 0.0:
+            integral = np.where(
+                close[..., None],
+                np.minimum(np.maximum(integral + e3 * dt, -lim), lim),
+                integral * leak,
+            )
         if observer is not None:  # PositionController's DisturbanceObserver
             if k > 0:
                 d_hat = batched.observe_disturbances(observer, d_hat, applied, vel[..., 0:2], last_vel, tick)
@@ -265,49 +330,41 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             applied = batched.lagged_accelerations(observer, applied, u[..., 0], u[..., 1], dt)
 
         # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.
-        slot = k % ring
-        pub[slot, ..., 0], pub[slot, ..., 1:4], pub[slot, ..., 4:7], pub[slot, ..., 7:9] = (
-            phase,
-            pos,
-            vel,
-            ref_xy,
-        )
-        pub[slot, ..., 9], pub[slot, ..., 10] = rates, now
-        pub_ok[slot] = True
+        slot = pub[k % ring]
+        slot[..., 0], slot[..., 1:4], slot[..., 4:7], slot[..., 7:9] = phase, pos, vel, ref_xy
+        slot[..., 9], slot[..., 10] = rates, now
+        pub_ok[k % ring] = True
         out = (k - delay_ticks) % ring
         if k >= delay_ticks and pub_ok[out]:
-            links = (xy2 < rho_comm2) & ~eye
-            if dist.loss > 0.0:
-                links &= rng.random((m, n, n)) >= dist.loss
-            np.copyto(heard, pub[out][:, None, :, :], where=links[..., None])
-            heard_t[links] = now
+            links = xy2 < rho_comm2
+            if table.dense:
+                links &= not_eye
+                if dist.loss > 0.0:
+                    links &= rng.random((m, n, n)) >= dist.loss
+                np.copyto(heard, pub[out][:, None, :, :], where=links[..., None])
+                heard_t[links] = now
+            else:
+                if dist.loss > 0.0:
+                    # The same draws as over all pairs, so that runs do not depend on the table.
+                    links &= np.take(rng.random(m * n * n), table.flat) >= dist.loss
+                to = table.flat[links]
+                heard_flat[to] = pub[out].reshape(m * n, 11)[table.sender[links]]
+                heard_t_flat[to] = now
 
-        cmds = u.reshape(m * n, 4)
-        for _ in range(substeps):
-            accel = None
-            if dist.gust_accel > 0.0 and dist.gust_rate > 0.0:
-                start = (gust_left <= 0.0) & (rng.random(m * n) < dist.gust_rate * h)
-                if start.any():
-                    c = int(start.sum())
-                    gust_len[start] = rng.uniform(*dist.gust_duration, size=c)
-                    gust_left[start] = gust_len[start]
-                    ang = rng.uniform(0.0, 2.0 * math.pi, size=c)
-                    gust_dir[start] = np.stack([np.cos(ang), np.sin(ang), np.zeros(c)], axis=-1)
-                active = gust_left > 0.0
-                frac = np.where(active, 1.0 - gust_left / gust_len, 0.0)
-                amp = np.where(active, 0.5 * dist.gust_accel * (1.0 - np.cos(2.0 * math.pi * frac)), 0.0)
-                np.multiply(gust_dir, amp[:, None], out=gust)
-                gust_left -= h
-                accel = gust
-            model.step(fleet, cmds, h, accel)
+        model.advance(fleet, model.hold(u.reshape(m * n, 4), h), h, substeps, gusts if gusty else None)
 
-        # Measure on the true positions after the physics step.
-        xy2, d2 = pair_distances2(pos)
-        closest = np.sqrt(d2.min(axis=(1, 2)))
+        # Measure on the true positions after the physics step (over a table that still
+        # holds every pair within rho_comm).
+        if table.stale(pos[..., 0:2]):
+            table.build(pos[..., 0:2], heard_t, now)
+        xy2, d2, closest = measure()
         np.minimum(run_min, closest, out=run_min)
         np.minimum(phase_min[current], closest, out=phase_min[current])
         if closest.min() < RHO_C:
-            violated |= (d2 < RHO_C**2) & triu
+            if table.dense:
+                violated |= (d2 < rho_c2) & triu
+            else:
+                violated_flat[table.flat[(d2 < rho_c2) & table.above]] = True
         last_of_phase = k + 1 == ends[current]
         if k + 1 > ends[current] - window_ticks:
             pos_sum += pos

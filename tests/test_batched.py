@@ -240,3 +240,11 @@ def test_start_phases_equal_start_phase(formation: Formation, seed: int) -> None
                 ]
                 want = law.start_phase(formation, i + 1, (float(xy[r, i, 0]), float(xy[r, i, 1])), peers)
                 assert abs(wrap(float(got[r, i]) - want)) < 1e-9
+
+
+@pytest.mark.parametrize("shape", [(50, 4, 4), (30, 6, 6), (3, 8, 8), (1, 4, 4), (2, 40, 12), (200, 1)])
+def test_min_last_is_min(shape: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(sum(shape))
+    x = rng.normal(size=shape)
+    x[rng.random(shape) < 0.3] = np.inf
+    np.testing.assert_array_equal(batched.min_last(x), x.min(axis=-1))

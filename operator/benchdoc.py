@@ -90,8 +90,8 @@ def render(doc: dict[str, Any]) -> str:
             "## Message cost on the network",
             "",
             f"Every put on the swarm's keys, counted by one more subscriber for {doc['options']['traffic']:g} s"
-            " after the statistics window. The radio batches: a delivery carries every state",
-            "waiting for its receiver when the world's relay takes them (one when it keeps up).",
+            " after the statistics window; a radio delivery carries one state, or with latency",
+            "every state due for its receiver at once.",
             "",
             "| N | messages/s | kB/s | by kind (messages/s) | radio states/s (per delivery) |",
             "|---|---|---|---|---|",

@@ -5,10 +5,9 @@
 - vehicle/<id>/control from each agent, applied to its vehicle;
 - the radio: every agent/<tx>/state is relayed unchanged to radio/<rx> for each
   other live agent rx whose vehicle is within rho_comm (2-D), and to no one else;
-  nothing from or to a failed vehicle; optional loss and latency.  The relay runs
-  on its own thread and batches naturally: it takes every state waiting, and
-  each receiver gets one delivery of the states meant for it; at low load that
-  is one state as soon as it came, under load fewer, larger messages;
+  nothing from or to a failed vehicle; optional loss and latency.  A delivery
+  holds one state as it came, or, with latency, every state due together for
+  that receiver (the newest of each sender);
 - world/truth for observers (public contract, docs/protocol.md).
 
 Two clocks: ``realtime`` (the default) paces the physics to the monotonic clock;
@@ -44,8 +43,6 @@ LOG = logging.getLogger("uav-world")
 DIAGNOSTICS_PERIOD = 1.0
 """How often the world publishes its diagnostics [s, wall clock]."""
 LOCKSTEP_RESEND = 0.2
-RELAY_QUEUE = 4096
-"""States the relay holds before the oldest are dropped (a ring, as a congested radio drops)."""
 """Lockstep: resend a tick's measurement to an agent that has not replied after this long [s, wall]."""
 
 
@@ -131,35 +128,27 @@ class WorldNode:
             return self.world.t
         return time.monotonic()
 
-    def _relay_loop(self, sub: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]]) -> None:
-        """The radio medium's thread: take every state waiting, deliver per receiver.
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        """The radio medium: the state to the agents in range, as it comes (zenoh's callback thread).
 
-        Ends when the session closes (the channel then raises).  Nothing a sender
-        puts can end it: every sample is handled in ``_relay``, whose failures
-        are logged.
+        A relay thread draining a zenoh channel instead, to batch what waited,
+        was built and measured here: with it the loop fell behind more (N = 4,
+        paper scenario, ~95 s: 1.7 and 3.5 s of simulation dropped, against 0.2
+        and 1.3 s with this callback under the same load) and a CI run missed
+        measurements for > 0.5 s; so deliveries batch only where states wait
+        anyway: with latency.
         """
-        while True:
-            try:
-                samples = [sub.recv()]
-            except zenoh.ZError:
-                return
-            while len(samples) < RELAY_QUEUE and (more := sub.try_recv()) is not None:
-                samples.append(more)
-            if not self._relaying:
-                continue
-            try:
-                self._relay(samples)
-            except Exception:  # a process never dies of a message
-                LOG.exception("radio relay failed on %d states", len(samples))
+        if not self._relaying:
+            return
+        self._relay([sample])
 
     def _relay(self, samples: list[zenoh.Sample]) -> None:
         """The states of ``samples``, unchanged, to the agents in range (loss and latency drawn per delivery).
 
         The payloads are not decoded here (each receiver validates them, sender
         id against the key included); payloads too large to relay are dropped.
-        Of several states from one sender waiting together (the relay fell
-        behind), only the newest is delivered: an agent keeps only a neighbour's
-        latest state, and a backlog of stale ones would only grow the deliveries.
+        Of several states of one sender in ``samples``, only the newest is
+        delivered: an agent keeps only a neighbour's latest state.
         """
         radio = self.world.config.radio
         latest: dict[int, bytes] = {}
@@ -284,6 +273,7 @@ class WorldNode:
         k, s, w = self.keys, self.session, self.world
         subs = [
             s.declare_subscriber(k.vehicle_control_any, self._on_control),
+            s.declare_subscriber(k.agent_state_any, self._on_state),
             s.declare_subscriber(k.fault_command, self._on_fault),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_liveliness, history=True),
         ]
@@ -292,12 +282,7 @@ class WorldNode:
         }
         self._truth_pub = s.declare_publisher(k.truth)
         self._diag_pub = s.declare_publisher(k.diagnostics("world", 0))
-        # The relay's subscriber is never undeclared here: its thread is blocked in
-        # recv(), and zenoh-python refuses an undeclare from another thread then; it
-        # goes with the session, which ends the thread.
-        relay_sub = s.declare_subscriber(k.agent_state_any, zenoh.handlers.RingChannel(RELAY_QUEUE))
         self._relaying = True
-        threading.Thread(target=self._relay_loop, args=(relay_sub,), name="radio-relay", daemon=True).start()
         token = s.liveliness().declare_token(k.alive_world)
         LOG.info(
             "world up: swarm %s, %d vehicles, layout %s, physics %.0f Hz, rho_comm %.2f m, clock %s",

@@ -8,6 +8,7 @@ import sys
 import threading
 
 from uavswarm.agent.controller import AgentConfig, AgentController
+from uavswarm.agent.flags import add_phase_reading_flags
 from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions, RadioMode
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import install_stop_handlers, setup_logging
@@ -93,21 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="bound on the reference speed the phase law moves [m/s] (0: none; default: the law's)",
     )
-    p.add_argument(
-        "--predict-phases",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="read each heard phase extrapolated to the present (phase + phase_rate * age), which "
-        "tolerates radio latency (issue #4); default: the law's (on for ring-unrolled, off for the others)",
-    )
-    p.add_argument(
-        "--gust-observer",
-        type=float,
-        default=ObserverParams().time_constant,
-        metavar="TAU",
-        help="time constant of the acceleration-disturbance observer whose estimate the "
-        "position loop feeds forward [s] (0: off, eq. (9) alone; default: %(default)s)",
-    )
+    add_phase_reading_flags(p)
     p.add_argument(
         "--max-tracking-error",
         type=float,

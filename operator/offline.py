@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from uavswarm.agent.controller import AgentConfig
+from uavswarm.agent.flags import add_phase_reading_flags
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.laws import LawName, PhaseLaw
 from uavswarm.core.position_control import ObserverParams
@@ -45,21 +46,7 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument(
         "--law", choices=[n.value for n in LawName], default=None, help="phase law (default: default)"
     )
-    p.add_argument(
-        "--predict-phases",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="read each heard phase extrapolated to the present (phase + phase_rate * age), which "
-        "tolerates radio latency (issue #4); default: the law's (on for ring-unrolled, off for the others)",
-    )
-    p.add_argument(
-        "--gust-observer",
-        type=float,
-        default=ObserverParams().time_constant,
-        metavar="TAU",
-        help="the position loop's disturbance observer time constant [s] (0: off; uav-agent's "
-        "flag; default: %(default)s)",
-    )
+    add_phase_reading_flags(p)
     p.add_argument("--radius", type=float, default=0.8, help="R [m] (default: %(default)s)")
     p.add_argument("--alpha", type=float, default=None, help="alpha_F / alpha_S [rad]")
     p.add_argument("--target", type=float, nargs=2, default=[0.0, 0.0], metavar=("X", "Y"))

@@ -97,10 +97,10 @@ class WorldNode:
         self._deliveries = 0
         """Radio messages put (a delivery holds one or more states)."""
         self._superseded = 0
-        """States not delivered because a newer one from the same sender was waiting with them."""
+        """States not delivered because a newer one from the same sender was due with them."""
         self._relaying = False
         self._publishers: dict[int, zenoh.Publisher] = {}
-        """Per receiver; used by the relay thread, or with latency by the loop's delayed deliveries."""
+        """Per receiver; used by the state callback, or with latency by the loop's delayed deliveries."""
 
     # Callbacks (zenoh threads) -------------------------------------------------
 

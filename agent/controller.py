@@ -213,7 +213,12 @@ class AgentController:
                 measurement.vel,
                 ((n.state.pos, n.state.vel) for n in neighbours.values()),
                 self.config.repulsion,
-                self.config.repulsion.influence(spacing, lam),
+                self.config.repulsion.influence(
+                    spacing,
+                    lam,
+                    math.hypot(measurement.pos[0] - ref[0], measurement.pos[1] - ref[1]),
+                    math.hypot(measurement.vel[0], measurement.vel[1]),
+                ),
             )
             err = math.dist(measurement.pos, ref)
             u = self._controller.update(

@@ -53,14 +53,20 @@ def wrap(angle: Array) -> Array:
 
 
 def ring_rates(
-    own: Array, heard: Array, valid: Mask, fixed_phase: float | None, *, heard_ids: Index | None = None
+    own: Array,
+    heard: Array,
+    valid: Mask,
+    fixed_phase: float | None,
+    *,
+    heard_ids: Index | None = None,
+    hops: int = 1,
 ) -> Array:
     """core.laws.ring_rate for every robot: (gap ahead - gap behind) / 2, gain 1.
 
     Robot ids are the 1-based indices along the last axis of ``own``, and of
     ``heard`` unless ``heard_ids`` (0-based, shaped like ``heard``) says whose each
     heard phase is; ties of equal phase are ordered by id, the fixed node counting
-    as the largest id.
+    as the largest id.  ``hops`` > 1 adds the further pairs of ``ring_rate``.
     """
     n = own.shape[-1]
     forward = np.mod(heard - own[..., :, None], TWO_PI)
@@ -74,7 +80,26 @@ def ring_rates(
         f = np.mod(fixed_phase - own, TWO_PI)
         ahead = np.minimum(ahead, f)
         behind = np.minimum(behind, TWO_PI - f)
-    return np.asarray((ahead - behind) / 2.0)
+    rate = (ahead - behind) / 2.0
+    if hops > 1:
+        # ring_rate's further pairs: robots only, each side up to the fixed node.
+        front = valid & (forward < math.pi)
+        back = valid & (forward >= math.pi)
+        if fixed_phase is not None:
+            front &= forward < f[..., None]
+            back &= forward > f[..., None]
+        fronts = np.sort(np.where(front, forward, np.inf), axis=-1)
+        backs = np.sort(np.where(back, TWO_PI - forward, np.inf), axis=-1)
+        pairs = np.minimum(front.sum(axis=-1), back.sum(axis=-1))
+        further = np.zeros(rate.shape)
+        for m in range(2, min(hops, fronts.shape[-1]) + 1):
+            use = pairs >= m
+            if not use.any():
+                break
+            gap = np.where(use, fronts[..., m - 1], 0.0) - np.where(use, backs[..., m - 1], 0.0)
+            further += gap / (2.0 * m)
+        rate = rate + np.minimum(np.maximum(further, -behind / 2.0), ahead / 2.0)
+    return np.asarray(rate)
 
 
 def kuramoto_rates(
@@ -108,7 +133,7 @@ def phase_rates(
     if law.name in (LawName.PAPER, LawName.PAPER_SELF):
         rates = kuramoto_rates(own, heard, valid, fixed_phase, count_self=law.name is LawName.PAPER_SELF)
     else:
-        rates = ring_rates(own, heard, valid, fixed_phase, heard_ids=heard_ids)
+        rates = ring_rates(own, heard, valid, fixed_phase, heard_ids=heard_ids, hops=law.hops)
     return np.asarray(law.gain * rates)
 
 

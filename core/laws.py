@@ -63,6 +63,17 @@ DEFAULT_MAX_SPEED: dict[LawName, float | None] = {
 }
 
 
+DEFAULT_HOPS = {
+    LawName.PAPER: 1,
+    LawName.PAPER_SELF: 1,
+    LawName.RING: 1,
+    # Nearest-neighbour gaps alone spread a disturbance over the ring like heat along
+    # a rod: with a fixed node (line, sector) the slowest mode decays at
+    # k (pi / (N + 1))^2 / 2, 20 s at N = 16.  Pairs further out, as far as the robot
+    # hears them on both sides, speed it up (``ring_rate``).
+    LawName.RING_UNROLLED: 4,
+}
+
 DEFAULT_PREDICTS = {
     LawName.PAPER: False,
     LawName.PAPER_SELF: False,
@@ -78,6 +89,9 @@ DEFAULT_PREDICTS = {
 
 START_TIE = 1e-3
 """Start phases closer than this [rad] count as tied and are ordered by id (``start_phase``)."""
+
+MAX_HOPS = 16
+"""The most node pairs a ring law may use (``PhaseLaw.hops``)."""
 
 MAX_PREDICTION = 0.3
 """The longest extrapolation of a heard phase [s]; older states count as this old
@@ -99,13 +113,20 @@ class PhaseLaw:
     None: unbounded, as in the paper."""
     predicts: bool = True
     """Extrapolate each heard phase to the present (``predicted``); False: use it as heard."""
+    hops: int = 4
+    """The ring laws' pairs of nodes: 1 is the nearest node ahead and behind only; h > 1
+    adds the m-th nearest ahead and behind for m <= h where it hears both (``ring_rate``)."""
 
     @classmethod
     def named(cls, name: LawName | str, gain: float | None = None) -> PhaseLaw:
         """The law ``name`` with its default gain and speed bound unless ``gain`` is given."""
         law = LawName(name)
         return cls(
-            law, DEFAULT_GAINS[law] if gain is None else gain, DEFAULT_MAX_SPEED[law], DEFAULT_PREDICTS[law]
+            law,
+            DEFAULT_GAINS[law] if gain is None else gain,
+            DEFAULT_MAX_SPEED[law],
+            DEFAULT_PREDICTS[law],
+            DEFAULT_HOPS[law],
         )
 
     def __post_init__(self) -> None:
@@ -113,6 +134,8 @@ class PhaseLaw:
             raise ValueError(f"law gain must be positive and finite, got {self.gain}")
         if self.max_speed is not None and not (math.isfinite(self.max_speed) and self.max_speed > 0.0):
             raise ValueError(f"law max_speed must be positive and finite, got {self.max_speed}")
+        if not 1 <= self.hops <= MAX_HOPS:
+            raise ValueError(f"law hops must be in [1, {MAX_HOPS}], got {self.hops}")
 
     def max_rate(self, formation: Formation) -> float:
         """The bound on |dphi/dt| [rad/s] (inf when unbounded)."""
@@ -187,7 +210,7 @@ class PhaseLaw:
                 fixed_phase,
                 count_self=self.name is LawName.PAPER_SELF,
             )
-        return self.gain * ring_rate(own_id, own_phase, neighbours, fixed_phase)
+        return self.gain * ring_rate(own_id, own_phase, neighbours, fixed_phase, self.hops)
 
 
 def kuramoto_rate(
@@ -222,8 +245,24 @@ def ring_rate(
     own_phase: float,
     neighbours: Sequence[tuple[int, float]],
     fixed_phase: float | None,
+    hops: int = 1,
 ) -> float:
     """Move toward the midpoint of the nearest node ahead and behind: (gap_a - gap_b)/2.
+
+    With ``hops`` h > 1 the m-th nearest node ahead and behind, for 2 <= m <= h,
+    add (a_m - b_m) / (2 m), where a_m and b_m are the phase distances forward and
+    backward to them: the nodes less than pi ahead count as ahead, the others as
+    behind, and a pair counts only while the robot hears m robots on both sides
+    before the fixed node: a line or a sector is a path between its two ends, and
+    the robots beyond the fixed node are at the other end of it.  Every term is
+    zero in the evenly spaced ring, so the equilibrium is the ring law's;
+    linearised, mode q of the gaps decays at sum_m (1 - cos(m q)) / m instead of
+    1 - cos q, about h (h + 1) / 2 times faster for the slow modes that limit
+    large N.  The further pairs together are bounded to
+    [-gap_behind / 2, gap_ahead / 2], so that they never drive a robot onto its
+    nearest node: a robot that misses a robot between it and the fixed node
+    would otherwise be pushed through the fixed node, where its reference jumps
+    to the other end of the line.
 
     Ties of equal phase are ordered by id, the fixed node counting as the
     largest id, so every robot orders the nodes alike.
@@ -234,13 +273,26 @@ def ring_rate(
     if not nodes:
         return 0.0
     ahead = behind = TWO_PI
+    forwards: list[float] = []
     for node_id, phase in nodes:
         forward = (phase - own_phase) % TWO_PI
         if forward == 0.0 and node_id < own_id:
             forward = TWO_PI  # same phase, lower id: it sits just behind us
         ahead = min(ahead, forward)
         behind = min(behind, TWO_PI - forward)
-    return (ahead - behind) / 2.0
+        forwards.append(forward)
+    rate = (ahead - behind) / 2.0
+    if hops > 1:
+        if fixed_phase is not None:
+            forwards.pop()  # the fixed node ends both sides: pairs stop at it
+        fix = (fixed_phase - own_phase) % TWO_PI if fixed_phase is not None else None
+        fronts = sorted(f for f in forwards if f < math.pi and (fix is None or f < fix))
+        backs = sorted(TWO_PI - f for f in forwards if f >= math.pi and (fix is None or f > fix))
+        further = 0.0
+        for m in range(2, min(hops, len(fronts), len(backs)) + 1):
+            further += (fronts[m - 1] - backs[m - 1]) / (2.0 * m)
+        rate += min(max(further, -behind / 2.0), ahead / 2.0)
+    return rate
 
 
 def separated_start_phase(

@@ -20,7 +20,9 @@ class RepulsionParams:
     k_rep: float = 0.08
     """K_rep of eq. (18) [m^4/s^2 in the acceleration units of eq. (22)]."""
     k_rep_v: float = 0.4
-    """K_rep^v of eq. (20) [1/s]."""
+    """K_rep^v of eq. (20) [1/s]: within the influence distance the relative velocity is
+    damped at this rate (0.4 until the study showed robots arriving at 0.5-0.8 m/s
+    beside their neighbours of a 0.22 m formation, docs/formation-laws.md)."""
     rho_0: float = RHO_0
     """Influence distance rho_0 [m]."""
     max_accel: float = 6.0
@@ -38,7 +40,22 @@ class RepulsionParams:
     to ``spacing_fraction`` x lambda in a formation whose even spacing lambda is
     tighter than rho_0_floor / spacing_fraction (see ``influence``)."""
 
-    def influence(self, spacing: float | None, formation_spacing: float | None = None) -> float:
+    transit_gain: float = 2.0
+    """The influence distance grows by this times the robot's horizontal distance from
+    its reference (its tracking error) [-]: a robot still flying to its slot starts
+    to give way to the settled neighbours beside the slot early enough to brake,
+    and the term vanishes as it arrives, so the even formation is unchanged."""
+    braking_time: float = 0.6
+    """The influence distance grows by this times the robot's horizontal speed [s]: a
+    fast robot is repelled from further away (at 0.5 m/s, 0.3 m further)."""
+
+    def influence(
+        self,
+        spacing: float | None,
+        formation_spacing: float | None = None,
+        tracking_error: float = 0.0,
+        speed: float = 0.0,
+    ) -> float:
         """The influence distance [m] given the spacing being formed (None: not in formation).
 
         ``spacing`` is the distance from the robot's reference to the nearest one it
@@ -54,10 +71,11 @@ class RepulsionParams:
         floor = self.rho_0_floor
         if formation_spacing is not None:
             floor = min(floor, self.spacing_fraction * formation_spacing)
-        return min(self.rho_0, max(floor, self.spacing_fraction * spacing))
+        base = max(floor, self.spacing_fraction * spacing)
+        return min(self.rho_0, base + self.transit_gain * tracking_error + self.braking_time * speed)
 
     def __post_init__(self) -> None:
-        for name in ("k_rep", "k_rep_v", "max_accel"):
+        for name in ("k_rep", "k_rep_v", "max_accel", "transit_gain", "braking_time"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"RepulsionParams.{name} must be finite and >= 0, got {v}")

@@ -296,11 +296,14 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             near = np.sqrt(batched.min_last(np.where(valid, dx * dx + dy * dy, np.inf)))
             lam_heard = batched.expected_spacings(formation, valid.sum(axis=-1) + 1)
             floor = np.minimum(repulsion.rho_0_floor, repulsion.spacing_fraction * lam_heard)
-            rho_0 = np.where(
-                np.isfinite(near),
-                np.minimum(repulsion.rho_0, np.maximum(floor, repulsion.spacing_fraction * near)),
-                repulsion.rho_0,
-            )
+            base = np.maximum(floor, repulsion.spacing_fraction * near)
+            if repulsion.transit_gain > 0.0:
+                tx, ty = pos[..., 0] - ref_xy[..., 0], pos[..., 1] - ref_xy[..., 1]
+                base = base + repulsion.transit_gain * np.sqrt(tx * tx + ty * ty)
+            if repulsion.braking_time > 0.0:
+                vx, vy = vel[..., 0], vel[..., 1]
+                base = base + repulsion.braking_time * np.sqrt(vx * vx + vy * vy)
+            rho_0 = np.where(np.isfinite(near), np.minimum(repulsion.rho_0, base), repulsion.rho_0)
         rep = batched.repulsion_forces(
             pos, vel, seen_state[..., 1:4], seen_state[..., 4:7], valid, repulsion, rho_0
         )

@@ -44,15 +44,16 @@ def heard_sets(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @settings(max_examples=300, deadline=None)
-@given(heard_sets(), st.sampled_from([None, math.pi, 0.7, -2.0]))
+@given(heard_sets(), st.sampled_from([None, math.pi, 0.7, -2.0]), st.sampled_from([1, 2, 4, 16]))
 def test_ring_rates_equal_ring_rate(
-    case: tuple[np.ndarray, np.ndarray, np.ndarray], fixed: float | None
+    case: tuple[np.ndarray, np.ndarray, np.ndarray], fixed: float | None, hops: int
 ) -> None:
     own, heard, mask = case
-    got = batched.ring_rates(own, heard, mask, fixed)
+    got = batched.ring_rates(own, heard, mask, fixed, hops=hops)
     for i in range(own.size):
         peers = [(j + 1, float(heard[i, j])) for j in range(own.size) if mask[i, j]]
-        assert got[i] == pytest.approx(ring_rate(i + 1, float(own[i]), peers, fixed), abs=1e-12)
+        want = ring_rate(i + 1, float(own[i]), peers, fixed, hops)
+        assert got[i] == pytest.approx(want, abs=1e-12)
 
 
 @settings(max_examples=300, deadline=None)

@@ -8,7 +8,7 @@ import sys
 import threading
 
 from uavswarm.agent.controller import AgentConfig, AgentController
-from uavswarm.agent.flags import add_phase_reading_flags
+from uavswarm.agent.flags import add_phase_reading_flags, law_with_flags
 from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions, RadioMode
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import install_stop_handlers, setup_logging
@@ -89,6 +89,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="shrink rho_0 to this fraction of the spacing being formed (0: the paper's fixed rho_0)",
     )
     p.add_argument(
+        "--transit-gain",
+        type=float,
+        default=rep.transit_gain,
+        help="grow the influence distance by this times the distance to the robot's reference (0: off)",
+    )
+    p.add_argument(
+        "--braking-time",
+        type=float,
+        default=rep.braking_time,
+        help="grow the influence distance by this times the robot's horizontal speed [s] (0: off)",
+    )
+    p.add_argument(
         "--reference-speed",
         type=float,
         default=None,
@@ -121,8 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         law = PhaseLaw.named(args.law, args.gain)
         if args.reference_speed is not None:
             law = dataclasses.replace(law, max_speed=args.reference_speed or None)
-        if args.predict_phases is not None:
-            law = dataclasses.replace(law, predicts=args.predict_phases)
+        law = law_with_flags(law, args)
         config = AgentConfig(
             id=args.id,
             law=law,
@@ -132,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
                 k_rep_v=args.k_rep_v,
                 rho_0=args.rho0,
                 spacing_fraction=args.rho0_spacing or None,
+                transit_gain=args.transit_gain,
+                braking_time=args.braking_time,
             ),
             takeoff_altitude=args.takeoff_altitude,
             max_tracking_error=args.max_tracking_error or None,

@@ -4,18 +4,29 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
+from uavswarm.core.laws import MAX_HOPS, PhaseLaw
 from uavswarm.core.position_control import ObserverParams
 
 
 def add_phase_reading_flags(p: argparse.ArgumentParser) -> None:
-    """--predict-phases and --gust-observer, the same on uav-agent and operator sim."""
+    """--predict-phases, --ring-hops and --gust-observer, the same on uav-agent and operator sim."""
     p.add_argument(
         "--predict-phases",
         action=argparse.BooleanOptionalAction,
         default=None,
         help="read each heard phase extrapolated to the present (phase + phase_rate * age), which "
         "tolerates radio latency (issue #4); default: the law's (on for ring-unrolled, off for the others)",
+    )
+    p.add_argument(
+        "--ring-hops",
+        type=int,
+        default=None,
+        metavar="H",
+        help="node pairs the ring laws use on each side: 1 the nearest ahead and behind only, H > 1 "
+        "the m-th nearest too for m <= H where heard on both sides (issue #4); default: the law's "
+        "(4 for ring-unrolled, 1 for ring)",
     )
     p.add_argument(
         "--gust-observer",
@@ -25,3 +36,14 @@ def add_phase_reading_flags(p: argparse.ArgumentParser) -> None:
         help="time constant of the acceleration-disturbance observer whose estimate the "
         "position loop feeds forward [s] (0: off, eq. (9) alone; default: %(default)s)",
     )
+
+
+def law_with_flags(law: PhaseLaw, args: argparse.Namespace) -> PhaseLaw:
+    """``law`` with --predict-phases and --ring-hops applied; ValueError on a bad value."""
+    if args.predict_phases is not None:
+        law = dataclasses.replace(law, predicts=args.predict_phases)
+    if args.ring_hops is not None:
+        if not 1 <= args.ring_hops <= MAX_HOPS:
+            raise ValueError(f"--ring-hops must be in [1, {MAX_HOPS}], got {args.ring_hops}")
+        law = dataclasses.replace(law, hops=args.ring_hops)
+    return law

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -15,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from uavswarm.agent.controller import AgentConfig
-from uavswarm.agent.flags import add_phase_reading_flags
+from uavswarm.agent.flags import add_phase_reading_flags, law_with_flags
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.laws import LawName, PhaseLaw
 from uavswarm.core.position_control import ObserverParams
@@ -105,8 +104,10 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
     _check(0.0 <= args.latency <= 2.0, f"--latency must be in [0, 2] s, got {args.latency}")
     _check(0.0 <= args.gusts <= 5.0, f"--gusts must be in [0, 5] m/s^2, got {args.gusts}")
     law = PhaseLaw.named(args.law) if args.law else PhaseLaw()
-    if args.predict_phases is not None:
-        law = dataclasses.replace(law, predicts=args.predict_phases)
+    try:
+        law = law_with_flags(law, args)
+    except ValueError as exc:
+        raise OfflineError(str(exc)) from None
     _check(
         args.gust_observer == 0.0 or (math.isfinite(args.gust_observer) and args.gust_observer > 0.0),
         f"--gust-observer must be 0 or a positive time constant, got {args.gust_observer}",

@@ -190,3 +190,17 @@ def test_advance_is_step_held_in_a_loop_bitwise(vehicles: int, wind: bool) -> No
             model.step_held(b, held, 0.002, gusts[5 * tick + k] if wind else None)
     for x, y in ((a.pos, b.pos), (a.vel, b.vel), (a.euler, b.euler), (a.rates, b.rates)):
         np.testing.assert_array_equal(x, y)
+
+
+def test_influence_grows_in_transit_and_with_speed() -> None:
+    """A robot 0.2 m from its slot at 0.5 m/s is repelled from 0.176 + 2 x 0.2 + 0.6 x 0.5 m;
+    settled (at its slot, still) it has the formation's influence again."""
+    p = RepulsionParams()
+    assert p.influence(0.22, 0.22, tracking_error=0.2, speed=0.5) == pytest.approx(0.176 + 0.4 + 0.3)
+    assert p.influence(0.22, 0.22, tracking_error=0.0, speed=0.0) == pytest.approx(0.176)
+    assert p.influence(0.5, None, tracking_error=0.4, speed=1.0) == p.rho_0  # bounded by rho_0
+    assert p.influence(None, None, tracking_error=0.4) == p.rho_0  # not in formation: the paper's
+    plain = RepulsionParams(transit_gain=0.0, braking_time=0.0)
+    assert plain.influence(0.22, 0.22, tracking_error=0.2, speed=0.5) == pytest.approx(0.176)
+    with pytest.raises(ValueError, match="braking_time"):
+        RepulsionParams(braking_time=-1.0)

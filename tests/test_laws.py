@@ -216,3 +216,68 @@ def test_start_phase_breaks_the_tie_of_the_paper_block_line() -> None:
     assert sorted(start, key=start.__getitem__) == [1, 2, 3, 4]
     paper = PhaseLaw.named(LawName.PAPER)
     assert paper.start_phase(f, 2, block[2], [(3, block[3])]) == paper.initial_phase(f, block[2])
+
+
+def _even(n: int, fixed: float | None) -> list[float]:
+    """n robots evenly spaced on the ring (with the fixed node as node n + 1 when given)."""
+    nodes = n if fixed is None else n + 1
+    base = 0.0 if fixed is None else fixed
+    return [wrap(base + TWO_PI * (k + 1) / nodes) for k in range(n)]
+
+
+@pytest.mark.parametrize("fixed", [None, math.pi, 0.7])
+@pytest.mark.parametrize("hops", [1, 2, 4, 16])
+def test_further_pairs_keep_the_even_ring_at_rest(fixed: float | None, hops: int) -> None:
+    ph = _even(12, fixed)
+    for i, p in enumerate(ph):
+        peers = [(j + 1, q) for j, q in enumerate(ph) if j != i]
+        assert ring_rate(i + 1, p, peers, fixed, hops) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_further_pairs_speed_up_the_slow_mode_of_a_sector() -> None:
+    """N = 16 in a sector, every robot hearing every other: the gaps' slowest mode
+    decays as k (pi / 17)^2 / 2 with the nearest pair alone (20 s at k = 3)."""
+    f = Formation(shape=Shape.SECTOR, radius=0.8, alpha=3 * math.pi / 2)
+    fixed = PhaseLaw().fixed_phase(f)
+    assert fixed is not None
+    even = _even(16, fixed)
+    # The slow mode: everyone displaced by a half sine along the path.
+    start = [wrap(p + 0.3 * math.sin(math.pi * (k + 1) / 17)) for k, p in enumerate(even)]
+
+    def error_after(hops: int) -> float:
+        law = PhaseLaw(hops=hops, max_speed=None)
+        end = integrate(law, start, f, 10.0)
+        return max(abs(wrap(a - b)) for a, b in zip(end, even, strict=True))
+
+    one, four = error_after(1), error_after(4)
+    assert one > 0.3 * 0.5  # nearest pairs: exp(-10 / 20) of the displacement is left
+    assert four < 0.3 * 0.05  # with 4 pairs, less than 5 % of it
+
+
+def test_further_pairs_stop_at_the_fixed_node() -> None:
+    """A robot beside a line's middle hears the next robot ahead and one behind; the
+    fixed node (the line's ends) is the second node ahead only if those between are
+    heard, which the robot cannot know: it is not paired (the ring law's rate)."""
+    fixed = 2.356
+    own = -0.601
+    peers = [(1, -1.341), (4, -0.971), (9, -0.232)]
+    assert ring_rate(8, own, peers, fixed, 4) == pytest.approx(ring_rate(8, own, peers, fixed, 1))
+
+
+def test_further_pairs_never_drive_a_robot_onto_its_nearest_node() -> None:
+    """The robot just ahead of the fixed node misses the robot between (not heard): the
+    further pairs pull it back, but never past half its gap to the fixed node."""
+    fixed = math.pi
+    own = wrap(fixed + 0.05)  # 0.05 rad ahead of the fixed node
+    ahead = [(k + 2, wrap(own + 0.4 * k)) for k in range(1, 5)]
+    behind = [(k + 10, wrap(fixed - 0.3 * k)) for k in range(1, 5)]  # beyond the fixed node
+    rate = ring_rate(1, own, ahead + behind, fixed, 4)
+    assert rate >= (0.4 - 0.05) / 2.0 - 0.05 / 2.0 - 1e-12
+    assert rate > 0.0  # away from the fixed node
+
+
+def test_hops_must_be_in_range() -> None:
+    with pytest.raises(ValueError, match="hops"):
+        PhaseLaw(hops=0)
+    assert PhaseLaw.named(LawName.RING).hops == 1
+    assert PhaseLaw.named(LawName.RING_UNROLLED).hops == 4

@@ -69,6 +69,27 @@ def test_tight_sector_forms_once_the_repulsion_floor_yields() -> None:
     assert rows[2]["spread_max"] <= 0.02, rows[2]
 
 
+def test_n16_random_sector_forms_fast_with_further_pairs_and_apart_with_transit_repulsion() -> None:
+    """N = 16 from random starts into a sector of R = 0.8 m (lambda = 0.22 m, 6 cm above
+    rho_c).  The nearest pairs alone leave the gaps' slow mode (t2 55 s over 10 seeds);
+    the further pairs form it in about half the time.  Repulsion only within 0.8 lambda
+    let arriving robots pass within rho_c of their settled neighbours (9 of 10 flights);
+    with the influence grown by the tracking error and the speed none does."""
+    cell = Cell("ring-unrolled", 16, "R=0.8", "random-sector", False)
+    rows = run_cell(cell, seeds=4)[0]
+    assert rows["spread_max"] <= 0.02, rows
+    assert rows["converged_2"] == 4 and rows["converge_2_max"] <= 40.0, rows
+    assert rows["min_distance"] > RHO_C, rows
+    nearest = run_cell(cell, seeds=4, law=dataclasses.replace(PhaseLaw(), hops=1))[0]
+    assert nearest["converged_2"] < 4 or nearest["converge_2_max"] > 45.0, nearest
+    config = AgentConfig(id=1)
+    plain = dataclasses.replace(config.repulsion, transit_gain=0.0, braking_time=0.0)
+    spec = dataclasses.replace(
+        cell_spec(cell, 4, seed=16000), controller=dataclasses.replace(config, repulsion=plain)
+    )
+    assert simulate_batch(spec).phases[0].min_distance.min() < RHO_C
+
+
 def test_paper_law_as_printed_leaves_even_n_circles_uneven() -> None:
     """Findings, section 1: with floor(|N_i|/2) harmonics, N = 4 and 6 keep non-even equilibria."""
     for n in (4, 6):
@@ -128,6 +149,7 @@ def test_operator_sim_json() -> None:
         (["--agents", "4", "--radius", "0"], "--radius must be positive"),
         (["--agents", "4", "--loss", "1.5"], "--loss must be in [0, 1)"),
         (["--agents", "4", "--shape", "sector", "--alpha", "7"], "sector alpha_S must be in (0, 2 pi]"),
+        (["--agents", "4", "--ring-hops", "0"], "--ring-hops must be in [1, 16]"),
     ],
 )
 def test_operator_sim_refuses_nonsense(argv: list[str], needle: str) -> None:

@@ -15,7 +15,9 @@ Pure functions of their arguments: no clock, no I/O.
 - ``ring-unrolled`` (the default): the ring law with the line's fixed node placed
   perpendicular to the line, at alpha_F + pi/2, so that a circle becomes a line
   by unrolling it instead of sending the two robots beside pi across the
-  formation to opposite ends (findings, section 4).  See docs/formation-laws.md.
+  formation to opposite ends (findings, section 4), and with the 2nd to 4th nearest
+  nodes ahead and behind paired too (``PhaseLaw.hops``), which forms large N
+  lines and sectors about ten times faster.  See docs/formation-laws.md.
   It reads each heard phase as extrapolated to the present by the phase rate
   its sender applied and the age of the message (``PhaseLaw.predicted``); the
   other three read it as heard.

@@ -35,7 +35,7 @@ agent hears from its radio neighbours; none has a central node.
 | `paper` | eq. (13) / (15) as printed: harmonics m = 1..floor(\\|N_i*\\|/2) | pi / pi | bearing | none | as heard |
 | `paper-self` | the same, harmonics 1..floor((\\|N_i*\\|+1)/2) (the agent counted) | pi / pi | bearing | none | as heard |
 | `ring` | toward the midpoint of the nearest node ahead and behind, k (gap_a - gap_b)/2, k = 1 /s | pi / pi | bearing | none | as heard |
-| `ring-unrolled` (default) | as `ring`, k = 3 /s | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s | extrapolated to the present |
+| `ring-unrolled` (default) | as `ring`, k = 3 /s, plus the 2nd to 4th nearest nodes ahead and behind where heard on both sides: k (a_m - b_m)/(2m) | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s | extrapolated to the present |
 
 Every law runs with the same position loop and safety layer (agent/controller.py):
 LQR with integral action (eq. 9), the horizontal error the LQR sees bounded to
@@ -44,9 +44,12 @@ horizontal acceleration the commands do not explain (wind), low-passed over
 0.1 s and fed forward (core/position_control.py, `--gust-observer`), and the repulsion of
 eqs. (18)-(21) with its influence distance shrunk to 0.8 times the spacing the
 robot's formation is forming (the distance from its reference to the nearest
-reference it hears), between 0.25 m (or 0.8 lambda where the formation's lambda
-for the robots it hears is below 0.31 m) and rho_0 = 1 m, so that it is zero in the
-evenly spaced formation.
+reference it hears), at least 0.25 m (or 0.8 lambda where the formation's lambda
+for the robots it hears is below 0.31 m), so that it is zero in the evenly
+spaced formation, and grown while the robot is on its way: by 2 times its
+distance from its reference and 0.6 s times its horizontal speed, at most
+rho_0 = 1 m (core/repulsion.py, `RepulsionParams.influence`; `uav-agent
+--transit-gain`, `--braking-time`).
 
 Why the default differs from the paper's law:
 
@@ -63,6 +66,25 @@ Why the default differs from the paper's law:
 - The reference speed bound: robots that start out of each other's radio range
   see their phases cross (neither hears the other), and unbounded phase dynamics
   sweep references past each other faster than the vehicles follow.
+- The further pairs (`PhaseLaw.hops` = 4, `--ring-hops`): the nearest pair alone
+  spreads an unevenness along a line or a sector like heat along a rod, its
+  slowest mode decaying at k (pi / (N + 1))^2 / 2 (20 s at N = 16; the worst
+  N = 16 flights took 39-55 s to come within 5 %). The m-th nearest node ahead
+  and behind, for m <= 4 and as far as heard on both sides, adds
+  k (a_m - b_m) / (2 m), zero in the even ring (so the equilibrium is the
+  ring law's) and about 10 times faster for the slow mode where a robot hears
+  four robots each way. The pairs stop at the fixed node (a line or a sector is
+  a path between its ends), and together they are bounded to
+  [-gap_behind / 2, gap_ahead / 2], so that they never drive a robot onto its
+  nearest node: a robot that misses one robot between it and the fixed node was
+  otherwise pushed through the fixed node, its reference jumping to the other
+  end of the line (all 50 N = 16 circle -> line transitions failed so).
+- The influence grown in transit: with the influence at 0.8 lambda = 0.18 m in a
+  sector of R = 0.8 m and N = 16 (lambda = 0.22 m), a robot arriving at 0.3-0.5 m/s
+  beside a settled neighbour had 2 cm to brake, and 9 of 10 such flights came within
+  rho_c. Grown by the robot's distance from its slot and its speed, the repulsion
+  starts early enough and vanishes when the robot has arrived; a larger gain
+  (3 instead of 2, or 0.9 s instead of 0.6 s) stalled robots short of their slots.
 - Heard phases extrapolated to the present (phase + phase_rate x age, at most
   0.3 s): over a late radio two robots whose phases are close each see the other
   on the wrong side and turn back, and the pair locks together. Without latency

@@ -40,9 +40,12 @@ def test_default_law_random_line_under_latency_locks_unless_predicted() -> None:
     """Disturbed (20 % loss, 50 ms latency, gusts) random lines of N = 8: with the heard
     phases used as heard (--no-predict-phases), some flights end with two references
     locked together (spread 130-420 %); read at the present (the default), all end
-    within 5 %, the gusts rejected by the position loop's disturbance observer."""
+    within 5 %, the gusts rejected by the position loop's disturbance observer.  (With the
+    further pairs the lock is rarer, 8 seeds do not show it; 50 do: 207 %.  So the
+    nearest pair alone here.)"""
     cell = Cell("ring-unrolled", 8, "R=0.8", "random-line", True)
-    assert run_cell(cell, seeds=8, law=dataclasses.replace(PhaseLaw(), predicts=False))[0]["spread_max"] > 0.5
+    as_heard = dataclasses.replace(PhaseLaw(), predicts=False, hops=1)
+    assert run_cell(cell, seeds=8, law=as_heard)[0]["spread_max"] > 0.5
     rows = run_cell(cell, seeds=8)
     assert rows[0]["spread_max"] <= 0.05, rows[0]
     assert rows[0]["min_distance"] > RHO_C, rows[0]

@@ -88,9 +88,11 @@ def ring_rates(
         if fixed_phase is not None:
             front &= forward < f[..., None]
             back &= forward > f[..., None]
+        pairs = np.minimum(front.sum(axis=-1), back.sum(axis=-1))
+        if not (pairs >= 2).any():
+            return np.asarray(rate)  # nobody hears two robots each way: no sort needed
         fronts = np.sort(np.where(front, forward, np.inf), axis=-1)
         backs = np.sort(np.where(back, TWO_PI - forward, np.inf), axis=-1)
-        pairs = np.minimum(front.sum(axis=-1), back.sum(axis=-1))
         further = np.zeros(rate.shape)
         for m in range(2, min(hops, fronts.shape[-1]) + 1):
             use = pairs >= m
@@ -159,6 +161,22 @@ def map_phases(formation: Formation, phases: Array, fixed_phase: float = math.pi
     out[..., 0] = tx + rad * np.cos(ang)
     out[..., 1] = ty + rad * np.sin(ang)
     return out
+
+
+def influences(
+    params: RepulsionParams, near: Array, formation_spacing: Array, tracking_error: Array, speed: Array
+) -> Array:
+    """RepulsionParams.influence for every robot [m]; ``near`` is the distance to the
+    nearest heard reference (inf where none is heard: not in formation)."""
+    if params.spacing_fraction is None:
+        return np.full(near.shape, params.rho_0)
+    floor = np.minimum(params.rho_0_floor, params.spacing_fraction * formation_spacing)
+    base = np.maximum(floor, params.spacing_fraction * near)
+    if params.transit_gain > 0.0:
+        base = base + params.transit_gain * tracking_error
+    if params.braking_time > 0.0:
+        base = base + params.braking_time * speed
+    return np.asarray(np.where(np.isfinite(near), np.minimum(params.rho_0, base), params.rho_0))
 
 
 def repulsion_forces(

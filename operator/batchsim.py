@@ -285,6 +285,13 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
         step = cfg.vertical_speed * dt
         z_ref = z_ref + np.minimum(np.maximum(formation.altitude - z_ref, -step), step)
 
+        np.subtract(pos[..., 0:2], ref_xy, out=err[..., 0:2])
+        np.subtract(pos[..., 2], z_ref, out=err[..., 2])
+        err[..., 3:6] = vel
+        ex, ey, ez = err[..., 0], err[..., 1], err[..., 2]
+        exy2 = ex * ex + ey * ey
+        e = np.sqrt(exy2)  # the horizontal tracking error [m]
+
         rho_0 = None
         if repulsion.spacing_fraction is not None:
             # RepulsionParams.influence of the distance to the nearest heard reference.
@@ -295,28 +302,15 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
             # the least square is the least root.
             near = np.sqrt(batched.min_last(np.where(valid, dx * dx + dy * dy, np.inf)))
             lam_heard = batched.expected_spacings(formation, valid.sum(axis=-1) + 1)
-            floor = np.minimum(repulsion.rho_0_floor, repulsion.spacing_fraction * lam_heard)
-            base = np.maximum(floor, repulsion.spacing_fraction * near)
-            if repulsion.transit_gain > 0.0:
-                tx, ty = pos[..., 0] - ref_xy[..., 0], pos[..., 1] - ref_xy[..., 1]
-                base = base + repulsion.transit_gain * np.sqrt(tx * tx + ty * ty)
-            if repulsion.braking_time > 0.0:
-                vx, vy = vel[..., 0], vel[..., 1]
-                base = base + repulsion.braking_time * np.sqrt(vx * vx + vy * vy)
-            rho_0 = np.where(np.isfinite(near), np.minimum(repulsion.rho_0, base), repulsion.rho_0)
+            vx, vy = vel[..., 0], vel[..., 1]
+            rho_0 = batched.influences(repulsion, near, lam_heard, e, np.sqrt(vx * vx + vy * vy))
         rep = batched.repulsion_forces(
             pos, vel, seen_state[..., 1:4], seen_state[..., 4:7], valid, repulsion, rho_0
         )
-        np.subtract(pos[..., 0:2], ref_xy, out=err[..., 0:2])
-        np.subtract(pos[..., 2], z_ref, out=err[..., 2])
-        err[..., 3:6] = vel
         e3 = err[..., 0:3]
-        ex, ey, ez = err[..., 0], err[..., 1], err[..., 2]
-        exy2 = ex * ex + ey * ey
         close = np.sqrt(exy2 + ez * ez) < cfg.integrate_within
         if cfg.max_tracking_error is not None:
             exy = err[..., 0:2]
-            e = np.sqrt(exy2)
             exy *= np.minimum(1.0, cfg.max_tracking_error / np.maximum(e, 1e-12))[..., None]
         if dt > 0.0:
             integral = np.where(

@@ -249,3 +249,19 @@ def test_min_last_is_min(shape: tuple[int, ...]) -> None:
     x = rng.normal(size=shape)
     x[rng.random(shape) < 0.3] = np.inf
     np.testing.assert_array_equal(batched.min_last(x), x.min(axis=-1))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(0.01, 3.0) | st.just(math.inf),
+    st.floats(0.1, 2.0),
+    st.floats(0.0, 1.0),
+    st.floats(0.0, 2.0),
+    st.sampled_from([RepulsionParams(), RepulsionParams(transit_gain=0.0, braking_time=0.0)]),
+)
+def test_influences_equal_influence(
+    near: float, lam: float, error: float, speed: float, params: RepulsionParams
+) -> None:
+    got = batched.influences(params, np.array([near]), np.array([lam]), np.array([error]), np.array([speed]))
+    want = params.influence(None if math.isinf(near) else near, lam, error, speed)
+    assert float(got[0]) == pytest.approx(want, abs=1e-15)

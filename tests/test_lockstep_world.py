@@ -39,6 +39,9 @@ def lockstep_node(agents: int = 3, timeout: float = 2.0) -> tuple[WorldNode, dic
 
 
 def later(seconds: float, action: Any) -> threading.Thread:
+    """Run ``action`` after ``seconds`` on a thread: an agent whose reply is late on purpose
+    (the stimulus of the world's wait, not a wait of the test; the tests wait on the world)."""
+
     def run() -> None:
         time.sleep(seconds)
         action()

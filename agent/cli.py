@@ -81,6 +81,13 @@ def build_parser() -> argparse.ArgumentParser:
     rep = RepulsionParams()
     p.add_argument("--k-rep", type=float, default=rep.k_rep, help="K_rep of eq. (18)")
     p.add_argument("--k-rep-v", type=float, default=rep.k_rep_v, help="K_rep^v of eq. (20)")
+    p.add_argument(
+        "--closing-damping",
+        type=float,
+        default=rep.k_rep_close,
+        help="damp the closing speed of a pair within the influence distance at this rate, "
+        "on top of K_rep^v [1/s] (0: eq. (20) as printed)",
+    )
     p.add_argument("--rho0", type=float, default=RHO_0, help="repulsion influence distance rho_0 [m]")
     p.add_argument(
         "--rho0-spacing",
@@ -141,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
             repulsion=RepulsionParams(
                 k_rep=args.k_rep,
                 k_rep_v=args.k_rep_v,
+                k_rep_close=args.closing_damping,
                 rho_0=args.rho0,
                 spacing_fraction=args.rho0_spacing or None,
                 transit_gain=args.transit_gain,

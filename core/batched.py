@@ -208,7 +208,11 @@ def repulsion_forces(
         r0_a = r0.reshape(-1)[rows]
         scale_a = params.k_rep * (1.0 / rho_a - 1.0 / r0_a) / rho_a**3
         dv_a = vel.reshape(-1, 3)[rows] - heard_vel[active]
-        term = scale_a[:, None] * d[active] - params.k_rep_v * dv_a
+        d_a = d[active]
+        if params.k_rep_close > 0.0:
+            closing = np.einsum("ik,ik->i", dv_a, d_a) / (rho_a * rho_a)
+            scale_a = scale_a - params.k_rep_close * np.minimum(closing, 0.0)
+        term = scale_a[:, None] * d_a - params.k_rep_v * dv_a
         f = np.empty(pos.shape)
         f_rows = f.reshape(-1, 3)
         for c in range(3):
@@ -216,8 +220,12 @@ def repulsion_forces(
     else:
         r0 = r0[..., None]
         rho = np.maximum(rho, params.min_distance)
-        scale = np.where(active, params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3, 0.0)
+        scale = params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3
         dv = vel[..., :, None, :] - heard_vel
+        if params.k_rep_close > 0.0:
+            closing = np.einsum("...k,...k->...", dv, d) / (rho * rho)
+            scale = scale - params.k_rep_close * np.minimum(closing, 0.0)
+        scale = np.where(active, scale, 0.0)
         f = (scale[..., None] * d - np.where(active[..., None], params.k_rep_v * dv, 0.0)).sum(axis=-2)
     norm = np.sqrt(np.einsum("...k,...k->...", f, f))
     shrink = np.where(norm > params.max_accel, params.max_accel / np.maximum(norm, 1e-300), 1.0)

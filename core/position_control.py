@@ -36,9 +36,13 @@ class ObserverParams:
     several centimetres off its reference.
     """
 
-    time_constant: float = 0.1
+    time_constant: float = 0.05
     """Low-pass time constant of the estimate [s]: shorter follows gusts more
-    closely, longer passes less measurement noise."""
+    closely, longer passes less measurement noise.  Measured on one hovering Mambo
+    (tests/test_observer.py's harness), a 2 s 1 - cos gust of 0.3 m/s^2 moves it
+    9.1 mm at 0.1 s, 6.7 mm at 0.05 s, 5.7 mm at 0.03 s (29 mm without the
+    observer); with velocity noise of 3 cm/s (1 sigma) its hover error is 3.2, 4.1
+    and 8.0 mm RMS (2.6 mm without), and at 1 cm/s 1.1 mm for all three."""
     attitude_lag: float = 0.08
     """Time constant of the first-order model of the onboard attitude loop [s]
     (2 zeta / omega_n of its PD loop, VehicleParams.attitude_damping/_bandwidth)."""

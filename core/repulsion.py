@@ -23,6 +23,14 @@ class RepulsionParams:
     """K_rep^v of eq. (20) [1/s]: within the influence distance the relative velocity is
     damped at this rate (0.4 until the study showed robots arriving at 0.5-0.8 m/s
     beside their neighbours of a 0.22 m formation, docs/formation-laws.md)."""
+    k_rep_close: float = 1.0
+    """Extra damping of the closing speed [1/s] (not in the paper; 0: eq. (20) as
+    printed): within the influence distance, the component of the relative velocity
+    that brings the pair closer is damped at this rate on top of ``k_rep_v``.  Unlike
+    eq. (20)'s damping it does not resist robots sliding past or moving apart, so it
+    brakes approaches without slowing the rest of a reconfiguration as much (raising
+    ``k_rep_v`` to 1.0 did the same for safety and slowed the paper's N = 6 scenario
+    to 14.5 s, docs/formation-laws.md)."""
     rho_0: float = RHO_0
     """Influence distance rho_0 [m]."""
     max_accel: float = 6.0
@@ -75,7 +83,7 @@ class RepulsionParams:
         return min(self.rho_0, base + self.transit_gain * tracking_error + self.braking_time * speed)
 
     def __post_init__(self) -> None:
-        for name in ("k_rep", "k_rep_v", "max_accel", "transit_gain", "braking_time"):
+        for name in ("k_rep", "k_rep_v", "k_rep_close", "max_accel", "transit_gain", "braking_time"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"RepulsionParams.{name} must be finite and >= 0, got {v}")
@@ -113,10 +121,15 @@ def pair_force(
     rho = max(rho, params.min_distance)
     scale = params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3
     kv = params.k_rep_v
+    ux, uy, uz = vel_i[0] - vel_j[0], vel_i[1] - vel_j[1], vel_i[2] - vel_j[2]
+    closing = (ux * dx + uy * dy + uz * dz) / (rho * rho)
+    if closing < 0.0 and params.k_rep_close > 0.0:
+        # Damp the radial closing component: -k (u . d / rho) d / rho, for u . d < 0.
+        scale -= params.k_rep_close * closing
     return (
-        scale * dx - kv * (vel_i[0] - vel_j[0]),
-        scale * dy - kv * (vel_i[1] - vel_j[1]),
-        scale * dz - kv * (vel_i[2] - vel_j[2]),
+        scale * dx - kv * ux,
+        scale * dy - kv * uy,
+        scale * dz - kv * uz,
     )
 
 

@@ -41,7 +41,7 @@ Every law runs with the same position loop and safety layer (agent/controller.py
 LQR with integral action (eq. 9), the horizontal error the LQR sees bounded to
 0.2 m (a far reference is approached at about 0.5 m/s), an observer of the
 horizontal acceleration the commands do not explain (wind), low-passed over
-0.1 s and fed forward (core/position_control.py, `--gust-observer`), and the repulsion of
+0.05 s and fed forward (core/position_control.py, `--gust-observer`), and the repulsion of
 eqs. (18)-(21) with its influence distance shrunk to 0.8 times the spacing the
 robot's formation is forming (the distance from its reference to the nearest
 reference it hears), at least 0.25 m (or 0.8 lambda where the formation's lambda
@@ -49,7 +49,10 @@ for the robots it hears is below 0.31 m), so that it is zero in the evenly
 spaced formation, and grown while the robot is on its way: by 2 times its
 distance from its reference and 0.6 s times its horizontal speed, at most
 rho_0 = 1 m (core/repulsion.py, `RepulsionParams.influence`; `uav-agent
---transit-gain`, `--braking-time`).
+--transit-gain`, `--braking-time`). Within that distance, besides eq. (20)'s
+damping of the relative velocity (K_rep^v = 0.4 /s), the speed at which a pair
+closes in is damped at 1 /s more (`--closing-damping`; 0 gives eq. (20) as
+printed).
 
 Why the default differs from the paper's law:
 

@@ -99,10 +99,16 @@ def test_natural_phase_keeps_order_along_a_line() -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.integers(1, 6), st.integers(0, 10_000), st.sampled_from([None, 0.3, 0.6]))
-def test_repulsion_forces_equal_total_force(n_others: int, seed: int, rho_0: float | None) -> None:
+@given(
+    st.integers(1, 6),
+    st.integers(0, 10_000),
+    st.sampled_from([None, 0.3, 0.6]),
+    st.sampled_from([RepulsionParams(), RepulsionParams(k_rep_close=0.0)]),
+)
+def test_repulsion_forces_equal_total_force(
+    n_others: int, seed: int, rho_0: float | None, params: RepulsionParams
+) -> None:
     rng = np.random.default_rng(seed)
-    params = RepulsionParams()
     pos = rng.uniform(-0.6, 0.6, 3)
     vel = rng.normal(0, 0.5, 3)
     others = rng.uniform(-0.6, 0.6, (n_others, 3))
@@ -125,6 +131,33 @@ def test_repulsion_forces_equal_total_force(n_others: int, seed: int, rho_0: flo
         rho_0,
     )
     assert tuple(got) == pytest.approx(want, abs=1e-9)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([RepulsionParams(), RepulsionParams(k_rep_close=0.0)]))
+def test_sparse_repulsion_forces_equal_total_force(seed: int, params: RepulsionParams) -> None:
+    """12 robots over 16 m, a few pairs within rho_0: the path over those pairs alone."""
+    rng = np.random.default_rng(seed)
+    n = 12
+    pos = np.concatenate([rng.uniform(-8, 8, (n, 2)), np.ones((n, 1))], axis=1)
+    pos[1] = pos[0] + rng.uniform(-0.3, 0.3, 3)  # at least one close pair
+    vel = rng.normal(0, 0.5, (n, 3))
+    hears = rng.random((n, n)) < 0.9
+    np.fill_diagonal(hears, False)
+    hears[0, 1] = hears[1, 0] = True
+    heard_pos = np.broadcast_to(pos, (n, n, 3))
+    heard_vel = np.broadcast_to(vel, (n, n, 3))
+    rho = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    assert 0 < 8 * np.count_nonzero(hears & (rho <= params.rho_0)) < n * n  # the sparse path
+    got = batched.repulsion_forces(pos, vel, heard_pos, heard_vel, hears, params)
+    for i in range(n):
+        want = total_force(
+            tuple(pos[i]),  # type: ignore[arg-type]
+            tuple(vel[i]),  # type: ignore[arg-type]
+            [(tuple(pos[j]), tuple(vel[j])) for j in range(n) if hears[i, j]],  # type: ignore[misc]
+            params,
+        )
+        assert tuple(got[i]) == pytest.approx(want, abs=1e-9)
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -100,13 +100,34 @@ def test_repulsive_force_is_minus_gradient_of_eq_18(rho: float) -> None:
 
 
 def test_repulsion_vanishes_beyond_rho0_and_damps_relative_velocity() -> None:
-    p = RepulsionParams()
+    p = RepulsionParams(k_rep_close=0.0)  # eq. (20) as printed
     assert pair_force((1.2, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, 0), p) == (0.0, 0.0, 0.0)
     approaching = pair_force((0.5, 0, 0), (-1.0, 0, 0), (0, 0, 0), (0, 0, 0), p)
     static = pair_force((0.5, 0, 0), (0.0, 0, 0), (0, 0, 0), (0, 0, 0), p)
     assert approaching[0] == pytest.approx(static[0] + p.k_rep_v * 1.0)  # eq. (20)
     big = total_force((0.06, 0, 0), (0, 0, 0), [((0, 0, 0), (0, 0, 0))] * 3, p)
     assert math.hypot(*big) == pytest.approx(p.max_accel)
+
+
+def test_closing_speed_is_damped_and_sliding_past_or_parting_is_not() -> None:
+    """k_rep_close adds k (closing speed) along the line between the pair, only while
+    they close in: 1 m/s head-on at 0.5 m adds 1.5 N/kg with k = 1.5; sliding past or
+    moving apart, the force is eq. (20)'s."""
+    paper = RepulsionParams(k_rep_close=0.0)
+    p = RepulsionParams(k_rep_close=1.5)
+    me, other, still = (0.3, 0.4, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    toward = (-0.6, -0.8, 0.0)  # 1 m/s straight at the other
+    got = pair_force(me, toward, other, still, p)
+    base = pair_force(me, toward, other, still, paper)
+    assert got == pytest.approx((base[0] + 1.5 * 0.6, base[1] + 1.5 * 0.8, 0.0))
+    # Both move: only the relative velocity counts (the other flies into me at 1 m/s).
+    hit = pair_force(me, still, other, (0.6, 0.8, 0.0), p)
+    hit_paper = pair_force(me, still, other, (0.6, 0.8, 0.0), paper)
+    assert hit == pytest.approx((hit_paper[0] + 1.5 * 0.6, hit_paper[1] + 1.5 * 0.8, 0.0))
+    for v in [(0.6, 0.8, 0.0), (-0.8, 0.6, 0.0), (0.0, 0.0, 0.0)]:  # apart, sideways, still
+        assert pair_force(me, v, other, still, p) == pytest.approx(pair_force(me, v, other, still, paper))
+    with pytest.raises(ValueError, match="k_rep_close"):
+        RepulsionParams(k_rep_close=-1.0)
 
 
 def test_rotation_matrix_is_orthonormal_eq_4() -> None:

@@ -88,6 +88,18 @@ Why the default differs from the paper's law:
   rho_c. Grown by the robot's distance from its slot and its speed, the repulsion
   starts early enough and vanishes when the robot has arrived; a larger gain
   (3 instead of 2, or 0.9 s instead of 0.6 s) stalled robots short of their slots.
+- The closing speed damped (`--closing-damping`, 1 /s): with the influence grown
+  alone, one of 50 disturbed N = 16 line -> sector transitions (R = 0.8 m) still
+  came to 0.153 m, two robots closing in at 0.5-0.6 m/s each, 0.15-0.2 m off
+  their slots. Damping the closing speed within the influence brought that cell
+  to 0.201 m (3 /s: 0.199 m). Raising eq. (20)'s K_rep^v to 1 /s instead gave
+  0.189 m there but, as it also resists robots sliding past each other, slowed
+  the paper's N = 6 sector to 14.5 s in the closed loop.
+- The gust observer's low-pass at 0.05 s (it was 0.1 s): in that same cell one
+  flight ended 5.6 % uneven, its references even to 1e-8 and its vehicles
+  pushed +-6 mm by gusts (5 % of its 0.22 m spacing is 11 mm). At 0.05 s the
+  cell's worst flight is 4.2 % (0.03 s: 3.6 %, with twice the hover error under
+  velocity noise; `ObserverParams.time_constant`).
 - Heard phases extrapolated to the present (phase + phase_rate x age, at most
   0.3 s): over a late radio two robots whose phases are close each see the other
   on the wrong side and turn back, and the pair locks together. Without latency

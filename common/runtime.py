@@ -186,7 +186,11 @@ def install_stop_handlers(stop: threading.Event) -> None:
     that a process that does not stop can say where it is before it is killed."""
 
     def handler(signum: int, _frame: object) -> None:
-        stop.set()
+        # Not stop.set() here: the handler runs on the main thread between two
+        # bytecodes, possibly while that thread holds the event's own lock inside
+        # stop.wait(), and Event.set() would wait for that lock for ever (a world
+        # hung so at the end of a CI run).  Another thread sets it once it is free.
+        threading.Thread(target=stop.set, name="stop-signal", daemon=True).start()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)

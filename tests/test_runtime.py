@@ -42,3 +42,30 @@ def test_sigquit_dumps_tracebacks_and_sigterm_stops() -> None:
     assert p.returncode == 0
     assert out.strip() == "stopped"
     assert "most recent call first" in err and 'File "<string>", line' in err, err
+
+
+RACE = """
+import os, signal, threading
+from uavswarm.common.runtime import install_stop_handlers
+stop = threading.Event()
+install_stop_handlers(stop)
+# The moment a world hung at: SIGTERM handled on the main thread while that thread
+# holds the event's lock inside stop.wait() (Event keeps it in a private Condition).
+with stop._cond:
+    os.kill(os.getpid(), signal.SIGTERM)
+    sum(range(1000))  # the handler runs between these bytecodes, the lock held
+stop.wait(10)
+print("stopped" if stop.is_set() else "timed out", flush=True)
+"""
+
+
+def test_sigterm_while_the_main_thread_holds_the_stop_events_lock_still_stops() -> None:
+    p = subprocess.Popen([sys.executable, "-c", RACE], stdout=subprocess.PIPE, text=True)
+    try:
+        out, _ = p.communicate(timeout=15)
+    finally:
+        if p.poll() is None:  # hung: the handler waits for a lock its own thread holds
+            p.kill()
+            p.wait()
+    assert p.returncode == 0
+    assert out.strip() == "stopped"

@@ -1,84 +1,197 @@
-"""Continuous-time LQR with numpy only: the algebraic Riccati equation solved once.
+"""Continuous-time LQR in plain Python: the algebraic Riccati equation solved once.
 
-``lqr(A, B, Q, R)`` returns what ``control.lqr`` returns (K, the Riccati solution S
-and the closed-loop eigenvalues) for a stabilisable, detectable system, so that the
-agent need not import python-control and scipy at run time (about 100 MB of RSS
-per agent process). tests/test_lqr.py pins it to ``control.lqr``.
+``lqr(A, B, Q, R)`` returns the gain K and the Riccati solution S that
+``control.lqr`` returns for a stabilisable, detectable system, so that the agent
+imports neither python-control and scipy (about 100 MB of RSS per agent
+process) nor numpy (15 MB more, measured here: 10.8 MB for a bare interpreter,
+26.0 MB after ``import numpy``).  tests/test_lqr.py pins it to ``control.lqr``.
+Matrices are sequences of rows (lists, tuples or numpy arrays in; lists out).
 
-The method: the stable invariant subspace of the Hamiltonian matrix
-H = [[A, -B R^-1 B^T], [-Q, -A^T]] gives S = U2 U1^-1 (Laub 1979), refined by
-Newton-Kleinman steps, each a Lyapunov equation solved by vectorisation (the
-systems here have a handful of states).
+The method: the matrix sign function W of the Hamiltonian
+H = [[A, -B R^-1 B^T], [-Q, -A^T]] by Newton's iteration with determinant
+scaling (Roberts 1980); the stable invariant subspace is the null space of
+W + I, which gives S by least squares; then Newton-Kleinman steps, each a
+Lyapunov equation solved by vectorisation (the systems here have a handful of
+states: 9 for the position loop, 81 unknowns).
 """
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import NDArray
+import math
+from collections.abc import Sequence
 
-Array = NDArray[np.float64]
+Matrix = list[list[float]]
+MatrixLike = Sequence[Sequence[float]]
 
 
 class RiccatiError(ValueError):
     """The Riccati equation has no stabilising solution for these matrices."""
 
 
-def _check(a: Array, b: Array, q: Array, r: Array) -> None:
-    n, m = b.shape
-    if a.shape != (n, n):
-        raise ValueError(f"A must be square with as many rows as B ({n}), got shape {a.shape}")
-    if q.shape != (n, n):
-        raise ValueError(f"Q must be {n}x{n}, got shape {q.shape}")
-    if r.shape != (m, m):
-        raise ValueError(f"R must be {m}x{m}, got shape {r.shape}")
+def _matrix(x: MatrixLike) -> Matrix:
+    return [[float(v) for v in row] for row in x]
 
 
-def _lyapunov(a: Array, c: Array) -> Array:
-    """X with A^T X + X A + C = 0, by vectorisation (n^2 unknowns)."""
-    n = a.shape[0]
-    eye = np.eye(n)
-    op = np.kron(eye, a.T) + np.kron(a.T, eye)
-    x = np.linalg.solve(op, -c.reshape(-1, order="F")).reshape((n, n), order="F")
-    return 0.5 * (x + x.T)
+def _shape(x: Matrix) -> tuple[int, int]:
+    return len(x), (len(x[0]) if x else 0)
 
 
-def solve_care(a: Array, b: Array, q: Array, r: Array, *, refine: int = 2) -> Array:
-    """The stabilising solution S of A^T S + S A - S B R^-1 B^T S + Q = 0."""
-    a, b, q, r = (np.asarray(x, dtype=float) for x in (a, b, q, r))
-    _check(a, b, q, r)
-    n = a.shape[0]
-    r_inv_bt = np.linalg.solve(r, b.T)
-    g = b @ r_inv_bt
-    h = np.block([[a, -g], [-q, -a.T]])
-    eigvals, vecs = np.linalg.eig(h)
-    stable = eigvals.real < 0.0
-    if int(stable.sum()) != n:
-        raise RiccatiError(
-            f"the Hamiltonian has {int(stable.sum())} stable eigenvalues, not {n}: "
-            "the system is not stabilisable or detectable with these weights"
-        )
-    u1, u2 = vecs[:n, stable], vecs[n:, stable]
+def _eye(n: int) -> Matrix:
+    return [[1.0 if i == j else 0.0 for j in range(n)] for i in range(n)]
+
+
+def _t(a: Matrix) -> Matrix:
+    return [list(col) for col in zip(*a, strict=True)]
+
+
+def _mul(a: Matrix, b: Matrix) -> Matrix:
+    bt = _t(b)
+    return [[sum(x * y for x, y in zip(row, col, strict=True)) for col in bt] for row in a]
+
+
+def _add(a: Matrix, b: Matrix, scale: float = 1.0) -> Matrix:
+    """a + scale b."""
+    return [[x + scale * y for x, y in zip(ra, rb, strict=True)] for ra, rb in zip(a, b, strict=True)]
+
+
+def _sym(a: Matrix) -> Matrix:
+    n = len(a)
+    return [[0.5 * (a[i][j] + a[j][i]) for j in range(n)] for i in range(n)]
+
+
+def _norm1(a: Matrix) -> float:
+    return max((sum(abs(row[j]) for row in a) for j in range(len(a[0]))), default=0.0)
+
+
+def _solve(a: Matrix, b: Matrix) -> tuple[Matrix, float]:
+    """X with A X = B (Gauss-Jordan, partial pivoting), and log |det A|.
+
+    Raises ZeroDivisionError if A is singular to working precision.
+    """
+    n = len(a)
+    m = len(b[0])
+    aug = [list(ra) + list(rb) for ra, rb in zip(a, b, strict=True)]
+    scale = max((abs(v) for row in a for v in row), default=0.0)
+    tiny = 1e-14 * scale
+    log_det = 0.0
+    for col in range(n):
+        piv = max(range(col, n), key=lambda r: abs(aug[r][col]))
+        p = aug[piv][col]
+        if abs(p) <= tiny:
+            raise ZeroDivisionError("singular matrix")
+        if piv != col:
+            aug[col], aug[piv] = aug[piv], aug[col]
+        log_det += math.log(abs(p))
+        inv_p = 1.0 / p
+        row = [v * inv_p for v in aug[col]]
+        aug[col] = row
+        for r in range(n):
+            if r != col:
+                f = aug[r][col]
+                if f != 0.0:
+                    ar = aug[r]
+                    aug[r] = [x - f * y for x, y in zip(ar, row, strict=True)]
+    return [r[n : n + m] for r in aug], log_det
+
+
+def _check(a: Matrix, b: Matrix, q: Matrix, r: Matrix) -> None:
+    n, m = _shape(b)
+    if _shape(a) != (n, n):
+        raise ValueError(f"A must be square with as many rows as B ({n}), got shape {_shape(a)}")
+    if _shape(q) != (n, n):
+        raise ValueError(f"Q must be {n}x{n}, got shape {_shape(q)}")
+    if _shape(r) != (m, m):
+        raise ValueError(f"R must be {m}x{m}, got shape {_shape(r)}")
+
+
+def _lyapunov(a: Matrix, c: Matrix) -> Matrix:
+    """X with A^T X + X A + C = 0, by vectorisation (n^2 unknowns, column-major vec)."""
+    n = len(a)
+    size = n * n
+    op = [[0.0] * size for _ in range(size)]
+    for j in range(n):
+        for i in range(n):
+            row = op[j * n + i]
+            # (A^T X)_ij = sum_k A_ki X_kj and (X A)_ij = sum_k X_ik A_kj
+            for k in range(n):
+                row[j * n + k] += a[k][i]
+                row[k * n + i] += a[k][j]
+    rhs = [[-c[i][j]] for j in range(n) for i in range(n)]
     try:
-        s = np.real(np.linalg.solve(u1.T, u2.T).T)  # U2 U1^-1
-    except np.linalg.LinAlgError:
+        x, _ = _solve(op, rhs)
+    except ZeroDivisionError:
+        raise RiccatiError("the Newton-Kleinman step's closed loop has eigenvalues on the axis") from None
+    return _sym([[x[j * n + i][0] for j in range(n)] for i in range(n)])
+
+
+def _sign(h: Matrix) -> Matrix:
+    """The matrix sign function of h by the scaled Newton iteration."""
+    size = len(h)
+    z = h
+    for _ in range(100):
+        try:
+            zi, log_det = _solve(z, _eye(size))
+        except ZeroDivisionError:
+            break
+        c = math.exp(-log_det / size)
+        nxt = [
+            [0.5 * (c * x + y / c) for x, y in zip(rz, ri, strict=True)] for rz, ri in zip(z, zi, strict=True)
+        ]
+        done = _norm1(_add(nxt, z, -1.0)) <= 1e-12 * _norm1(nxt)
+        z = nxt
+        if done:
+            return z
+    raise RiccatiError(
+        "the Hamiltonian has eigenvalues on the imaginary axis: the system is not "
+        "stabilisable or detectable with these weights"
+    )
+
+
+def solve_care(a: MatrixLike, b: MatrixLike, q: MatrixLike, r: MatrixLike, *, refine: int = 2) -> Matrix:
+    """The stabilising solution S of A^T S + S A - S B R^-1 B^T S + Q = 0."""
+    am, bm, qm, rm = _matrix(a), _matrix(b), _matrix(q), _matrix(r)
+    _check(am, bm, qm, rm)
+    n = len(am)
+    try:
+        r_inv_bt, _ = _solve(rm, _t(bm))
+    except ZeroDivisionError:
+        raise ValueError("R must be invertible") from None
+    g = _mul(bm, r_inv_bt)
+    h = [am[i] + [-v for v in g[i]] for i in range(n)] + [
+        [-v for v in qm[i]] + [-am[j][i] for j in range(n)] for i in range(n)
+    ]
+    w = _sign(h)
+    # Eigenvalues of H pair as (l, -l): as many stable as unstable, trace(sign) = 0.
+    if abs(sum(w[i][i] for i in range(2 * n))) > 0.5:
+        raise RiccatiError(
+            "the Hamiltonian's stable subspace has the wrong dimension: the system is not "
+            "stabilisable or detectable with these weights"
+        )
+    # The stable subspace [I; S] is the null space of W + I:
+    # [W12; W22 + I] S = -[W11 + I; W21], solved by least squares.
+    lhs = [w[i][n:] for i in range(n)] + [[w[n + i][n + j] + (i == j) for j in range(n)] for i in range(n)]
+    rhs = [[-(w[i][j] + (i == j)) for j in range(n)] for i in range(n)] + [
+        [-w[n + i][j] for j in range(n)] for i in range(n)
+    ]
+    lt = _t(lhs)
+    try:
+        s, _ = _solve(_mul(lt, lhs), _mul(lt, rhs))
+    except ZeroDivisionError:
         raise RiccatiError(
             "the stable subspace of the Hamiltonian is degenerate: the system is not "
             "stabilisable or detectable with these weights"
         ) from None
-    s = 0.5 * (s + s.T)
+    s = _sym(s)
     for _ in range(refine):
         # Newton-Kleinman: S_next solves (A - G S)^T S_next + S_next (A - G S) + Q + S G S = 0.
-        acl = a - g @ s
-        s = _lyapunov(acl, q + s @ g @ s)
+        acl = _add(am, _mul(g, s), -1.0)
+        s = _lyapunov(acl, _add(qm, _mul(_mul(s, g), s)))
     return s
 
 
-def lqr(a: Array, b: Array, q: Array, r: Array) -> tuple[Array, Array, NDArray[np.complex128]]:
-    """K = R^-1 B^T S minimising the integral of x^T Q x + u^T R u; (K, S, eig(A - B K))."""
-    a, b, q, r = (np.asarray(x, dtype=float) for x in (a, b, q, r))
+def lqr(a: MatrixLike, b: MatrixLike, q: MatrixLike, r: MatrixLike) -> tuple[Matrix, Matrix]:
+    """K = R^-1 B^T S minimising the integral of x^T Q x + u^T R u, and S."""
     s = solve_care(a, b, q, r)
-    k: Array = np.asarray(np.linalg.solve(r, b.T @ s), dtype=np.float64)
-    poles: NDArray[np.complex128] = np.asarray(np.linalg.eigvals(a - b @ k), dtype=np.complex128)
-    if not np.all(poles.real < 0.0):
-        raise RiccatiError("the LQR closed loop is not stable")
-    return k, s, poles
+    bm, rm = _matrix(b), _matrix(r)
+    k, _ = _solve(rm, _mul(_t(bm), s))
+    return k, s

@@ -13,11 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-from numpy.typing import NDArray
-
 from uavswarm.core.constants import MAMBO, G, VehicleParams
-from uavswarm.core.lqr import lqr
+from uavswarm.core.lqr import Matrix, lqr
 
 Vec3 = tuple[float, float, float]
 
@@ -56,14 +53,15 @@ class ObserverParams:
                 raise ValueError(f"ObserverParams.{name} must be positive and finite, got {v}")
 
 
-def linear_model(vehicle: VehicleParams = MAMBO) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """A (6x6) and B (6x4) of eq. (6); B_lin rows give eq. (7)."""
-    a = np.zeros((6, 6))
-    a[0:3, 3:6] = np.eye(3)
-    b = np.zeros((6, 4))
-    b[3, 1] = G  # x'' = theta g
-    b[4, 0] = -G  # y'' = -phi g
-    b[5, 3] = 1.0 / vehicle.mass  # z'' = T / m
+def linear_model(vehicle: VehicleParams = MAMBO) -> tuple[Matrix, Matrix]:
+    """A (6x6) and B (6x4) of eq. (6) as lists of rows; B_lin rows give eq. (7)."""
+    a = [[0.0] * 6 for _ in range(6)]
+    for i in range(3):
+        a[i][3 + i] = 1.0
+    b = [[0.0] * 4 for _ in range(6)]
+    b[3][1] = G  # x'' = theta g
+    b[4][0] = -G  # y'' = -phi g
+    b[5][3] = 1.0 / vehicle.mass  # z'' = T / m
     return a, b
 
 
@@ -93,24 +91,41 @@ class LqrWeights:
 
 @dataclass(frozen=True)
 class LqrGains:
-    """K of eq. (9) split by role: U = U_eq - K_x (X - X_ref) - K_i z, z' = xi - xi_ref."""
+    """K of eq. (9) split by role: U = U_eq - K_x (X - X_ref) - K_i z, z' = xi - xi_ref.
 
-    k_state: NDArray[np.float64]
+    Rows of plain floats: the agent imports no numpy (core/lqr.py)."""
+
+    k_state: tuple[tuple[float, ...], ...]
     """4x6 gain on the state error [K_P K_D] of eq. (9)."""
-    k_int: NDArray[np.float64]
+    k_int: tuple[tuple[float, ...], ...]
     """4x3 gain on the integral of the position error, K_I of eq. (9)."""
-    closed_loop_poles: NDArray[np.complex128]
+    a_aug: tuple[tuple[float, ...], ...] = ()
+    """The 9x9 augmented A the gains were designed on (for ``closed_loop_poles``)."""
+    b_aug: tuple[tuple[float, ...], ...] = ()
+
+    def closed_loop_poles(self) -> list[complex]:
+        """Eigenvalues of A_aug - B_aug K (numpy, imported here: analysis, not the agent's loop)."""
+        import numpy as np
+
+        k = np.hstack([np.asarray(self.k_state), np.asarray(self.k_int)])
+        return [complex(v) for v in np.linalg.eigvals(np.asarray(self.a_aug) - np.asarray(self.b_aug) @ k)]
 
 
 def design_lqr(weights: LqrWeights = LqrWeights(), vehicle: VehicleParams = MAMBO) -> LqrGains:
     """LQR gains with integral action on the linearised model (6) (as control.lqr gives them)."""
     a, b = linear_model(vehicle)
-    c = np.hstack([np.eye(3), np.zeros((3, 3))])  # integrate the position error
-    a_aug = np.block([[a, np.zeros((6, 3))], [c, np.zeros((3, 3))]])
-    b_aug = np.vstack([b, np.zeros((3, 4))])
-    k, _s, poles = lqr(a_aug, b_aug, np.diag(weights.q), np.diag(weights.r))
-    k = np.asarray(k, dtype=float)
-    return LqrGains(k_state=k[:, :6], k_int=k[:, 6:], closed_loop_poles=np.asarray(poles))
+    # Augmented with the integral of the position error: z' = [I 0] X.
+    a_aug = [row + [0.0] * 3 for row in a] + [[1.0 if j == i else 0.0 for j in range(9)] for i in range(3)]
+    b_aug = [list(row) for row in b] + [[0.0] * 4 for _ in range(3)]
+    q = [[weights.q[i] if i == j else 0.0 for j in range(9)] for i in range(9)]
+    r = [[weights.r[i] if i == j else 0.0 for j in range(4)] for i in range(4)]
+    k, _s = lqr(a_aug, b_aug, q, r)
+    return LqrGains(
+        k_state=tuple(tuple(row[:6]) for row in k),
+        k_int=tuple(tuple(row[6:]) for row in k),
+        a_aug=tuple(tuple(row) for row in a_aug),
+        b_aug=tuple(tuple(row) for row in b_aug),
+    )
 
 
 @dataclass
@@ -187,12 +202,11 @@ class PositionController:
     observer: DisturbanceObserver | None = None
     """Gust rejection: its estimate is fed forward (None: eq. (9) alone, as in the paper)."""
     _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    _gain_rows: list[tuple[list[float], list[float]]] = field(init=False)
-    """Rows of K_x and K_I as floats: indexing numpy arrays element by element costs
-    more than the whole product in plain Python at this size."""
+    _gain_rows: list[tuple[tuple[float, ...], tuple[float, ...]]] = field(init=False)
+    """Rows of K_x and K_I, paired."""
 
     def __post_init__(self) -> None:
-        self._gain_rows = list(zip(self.gains.k_state.tolist(), self.gains.k_int.tolist(), strict=True))
+        self._gain_rows = list(zip(self.gains.k_state, self.gains.k_int, strict=True))
 
     def reset(self) -> None:
         self._integral = [0.0, 0.0, 0.0]

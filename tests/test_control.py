@@ -14,7 +14,7 @@ from uavswarm.core.repulsion import RepulsionParams, pair_force, potential, tota
 
 
 def test_linear_model_is_eq_6_and_7() -> None:
-    a, b = linear_model()
+    a, b = (np.asarray(m) for m in linear_model())
     assert a[0:3, 3:6] == pytest.approx(np.eye(3))
     assert b[3, 1] == pytest.approx(G)  # x'' = theta g
     assert b[4, 0] == pytest.approx(-G)  # y'' = -phi g
@@ -23,14 +23,15 @@ def test_linear_model_is_eq_6_and_7() -> None:
 
 def test_lqr_closed_loop_poles_in_left_half_plane() -> None:
     gains = design_lqr()
-    assert gains.closed_loop_poles.shape == (9,)
-    assert np.all(gains.closed_loop_poles.real < 0.0)
-    a, b = linear_model()
+    poles = np.asarray(gains.closed_loop_poles())
+    assert poles.shape == (9,)
+    assert np.all(poles.real < 0.0)
+    a, b = (np.asarray(m) for m in linear_model())
     a_aug = np.block([[a, np.zeros((6, 3))], [np.hstack([np.eye(3), np.zeros((3, 3))]), np.zeros((3, 3))]])
     b_aug = np.vstack([b, np.zeros((3, 4))])
     k = np.hstack([gains.k_state, gains.k_int])
     eig = np.linalg.eigvals(a_aug - b_aug @ k)
-    assert np.sort_complex(eig) == pytest.approx(np.sort_complex(gains.closed_loop_poles))
+    assert np.sort_complex(eig) == pytest.approx(np.sort_complex(poles))
 
 
 def test_lqr_weights_validation() -> None:

@@ -1,4 +1,4 @@
-"""The numpy LQR (core/lqr.py) against python-control's, and a closed-form case."""
+"""The plain-Python LQR (core/lqr.py) against python-control's, and closed-form cases."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from uavswarm.core.position_control import LqrWeights, design_lqr, linear_model
 
 
 def augmented(weights: LqrWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    a, b = linear_model()
+    a, b = (np.asarray(m) for m in linear_model())
     c = np.hstack([np.eye(3), np.zeros((3, 3))])
     a_aug = np.block([[a, np.zeros((6, 3))], [c, np.zeros((3, 3))]])
     b_aug = np.vstack([b, np.zeros((3, 4))])
@@ -31,8 +31,9 @@ def augmented(weights: LqrWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 )
 def test_equals_python_control(weights: LqrWeights) -> None:
     a, b, q, r = augmented(weights)
-    k, s, poles = lqr(a, b, q, r)
+    k, s = lqr(a, b, q, r)
     k_ref, s_ref, poles_ref = control.lqr(a, b, q, r)
+    poles = np.linalg.eigvals(a - b @ np.asarray(k))
     np.testing.assert_allclose(k, k_ref, rtol=1e-9, atol=1e-10)
     np.testing.assert_allclose(s, s_ref, rtol=1e-9, atol=1e-10)
     # Repeated complex poles come in any order: compare the characteristic polynomials.
@@ -49,17 +50,17 @@ def test_double_integrator_with_integral_action_closed_form() -> None:
     """library-facts.md: Q = diag(10, 1, 5), R = 0.1 gives K = [13.652, 6.108, 7.071]."""
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     b = np.array([[0.0], [1.0], [0.0]])
-    k, _, poles = lqr(a, b, np.diag([10.0, 1.0, 5.0]), np.array([[0.1]]))
+    k, _ = lqr(a, b, np.diag([10.0, 1.0, 5.0]), np.array([[0.1]]))
     np.testing.assert_allclose(k, [[13.652, 6.108, 7.071]], atol=1e-3)
     # K_I = sqrt(q_i / r) exactly for this structure.
-    assert k[0, 2] == pytest.approx(np.sqrt(5.0 / 0.1), rel=1e-12)
-    assert np.all(poles.real < 0.0)
+    assert k[0][2] == pytest.approx(np.sqrt(5.0 / 0.1), rel=1e-12)
+    assert np.all(np.linalg.eigvals(a - b @ np.asarray(k)).real < 0.0)
 
 
 def test_scalar_riccati_closed_form() -> None:
     # a = 1, b = 1, q = 1, r = 1: 2 s - s^2 + 1 = 0, s = 1 + sqrt(2).
     s = solve_care(np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]]))
-    assert s[0, 0] == pytest.approx(1.0 + np.sqrt(2.0), rel=1e-14)
+    assert s[0][0] == pytest.approx(1.0 + np.sqrt(2.0), rel=1e-14)
 
 
 def test_refusals() -> None:
@@ -72,12 +73,13 @@ def test_refusals() -> None:
         lqr(np.diag([1.0, -1.0]), np.array([[0.0], [1.0]]), np.eye(2), np.eye(1))
 
 
-def test_agent_imports_neither_control_nor_scipy() -> None:
+def test_agent_imports_neither_control_nor_scipy_nor_numpy() -> None:
+    """numpy alone is 15 MB of an agent's RSS (10.8 MB bare, 26.0 MB after import numpy)."""
     code = (
         "import sys; import uavswarm.agent.cli, uavswarm.agent.node; "
         "from uavswarm.agent.controller import AgentController, AgentConfig; "
         "AgentController(AgentConfig(id=1)); "
-        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('control', 'scipy')); "
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('control', 'scipy', 'numpy')); "
         "print(bad); sys.exit(1 if bad else 0)"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -250,7 +250,7 @@ def lqr_inputs(
     # As one (robots, 6) matrix product: numpy's stacked matmul over (runs, N, 6) loops
     # over runs in Python-level overhead (the same products, 4x slower at 50 runs).
     lead = err.shape[:-1]
-    k_state, k_int = np.asarray(gains.k_state), np.asarray(gains.k_int)
+    k_state, k_int = gains.arrays
     u = -(err.reshape(-1, 6) @ k_state.T + integral.reshape(-1, 3) @ k_int.T).reshape(*lead, 4)
     fx, fy = repulsion[..., 0], repulsion[..., 1]
     if disturbance is not None:

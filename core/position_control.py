@@ -10,8 +10,10 @@ passes dt and the states, the controller returns U.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from uavswarm.core.constants import MAMBO, G, VehicleParams
 from uavswarm.core.lqr import Matrix, lqr
@@ -102,6 +104,13 @@ class LqrGains:
     a_aug: tuple[tuple[float, ...], ...] = ()
     """The 9x9 augmented A the gains were designed on (for ``closed_loop_poles``)."""
     b_aug: tuple[tuple[float, ...], ...] = ()
+
+    @functools.cached_property
+    def arrays(self) -> tuple[Any, Any]:
+        """(K_x, K_I) as numpy arrays, made once, for the array forms of core/batched.py."""
+        import numpy as np
+
+        return np.asarray(self.k_state), np.asarray(self.k_int)
 
     def closed_loop_poles(self) -> list[complex]:
         """Eigenvalues of A_aug - B_aug K (numpy, imported here: analysis, not the agent's loop)."""

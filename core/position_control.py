@@ -101,9 +101,10 @@ class LqrGains:
     """4x6 gain on the state error [K_P K_D] of eq. (9)."""
     k_int: tuple[tuple[float, ...], ...]
     """4x3 gain on the integral of the position error, K_I of eq. (9)."""
-    a_aug: tuple[tuple[float, ...], ...] = ()
+    a_aug: tuple[tuple[float, ...], ...]
     """The 9x9 augmented A the gains were designed on (for ``closed_loop_poles``)."""
-    b_aug: tuple[tuple[float, ...], ...] = ()
+    b_aug: tuple[tuple[float, ...], ...]
+    """The 9x4 augmented B."""
 
     @functools.cached_property
     def arrays(self) -> tuple[Any, Any]:

@@ -122,10 +122,11 @@ def pair_force(
     scale = params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3
     kv = params.k_rep_v
     ux, uy, uz = vel_i[0] - vel_j[0], vel_i[1] - vel_j[1], vel_i[2] - vel_j[2]
-    closing = (ux * dx + uy * dy + uz * dz) / (rho * rho)
-    if closing < 0.0 and params.k_rep_close > 0.0:
-        # Damp the radial closing component: -k (u . d / rho) d / rho, for u . d < 0.
-        scale -= params.k_rep_close * closing
+    if params.k_rep_close > 0.0:
+        closing = (ux * dx + uy * dy + uz * dz) / (rho * rho)
+        if closing < 0.0:
+            # Damp the radial closing component: -k (u . d / rho) d / rho, for u . d < 0.
+            scale -= params.k_rep_close * closing
     return (
         scale * dx - kv * ux,
         scale * dy - kv * uy,

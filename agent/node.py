@@ -100,11 +100,15 @@ class AgentNode:
     def _on_measurement(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         try:
-            m = msg.decode_vehicle_measurement(sample.payload.to_bytes())
+            m, radio = msg.decode_measurement_and_radio(sample.payload.to_bytes())
             msg.check_sender(m.id, self.id)
         except msg.MessageError as exc:
             self.rejects.reject(key, str(exc))
             return
+        if radio and self.options.radio is RadioMode.WORLD:
+            # Lockstep: the states the world's radio delivers with the tick, heard before it.
+            for sender, state in radio:
+                self._hear(sender, state, f"{key} radio from {sender}")
         if (m.tick is not None) != self._lockstep and not self._clock_mismatch_logged:
             self._clock_mismatch_logged = True
             LOG.warning(

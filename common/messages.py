@@ -283,18 +283,42 @@ def encode_radio_delivery(states: Sequence[tuple[int, bytes]]) -> bytes:
     return _pack({"states": [[tx, payload] for tx, payload in states]})
 
 
-def encode_vehicle_measurement(m: VehicleMeasurement) -> bytes:
-    return _pack(
-        {
-            "id": m.id,
-            "t": m.t,
-            "pos": list(m.pos),
-            "vel": list(m.vel),
-            "euler": list(m.euler),
-            "status": m.status.value,
-            **({} if m.tick is None else {"tick": m.tick}),
-        }
-    )
+def radio_batches(states: Sequence[tuple[int, bytes]]) -> list[Sequence[tuple[int, bytes]]]:
+    """``states`` cut into consecutive batches that each fit one message (at most
+    MAX_RADIO_BATCH states of at most RADIO_BATCH_BYTES in all; states are at most
+    MAX_RELAYED_STATE bytes each)."""
+    batches: list[Sequence[tuple[int, bytes]]] = []
+    start = 0
+    while start < len(states):
+        end, size = start, 0
+        while end < len(states) and end - start < MAX_RADIO_BATCH:
+            size += len(states[end][1])
+            if size > RADIO_BATCH_BYTES:
+                break
+            end += 1
+        if end == start:
+            raise ValueError(f"a state of {len(states[start][1])} bytes does not fit a radio message")
+        batches.append(states[start:end])
+        start = end
+    return batches
+
+
+def encode_vehicle_measurement(m: VehicleMeasurement, radio: Sequence[tuple[int, bytes]] = ()) -> bytes:
+    """``radio``: (sender, state payload) pairs the world's radio delivers with this
+    measurement (lockstep: the states sent in the previous tick), as in a radio delivery."""
+    obj: dict[str, Any] = {
+        "id": m.id,
+        "t": m.t,
+        "pos": list(m.pos),
+        "vel": list(m.vel),
+        "euler": list(m.euler),
+        "status": m.status.value,
+    }
+    if m.tick is not None:
+        obj["tick"] = m.tick
+    if radio:
+        obj["radio"] = [[tx, payload] for tx, payload in radio]
+    return _pack(obj)
 
 
 def encode_control_input(c: ControlInput) -> bytes:
@@ -507,20 +531,29 @@ def _optional_tick(obj: Mapping[str, Any]) -> int | None:
 
 def decode_radio_delivery(payload: bytes) -> list[tuple[int, bytes]]:
     """The (sender, state payload) pairs of a radio delivery; the payloads are not decoded."""
-    raw = _field(_unpack(payload), "states")
+    return _radio_states(_field(_unpack(payload), "states"), "states")
+
+
+def _radio_states(raw: Any, name: str) -> list[tuple[int, bytes]]:
     if not isinstance(raw, list) or not 1 <= len(raw) <= MAX_RADIO_BATCH:
-        raise MessageError(f"field 'states' must be a list of 1 to {MAX_RADIO_BATCH} [sender, state] pairs")
+        raise MessageError(f"field {name!r} must be a list of 1 to {MAX_RADIO_BATCH} [sender, state] pairs")
     out = []
     for item in raw:
         if not (isinstance(item, list) and len(item) == 2 and isinstance(item[1], bytes)):
-            raise MessageError("field 'states' must hold [sender, bytes] pairs")
+            raise MessageError(f"field {name!r} must hold [sender, bytes] pairs")
         out.append((_id(item[0], "sender"), item[1]))
     return out
 
 
 def decode_vehicle_measurement(payload: bytes) -> VehicleMeasurement:
+    return decode_measurement_and_radio(payload)[0]
+
+
+def decode_measurement_and_radio(payload: bytes) -> tuple[VehicleMeasurement, list[tuple[int, bytes]]]:
+    """A measurement and the (sender, state payload) pairs delivered with it (none in real
+    time); the state payloads are not decoded (the receiver decodes and checks each)."""
     obj = _unpack(payload)
-    return VehicleMeasurement(
+    m = VehicleMeasurement(
         id=_id(_field(obj, "id")),
         t=_number(_field(obj, "t"), "t", 0.0, 1e12),
         pos=_vec3(_field(obj, "pos"), "pos", MAX_POSITION),
@@ -529,6 +562,8 @@ def decode_vehicle_measurement(payload: bytes) -> VehicleMeasurement:
         status=_enum(_field(obj, "status"), "status", VehicleStatus),
         tick=_optional_tick(obj),
     )
+    raw = obj.get("radio")
+    return m, ([] if raw is None else _radio_states(raw, "radio"))
 
 
 def decode_control_input(payload: bytes) -> ControlInput:

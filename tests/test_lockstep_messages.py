@@ -21,6 +21,37 @@ def test_measurement_tick_round_trip_and_absent_in_real_time() -> None:
     assert "tick" not in msgpack.unpackb(msg.encode_vehicle_measurement(MEAS))
 
 
+def test_measurement_carries_radio_states_and_refuses_bad_ones() -> None:
+    stamped = dataclasses.replace(MEAS, tick=41)
+    states = [(1, b"state of 1"), (3, b"state of 3")]
+    payload = msg.encode_vehicle_measurement(stamped, states)
+    assert msg.decode_measurement_and_radio(payload) == (stamped, states)
+    assert msg.decode_vehicle_measurement(payload) == stamped
+    assert msg.decode_measurement_and_radio(msg.encode_vehicle_measurement(stamped)) == (stamped, [])
+    assert "radio" not in msgpack.unpackb(msg.encode_vehicle_measurement(stamped, []))
+    base = msgpack.unpackb(payload)
+    for bad, match in [
+        ([], "1 to"),
+        ([[0, b"x"]], "sender"),
+        ([[1, "not bytes"]], "pairs"),
+        ([[1, b"x", 2]], "pairs"),
+        ("states", "1 to"),
+    ]:
+        with pytest.raises(msg.MessageError, match=match):
+            msg.decode_measurement_and_radio(msgpack.packb({**base, "radio": bad}))
+
+
+def test_radio_batches_fit_one_message_each() -> None:
+    big = msg.MAX_RELAYED_STATE
+    states = [(tx, bytes(big)) for tx in range(1, 8)]
+    assert [len(b) for b in msg.radio_batches(states)] == [3, 3, 1]
+    small = [(tx, b"s") for tx in range(1, msg.MAX_RADIO_BATCH + 2)]
+    assert [len(b) for b in msg.radio_batches(small)] == [msg.MAX_RADIO_BATCH, 1]
+    assert msg.radio_batches([]) == []
+    with pytest.raises(ValueError, match="does not fit"):
+        msg.radio_batches([(1, bytes(msg.RADIO_BATCH_BYTES + 1))])
+
+
 @pytest.mark.parametrize(
     "control",
     [

@@ -1,17 +1,21 @@
 """The world's radio relay without a network: who hears whom, batching per receiver,
-what is dropped, and deliveries split to fit one message."""
+what is dropped, deliveries split to fit one message, and in lockstep the states of
+a tick delivered with the next tick's measurements."""
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any, cast
 
 import numpy as np
+import pytest
 
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.core.radio import RadioParams
-from uavswarm.world.node import WorldNode, WorldNodeOptions
+from uavswarm.world import node as world_node
+from uavswarm.world.node import ClockMode, WorldNode, WorldNodeOptions
 from uavswarm.world.sim import World, WorldConfig
 
 KEYS = Keys("t")
@@ -63,15 +67,24 @@ def state_sample(tx: int, size: int | None = None) -> FakeSample:
 
 
 def relay_node(
-    positions: list[tuple[float, float]], radio: RadioParams | None = None
+    positions: list[tuple[float, float]],
+    radio: RadioParams | None = None,
+    clock: ClockMode = ClockMode.REALTIME,
 ) -> tuple[WorldNode, FakeSession]:
     session = FakeSession()
     world = World(WorldConfig(agents=len(positions), radio=radio or RadioParams()))
     world.fleet.pos[:, :2] = np.array(positions)
-    node = WorldNode(cast(Any, session), KEYS, world, WorldNodeOptions())
+    node = WorldNode(cast(Any, session), KEYS, world, WorldNodeOptions(clock=clock))
     node._alive = set(world.ids)
+    node._measured_pubs = cast(Any, {vid: FakePublisher() for vid in world.ids})
+    node._relaying = True
     node._update_radio()
     return node, session
+
+
+def measured(node: WorldNode, rx: int) -> list[tuple[msg.VehicleMeasurement, list[tuple[int, bytes]]]]:
+    pub = cast(FakePublisher, node._measured_pubs[rx])
+    return [msg.decode_measurement_and_radio(p) for p in pub.payloads]
 
 
 def deliveries(session: FakeSession, rx: int) -> list[list[tuple[int, bytes]]]:
@@ -164,3 +177,62 @@ def test_of_a_backlog_only_each_senders_newest_state_is_delivered() -> None:
     node._flush_delayed(node._delayed[-1][0])
     assert deliveries(session, 1) == [[(2, new.payload.data)]]
     assert node._superseded == 1
+
+
+def test_lockstep_a_ticks_states_ride_with_the_next_ticks_measurements() -> None:
+    # 1 and 2 are 1.5 m apart, 3 is 3.5 m from 2 (> rho_comm = 2 m).
+    node, session = relay_node([(0.0, 0.0), (1.5, 0.0), (5.0, 0.0)], clock=ClockMode.LOCKSTEP)
+    older, newer, one, three = state_sample(2, size=40), state_sample(2), state_sample(1), state_sample(3)
+    for sample in (older, one, three, newer):
+        node._on_state(cast(Any, sample))
+    assert session.publishers == {}  # nothing relayed within the tick
+    assert node._open_tick(8) == {1, 2, 3}
+    ((m1, radio1),) = measured(node, 1)
+    ((m2, radio2),) = measured(node, 2)
+    ((m3, radio3),) = measured(node, 3)
+    assert (m1.tick, m2.tick, m3.tick) == (8, 8, 8)
+    assert radio1 == [(2, newer.payload.data)]
+    assert radio2 == [(1, one.payload.data)]
+    assert radio3 == []
+    assert node._superseded == 1 and node._relayed == 2
+    assert session.publishers == {}  # no separate radio delivery
+    node._open_tick(9)
+    assert [len(radio) for _, radio in measured(node, 1)] == [1, 0]  # each state once
+
+
+def test_lockstep_a_resent_tick_carries_the_same_states(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(world_node, "LOCKSTEP_RESEND", 0.05)
+    node, _ = relay_node([(0.0, 0.0), (0.5, 0.0)], clock=ClockMode.LOCKSTEP)
+    node.options = WorldNodeOptions(clock=ClockMode.LOCKSTEP, lockstep_timeout=0.2)
+    one = state_sample(1)
+    node._on_state(cast(Any, one))
+    node._open_tick(3)
+    node._replied = {1}
+    assert node._await_replies({1, 2}, threading.Event()) == {2}
+    sent = measured(node, 2)
+    assert len(sent) >= 2
+    assert all(m.tick == 3 and radio == [(1, one.payload.data)] for m, radio in sent)
+
+
+def test_lockstep_states_that_do_not_fit_the_measurement_go_before_it_as_deliveries() -> None:
+    node, session = relay_node([(0.0, 0.0)] * 5, clock=ClockMode.LOCKSTEP)
+    for tx in range(2, 6):
+        node._on_state(cast(Any, state_sample(tx, size=msg.MAX_RELAYED_STATE)))
+    node._open_tick(0)
+    ((_, radio),) = measured(node, 1)
+    assert [tx for tx, _ in radio] == [2, 3, 4]  # 3 x 16 kB fill one message
+    assert [tx for d in deliveries(session, 1) for tx, _ in d] == [5]
+    assert all(len(p) <= msg.MAX_PAYLOAD for p in cast(FakePublisher, node._measured_pubs[1]).payloads)
+
+
+def test_lockstep_latency_delivers_with_the_first_tick_due() -> None:
+    node, session = relay_node([(0.0, 0.0), (0.5, 0.0)], RadioParams(latency=0.025), clock=ClockMode.LOCKSTEP)
+    node._on_state(cast(Any, state_sample(2)))
+    for tick in range(4):
+        node._open_tick(tick)
+        for _ in range(5):
+            node.world.step()
+    heard = [bool(radio) for _, radio in measured(node, 1)]
+    # Received before tick 0, routed when it opens (t = 0), due at 0.025 s: with tick 3 (t = 0.03 s).
+    assert heard == [False, False, False, True]
+    assert session.publishers == {}

@@ -34,6 +34,7 @@ import zenoh
 
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
+from uavswarm.common.messages import radio_batches
 from uavswarm.common.runtime import RejectCounter, TickMeter
 from uavswarm.core.radio import delivered
 from uavswarm.world.sim import World
@@ -85,6 +86,12 @@ class WorldNode:
         self._tick: int | None = None
         """Lockstep: the tick whose replies are awaited."""
         self._replied: set[int] = set()
+        self._awaited: set[int] = set()
+        """Lockstep: the agents whose replies the tick waits for (the last one wakes the wait)."""
+        self._pending: dict[int, bytes] = {}
+        """Lockstep: per sender, the newest state received in this tick, for the next tick's measurements."""
+        self._tick_radio: dict[int, list[tuple[int, bytes]]] = {}
+        """Lockstep: what the tick's measurements carry, per receiver (again with a resend)."""
         self._resent = 0
         """Lockstep: measurements sent again to agents slow to reply."""
         self._alive: set[int] = set()
@@ -120,7 +127,9 @@ class WorldNode:
                 self.world.apply_control(vid, c.u)
             if c.tick is not None and c.tick == self._tick:
                 self._replied.add(vid)
-                self._tick_cond.notify_all()
+                if self._awaited & self._alive <= self._replied:
+                    # The last awaited reply; the world's wait also wakes on liveliness changes.
+                    self._tick_cond.notify_all()
 
     def _clock(self) -> float:
         """Now on the run's clock [s]: simulation time in lockstep, else monotonic."""
@@ -136,21 +145,32 @@ class WorldNode:
         paper scenario, ~95 s: 1.7 and 3.5 s of simulation dropped, against 0.2
         and 1.3 s with this callback under the same load) and a CI run missed
         measurements for > 0.5 s; so deliveries batch only where states wait
-        anyway: with latency.
+        anyway: with latency, and in lockstep, where the states of a tick ride
+        with the next tick's measurements.
         """
         if not self._relaying:
             return
-        self._relay([sample])
+        latest = self._latest([sample])
+        if self.options.clock is ClockMode.LOCKSTEP:
+            with self._lock:
+                for tx, payload in latest.items():
+                    if self._pending.pop(tx, None) is not None:
+                        self._superseded += 1
+                    self._pending[tx] = payload
+            return
+        self._deliver(self._route(latest))
 
     def _relay(self, samples: list[zenoh.Sample]) -> None:
-        """The states of ``samples``, unchanged, to the agents in range (loss and latency drawn per delivery).
+        """The states of ``samples``, unchanged, to the agents in range now (real time)."""
+        self._deliver(self._route(self._latest(samples)))
 
-        The payloads are not decoded here (each receiver validates them, sender
-        id against the key included); payloads too large to relay are dropped.
-        Of several states of one sender in ``samples``, only the newest is
-        delivered: an agent keeps only a neighbour's latest state.
+    def _latest(self, samples: list[zenoh.Sample]) -> dict[int, bytes]:
+        """Each sender's newest state payload in ``samples`` (an agent keeps only a
+        neighbour's latest state); bad keys and payloads too large to relay are dropped.
+
+        The payloads are not decoded here: each receiver validates them, sender id
+        against the key included.
         """
-        radio = self.world.config.radio
         latest: dict[int, bytes] = {}
         for sample in samples:
             key = str(sample.key_expr)
@@ -168,6 +188,12 @@ class WorldNode:
             if latest.pop(tx, None) is not None:
                 self._superseded += 1
             latest[tx] = payload
+        return latest
+
+    def _route(self, latest: dict[int, bytes]) -> dict[int, list[tuple[int, bytes]]]:
+        """Per receiver, the states of ``latest`` its radio hears now (loss drawn per
+        delivery); with latency the deliveries are queued instead and none returned."""
+        radio = self.world.config.radio
         by_rx: dict[int, list[tuple[int, bytes]]] = {}
         delayed: list[tuple[int, int, bytes]] = []
         for tx, payload in latest.items():
@@ -182,7 +208,7 @@ class WorldNode:
             with self._lock:
                 for rx, tx, payload in delayed:
                     heapq.heappush(self._delayed, (due, next(self._seq), rx, tx, payload))
-        self._deliver(by_rx)
+        return by_rx
 
     def _deliver(self, by_rx: dict[int, list[tuple[int, bytes]]]) -> None:
         """One radio delivery per receiver (more if its states would not fit one message)."""
@@ -191,19 +217,9 @@ class WorldNode:
             if pub is None:
                 pub = self.session.declare_publisher(self.keys.radio_delivery(rx), express=True)
                 self._publishers[rx] = pub
-            start = 0
-            while start < len(states):
-                end, size = start, 0
-                while (
-                    end < len(states)
-                    and end - start < msg.MAX_RADIO_BATCH
-                    and size + len(states[end][1]) <= msg.RADIO_BATCH_BYTES
-                ):
-                    size += len(states[end][1])
-                    end += 1
-                pub.put(msg.encode_radio_delivery(states[start:end]))
+            for batch in radio_batches(states):
+                pub.put(msg.encode_radio_delivery(batch))
                 self._deliveries += 1
-                start = end
             self._relayed += len(states)
 
     def _on_fault(self, sample: zenoh.Sample) -> None:
@@ -244,6 +260,11 @@ class WorldNode:
 
     def _flush_delayed(self, now: float) -> None:
         """The delayed deliveries now due, per receiver, the newest state of each sender."""
+        self._deliver(self._due(now))
+
+    def _due(self, now: float) -> dict[int, list[tuple[int, bytes]]]:
+        """The delayed deliveries due at ``now``, taken from the queue: per receiver, the
+        newest state of each sender."""
         due: dict[int, dict[int, bytes]] = {}
         with self._lock:
             while self._delayed and self._delayed[0][0] <= now:
@@ -252,17 +273,32 @@ class WorldNode:
                 if heard.pop(tx, None) is not None:
                     self._superseded += 1
                 heard[tx] = payload
-        self._deliver({rx: list(heard.items()) for rx, heard in due.items()})
+        return {rx: list(heard.items()) for rx, heard in due.items()}
 
-    def _publish_measurements(self, tick: int | None, only: set[int] | None = None) -> None:
-        """Every live vehicle's measurement (``only``: those vehicles', for a lockstep resend)."""
+    def _publish_measurements(
+        self,
+        tick: int | None,
+        only: set[int] | None = None,
+        radio: dict[int, list[tuple[int, bytes]]] | None = None,
+    ) -> None:
+        """Every live vehicle's measurement (``only``: those vehicles', for a lockstep resend).
+
+        ``radio`` (lockstep): per receiver, the states its radio delivers with its
+        measurement; what would not fit one message goes before it as radio deliveries.
+        """
         if only is None:
             self._update_radio()
         with self._lock:
             # A failed vehicle's radio is dead: its agent hears nothing.
             ms = self.world.measurements(tick, only)
         for m in ms:
-            self._measured_pubs[m.id].put(msg.encode_vehicle_measurement(m))
+            states = radio.get(m.id, ()) if radio is not None else ()
+            batches = radio_batches(states) if states else [()]
+            if len(batches) > 1:
+                self._deliver({m.id: [s for batch in batches[1:] for s in batch]})
+            self._measured_pubs[m.id].put(msg.encode_vehicle_measurement(m, batches[0]))
+            if only is None:
+                self._relayed += len(batches[0])
 
     def _publish_truth(self) -> None:
         with self._lock:
@@ -384,11 +420,7 @@ class WorldNode:
         overdue: set[int] = set()
         while not stop.is_set():
             self._meter.start(time.monotonic())
-            with self._lock:
-                expected = {vid for vid in self._alive if not w.is_failed(vid)}
-                self._tick = tick
-                self._replied = set()
-            self._publish_measurements(tick)
+            expected = self._open_tick(tick)
             if expected:
                 overdue |= self._await_replies(expected, stop)
             else:
@@ -400,8 +432,6 @@ class WorldNode:
                 steps += 1
                 if steps % truth_every == 0:
                     self._publish_truth()
-            if self._delayed:
-                self._flush_delayed(w.t)
             tick += 1
             now = time.monotonic()
             self._meter.done(now)
@@ -409,6 +439,27 @@ class WorldNode:
         LOG.info("lockstep: %d ticks, %d measurements resent", tick, self._resent)
         if overdue:
             LOG.warning("lockstep: went on without the reply of agents %s at least once", sorted(overdue))
+
+    def _open_tick(self, tick: int) -> set[int]:
+        """Lockstep tick ``tick``: the measurements stamped with it, carrying the states
+        the world received in the last tick; the agents whose replies it awaits."""
+        with self._lock:
+            expected = {vid for vid in self._alive if not self.world.is_failed(vid)}
+            self._tick = tick
+            self._replied = set()
+            self._awaited = expected
+            pending, self._pending = self._pending, {}
+        radio = self._route(pending)
+        for rx, states in self._due(self.world.t).items():
+            heard = dict(radio.get(rx, ()))
+            for tx, payload in states:
+                if heard.pop(tx, None) is not None:
+                    self._superseded += 1
+                heard[tx] = payload
+            radio[rx] = list(heard.items())
+        self._tick_radio = radio
+        self._publish_measurements(tick, radio=radio)
+        return expected
 
     def _await_replies(self, expected: set[int], stop: threading.Event) -> set[int]:
         """Wait until every expected agent still alive has replied; the ones timed out.
@@ -435,5 +486,5 @@ class WorldNode:
                 tick = self._tick
             resend_at = now + LOCKSTEP_RESEND
             self._resent += len(missing)
-            self._publish_measurements(tick, only=missing)
+            self._publish_measurements(tick, only=missing, radio=self._tick_radio)
         return set()

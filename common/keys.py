@@ -93,6 +93,10 @@ class Keys:
     def radio_delivery(self, rx: int) -> str:
         return f"{self.root}/radio/{validate_id(rx)}"
 
+    @property
+    def radio_delivery_any(self) -> str:
+        return f"{self.root}/radio/*"
+
     # The benchmark's raw-zenoh baseline (operator bench): stamped states, no world between.
     @property
     def bench_raw(self) -> str:

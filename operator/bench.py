@@ -26,7 +26,6 @@ import json
 import logging
 import math
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -36,8 +35,6 @@ from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +48,7 @@ from uavswarm.core.metrics import spacing
 from uavswarm.operator.benchdoc import SPACING, largest_held, render
 from uavswarm.operator.launcher import LocalSwarm
 from uavswarm.operator.observer import SwarmObserver
+from uavswarm.operator.procstat import cpu_seconds, cpu_steal, machine, rss_mb, steal_percent
 
 LOG = logging.getLogger("operator")
 
@@ -58,6 +56,7 @@ SIZES = (4, 16, 32, 64)
 SIM_SIZES = (4, 64, 256)
 QUICK_SIZES = (4,)
 QUICK_SIM_SIZES = (4, 64)
+PERIOD_SIZES = (16, 32, 64)
 SIM_STACKED = ((4, 50), (16, 50))
 """(N, flights) of the stacked in-process batches: how the law study runs its cells
 (``--runs`` seeds in one array), at the study's smallest and largest N (its cells have 50 seeds)."""
@@ -67,6 +66,9 @@ SPACING_TOLERANCE = 0.05
 @dataclass(frozen=True, slots=True)
 class BenchOptions:
     sizes: tuple[int, ...] = SIZES
+    period_sizes: tuple[int, ...] = PERIOD_SIZES
+    """N of real-time runs with the world's ``--radio-delivery period``, in order, until one
+    does not hold (late ticks > 1 % or no circle)."""
     sim_sizes: tuple[int, ...] = SIM_SIZES
     sim_stacked: tuple[tuple[int, int], ...] = SIM_STACKED
     """(N, flights) of the stacked simulator batches."""
@@ -84,7 +86,8 @@ class BenchOptions:
     runs_dir: Path = Path("runs/bench")
 
     def __post_init__(self) -> None:
-        if any(not 2 <= n <= 256 for n in (*self.sizes, *self.sim_sizes, *(c[0] for c in self.sim_stacked))):
+        sizes = (*self.sizes, *self.period_sizes, *self.sim_sizes, *(c[0] for c in self.sim_stacked))
+        if any(not 2 <= n <= 256 for n in sizes):
             raise ValueError("benchmark sizes must be in [2, 256]")
         if any(not 1 <= c[1] <= 10_000 for c in self.sim_stacked):
             raise ValueError("stacked simulator batches must have 1 to 10000 flights")
@@ -96,58 +99,6 @@ class BenchOptions:
 
 def circle(n: int) -> Formation:
     return Formation(shape=Shape.CIRCLE, radius=SPACING / (2.0 * math.sin(math.pi / n)))
-
-
-# The machine ------------------------------------------------------------------
-
-
-def machine() -> dict[str, Any]:
-    cpu = platform.processor() or platform.machine()
-    ram_kb = 0
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemTotal:"):
-                ram_kb = int(line.split()[1])
-    except OSError:
-        pass
-    versions = {}
-    for dist in ("eclipse-zenoh", "numpy", "scipy", "control", "msgpack"):
-        try:
-            versions[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            versions[dist] = "absent"
-    return {
-        "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"),
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "ram_gb": round(ram_kb / 1024 / 1024, 1),
-        "os": f"{platform.system()} {platform.release()}",
-        "python": platform.python_version(),
-        "packages": versions,
-        "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
-    }
-
-
-# Processes, from /proc ---------------------------------------------------------
-
-_TICKS = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-
-
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of ``pid`` [s]."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / _TICKS
-
-
-def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return 0.0
 
 
 # Statistics ----------------------------------------------------------------------
@@ -330,12 +281,12 @@ def _progress(text: str) -> None:
     print(f"[bench {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
 
 
-def _start(n: int, net: NetworkOptions, out: Path, clock: str) -> LocalSwarm:
+def _start(n: int, net: NetworkOptions, out: Path, clock: str, delivery: str = "immediate") -> LocalSwarm:
     swarm = LocalSwarm(
         agents=n,
         net=net,
         out_dir=out,
-        world_args=["--clock", clock, "--log-level", "WARNING"],
+        world_args=["--clock", clock, "--log-level", "WARNING", "--radio-delivery", delivery],
         agent_args=["--clock", clock, "--log-level", "WARNING"],
     )
     return swarm
@@ -368,12 +319,15 @@ def _stop(swarm: LocalSwarm) -> dict[str, int]:
     return codes
 
 
-def realtime_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any]:
-    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-rt{n}")
+def realtime_run(
+    n: int, base: NetworkOptions, opts: BenchOptions, delivery: str = "immediate"
+) -> dict[str, Any]:
+    """``delivery``: the world's ``--radio-delivery``."""
+    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-rt{n}{delivery[0]}")
     formation = circle(n)
-    _progress(f"real time, N = {n}: starting a world and {n} agents")
+    _progress(f"real time, N = {n}, radio delivery {delivery}: starting a world and {n} agents")
     with _observed(net) as (obs, col):
-        swarm = _start(n, net, opts.runs_dir / f"realtime-{n}", "realtime")
+        swarm = _start(n, net, opts.runs_dir / f"realtime-{n}-{delivery}", "realtime", delivery)
         try:
             startup = _bring_up(obs, swarm, n)
             _progress(f"N = {n}: all hover after {startup:.1f} s; circle R = {formation.radius:.2f} m")
@@ -392,12 +346,14 @@ def realtime_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
                 stdin=subprocess.DEVNULL,
             )
             cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+            steal0 = cpu_steal()
             t_cmd = time.monotonic()
             obs.command(formation)
             converged = obs.wait_until(_spaced(formation, n), opts.measure)
             # A fixed window on purpose: this is a measurement, not a test condition.
             time.sleep(max(0.0, t_cmd + opts.measure - time.monotonic()))
             t_end = time.monotonic()
+            steal = steal_percent(steal0, cpu_steal())
             cpu = {
                 name: 100.0 * (cpu_seconds(pid) - cpu0[name]) / (t_end - t_cmd) for name, pid in pids.items()
             }
@@ -426,6 +382,8 @@ def realtime_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
     }
     return {
         "agents": n,
+        "radio_delivery": delivery,
+        "cpu_steal_percent": steal,
         "lambda_m": SPACING,
         "radius_m": round(formation.radius, 3),
         "startup_to_hover_s": round(startup, 1),
@@ -472,6 +430,7 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
             sim0 = truth.truth.t if truth is not None else 0.0
             pids = {c.name: c.pid for c in swarm.children}
             cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+            steal0 = cpu_steal()
             t0 = time.monotonic()
             obs.command(formation)
             formed = obs.wait_until(_spaced(formation, n), opts.lockstep_duration)
@@ -481,6 +440,7 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
             truth = obs.truth
             sim = (truth.truth.t if truth is not None else sim0) - sim0
             cpu = {name: cpu_seconds(pid) - cpu0[name] for name, pid in pids.items()}
+            steal = steal_percent(steal0, cpu_steal())
         finally:
             codes = _stop(swarm)
     ticks = max(1.0, sim * 100.0)
@@ -490,6 +450,7 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
         "wall_s": round(wall, 1),
         "simulated_s": round(sim, 1),
         "x_real_time": round(sim / wall, 2),
+        "cpu_steal_percent": steal,
         "formed": formed,
         "formed_after_simulated_s": round(formed_sim, 1) if formed_sim is not None else None,
         "cpu_ms_per_tick": {
@@ -564,6 +525,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         "machine": machine(),
         "options": {
             "sizes": list(opts.sizes),
+            "period_sizes": list(opts.period_sizes),
             "sim_sizes": list(opts.sim_sizes),
             "sim_stacked": [list(c) for c in opts.sim_stacked],
             "lockstep_agents": opts.lockstep_agents,
@@ -585,6 +547,18 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             doc["realtime"].append({"agents": n, "error": first_line})
             continue
         _progress(json.dumps(doc["realtime"][-1]["agent_ticks"]))
+    for n in opts.period_sizes:
+        try:
+            doc["realtime"].append(realtime_run(n, base, opts, "period"))
+        except RuntimeError as exc:
+            _progress(f"N = {n}, radio delivery period, failed: {exc}")
+            doc["realtime"].append(
+                {"agents": n, "radio_delivery": "period", "error": str(exc).splitlines()[0]}
+            )
+            break
+        _progress(json.dumps(doc["realtime"][-1]["agent_ticks"]))
+        if largest_held(doc["realtime"][-1:]) is None:
+            break  # up until it breaks
     if opts.lockstep_agents:
         try:
             doc["lockstep"] = lockstep_run(opts.lockstep_agents, base, opts)
@@ -597,6 +571,10 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         doc["simulator"].append(sim_run(n, runs))
     doc["wall_s"] = round(time.monotonic() - t0, 1)
     doc["largest_n_held"] = largest_held(doc["realtime"])
+    doc["largest_n_held_by_delivery"] = {
+        d: largest_held([r for r in doc["realtime"] if r.get("radio_delivery", "immediate") == d])
+        for d in ("immediate", "period")
+    }
     opts.out_dir.mkdir(parents=True, exist_ok=True)
     (opts.out_dir / "benchmarks.json").write_text(json.dumps(doc, indent=2) + "\n")
     (opts.out_dir / "benchmarks.md").write_text(render(doc))
@@ -632,6 +610,13 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         help=f"agent counts of the real-time runs (default: {','.join(map(str, SIZES))}; '' for none)",
     )
     p.add_argument(
+        "--period-sizes",
+        type=_sizes,
+        default=None,
+        help="agent counts of real-time runs with the world's --radio-delivery period, until one "
+        f"does not hold (default: {','.join(map(str, PERIOD_SIZES))}; quick: none; '' for none)",
+    )
+    p.add_argument(
         "--sim-sizes",
         type=_sizes,
         default=None,
@@ -653,6 +638,9 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
     try:
         opts = BenchOptions(
             sizes=args.sizes if args.sizes is not None else (QUICK_SIZES if quick else SIZES),
+            period_sizes=args.period_sizes
+            if args.period_sizes is not None
+            else (() if quick else PERIOD_SIZES),
             sim_sizes=args.sim_sizes
             if args.sim_sizes is not None
             else (QUICK_SIM_SIZES if quick else SIM_SIZES),

@@ -19,6 +19,15 @@ def largest_held(realtime: list[dict[str, Any]]) -> int | None:
     return max(held, default=None)
 
 
+def _delivery(r: dict[str, Any]) -> str:
+    return str(r.get("radio_delivery", "immediate"))
+
+
+def _steal(r: dict[str, Any]) -> str:
+    steal = r.get("cpu_steal_percent")
+    return "-" if steal is None else f"{steal:g} %"
+
+
 def render(doc: dict[str, Any]) -> str:
     m = doc["machine"]
     pk = m["packages"]
@@ -36,7 +45,7 @@ def render(doc: dict[str, Any]) -> str:
     failed = [r for r in doc["realtime"] if "error" in r]
     rt = [r for r in doc["realtime"] if "error" not in r]
     if failed:
-        lines += [f"N = {r['agents']} did not run: {r['error']}." for r in failed] + [""]
+        lines += [f"N = {r['agents']} ({_delivery(r)}) did not run: {r['error']}." for r in failed] + [""]
     if rt:
         lines += [
             "## Real time: N agent processes and the world, 100 Hz control",
@@ -46,29 +55,38 @@ def render(doc: dict[str, Any]) -> str:
             "Tick period: interval between the starts of successive control ticks (median over",
             "agents of each agent's per-second median and p99); late: ticks > 1.5 periods after",
             "the previous one. World: work per 10 ms measurement period (5 physics steps, the",
-            "measurements, the radio's links, truth) and simulated / wall time.",
+            "measurements, the radio's links, truth) and simulated / wall time. Radio: the world's",
+            "`--radio-delivery`, immediate (each state relayed as it comes, the default) or period",
+            "(the states of a period with the next measurements, one message per agent per period).",
+            "Steal: the share of this virtual machine's CPU time its hypervisor gave to others",
+            "during the window (from /proc/stat).",
             "",
-            "| N | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
+            "| N | radio | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
             "| world work p50 / p99 (ms) | world real-time factor | CPU % per agent (mean / max) | world CPU % "
-            "| RSS per agent (MB) | world RSS (MB) | circle formed (s) |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "| RSS per agent (MB) | world RSS (MB) | circle formed (s) | steal |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in rt:
             a, w = r["agent_ticks"], r["world"]
             formed = f"{r['converge_s']}" if r["converged"] else "no"
             lines.append(
-                f"| {r['agents']} | {a['period_p50_ms']:.2f} | {a['period_p99_ms_median_agent']:.2f} / "
+                f"| {r['agents']} | {_delivery(r)} | {a['period_p50_ms']:.2f} | {a['period_p99_ms_median_agent']:.2f} / "
                 f"{a['period_p99_ms_worst_agent']:.2f} | {100 * a['late_fraction']:.2f} % | "
                 f"{a['work_p50_ms']:.2f} / {a['work_p99_ms']:.2f} | {w['work_p50_ms']:.2f} / {w['work_p99_ms']:.2f} | "
                 f"{w['real_time_factor']:.3f} | {r['agent_cpu_percent']['mean']:.1f} / "
                 f"{r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | {r['agent_rss_mb']['mean']:.0f} | "
-                f"{w['rss_mb']:.0f} | {formed} |"
+                f"{w['rss_mb']:.0f} | {formed} | {_steal(r)} |"
             )
         held = largest_held(rt)
+        by_mode = [
+            f"{d} {largest_held([r for r in rt if _delivery(r) == d]) or 'none'}"
+            for d in ("immediate", "period")
+            if any(_delivery(r) == d for r in rt)
+        ]
         lines += [
             "",
             f"Largest N measured with late ticks <= {100 * LATE_TARGET:g} % and the circle formed: "
-            f"{held if held is not None else 'none'}.",
+            f"{held if held is not None else 'none'} (by radio delivery: {', '.join(by_mode)}).",
             "",
             "## Radio latency: agent publish -> neighbour receive",
             "",
@@ -76,13 +94,13 @@ def render(doc: dict[str, Any]) -> str:
             "from their `sent` stamp) against raw zenoh: one process putting the same kind of",
             "state payload at 100 Hz, received and decoded by the benchmark, in the same run.",
             "",
-            "| N | radio p50 (ms) | radio p99 (ms) | raw zenoh p50 (ms) | raw zenoh p99 (ms) | ratio p50 | ratio p99 |",
-            "|---|---|---|---|---|---|---|",
+            "| N | radio | radio p50 (ms) | radio p99 (ms) | raw zenoh p50 (ms) | raw zenoh p99 (ms) | ratio p50 | ratio p99 |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for r in rt:
             ra, raw, q = r["radio_latency"], r["raw_zenoh_latency"], r["radio_over_raw"]
             lines.append(
-                f"| {r['agents']} | {ra['p50_ms']:.3f} | {ra['p99_ms']:.3f} | {raw['p50_ms']:.3f} | "
+                f"| {r['agents']} | {_delivery(r)} | {ra['p50_ms']:.3f} | {ra['p99_ms']:.3f} | {raw['p50_ms']:.3f} | "
                 f"{raw['p99_ms']:.3f} | {q['p50']} | {q['p99']} |"
             )
         lines += [
@@ -91,10 +109,10 @@ def render(doc: dict[str, Any]) -> str:
             "",
             f"Every put on the swarm's keys, counted by one more subscriber for {doc['options']['traffic']:g} s"
             " after the statistics window; a radio delivery carries one state, or with latency",
-            "every state due for its receiver at once.",
+            "every state due for its receiver at once (per period: the states ride in `measured`).",
             "",
-            "| N | messages/s | kB/s | by kind (messages/s) | radio states/s (per delivery) |",
-            "|---|---|---|---|---|",
+            "| N | radio | messages/s | kB/s | by kind (messages/s) | radio states/s (per delivery) |",
+            "|---|---|---|---|---|---|",
         ]
         for r in rt:
             t = r["traffic_per_s"]
@@ -102,7 +120,9 @@ def render(doc: dict[str, Any]) -> str:
             states = t.get("radio_states")
             deliveries = t["by_kind"].get("radio", {}).get("messages", 0)
             per = f"{states} ({states / deliveries:.2f})" if states is not None and deliveries else "-"
-            lines.append(f"| {r['agents']} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} | {per} |")
+            lines.append(
+                f"| {r['agents']} | {_delivery(r)} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} | {per} |"
+            )
     if doc["simulator"]:
         lines += [
             "",
@@ -128,6 +148,7 @@ def render(doc: dict[str, Any]) -> str:
             f"N = {ls['agents']} agent processes and the world: {ls['simulated_s']:g} s simulated in"
             f" {ls['wall_s']:g} s of wall clock after the command, **{ls['x_real_time']}x real time**;"
             f" circle formed: {'yes, after ' + str(ls['formed_after_simulated_s']) + ' s simulated' if ls['formed'] else 'no'}.",
+            f"CPU steal during the run: {_steal(ls)}. "
             f"Per 10 ms tick: {ls['wall_ms_per_tick']} ms of wall clock; CPU {ls['cpu_ms_per_tick']['world']} ms in the world,"
             f" {ls['cpu_ms_per_tick']['agent_mean']} ms per agent, {ls['cpu_ms_per_tick']['all']} ms in all"
             f" (the tick's critical path is world -> agents -> world, the cores are {doc['machine']['cores']}).",

@@ -11,7 +11,7 @@ import pytest
 
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
-from uavswarm.operator import bench
+from uavswarm.operator import bench, procstat
 
 
 def ticks(p50: float, p99: float, late: int, count: int = 100) -> msg.TickStats:
@@ -119,7 +119,7 @@ def realtime_result(n: int, late: float, converged: bool) -> dict[str, Any]:
 
 def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> None:
     doc: dict[str, Any] = {
-        "machine": bench.machine(),
+        "machine": procstat.machine(),
         "options": {"measure": 15.0, "traffic": 2.0},
         "wall_s": 300.0,
         "realtime": [
@@ -127,6 +127,7 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             realtime_result(16, 0.005, True),
             realtime_result(32, 0.2, True),
             {"agents": 64, "error": "the swarm of 64 did not come up"},
+            realtime_result(16, 0.02, True) | {"radio_delivery": "period", "cpu_steal_percent": 31.5},
         ],
         "simulator": [
             {"agents": 4, "simulated_s": 20.0, "wall_s": 0.04, "x_real_time": 500.0},
@@ -145,8 +146,12 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     }
     assert bench.largest_held(doc["realtime"]) == 16
     text = bench.render(doc)
-    assert "late ticks <= 1 % and the circle formed: 16." in text
-    assert "N = 64 did not run: the swarm of 64 did not come up." in text
+    assert (
+        "late ticks <= 1 % and the circle formed: 16 (by radio delivery: immediate 16, period none)." in text
+    )
+    assert "N = 64 (immediate) did not run: the swarm of 64 did not come up." in text
+    period_row = next(line for line in text.splitlines() if line.startswith("| 16 | period | 10.00"))
+    assert "| 2.00 % |" in period_row and period_row.endswith("| 31.5 % |")
     assert "**5.0x real time**" in text
     assert "| 4 | 1 | 20 | 0.04 | 500.0 |" in text
     assert "| 4 | 50 | 20 | 1.00 | 1000.0 |" in text
@@ -154,11 +159,20 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     json.dumps(doc)  # the JSON beside it
 
 
+def test_cpu_steal_share() -> None:
+    assert procstat.steal_percent((100, 1000), (130, 1200)) == 15.0
+    assert procstat.steal_percent((0, 0), (0, 0)) is None
+    steal, total = procstat.cpu_steal()
+    assert 0 <= steal <= total
+
+
 def test_options_refused() -> None:
     with pytest.raises(ValueError, match="sizes"):
         bench.BenchOptions(sizes=(1,))
     with pytest.raises(ValueError, match="lockstep"):
         bench.BenchOptions(lockstep_agents=1)
+    with pytest.raises(ValueError, match="sizes"):
+        bench.BenchOptions(period_sizes=(512,))
     with pytest.raises(ValueError, match="flights"):
         bench.BenchOptions(sim_stacked=((4, 0),))
     with pytest.raises(ValueError, match="sizes"):

@@ -15,7 +15,7 @@ from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.core.radio import RadioParams
 from uavswarm.world import node as world_node
-from uavswarm.world.node import ClockMode, WorldNode, WorldNodeOptions
+from uavswarm.world.node import ClockMode, RadioDelivery, WorldNode, WorldNodeOptions
 from uavswarm.world.sim import World, WorldConfig
 
 KEYS = Keys("t")
@@ -70,11 +70,13 @@ def relay_node(
     positions: list[tuple[float, float]],
     radio: RadioParams | None = None,
     clock: ClockMode = ClockMode.REALTIME,
+    delivery: RadioDelivery = RadioDelivery.IMMEDIATE,
 ) -> tuple[WorldNode, FakeSession]:
     session = FakeSession()
     world = World(WorldConfig(agents=len(positions), radio=radio or RadioParams()))
     world.fleet.pos[:, :2] = np.array(positions)
-    node = WorldNode(cast(Any, session), KEYS, world, WorldNodeOptions(clock=clock))
+    options = WorldNodeOptions(clock=clock, radio_delivery=delivery)
+    node = WorldNode(cast(Any, session), KEYS, world, options)
     node._alive = set(world.ids)
     node._measured_pubs = cast(Any, {vid: FakePublisher() for vid in world.ids})
     node._relaying = True
@@ -236,3 +238,20 @@ def test_lockstep_latency_delivers_with_the_first_tick_due() -> None:
     # Received before tick 0, routed when it opens (t = 0), due at 0.025 s: with tick 3 (t = 0.03 s).
     assert heard == [False, False, False, True]
     assert session.publishers == {}
+
+
+def test_real_time_per_period_delivery_rides_with_the_next_measurements() -> None:
+    node, session = relay_node([(0.0, 0.0), (1.5, 0.0), (5.0, 0.0)], delivery=RadioDelivery.PERIOD)
+    one, two = state_sample(1), state_sample(2)
+    node._on_state(cast(Any, one))
+    node._on_state(cast(Any, two))
+    assert session.publishers == {}
+    node._publish_measurements(None, radio=node._period_radio(0.0))
+    assert [(m.tick, radio) for m, radio in measured(node, 1)] == [(None, [(2, two.payload.data)])]
+    assert [radio for _, radio in measured(node, 2)] == [[(1, one.payload.data)]]
+    assert [radio for _, radio in measured(node, 3)] == [[]]
+    assert session.publishers == {}
+    # The default relays each state as it comes.
+    node, session = relay_node([(0.0, 0.0), (1.5, 0.0)])
+    node._on_state(cast(Any, one))
+    assert deliveries(session, 2) == [[(1, one.payload.data)]]

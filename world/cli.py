@@ -11,7 +11,7 @@ from uavswarm.common.runtime import install_stop_handlers, setup_logging
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
 from uavswarm.core.constants import RHO_COMM
 from uavswarm.core.radio import RadioParams
-from uavswarm.world.node import ClockMode, WorldNode, WorldNodeOptions
+from uavswarm.world.node import ClockMode, RadioDelivery, WorldNode, WorldNodeOptions
 from uavswarm.world.sim import Layout, World, WorldConfig
 
 
@@ -54,6 +54,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=WorldNodeOptions().lockstep_timeout,
         help="lockstep: go on without a live agent's reply after this long [s, wall]",
     )
+    p.add_argument(
+        "--radio-delivery",
+        choices=[d.value for d in RadioDelivery],
+        default=RadioDelivery.IMMEDIATE.value,
+        help="immediate: relay each state as it comes; period: the states of each measurement "
+        "period with the receivers' next measurements, one message per agent per period "
+        "(fewer messages, up to a period of latency; lockstep always delivers so)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_network_arguments(p)
     return p
@@ -77,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
             truth_rate=args.truth_rate,
             clock=ClockMode(args.clock),
             lockstep_timeout=args.lockstep_timeout,
+            radio_delivery=RadioDelivery(args.radio_delivery),
         )
     except ValueError as exc:
         parser.error(str(exc))

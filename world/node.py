@@ -52,6 +52,16 @@ class ClockMode(Enum):
     LOCKSTEP = "lockstep"
 
 
+class RadioDelivery(Enum):
+    """When the radio medium delivers a state it received."""
+
+    IMMEDIATE = "immediate"
+    """As it comes, one delivery per receiver (real time only)."""
+    PERIOD = "period"
+    """With the receiver's next measurement: the newest state of each sender heard in the
+    measurement period, one message per receiver per period (always so in lockstep)."""
+
+
 @dataclass(frozen=True, slots=True)
 class WorldNodeOptions:
     measure_rate: float = 100.0
@@ -63,6 +73,13 @@ class WorldNodeOptions:
     clock: ClockMode = ClockMode.REALTIME
     lockstep_timeout: float = 2.0
     """Lockstep: the longest wait for a live agent's reply to a tick before going on without it [s, wall]."""
+    radio_delivery: RadioDelivery = RadioDelivery.IMMEDIATE
+    """Real time: when the radio delivers (lockstep delivers per period whatever this is)."""
+
+    @property
+    def per_period(self) -> bool:
+        """Whether received states wait for the receivers' next measurements."""
+        return self.clock is ClockMode.LOCKSTEP or self.radio_delivery is RadioDelivery.PERIOD
 
     def __post_init__(self) -> None:
         if not self.lockstep_timeout > 0.0:
@@ -145,13 +162,13 @@ class WorldNode:
         paper scenario, ~95 s: 1.7 and 3.5 s of simulation dropped, against 0.2
         and 1.3 s with this callback under the same load) and a CI run missed
         measurements for > 0.5 s; so deliveries batch only where states wait
-        anyway: with latency, and in lockstep, where the states of a tick ride
-        with the next tick's measurements.
+        anyway: with latency, and per period (``RadioDelivery.PERIOD``, and in
+        lockstep), where the states of a period ride with the next measurements.
         """
         if not self._relaying:
             return
         latest = self._latest([sample])
-        if self.options.clock is ClockMode.LOCKSTEP:
+        if self.options.per_period:
             with self._lock:
                 for tx, payload in latest.items():
                     if self._pending.pop(tx, None) is not None:
@@ -286,7 +303,7 @@ class WorldNode:
         ``radio`` (lockstep): per receiver, the states its radio delivers with its
         measurement; what would not fit one message goes before it as radio deliveries.
         """
-        if only is None:
+        if only is None and radio is None:
             self._update_radio()
         with self._lock:
             # A failed vehicle's radio is dead: its agent hears nothing.
@@ -368,6 +385,7 @@ class WorldNode:
         dt = w.dt
         measure_every = max(1, round(w.config.physics_rate / self.options.measure_rate))
         truth_every = max(1, round(w.config.physics_rate / self.options.truth_rate))
+        per_period = self.options.per_period
         start = time.monotonic()
         steps = 0
         dropped = 0.0
@@ -390,11 +408,15 @@ class WorldNode:
                 if steps % truth_every == 0:
                     self._publish_truth()
                 if steps % measure_every == 0:
-                    self._publish_measurements(None)
+                    if per_period:
+                        self._update_radio()
+                        self._publish_measurements(None, radio=self._period_radio(time.monotonic()))
+                    else:
+                        self._publish_measurements(None)
                     self._meter.worked(busy + time.monotonic() - busy_from)
                 else:
                     busy += time.monotonic() - busy_from
-            if self._delayed:
+            if self._delayed and not per_period:
                 self._flush_delayed(now)
             self._diagnostics(now)
             next_due = start + dropped + (steps + 1) * dt
@@ -448,18 +470,27 @@ class WorldNode:
             self._tick = tick
             self._replied = set()
             self._awaited = expected
+        self._update_radio()
+        radio = self._period_radio(self.world.t)
+        self._tick_radio = radio
+        self._publish_measurements(tick, radio=radio)
+        return expected
+
+    def _period_radio(self, now: float) -> dict[int, list[tuple[int, bytes]]]:
+        """Per receiver, what its next measurement carries: the states received since the
+        last measurements (the newest of each sender; with latency, queued instead) and
+        the delayed ones due at ``now`` [s, the run's clock]."""
+        with self._lock:
             pending, self._pending = self._pending, {}
         radio = self._route(pending)
-        for rx, states in self._due(self.world.t).items():
+        for rx, states in self._due(now).items():
             heard = dict(radio.get(rx, ()))
             for tx, payload in states:
                 if heard.pop(tx, None) is not None:
                     self._superseded += 1
                 heard[tx] = payload
             radio[rx] = list(heard.items())
-        self._tick_radio = radio
-        self._publish_measurements(tick, radio=radio)
-        return expected
+        return radio
 
     def _await_replies(self, expected: set[int], stop: threading.Event) -> set[int]:
         """Wait until every expected agent still alive has replied; the ones timed out.

@@ -1,4 +1,5 @@
-"""Process-level behaviour: direct radio mode, and Ctrl-C of ``operator up``."""
+"""Process-level behaviour: direct radio mode, the world's per-period radio delivery,
+and Ctrl-C of ``operator up``."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from uavswarm.common.keys import Keys
 from uavswarm.core.formation import Formation, Shape
 
 from .conftest import BIN, RunningSwarm, operator_cli, wait_for
@@ -30,6 +32,28 @@ def test_direct_radio_mode_forms_a_circle(start_swarm: Callable[..., RunningSwar
     assert all(len(s.neighbours) == 3 for s in states.values())
     log = (swarm.local.out_dir / "agent-1.log").read_text()
     assert "radio direct" in log
+
+
+def test_per_period_radio_delivery_forms_a_circle(
+    start_swarm: Callable[..., RunningSwarm], swarm_name: str
+) -> None:
+    """The world delivers the states of each period with the next measurements, one
+    message per agent per period: agents hear each other (no radio/<id> message needed)."""
+    swarm = start_swarm(4, swarm_name, world_args=["--radio-delivery", "period"])
+    seen: list[str] = []
+    sub = swarm.observer.session.declare_subscriber(
+        Keys(swarm_name).radio_delivery_any, lambda sample: seen.append(str(sample.key_expr))
+    )
+    try:
+        swarm.wait(lambda o: len(o.live_states()) == 4, 30.0, "four agents publishing")
+        r = operator_cli("set-formation", "circle", "--radius", "0.8", "--swarm", swarm_name)
+        assert r.returncode == 0, r.stderr
+        swarm.wait(spaced(Formation(shape=Shape.CIRCLE, radius=0.8), 4), 25.0, "even circle")
+        states = swarm.observer.live_states()
+        assert all(len(s.neighbours) == 3 for s in states.values())
+    finally:
+        sub.undeclare()
+    assert seen == []  # every state rode with a measurement
 
 
 def _gone(pid: int) -> bool:

@@ -30,7 +30,7 @@ import zenoh
 from uavswarm.agent.controller import AgentController, Measurement, Neighbour
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
-from uavswarm.common.runtime import LatencyMeter, PeriodicClock, RejectCounter, TickMeter
+from uavswarm.common.runtime import LatencyMeter, PeriodicClock, RealtimePriority, RejectCounter, TickMeter
 
 LOG = logging.getLogger("uav-agent")
 
@@ -60,6 +60,9 @@ class NodeOptions:
     world_silence_on_stop: float = 2.0
     """On stop, exit when no measurement has come for this long [s]."""
     clock: ClockMode = ClockMode.REALTIME
+    rt_priority: int | None = None
+    """SCHED_FIFO priority of the control loop and of the measurement and radio callbacks
+    (common/runtime.py RealtimePriority); None: the default scheduling."""
 
     def __post_init__(self) -> None:
         if not 1.0 <= self.rate_hz <= 1000.0:
@@ -94,10 +97,12 @@ class AgentNode:
         self._neighbours: dict[int, Neighbour] = {}
         self._commands: queue.SimpleQueue[msg.FormationCommand] = queue.SimpleQueue()
         self._world_alive: bool | None = None
+        self._rt = RealtimePriority(options.rt_priority)
 
     # Callbacks (zenoh threads) -------------------------------------------------
 
     def _on_measurement(self, sample: zenoh.Sample) -> None:
+        self._rt.enter()
         key = str(sample.key_expr)
         try:
             m, radio = msg.decode_measurement_and_radio(sample.payload.to_bytes())
@@ -137,6 +142,7 @@ class AgentNode:
         self._commands.put(cmd)
 
     def _on_radio(self, sample: zenoh.Sample) -> None:
+        self._rt.enter()
         key = str(sample.key_expr)
         payload = sample.payload.to_bytes()
         if self.options.radio is RadioMode.WORLD:
@@ -247,6 +253,7 @@ class AgentNode:
             self.controller.config.law.name.value,
         )
         clock = PeriodicClock(1.0 / self.options.rate_hz)
+        self._rt.enter()
         meter = TickMeter(1.0 / self.options.rate_hz)
         mode = self.controller.mode
         landing_since: float | None = None

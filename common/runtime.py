@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import faulthandler
 import logging
+import os
 import signal
 import sys
 import threading
@@ -95,6 +96,53 @@ class PeriodicClock:
         if deadline > now:
             self._sleep(deadline - now)
         return self._now()
+
+
+class RealtimeError(RuntimeError):
+    """Real-time scheduling was asked for and this system does not allow it."""
+
+
+class RealtimePriority:
+    """SCHED_FIFO at ``priority`` for the threads on a process's critical path.
+
+    Linux only, and it needs root or CAP_SYS_NICE. ``check`` (at start-up, on the main
+    thread, before the zenoh session spawns its threads) tries it and reverts, so that
+    only the threads that call ``enter`` (the control loop, the callbacks of the messages
+    it waits for) run under it; zenoh's own threads stay time-shared. A FIFO thread
+    preempts every time-shared one when it wakes, so a control tick is not late behind
+    another process's work. ``None``: the default scheduling, and both calls do nothing.
+    """
+
+    def __init__(self, priority: int | None) -> None:
+        if priority is not None and not 1 <= priority <= 99:
+            raise ValueError(f"real-time priority must be in [1, 99], got {priority}")
+        self.priority = priority
+        self._local = threading.local()
+
+    def _set(self, policy: int, priority: int) -> None:
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+
+    def check(self) -> None:
+        if self.priority is None:
+            return
+        try:
+            self._set(os.SCHED_FIFO, self.priority)
+            self._set(os.SCHED_OTHER, 0)
+        except (OSError, AttributeError) as exc:
+            raise RealtimeError(
+                f"real-time priority {self.priority} refused ({exc}): SCHED_FIFO needs Linux and "
+                "root or CAP_SYS_NICE"
+            ) from None
+
+    def enter(self) -> None:
+        """Run the calling thread under SCHED_FIFO (once per thread; cheap afterwards)."""
+        if self.priority is None or getattr(self._local, "entered", False):
+            return
+        self._local.entered = True
+        try:
+            self._set(os.SCHED_FIFO, self.priority)
+        except (OSError, AttributeError) as exc:
+            logging.getLogger(__name__).warning("real-time priority refused on a thread: %s", exc)
 
 
 def _quantile(sorted_values: list[float], q: float) -> float:

@@ -42,11 +42,12 @@ import zenoh
 
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
+from uavswarm.common.runtime import RealtimeError, RealtimePriority
 from uavswarm.common.session import NetworkOptions, add_network_arguments, as_argv, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
-from uavswarm.operator.benchdoc import SPACING, largest_held, render
-from uavswarm.operator.launcher import LocalSwarm
+from uavswarm.operator.benchdoc import SPACING, largest_held, render, tuned
+from uavswarm.operator.launcher import LocalSwarm, tuning_args
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.procstat import cpu_seconds, cpu_steal, machine, rss_mb, steal_percent
 
@@ -56,7 +57,9 @@ SIZES = (4, 16, 32, 64)
 SIM_SIZES = (4, 64, 256)
 QUICK_SIZES = (4,)
 QUICK_SIM_SIZES = (4, 64)
-PERIOD_SIZES = (16, 32, 64)
+SCALE_SIZES = (16, 32, 64)
+SCALE_RT_PRIORITY = 20
+"""The agents' SCHED_FIFO priority in the runs tuned for scale (the world's: one below)."""
 SIM_STACKED = ((4, 50), (16, 50))
 """(N, flights) of the stacked in-process batches: how the law study runs its cells
 (``--runs`` seeds in one array), at the study's smallest and largest N (its cells have 50 seeds)."""
@@ -66,9 +69,10 @@ SPACING_TOLERANCE = 0.05
 @dataclass(frozen=True, slots=True)
 class BenchOptions:
     sizes: tuple[int, ...] = SIZES
-    period_sizes: tuple[int, ...] = PERIOD_SIZES
-    """N of real-time runs with the world's ``--radio-delivery period``, in order, until one
-    does not hold (late ticks > 1 % or no circle)."""
+    scale_sizes: tuple[int, ...] = SCALE_SIZES
+    """N of real-time runs tuned for scale (the world's ``--radio-delivery period``, and
+    ``--rt-priority`` where the system allows it), in order, until one does not hold
+    (late ticks > 1 % or no circle)."""
     sim_sizes: tuple[int, ...] = SIM_SIZES
     sim_stacked: tuple[tuple[int, int], ...] = SIM_STACKED
     """(N, flights) of the stacked simulator batches."""
@@ -86,7 +90,7 @@ class BenchOptions:
     runs_dir: Path = Path("runs/bench")
 
     def __post_init__(self) -> None:
-        sizes = (*self.sizes, *self.period_sizes, *self.sim_sizes, *(c[0] for c in self.sim_stacked))
+        sizes = (*self.sizes, *self.scale_sizes, *self.sim_sizes, *(c[0] for c in self.sim_stacked))
         if any(not 2 <= n <= 256 for n in sizes):
             raise ValueError("benchmark sizes must be in [2, 256]")
         if any(not 1 <= c[1] <= 10_000 for c in self.sim_stacked):
@@ -281,13 +285,21 @@ def _progress(text: str) -> None:
     print(f"[bench {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
 
 
-def _start(n: int, net: NetworkOptions, out: Path, clock: str, delivery: str = "immediate") -> LocalSwarm:
+def _start(
+    n: int,
+    net: NetworkOptions,
+    out: Path,
+    clock: str,
+    delivery: str = "immediate",
+    rt_priority: int | None = None,
+) -> LocalSwarm:
+    world, agent = tuning_args(delivery, rt_priority)
     swarm = LocalSwarm(
         agents=n,
         net=net,
         out_dir=out,
-        world_args=["--clock", clock, "--log-level", "WARNING", "--radio-delivery", delivery],
-        agent_args=["--clock", clock, "--log-level", "WARNING"],
+        world_args=["--clock", clock, "--log-level", "WARNING", *world],
+        agent_args=["--clock", clock, "--log-level", "WARNING", *agent],
     )
     return swarm
 
@@ -320,14 +332,21 @@ def _stop(swarm: LocalSwarm) -> dict[str, int]:
 
 
 def realtime_run(
-    n: int, base: NetworkOptions, opts: BenchOptions, delivery: str = "immediate"
+    n: int,
+    base: NetworkOptions,
+    opts: BenchOptions,
+    delivery: str = "immediate",
+    rt_priority: int | None = None,
 ) -> dict[str, Any]:
-    """``delivery``: the world's ``--radio-delivery``."""
-    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-rt{n}{delivery[0]}")
+    """``delivery``: the world's ``--radio-delivery``; ``rt_priority``: the agents' ``--rt-priority``."""
+    is_tuned = delivery != "immediate" or rt_priority is not None
+    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-rt{n}{'t' if is_tuned else ''}")
     formation = circle(n)
-    _progress(f"real time, N = {n}, radio delivery {delivery}: starting a world and {n} agents")
+    what = f"radio delivery {delivery}, real-time priority {rt_priority or 'none'}"
+    _progress(f"real time, N = {n}, {what}: starting a world and {n} agents")
     with _observed(net) as (obs, col):
-        swarm = _start(n, net, opts.runs_dir / f"realtime-{n}-{delivery}", "realtime", delivery)
+        out = opts.runs_dir / f"realtime-{n}{'-tuned' if is_tuned else ''}"
+        swarm = _start(n, net, out, "realtime", delivery, rt_priority)
         try:
             startup = _bring_up(obs, swarm, n)
             _progress(f"N = {n}: all hover after {startup:.1f} s; circle R = {formation.radius:.2f} m")
@@ -383,6 +402,7 @@ def realtime_run(
     return {
         "agents": n,
         "radio_delivery": delivery,
+        "rt_priority": rt_priority,
         "cpu_steal_percent": steal,
         "lambda_m": SPACING,
         "radius_m": round(formation.radius, 3),
@@ -525,7 +545,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         "machine": machine(),
         "options": {
             "sizes": list(opts.sizes),
-            "period_sizes": list(opts.period_sizes),
+            "scale_sizes": list(opts.scale_sizes),
             "sim_sizes": list(opts.sim_sizes),
             "sim_stacked": [list(c) for c in opts.sim_stacked],
             "lockstep_agents": opts.lockstep_agents,
@@ -547,14 +567,26 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             doc["realtime"].append({"agents": n, "error": first_line})
             continue
         _progress(json.dumps(doc["realtime"][-1]["agent_ticks"]))
-    for n in opts.period_sizes:
+    rt_priority: int | None = SCALE_RT_PRIORITY
+    try:
+        RealtimePriority(rt_priority).check()
+    except RealtimeError as exc:
+        _progress(f"the runs tuned for scale go without real-time priority: {exc}")
+        rt_priority = None
+    doc["scale_rt_priority"] = rt_priority
+    for n in opts.scale_sizes:
         try:
-            doc["realtime"].append(realtime_run(n, base, opts, "period"))
+            doc["realtime"].append(realtime_run(n, base, opts, "period", rt_priority))
         except RuntimeError as exc:
-            _progress(f"N = {n}, radio delivery period, failed: {exc}")
-            doc["realtime"].append(
-                {"agents": n, "radio_delivery": "period", "error": str(exc).splitlines()[0]}
-            )
+            _progress(f"N = {n}, tuned for scale, failed: {exc}")
+            first_line = str(exc).splitlines()[0]
+            failed = {
+                "agents": n,
+                "radio_delivery": "period",
+                "rt_priority": rt_priority,
+                "error": first_line,
+            }
+            doc["realtime"].append(failed)
             break
         _progress(json.dumps(doc["realtime"][-1]["agent_ticks"]))
         if largest_held(doc["realtime"][-1:]) is None:
@@ -571,9 +603,9 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         doc["simulator"].append(sim_run(n, runs))
     doc["wall_s"] = round(time.monotonic() - t0, 1)
     doc["largest_n_held"] = largest_held(doc["realtime"])
-    doc["largest_n_held_by_delivery"] = {
-        d: largest_held([r for r in doc["realtime"] if r.get("radio_delivery", "immediate") == d])
-        for d in ("immediate", "period")
+    doc["largest_n_held_by_configuration"] = {
+        "default": largest_held([r for r in doc["realtime"] if not tuned(r)]),
+        "tuned": largest_held([r for r in doc["realtime"] if tuned(r)]),
     }
     opts.out_dir.mkdir(parents=True, exist_ok=True)
     (opts.out_dir / "benchmarks.json").write_text(json.dumps(doc, indent=2) + "\n")
@@ -610,11 +642,12 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         help=f"agent counts of the real-time runs (default: {','.join(map(str, SIZES))}; '' for none)",
     )
     p.add_argument(
-        "--period-sizes",
+        "--scale-sizes",
         type=_sizes,
         default=None,
-        help="agent counts of real-time runs with the world's --radio-delivery period, until one "
-        f"does not hold (default: {','.join(map(str, PERIOD_SIZES))}; quick: none; '' for none)",
+        help="agent counts of real-time runs tuned for scale (--radio-delivery period, --rt-priority "
+        f"{SCALE_RT_PRIORITY} where allowed), until one does not hold "
+        f"(default: {','.join(map(str, SCALE_SIZES))}; quick: none; '' for none)",
     )
     p.add_argument(
         "--sim-sizes",
@@ -638,9 +671,7 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
     try:
         opts = BenchOptions(
             sizes=args.sizes if args.sizes is not None else (QUICK_SIZES if quick else SIZES),
-            period_sizes=args.period_sizes
-            if args.period_sizes is not None
-            else (() if quick else PERIOD_SIZES),
+            scale_sizes=args.scale_sizes if args.scale_sizes is not None else (() if quick else SCALE_SIZES),
             sim_sizes=args.sim_sizes
             if args.sim_sizes is not None
             else (QUICK_SIM_SIZES if quick else SIM_SIZES),

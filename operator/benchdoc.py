@@ -19,8 +19,18 @@ def largest_held(realtime: list[dict[str, Any]]) -> int | None:
     return max(held, default=None)
 
 
-def _delivery(r: dict[str, Any]) -> str:
-    return str(r.get("radio_delivery", "immediate"))
+def tuned(r: dict[str, Any]) -> bool:
+    """Whether a real-time run was tuned for scale (not the runtime's defaults)."""
+    return r.get("radio_delivery", "immediate") != "immediate" or r.get("rt_priority") is not None
+
+
+def _configuration(r: dict[str, Any]) -> str:
+    if not tuned(r):
+        return "default"
+    parts = [f"{r.get('radio_delivery', 'immediate')} radio"]
+    if r.get("rt_priority") is not None:
+        parts.append(f"FIFO {r['rt_priority']}")
+    return ", ".join(parts)
 
 
 def _steal(r: dict[str, Any]) -> str:
@@ -45,7 +55,9 @@ def render(doc: dict[str, Any]) -> str:
     failed = [r for r in doc["realtime"] if "error" in r]
     rt = [r for r in doc["realtime"] if "error" not in r]
     if failed:
-        lines += [f"N = {r['agents']} ({_delivery(r)}) did not run: {r['error']}." for r in failed] + [""]
+        lines += [f"N = {r['agents']} ({_configuration(r)}) did not run: {r['error']}." for r in failed] + [
+            ""
+        ]
     if rt:
         lines += [
             "## Real time: N agent processes and the world, 100 Hz control",
@@ -55,13 +67,16 @@ def render(doc: dict[str, Any]) -> str:
             "Tick period: interval between the starts of successive control ticks (median over",
             "agents of each agent's per-second median and p99); late: ticks > 1.5 periods after",
             "the previous one. World: work per 10 ms measurement period (5 physics steps, the",
-            "measurements, the radio's links, truth) and simulated / wall time. Radio: the world's",
-            "`--radio-delivery`, immediate (each state relayed as it comes, the default) or period",
-            "(the states of a period with the next measurements, one message per agent per period).",
+            "measurements, the radio's links, truth) and simulated / wall time. Configuration:",
+            "default (the runtime's defaults: each state relayed as it comes, time-shared",
+            "scheduling), or tuned for scale (`--radio-delivery period`: the states of a period",
+            "with the next measurements, one message per agent per period; `--rt-priority P`:",
+            "the agents' control loops and the callbacks they wait on under SCHED_FIFO at P, the",
+            "world's at P - 1), as `operator up --radio-delivery period --rt-priority P` runs them.",
             "Steal: the share of this virtual machine's CPU time its hypervisor gave to others",
             "during the window (from /proc/stat).",
             "",
-            "| N | radio | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
+            "| N | configuration | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
             "| world work p50 / p99 (ms) | world real-time factor | CPU % per agent (mean / max) | world CPU % "
             "| RSS per agent (MB) | world RSS (MB) | circle formed (s) | steal |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -70,7 +85,7 @@ def render(doc: dict[str, Any]) -> str:
             a, w = r["agent_ticks"], r["world"]
             formed = f"{r['converge_s']}" if r["converged"] else "no"
             lines.append(
-                f"| {r['agents']} | {_delivery(r)} | {a['period_p50_ms']:.2f} | {a['period_p99_ms_median_agent']:.2f} / "
+                f"| {r['agents']} | {_configuration(r)} | {a['period_p50_ms']:.2f} | {a['period_p99_ms_median_agent']:.2f} / "
                 f"{a['period_p99_ms_worst_agent']:.2f} | {100 * a['late_fraction']:.2f} % | "
                 f"{a['work_p50_ms']:.2f} / {a['work_p99_ms']:.2f} | {w['work_p50_ms']:.2f} / {w['work_p99_ms']:.2f} | "
                 f"{w['real_time_factor']:.3f} | {r['agent_cpu_percent']['mean']:.1f} / "
@@ -79,14 +94,14 @@ def render(doc: dict[str, Any]) -> str:
             )
         held = largest_held(rt)
         by_mode = [
-            f"{d} {largest_held([r for r in rt if _delivery(r) == d]) or 'none'}"
-            for d in ("immediate", "period")
-            if any(_delivery(r) == d for r in rt)
+            f"{name} {largest_held([r for r in rt if tuned(r) == is_tuned]) or 'none'}"
+            for name, is_tuned in (("default", False), ("tuned", True))
+            if any(tuned(r) == is_tuned for r in rt)
         ]
         lines += [
             "",
             f"Largest N measured with late ticks <= {100 * LATE_TARGET:g} % and the circle formed: "
-            f"{held if held is not None else 'none'} (by radio delivery: {', '.join(by_mode)}).",
+            f"{held if held is not None else 'none'} (by configuration: {', '.join(by_mode)}).",
             "",
             "## Radio latency: agent publish -> neighbour receive",
             "",
@@ -94,13 +109,13 @@ def render(doc: dict[str, Any]) -> str:
             "from their `sent` stamp) against raw zenoh: one process putting the same kind of",
             "state payload at 100 Hz, received and decoded by the benchmark, in the same run.",
             "",
-            "| N | radio | radio p50 (ms) | radio p99 (ms) | raw zenoh p50 (ms) | raw zenoh p99 (ms) | ratio p50 | ratio p99 |",
+            "| N | configuration | radio p50 (ms) | radio p99 (ms) | raw zenoh p50 (ms) | raw zenoh p99 (ms) | ratio p50 | ratio p99 |",
             "|---|---|---|---|---|---|---|---|",
         ]
         for r in rt:
             ra, raw, q = r["radio_latency"], r["raw_zenoh_latency"], r["radio_over_raw"]
             lines.append(
-                f"| {r['agents']} | {_delivery(r)} | {ra['p50_ms']:.3f} | {ra['p99_ms']:.3f} | {raw['p50_ms']:.3f} | "
+                f"| {r['agents']} | {_configuration(r)} | {ra['p50_ms']:.3f} | {ra['p99_ms']:.3f} | {raw['p50_ms']:.3f} | "
                 f"{raw['p99_ms']:.3f} | {q['p50']} | {q['p99']} |"
             )
         lines += [
@@ -111,7 +126,7 @@ def render(doc: dict[str, Any]) -> str:
             " after the statistics window; a radio delivery carries one state, or with latency",
             "every state due for its receiver at once (per period: the states ride in `measured`).",
             "",
-            "| N | radio | messages/s | kB/s | by kind (messages/s) | radio states/s (per delivery) |",
+            "| N | configuration | messages/s | kB/s | by kind (messages/s) | radio states/s (per delivery) |",
             "|---|---|---|---|---|---|",
         ]
         for r in rt:
@@ -121,7 +136,7 @@ def render(doc: dict[str, Any]) -> str:
             deliveries = t["by_kind"].get("radio", {}).get("messages", 0)
             per = f"{states} ({states / deliveries:.2f})" if states is not None and deliveries else "-"
             lines.append(
-                f"| {r['agents']} | {_delivery(r)} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} | {per} |"
+                f"| {r['agents']} | {_configuration(r)} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} | {per} |"
             )
     if doc["simulator"]:
         lines += [

@@ -213,6 +213,21 @@ def build_parser() -> argparse.ArgumentParser:
         default=90.0,
         help="how long to wait for every process to come up [s] (default: %(default)s)",
     )
+    p.add_argument(
+        "--radio-delivery",
+        choices=["immediate", "period"],
+        default="immediate",
+        help="the world's radio: each state as it comes, or a period's states with the next "
+        "measurements, one message per agent per period (default: %(default)s)",
+    )
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="P",
+        help="agents' control loops at SCHED_FIFO priority P, the world's at P - 1 (2-99; Linux, "
+        "root or CAP_SYS_NICE; default: time-shared)",
+    )
     scenario_args(p)
 
     p = subcommand("watch", "stream the swarm to a rerun viewer (needs the viz extra)")

@@ -15,13 +15,13 @@ from typing import Any
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.common.messages import AgentMode
-from uavswarm.common.runtime import install_stop_handlers, setup_logging
+from uavswarm.common.runtime import RealtimeError, RealtimePriority, install_stop_handlers, setup_logging
 from uavswarm.common.session import NetworkOptions, open_session, options_from_args
 from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.core.metrics import spacing
 from uavswarm.operator.cli import ArgumentError, check_formation_args
 from uavswarm.operator.flightlog import FlightLog
-from uavswarm.operator.launcher import LocalSwarm
+from uavswarm.operator.launcher import LocalSwarm, tuning_args
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.report import RunReport
 from uavswarm.operator.scenario import SCENARIOS, ScenarioParams, run_scenario
@@ -276,8 +276,13 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
         raise ArgumentError(f"--agents must be in [1, 256], got {args.agents}")
     sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
     out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
-    world_args = ["--layout", args.layout, "--seed", str(args.seed), "--clock", args.clock]
-    agent_args = [*(["--law", args.law] if args.law else []), "--clock", args.clock]
+    try:
+        tuned_world, tuned_agent = tuning_args(args.radio_delivery, args.rt_priority)
+        RealtimePriority(args.rt_priority).check()
+    except (ValueError, RealtimeError) as exc:
+        raise ArgumentError(str(exc)) from None
+    world_args = ["--layout", args.layout, "--seed", str(args.seed), "--clock", args.clock, *tuned_world]
+    agent_args = [*(["--law", args.law] if args.law else []), "--clock", args.clock, *tuned_agent]
     stop = threading.Event()
     install_stop_handlers(stop)
     code = 0

@@ -24,6 +24,22 @@ from uavswarm.common.session import NetworkOptions, as_argv
 LOG = logging.getLogger("operator")
 
 
+def tuning_args(
+    radio_delivery: str = "immediate", rt_priority: int | None = None
+) -> tuple[list[str], list[str]]:
+    """The world's and the agents' arguments of a radio delivery and a real-time priority:
+    agents at ``rt_priority``, the world one below it, so that an agent's control tick
+    preempts the world's physics (both preempt every time-shared thread)."""
+    world = ["--radio-delivery", radio_delivery]
+    agent: list[str] = []
+    if rt_priority is not None:
+        if not 2 <= rt_priority <= 99:
+            raise ValueError(f"--rt-priority must be in [2, 99], got {rt_priority}")
+        world += ["--rt-priority", str(rt_priority - 1)]
+        agent += ["--rt-priority", str(rt_priority)]
+    return world, agent
+
+
 @dataclass
 class Child:
     name: str

@@ -127,7 +127,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             realtime_result(16, 0.005, True),
             realtime_result(32, 0.2, True),
             {"agents": 64, "error": "the swarm of 64 did not come up"},
-            realtime_result(16, 0.02, True) | {"radio_delivery": "period", "cpu_steal_percent": 31.5},
+            realtime_result(16, 0.02, True)
+            | {"radio_delivery": "period", "rt_priority": 20, "cpu_steal_percent": 31.5},
         ],
         "simulator": [
             {"agents": 4, "simulated_s": 20.0, "wall_s": 0.04, "x_real_time": 500.0},
@@ -146,11 +147,11 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     }
     assert bench.largest_held(doc["realtime"]) == 16
     text = bench.render(doc)
-    assert (
-        "late ticks <= 1 % and the circle formed: 16 (by radio delivery: immediate 16, period none)." in text
+    assert "late ticks <= 1 % and the circle formed: 16 (by configuration: default 16, tuned none)." in text
+    assert "N = 64 (default) did not run: the swarm of 64 did not come up." in text
+    period_row = next(
+        line for line in text.splitlines() if line.startswith("| 16 | period radio, FIFO 20 | 10.00")
     )
-    assert "N = 64 (immediate) did not run: the swarm of 64 did not come up." in text
-    period_row = next(line for line in text.splitlines() if line.startswith("| 16 | period | 10.00"))
     assert "| 2.00 % |" in period_row and period_row.endswith("| 31.5 % |")
     assert "**5.0x real time**" in text
     assert "| 4 | 1 | 20 | 0.04 | 500.0 |" in text
@@ -172,7 +173,7 @@ def test_options_refused() -> None:
     with pytest.raises(ValueError, match="lockstep"):
         bench.BenchOptions(lockstep_agents=1)
     with pytest.raises(ValueError, match="sizes"):
-        bench.BenchOptions(period_sizes=(512,))
+        bench.BenchOptions(scale_sizes=(512,))
     with pytest.raises(ValueError, match="flights"):
         bench.BenchOptions(sim_stacked=((4, 0),))
     with pytest.raises(ValueError, match="sizes"):

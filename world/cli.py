@@ -7,7 +7,7 @@ import sys
 import threading
 
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import install_stop_handlers, setup_logging
+from uavswarm.common.runtime import RealtimeError, RealtimePriority, install_stop_handlers, setup_logging
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
 from uavswarm.core.constants import RHO_COMM
 from uavswarm.core.radio import RadioParams
@@ -62,6 +62,14 @@ def build_parser() -> argparse.ArgumentParser:
         "period with the receivers' next measurements, one message per agent per period "
         "(fewer messages, up to a period of latency; lockstep always delivers so)",
     )
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="P",
+        help="run the control loop and the callbacks it waits on under SCHED_FIFO at priority P "
+        "(1-99; Linux, root or CAP_SYS_NICE; default: time-shared)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_network_arguments(p)
     return p
@@ -86,8 +94,10 @@ def main(argv: list[str] | None = None) -> int:
             clock=ClockMode(args.clock),
             lockstep_timeout=args.lockstep_timeout,
             radio_delivery=RadioDelivery(args.radio_delivery),
+            rt_priority=args.rt_priority,
         )
-    except ValueError as exc:
+        RealtimePriority(args.rt_priority).check()
+    except (ValueError, RealtimeError) as exc:
         parser.error(str(exc))
     setup_logging("world", args.log_level)
     stop = threading.Event()

@@ -35,7 +35,7 @@ import zenoh
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.messages import radio_batches
-from uavswarm.common.runtime import RejectCounter, TickMeter
+from uavswarm.common.runtime import RealtimePriority, RejectCounter, TickMeter
 from uavswarm.core.radio import delivered
 from uavswarm.world.sim import World
 
@@ -75,6 +75,9 @@ class WorldNodeOptions:
     """Lockstep: the longest wait for a live agent's reply to a tick before going on without it [s, wall]."""
     radio_delivery: RadioDelivery = RadioDelivery.IMMEDIATE
     """Real time: when the radio delivers (lockstep delivers per period whatever this is)."""
+    rt_priority: int | None = None
+    """SCHED_FIFO priority of the loop and of the control and state callbacks
+    (common/runtime.py RealtimePriority); None: the default scheduling."""
 
     @property
     def per_period(self) -> bool:
@@ -124,11 +127,13 @@ class WorldNode:
         """States not delivered because a newer one from the same sender was due with them."""
         self._relaying = False
         self._publishers: dict[int, zenoh.Publisher] = {}
+        self._rt = RealtimePriority(options.rt_priority)
         """Per receiver; used by the state callback, or with latency by the loop's delayed deliveries."""
 
     # Callbacks (zenoh threads) -------------------------------------------------
 
     def _on_control(self, sample: zenoh.Sample) -> None:
+        self._rt.enter()
         key = str(sample.key_expr)
         try:
             vid = self.keys.id_in(key, "vehicle")
@@ -165,6 +170,7 @@ class WorldNode:
         anyway: with latency, and per period (``RadioDelivery.PERIOD``, and in
         lockstep), where the states of a period ride with the next measurements.
         """
+        self._rt.enter()
         if not self._relaying:
             return
         latest = self._latest([sample])
@@ -347,6 +353,7 @@ class WorldNode:
             self.options.clock.value,
         )
         self._meter = TickMeter(1.0 / self.options.measure_rate)
+        self._rt.enter()
         self._next_diag = 0.0
         try:
             if self.options.clock is ClockMode.LOCKSTEP:

@@ -286,6 +286,8 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     stop = threading.Event()
     install_stop_handlers(stop)
     code = 0
+    report: RunReport | None = None
+    flight: FlightLog | None = None
     with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
         swarm = LocalSwarm(
             agents=args.agents, net=net, out_dir=out, world_args=world_args, agent_args=agent_args
@@ -311,7 +313,6 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                 return 1
             if sc is not None:
                 report, flight = run_scenario(obs, sc, stop, sim_clock=args.clock == "lockstep")
-                _save_run(out, report, flight)
                 _print_report(report, args.json)
                 code = 0 if report.passed else 1
             else:
@@ -329,6 +330,9 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                         break
             crashed = [c.name for c in swarm.crashed()]
             codes = swarm.stop()
+        if report is not None and flight is not None:
+            # After the stop: the recording of a large swarm takes a while to write.
+            _save_run(out, report, flight)
         if crashed:
             _err(f"processes exited early: {crashed}")
             print(swarm.tail_logs(), file=sys.stderr)

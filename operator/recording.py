@@ -23,6 +23,7 @@ from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
 
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -34,6 +35,8 @@ from uavswarm.operator.flightlog import FlightLog, PhaseRow, StateRow, TruthRow
 
 TIMELINE = "sim_time"
 TRAIL_SECONDS = 10.0
+TRAIL_STEP = 0.1
+"""A trail keeps a point every this long [s] (ground truth comes at 50 Hz)."""
 PALETTE = [
     (31, 119, 180),
     (255, 127, 14),
@@ -96,11 +99,22 @@ def outline(f: Formation, points: int = 96) -> list[tuple[float, float, float]]:
 class Recorder:
     """Logs truth, states and events of one run to a rerun recording stream."""
 
-    def __init__(self, stream: rr.RecordingStream, repulsion: RepulsionParams | None = None) -> None:
+    def __init__(
+        self,
+        stream: rr.RecordingStream,
+        repulsion: RepulsionParams | None = None,
+        batch_scalars: bool = False,
+    ) -> None:
+        """``batch_scalars``: keep the plots' series and send each in one call on ``flush``
+        (a recording written after the run: one ``rr.log`` per scalar per row took ~9 min
+        for a 16-agent flight of 100 s, its 120 pairwise distances at 50 Hz)."""
         self.rec = stream
         self.repulsion = repulsion or RepulsionParams()
         self.phase: PhaseRow | None = None
         self._trails: dict[int, deque[tuple[float, tuple[float, float, float]]]] = {}
+        self._batch = batch_scalars
+        self._series: dict[str, tuple[list[float], list[float]]] = {}
+        self._t = 0.0
         self._last_trail = -math.inf
         rr.log(
             "plots/pairwise/rho_c",
@@ -116,7 +130,27 @@ class Recorder:
         )
 
     def _time(self, t: float) -> None:
+        self._t = t
         rr.set_time(TIMELINE, duration=t, recording=self.rec)
+
+    def _scalar(self, path: str, value: float) -> None:
+        if not self._batch:
+            rr.log(path, rr.Scalars(value), recording=self.rec)
+            return
+        times, values = self._series.setdefault(path, ([], []))
+        times.append(self._t)
+        values.append(value)
+
+    def flush(self) -> None:
+        """Send the batched series (``batch_scalars``), one call per series."""
+        for path, (times, values) in self._series.items():
+            rr.send_columns(
+                path,
+                indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+                columns=rr.Scalars.columns(scalars=values),
+                recording=self.rec,
+            )
+        self._series.clear()
 
     def formation(self, p: PhaseRow) -> None:
         self.phase = p
@@ -154,7 +188,7 @@ class Recorder:
         rr.log(
             "world/links",
             rr.LineStrips3D(
-                [[pos[a], pos[b]] for a, b in row.links if a in pos and b in pos],
+                [np.array((pos[a], pos[b])) for a, b in row.links if a in pos and b in pos],
                 colors=[(60, 160, 255)],
                 radii=[0.003],
             ),
@@ -162,7 +196,8 @@ class Recorder:
         )
         for i in ids:
             trail = self._trails.setdefault(i, deque())
-            trail.append((row.t, pos[i]))
+            if not trail or row.t - trail[-1][0] >= TRAIL_STEP:
+                trail.append((row.t, pos[i]))
             while trail and trail[0][0] < row.t - TRAIL_SECONDS:
                 trail.popleft()
         if row.t - self._last_trail >= 0.2:
@@ -170,7 +205,7 @@ class Recorder:
             rr.log(
                 "world/trails",
                 rr.LineStrips3D(
-                    [[p for _, p in self._trails[i]] for i in ids],
+                    [np.array([p for _, p in self._trails[i]]) for i in ids],
                     colors=[colour(i) for i in ids],
                     radii=[0.004],
                 ),
@@ -180,17 +215,17 @@ class Recorder:
 
     def _distances(self, row: TruthRow, ids: list[int], pos: dict[int, tuple[float, float, float]]) -> None:
         flying = [i for i, v in zip(ids, row.vehicles, strict=True) if v[4] == "flying"]
-        rr.log("plots/pairwise/rho_c", rr.Scalars(RHO_C), recording=self.rec)
+        self._scalar("plots/pairwise/rho_c", RHO_C)
         for k, a in enumerate(ids):
             for b in ids[k + 1 :]:
-                rr.log(f"plots/pairwise/{a}-{b}", rr.Scalars(math.dist(pos[a], pos[b])), recording=self.rec)
+                self._scalar(f"plots/pairwise/{a}-{b}", math.dist(pos[a], pos[b]))
         f = self.phase.formation if self.phase is not None else None
         if f is None or len(flying) < 2:
             return
         lam = expected_spacing(f, len(flying))
-        rr.log("plots/adjacent/lambda", rr.Scalars(lam), recording=self.rec)
+        self._scalar("plots/adjacent/lambda", lam)
         for k, d in enumerate(adjacent_distances(f, [(pos[i][0], pos[i][1]) for i in flying])):
-            rr.log(f"plots/adjacent/d{k + 1}", rr.Scalars(d), recording=self.rec)
+            self._scalar(f"plots/adjacent/d{k + 1}", d)
         radius = self.repulsion.influence(lam, lam)
         near = [i for i in flying if any(j != i and math.dist(pos[i], pos[j]) < radius for j in flying)]
         circles = [
@@ -206,7 +241,7 @@ class Recorder:
         ]
         rr.log(
             "world/repulsion",
-            rr.LineStrips3D(circles, colors=[(255, 80, 80)], radii=[0.002]),
+            rr.LineStrips3D([np.array(c) for c in circles], colors=[(255, 80, 80)], radii=[0.002]),
             recording=self.rec,
         )
 
@@ -217,8 +252,8 @@ class Recorder:
             self._time(s.t)
             t_last = s.t
             refs[s.id] = s.ref
-            rr.log(f"plots/phase/{s.id}", rr.Scalars(s.phase), recording=self.rec)
-            rr.log(f"plots/tracking/{s.id}", rr.Scalars(math.dist(s.pos, s.ref)), recording=self.rec)
+            self._scalar(f"plots/phase/{s.id}", s.phase)
+            self._scalar(f"plots/tracking/{s.id}", math.dist(s.pos, s.ref))
         if refs and t_last is not None:
             ids = sorted(refs)
             rr.log(
@@ -234,7 +269,9 @@ def write_rrd(flight: FlightLog, path: Path) -> None:
     """The flight log as a rerun recording (with its blueprint), in time order."""
     rec = rr.RecordingStream("uavswarm", recording_id=f"{flight.scenario}-{path.parent.name}")
     rec.save(path, default_blueprint=blueprint())
-    log_flight(Recorder(rec), flight)
+    recorder = Recorder(rec, batch_scalars=True)
+    log_flight(recorder, flight)
+    recorder.flush()
     rec.flush()
     rec.disconnect()
 

@@ -11,7 +11,13 @@ from uavswarm.agent.controller import AgentConfig, AgentController
 from uavswarm.agent.flags import add_phase_reading_flags, law_with_flags
 from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions, RadioMode
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import RealtimeError, RealtimePriority, install_stop_handlers, setup_logging
+from uavswarm.common.runtime import (
+    RealtimeError,
+    RealtimePriority,
+    add_rt_priority_argument,
+    install_stop_handlers,
+    setup_logging,
+)
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
 from uavswarm.core.constants import RHO_0
 from uavswarm.core.laws import DEFAULT_GAINS, LawName, PhaseLaw
@@ -127,14 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="realtime: tick on the monotonic clock; lockstep: tick on each measurement, on its "
         "timestamp, and reply to every tick (the world needs --clock lockstep too)",
     )
-    p.add_argument(
-        "--rt-priority",
-        type=int,
-        default=None,
-        metavar="P",
-        help="run the control loop and the callbacks it waits on under SCHED_FIFO at priority P "
-        "(1-99; Linux, root or CAP_SYS_NICE; default: time-shared)",
-    )
+    add_rt_priority_argument(p)
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_network_arguments(p)
     return p

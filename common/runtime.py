@@ -3,6 +3,7 @@ accounting, a drift-free periodic clock and signal handling."""
 
 from __future__ import annotations
 
+import argparse
 import faulthandler
 import logging
 import os
@@ -96,6 +97,18 @@ class PeriodicClock:
         if deadline > now:
             self._sleep(deadline - now)
         return self._now()
+
+
+def add_rt_priority_argument(p: argparse.ArgumentParser) -> None:
+    """``--rt-priority P`` of the agent's and the world's command lines (``RealtimePriority``)."""
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="P",
+        help="run the control loop and the callbacks it waits on under SCHED_FIFO at priority P "
+        "(1-99; Linux, root or CAP_SYS_NICE; default: time-shared)",
+    )
 
 
 class RealtimeError(RuntimeError):

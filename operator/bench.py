@@ -495,6 +495,7 @@ def sim_run(n: int, runs: int = 1) -> dict[str, Any]:
     duration = STACKED_DURATION.get(n, 5.0) if runs > 1 else SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
     _progress(f"in-process simulator, N = {n}, {runs} flight(s), {duration:g} s simulated")
     f = circle(n)
+    steal0 = cpu_steal()
     proc = subprocess.run(
         [
             sys.executable,
@@ -523,6 +524,7 @@ def sim_run(n: int, runs: int = 1) -> dict[str, Any]:
     return {
         "agents": n,
         "runs": runs,
+        "cpu_steal_percent": steal_percent(steal0, cpu_steal()),
         "simulated_s": duration,
         "wall_s": out["wall_s"],
         # Simulated seconds of all the flights per wall second.
@@ -541,6 +543,7 @@ def _net_argv(net: NetworkOptions) -> list[str]:
 
 def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
     t0 = time.monotonic()
+    steal0 = cpu_steal()
     doc: dict[str, Any] = {
         "machine": machine(),
         "options": {
@@ -602,6 +605,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
     for n, runs in opts.sim_stacked:
         doc["simulator"].append(sim_run(n, runs))
     doc["wall_s"] = round(time.monotonic() - t0, 1)
+    doc["cpu_steal_percent"] = steal_percent(steal0, cpu_steal())
     doc["largest_n_held"] = largest_held(doc["realtime"])
     doc["largest_n_held_by_configuration"] = {
         "default": largest_held([r for r in doc["realtime"] if not tuned(r)]),

@@ -49,7 +49,8 @@ def render(doc: dict[str, Any]) -> str:
         "",
         f"Machine: {m['cpu']}, {m['cores']} cores, {m['ram_gb']} GB RAM, {m['os']}; Python {m['python']},",
         f"eclipse-zenoh {pk['eclipse-zenoh']}, numpy {pk['numpy']}, scipy {pk['scipy']}, control {pk['control']};",
-        f"load average at start {m['load_average_at_start']}; {m['date']}; the run took {doc['wall_s']:.0f} s.",
+        f"load average at start {m['load_average_at_start']}; {m['date']}; the run took {doc['wall_s']:.0f} s;",
+        f"CPU steal over the run (the hypervisor's share of this machine's CPU time): {_steal(doc)}.",
         "",
     ]
     failed = [r for r in doc["realtime"] if "error" in r]
@@ -147,11 +148,12 @@ def render(doc: dict[str, Any]) -> str:
             "as the law study runs its cells); x real time counts the simulated seconds of all",
             "the flights per wall second.",
             "",
-            "| N | flights | simulated per flight (s) | wall (s) | x real time |",
-            "|---|---|---|---|---|",
+            "| N | flights | simulated per flight (s) | wall (s) | x real time | steal |",
+            "|---|---|---|---|---|---|",
         ]
         lines += [
-            f"| {s['agents']} | {s.get('runs', 1)} | {s['simulated_s']:g} | {s['wall_s']:.2f} | {s['x_real_time']} |"
+            f"| {s['agents']} | {s.get('runs', 1)} | {s['simulated_s']:g} | {s['wall_s']:.2f} | {s['x_real_time']} "
+            f"| {_steal(s)} |"
             for s in doc["simulator"]
         ]
     if doc["lockstep"]:

@@ -132,7 +132,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
         ],
         "simulator": [
             {"agents": 4, "simulated_s": 20.0, "wall_s": 0.04, "x_real_time": 500.0},
-            {"agents": 4, "runs": 50, "simulated_s": 20.0, "wall_s": 1.0, "x_real_time": 1000.0},
+            {"agents": 4, "runs": 50, "simulated_s": 20.0, "wall_s": 1.0, "x_real_time": 1000.0}
+            | {"cpu_steal_percent": 2.5},
         ],
         "lockstep": {
             "agents": 4,
@@ -154,8 +155,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     )
     assert "| 2.00 % |" in period_row and period_row.endswith("| 31.5 % |")
     assert "**5.0x real time**" in text
-    assert "| 4 | 1 | 20 | 0.04 | 500.0 |" in text
-    assert "| 4 | 50 | 20 | 1.00 | 1000.0 |" in text
+    assert "| 4 | 1 | 20 | 0.04 | 500.0 | - |" in text
+    assert "| 4 | 50 | 20 | 1.00 | 1000.0 | 2.5 % |" in text
     assert "| 1000 (2.00) |" in text
     json.dumps(doc)  # the JSON beside it
 

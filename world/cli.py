@@ -7,7 +7,13 @@ import sys
 import threading
 
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import RealtimeError, RealtimePriority, install_stop_handlers, setup_logging
+from uavswarm.common.runtime import (
+    RealtimeError,
+    RealtimePriority,
+    add_rt_priority_argument,
+    install_stop_handlers,
+    setup_logging,
+)
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
 from uavswarm.core.constants import RHO_COMM
 from uavswarm.core.radio import RadioParams
@@ -62,14 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
         "period with the receivers' next measurements, one message per agent per period "
         "(fewer messages, up to a period of latency; lockstep always delivers so)",
     )
-    p.add_argument(
-        "--rt-priority",
-        type=int,
-        default=None,
-        metavar="P",
-        help="run the control loop and the callbacks it waits on under SCHED_FIFO at priority P "
-        "(1-99; Linux, root or CAP_SYS_NICE; default: time-shared)",
-    )
+    add_rt_priority_argument(p)
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_network_arguments(p)
     return p

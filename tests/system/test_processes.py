@@ -21,15 +21,20 @@ from .test_operator_cli import spaced
 pytestmark = pytest.mark.system
 
 
-def test_direct_radio_mode_forms_a_circle(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
-    """Agents that hear agent/*/state themselves (as on real vehicles), range-filtered."""
-    swarm = start_swarm(4, swarm_name, agent_args=["--radio", "direct", "--range", "2.0"])
+def _circle_of_four_who_hear_each_other(swarm: RunningSwarm, swarm_name: str) -> None:
+    """Four agents publishing, commanded to a circle, form it evenly, each hearing three."""
     swarm.wait(lambda o: len(o.live_states()) == 4, 30.0, "four agents publishing")
     r = operator_cli("set-formation", "circle", "--radius", "0.8", "--swarm", swarm_name)
     assert r.returncode == 0, r.stderr
     swarm.wait(spaced(Formation(shape=Shape.CIRCLE, radius=0.8), 4), 25.0, "even circle")
     states = swarm.observer.live_states()
     assert all(len(s.neighbours) == 3 for s in states.values())
+
+
+def test_direct_radio_mode_forms_a_circle(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
+    """Agents that hear agent/*/state themselves (as on real vehicles), range-filtered."""
+    swarm = start_swarm(4, swarm_name, agent_args=["--radio", "direct", "--range", "2.0"])
+    _circle_of_four_who_hear_each_other(swarm, swarm_name)
     log = (swarm.local.out_dir / "agent-1.log").read_text()
     assert "radio direct" in log
 
@@ -45,12 +50,7 @@ def test_per_period_radio_delivery_forms_a_circle(
         Keys(swarm_name).radio_delivery_any, lambda sample: seen.append(str(sample.key_expr))
     )
     try:
-        swarm.wait(lambda o: len(o.live_states()) == 4, 30.0, "four agents publishing")
-        r = operator_cli("set-formation", "circle", "--radius", "0.8", "--swarm", swarm_name)
-        assert r.returncode == 0, r.stderr
-        swarm.wait(spaced(Formation(shape=Shape.CIRCLE, radius=0.8), 4), 25.0, "even circle")
-        states = swarm.observer.live_states()
-        assert all(len(s.neighbours) == 3 for s in states.values())
+        _circle_of_four_who_hear_each_other(swarm, swarm_name)
     finally:
         sub.undeclare()
     assert seen == []  # every state rode with a measurement

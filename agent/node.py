@@ -111,7 +111,8 @@ class AgentNode:
             self.rejects.reject(key, str(exc))
             return
         if radio and self.options.radio is RadioMode.WORLD:
-            # Lockstep: the states the world's radio delivers with the tick, heard before it.
+            # Per-period delivery (lockstep, or the world's --radio-delivery period): the
+            # states that came with the measurement, heard before it.
             for sender, state in radio:
                 self._hear(sender, state, f"{key} radio from {sender}")
         if (m.tick is not None) != self._lockstep and not self._clock_mismatch_logged:

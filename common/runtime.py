@@ -1,5 +1,5 @@
 """What every process shares at run time: logging set-up, rejected-message
-accounting, a drift-free periodic clock and signal handling."""
+accounting, a drift-free periodic clock, real-time scheduling and signal handling."""
 
 from __future__ import annotations
 

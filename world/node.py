@@ -109,7 +109,8 @@ class WorldNode:
         self._awaited: set[int] = set()
         """Lockstep: the agents whose replies the tick waits for (the last one wakes the wait)."""
         self._pending: dict[int, bytes] = {}
-        """Lockstep: per sender, the newest state received in this tick, for the next tick's measurements."""
+        """Per period (lockstep, or ``RadioDelivery.PERIOD``): per sender, the newest state
+        received in this period, for the receivers' next measurements."""
         self._tick_radio: dict[int, list[tuple[int, bytes]]] = {}
         """Lockstep: what the tick's measurements carry, per receiver (again with a resend)."""
         self._resent = 0
@@ -127,8 +128,8 @@ class WorldNode:
         """States not delivered because a newer one from the same sender was due with them."""
         self._relaying = False
         self._publishers: dict[int, zenoh.Publisher] = {}
-        self._rt = RealtimePriority(options.rt_priority)
         """Per receiver; used by the state callback, or with latency by the loop's delayed deliveries."""
+        self._rt = RealtimePriority(options.rt_priority)
 
     # Callbacks (zenoh threads) -------------------------------------------------
 
@@ -306,7 +307,7 @@ class WorldNode:
     ) -> None:
         """Every live vehicle's measurement (``only``: those vehicles', for a lockstep resend).
 
-        ``radio`` (lockstep): per receiver, the states its radio delivers with its
+        ``radio`` (per period): per receiver, the states its radio delivers with its
         measurement; what would not fit one message goes before it as radio deliveries.
         """
         if only is None and radio is None:

@@ -339,7 +339,7 @@ def realtime_run(
     rt_priority: int | None = None,
 ) -> dict[str, Any]:
     """``delivery``: the world's ``--radio-delivery``; ``rt_priority``: the agents' ``--rt-priority``."""
-    is_tuned = delivery != "immediate" or rt_priority is not None
+    is_tuned = tuned({"radio_delivery": delivery, "rt_priority": rt_priority})
     net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-rt{n}{'t' if is_tuned else ''}")
     formation = circle(n)
     what = f"radio delivery {delivery}, real-time priority {rt_priority or 'none'}"

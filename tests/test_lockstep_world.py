@@ -38,17 +38,31 @@ def lockstep_node(agents: int = 3, timeout: float = 2.0) -> tuple[WorldNode, dic
     return node, pubs
 
 
-def later(seconds: float, action: Any) -> threading.Thread:
-    """Run ``action`` after ``seconds`` on a thread: an agent whose reply is late on purpose
-    (the stimulus of the world's wait, not a wait of the test; the tests wait on the world)."""
+class WatchedCondition(threading.Condition):
+    """The world's tick condition, telling the test once the world waits on it."""
+
+    def __init__(self, lock: threading.Lock) -> None:
+        super().__init__(lock)
+        self.waiting = threading.Event()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        self.waiting.set()
+        return super().wait(timeout)
+
+
+def once_waiting(node: WorldNode, action: Any) -> tuple[threading.Thread, WatchedCondition]:
+    """Run ``action`` on a thread once the world waits for replies: an agent whose reply
+    comes while the world waits (the stimulus of the world's wait)."""
+    cond = WatchedCondition(node._lock)
+    node._tick_cond = cond
 
     def run() -> None:
-        time.sleep(seconds)
-        action()
+        if cond.waiting.wait(10.0):
+            action()
 
     t = threading.Thread(target=run)
     t.start()
-    return t
+    return t, cond
 
 
 def test_waits_for_every_expected_reply() -> None:
@@ -59,10 +73,9 @@ def test_waits_for_every_expected_reply() -> None:
             node._replied |= {1, 2, 3}
             node._tick_cond.notify_all()
 
-    t = later(0.05, reply_all)
-    start = time.monotonic()
+    t, cond = once_waiting(node, reply_all)
     assert node._await_replies({1, 2, 3}, threading.Event()) == set()
-    assert time.monotonic() - start >= 0.04
+    assert cond.waiting.is_set()  # it waited for the replies
     t.join()
 
 
@@ -75,7 +88,7 @@ def test_an_agent_gone_ends_the_wait_at_once() -> None:
             node._alive.discard(2)
             node._tick_cond.notify_all()
 
-    t = later(0.05, agent_2_gone)
+    t, _ = once_waiting(node, agent_2_gone)
     start = time.monotonic()
     assert node._await_replies({1, 2, 3}, threading.Event()) == set()
     assert time.monotonic() - start < 1.0
@@ -95,7 +108,7 @@ def test_resends_the_tick_to_the_silent_agent_then_gives_up(monkeypatch: pytest.
 def test_a_stop_request_ends_the_wait() -> None:
     node, _ = lockstep_node(timeout=30.0)
     stop = threading.Event()
-    t = later(0.05, stop.set)
+    t, _ = once_waiting(node, stop.set)
     start = time.monotonic()
     node._await_replies({1, 2, 3}, stop)
     assert time.monotonic() - start < 1.0

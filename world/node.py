@@ -417,8 +417,7 @@ class WorldNode:
                     self._publish_truth()
                 if steps % measure_every == 0:
                     if per_period:
-                        self._update_radio()
-                        self._publish_measurements(None, radio=self._period_radio(time.monotonic()))
+                        self._publish_with_radio(None, time.monotonic())
                     else:
                         self._publish_measurements(None)
                     self._meter.worked(busy + time.monotonic() - busy_from)
@@ -478,11 +477,16 @@ class WorldNode:
             self._tick = tick
             self._replied = set()
             self._awaited = expected
-        self._update_radio()
-        radio = self._period_radio(self.world.t)
-        self._tick_radio = radio
-        self._publish_measurements(tick, radio=radio)
+        self._tick_radio = self._publish_with_radio(tick, self.world.t)
         return expected
+
+    def _publish_with_radio(self, tick: int | None, now: float) -> dict[int, list[tuple[int, bytes]]]:
+        """Per-period delivery: the links now, then every measurement with the states its
+        receiver hears (``_period_radio(now)``); what they carried."""
+        self._update_radio()
+        radio = self._period_radio(now)
+        self._publish_measurements(tick, radio=radio)
+        return radio
 
     def _period_radio(self, now: float) -> dict[int, list[tuple[int, bytes]]]:
         """Per receiver, what its next measurement carries: the states received since the

@@ -9,10 +9,13 @@ controller and publishes.  Two radio modes:
 - ``direct``: the agent hears agent/*/state itself, as on real vehicles, with an
   optional range filter on the positions heard (for testing).
 
-Two clocks: ``realtime`` ticks against the monotonic clock (PeriodicClock);
-``lockstep`` ticks on each new measurement, takes its time from the
-measurement's timestamp (the world's simulated time) and replies to every tick
-with a ``control`` carrying the tick's number, so that the world can advance.
+Two clocks: ``realtime`` ticks against the monotonic clock (PeriodicClock), and
+the controller's time keeps the wall's pace up to two periods past the newest
+measurement's timestamp (SourcePacedClock: a simulated world that falls behind
+real time holds the controller's time with it); ``lockstep`` ticks on each new
+measurement, takes its time from the measurement's timestamp (the world's
+simulated time) and replies to every tick with a ``control`` carrying the tick's
+number, so that the world can advance.
 """
 
 from __future__ import annotations
@@ -30,7 +33,14 @@ import zenoh
 from uavswarm.agent.controller import AgentController, Measurement, Neighbour
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
-from uavswarm.common.runtime import LatencyMeter, PeriodicClock, RealtimePriority, RejectCounter, TickMeter
+from uavswarm.common.runtime import (
+    LatencyMeter,
+    PeriodicClock,
+    RealtimePriority,
+    RejectCounter,
+    SourcePacedClock,
+    TickMeter,
+)
 
 LOG = logging.getLogger("uav-agent")
 
@@ -73,6 +83,9 @@ class NodeOptions:
 
 DIAGNOSTICS_PERIOD = 1.0
 """How often the counts of dropped messages are published [s]."""
+SOURCE_LEAD_PERIODS = 2.0
+"""Real time: the control loop's time keeps within this many control periods of the
+newest measurement's timestamp (SourcePacedClock)."""
 
 
 class AgentNode:
@@ -92,6 +105,8 @@ class AgentNode:
         self._fresh = threading.Condition(self._lock)
         """Lockstep: notified when a measurement arrives."""
         self._fresh_seq = 0
+        self._control_now = time.monotonic()
+        """Real time: the control loop's time at its latest tick (SourcePacedClock)."""
         self._clock_mismatch_logged = False
         self.latency = LatencyMeter()
         self._neighbours: dict[int, Neighbour] = {}
@@ -128,11 +143,12 @@ class AgentNode:
             self._fresh.notify_all()
 
     def _now(self) -> float:
-        """Now on the run's clock [s]: the latest measurement's time in lockstep, else monotonic."""
+        """Now on the run's clock [s]: the latest measurement's time in lockstep, else the
+        control loop's time at its latest tick."""
         if self._lockstep:
             latest = self._measurement
             return latest[1].t if latest is not None else 0.0
-        return time.monotonic()
+        return self._control_now
 
     def _on_command(self, sample: zenoh.Sample) -> None:
         try:
@@ -204,14 +220,25 @@ class AgentNode:
 
     # The loop ----------------------------------------------------------------
 
-    def _snapshot(self, now: float) -> tuple[Measurement | None, dict[int, Neighbour]]:
+    def _fresh_measurement_time(self, received_by: float) -> float | None:
+        """Real time: the newest measurement's timestamp, None if none came since
+        ``received_by - measurement_timeout``."""
+        latest = self._measurement
+        if latest is None or received_by - latest[0] > self.options.measurement_timeout:
+            return None
+        return latest[1].t
+
+    def _snapshot(self, now: float, received_by: float) -> tuple[Measurement | None, dict[int, Neighbour]]:
+        """The measurement (None if the newest was received before ``received_by -
+        measurement_timeout``, on the receipt clock) and the neighbours heard within
+        the neighbour timeout of ``now``."""
         timeout = self.options.neighbour_timeout
         with self._lock:
             for j in [j for j, n in self._neighbours.items() if now - n.heard_at > timeout]:
                 del self._neighbours[j]
             neighbours = dict(self._neighbours)
             latest = self._measurement
-        if latest is None or now - latest[0] > self.options.measurement_timeout:
+        if latest is None or received_by - latest[0] > self.options.measurement_timeout:
             return None, neighbours
         m = latest[1]
         airborne = m.status is msg.VehicleStatus.FLYING
@@ -254,6 +281,8 @@ class AgentNode:
             self.controller.config.law.name.value,
         )
         clock = PeriodicClock(1.0 / self.options.rate_hz)
+        wall_tick = time.monotonic()
+        paced = SourcePacedClock(lead=SOURCE_LEAD_PERIODS / self.options.rate_hz, start=wall_tick)
         self._rt.enter()
         meter = TickMeter(1.0 / self.options.rate_hz)
         mode = self.controller.mode
@@ -283,10 +312,13 @@ class AgentNode:
                         # The world asks again (our reply was lost or slow): same answer.
                         control_pub.put(last_reply[1])
                         continue
-                    now = tick_meas.t
+                    now = received_by = tick_meas.t
                     tick = tick_meas.tick
                 else:
-                    now = clock.wait()
+                    received_by = clock.wait()
+                    now = paced.tick(received_by - wall_tick, self._fresh_measurement_time(received_by))
+                    wall_tick = received_by
+                    self._control_now = now
                     tick = None
                 meter.start(time.monotonic())
                 if stop.is_set() and landing_since is None:
@@ -297,7 +329,7 @@ class AgentNode:
                     cmd = self._commands.get_nowait()
                     if self.controller.offer_command(cmd):
                         LOG.info("formation command epoch %d: %s", cmd.epoch, cmd.formation)
-                measurement, neighbours = self._snapshot(now)
+                measurement, neighbours = self._snapshot(now, received_by)
                 if measurement is not None:
                     last_measured = now
                 elif not stale_logged:

@@ -99,6 +99,54 @@ class PeriodicClock:
         return self._now()
 
 
+class SourcePacedClock:
+    """A real-time control loop's time: the wall clock's pace, held to its measurements'.
+
+    Each tick moves it on by the wall time elapsed, but never more than ``lead`` past
+    the newest fresh measurement's timestamp (on this clock's origin), and at up to
+    twice the wall's pace while more than ``lead`` behind it. When the
+    measurement source keeps real time (real vehicles, or a simulated world that
+    keeps up) it is the wall clock. When a simulated world falls behind real time on
+    a loaded machine, the controller's time (its phases and its integrators) waits
+    for the world's instead of running on against a held measurement: ROS's
+    ``use_sim_time``, with the measurement carrying the time instead of a clock topic.
+
+    The first measurement after none (start, or an outage longer than the loop's
+    measurement timeout) anchors the source to where this clock is, and so does a
+    source whose time goes back (a restarted world). Without measurements the clock
+    follows the wall. It never goes back.
+    """
+
+    def __init__(self, lead: float, start: float = 0.0) -> None:
+        if not lead > 0.0:
+            raise ValueError(f"lead must be positive, got {lead}")
+        self.lead = lead
+        self.now = start
+        self._offset: float | None = None
+        self._source: float | None = None
+
+    def tick(self, wall_elapsed: float, source_t: float | None) -> float:
+        """Advance by ``wall_elapsed`` [s], at most ``lead`` past the source's ``source_t``
+        (None: no fresh measurement), at up to twice that while more than ``lead``
+        behind it; return the new time."""
+        elapsed = max(0.0, wall_elapsed)
+        target = self.now + elapsed
+        if source_t is None:
+            self._offset = None
+        else:
+            if self._offset is None or (self._source is not None and source_t < self._source):
+                self._offset = target - source_t
+            self._source = source_t
+            at = source_t + self._offset
+            if target < at - self.lead:
+                # Behind a source that went ahead at once (a world catching up): make it
+                # up in steps of two wall periods, not in one long one.
+                target = min(at - self.lead, self.now + 2.0 * elapsed)
+            target = min(target, at + self.lead)
+        self.now = max(self.now, target)
+        return self.now
+
+
 def add_rt_priority_argument(p: argparse.ArgumentParser) -> None:
     """``--rt-priority P`` of the agent's and the world's command lines (``RealtimePriority``)."""
     p.add_argument(

@@ -24,7 +24,7 @@ from uavswarm.operator.flightlog import FlightLog
 from uavswarm.operator.launcher import LocalSwarm, tuning_args
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.report import RunReport
-from uavswarm.operator.scenario import SCENARIOS, ScenarioParams, run_scenario
+from uavswarm.operator.scenario import SCENARIOS, ScenarioParams, WorldStalledError, run_scenario
 
 LOG = logging.getLogger("operator")
 
@@ -224,6 +224,7 @@ def status(args: argparse.Namespace, net: NetworkOptions) -> int:
 def _print_report(report: RunReport, as_json: bool) -> None:
     if as_json:
         print(json.dumps(report.to_json(), indent=2, default=str))
+        print(report.render(), file=sys.stderr)  # the verdict for whoever reads the log
     else:
         print(report.render())
 
@@ -238,7 +239,13 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
         if not ok:
             _err(f"no {want or 1} live agents in swarm {net.swarm!r} after 30 s")
             return 1
-        report, flight = run_scenario(obs, sc, stop, sim_clock=args.clock == "lockstep")
+        # On the world's time when there is one (a simulated swarm), else the wall clock.
+        sim_clock = args.clock == "lockstep" or obs.world_alive
+        try:
+            report, flight = run_scenario(obs, sc, stop, sim_clock=sim_clock)
+        except WorldStalledError as exc:
+            _err(str(exc))
+            return 1
     if args.out:
         _save_run(Path(args.out), report, flight)
     _print_report(report, args.json)
@@ -312,7 +319,12 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                 print(swarm.tail_logs(), file=sys.stderr)
                 return 1
             if sc is not None:
-                report, flight = run_scenario(obs, sc, stop, sim_clock=args.clock == "lockstep")
+                try:
+                    report, flight = run_scenario(obs, sc, stop, sim_clock=True)
+                except WorldStalledError as exc:
+                    _err(str(exc))
+                    print(swarm.tail_logs(), file=sys.stderr)
+                    return 1
                 _print_report(report, args.json)
                 code = 0 if report.passed else 1
             else:

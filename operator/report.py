@@ -62,6 +62,9 @@ class RunReport:
     phases: list[PhaseReport]
     min_distance: float
     rho_c: float = RHO_C
+    real_time_factor: float | None = None
+    """Simulated seconds per wall-clock second over the timeline, when it ran on the
+    world's time (below 1: the world fell behind real time; it does not judge the run)."""
 
     @property
     def passed(self) -> bool:
@@ -77,7 +80,9 @@ class RunReport:
     def render(self) -> str:
         lines = [
             f"scenario {self.scenario}: {'PASS' if self.passed else 'FAIL'}"
-            f"  (min pairwise distance {self.min_distance:.3f} m, rho_c {self.rho_c} m)",
+            f"  (min pairwise distance {self.min_distance:.3f} m, rho_c {self.rho_c} m"
+            + ("" if self.real_time_factor is None else f"; {self.real_time_factor:.2f}x real time")
+            + ")",
             f"{'phase':<10}{'N':>3}{'lambda':>9}  {'adjacent distances (m)':<34}{'max err':>8}"
             f"{'settle':>9}{'min dist':>10}{'track':>8}  O1 O2 O3",
         ]

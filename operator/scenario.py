@@ -8,6 +8,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 from uavswarm.common import messages as msg
 from uavswarm.operator.flightlog import FlightLog
@@ -15,7 +16,7 @@ from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.report import Phase, RunReport, evaluate
 from uavswarm.operator.timelines import SCENARIOS, Fault, Scenario, ScenarioParams
 
-__all__ = ["SCENARIOS", "Scenario", "ScenarioParams", "run_scenario"]
+__all__ = ["SCENARIOS", "Scenario", "ScenarioParams", "WorldStalledError", "run_scenario"]
 
 LOG = logging.getLogger("operator")
 
@@ -35,6 +36,14 @@ def _later_than(clock: Callable[[], float], t: float) -> Callable[[SwarmObserver
     return lambda _o: clock() > t
 
 
+WORLD_STALL = 10.0
+"""A timeline on the world's time gives up when that time has not moved for this long [s]."""
+
+
+class WorldStalledError(RuntimeError):
+    """The world's simulated time stopped while a scenario ran on it."""
+
+
 def run_scenario(
     observer: SwarmObserver,
     scenario: Scenario,
@@ -45,15 +54,21 @@ def run_scenario(
 ) -> tuple[RunReport, FlightLog]:
     """Play the timeline against the swarm, then report; also the run's flight log.
 
-    ``sim_clock``: the timeline runs on the world's simulated time (lockstep runs),
-    and the recorded truths and states are placed on it too, so that the report
-    means the same whatever the run's speed; otherwise on the monotonic clock.
+    ``sim_clock``: the timeline runs on the world's simulated time, and the recorded
+    truths and states are placed on it too, so that the report means the same
+    whatever the run's speed: a lockstep run, or a real-time one whose world fell
+    behind on a loaded machine (its phases keep their simulated length). The
+    report's ``real_time_factor`` says how fast that time went. Otherwise (no
+    world: real vehicles) on the monotonic clock. Raises ``WorldStalledError`` when the
+    world's time stops for ``WORLD_STALL`` seconds.
     """
     observer.record = True
     clock = _SimClock(observer) if sim_clock else time.monotonic
-    if sim_clock:
-        observer.wait_until(lambda o: o.truth is not None, 30.0)
+    if sim_clock and not observer.wait_until(lambda o: o.truth is not None, 30.0):
+        raise WorldStalledError("no ground truth from the world in 30 s")
     start = clock()
+    wall_start = time.monotonic()
+    moved = (start, wall_start)
     phases: list[Phase] = []
     events: list[tuple[float, str]] = []
     pending = list(scenario.events)
@@ -87,6 +102,14 @@ def run_scenario(
         if sim_clock:
             # The next ground truth (every 20 ms of simulated time), however fast that comes.
             observer.wait_until(_later_than(clock, start + t), 0.1)
+            wall = time.monotonic()
+            if clock() > moved[0]:
+                moved = (clock(), wall)
+            elif wall - moved[1] > WORLD_STALL:
+                raise WorldStalledError(
+                    f"the world's time stopped at t = {moved[0] - start:.1f} s of the scenario "
+                    f"for {WORLD_STALL:.0f} s"
+                )
         else:
             stop.wait(0.02)
     if phases:
@@ -99,6 +122,9 @@ def run_scenario(
         truths = [(s.received - start, s.truth) for s in observer.truth_log]
         states = [(t - start, s) for t, s in observer.state_log]
     report = evaluate(scenario.name, phases, truths, states)
+    if sim_clock:
+        wall = time.monotonic() - wall_start
+        report = replace(report, real_time_factor=(clock() - start) / wall if wall > 0 else None)
     return report, FlightLog.from_run(scenario.name, phases, truths, states, events)
 
 

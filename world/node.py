@@ -68,8 +68,11 @@ class WorldNodeOptions:
     """Rate of vehicle/<id>/measured [Hz]."""
     truth_rate: float = 50.0
     """Rate of world/truth [Hz], >= 20."""
-    max_catch_up: float = 0.1
-    """Largest backlog of physics the loop integrates at once before dropping time [s]."""
+    max_catch_up: float = 0.02
+    """Largest backlog of physics the loop integrates at once before dropping time [s]:
+    two control periods. A world starved of CPU runs slower than real time instead
+    of integrating a long stretch on controls held from before it (the agents' and
+    the operator's time follow the world's: SourcePacedClock, run_scenario)."""
     clock: ClockMode = ClockMode.REALTIME
     lockstep_timeout: float = 2.0
     """Lockstep: the longest wait for a live agent's reply to a tick before going on without it [s, wall]."""

@@ -76,6 +76,7 @@ def logs_on_failure(proc: subprocess.CompletedProcess[str], out: Path) -> Iterat
     try:
         yield
     except AssertionError:
+        print(proc.stdout[-4000:])
         print(proc.stderr[-4000:])
         for log in sorted(out.glob("*.log")):
             print(f"--- {log.name}\n" + "\n".join(log.read_text().splitlines()[-40:]))

@@ -86,6 +86,9 @@ def test_up_runs_paper_scenario_2(n: int, swarm_name: str, tmp_path: Path) -> No
             assert lams == pytest.approx([1.131, 1.005, 0.726], abs=5e-4)
         assert report["min_distance"] > RHO_C
         assert report["passed"] is True
+        # The timeline ran on the world's time, and the verdict is in the log too.
+        assert report["real_time_factor"] > 0.0
+        assert "scenario paper-2: PASS" in proc.stderr and "x real time)" in proc.stderr
         assert f"all {n + 1} processes exited 0" in proc.stderr
         assert (out / "report.json").exists()
         check_recording_and_figures(out, n)

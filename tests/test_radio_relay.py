@@ -4,6 +4,7 @@ a tick delivered with the next tick's measurements."""
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass
 from typing import Any, cast
@@ -148,13 +149,14 @@ def test_latency_holds_deliveries_until_due_then_batches_them() -> None:
     node, session = relay_node([(0.0, 0.0), (0.5, 0.0), (1.0, 0.0)], RadioParams(latency=0.05))
     node._relay(cast(Any, [state_sample(2), state_sample(3)]))
     assert session.publishers == {}
-    due = node._delayed[0][0]
+    due = node.medium.next_due()
+    assert due is not None
     node._flush_delayed(due - 0.01)
     assert session.publishers == {}
     node._flush_delayed(due)
     assert [tx for d in deliveries(session, 1) for tx, _ in d] == [2, 3]
     assert len(deliveries(session, 1)) == 1
-    assert not node._delayed
+    assert node.medium.next_due() is None
 
 
 def test_loss_drops_each_delivery_independently() -> None:
@@ -171,14 +173,14 @@ def test_of_a_backlog_only_each_senders_newest_state_is_delivered() -> None:
     old, new, other = state_sample(2), state_sample(2, size=40), state_sample(3)
     node._relay(cast(Any, [old, other, new]))
     assert deliveries(session, 1) == [[(3, other.payload.data), (2, new.payload.data)]]
-    assert node._superseded == 1
+    assert node.medium.superseded == 1
 
     node, session = relay_node([(0.0, 0.0), (0.5, 0.0)], RadioParams(latency=0.05))
     node._relay(cast(Any, [state_sample(2)]))
     node._relay(cast(Any, [new]))
-    node._flush_delayed(node._delayed[-1][0])
+    node._flush_delayed(math.inf)  # both due
     assert deliveries(session, 1) == [[(2, new.payload.data)]]
-    assert node._superseded == 1
+    assert node.medium.superseded == 1
 
 
 def test_lockstep_a_ticks_states_ride_with_the_next_ticks_measurements() -> None:
@@ -196,7 +198,7 @@ def test_lockstep_a_ticks_states_ride_with_the_next_ticks_measurements() -> None
     assert radio1 == [(2, newer.payload.data)]
     assert radio2 == [(1, one.payload.data)]
     assert radio3 == []
-    assert node._superseded == 1 and node._relayed == 2
+    assert node.medium.superseded == 1 and node._relayed == 2
     assert session.publishers == {}  # no separate radio delivery
     node._open_tick(9)
     assert [len(radio) for _, radio in measured(node, 1)] == [1, 0]  # each state once
@@ -246,7 +248,7 @@ def test_real_time_per_period_delivery_rides_with_the_next_measurements() -> Non
     node._on_state(cast(Any, one))
     node._on_state(cast(Any, two))
     assert session.publishers == {}
-    node._publish_measurements(None, radio=node._period_radio(0.0))
+    node._publish_measurements(None, radio=node.medium.period(0.0))
     assert [(m.tick, radio) for m, radio in measured(node, 1)] == [(None, [(2, two.payload.data)])]
     assert [radio for _, radio in measured(node, 2)] == [[(1, one.payload.data)]]
     assert [radio for _, radio in measured(node, 3)] == [[]]

@@ -10,6 +10,9 @@
   that receiver (the newest of each sender);
 - world/truth for observers (public contract, docs/protocol.md).
 
+Who hears whom, loss, latency and the per-period batching are the pure radio
+medium of world/medium.py; this module is its zenoh adapter, and the physics'.
+
 Two clocks: ``realtime`` (the default) paces the physics to the monotonic clock;
 ``lockstep`` advances simulated time by one measurement period only when every
 live agent has replied to that period's measurement (a ``control`` carrying its
@@ -21,8 +24,6 @@ keeps its token until the zenoh lease expires).
 
 from __future__ import annotations
 
-import heapq
-import itertools
 import logging
 import random
 import threading
@@ -36,7 +37,7 @@ from uavswarm.common import messages as msg
 from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.messages import radio_batches
 from uavswarm.common.runtime import RealtimePriority, RejectCounter, TickMeter
-from uavswarm.core.radio import delivered
+from uavswarm.world.medium import RadioMedium
 from uavswarm.world.sim import World
 
 LOG = logging.getLogger("uav-world")
@@ -111,24 +112,17 @@ class WorldNode:
         self._replied: set[int] = set()
         self._awaited: set[int] = set()
         """Lockstep: the agents whose replies the tick waits for (the last one wakes the wait)."""
-        self._pending: dict[int, bytes] = {}
-        """Per period (lockstep, or ``RadioDelivery.PERIOD``): per sender, the newest state
-        received in this period, for the receivers' next measurements."""
         self._tick_radio: dict[int, list[tuple[int, bytes]]] = {}
         """Lockstep: what the tick's measurements carry, per receiver (again with a resend)."""
         self._resent = 0
         """Lockstep: measurements sent again to agents slow to reply."""
         self._alive: set[int] = set()
-        self._receivers: dict[int, tuple[int, ...]] = {}
-        self._rng = random.Random(world.config.seed)
-        self._delayed: list[tuple[float, int, int, int, bytes]] = []
-        self._seq = itertools.count()
+        self.medium = RadioMedium(world.config.radio, random.Random(world.config.seed))
+        """Who hears whom, loss, latency and the per-period batching (world/medium.py)."""
         self._relayed = 0
         """States delivered (one per receiver)."""
         self._deliveries = 0
         """Radio messages put (a delivery holds one or more states)."""
-        self._superseded = 0
-        """States not delivered because a newer one from the same sender was due with them."""
         self._relaying = False
         self._publishers: dict[int, zenoh.Publisher] = {}
         """Per receiver; used by the state callback, or with latency by the loop's delayed deliveries."""
@@ -179,17 +173,13 @@ class WorldNode:
             return
         latest = self._latest([sample])
         if self.options.per_period:
-            with self._lock:
-                for tx, payload in latest.items():
-                    if self._pending.pop(tx, None) is not None:
-                        self._superseded += 1
-                    self._pending[tx] = payload
+            self.medium.hold(latest)
             return
-        self._deliver(self._route(latest))
+        self._deliver(self.medium.route(latest, self._clock()))
 
     def _relay(self, samples: list[zenoh.Sample]) -> None:
         """The states of ``samples``, unchanged, to the agents in range now (real time)."""
-        self._deliver(self._route(self._latest(samples)))
+        self._deliver(self.medium.route(self._latest(samples), self._clock()))
 
     def _latest(self, samples: list[zenoh.Sample]) -> dict[int, bytes]:
         """Each sender's newest state payload in ``samples`` (an agent keeps only a
@@ -198,7 +188,7 @@ class WorldNode:
         The payloads are not decoded here: each receiver validates them, sender id
         against the key included.
         """
-        latest: dict[int, bytes] = {}
+        states: list[tuple[int, bytes]] = []
         for sample in samples:
             key = str(sample.key_expr)
             try:
@@ -206,36 +196,14 @@ class WorldNode:
             except KeyExprError as exc:
                 self.rejects.reject(key, str(exc))
                 continue
-            if not self._receivers.get(tx):
+            if not self.medium.heard(tx):
                 continue
             payload = sample.payload.to_bytes()
             if len(payload) > msg.MAX_RELAYED_STATE:
                 self.rejects.reject(key, f"state of {len(payload)} bytes exceeds {msg.MAX_RELAYED_STATE}")
                 continue
-            if latest.pop(tx, None) is not None:
-                self._superseded += 1
-            latest[tx] = payload
-        return latest
-
-    def _route(self, latest: dict[int, bytes]) -> dict[int, list[tuple[int, bytes]]]:
-        """Per receiver, the states of ``latest`` its radio hears now (loss drawn per
-        delivery); with latency the deliveries are queued instead and none returned."""
-        radio = self.world.config.radio
-        by_rx: dict[int, list[tuple[int, bytes]]] = {}
-        delayed: list[tuple[int, int, bytes]] = []
-        for tx, payload in latest.items():
-            for rx in self._receivers.get(tx, ()):
-                if delivered(radio, self._rng):
-                    if radio.latency > 0.0:
-                        delayed.append((rx, tx, payload))
-                    else:
-                        by_rx.setdefault(rx, []).append((tx, payload))
-        if delayed:
-            due = self._clock() + radio.latency
-            with self._lock:
-                for rx, tx, payload in delayed:
-                    heapq.heappush(self._delayed, (due, next(self._seq), rx, tx, payload))
-        return by_rx
+            states.append((tx, payload))
+        return self.medium.newest(states)
 
     def _deliver(self, by_rx: dict[int, list[tuple[int, bytes]]]) -> None:
         """One radio delivery per receiver (more if its states would not fit one message)."""
@@ -283,24 +251,12 @@ class WorldNode:
 
     def _update_radio(self) -> None:
         with self._lock:
-            self._receivers = self.world.receivers(set(self._alive))
+            receivers = self.world.receivers(set(self._alive))
+        self.medium.set_links(receivers)
 
     def _flush_delayed(self, now: float) -> None:
         """The delayed deliveries now due, per receiver, the newest state of each sender."""
-        self._deliver(self._due(now))
-
-    def _due(self, now: float) -> dict[int, list[tuple[int, bytes]]]:
-        """The delayed deliveries due at ``now``, taken from the queue: per receiver, the
-        newest state of each sender."""
-        due: dict[int, dict[int, bytes]] = {}
-        with self._lock:
-            while self._delayed and self._delayed[0][0] <= now:
-                _, _, rx, tx, payload = heapq.heappop(self._delayed)
-                heard = due.setdefault(rx, {})
-                if heard.pop(tx, None) is not None:
-                    self._superseded += 1
-                heard[tx] = payload
-        return {rx: list(heard.items()) for rx, heard in due.items()}
+        self._deliver(self.medium.due(now))
 
     def _publish_measurements(
         self,
@@ -376,7 +332,7 @@ class WorldNode:
             w.t,
             self._relayed,
             self._deliveries,
-            self._superseded,
+            self.medium.superseded,
             self.rejects.total,
         )
         return 0
@@ -426,7 +382,7 @@ class WorldNode:
                     self._meter.worked(busy + time.monotonic() - busy_from)
                 else:
                     busy += time.monotonic() - busy_from
-            if self._delayed and not per_period:
+            if not per_period and self.medium.next_due() is not None:
                 self._flush_delayed(now)
             self._diagnostics(now)
             next_due = start + dropped + (steps + 1) * dt
@@ -485,26 +441,10 @@ class WorldNode:
 
     def _publish_with_radio(self, tick: int | None, now: float) -> dict[int, list[tuple[int, bytes]]]:
         """Per-period delivery: the links now, then every measurement with the states its
-        receiver hears (``_period_radio(now)``); what they carried."""
+        receiver hears (``RadioMedium.period(now)``); what they carried."""
         self._update_radio()
-        radio = self._period_radio(now)
+        radio = self.medium.period(now)
         self._publish_measurements(tick, radio=radio)
-        return radio
-
-    def _period_radio(self, now: float) -> dict[int, list[tuple[int, bytes]]]:
-        """Per receiver, what its next measurement carries: the states received since the
-        last measurements (the newest of each sender; with latency, queued instead) and
-        the delayed ones due at ``now`` [s, the run's clock]."""
-        with self._lock:
-            pending, self._pending = self._pending, {}
-        radio = self._route(pending)
-        for rx, states in self._due(now).items():
-            heard = dict(radio.get(rx, ()))
-            for tx, payload in states:
-                if heard.pop(tx, None) is not None:
-                    self._superseded += 1
-                heard[tx] = payload
-            radio[rx] = list(heard.items())
         return radio
 
     def _await_replies(self, expected: set[int], stop: threading.Event) -> set[int]:

@@ -167,7 +167,8 @@ class RealtimePriority:
     """SCHED_FIFO at ``priority`` for the threads on a process's critical path.
 
     Linux only, and it needs root or CAP_SYS_NICE. ``check`` (at start-up, on the main
-    thread, before the zenoh session spawns its threads) tries it and reverts, so that
+    thread, before the zenoh session spawns its threads) tries it and puts back the
+    thread's own policy (time-shared, unless the process was started under ``chrt``), so that
     only the threads that call ``enter`` (the control loop, the callbacks of the messages
     it waits for) run under it; zenoh's own threads stay time-shared. A FIFO thread
     preempts every time-shared one when it wakes, so a control tick is not late behind
@@ -184,11 +185,14 @@ class RealtimePriority:
         os.sched_setscheduler(0, policy, os.sched_param(priority))
 
     def check(self) -> None:
+        """Try SCHED_FIFO on the calling thread, then put back the policy it had (a
+        process started under ``chrt`` keeps it); RealtimeError if refused."""
         if self.priority is None:
             return
         try:
+            policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
             self._set(os.SCHED_FIFO, self.priority)
-            self._set(os.SCHED_OTHER, 0)
+            os.sched_setscheduler(0, policy, param)
         except (OSError, AttributeError) as exc:
             raise RealtimeError(
                 f"real-time priority {self.priority} refused ({exc}): SCHED_FIFO needs Linux and "

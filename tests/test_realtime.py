@@ -62,6 +62,23 @@ def test_check_leaves_the_caller_time_shared_and_enter_raises_only_the_calling_t
     assert os.sched_getscheduler(0) == os.SCHED_OTHER  # this thread untouched
 
 
+def test_check_puts_back_a_policy_the_caller_already_had() -> None:
+    """A process started under ``chrt -f 7`` stays there; check only tries."""
+    if not fifo_allowed():
+        pytest.skip("SCHED_FIFO is not allowed here")
+    seen: list[tuple[int, int]] = []
+
+    def started_under_chrt() -> None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(7))
+        RealtimePriority(20).check()
+        seen.append((os.sched_getscheduler(0), os.sched_getparam(0).sched_priority))
+
+    t = threading.Thread(target=started_under_chrt)
+    t.start()
+    t.join()
+    assert seen == [(os.SCHED_FIFO, 7)]
+
+
 def test_agents_run_one_above_the_world() -> None:
     world, agent = tuning_args("period", 20)
     assert world == ["--radio-delivery", "period", "--rt-priority", "19"]

@@ -220,27 +220,26 @@ class AgentNode:
 
     # The loop ----------------------------------------------------------------
 
-    def _fresh_measurement_time(self, received_by: float) -> float | None:
-        """Real time: the newest measurement's timestamp, None if none came since
-        ``received_by - measurement_timeout``."""
+    def _fresh_measurement(self, wall: float) -> msg.VehicleMeasurement | None:
+        """Real time: the newest measurement, None if none was received within the
+        measurement timeout before ``wall``."""
         latest = self._measurement
-        if latest is None or received_by - latest[0] > self.options.measurement_timeout:
+        if latest is None or wall - latest[0] > self.options.measurement_timeout:
             return None
-        return latest[1].t
+        return latest[1]
 
-    def _snapshot(self, now: float, received_by: float) -> tuple[Measurement | None, dict[int, Neighbour]]:
-        """The measurement (None if the newest was received before ``received_by -
-        measurement_timeout``, on the receipt clock) and the neighbours heard within
-        the neighbour timeout of ``now``."""
+    def _snapshot(
+        self, now: float, m: msg.VehicleMeasurement | None
+    ) -> tuple[Measurement | None, dict[int, Neighbour]]:
+        """The tick's measurement ``m`` for the controller, and the neighbours heard
+        within the neighbour timeout of ``now``."""
         timeout = self.options.neighbour_timeout
         with self._lock:
             for j in [j for j, n in self._neighbours.items() if now - n.heard_at > timeout]:
                 del self._neighbours[j]
             neighbours = dict(self._neighbours)
-            latest = self._measurement
-        if latest is None or received_by - latest[0] > self.options.measurement_timeout:
+        if m is None:
             return None, neighbours
-        m = latest[1]
         airborne = m.status is msg.VehicleStatus.FLYING
         return Measurement(t=m.t, pos=m.pos, vel=m.vel, airborne=airborne), neighbours
 
@@ -312,12 +311,14 @@ class AgentNode:
                         # The world asks again (our reply was lost or slow): same answer.
                         control_pub.put(last_reply[1])
                         continue
-                    now = received_by = tick_meas.t
+                    now = tick_meas.t
                     tick = tick_meas.tick
+                    fresh: msg.VehicleMeasurement | None = tick_meas
                 else:
-                    received_by = clock.wait()
-                    now = paced.tick(received_by - wall_tick, self._fresh_measurement_time(received_by))
-                    wall_tick = received_by
+                    wall = clock.wait()
+                    fresh = self._fresh_measurement(wall)
+                    now = paced.tick(wall - wall_tick, fresh.t if fresh is not None else None)
+                    wall_tick = wall
                     self._control_now = now
                     tick = None
                 meter.start(time.monotonic())
@@ -329,7 +330,7 @@ class AgentNode:
                     cmd = self._commands.get_nowait()
                     if self.controller.offer_command(cmd):
                         LOG.info("formation command epoch %d: %s", cmd.epoch, cmd.formation)
-                measurement, neighbours = self._snapshot(now, received_by)
+                measurement, neighbours = self._snapshot(now, fresh)
                 if measurement is not None:
                     last_measured = now
                 elif not stale_logged:

@@ -13,13 +13,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from uavswarm.agent.profile_watch import ProfileWatch
 from uavswarm.core.constants import VehicleParams
-from uavswarm.core.formation import TWO_PI, Formation, expected_spacing, map_phase, wrap
+from uavswarm.core.formation import Formation, expected_spacing, joining_phase, map_phase, wrap
 from uavswarm.core.lawapi import FormationLaw, Heard, extrapolated, max_rate
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.position_control import (
     DisturbanceObserver,
-    FaultDescent,
     LqrWeights,
     ObserverParams,
     PositionController,
@@ -35,9 +35,6 @@ FROZEN_GAP = 0.5
 """A gap this long between two ticks means the process was frozen [s]."""
 JOIN_WAIT = 0.5
 """How long a (re)joining agent listens for the phases in use before choosing its own [s]."""
-TAKEOFF_TIMEOUT = 5.0
-"""A vehicle still on the ground this long after its take-off began is reported: its
-thrust limit or weight is not what the agent's profile says [s]."""
 JOIN_ALTITUDE = 0.5
 """A robot joining a formation under way leaves its take-off column at this fraction of
 the take-off altitude, climbing the rest of the way to its slot."""
@@ -48,38 +45,6 @@ def command_order(cmd: FormationCommand) -> tuple[object, ...]:
     wins, and two different commands with the same epoch are ordered by content."""
     f = cmd.formation
     return (cmd.epoch, f.shape.value, f.radius, f.alpha, f.target, f.altitude)
-
-
-def joining_phase(bearing: float, phases: list[float], fixed_phase: float | None) -> float:
-    """The phase of a robot entering a formation.
-
-    The paper's natural initial phase is the bearing of the vehicle from the
-    target, and it is kept when it is free: at least delta = pi / (n + 1) from
-    every phase in use (the fixed node included; n counts them and the robot),
-    about half the spacing the formation will settle to. Otherwise the robot
-    takes the point of the gap that holds its bearing nearest to the bearing and
-    delta from both ends (the gap's middle if the gap is narrower than 2 delta).
-    So it never takes a slot already taken, and it never goes around to the far
-    side of the circle, which would send it across the formation.
-    """
-    nodes = sorted(p % TWO_PI for p in [*phases, *([fixed_phase] if fixed_phase is not None else [])])
-    if not nodes:
-        return wrap(bearing)
-    delta = math.pi / (len(nodes) + 2)
-    b = bearing % TWO_PI
-    for k, start in enumerate(nodes):
-        end = nodes[k + 1] if k + 1 < len(nodes) else nodes[0] + TWO_PI
-        if start <= b < end:
-            offset = b - start
-        elif start <= b + TWO_PI < end:
-            offset = b + TWO_PI - start
-        else:
-            continue
-        width = end - start
-        if width <= 2.0 * delta:
-            return wrap(start + width / 2.0)
-        return wrap(start + min(max(offset, delta), width - delta))
-    return wrap(bearing)  # unreachable: the gaps cover the circle
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,22 +134,18 @@ class AgentController:
     _last_ref: Vec3 = (0.0, 0.0, 0.0)
     _phase_rate: float = 0.0
     """d(phi_vi)/dt applied at the last tick [rad/s], published with the phase."""
-    _takeoff_since: float | None = None
-    """When the current take-off began [s], while the vehicle has not left the ground."""
-    _descent: FaultDescent | None = None
-    """The descent after an altitude fault (latched until the process ends)."""
-    _fault: str | None = None
-    _last_thrust: float = 0.0
+    _watch: ProfileWatch = field(init=False)
 
     def __post_init__(self) -> None:
         observer = None if self.config.observer is None else DisturbanceObserver(self.config.observer)
         v = self.config.vehicle
         self._controller = PositionController(design_lqr(self.config.lqr, v), vehicle=v, observer=observer)
+        self._watch = ProfileWatch(v, self.config.max_altitude_excess)
 
     @property
     def fault(self) -> str | None:
         """Why the vehicle does not fly as the agent's profile says, or None."""
-        return self._fault
+        return self._watch.fault
 
     # Inputs ------------------------------------------------------------------
 
@@ -216,7 +177,7 @@ class AgentController:
             if n.state.command is not None:
                 self.offer_command(n.state.command)
         self._advance_mode(now, measurement)
-        self._watch_lift_off(now, measurement)
+        self._watch.lift_off(now, measurement, taking_off=self.mode is AgentMode.TAKING_OFF)
         # The phases heard, with their ages: a state's phase is the one after its
         # sender's step at t, held from t + one control period (dt); t and
         # measurement.t are both on the measurement source's clock.
@@ -234,44 +195,7 @@ class AgentController:
             self._step_phase(dt, heard)
         ref = self._reference(dt, measurement)
         self._last_ref = ref
-        u: tuple[float, float, float, float] | None = None
-        if self.mode is not AgentMode.LANDED:
-            spacing = lam = None
-            if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
-                refs = [n.state.ref for n in neighbours.values() if n.state.mode is AgentMode.IN_FORMATION]
-                spacing = min((math.hypot(ref[0] - r[0], ref[1] - r[1]) for r in refs), default=None)
-                if refs and self.command is not None:
-                    lam = expected_spacing(self.command.formation, len(refs) + 1)
-            rep = total_force(
-                measurement.pos,
-                measurement.vel,
-                ((n.state.pos, n.state.vel) for n in neighbours.values()),
-                self.config.repulsion,
-                self.config.repulsion.influence(
-                    spacing,
-                    lam,
-                    math.hypot(measurement.pos[0] - ref[0], measurement.pos[1] - ref[1]),
-                    math.hypot(measurement.vel[0], measurement.vel[1]),
-                ),
-            )
-            self._watch_altitude(measurement, ref)
-            err = math.dist(measurement.pos, ref)
-            u = self._controller.update(
-                measurement.pos,
-                measurement.vel,
-                ref,
-                (0.0, 0.0, 0.0),
-                dt,
-                repulsion=rep,
-                integrate=measurement.airborne and err < self.config.integrate_within,
-                max_error_xy=self.config.max_tracking_error,
-                measured_at=measurement.t if measurement.airborne else None,
-            )
-            if self._descent is not None:
-                tilt = max(0.5, math.cos(u[0]) * math.cos(u[1]))
-                thrust = self._descent.update(measurement.vel[2], dt, self.config.vehicle.max_thrust)
-                u = (u[0], u[1], u[2], min(self.config.vehicle.max_thrust, thrust / tilt))
-            self._last_thrust = u[3]
+        u = None if self.mode is AgentMode.LANDED else self._control(dt, measurement, ref, neighbours)
         state = AgentState(
             id=self.config.id,
             t=measurement.t,
@@ -331,46 +255,51 @@ class AgentController:
             )
         self._join_deadline = None
 
-    def _watch_altitude(self, m: Measurement, ref: Vec3) -> None:
-        """The altitude bound: airborne and more than ``max_altitude_excess`` above the
-        reference, the thrust the profile gives lifts more than the agent believes."""
-        bound = self.config.max_altitude_excess
-        if self._descent is not None or bound is None or not m.airborne or m.pos[2] - ref[2] <= bound:
-            return
-        v = self.config.vehicle
-        self._fault = (
-            f"altitude {m.pos[2]:.2f} m is {m.pos[2] - ref[2]:.2f} m above its reference {ref[2]:.2f} m "
-            f"(bound {bound} m): the vehicle is lighter or stronger than profile {v.name} "
-            f"({v.mass} kg) says; descending and staying landed"
+    def _control(
+        self, dt: float, m: Measurement, ref: Vec3, neighbours: Mapping[int, Neighbour]
+    ) -> tuple[float, float, float, float]:
+        """The input U for reference ``ref``: eq. (9) with the repulsion of eqs. (18)-(22)."""
+        spacing = lam = None
+        if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
+            refs = [n.state.ref for n in neighbours.values() if n.state.mode is AgentMode.IN_FORMATION]
+            spacing = min((math.hypot(ref[0] - r[0], ref[1] - r[1]) for r in refs), default=None)
+            if refs and self.command is not None:
+                lam = expected_spacing(self.command.formation, len(refs) + 1)
+        rep = total_force(
+            m.pos,
+            m.vel,
+            ((n.state.pos, n.state.vel) for n in neighbours.values()),
+            self.config.repulsion,
+            self.config.repulsion.influence(
+                spacing,
+                lam,
+                math.hypot(m.pos[0] - ref[0], m.pos[1] - ref[1]),
+                math.hypot(m.vel[0], m.vel[1]),
+            ),
         )
-        LOG.error("%s", self._fault)
-        self._descent = FaultDescent(thrust=self._last_thrust, mass=v.mass)
-        self.mode = AgentMode.LANDING
-        self.phase = None
-        self._phase_rate = 0.0
-        self._hold_xy = (m.pos[0], m.pos[1])
-        self._z_ref = m.pos[2]
-
-    def _watch_lift_off(self, now: float, m: Measurement) -> None:
-        """Report a take-off that does not leave the ground (cleared once it does)."""
-        if self.mode is not AgentMode.TAKING_OFF or m.airborne:
-            self._takeoff_since = None
-            if self._descent is None:
-                self._fault = None
-            return
-        if self._takeoff_since is None:
-            self._takeoff_since = now
-        elif self._descent is None and now - self._takeoff_since > TAKEOFF_TIMEOUT:
-            v = self.config.vehicle
-            self._fault = (
-                f"still on the ground {now - self._takeoff_since:.0f} s after take-off began: the vehicle "
-                f"is heavier or weaker than profile {v.name} ({v.mass} kg, at most {v.max_thrust:.3f} N) says"
-            )
+        if self._watch.climbs_away(m, ref):
+            self.mode = AgentMode.LANDING
+            self.phase = None
+            self._phase_rate = 0.0
+            self._hold_xy = (m.pos[0], m.pos[1])
+            self._z_ref = m.pos[2]
+        u = self._controller.update(
+            m.pos,
+            m.vel,
+            ref,
+            (0.0, 0.0, 0.0),
+            dt,
+            repulsion=rep,
+            integrate=m.airborne and math.dist(m.pos, ref) < self.config.integrate_within,
+            max_error_xy=self.config.max_tracking_error,
+            measured_at=m.t if m.airborne else None,
+        )
+        return self._watch.thrust(u, m.vel[2], dt)
 
     def _advance_mode(self, now: float, m: Measurement) -> None:
         """landed -> taking_off -> hovering -> in_formation -> landing -> landed."""
-        if self._descent is not None:
-            # After an altitude fault: down, and stay there (agent/controller.py's bound).
+        if self._watch.descent is not None:
+            # After an altitude fault: down, and stay there (agent/profile_watch.py).
             if self.mode is AgentMode.LANDING and m.pos[2] < 0.03 and not m.airborne:
                 self.mode = AgentMode.LANDED
             return

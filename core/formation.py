@@ -137,3 +137,35 @@ def natural_phase(formation: Formation, xy: tuple[float, float], fixed_phase: fl
     else:
         psi = math.atan2(dy, dx)
     return wrap(psi + fixed_phase - math.pi)
+
+
+def joining_phase(bearing: float, phases: list[float], fixed_phase: float | None) -> float:
+    """The phase of a robot entering a formation.
+
+    The paper's natural initial phase is the bearing of the vehicle from the
+    target, and it is kept when it is free: at least delta = pi / (n + 1) from
+    every phase in use (the fixed node included; n counts them and the robot),
+    about half the spacing the formation will settle to. Otherwise the robot
+    takes the point of the gap that holds its bearing nearest to the bearing and
+    delta from both ends (the gap's middle if the gap is narrower than 2 delta).
+    So it never takes a slot already taken, and it never goes around to the far
+    side of the circle, which would send it across the formation.
+    """
+    nodes = sorted(p % TWO_PI for p in [*phases, *([fixed_phase] if fixed_phase is not None else [])])
+    if not nodes:
+        return wrap(bearing)
+    delta = math.pi / (len(nodes) + 2)
+    b = bearing % TWO_PI
+    for k, start in enumerate(nodes):
+        end = nodes[k + 1] if k + 1 < len(nodes) else nodes[0] + TWO_PI
+        if start <= b < end:
+            offset = b - start
+        elif start <= b + TWO_PI < end:
+            offset = b + TWO_PI - start
+        else:
+            continue
+        width = end - start
+        if width <= 2.0 * delta:
+            return wrap(start + width / 2.0)
+        return wrap(start + min(max(offset, delta), width - delta))
+    return wrap(bearing)  # unreachable: the gaps cover the circle

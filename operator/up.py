@@ -41,19 +41,17 @@ def _up_vehicles(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, 
     return agents, tuple(f"{i}={s}" for i, s in enumerate(world, start=1))
 
 
-def up(args: argparse.Namespace, net: NetworkOptions) -> int:
+def _process_args(args: argparse.Namespace) -> tuple[list[str], list[str], tuple[str, ...]]:
+    """The world's, every agent's and each agent's own arguments, all checked before
+    any process starts (a bad --law or --rt-priority fails here)."""
     if not 1 <= args.agents <= 256:
         raise ArgumentError(f"--agents must be in [1, 256], got {args.agents}")
-    sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
-    out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     try:
         tuned_world, tuned_agent = tuning_args(args.radio_delivery, args.rt_priority)
         RealtimePriority(args.rt_priority).check()
     except (ValueError, RealtimeError) as exc:
         raise ArgumentError(str(exc)) from None
     try:
-        # The law every agent will load, loaded here first: a bad --law fails before any
-        # process starts.
         law = load_law(args.law) if args.law else None
         if law is not None:
             parse_parameters(law, args.law_param)
@@ -66,6 +64,25 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     agent_args = [*law_args, "--clock", args.clock, *tuned_agent]
     agent_vehicles, world_vehicles = _up_vehicles(args)
     world_args += [f"--vehicle={v}" for v in world_vehicles]
+    return world_args, agent_args, agent_vehicles
+
+
+def _watch(obs: SwarmObserver, swarm: LocalSwarm, stop: threading.Event) -> None:
+    """Print the swarm's state every 2 s until Ctrl-C or a process crashes."""
+    print("running; Ctrl-C lands the agents and stops", file=sys.stderr)
+    while not stop.wait(2.0):
+        t = _status_table(obs)
+        f = t["formation"]
+        extra = "" if f is None else f", {f['shape']} max spacing error {100 * f['max_spacing_error']:.1f} %"
+        print(f"agents alive {t['alive']}{extra}", file=sys.stderr, flush=True)
+        if swarm.crashed():
+            return
+
+
+def up(args: argparse.Namespace, net: NetworkOptions) -> int:
+    world_args, agent_args, agent_vehicles = _process_args(args)
+    sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
+    out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     stop = threading.Event()
     install_stop_handlers(stop)
     code = 0
@@ -109,18 +126,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                 _print_report(report, args.json)
                 code = 0 if report.passed else 1
             else:
-                print("running; Ctrl-C lands the agents and stops", file=sys.stderr)
-                while not stop.wait(2.0):
-                    t = _status_table(obs)
-                    f = t["formation"]
-                    extra = (
-                        ""
-                        if f is None
-                        else f", {f['shape']} max spacing error {100 * f['max_spacing_error']:.1f} %"
-                    )
-                    print(f"agents alive {t['alive']}{extra}", file=sys.stderr, flush=True)
-                    if swarm.crashed():
-                        break
+                _watch(obs, swarm, stop)
             crashed = [c.name for c in swarm.crashed()]
             codes = swarm.stop()
         if report is not None and flight is not None:

@@ -13,9 +13,8 @@ from uavswarm.agent.controller import (
     Measurement,
     Neighbour,
     command_order,
-    joining_phase,
 )
-from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.formation import Formation, Shape, joining_phase
 from uavswarm.core.laws import ring_rate
 from uavswarm.core.types import AgentMode, AgentState, FormationCommand
 

@@ -176,7 +176,9 @@ def simulate_batch(spec: BatchSpec) -> BatchResult:
         # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.
         radio.publish(k, now, control.phase, pos, vel, control.ref_xy, control.rates)
         radio.deliver(k, now, xy2, table, rng)
-        model.advance(fleet, model.hold(u.reshape(m * n, 4), h), h, substeps, gusts)
+        model.advance(
+            fleet, u.reshape(m * n, 4), h, substeps, None if gusts is None else gusts.over(substeps)
+        )
         # Measure on the true positions after the physics step (over a table that still
         # holds every pair within rho_comm).
         if table.stale(pos[..., 0:2]):

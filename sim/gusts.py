@@ -49,3 +49,7 @@ class Gusts:
         np.multiply(gust_dir, amp[:, None], out=self._gust)
         np.subtract(gust_left, h, out=gust_left)
         return self._gust
+
+    def over(self, steps: int) -> Array:
+        """The gust accelerations of the next ``steps`` physics steps (steps, count, 3) [m/s^2]."""
+        return np.stack([self().copy() for _ in range(steps)])

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from uavswarm.core.constants import G
-from uavswarm.core.dynamics import FleetState, QuadrotorModel, rotation_matrices
+from uavswarm.core.dynamics import NO_WIND, FleetState, QuadrotorModel, advance_fleet, rotation_matrices
+from uavswarm.core.jit import interpreted
 from uavswarm.core.position_control import LqrWeights, PositionController, design_lqr, linear_model
 from uavswarm.core.repulsion import RepulsionParams, pair_force, potential, total_force
-from uavswarm.core.vehicles import MAMBO
+from uavswarm.core.vehicles import CRAZYFLIE, MAMBO
 
 
 def test_linear_model_is_eq_6_and_7() -> None:
@@ -187,32 +188,62 @@ def test_influence_follows_the_spacing_and_its_floor_yields_to_a_tight_formation
     assert RepulsionParams(spacing_fraction=None).influence(0.1, 0.22) == p.rho_0
 
 
-@pytest.mark.parametrize("vehicles", [1, 4, 16, 17, 40])
-@pytest.mark.parametrize("wind", [False, True])
-def test_advance_is_step_held_in_a_loop_bitwise(vehicles: int, wind: bool) -> None:
-    """QuadrotorModel.advance (plain floats up to SCALAR_FLEET vehicles, numpy above) gives
-    exactly what step_held gives step by step, through ground contact and yaw wrap."""
-    rng = np.random.default_rng(vehicles)
-    model = QuadrotorModel()
+def _tumbling_fleet(vehicles: int, seed: int) -> FleetState:
+    rng = np.random.default_rng(seed)
     a = FleetState.landed_at(rng.uniform(-2.0, 2.0, (vehicles, 2)))
     a.pos[:, 2] = rng.uniform(0.0, 0.01, vehicles)  # some touch the ground
     a.vel[:] = rng.normal(0.0, 0.5, (vehicles, 3))
     a.euler[:] = rng.normal(0.0, 0.2, (vehicles, 3))
     a.euler[0, 2] = 3.1  # the yaw error wraps
     a.rates[:] = rng.normal(0.0, 2.0, (vehicles, 3))
-    b = FleetState(a.pos.copy(), a.vel.copy(), a.euler.copy(), a.rates.copy())
-    gusts = [rng.normal(0.0, 0.5, (vehicles, 3)) for _ in range(50)]
-    for tick in range(10):
+    return a
+
+
+def _copy(a: FleetState) -> FleetState:
+    return FleetState(a.pos.copy(), a.vel.copy(), a.euler.copy(), a.rates.copy())
+
+
+@pytest.mark.parametrize("vehicles", [2, 5, 40])
+@pytest.mark.parametrize("wind", [False, True])
+def test_the_compiled_model_is_the_interpreted_one_bitwise(vehicles: int, wind: bool) -> None:
+    """advance_fleet compiled gives exactly what its Python source gives, through ground
+    contact, yaw wrap, the limits and wind, for a mixed fleet; and five steps at once
+    are five single steps."""
+    rng = np.random.default_rng(vehicles)
+    profiles = [CRAZYFLIE if i % 2 else MAMBO for i in range(vehicles)]
+    model = QuadrotorModel(profiles)
+    a = _tumbling_fleet(vehicles, vehicles)
+    b, c = _copy(a), _copy(a)
+    grounded = 0
+    for _ in range(10):
         u = np.column_stack(
-            [rng.normal(0.0, 0.4, (vehicles, 2)), np.full(vehicles, -3.0), rng.uniform(0.0, 1.4, vehicles)]
+            [rng.normal(0.0, 0.6, (vehicles, 2)), np.full(vehicles, -3.0), rng.uniform(0.0, 1.4, vehicles)]
         )
-        held = model.hold(u, 0.002)
-        winds = iter(gusts[5 * tick : 5 * tick + 5])
-        model.advance(a, held, 0.002, 5, winds.__next__ if wind else None)
+        u[0::2, 3] = 0.0  # these fall to the ground
+        winds = rng.normal(0.0, 0.5, (5, vehicles, 3)) if wind else NO_WIND
+        model.advance(a, u, 0.002, 5, winds if wind else None)
+        interpreted(advance_fleet)(b.pos, b.vel, b.euler, b.rates, u, model.params, 0.002, 5, winds)
         for k in range(5):
-            model.step_held(b, held, 0.002, gusts[5 * tick + k] if wind else None)
-    for x, y in ((a.pos, b.pos), (a.vel, b.vel), (a.euler, b.euler), (a.rates, b.rates)):
-        np.testing.assert_array_equal(x, y)
+            model.step(c, u, 0.002, winds[k] if wind else None)
+        grounded += int((a.pos[:, 2] == 0.0).sum())
+    assert grounded > 0 and a.pos[:, 2].max() > 0.0  # through ground contact, and flying
+    for name in ("pos", "vel", "euler", "rates"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        np.testing.assert_array_equal(getattr(a, name), getattr(c, name))
+
+
+def test_the_model_clips_the_command_to_the_vehicles_limits() -> None:
+    """Commanded tilt beyond max_tilt and thrust beyond max_thrust fly as the limits."""
+    model = QuadrotorModel()
+    over, limit = FleetState.landed_at(np.zeros((1, 2))), FleetState.landed_at(np.zeros((1, 2)))
+    for s in (over, limit):
+        s.pos[:, 2] = 5.0
+    for _ in range(200):
+        model.step(over, np.array([[1.5, -1.5, 0.0, 10.0]]), 0.002)
+        model.step(limit, np.array([[MAMBO.max_tilt, -MAMBO.max_tilt, 0.0, MAMBO.max_thrust]]), 0.002)
+    np.testing.assert_array_equal(over.pos, limit.pos)
+    with pytest.raises(ValueError, match="commands must be"):
+        model.step(over, np.zeros((2, 4)), 0.002)
 
 
 def test_influence_grows_in_transit_and_with_speed() -> None:

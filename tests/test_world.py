@@ -119,23 +119,3 @@ def test_periodic_clock_keeps_its_rate_and_counts_late_ticks() -> None:
     assert clock.late == 1
     clock.wait()
     assert t[0] == pytest.approx(round(t[0] / 0.01) * 0.01, abs=1e-9)
-
-
-def test_a_small_fleet_steps_in_plain_floats_bitwise_as_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
-    from uavswarm.world import sim
-
-    worlds = []
-    for scalar in (sim.SCALAR_STEP_FLEET, 0):
-        monkeypatch.setattr(sim, "SCALAR_STEP_FLEET", scalar)
-        w = World(WorldConfig(agents=5, layout=Layout.RANDOM, seed=2))
-        for k in range(400):
-            for vid in w.ids:
-                w.apply_control(
-                    vid, (0.02 * vid, -0.01 * vid, 0.0, (1.0 + 0.05 * (k % 7)) * MAMBO.hover_thrust)
-                )
-            w.step()
-        worlds.append(w)
-    a, b = worlds
-    assert a.fleet.pos[:, 2].min() > 0.1
-    for name in ("pos", "vel", "euler", "rates"):
-        np.testing.assert_array_equal(getattr(a.fleet, name), getattr(b.fleet, name))

@@ -20,10 +20,6 @@ from uavswarm.core.radio import RadioParams, link_matrix
 from uavswarm.core.types import Truth, VehicleMeasurement, VehicleStatus, VehicleTruth
 from uavswarm.core.vehicles import MAMBO
 
-SCALAR_STEP_FLEET = 8
-"""Up to this many vehicles one physics step runs in plain floats (measured here: 33 us
-instead of 71 us at N = 4, 68 instead of 80 at 8, slower from 12 on)."""
-
 
 class Layout(Enum):
     PAPER = "paper"
@@ -170,12 +166,7 @@ class World:
                 status is VehicleStatus.LANDED and stale
             ):
                 cmds[i] = self._failsafe_command(i)
-        if self.fleet.count <= SCALAR_STEP_FLEET:
-            # Bitwise the same step in plain floats (tests/test_control.py): for a few
-            # vehicles numpy's per-call cost is most of a step.
-            self._model.advance(self.fleet, self._model.hold(cmds, self.dt), self.dt, 1)
-        else:
-            self._model.step(self.fleet, cmds, self.dt)
+        self._model.advance(self.fleet, cmds, self.dt)
         self.t += self.dt
         on_ground = self.fleet.pos[:, 2] <= 0.0
         for i, status in enumerate(self.status):

@@ -102,15 +102,19 @@ class ControlLoop:
         t1 = clock()
         cost.add("control", t1 - t0)
         encode = put = 0.0
-        # The state first: in lockstep the reply lets the world advance, and the
-        # state, relayed by then, reaches the neighbours for the next tick.
+        payload = None
         if out.state is not None:
             payload = msg.encode_agent_state(out.state, sent=time.monotonic())
             t2 = clock()
             self._pubs.state.put(payload)
             t1, encode, put = clock(), encode + t2 - t1, put + clock() - t2
         if out.u is not None or t.tick is not None:
-            reply = msg.encode_control_input(ControlInput(id=self._node.id, u=out.u, tick=t.tick))
+            # In lockstep the reply carries the state too: the world relays it from there,
+            # so it has it when the reply lets time advance (two messages may be handled
+            # in either order), and the neighbours hear it with the next tick.
+            reply = msg.encode_control_input(
+                ControlInput(id=self._node.id, u=out.u, tick=t.tick), payload if t.tick is not None else None
+            )
             t2 = clock()
             self._pubs.control.put(reply)
             encode, put = encode + t2 - t1, put + clock() - t2

@@ -265,7 +265,8 @@ class AgentNode:
             s.liveliness().declare_subscriber(keys.alive_agent_any, self._on_peer_liveliness),
         ]
         pubs = Publishers(
-            # Express in lockstep: the state must leave before the reply that lets the world go on.
+            # Express in lockstep: observers see each tick's state as it is sent (the world
+            # takes it from the reply).
             state=s.declare_publisher(keys.agent_state(self.id), express=self._lockstep),
             diag=s.declare_publisher(keys.diagnostics("agent", self.id)),
             control=s.declare_publisher(keys.vehicle_control(self.id), express=True),

@@ -130,8 +130,10 @@ def encode_vehicle_measurement(m: VehicleMeasurement, radio: Sequence[tuple[int,
     )
 
 
-def encode_control_input(c: ControlInput) -> bytes:
-    return _encode(wire.Control(id=c.id, u=c.u, tick=c.tick))
+def encode_control_input(c: ControlInput, state: bytes | None = None) -> bytes:
+    """``state``: in a lockstep reply, the agent's state payload of the tick, which the
+    world relays (it then needs no other message to have it before time advances)."""
+    return _encode(wire.Control(id=c.id, u=c.u, tick=c.tick, state=state))
 
 
 def encode_truth(t: Truth) -> bytes:
@@ -251,7 +253,16 @@ def decode_measurement_and_radio(payload: bytes) -> tuple[VehicleMeasurement, li
 
 def decode_control_input(payload: bytes) -> ControlInput:
     """A ``u`` of nil is a lockstep reply: without a ``tick`` it is refused (ControlInput checks)."""
-    return _as(ControlInput, _decode_control(payload))
+    return decode_control_and_state(payload)[0]
+
+
+def decode_control_and_state(payload: bytes) -> tuple[ControlInput, bytes | None]:
+    """A control and the state payload a lockstep reply carries (not decoded: each
+    receiver of the radio decodes and checks it); None without one."""
+    w = _decode_control(payload)
+    if w.state is not None and w.tick is None:
+        raise MessageError("a control carries a state only as a lockstep reply (with a tick) - at `$.state`")
+    return _as(ControlInput, w), w.state
 
 
 def decode_truth(payload: bytes) -> Truth:

@@ -133,6 +133,8 @@ class Control(Struct, omit_defaults=True):
     id: Id
     u: tuple[Thrust, Thrust, Thrust, Thrust] | None
     tick: Count | None = None
+    state: Annotated[bytes, Meta(max_length=MAX_RELAYED_STATE)] | None = None
+    """Lockstep: the agent's state of the tick (the payload it put on agent/<id>/state)."""
 
 
 class Vehicle(Struct):

@@ -29,9 +29,9 @@ def liveliness(node: WorldNode, vid: int, kind: zenoh.SampleKind) -> None:
     node._on_agent_liveliness(cast(Any, FakeSample(KEYS.alive_agent(vid), FakePayload(b""), kind)))
 
 
-def reply(node: WorldNode, vid: int, tick: int = TICK) -> None:
-    """Agent ``vid``'s reply to ``tick``, as zenoh hands it to the world."""
-    payload = msg.encode_control_input(ControlInput(id=vid, u=None, tick=tick))
+def reply(node: WorldNode, vid: int, tick: int = TICK, state: bytes | None = None) -> None:
+    """Agent ``vid``'s reply to ``tick`` (carrying ``state``), as zenoh hands it to the world."""
+    payload = msg.encode_control_input(ControlInput(id=vid, u=None, tick=tick), state)
     node._on_control(cast(Any, FakeSample(KEYS.vehicle_control(vid), FakePayload(payload))))
 
 
@@ -125,3 +125,23 @@ def test_a_stop_request_ends_the_wait() -> None:
     node.lockstep.await_replies({1, 2, 3}, stop)
     assert time.monotonic() - start < 1.0
     t.join()
+
+
+def test_the_state_a_reply_carries_rides_with_the_next_tick_once() -> None:
+    """In lockstep the world relays the state each reply carries, which it has when the
+    reply lets time advance, and not the copy put on agent/<id>/state (for observers,
+    handled in either order with the reply); an agent asked again sends the same
+    reply, and its state still goes once."""
+    node, pubs = lockstep_node()
+    node._relaying = True
+    node._on_state(cast(Any, FakeSample(KEYS.agent_state(1), FakePayload(b"observers' copy"))))
+    reply(node, 1, state=b"state-1")
+    reply(node, 1, state=b"state-1")  # asked again: the same reply
+    reply(node, 2, state=b"state-2")
+    reply(node, 3, tick=TICK - 1, state=b"state-3, late")  # a reply to the tick before
+    reply(node, 3)
+    assert node.lockstep.await_replies({1, 2, 3}, threading.Event()) == set()
+    node.lockstep.open_tick(TICK + 1)
+    heard = {vid: dict(msg.decode_measurement_and_radio(p.payloads[-1])[1]) for vid, p in pubs.items()}
+    assert heard == {1: {2: b"state-2"}, 2: {1: b"state-1"}, 3: {1: b"state-1", 2: b"state-2"}}
+    assert node.medium.superseded == 0

@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from uavswarm.world.medium import Deliveries
@@ -50,10 +51,14 @@ class LockstepClock:
         self._resent = 0
         """Measurements sent again to agents slow to reply."""
 
-    def reply(self, vid: int, tick: int) -> None:
-        """Agent ``vid`` replied to ``tick`` (zenoh's thread; its control already applied)."""
+    def reply(self, vid: int, tick: int, first: Callable[[], None] | None = None) -> None:
+        """Agent ``vid`` replied to ``tick`` (zenoh's thread; its control already applied).
+        ``first`` runs if this is its first reply to the open tick, before the reply
+        counts (the world holds the state the reply carries for the radio)."""
         with self._lock:
             if tick == self._tick:
+                if first is not None and vid not in self._replied:
+                    first()
                 self._replied.add(vid)
                 if self._awaited & self._alive <= self._replied:
                     # The last awaited reply; the wait also wakes on liveliness changes.

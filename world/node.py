@@ -21,6 +21,7 @@ measurement (a ``control`` carrying its tick).
 
 from __future__ import annotations
 
+import functools
 import logging
 import random
 import threading
@@ -134,7 +135,7 @@ class WorldNode:
         key = str(sample.key_expr)
         try:
             vid = self.keys.id_in(key, "vehicle")
-            c = msg.decode_control_input(sample.payload.to_bytes())
+            c, state = msg.decode_control_and_state(sample.payload.to_bytes())
             msg.check_sender(c.id, vid)
             if not 1 <= vid <= self.world.config.agents:
                 raise msg.MessageError(f"no vehicle {vid} in this world")
@@ -145,8 +146,12 @@ class WorldNode:
             with self._lock:
                 self.world.apply_control(vid, c.u)
         if c.tick is not None:
-            # After the control is applied: the last reply lets the world step.
-            self.lockstep.reply(vid, c.tick)
+            # After the control is applied and the state it carries held for the radio:
+            # the last reply lets the world step.
+            relay = None
+            if state is not None and self._relaying and self.medium.heard(vid):
+                relay = functools.partial(self.medium.hold, {vid: state})
+            self.lockstep.reply(vid, c.tick, relay)
 
     @metered("receive")
     def _on_state(self, sample: zenoh.Sample) -> None:
@@ -161,8 +166,8 @@ class WorldNode:
         lockstep), where the states of a period ride with the next measurements.
         """
         self._rt.enter()
-        if not self._relaying:
-            return
+        if not self._relaying or self.options.clock is ClockMode.LOCKSTEP:
+            return  # in lockstep the world relays the state each reply carries
         state = self._accepted(sample)
         if state is None:
             return

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -58,6 +59,9 @@ def test_up_runs_paper_scenario_2(n: int, swarm_name: str, tmp_path: Path) -> No
             assert lams == pytest.approx([1.131, 1.005, 0.726], abs=5e-4)
         assert report["min_distance"] > RHO_C
         assert report["passed"] is True
+        # Every state rode with the tick after it was sent: none came late enough to be
+        # superseded by its sender's next one (each lockstep reply carries its state).
+        assert re.search(r"states relayed .*, 0 superseded", (out / "world.log").read_text())
         # The timeline ran on the world's time, and the verdict is in the log too.
         assert report["real_time_factor"] > 0.0
         assert "scenario paper-2: PASS" in proc.stderr and "x real time)" in proc.stderr

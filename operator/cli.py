@@ -113,6 +113,19 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
         default=3 * math.pi / 2,
         help="alpha_S of the sector phase [rad] (default: 3 pi/2)",
     )
+    p.add_argument(
+        "--start",
+        type=finite("--start"),
+        default=15.0,
+        help="when the first formation is commanded [s] (default: the paper's 15)",
+    )
+    p.add_argument(
+        "--hold",
+        type=finite("--hold"),
+        default=None,
+        help="time from one event to the next and from the last to the end [s], for a "
+        "shorter run (default: the paper's: 15 s, then 20 s)",
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument(
         "--clock",

@@ -63,13 +63,18 @@ def _scenario_params(args: argparse.Namespace) -> ScenarioParams:
     safe = tuple(args.safe_altitude)
     check_formation_args(args.radius, args.target, args.altitude, args.line_alpha, Shape.LINE, safe)
     check_formation_args(args.radius, args.target, args.altitude, args.sector_alpha, Shape.SECTOR, safe)
-    return ScenarioParams(
-        radius=args.radius,
-        altitude=args.altitude,
-        target=tuple(args.target),
-        line_alpha=args.line_alpha,
-        sector_alpha=args.sector_alpha,
-    )
+    try:
+        return ScenarioParams(
+            radius=args.radius,
+            altitude=args.altitude,
+            target=tuple(args.target),
+            line_alpha=args.line_alpha,
+            sector_alpha=args.sector_alpha,
+            start=args.start,
+            hold=args.hold,
+        )
+    except ValueError as exc:
+        raise ArgumentError(str(exc)) from None
 
 
 def _err(text: str) -> None:

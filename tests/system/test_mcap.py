@@ -64,7 +64,10 @@ def test_record_and_up_out_write_the_flight_as_ros2_mcap(swarm_name: str, tmp_pa
         try:
             wait_for(lambda: "recording swarm" in logs["live"].read_text(), 30.0, "the recorder subscribed")
             later.start()
-            proc = up_scenario("paper-1", N, swarm_name, out, "--clock", "lockstep")
+            # The paper's events, closer together: the recording is under test, not the law.
+            proc = up_scenario(
+                "paper-1", N, swarm_name, out, "--clock", "lockstep", "--start", "5", "--hold", "10"
+            )
             rec.send_signal(signal.SIGINT)
             assert rec.wait(timeout=60) == 0
             later.join(timeout=10)

@@ -271,8 +271,11 @@ def test_scenario_2_across_namespaces(zenoh_config: str, tmp_path: Path) -> None
     # On the lockstep clock: the hosts, the topology and the messages are under test here,
     # not real time (the partition below is).
     with hosts_up(names, services, tmp_path / "logs", "--clock", "lockstep") as (_lan, hosts):
+        # The paper's formations, each held 12 s (every one settles in under 8 s).
         r = hosts.run(
-            "operator", "scenario", "paper-2", "--agents", "4", "--json", "--out", str(out), timeout=240
+            *("operator", "scenario", "paper-2", "--agents", "4", "--start", "5", "--hold", "12"),
+            *("--json", "--out", str(out)),
+            timeout=240,
         )
         assert r.returncode == 0, f"{r.stderr[-3000:]}\n{hosts.tail()}"
         report = json.loads(r.stdout)

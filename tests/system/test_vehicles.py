@@ -21,7 +21,13 @@ pytestmark = pytest.mark.system
 def test_a_mixed_fleet_flies_scenario_2_within_5_cm_of_its_altitude(swarm_name: str, tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = up_scenario(
-        "paper-2", 4, swarm_name, out, "--clock", "lockstep", "--vehicle", "crazyflie", "--vehicle", "2=mambo"
+        # The paper's formations, each held 12 s: every one settles in under 8 s.
+        "paper-2",
+        4,
+        swarm_name,
+        out,
+        *("--clock", "lockstep", "--start", "5", "--hold", "12"),
+        *("--vehicle", "crazyflie", "--vehicle", "2=mambo"),
     )
     with logs_on_failure(proc, out):
         assert proc.returncode == 0, proc.stderr[-3000:]

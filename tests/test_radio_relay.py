@@ -1,8 +1,8 @@
 """The world's radio relay without a network, driven as zenoh drives it (each state
-through the state callback, the loop's flush of delayed deliveries and its per-period
-measurements): who hears whom, what is dropped, deliveries batched per receiver and
-split to fit one message, and in lockstep the states of a tick delivered with the next
-tick's measurements."""
+through the state callback, or in lockstep with the agent's reply; the loop's flush of
+delayed deliveries and its per-period measurements): who hears whom, what is dropped,
+deliveries batched per receiver and split to fit one message, and in lockstep the
+states of a tick delivered with the next tick's measurements."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from uavswarm.common import messages as msg
 from uavswarm.common import wire
 from uavswarm.common.keys import Keys
 from uavswarm.core.radio import RadioParams
-from uavswarm.core.types import AgentMode, AgentState, VehicleMeasurement
+from uavswarm.core.types import AgentMode, AgentState, ControlInput, VehicleMeasurement
 from uavswarm.world import lockstep
 from uavswarm.world.node import ClockMode, RadioDelivery, WorldNode, WorldNodeOptions
 from uavswarm.world.sim import World, WorldConfig
@@ -71,6 +71,12 @@ def measured(node: WorldNode, rx: int) -> list[tuple[VehicleMeasurement, list[tu
 def deliveries(session: FakeSession, rx: int) -> list[list[tuple[int, bytes]]]:
     pub = session.publishers.get(KEYS.radio_delivery(rx))
     return [msg.decode_radio_delivery(p) for p in pub.payloads] if pub is not None else []
+
+
+def reply(node: WorldNode, tx: int, tick: int, state: bytes | None = None) -> None:
+    """Agent ``tx``'s lockstep reply to ``tick``, carrying ``state``, as zenoh hands it to the world."""
+    payload = msg.encode_control_input(ControlInput(id=tx, u=None, tick=tick), state)
+    node._on_control(cast(Any, FakeSample(KEYS.vehicle_control(tx), FakePayload(payload))))
 
 
 def hear(node: WorldNode, samples: list[FakeSample]) -> None:
@@ -176,44 +182,47 @@ def test_of_the_states_due_together_only_each_senders_newest_is_delivered() -> N
 def test_lockstep_a_ticks_states_ride_with_the_next_ticks_measurements() -> None:
     # 1 and 2 are 1.5 m apart, 3 is 3.5 m from 2 (> rho_comm = 2 m).
     node, session = relay_node([(0.0, 0.0), (1.5, 0.0), (5.0, 0.0)], clock=ClockMode.LOCKSTEP)
-    older, newer, one, three = state_sample(2, size=40), state_sample(2), state_sample(1), state_sample(3)
-    for sample in (older, one, three, newer):
-        node._on_state(cast(Any, sample))
+    one, two, three = (state_sample(tx).payload.data for tx in (1, 2, 3))
+    assert node.lockstep.open_tick(7) == {1, 2, 3}
+    for tx, state in ((1, one), (2, two), (3, three)):
+        reply(node, tx, 7, state)
+    reply(node, 2, 7, two)  # asked again: the same reply, its state held once
     assert session.publishers == {}  # nothing relayed within the tick
     assert node.lockstep.open_tick(8) == {1, 2, 3}
-    ((m1, radio1),) = measured(node, 1)
-    ((m2, radio2),) = measured(node, 2)
-    ((m3, radio3),) = measured(node, 3)
+    (m1, radio1), (m2, radio2), (m3, radio3) = (measured(node, rx)[-1] for rx in (1, 2, 3))
     assert (m1.tick, m2.tick, m3.tick) == (8, 8, 8)
-    assert radio1 == [(2, newer.payload.data)]
-    assert radio2 == [(1, one.payload.data)]
+    assert radio1 == [(2, two)]
+    assert radio2 == [(1, one)]
     assert radio3 == []
-    assert node.medium.superseded == 1 and node._relayed == 2
+    assert node.medium.superseded == 0 and node._relayed == 2
     assert session.publishers == {}  # no separate radio delivery
     node.lockstep.open_tick(9)
-    assert [len(radio) for _, radio in measured(node, 1)] == [1, 0]  # each state once
+    assert [len(radio) for _, radio in measured(node, 1)] == [0, 1, 0]  # each state once
 
 
 def test_lockstep_a_resent_tick_carries_the_same_states(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(lockstep, "LOCKSTEP_RESEND", 0.05)
     node, _ = relay_node([(0.0, 0.0), (0.5, 0.0)], clock=ClockMode.LOCKSTEP)
     node.options = WorldNodeOptions(clock=ClockMode.LOCKSTEP, lockstep_timeout=0.2)
-    one = state_sample(1)
-    node._on_state(cast(Any, one))
+    one = state_sample(1).payload.data
+    node.lockstep.open_tick(2)
+    reply(node, 1, 2, one)
+    reply(node, 2, 2)
     node.lockstep.open_tick(3)
-    node.lockstep.reply(1, 3)
+    reply(node, 1, 3)
     assert node.lockstep.await_replies({1, 2}, threading.Event()) == {2}
-    sent = measured(node, 2)
+    sent = measured(node, 2)[1:]  # after tick 2's
     assert len(sent) >= 2
-    assert all(m.tick == 3 and radio == [(1, one.payload.data)] for m, radio in sent)
+    assert all(m.tick == 3 and radio == [(1, one)] for m, radio in sent)
 
 
 def test_lockstep_states_that_do_not_fit_the_measurement_go_before_it_as_deliveries() -> None:
     node, session = relay_node([(0.0, 0.0)] * 5, clock=ClockMode.LOCKSTEP)
-    for tx in range(2, 6):
-        node._on_state(cast(Any, state_sample(tx, size=wire.MAX_RELAYED_STATE)))
     node.lockstep.open_tick(0)
-    ((_, radio),) = measured(node, 1)
+    for tx in range(2, 6):
+        reply(node, tx, 0, state_sample(tx, size=wire.MAX_RELAYED_STATE).payload.data)
+    node.lockstep.open_tick(1)
+    _, radio = measured(node, 1)[-1]
     assert [tx for tx, _ in radio] == [2, 3, 4]  # 3 x 16 kB fill one message
     assert [tx for d in deliveries(session, 1) for tx, _ in d] == [5]
     assert all(len(p) <= wire.MAX_PAYLOAD for p in cast(FakePublisher, node._measured_pubs[1]).payloads)
@@ -221,14 +230,15 @@ def test_lockstep_states_that_do_not_fit_the_measurement_go_before_it_as_deliver
 
 def test_lockstep_latency_delivers_with_the_first_tick_due() -> None:
     node, session = relay_node([(0.0, 0.0), (0.5, 0.0)], RadioParams(latency=0.025), clock=ClockMode.LOCKSTEP)
-    node._on_state(cast(Any, state_sample(2)))
-    for tick in range(4):
+    for tick in range(5):
         node.lockstep.open_tick(tick)
+        if tick == 0:
+            reply(node, 2, 0, state_sample(2).payload.data)
         for _ in range(5):
             node.world.step()
     heard = [bool(radio) for _, radio in measured(node, 1)]
-    # Received before tick 0, routed when it opens (t = 0), due at 0.025 s: with tick 3 (t = 0.03 s).
-    assert heard == [False, False, False, True]
+    # Sent in tick 0, routed when tick 1 opens (t = 0.01 s), due at 0.035 s: with tick 4 (t = 0.04 s).
+    assert heard == [False, False, False, False, True]
     assert session.publishers == {}
 
 

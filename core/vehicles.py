@@ -103,10 +103,11 @@ def _check_sources(sources: object, origin: str) -> None:
             raise ProfileError(f"vehicle profile {origin}: sources.{key} must be a string, got {value!r}")
 
 
-def fleet_specs(specs: Sequence[str], agents: int) -> tuple[str, ...]:
+def fleet_specs(specs: Sequence[str], agents: int, flag: str = "--vehicle") -> tuple[str, ...]:
     """The profile (a name or a path) of each of ``agents`` vehicles (index id - 1) from
     ``--vehicle`` values: ``PROFILE`` sets every vehicle's (the last such wins; default
     ``mambo``) and ``ID=PROFILE`` one vehicle's, whatever their order: ``crazyflie 3=mambo``.
+    ``flag`` is the option the errors name.
     """
     default = "mambo"
     by_id: dict[int, str] = {}
@@ -117,9 +118,9 @@ def fleet_specs(specs: Sequence[str], agents: int) -> tuple[str, ...]:
             continue
         vid = int(item.group(1))
         if not 1 <= vid <= agents:
-            raise ProfileError(f"--vehicle {spec}: no vehicle {vid} in a fleet of {agents}")
+            raise ProfileError(f"{flag} {spec}: no vehicle {vid} in a fleet of {agents}")
         if vid in by_id:
-            raise ProfileError(f"--vehicle {spec}: vehicle {vid} was given a profile already")
+            raise ProfileError(f"{flag} {spec}: vehicle {vid} was given a profile already")
         by_id[vid] = item.group(2)
     return tuple(by_id.get(vid, default) for vid in range(1, agents + 1))
 

@@ -33,7 +33,9 @@ def _up_vehicles(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, 
 
     try:
         agents = tuple(absolute(s) for s in fleet_specs(args.vehicle, args.agents))
-        world = tuple(absolute(s) for s in fleet_specs(args.world_vehicle or args.vehicle, args.agents))
+        world_specs = args.world_vehicle or args.vehicle
+        flag = "--world-vehicle" if args.world_vehicle else "--vehicle"
+        world = tuple(absolute(s) for s in fleet_specs(world_specs, args.agents, flag))
         fleet_profiles(agents, args.agents)
         fleet_profiles(world, args.agents)
     except ProfileError as exc:

@@ -262,3 +262,11 @@ def test_the_scenario_report_shows_the_altitude_error_beside_the_spacing() -> No
     )
     assert report.phases[0].altitude_error == pytest.approx(0.07)
     assert "alt err" in report.render() and "0.070" in report.render()
+
+
+def test_up_names_the_flag_of_a_bad_vehicle_id(capsys: pytest.CaptureFixture[str]) -> None:
+    for flag in ("--vehicle", "--world-vehicle"):
+        with pytest.raises(SystemExit) as exit_:
+            operator_cli.main(["up", "--agents", "2", flag, "5=crazyflie"])
+        assert exit_.value.code == 2
+        assert f"{flag} 5=crazyflie: no vehicle 5 in a fleet of 2" in capsys.readouterr().err

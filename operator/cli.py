@@ -258,10 +258,14 @@ def _add_report_parser(sub: Subparsers) -> None:
     p.add_argument("run", metavar="RUN", help="a run directory (with flight.json.gz) or a flight.json.gz")
     p.add_argument("--out", default=None, help="directory for the figures (default: RUN/figures)")
     p.add_argument(
+        "--id",
         "--vehicle",
-        type=int,
+        dest="vehicle",
+        type=positive_id,
+        metavar="ID",
         default=None,
-        help="the vehicle of Fig. 10 (default: 4 as in the paper, else the first)",
+        help="the id of the vehicle of Fig. 10 (default: 4 as in the paper, else the first; "
+        "--vehicle is its older name, elsewhere a vehicle profile)",
     )
 
 

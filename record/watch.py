@@ -144,6 +144,12 @@ def report(args: argparse.Namespace) -> int:
     except FlightLogError as exc:
         print(f"operator report: {exc}", file=sys.stderr)
         return 2
+    if args.vehicle is not None and args.vehicle not in flight.ids:
+        print(
+            f"operator report: no vehicle {args.vehicle} in this run (ids {list(flight.ids)})",
+            file=sys.stderr,
+        )
+        return 2
     out = Path(args.out) if args.out else path.parent / "figures"
     figs = make_figures(flight, out, vehicle=args.vehicle)
     for p in figs.paths:

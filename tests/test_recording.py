@@ -74,3 +74,14 @@ def test_batched_series_equal_the_logged_ones(tmp_path: Path) -> None:
         assert len(points) >= 100, entity
         assert [t for t, _ in batched[entity]] == pytest.approx([t for t, _ in points]), entity
         assert [v for _, v in batched[entity]] == [v for _, v in points], entity
+
+
+def test_report_refuses_a_vehicle_the_run_did_not_fly(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from uavswarm.operator import cli as operator_cli
+
+    flight().save(tmp_path / "flight.json.gz")
+    assert operator_cli.main(["report", str(tmp_path), "--id", "9", "--out", str(tmp_path / "figs")]) == 2
+    assert "no vehicle 9 in this run (ids [1, 2, 3])" in capsys.readouterr().err
+    assert not (tmp_path / "figs").exists()

@@ -202,15 +202,18 @@ def test_cost_meter_means_per_tick_from_any_thread() -> None:
             time.sleep(seconds)
 
     threads = [threading.Thread(target=Node().on_sample, args=(0.002,)) for _ in range(4)]
+    start = time.perf_counter()
     for t in threads:
         t.start()
     for t in threads:
         t.join()
+    elapsed = time.perf_counter() - start
     meter.add("control", 0.003)
     meter.add("control", 0.001)
     parts = dict(meter.window(2))
     assert parts["control"] == pytest.approx(0.002)
-    assert 0.004 <= parts["receive"] < 0.02  # four sleeps of 2 ms over two ticks
+    # Four sleeps of at least 2 ms over two ticks, each no longer than all of them took.
+    assert 0.004 <= parts["receive"] <= 4 * elapsed / 2
     assert meter.window(2) == ()  # a new window
     meter.add("put", 1.0)
     assert meter.window(0) == ()

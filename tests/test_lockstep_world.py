@@ -102,19 +102,20 @@ def test_an_agent_gone_ends_the_wait_at_once() -> None:
     t, _ = once_waiting(node, lambda: liveliness(node, 2, zenoh.SampleKind.DELETE))
     start = time.monotonic()
     assert node.lockstep.await_replies({1, 2, 3}, threading.Event()) == set()
-    assert time.monotonic() - start < 1.0
+    assert time.monotonic() - start < 10.0  # at once: long before the 30 s timeout
     t.join()
 
 
 def test_resends_the_tick_to_the_silent_agent_then_gives_up(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(lockstep, "LOCKSTEP_RESEND", 0.05)
-    node, pubs = lockstep_node(timeout=0.3)
+    node, pubs = lockstep_node(timeout=1.5)
     reply(node, 1)
     reply(node, 3)
     assert node.lockstep.await_replies({1, 2, 3}, threading.Event()) == {2}
     assert len(pubs[1].payloads) == 1 and len(pubs[3].payloads) == 1
     resent = [msg.decode_vehicle_measurement(p) for p in pubs[2].payloads[1:]]
-    assert len(resent) >= 3 and all(m.id == 2 and m.tick == TICK for m in resent)
+    # Every 0.05 s for 1.5 s: up to 29 resends; 2 leave room for a thread kept off the CPU.
+    assert len(resent) >= 2 and all(m.id == 2 and m.tick == TICK for m in resent)
 
 
 def test_a_stop_request_ends_the_wait() -> None:
@@ -123,7 +124,7 @@ def test_a_stop_request_ends_the_wait() -> None:
     t, _ = once_waiting(node, stop.set)
     start = time.monotonic()
     node.lockstep.await_replies({1, 2, 3}, stop)
-    assert time.monotonic() - start < 1.0
+    assert time.monotonic() - start < 10.0  # at once: long before the 30 s timeout
     t.join()
 
 

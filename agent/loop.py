@@ -59,7 +59,9 @@ class _Tick:
 
 
 class ControlLoop:
-    def __init__(self, node: AgentNode, pubs: Publishers, *, lockstep: bool) -> None:
+    def __init__(
+        self, node: AgentNode, pubs: Publishers, *, lockstep: bool, carry_state: bool = False
+    ) -> None:
         self._node = node
         self._pubs = pubs
         self._lockstep = lockstep
@@ -85,6 +87,8 @@ class ControlLoop:
         """Lockstep: the last tick answered and the reply sent for it."""
         self._ended = False
         """Lockstep: stopping with no world to see the touch-down."""
+        self._carry_state = carry_state
+        """Whether each control carries the state: the world is the radio."""
 
     def run(self, stop: threading.Event) -> None:
         """Tick until the vehicle has landed after ``stop``, or there is nothing to land."""
@@ -109,11 +113,13 @@ class ControlLoop:
             self._pubs.state.put(payload)
             t1, encode, put = clock(), encode + t2 - t1, put + clock() - t2
         if out.u is not None or t.tick is not None:
-            # In lockstep the reply carries the state too: the world relays it from there,
-            # so it has it when the reply lets time advance (two messages may be handled
-            # in either order), and the neighbours hear it with the next tick.
+            # The control carries the state too, for the world's radio: delivering per
+            # period (and always in lockstep) it relays the states that came with the
+            # controls, one message per agent per period; in lockstep it so has each
+            # state when the reply lets time advance (two messages may be handled in
+            # either order), and the neighbours hear it with the next tick.
             reply = msg.encode_control_input(
-                ControlInput(id=self._node.id, u=out.u, tick=t.tick), payload if t.tick is not None else None
+                ControlInput(id=self._node.id, u=out.u, tick=t.tick), payload if self._carry_state else None
             )
             t2 = clock()
             self._pubs.control.put(reply)

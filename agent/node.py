@@ -281,7 +281,9 @@ class AgentNode:
             self.options.clock.value,
             self.controller.config.law.name,
         )
-        loop = ControlLoop(self, pubs, lockstep=self._lockstep)
+        loop = ControlLoop(
+            self, pubs, lockstep=self._lockstep, carry_state=self.options.radio is RadioMode.WORLD
+        )
         self._rt.enter()
         try:
             loop.run(stop)

@@ -131,8 +131,8 @@ def encode_vehicle_measurement(m: VehicleMeasurement, radio: Sequence[tuple[int,
 
 
 def encode_control_input(c: ControlInput, state: bytes | None = None) -> bytes:
-    """``state``: in a lockstep reply, the agent's state payload of the tick, which the
-    world relays (it then needs no other message to have it before time advances)."""
+    """``state``: the agent's state payload of the tick, which a world delivering per
+    period (and in lockstep) relays, so that it needs no other message from the agent."""
     return _encode(wire.Control(id=c.id, u=c.u, tick=c.tick, state=state))
 
 
@@ -257,11 +257,9 @@ def decode_control_input(payload: bytes) -> ControlInput:
 
 
 def decode_control_and_state(payload: bytes) -> tuple[ControlInput, bytes | None]:
-    """A control and the state payload a lockstep reply carries (not decoded: each
-    receiver of the radio decodes and checks it); None without one."""
+    """A control and the state payload it carries (not decoded: each receiver of the
+    radio decodes and checks it); None without one."""
     w = _decode_control(payload)
-    if w.state is not None and w.tick is None:
-        raise MessageError("a control carries a state only as a lockstep reply (with a tick) - at `$.state`")
     return _as(ControlInput, w), w.state
 
 

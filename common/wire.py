@@ -134,7 +134,7 @@ class Control(Struct, omit_defaults=True):
     u: tuple[Thrust, Thrust, Thrust, Thrust] | None
     tick: Count | None = None
     state: Annotated[bytes, Meta(max_length=MAX_RELAYED_STATE)] | None = None
-    """Lockstep: the agent's state of the tick (the payload it put on agent/<id>/state)."""
+    """The agent's state of the tick (the payload it put on agent/<id>/state), for the radio."""
 
 
 class Vehicle(Struct):

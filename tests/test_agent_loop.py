@@ -53,7 +53,7 @@ def lockstep_loop() -> tuple[AgentNode, CountingController, dict[str, FakePublis
     controller = CountingController(AgentConfig(id=ID))
     node = AgentNode(cast(Any, None), KEYS, controller, NodeOptions(clock=ClockMode.LOCKSTEP))
     pubs = {"state": FakePublisher(), "control": FakePublisher(), "diag": FakePublisher()}
-    loop = ControlLoop(node, Publishers(**cast(Any, pubs)), lockstep=True)
+    loop = ControlLoop(node, Publishers(**cast(Any, pubs)), lockstep=True, carry_state=True)
     return node, controller, pubs, loop
 
 

@@ -67,13 +67,15 @@ def test_control_reply_round_trips(control: ControlInput) -> None:
     assert msg.decode_control_input(msg.encode_control_input(control)) == control
 
 
-def test_a_lockstep_reply_carries_the_state_of_its_tick() -> None:
+def test_a_control_carries_the_state_of_its_tick() -> None:
     c = ControlInput(id=4, u=None, tick=3)
     assert msg.decode_control_and_state(msg.encode_control_input(c, b"state-4")) == (c, b"state-4")
     assert msg.decode_control_and_state(msg.encode_control_input(c)) == (c, None)
     assert msg.decode_control_input(msg.encode_control_input(c, b"state-4")) == c
-    with pytest.raises(msg.MessageError, match=r"only as a lockstep reply .* at `\$\.state`"):
-        msg.decode_control_and_state(msgpack.packb({"id": 1, "u": [0.0, 0.0, 0.0, 0.5], "state": b"x"}))
+    real_time = ControlInput(id=4, u=(0.0, 0.0, 0.0, 0.5))  # per-period delivery in real time
+    assert msg.decode_control_and_state(msg.encode_control_input(real_time, b"s")) == (real_time, b"s")
+    with pytest.raises(msg.MessageError, match=r"got `str` - at `\$\.state`"):
+        msg.decode_control_and_state(msgpack.packb({"id": 1, "u": [0.0, 0.0, 0.0, 0.5], "state": "x"}))
     too_large = msgpack.packb({"id": 1, "u": None, "tick": 1, "state": bytes(wire.MAX_RELAYED_STATE + 1)})
     with pytest.raises(msg.MessageError, match=r"at `\$\.state`"):
         msg.decode_control_and_state(too_large)

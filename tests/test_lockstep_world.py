@@ -130,12 +130,11 @@ def test_a_stop_request_ends_the_wait() -> None:
 
 def test_the_state_a_reply_carries_rides_with_the_next_tick_once() -> None:
     """In lockstep the world relays the state each reply carries, which it has when the
-    reply lets time advance, and not the copy put on agent/<id>/state (for observers,
-    handled in either order with the reply); an agent asked again sends the same
+    reply lets time advance (it does not subscribe to the copy on agent/<id>/state, for
+    observers, which could come after the reply); an agent asked again sends the same
     reply, and its state still goes once."""
     node, pubs = lockstep_node()
     node._relaying = True
-    node._on_state(cast(Any, FakeSample(KEYS.agent_state(1), FakePayload(b"observers' copy"))))
     reply(node, 1, state=b"state-1")
     reply(node, 1, state=b"state-1")  # asked again: the same reply
     reply(node, 2, state=b"state-2")

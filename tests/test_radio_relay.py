@@ -242,18 +242,28 @@ def test_lockstep_latency_delivers_with_the_first_tick_due() -> None:
     assert session.publishers == {}
 
 
+def control(node: WorldNode, tx: int, state: bytes) -> None:
+    """Agent ``tx``'s control in real time, carrying ``state``, as zenoh hands it to the world."""
+    payload = msg.encode_control_input(ControlInput(id=tx, u=(0.0, 0.0, 0.0, 0.6)), state)
+    node._on_control(cast(Any, FakeSample(KEYS.vehicle_control(tx), FakePayload(payload))))
+
+
 def test_real_time_per_period_delivery_rides_with_the_next_measurements() -> None:
     node, session = relay_node([(0.0, 0.0), (1.5, 0.0), (5.0, 0.0)], delivery=RadioDelivery.PERIOD)
-    one, two = state_sample(1), state_sample(2)
-    node._on_state(cast(Any, one))
-    node._on_state(cast(Any, two))
+    one, two, older = state_sample(1).payload.data, state_sample(2).payload.data, state_sample(2, size=40)
+    control(node, 2, older.payload.data)
+    control(node, 1, one)
+    control(node, 2, two)  # a newer one in the same period: only it is delivered
     assert session.publishers == {}
     node.publish_period(None, 0.0)
-    assert [(m.tick, radio) for m, radio in measured(node, 1)] == [(None, [(2, two.payload.data)])]
-    assert [radio for _, radio in measured(node, 2)] == [[(1, one.payload.data)]]
+    assert [(m.tick, radio) for m, radio in measured(node, 1)] == [(None, [(2, two)])]
+    assert [radio for _, radio in measured(node, 2)] == [[(1, one)]]
     assert [radio for _, radio in measured(node, 3)] == [[]]
+    assert node.medium.superseded == 1
     assert session.publishers == {}
-    # The default relays each state as it comes.
+    # Delivering as they come, the world relays the states on agent/<id>/state instead.
     node, session = relay_node([(0.0, 0.0), (1.5, 0.0)])
-    node._on_state(cast(Any, one))
-    assert deliveries(session, 2) == [[(1, one.payload.data)]]
+    control(node, 1, one)
+    assert deliveries(session, 2) == []
+    node._on_state(cast(Any, state_sample(1)))
+    assert deliveries(session, 2) == [[(1, one)]]

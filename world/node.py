@@ -145,13 +145,16 @@ class WorldNode:
         if c.u is not None:
             with self._lock:
                 self.world.apply_control(vid, c.u)
+        # Per period the radio relays the state each control carries (the agent puts it
+        # on agent/<id>/state too, for observers); as it comes, it relays that copy.
+        relay = None
+        if state is not None and self.options.per_period and self._relaying and self.medium.heard(vid):
+            relay = functools.partial(self.medium.hold, {vid: state})
         if c.tick is not None:
-            # After the control is applied and the state it carries held for the radio:
-            # the last reply lets the world step.
-            relay = None
-            if state is not None and self._relaying and self.medium.heard(vid):
-                relay = functools.partial(self.medium.hold, {vid: state})
+            # After the control is applied and its state held: the last reply lets the world step.
             self.lockstep.reply(vid, c.tick, relay)
+        elif relay is not None:
+            relay()
 
     @metered("receive")
     def _on_state(self, sample: zenoh.Sample) -> None:
@@ -166,16 +169,12 @@ class WorldNode:
         lockstep), where the states of a period ride with the next measurements.
         """
         self._rt.enter()
-        if not self._relaying or self.options.clock is ClockMode.LOCKSTEP:
-            return  # in lockstep the world relays the state each reply carries
+        if not self._relaying:
+            return
         state = self._accepted(sample)
         if state is None:
             return
-        latest = {state[0]: state[1]}
-        if self.options.per_period:  # always so in lockstep
-            self.medium.hold(latest)
-            return
-        self._deliver(self.medium.route(latest, time.monotonic()))
+        self._deliver(self.medium.route({state[0]: state[1]}, time.monotonic()))
 
     def _accepted(self, sample: zenoh.Sample) -> tuple[int, bytes] | None:
         """The sender and payload of a state to relay; None for a bad key, a sender no one
@@ -298,10 +297,12 @@ class WorldNode:
         k, s, w = self.keys, self.session, self.world
         subs = [
             s.declare_subscriber(k.vehicle_control_any, self._on_control),
-            s.declare_subscriber(k.agent_state_any, self._on_state),
             s.declare_subscriber(k.fault_command, self._on_fault),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_liveliness, history=True),
         ]
+        if not self.options.per_period:
+            # Relaying each state as it comes; per period the states come with the controls.
+            subs.append(s.declare_subscriber(k.agent_state_any, self._on_state))
         self._measured_pubs = {
             vid: s.declare_publisher(k.vehicle_measured(vid), express=True) for vid in w.ids
         }

@@ -3,11 +3,13 @@
 - physics at a fixed step (>= 500 Hz), caught up to the monotonic clock;
 - vehicle/<id>/measured to each agent at the measurement rate (motion capture);
 - vehicle/<id>/control from each agent, applied to its vehicle;
-- the radio: every agent/<tx>/state is relayed unchanged to radio/<rx> for each
-  other live agent rx whose vehicle is within rho_comm (2-D), and to no one else;
-  nothing from or to a failed vehicle; optional loss and latency.  A delivery
-  holds one state as it came, or, with latency, every state due together for
-  that receiver (the newest of each sender);
+- the radio: every agent's state is relayed unchanged to each other live agent rx
+  whose vehicle is within rho_comm (2-D), and to no one else; nothing from or to
+  a failed vehicle; optional loss and latency.  Per period (the default, and in
+  lockstep) the states come with the agents' controls and ride with each
+  receiver's next measurement; delivering as they come, the world subscribes to
+  agent/<tx>/state and puts each on radio/<rx>, one state as it came or, with
+  latency, every state due together for that receiver (the newest of each sender);
 - world/truth for observers (public contract, docs/protocol.md).
 
 Who hears whom, loss, latency and the per-period batching are the pure radio

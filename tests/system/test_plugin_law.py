@@ -26,7 +26,9 @@ def test_splay_law_flies_scenario_2(swarm_name: str, tmp_path: Path) -> None:
     # path (package.module:Name) goes through the same loader (agent/lawspec.py), tested
     # in tests/test_plugin_laws.py.
     out = tmp_path / "run"
-    proc = up_scenario("paper-2", N, swarm_name, out, "--clock", "lockstep", "--law", "splay")
+    # The paper's formations, each held 15 s (the splay circle settles in about 7 s).
+    flags = ("--clock", "lockstep", "--start", "5", "--hold", "15", "--law", "splay")
+    proc = up_scenario("paper-2", N, swarm_name, out, *flags)
     with logs_on_failure(proc, out):
         report = json.loads(proc.stdout)
         assert [p["shape"] for p in report["phases"]] == ["circle", "line", "sector"]

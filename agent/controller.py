@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 from uavswarm.agent.profile_watch import ProfileWatch
 from uavswarm.core.constants import VehicleParams
+from uavswarm.core.control_kernels import bounded_phase_step, integrates, ramped
 from uavswarm.core.formation import Formation, expected_spacing, joining_phase, map_phase, wrap
 from uavswarm.core.lawapi import FormationLaw, Heard, extrapolated, max_rate
 from uavswarm.core.laws import PhaseLaw
@@ -290,7 +291,10 @@ class AgentController:
             (0.0, 0.0, 0.0),
             dt,
             repulsion=rep,
-            integrate=m.airborne and math.dist(m.pos, ref) < self.config.integrate_within,
+            integrate=m.airborne
+            and integrates(
+                m.pos[0] - ref[0], m.pos[1] - ref[1], m.pos[2] - ref[2], self.config.integrate_within
+            ),
             max_error_xy=self.config.max_tracking_error,
             measured_at=m.t if m.airborne else None,
         )
@@ -348,8 +352,7 @@ class AgentController:
         fixed = law.fixed_phase(self.command.formation)
         rate = law.rate(self.config.id, self.phase, heard, fixed)
         limit = max_rate(law, self.command.formation)
-        self._phase_rate = max(-limit, min(limit, rate))
-        self.phase = wrap(self.phase + dt * self._phase_rate)
+        self.phase, self._phase_rate = bounded_phase_step(self.phase, rate, limit, dt)
 
     def _formation(self) -> Formation | None:
         return self.command.formation if self.command is not None else None
@@ -372,6 +375,5 @@ class AgentController:
             target_z = -0.2  # below ground, so that the vehicle settles with low thrust
         elif self.mode is AgentMode.LANDED:
             target_z = m.pos[2]
-        step = self.config.vertical_speed * dt
-        self._z_ref += max(-step, min(step, target_z - self._z_ref))
+        self._z_ref = ramped(self._z_ref, target_z, self.config.vertical_speed * dt)
         return x, y, self._z_ref

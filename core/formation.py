@@ -4,6 +4,11 @@ Pure code: angles in radians, lengths in metres, world frame.  A formation is a
 shape plus its parameters; each robot i owns a virtual phase phi_vi on a circle
 and maps it to its reference p_i^ref = p_T + d_i, eq. (10), with
 d_i = R_i [cos phi_i, sin phi_i], eq. (11).
+
+The formulas are scalar kernels (``wrap``, ``spacing``, ``reference_xy``,
+``natural_phase_xy``): plain functions of floats and ints, no objects, which the
+agent runs as Python and the simulator compiles (docs/extending.md); the functions
+of a ``Formation`` call them.
 """
 
 from __future__ import annotations
@@ -21,6 +26,17 @@ class Shape(Enum):
     CIRCLE = "circle"
     LINE = "line"
     SECTOR = "sector"
+
+    @property
+    def code(self) -> int:
+        """The shape as the scalar kernels take it: ``CIRCLE_CODE``, ``LINE_CODE`` or ``SECTOR_CODE``."""
+        return _SHAPE_CODES[self]
+
+
+CIRCLE_CODE, LINE_CODE, SECTOR_CODE = 0, 1, 2
+"""``Shape.code``: the kernels below are compiled for the simulator (sim/engine.py), where
+an Enum member cannot go, so they take the shape as one of these."""
+_SHAPE_CODES = {Shape.CIRCLE: CIRCLE_CODE, Shape.LINE: LINE_CODE, Shape.SECTOR: SECTOR_CODE}
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,7 +76,7 @@ class Formation:
 
 
 def wrap(angle: float) -> float:
-    """Wrap an angle to (-pi, pi]."""
+    """Wrap an angle [rad] to (-pi, pi].  A kernel."""
     a = math.fmod(angle + math.pi, TWO_PI)
     if a <= 0.0:
         a += TWO_PI
@@ -68,40 +84,51 @@ def wrap(angle: float) -> float:
 
 
 def expected_spacing(formation: Formation, n: int) -> float:
-    """lambda of eq. (2) for n robots evenly spaced in ``formation`` [m].
-
-    circle 2 R sin(pi/N); line 2 pi R/(N+1); sector 2 R sin(alpha_S/(2(N+1))).
-    """
+    """lambda of eq. (2) for n robots evenly spaced in ``formation`` [m]: ``spacing``."""
     if n < 2:
         raise ValueError(f"spacing needs at least two robots, got n={n}")
-    r = formation.radius
-    if formation.shape is Shape.CIRCLE:
-        return 2.0 * r * math.sin(math.pi / n)
-    if formation.shape is Shape.LINE:
-        return TWO_PI * r / (n + 1)
-    return 2.0 * r * math.sin(formation.alpha / (2.0 * (n + 1)))
+    return spacing(formation.shape.code, formation.radius, formation.alpha, n)
+
+
+def spacing(shape: int, radius: float, alpha: float, n: int) -> float:
+    """lambda of eq. (2) [m] for n >= 2 robots in a shape ``Shape.code`` of radius R [m]
+    and alpha_S [rad]: circle 2 R sin(pi/N); line 2 pi R/(N+1); sector
+    2 R sin(alpha_S/(2(N+1))).  A kernel."""
+    if shape == CIRCLE_CODE:
+        return 2.0 * radius * math.sin(math.pi / n)
+    if shape == LINE_CODE:
+        return TWO_PI * radius / (n + 1)
+    return 2.0 * radius * math.sin(alpha / (2.0 * (n + 1)))
 
 
 def map_phase(formation: Formation, phase: float, fixed_phase: float = math.pi) -> tuple[float, float]:
-    """Reference p_i^ref [m] of a robot whose virtual phase is ``phase``.
+    """Reference p_i^ref [m] of a robot whose virtual phase is ``phase``: ``reference_xy``."""
+    tx, ty = formation.target
+    return reference_xy(formation.shape.code, formation.radius, formation.alpha, tx, ty, phase, fixed_phase)
+
+
+def reference_xy(
+    shape: int, radius: float, alpha: float, tx: float, ty: float, phase: float, fixed_phase: float
+) -> tuple[float, float]:
+    """Reference p_i^ref [m] of the virtual phase ``phase`` [rad] in a shape ``Shape.code``
+    of radius R [m], alpha [rad] and target (tx, ty) [m].  A kernel.
 
     Circle, eq. (14): phi_i = phi_vi, R_i = R.
     Line, eq. (16): phi_i = alpha_F, R_i = R psi with psi the phase wrapped to
-    (-pi, pi] around the fixed node (the paper puts it at pi: psi = phi_vi).
+    (-pi, pi] around the fixed node ``fixed_phase`` (the paper puts it at pi: psi = phi_vi).
     Sector, eq. (17): phi_i = psi alpha_S / (2 pi), R_i = R.
     Then p_ref = p_T + R_i [cos phi_i, sin phi_i], eqs. (10)-(11).
     """
-    tx, ty = formation.target
-    if formation.shape is Shape.CIRCLE:
-        ang, rad = phase, formation.radius
+    if shape == CIRCLE_CODE:
+        ang, rad = phase, radius
     else:
         # psi = +-pi exactly at the fixed node; the robots on either side of it
         # take the two ends of the line or the sector.
         psi = wrap(phase - fixed_phase + math.pi)
-        if formation.shape is Shape.LINE:
-            ang, rad = formation.alpha, formation.radius * psi
+        if shape == LINE_CODE:
+            ang, rad = alpha, radius * psi
         else:
-            ang, rad = psi * formation.alpha / TWO_PI, formation.radius
+            ang, rad = psi * alpha / TWO_PI, radius
     return tx + rad * math.cos(ang), ty + rad * math.sin(ang)
 
 
@@ -117,7 +144,18 @@ def even_phases(n: int, fixed_phase: float | None, offset: float = 0.0) -> list[
 
 
 def natural_phase(formation: Formation, xy: tuple[float, float], fixed_phase: float = math.pi) -> float:
-    """The phase whose reference lies nearest the robot at ``xy``: the inverse of ``map_phase``.
+    """The phase whose reference lies nearest the robot at ``xy``: ``natural_phase_xy``."""
+    tx, ty = formation.target
+    return natural_phase_xy(
+        formation.shape.code, formation.radius, formation.alpha, tx, ty, xy[0], xy[1], fixed_phase
+    )
+
+
+def natural_phase_xy(
+    shape: int, radius: float, alpha: float, tx: float, ty: float, x: float, y: float, fixed_phase: float
+) -> float:
+    """The phase [rad] whose reference lies nearest a robot at (x, y) [m]: the inverse of
+    ``reference_xy`` (same arguments).  A kernel.
 
     Circle: the bearing from the target, the paper's initial phase (Section IV-B.1).
     Line: the position s = (p - p_T) . [cos alpha_F, sin alpha_F] along the line,
@@ -127,13 +165,12 @@ def natural_phase(formation: Formation, xy: tuple[float, float], fixed_phase: fl
     into the sector keeping the robots' angular order.
     Both are monotone, so two robots never get the same phase by being clipped.
     """
-    tx, ty = formation.target
-    dx, dy = xy[0] - tx, xy[1] - ty
-    if formation.shape is Shape.CIRCLE:
+    dx, dy = x - tx, y - ty
+    if shape == CIRCLE_CODE:
         return math.atan2(dy, dx)
-    if formation.shape is Shape.LINE:
-        along = dx * math.cos(formation.alpha) + dy * math.sin(formation.alpha)
-        psi = math.pi * math.tanh(along / (math.pi * formation.radius))
+    if shape == LINE_CODE:
+        along = dx * math.cos(alpha) + dy * math.sin(alpha)
+        psi = math.pi * math.tanh(along / (math.pi * radius))
     else:
         psi = math.atan2(dy, dx)
     return wrap(psi + fixed_phase - math.pi)

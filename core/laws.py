@@ -24,6 +24,9 @@ Pure functions of their arguments: no clock, no I/O.
   its sender applied and the age of the message (``PhaseLaw.predicted``); the
   other three read it as heard.
 
+The formulas are the scalar kernels of core/lawkernels.py, which the simulator
+compiles; the functions here give them the agent's arguments.
+
 ``FormationLaw`` is the interface the runtime calls (docs/extending.md); ``PhaseLaw``
 implements it for these four, and a law from outside implements it too
 (agent/lawspec.py loads one).
@@ -36,8 +39,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
-from uavswarm.core.formation import TWO_PI, Formation, Shape, natural_phase, wrap
+from uavswarm.core.formation import TWO_PI, Formation, Shape
 from uavswarm.core.lawapi import Heard, extrapolated, max_rate
+from uavswarm.core.lawkernels import (
+    START_TIE,
+    initial_phase_xy,
+    kuramoto_rate_of,
+    phase_rate,
+    ring_rate_of,
+    separated_start_of,
+)
 
 PAPER_FIXED_PHASE = math.pi
 """phi_vl = pi, the paper's fixed virtual node (Section IV-B.2)."""
@@ -96,9 +107,6 @@ DEFAULT_PREDICTS = {
     LawName.RING_UNROLLED: True,
 }
 
-START_TIE = 1e-3
-"""Start phases closer than this [rad] count as tied and are ordered by id (``start_phase``)."""
-
 MAX_HOPS = 16
 """The most node pairs a ring law may use (``PhaseLaw.hops``)."""
 
@@ -153,16 +161,26 @@ class PhaseLaw:
         return extrapolated(phase, rate, age) if self.predicts else phase
 
     def initial_phase(self, formation: Formation, xy: tuple[float, float]) -> float:
-        """The phase of a robot at ``xy`` when a formation starts while it hovers.
+        """The phase of a robot at ``xy`` when a formation starts while it hovers:
+        ``initial_phase_xy``.
 
         The paper's laws take the bearing from the target (Section IV-B); the
         default law takes ``natural_phase``, the phase whose reference is nearest the
         robot, which for the line keeps the robots' order along it.
         """
-        if self.name is LawName.RING_UNROLLED:
-            fixed = self.fixed_phase(formation)
-            return natural_phase(formation, xy, math.pi if fixed is None else fixed)
-        return math.atan2(xy[1] - formation.target[1], xy[0] - formation.target[0])
+        fixed = self.fixed_phase(formation)
+        tx, ty = formation.target
+        return initial_phase_xy(
+            self.name is LawName.RING_UNROLLED,
+            formation.shape.code,
+            formation.radius,
+            formation.alpha,
+            tx,
+            ty,
+            xy[0],
+            xy[1],
+            math.pi if fixed is None else fixed,
+        )
 
     def start_phase(
         self,
@@ -193,17 +211,33 @@ class PhaseLaw:
             return math.remainder(formation.alpha + math.pi / 2.0, TWO_PI)
         return PAPER_FIXED_PHASE
 
+    @property
+    def kuramoto(self) -> bool:
+        """Whether the law is eq. (13) / (15) (``paper``, ``paper-self``), else a ring law."""
+        return self.name in (LawName.PAPER, LawName.PAPER_SELF)
+
     def rate(self, own_id: int, own_phase: float, heard: Sequence[Heard], fixed_phase: float | None) -> float:
-        """d(phi_vi)/dt [rad/s] given the neighbours heard, each read as ``predicted``."""
-        neighbours = [(h.id, self.predicted(h.phase, h.rate, h.age)) for h in heard]
-        if self.name in (LawName.PAPER, LawName.PAPER_SELF):
-            return self.gain * kuramoto_rate(
-                own_phase,
-                [p for _, p in neighbours],
-                fixed_phase,
-                count_self=self.name is LawName.PAPER_SELF,
-            )
-        return self.gain * ring_rate(own_id, own_phase, neighbours, fixed_phase, self.hops)
+        """d(phi_vi)/dt [rad/s] given the neighbours heard, each read as ``predicted``: ``phase_rate``."""
+        ids = [h.id for h in heard]
+        if self.predicts:
+            phases = [extrapolated(h.phase, h.rate, h.age) for h in heard]
+        else:
+            phases = [h.phase for h in heard]
+        return phase_rate(
+            self.kuramoto,
+            self.name is LawName.PAPER_SELF,
+            self.gain,
+            self.hops,
+            own_id,
+            own_phase,
+            ids,
+            phases,
+            len(ids),
+            0.0 if fixed_phase is None else fixed_phase,
+            fixed_phase is not None,
+            [0.0] * self.hops,
+            [0.0] * self.hops,
+        )
 
 
 def kuramoto_rate(
@@ -213,24 +247,10 @@ def kuramoto_rate(
     *,
     count_self: bool,
 ) -> float:
-    """Eq. (13) (circle) or eq. (15) (with the fixed node), as printed.
-
-    With ``count_self`` the harmonic bound is floor((|N_i*| + 1) / 2).  A robot
-    with no neighbour keeps its phase: eq. (13) divides by |N_i|.
-    """
-    others = list(neighbour_phases)
-    if fixed_phase is not None:
-        others.append(fixed_phase)
-    count = len(others)
-    if count == 0:
-        return 0.0
-    harmonics = (count + 1) // 2 if count_self else count // 2
-    total = 0.0
-    for phase in others:
-        diff = own_phase - phase
-        for m in range(1, harmonics + 1):
-            total += math.sin(m * diff) / m
-    return total / count
+    """Eq. (13) (circle) or eq. (15) (with the fixed node), as printed: ``kuramoto_rate_of``."""
+    phases = list(neighbour_phases)
+    fixed = 0.0 if fixed_phase is None else fixed_phase
+    return kuramoto_rate_of(own_phase, phases, len(phases), fixed, fixed_phase is not None, count_self)
 
 
 def ring_rate(
@@ -240,80 +260,33 @@ def ring_rate(
     fixed_phase: float | None,
     hops: int = 1,
 ) -> float:
-    """Move toward the midpoint of the nearest node ahead and behind: (gap_a - gap_b)/2.
-
-    With ``hops`` h > 1 the m-th nearest node ahead and behind, for 2 <= m <= h,
-    add (a_m - b_m) / (2 m), where a_m and b_m are the phase distances forward and
-    backward to them: the nodes less than pi ahead count as ahead, the others as
-    behind, and a pair counts only while the robot hears m robots on both sides
-    before the fixed node: a line or a sector is a path between its two ends, and
-    the robots beyond the fixed node are at the other end of it.  Every term is
-    zero in the evenly spaced ring, so the equilibrium is the ring law's;
-    linearised, mode q of the gaps decays at sum_m (1 - cos(m q)) / m instead of
-    1 - cos q, about h (h + 1) / 2 times faster for the slow modes that limit
-    large N.  The further pairs together are bounded to
-    [-gap_behind / 2, gap_ahead / 2], so that they never drive a robot onto its
-    nearest node: a robot that misses a robot between it and the fixed node
-    would otherwise be pushed through the fixed node, where its reference jumps
-    to the other end of the line.
-
-    Ties of equal phase are ordered by id, the fixed node counting as the
-    largest id, so every robot orders the nodes alike.
-    """
-    nodes: list[tuple[float, float]] = [(float(i), p) for i, p in neighbours]
-    if fixed_phase is not None:
-        nodes.append((math.inf, fixed_phase))
-    if not nodes:
-        return 0.0
-    ahead = behind = TWO_PI
-    forwards: list[float] = []
-    for node_id, phase in nodes:
-        forward = (phase - own_phase) % TWO_PI
-        if forward == 0.0 and node_id < own_id:
-            forward = TWO_PI  # same phase, lower id: it sits just behind us
-        ahead = min(ahead, forward)
-        behind = min(behind, TWO_PI - forward)
-        forwards.append(forward)
-    rate = (ahead - behind) / 2.0
-    if hops > 1:
-        if fixed_phase is not None:
-            forwards.pop()  # the fixed node ends both sides: pairs stop at it
-        fix = (fixed_phase - own_phase) % TWO_PI if fixed_phase is not None else None
-        fronts = sorted(f for f in forwards if f < math.pi and (fix is None or f < fix))
-        backs = sorted(TWO_PI - f for f in forwards if f >= math.pi and (fix is None or f > fix))
-        further = 0.0
-        for m in range(2, min(hops, len(fronts), len(backs)) + 1):
-            further += (fronts[m - 1] - backs[m - 1]) / (2.0 * m)
-        rate += min(max(further, -behind / 2.0), ahead / 2.0)
-    return rate
+    """The ring law of the (id, phase) pairs heard: ``ring_rate_of``."""
+    ids = [float(i) for i, _ in neighbours]
+    phases = [p for _, p in neighbours]
+    fixed = 0.0 if fixed_phase is None else fixed_phase
+    return ring_rate_of(
+        own_id,
+        own_phase,
+        ids,
+        phases,
+        len(ids),
+        fixed,
+        fixed_phase is not None,
+        hops,
+        [0.0] * hops,
+        [0.0] * hops,
+    )
 
 
 def separated_start_phase(
     own_id: int, own_phase: float, peers: Sequence[tuple[int, float]], fixed_phase: float | None
 ) -> float:
-    """A start phase moved away from the heard start phases that nearly tie with it.
+    """A start phase moved away from the heard start phases that nearly tie with it:
+    ``separated_start_of``."""
+    ids = [float(i) for i, _ in peers]
+    phases = [p for _, p in peers]
+    fixed = 0.0 if fixed_phase is None else fixed_phase
+    return separated_start_of(own_id, own_phase, ids, phases, len(ids), fixed, fixed_phase is not None)
 
-    delta is a quarter of the even gap, pi / (2 n) for n virtual nodes (the robots
-    heard, this one and the fixed node).  Each peer phase within delta pushes this
-    one away by half the shortfall, (delta - |gap|) / 2, in the direction of the
-    gap, so that two robots alone end delta apart and keep their order; gaps under
-    START_TIE count as ties, and the robot with the higher id goes ahead (as
-    ``ring_rate`` orders equal phases).  Every robot evaluates this alike from the
-    same positions.  For line and sector the phase stays on its side of the fixed
-    node: it is never pushed past the end of the shape.
-    """
-    if not peers:
-        return own_phase
-    nodes = len(peers) + 1 + (0 if fixed_phase is None else 1)
-    delta = math.pi / (2 * nodes)
-    ref = math.pi if fixed_phase is None else fixed_phase
-    push = 0.0
-    for peer_id, phase in peers:
-        gap = wrap(own_phase - phase)
-        if abs(gap) < delta:
-            side = math.copysign(1.0, gap) if abs(gap) > START_TIE else (1.0 if own_id > peer_id else -1.0)
-            push += side * (delta - abs(gap)) / 2.0
-    psi = wrap(own_phase - ref + math.pi) + push
-    if fixed_phase is not None:
-        psi = min(math.pi - START_TIE, max(-math.pi + START_TIE, psi))
-    return wrap(psi + ref - math.pi)
+
+__all__ = ["START_TIE", "LawName", "PhaseLaw", "kuramoto_rate", "ring_rate", "separated_start_phase"]

@@ -5,7 +5,8 @@ python-control's ``lqr`` by tests/test_lqr.py) on the translational model
 linearised about hover, eq. (6): X = [x, y, z, vx, vy, vz] (world frame,
 m and m/s), U = [phi, theta, psi, T] (rad, rad, rad, N deviation from m g),
 augmented with the integral of the position error.  Pure code: the caller
-passes dt and the states, the controller returns U.
+passes dt and the states, the controller returns U.  The formulas are the scalar
+kernels of core/control_kernels.py, which the simulator compiles.
 """
 
 from __future__ import annotations
@@ -16,6 +17,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from uavswarm.core.constants import G, VehicleParams
+from uavswarm.core.control_kernels import (
+    bounded_error_xy,
+    integrated,
+    lagged_xy,
+    lqr_command,
+    observed_xy,
+)
 from uavswarm.core.lqr import Matrix, lqr
 from uavswarm.core.types import Vec3
 from uavswarm.core.vehicles import MAMBO
@@ -107,6 +115,11 @@ class LqrGains:
     """The 9x4 augmented B."""
 
     @functools.cached_property
+    def flat(self) -> tuple[float, ...]:
+        """[K_x K_I] row-major, rows of ``GAIN_ROW`` (``lqr_command``'s gains)."""
+        return tuple(v for ks, ki in zip(self.k_state, self.k_int, strict=True) for v in (*ks, *ki))
+
+    @functools.cached_property
     def arrays(self) -> tuple[Any, Any]:
         """(K_x, K_I) as numpy arrays, made once, for the array forms of core/batched.py."""
         import numpy as np
@@ -175,25 +188,23 @@ class DisturbanceObserver:
         self._last = (t, vel_x, vel_y)
         if last is None:
             return self.estimate
-        h = t - last[0]
-        keep = math.exp(-h / self.params.time_constant)
-        lim = self.params.limit
-        ex, ey = self.estimate
-        rx = (vel_x - last[1]) / h - self._applied[0]
-        ry = (vel_y - last[2]) / h - self._applied[1]
-        self.estimate = (
-            min(lim, max(-lim, rx + (ex - rx) * keep)),
-            min(lim, max(-lim, ry + (ey - ry) * keep)),
+        p = self.params
+        self.estimate = observed_xy(
+            *self.estimate,
+            *self._applied,
+            vel_x,
+            vel_y,
+            last[1],
+            last[2],
+            t - last[0],
+            p.time_constant,
+            p.limit,
         )
         return self.estimate
 
     def command(self, roll: float, pitch: float, dt: float) -> None:
         """Record the attitude just commanded [rad], held for dt [s]."""
-        if dt <= 0.0:
-            return
-        keep = math.exp(-dt / self.params.attitude_lag)
-        ax, ay = G * math.tan(pitch), -G * math.tan(roll)
-        self._applied = (ax + (self._applied[0] - ax) * keep, ay + (self._applied[1] - ay) * keep)
+        self._applied = lagged_xy(*self._applied, roll, pitch, dt, self.params.attitude_lag)
 
 
 @dataclass
@@ -212,11 +223,6 @@ class PositionController:
     observer: DisturbanceObserver | None = None
     """Gust rejection: its estimate is fed forward (None: eq. (9) alone, as in the paper)."""
     _integral: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    _gain_rows: list[tuple[tuple[float, ...], tuple[float, ...]]] = field(init=False)
-    """Rows of K_x and K_I, paired."""
-
-    def __post_init__(self) -> None:
-        self._gain_rows = list(zip(self.gains.k_state, self.gains.k_int, strict=True))
 
     def reset(self) -> None:
         self._integral = [0.0, 0.0, 0.0]
@@ -249,34 +255,14 @@ class PositionController:
         altitude, is added to the thrust as m F_z: it keeps a robot taking off or
         landing from flying into one above or below it.
         """
-        err = [
-            pos[0] - ref_pos[0],
-            pos[1] - ref_pos[1],
-            pos[2] - ref_pos[2],
-            vel[0] - ref_vel[0],
-            vel[1] - ref_vel[1],
-            vel[2] - ref_vel[2],
-        ]
-        err_xy = _bounded(err[0], err[1], max_error_xy)
-        self._integrate(err, dt, integrate)  # on the true error
+        ex, ey, ez = pos[0] - ref_pos[0], pos[1] - ref_pos[1], pos[2] - ref_pos[2]
         z = self._integral
-        err[0], err[1] = err_xy
-        e0, e1, e2, e3, e4, e5 = err
-        z0, z1, z2 = z
-        u = [
-            -(
-                ks[0] * e0
-                + ks[1] * e1
-                + ks[2] * e2
-                + ks[3] * e3
-                + ks[4] * e4
-                + ks[5] * e5
-                + ki[0] * z0
-                + ki[1] * z1
-                + ki[2] * z2
-            )
-            for ks, ki in self._gain_rows
-        ]
+        lim = self.integral_limit
+        # On the true error; the gains below see its x-y part bounded.
+        z[0] = integrated(z[0], ex, dt, integrate, lim, INTEGRAL_LEAK)
+        z[1] = integrated(z[1], ey, dt, integrate, lim, INTEGRAL_LEAK)
+        z[2] = integrated(z[2], ez, dt, integrate, lim, INTEGRAL_LEAK)
+        bx, by = bounded_error_xy(ex, ey, math.inf if max_error_xy is None else max_error_xy)
         fx, fy = repulsion[0], repulsion[1]
         obs = self.observer
         if obs is not None:
@@ -285,42 +271,29 @@ class PositionController:
             else:
                 dx, dy = obs.observe(measured_at, vel[0], vel[1])
                 fx, fy = fx - dx, fy - dy
-        u[0] += -fy / G
-        u[1] += fx / G
-        u[3] += self.vehicle.mass * repulsion[2]
-        tilt = self.vehicle.max_tilt
-        roll = min(tilt, max(-tilt, u[0]))
-        pitch = min(tilt, max(-tilt, u[1]))
+        v = self.vehicle
+        roll, pitch, thrust = lqr_command(
+            self.gains.flat,
+            bx,
+            by,
+            ez,
+            vel[0] - ref_vel[0],
+            vel[1] - ref_vel[1],
+            vel[2] - ref_vel[2],
+            z[0],
+            z[1],
+            z[2],
+            fx,
+            fy,
+            repulsion[2],
+            v.mass,
+            v.hover_thrust,
+            v.max_tilt,
+            v.max_thrust,
+        )
         if obs is not None and measured_at is not None:
             obs.command(roll, pitch, dt)
-        # Tilting loses vertical thrust: divide by cos to keep the altitude.
-        thrust = (self.vehicle.hover_thrust + u[3]) / max(0.5, math.cos(roll) * math.cos(pitch))
-        thrust = min(self.vehicle.max_thrust, max(0.0, thrust))
         return roll, pitch, 0.0, thrust
-
-    def _integrate(self, err: list[float], dt: float, integrate: bool) -> None:
-        """The integral state z of eq. (9) over dt [s] of the position error ``err[:3]`` [m]."""
-        if integrate:
-            lim = self.integral_limit
-            for i in range(3):
-                self._integral[i] = min(lim, max(-lim, self._integral[i] + err[i] * dt))
-        elif dt > 0.0:
-            # Away from the reference the integral bleeds off instead of freezing: a
-            # frozen, saturated integral would outpull the bounded error above it and
-            # fly the vehicle away from its reference.
-            keep = math.exp(-dt / INTEGRAL_LEAK)
-            self._integral = [v * keep for v in self._integral]
-
-
-def _bounded(ex: float, ey: float, max_error_xy: float | None) -> tuple[float, float]:
-    """The horizontal position error the gains see [m]: a reference far away is followed
-    at a bounded speed, seen at most ``max_error_xy`` away (None: as it is)."""
-    if max_error_xy is not None:
-        e = math.hypot(ex, ey)
-        if e > max_error_xy:
-            s = max_error_xy / e
-            return ex * s, ey * s
-    return ex, ey
 
 
 FAULT_DESCENT_SPEED = 0.3

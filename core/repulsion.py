@@ -1,7 +1,9 @@
 """Repulsive potential fields against collisions (Section V, eqs. (18)-(21)).
 
 Positions in metres and velocities in m/s, world frame.  The force is in the
-units of eq. (22): it is added to the commanded acceleration [m/s^2].
+units of eq. (22): it is added to the commanded acceleration [m/s^2].  The formulas
+are scalar kernels (``influence_distance``, ``pair_force_of``, ``bounded_force``) that
+the agent runs as Python and the simulator compiles.
 """
 
 from __future__ import annotations
@@ -73,13 +75,17 @@ class RepulsionParams:
         floor of rho_0_floor would hold the evenly spaced neighbours apart and keep
         the formation from forming, so it is lowered to spacing_fraction x lambda.
         """
-        if self.spacing_fraction is None or spacing is None:
-            return self.rho_0
-        floor = self.rho_0_floor
-        if formation_spacing is not None:
-            floor = min(floor, self.spacing_fraction * formation_spacing)
-        base = max(floor, self.spacing_fraction * spacing)
-        return min(self.rho_0, base + self.transit_gain * tracking_error + self.braking_time * speed)
+        return influence_distance(
+            self.rho_0,
+            0.0 if self.spacing_fraction is None else self.spacing_fraction,
+            self.rho_0_floor,
+            self.transit_gain,
+            self.braking_time,
+            math.inf if spacing is None else spacing,
+            math.inf if formation_spacing is None else formation_spacing,
+            tracking_error,
+            speed,
+        )
 
     def __post_init__(self) -> None:
         for name in ("k_rep", "k_rep_v", "k_rep_close", "max_accel", "transit_gain", "braking_time"):
@@ -108,28 +114,22 @@ def potential(rho: float, params: RepulsionParams) -> float:
 def pair_force(
     pos_i: Vec3, vel_i: Vec3, pos_j: Vec3, vel_j: Vec3, params: RepulsionParams, rho_0: float | None = None
 ) -> Vec3:
-    """F~_rep(rho_ij, v_i, v_j), eq. (20), built on F_rep of eq. (19).
+    """F~_rep(rho_ij, v_i, v_j), eq. (20), built on F_rep of eq. (19): ``pair_force_of``.
 
     ``rho_0`` overrides ``params.rho_0`` (see ``RepulsionParams.influence``).
     """
-    r0 = params.rho_0 if rho_0 is None else rho_0
-    dx, dy, dz = pos_i[0] - pos_j[0], pos_i[1] - pos_j[1], pos_i[2] - pos_j[2]
-    rho = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if rho > r0:
-        return 0.0, 0.0, 0.0
-    rho = max(rho, params.min_distance)
-    scale = params.k_rep * (1.0 / rho - 1.0 / r0) / rho**3
-    kv = params.k_rep_v
-    ux, uy, uz = vel_i[0] - vel_j[0], vel_i[1] - vel_j[1], vel_i[2] - vel_j[2]
-    if params.k_rep_close > 0.0:
-        closing = (ux * dx + uy * dy + uz * dz) / (rho * rho)
-        if closing < 0.0:
-            # Damp the radial closing component: -k (u . d / rho) d / rho, for u . d < 0.
-            scale -= params.k_rep_close * closing
-    return (
-        scale * dx - kv * ux,
-        scale * dy - kv * uy,
-        scale * dz - kv * uz,
+    return pair_force_of(
+        pos_i[0] - pos_j[0],
+        pos_i[1] - pos_j[1],
+        pos_i[2] - pos_j[2],
+        vel_i[0] - vel_j[0],
+        vel_i[1] - vel_j[1],
+        vel_i[2] - vel_j[2],
+        params.k_rep,
+        params.k_rep_v,
+        params.k_rep_close,
+        params.min_distance,
+        params.rho_0 if rho_0 is None else rho_0,
     )
 
 
@@ -140,15 +140,73 @@ def total_force(
     params: RepulsionParams,
     rho_0: float | None = None,
 ) -> Vec3:
-    """F_rep_i = sum over heard neighbours of eq. (20), eq. (21), bounded in norm."""
+    """F_rep_i = sum over heard neighbours of eq. (20), eq. (21), bounded in norm (``bounded_force``)."""
     fx = fy = fz = 0.0
     for pos_j, vel_j in others:
         px, py, pz = pair_force(pos_i, vel_i, pos_j, vel_j, params, rho_0)
         fx += px
         fy += py
         fz += pz
+    return bounded_force(fx, fy, fz, params.max_accel)
+
+
+# The kernels: plain functions of floats, which the simulator compiles (sim/kernels.py).
+
+
+def influence_distance(
+    rho_0: float,
+    spacing_fraction: float,
+    rho_0_floor: float,
+    transit_gain: float,
+    braking_time: float,
+    spacing: float,
+    formation_spacing: float,
+    tracking_error: float,
+    speed: float,
+) -> float:
+    """``RepulsionParams.influence`` [m] from its fields (``spacing_fraction`` 0: None) and
+    the spacing being formed [m] (inf: not in formation), lambda [m] (inf: none), the
+    tracking error [m] and the horizontal speed [m/s].  A kernel."""
+    if spacing_fraction <= 0.0 or spacing == math.inf:
+        return rho_0
+    floor = min(rho_0_floor, spacing_fraction * formation_spacing)
+    base = max(floor, spacing_fraction * spacing)
+    return min(rho_0, base + transit_gain * tracking_error + braking_time * speed)
+
+
+def pair_force_of(
+    dx: float,
+    dy: float,
+    dz: float,
+    ux: float,
+    uy: float,
+    uz: float,
+    k_rep: float,
+    k_rep_v: float,
+    k_rep_close: float,
+    min_distance: float,
+    rho_0: float,
+) -> Vec3:
+    """Eq. (20) on eq. (19) [m/s^2] for the offset d = p_i - p_j [m] and the relative velocity
+    u = v_i - v_j [m/s], the fields of ``RepulsionParams`` and the influence distance
+    ``rho_0`` [m].  A kernel."""
+    rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if rho > rho_0:
+        return 0.0, 0.0, 0.0
+    rho = max(rho, min_distance)
+    scale = k_rep * (1.0 / rho - 1.0 / rho_0) / (rho * rho * rho)
+    if k_rep_close > 0.0:
+        closing = (ux * dx + uy * dy + uz * dz) / (rho * rho)
+        if closing < 0.0:
+            # Damp the radial closing component: -k (u . d / rho) d / rho, for u . d < 0.
+            scale -= k_rep_close * closing
+    return scale * dx - k_rep_v * ux, scale * dy - k_rep_v * uy, scale * dz - k_rep_v * uz
+
+
+def bounded_force(fx: float, fy: float, fz: float, max_accel: float) -> Vec3:
+    """The force of eq. (21) [m/s^2] scaled down to norm ``max_accel`` if above it.  A kernel."""
     norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-    if norm > params.max_accel:
-        s = params.max_accel / norm
-        fx, fy, fz = fx * s, fy * s, fz * s
+    if norm > max_accel:
+        s = max_accel / norm
+        return fx * s, fy * s, fz * s
     return fx, fy, fz

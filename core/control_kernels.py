@@ -1,0 +1,167 @@
+"""The position loop's formulas as scalar kernels: eq. (9) with integral action and its
+bounds, the repulsion's entry into the commands, eq. (22), and the gust observer.
+
+Plain functions of floats, bools and a flat sequence of gains, in the subset numba
+compiles in nopython mode.  core/position_control.py's ``PositionController`` and
+``DisturbanceObserver`` call them for the agent (as Python), and the simulator compiles
+them (sim/kernels.py).  Positions in m, velocities in m/s, accelerations in m/s^2,
+angles in rad, thrust in N, times in s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from uavswarm.core.constants import G
+from uavswarm.core.formation import wrap
+
+GAIN_ROW = 9
+"""A row of the flat gains ``LqrGains.flat``: K_x's six entries, then K_I's three."""
+
+
+def lqr_command(
+    k: Sequence[float],
+    e0: float,
+    e1: float,
+    e2: float,
+    e3: float,
+    e4: float,
+    e5: float,
+    z0: float,
+    z1: float,
+    z2: float,
+    fx: float,
+    fy: float,
+    fz: float,
+    mass: float,
+    hover: float,
+    tilt: float,
+    max_thrust: float,
+) -> tuple[float, float, float]:
+    """U = U_eq - K_x e - K_I z of eq. (9) plus eq. (22), saturated: (roll, pitch, thrust).
+
+    ``k`` the gains, row-major in rows of ``GAIN_ROW`` (``LqrGains.flat``); e the state
+    error [pos - ref, vel - ref_vel] (its x-y part as bounded); z the integral [m s];
+    f the acceleration fed forward [m/s^2] (repulsion less the observed disturbance).
+    Its x-y part enters as [-f_y/g, f_x/g] on the attitude, eq. (22); its z part, which
+    eq. (22) drops because the paper's robots share one altitude, as m f_z on the thrust.
+    Tilting loses vertical thrust: it is divided by cos to keep the altitude.  A kernel.
+    """
+    u0 = -_gain_row(k, 0, e0, e1, e2, e3, e4, e5, z0, z1, z2)
+    u1 = -_gain_row(k, GAIN_ROW, e0, e1, e2, e3, e4, e5, z0, z1, z2)
+    u3 = -_gain_row(k, 3 * GAIN_ROW, e0, e1, e2, e3, e4, e5, z0, z1, z2)
+    u0 += -fy / G
+    u1 += fx / G
+    u3 += mass * fz
+    roll = min(tilt, max(-tilt, u0))
+    pitch = min(tilt, max(-tilt, u1))
+    thrust = (hover + u3) / max(0.5, math.cos(roll) * math.cos(pitch))
+    return roll, pitch, min(max_thrust, max(0.0, thrust))
+
+
+def _gain_row(
+    k: Sequence[float],
+    at: int,
+    e0: float,
+    e1: float,
+    e2: float,
+    e3: float,
+    e4: float,
+    e5: float,
+    z0: float,
+    z1: float,
+    z2: float,
+) -> float:
+    """One row of [K_x K_I] [e z], the row starting at ``k[at]``.  A kernel."""
+    return (
+        k[at] * e0
+        + k[at + 1] * e1
+        + k[at + 2] * e2
+        + k[at + 3] * e3
+        + k[at + 4] * e4
+        + k[at + 5] * e5
+        + k[at + 6] * z0
+        + k[at + 7] * z1
+        + k[at + 8] * z2
+    )
+
+
+def integrated(z: float, e: float, dt: float, integrate: bool, limit: float, leak: float) -> float:
+    """One integral state z of eq. (9) [m s] after dt [s] of the position error e [m]: within
+    +-``limit`` while it integrates; else it bleeds off with time constant ``leak`` [s]
+    instead of freezing (a frozen, saturated integral would outpull the bounded error and
+    fly the vehicle away from its reference).  A kernel."""
+    if integrate:
+        return min(limit, max(-limit, z + e * dt))
+    if dt > 0.0:
+        return z * math.exp(-dt / leak)
+    return z
+
+
+def integrates(ex: float, ey: float, ez: float, within: float) -> bool:
+    """Whether the integral action runs: the position error (ex, ey, ez) [m] is shorter
+    than ``within`` [m].  A kernel."""
+    return math.sqrt(ex * ex + ey * ey + ez * ez) < within
+
+
+def bounded_error_xy(ex: float, ey: float, max_error: float) -> tuple[float, float]:
+    """The horizontal position error the gains see [m]: a reference far away is followed at
+    a bounded speed, seen at most ``max_error`` away (inf: as it is).  A kernel."""
+    e = math.hypot(ex, ey)
+    if e > max_error:
+        s = max_error / e
+        return ex * s, ey * s
+    return ex, ey
+
+
+def observed_xy(
+    est_x: float,
+    est_y: float,
+    applied_x: float,
+    applied_y: float,
+    vel_x: float,
+    vel_y: float,
+    last_x: float,
+    last_y: float,
+    h: float,
+    time_constant: float,
+    limit: float,
+) -> tuple[float, float]:
+    """The observer's new estimate [m/s^2] from two measured velocities h [s] apart: the
+    measured acceleration less the attitude-lag model's ``applied``, through a first-order
+    low-pass of ``time_constant`` [s], each axis within +-``limit``.  A kernel."""
+    keep = math.exp(-h / time_constant)
+    rx = (vel_x - last_x) / h - applied_x
+    ry = (vel_y - last_y) / h - applied_y
+    return (
+        min(limit, max(-limit, rx + (est_x - rx) * keep)),
+        min(limit, max(-limit, ry + (est_y - ry) * keep)),
+    )
+
+
+def lagged_xy(
+    applied_x: float, applied_y: float, roll: float, pitch: float, dt: float, lag: float
+) -> tuple[float, float]:
+    """The attitude-lag model's horizontal acceleration [m/s^2] after the attitude (roll,
+    pitch) [rad] is held for dt [s]: eq. (7)'s x'' = g theta, y'' = -g phi (with tan, the
+    thrust being raised by 1 / cos) through a first order of time constant ``lag`` [s].
+    A kernel."""
+    if dt <= 0.0:
+        return applied_x, applied_y
+    keep = math.exp(-dt / lag)
+    ax, ay = G * math.tan(pitch), -G * math.tan(roll)
+    return ax + (applied_x - ax) * keep, ay + (applied_y - ay) * keep
+
+
+def ramped(value: float, target: float, step: float) -> float:
+    """``value`` moved toward ``target`` by at most ``step`` (the altitude reference [m] at a
+    bounded vertical speed).  A kernel."""
+    return value + max(-step, min(step, target - value))
+
+
+def bounded_phase_step(phase: float, rate: float, limit: float, dt: float) -> tuple[float, float]:
+    """The virtual phase [rad] after dt [s] at ``rate`` [rad/s] bounded to +-``limit`` (inf:
+    unbounded), wrapped to (-pi, pi], and the rate applied.  A kernel."""
+    applied = max(-limit, min(limit, rate))
+    return wrap(phase + dt * applied), applied

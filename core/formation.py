@@ -76,10 +76,14 @@ class Formation:
 
 
 def wrap(angle: float) -> float:
-    """Wrap an angle [rad] to (-pi, pi].  A kernel."""
-    a = math.fmod(angle + math.pi, TWO_PI)
+    """Wrap an angle [rad] to (-pi, pi].  A kernel.
+
+    Python's float modulo (exact, and the result in [0, 2 pi)), which numba compiles
+    to the same arithmetic; 0 stands for 2 pi, so that -pi becomes pi.
+    """
+    a = (angle + math.pi) % TWO_PI
     if a <= 0.0:
-        a += TWO_PI
+        a = TWO_PI
     return a - math.pi
 
 

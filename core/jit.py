@@ -1,35 +1,76 @@
 """Compilation of the core's scalar kernels with numba.
 
-The vehicle model and the simulator's loops are written once, in scalar Python over
-floats and arrays, in the subset numba compiles (no objects, no dataclasses).
-``compiled`` returns numba's ``njit`` of such a function, cached on disk: in the
-package's ``__pycache__`` when it is writable, else in the user's cache directory
-(numba's own fallback; ``NUMBA_CACHE_DIR`` overrides both), so a read-only install
-compiles once per user.  The plain function stays reachable as ``.py_func``, which
-is how the tests fly the same code interpreted.  ``UAVSWARM_NO_JIT=1`` leaves every
+The vehicle model, the control law and the simulator's loops are written once, in
+scalar Python over floats and arrays, in the subset numba compiles (no objects, no
+dataclasses).  ``compiled`` returns numba's ``njit`` of such a function, cached on
+disk.  The plain function stays reachable as ``.py_func`` (``interpreted``), which is
+how the tests fly the same code interpreted.  ``UAVSWARM_NO_JIT=1`` leaves every
 kernel interpreted: the same numbers, far slower (for a debugger or a profiler).
+
+The cache.  numba checks a cached function against its own source file only, so a
+compiled engine in sim/ would not notice a change to a kernel of core/ that it
+inlines.  So the cache lives in a directory named by a digest of every source file of
+core/ and sim/ (``kernel_digest``): a changed kernel is a new directory, compiled
+afresh.  It is under the user's cache directory ($XDG_CACHE_HOME, else ~/.cache), so
+a read-only install works; ``NUMBA_CACHE_DIR`` set by the user is used as it is.
+This module must be imported before numba is (the agent never imports it).
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any, TypeVar, cast
-
-import numba
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 ENABLED = os.environ.get("UAVSWARM_NO_JIT", "") not in ("1", "true", "yes")
 """Whether kernels are compiled in this process."""
 
+PACKAGE = Path(__file__).resolve().parent.parent
+"""The package's root folder (core/, sim/, ... beside each other)."""
 
-def compiled(fn: F) -> F:
-    """``fn`` compiled (nopython, cached), or ``fn`` itself when compilation is off."""
+KERNEL_FOLDERS = ("core", "sim")
+"""Where the compiled code and the kernels it inlines live."""
+
+
+def kernel_digest(files: Iterable[Path]) -> str:
+    """A short digest of the names and contents of ``files``."""
+    h = hashlib.sha256()
+    for path in sorted(files):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir(environ: dict[str, str] | os._Environ[str] = os.environ) -> str:
+    """Where numba caches the compiled kernels: ``NUMBA_CACHE_DIR`` if set, else the user's
+    cache directory / uavswarm / numba / the digest of the kernel sources."""
+    given = environ.get("NUMBA_CACHE_DIR")
+    if given:
+        return given
+    base = environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    sources = [p for folder in KERNEL_FOLDERS for p in (PACKAGE / folder).glob("*.py")]
+    return str(Path(base) / "uavswarm" / "numba" / kernel_digest(sources))
+
+
+if ENABLED:
+    os.environ["NUMBA_CACHE_DIR"] = cache_dir()
+    import numba
+
+    # numba reads the variable when it is first imported; set it too in case it was.
+    numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+
+
+def compiled(fn: F, *, parallel: bool = False) -> F:
+    """``fn`` compiled (nopython, cached; with ``parallel``, its ``numba.prange`` loops run
+    on every core), or ``fn`` itself when compilation is off."""
     if not ENABLED:
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
-    return cast(F, numba.njit(cache=True, nogil=True)(fn))
+    return cast(F, numba.njit(cache=True, nogil=True, parallel=parallel)(fn))
 
 
 def interpreted(fn: Callable[..., Any]) -> Callable[..., Any]:

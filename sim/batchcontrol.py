@@ -121,7 +121,7 @@ class BatchControl:
         exy2 = ex * ex + ey * ey
         e = np.sqrt(exy2)  # the horizontal tracking error [m]
         rep = self._repulsion(pos, vel, valid, seen_state, e)
-        e3 = err[..., 0:3]
+        e3 = err[..., 0:3].copy()  # the integral runs on the true error, as the agent's
         close = np.sqrt(exy2 + ez * ez) < cfg.integrate_within
         if cfg.max_tracking_error is not None:
             exy = err[..., 0:2]

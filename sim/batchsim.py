@@ -26,21 +26,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.agent.controller import AgentConfig
 from uavswarm.core.constants import RHO_COMM, VehicleParams
-from uavswarm.core.dynamics import FleetState, QuadrotorModel
 from uavswarm.core.formation import Formation
+from uavswarm.core.lawapi import FormationLaw
+from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.vehicles import MAMBO
-from uavswarm.sim.batchcontrol import BatchControl
-from uavswarm.sim.batchmeter import BatchMeter
-from uavswarm.sim.batchradio import BatchRadio
 from uavswarm.sim.batchresult import BatchResult
-from uavswarm.sim.gusts import Gusts
-from uavswarm.sim.neighbours import NeighbourTable
 from uavswarm.world.sim import Layout, initial_positions
 
 Array = NDArray[np.float64]
@@ -133,56 +130,33 @@ def start_positions(spec: BatchSpec) -> Array:
     return np.stack([initial_positions(spec.layout, spec.agents, spec.seed + r) for r in range(spec.runs)])
 
 
-def simulate_batch(spec: BatchSpec) -> BatchResult:
-    """Fly ``spec.runs`` flights of the timeline and measure each formation."""
-    m, n = spec.runs, spec.agents
-    rng = np.random.default_rng(spec.seed)
-    dist = spec.disturbance
-    tick = 1.0 / spec.control_rate
-    substeps = round(spec.physics_rate / spec.control_rate)
-    h = tick / substeps
-    ticks = math.ceil(spec.duration / tick - 1e-9)
+class Engine(StrEnum):
+    """How ``simulate_batch`` flies the agents' law."""
 
-    model = QuadrotorModel(spec.vehicle)
-    fleet = FleetState.landed_at(start_positions(spec).reshape(m * n, 2))
-    fleet.pos[:, 2] = spec.timeline[0][1].altitude
-    pos = fleet.pos.reshape(m, n, 3)  # views: the model updates them in place
-    vel = fleet.vel.reshape(m, n, 3)
-    gusts = Gusts(dist, m * n, h, rng) if dist.gust_accel > 0.0 and dist.gust_rate > 0.0 else None
-    control = BatchControl(spec.controller, spec.vehicle, pos, tick=tick, rho_comm=spec.rho_comm)
-    radio = BatchRadio(
-        m,
-        n,
-        delay_ticks=round(dist.latency / tick),
-        rho_comm=spec.rho_comm,
-        loss=dist.loss,
-        timeout=spec.neighbour_timeout,
-    )
-    table = NeighbourTable(m, n, spec.rho_comm, spec.neighbour_timeout)
-    table.build(pos[..., 0:2], radio.heard_t, 0.0)
-    command_ticks = [round(t / tick) for t, _ in spec.timeline]
-    meter = BatchMeter(spec, table, pos, [*command_ticks[1:], ticks], tick)
+    COMPILED = "compiled"
+    """The agent's kernels compiled into one loop (sim/engine.py): the built-in laws."""
+    NUMPY = "numpy"
+    """The array forms over all robots and runs (sim/numpyengine.py): a law from outside
+    (its rate called per robot, the interpreted path), or the built-in laws as a baseline."""
 
-    xy2, _, _ = meter.distances()
-    current = -1
-    for k in range(ticks):
-        now = k * tick
-        while current + 1 < len(command_ticks) and command_ticks[current + 1] <= k:
-            current += 1
-            # (All pairs for the first one's start phases: the table's distances are over its slots.)
-            control.command(spec.timeline[current][1], pos, xy2 if table.dense else None)
-        dt = tick if k > 0 else 0.0
-        u = control.step(now, dt, pos, vel, *radio.heard_now(now, table))
-        # Publish this tick's state; deliver the one sent delay_ticks ago over today's links.
-        radio.publish(k, now, control.phase, pos, vel, control.ref_xy, control.rates)
-        radio.deliver(k, now, xy2, table, rng)
-        model.advance(
-            fleet, u.reshape(m * n, 4), h, substeps, None if gusts is None else gusts.over(substeps)
-        )
-        # Measure on the true positions after the physics step (over a table that still
-        # holds every pair within rho_comm).
-        if table.stale(pos[..., 0:2]):
-            table.build(pos[..., 0:2], radio.heard_t, now)
-        assert control.formation is not None
-        xy2 = meter.after_step(k, current, control.formation, control.ref_xy, control.phase)
-    return meter.result()
+
+def engine_for(law: FormationLaw) -> Engine:
+    """The engine ``simulate_batch`` flies ``law`` on by default."""
+    return Engine.COMPILED if isinstance(law, PhaseLaw) else Engine.NUMPY
+
+
+def simulate_batch(
+    spec: BatchSpec, *, engine: Engine | None = None, parallel: bool | None = None
+) -> BatchResult:
+    """Fly ``spec.runs`` flights of the timeline and measure each formation, on ``engine``
+    (None: ``engine_for`` the law); ``parallel`` as ``simulate_compiled`` takes it."""
+    chosen = engine_for(spec.controller.law) if engine is None else engine
+    if chosen is Engine.COMPILED:
+        if not isinstance(spec.controller.law, PhaseLaw):
+            raise ValueError(f"law {spec.controller.law.name}: only the built-in laws run compiled")
+        from uavswarm.sim.engine import simulate_compiled
+
+        return simulate_compiled(spec, parallel=parallel)
+    from uavswarm.sim.numpyengine import simulate_numpy
+
+    return simulate_numpy(spec)

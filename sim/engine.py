@@ -1,0 +1,252 @@
+"""The compiled engine of the in-process simulator: sim/batchsim.py's flights, the control
+law being the agent's kernels (core/) compiled with the radio, the vehicles and the
+meter into one loop over runs, robots and each robot's neighbour slots
+(sim/engineloop.py).  For the built-in laws (``PhaseLaw``); a law from outside flies
+on the numpy engine's interpreted path (sim/numpyengine.py).
+
+This module sets the flight up (the arrays, the parameters as the kernels take them)
+and gathers what the loop measured into a ``BatchResult``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from uavswarm.core.constants import RHO_C
+from uavswarm.core.dynamics import QuadrotorModel
+from uavswarm.core.formation import Formation, Shape, expected_spacing
+from uavswarm.core.lawapi import max_rate
+from uavswarm.core.laws import MAX_HOPS, LawName, PhaseLaw
+from uavswarm.core.position_control import INTEGRAL_LEAK, INTEGRAL_LIMIT, design_lqr
+from uavswarm.sim.batchresult import BatchResult, PhaseResult
+from uavswarm.sim.enginecontrol import CTL, STATE, Z_REF
+from uavswarm.sim.engineloop import fly, fly_parallel, setup_tables, start_phases
+from uavswarm.sim.engineradio import G_LEN, GUST
+from uavswarm.sim.neighbours import SKIN, SPARSE_FROM
+
+if TYPE_CHECKING:
+    from uavswarm.sim.batchsim import BatchSpec
+
+PARALLEL_FROM = 8
+"""Batches of this many runs or more spread them over the cores (``fly_parallel``)."""
+
+
+def law_tuple(law: PhaseLaw) -> tuple[bool, bool, float, int, bool]:
+    """The law as ``phase_rate`` takes it: kuramoto, count_self, gain, hops, predicts."""
+    return law.kuramoto, law.name is LawName.PAPER_SELF, float(law.gain), int(law.hops), bool(law.predicts)
+
+
+def formation_tuple(
+    law: PhaseLaw, f: Formation
+) -> tuple[int, float, float, float, float, float, float, bool, float]:
+    """The formation as the kernels take it: shape, R, alpha, target, altitude, the fixed
+    node (pi when there is none, as map_phase reads it), whether there is one, the rate bound."""
+    fixed = law.fixed_phase(f)
+    return (
+        f.shape.code,
+        f.radius,
+        f.alpha,
+        float(f.target[0]),
+        float(f.target[1]),
+        f.altitude,
+        math.pi if fixed is None else fixed,
+        fixed is not None,
+        max_rate(law, f),
+    )
+
+
+def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> BatchResult:
+    """Fly ``spec`` (its law a ``PhaseLaw``) on the compiled engine; ``parallel`` None: spread
+    the runs over the cores from ``PARALLEL_FROM`` runs."""
+    from uavswarm.sim.batchsim import start_positions
+
+    law = spec.controller.law
+    assert isinstance(law, PhaseLaw)
+    cfg, m, n = spec.controller, spec.runs, spec.agents
+    dist = spec.disturbance
+    rng = np.random.default_rng(spec.seed)
+    tick = 1.0 / spec.control_rate
+    substeps = round(spec.physics_rate / spec.control_rate)
+    ticks = math.ceil(spec.duration / tick - 1e-9)
+    delay = round(dist.latency / tick)
+
+    pos = np.zeros((m * n, 3))
+    pos[:, :2] = start_positions(spec).reshape(m * n, 2)
+    pos[:, 2] = spec.timeline[0][1].altitude
+    vel, euler, rates = np.zeros((m * n, 3)), np.zeros((m * n, 3)), np.zeros((m * n, 3))
+    fleet = (pos, vel, euler, rates, QuadrotorModel(spec.vehicle).params)
+    ctl = np.zeros((m, n, CTL))
+    ctl[..., Z_REF] = pos[:, 2].reshape(m, n)
+    heard, heard_t = np.zeros((m, n, n, STATE)), np.full((m, n, n), -np.inf)
+    radio = (
+        heard,
+        heard_t,
+        np.zeros((delay + 1, m, n, STATE)),
+        delay,
+        spec.rho_comm**2,
+        dist.loss,
+        spec.neighbour_timeout,
+    )
+    sparse = n >= SPARSE_FROM
+    reach2, moved2 = (spec.rho_comm + SKIN) ** 2, (0.499 * SKIN) ** 2
+    cols, counts, built_xy = (
+        np.zeros((m, n, n), dtype=np.int64),
+        np.zeros((m, n), dtype=np.int64),
+        np.zeros((m, n, 2)),
+    )
+    setup_tables(pos, sparse, heard_t, cols, counts, built_xy, reach2, spec.neighbour_timeout)
+    scratch = (
+        np.zeros((m, n)),
+        np.zeros((m, n)),
+        np.zeros((m, n), dtype=np.int64),
+        np.zeros((m, MAX_HOPS)),
+        np.zeros((m, MAX_HOPS)),
+    )
+    gusty = dist.gust_accel > 0.0 and dist.gust_rate > 0.0
+    gust = np.zeros((m * n, GUST))
+    gust[:, G_LEN] = 1.0
+    wind = (
+        rng,
+        gusty,
+        gust,
+        np.zeros((substeps if gusty else 0, m * n, 3)),
+        np.zeros(m * n * n if dist.loss > 0.0 else 0),
+        dist.gust_rate,
+        dist.gust_accel,
+        float(dist.gust_duration[0]),
+        float(dist.gust_duration[1]),
+    )
+    obs, rp, v = cfg.observer, cfg.repulsion, spec.vehicle
+    ctl_p = (
+        cfg.vertical_speed,
+        cfg.integrate_within,
+        math.inf if cfg.max_tracking_error is None else cfg.max_tracking_error,
+        INTEGRAL_LIMIT,
+        INTEGRAL_LEAK,
+        obs is not None,
+        1.0 if obs is None else obs.time_constant,
+        1.0 if obs is None else obs.limit,
+        1.0 if obs is None else obs.attitude_lag,
+        v.mass,
+        v.hover_thrust,
+        v.max_tilt,
+        v.max_thrust,
+    )
+    rep = (
+        rp.k_rep,
+        rp.k_rep_v,
+        rp.k_rep_close,
+        rp.min_distance,
+        rp.rho_0,
+        0.0 if rp.spacing_fraction is None else rp.spacing_fraction,
+        rp.rho_0_floor,
+        rp.transit_gain,
+        rp.braking_time,
+        rp.max_accel,
+    )
+    gains = np.array(design_lqr(cfg.lqr, v).flat)
+    u = np.zeros((m * n, 4))
+    loop = fly_parallel if (m >= PARALLEL_FROM if parallel is None else parallel) else fly
+
+    command_ticks = [round(t / tick) for t, _ in spec.timeline]
+    if command_ticks[0] != 0:
+        raise ValueError("the timeline's first formation must start at 0 s")
+    ends = [*command_ticks[1:], ticks]
+    sample_every = max(1, round(spec.control_rate / spec.sample_rate))
+    window_ticks = max(1, round(spec.settle_window / tick))
+    run_min = np.full(m, np.inf)
+    violated = np.zeros((m, n, n), dtype=bool)
+    pos_sum = np.zeros((m, n, 3))
+    count = 0
+    rec: dict[str, list[Any]] = {"t": [], "pos": [], "ref": [], "phase": []}
+    result = BatchResult(spec=spec, sim_seconds=ends[-1] * tick)
+    for c, (_, f) in enumerate(spec.timeline):
+        k0, k1 = command_ticks[c], ends[c]
+        form = formation_tuple(law, f)
+        if c == 0:
+            start_phases(
+                pos, ctl, spec.rho_comm**2, law.name is LawName.RING_UNROLLED, *form[:5], form[6], form[7]
+            )
+        sampled = [k for k in range(k0, k1) if k % sample_every == 0 or k + 1 == k1]
+        samples = np.full(max(0, k1 - k0), -1, dtype=np.int64)
+        samples[np.array(sampled, dtype=np.int64) - k0] = np.arange(len(sampled))
+        s = len(sampled)
+        pairs = n if f.shape is Shape.CIRCLE and n > 2 else max(1, n - 1)
+        phase_min, errors = np.full(m, np.inf), np.zeros((m, s))
+        final, mean = np.zeros((m, pairs)), np.zeros((m, pairs))
+        shape = (s, m, n) if spec.record else (0, m, n)
+        rec_pos, rec_ref, rec_phase = np.zeros((*shape, 3)), np.zeros((*shape, 2)), np.zeros(shape)
+        meter = (
+            expected_spacing(f, n),
+            RHO_C,
+            spec.rho_comm,
+            run_min,
+            phase_min,
+            violated,
+            pos_sum,
+            errors,
+            final,
+            mean,
+            spec.record,
+            rec_pos,
+            rec_ref,
+            rec_phase,
+            form[0],
+            form[2],
+            form[3],
+            form[4],
+        )
+        w = (
+            tick,
+            substeps,
+            tick / substeps,
+            sparse,
+            moved2,
+            reach2,
+            fleet,
+            ctl,
+            u,
+            radio,
+            (cols, counts, built_xy),
+            scratch,
+            wind,
+            law_tuple(law),
+            form,
+            ctl_p,
+            rep,
+            gains,
+            meter,
+        )
+        if k1 > k0:
+            count = loop(k0, k1, k1, window_ticks, count, samples, w)
+        times = np.array([k * tick + tick for k in sampled])
+        if spec.record:
+            rec["t"].extend(times.tolist())
+            rec["pos"].append(rec_pos)
+            rec["ref"].append(rec_ref)
+            rec["phase"].append(rec_phase)
+        result.phases.append(
+            PhaseResult(
+                formation=f,
+                start=spec.timeline[c][0],
+                end=k1 * tick,
+                lam=expected_spacing(f, n),
+                adjacent=final,
+                errors=errors,
+                times=times,
+                min_distance=phase_min,
+                adjacent_mean=mean,
+            )
+        )
+    result.min_distance = run_min
+    result.rho_c_violations = violated.sum(axis=(1, 2))
+    result.final_positions = pos.reshape(m, n, 3).copy()
+    if spec.record:
+        result.times = np.array(rec["t"])
+        result.positions = np.concatenate(rec["pos"])
+        result.references = np.concatenate(rec["ref"])
+        result.phases_trace = np.concatenate(rec["phase"])
+    return result

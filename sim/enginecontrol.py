@@ -1,0 +1,216 @@
+"""The agents' control tick inside the compiled engine (sim/engine.py): for every robot of
+one run, the phases heard, the law's rate, the reference, the repulsion, the LQR with
+integral action and the gust observer, each the core's kernel that the agent runs
+(AgentController.step, PositionController.update).  What it leaves out of the agent:
+take-off, landing and the failure modes.  Plain functions over arrays, compiled into
+the engine's loops (``jitable``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavswarm.core.control_kernels import (
+    bounded_error_xy,
+    bounded_phase_step,
+    integrated,
+    integrates,
+    lagged_xy,
+    lqr_command,
+    observed_xy,
+    ramped,
+)
+from uavswarm.core.formation import reference_xy, spacing
+from uavswarm.core.lawapi import extrapolated
+from uavswarm.core.lawkernels import phase_rate
+from uavswarm.core.repulsion import bounded_force, influence_distance, pair_force_of
+from uavswarm.sim.kernels import jitable
+
+Array = NDArray[np.float64]
+Ints = NDArray[np.int64]
+
+# The columns of the robots' control state ``ctl`` (runs, N, CTL).
+PHASE, RATE, REF_X, REF_Y, Z_REF = 0, 1, 2, 3, 4
+"""Virtual phase [rad], the rate applied at the last tick [rad/s], the reference [m]."""
+INT_X = 5
+"""The integral of eq. (9), three columns [m s]."""
+EST_X, EST_Y, APP_X, APP_Y, LAST_VX, LAST_VY = 8, 9, 10, 11, 12, 13
+"""The observer's estimate and attitude-lag model [m/s^2] and the last velocity [m/s]."""
+CTL = 14
+
+# What robot i last heard from robot j, along the last axis of ``heard`` (runs, N, N, STATE):
+# AgentState's phase, pos, vel, ref, phase_rate and t.
+S_PHASE, S_POS, S_VEL, S_REF, S_RATE, S_T = 0, 1, 4, 7, 9, 10
+STATE = 11
+
+
+@jitable
+def control_run(
+    r: int,
+    now: float,
+    dt: float,
+    pos: Array,
+    vel: Array,
+    ctl: Array,
+    u: Array,
+    heard: Array,
+    heard_t: Array,
+    cols: Ints,
+    counts: Ints,
+    scratch: tuple[Array, Array, Ints, Array, Array],
+    law: tuple[bool, bool, float, int, bool],
+    form: tuple[int, float, float, float, float, float, float, bool, float],
+    ctl_p: tuple[float, float, float, float, float, bool, float, float, float, float, float, float, float],
+    rep: tuple[float, float, float, float, float, float, float, float, float, float],
+    gains: Array,
+    timeout: float,
+    tick: float,
+) -> None:
+    """One control tick at ``now`` [s], dt [s] after the last, of every robot of run ``r``:
+    updates ``ctl[r]`` and writes U = [phi, theta, psi, T] into ``u`` (runs * N, 4).
+
+    ``pos``, ``vel`` (runs * N, 3); the states heard over each robot's ``counts[r, i]``
+    slots ``cols[r, i]`` (sim/engineradio.py), valid while younger than ``timeout`` [s].
+    """
+    ids, phases, slots, fronts, backs = scratch
+    kuramoto, count_self, gain, hops, predicts = law
+    shape, radius, alpha, tx, ty, altitude, fixed, has_fixed, limit = form
+    v_speed, within, max_err, int_limit, leak, observe, tau, obs_limit, lag, mass, hover, tilt, max_thrust = (
+        ctl_p
+    )
+    k_rep, k_rep_v, k_rep_close, min_d, rho_0, fraction, floor, transit, braking, max_accel = rep
+    n = ctl.shape[1]
+    for i in range(n):
+        row = ctl[r, i]
+        q = r * n + i
+        # The phases heard, each read as the law reads it: its age is counted from its
+        # sender's send time plus one control period (AgentController.step).
+        cnt = 0
+        for s in range(counts[r, i]):
+            j = cols[r, i, s]
+            if now - heard_t[r, i, j] <= timeout:
+                h = heard[r, i, j]
+                p = h[S_PHASE]
+                if predicts:
+                    p = extrapolated(p, h[S_RATE], now - h[S_T] - dt)
+                ids[r, cnt] = j + 1.0
+                phases[r, cnt] = p
+                slots[r, cnt] = j
+                cnt += 1
+        rate = phase_rate(
+            kuramoto,
+            count_self,
+            gain,
+            hops,
+            i + 1.0,
+            row[PHASE],
+            ids[r],
+            phases[r],
+            cnt,
+            fixed,
+            has_fixed,
+            fronts[r],
+            backs[r],
+        )
+        row[PHASE], row[RATE] = bounded_phase_step(row[PHASE], rate, limit, dt)
+        rx, ry = reference_xy(shape, radius, alpha, tx, ty, row[PHASE], fixed)
+        row[REF_X], row[REF_Y] = rx, ry
+        row[Z_REF] = ramped(row[Z_REF], altitude, v_speed * dt)
+        px, py, pz = pos[q, 0], pos[q, 1], pos[q, 2]
+        vx, vy, vz = vel[q, 0], vel[q, 1], vel[q, 2]
+        ex, ey, ez = px - rx, py - ry, pz - row[Z_REF]
+        # The repulsion's influence distance from the spacing being formed (the nearest
+        # reference heard) and lambda for the robots heard; eqs. (19)-(21) over them.
+        near = math.inf
+        for c in range(cnt):
+            h = heard[r, i, slots[r, c]]
+            near = min(near, math.hypot(rx - h[S_REF], ry - h[S_REF + 1]))
+        lam = spacing(shape, radius, alpha, cnt + 1) if cnt > 0 else math.inf
+        r0 = influence_distance(
+            rho_0, fraction, floor, transit, braking, near, lam, math.hypot(ex, ey), math.hypot(vx, vy)
+        )
+        fx = fy = fz = 0.0
+        for c in range(cnt):
+            h = heard[r, i, slots[r, c]]
+            ax, ay, az = pair_force_of(
+                px - h[S_POS],
+                py - h[S_POS + 1],
+                pz - h[S_POS + 2],
+                vx - h[S_VEL],
+                vy - h[S_VEL + 1],
+                vz - h[S_VEL + 2],
+                k_rep,
+                k_rep_v,
+                k_rep_close,
+                min_d,
+                r0,
+            )
+            fx += ax
+            fy += ay
+            fz += az
+        fx, fy, fz = bounded_force(fx, fy, fz, max_accel)
+        # Eq. (9)'s integral on the true error; the gains see its x-y part bounded.
+        on = integrates(ex, ey, ez, within)
+        row[INT_X] = integrated(row[INT_X], ex, dt, on, int_limit, leak)
+        row[INT_X + 1] = integrated(row[INT_X + 1], ey, dt, on, int_limit, leak)
+        row[INT_X + 2] = integrated(row[INT_X + 2], ez, dt, on, int_limit, leak)
+        bx, by = bounded_error_xy(ex, ey, max_err)
+        if observe:
+            if dt > 0.0:
+                row[EST_X], row[EST_Y] = observed_xy(
+                    row[EST_X],
+                    row[EST_Y],
+                    row[APP_X],
+                    row[APP_Y],
+                    vx,
+                    vy,
+                    row[LAST_VX],
+                    row[LAST_VY],
+                    tick,
+                    tau,
+                    obs_limit,
+                )
+            row[LAST_VX], row[LAST_VY] = vx, vy
+            fx, fy = fx - row[EST_X], fy - row[EST_Y]
+        roll, pitch, thrust = lqr_command(
+            gains,
+            bx,
+            by,
+            ez,
+            vx,
+            vy,
+            vz,
+            row[INT_X],
+            row[INT_X + 1],
+            row[INT_X + 2],
+            fx,
+            fy,
+            fz,
+            mass,
+            hover,
+            tilt,
+            max_thrust,
+        )
+        if observe:
+            row[APP_X], row[APP_Y] = lagged_xy(row[APP_X], row[APP_Y], roll, pitch, dt, lag)
+        u[q, 0], u[q, 1], u[q, 2], u[q, 3] = roll, pitch, 0.0, thrust
+
+
+@jitable
+def publish_run(r: int, slot: int, now: float, pos: Array, vel: Array, ctl: Array, pub: Array) -> None:
+    """Run ``r``'s states of this tick, sent at ``now`` [s], into ``pub[slot]`` (the radio's
+    states in flight, sim/engineradio.py)."""
+    n = ctl.shape[1]
+    for i in range(n):
+        q = r * n + i
+        out = pub[slot, r, i]
+        out[S_PHASE] = ctl[r, i, PHASE]
+        for a in range(3):
+            out[S_POS + a] = pos[q, a]
+            out[S_VEL + a] = vel[q, a]
+        out[S_REF], out[S_REF + 1] = ctl[r, i, REF_X], ctl[r, i, REF_Y]
+        out[S_RATE] = ctl[r, i, RATE]
+        out[S_T] = now

@@ -1,0 +1,257 @@
+"""The compiled engine's loops (sim/engine.py): the flight of every run over the ticks of
+one formation, serial (``fly``) or with the runs spread over the cores (``fly_parallel``:
+the same tick, each run in its own thread; the random draws, shared by the runs, are
+made before them in the order the numpy engine makes them), and the start phases.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from uavswarm.core.dynamics import advance_fleet
+from uavswarm.core.formation import wrap
+from uavswarm.core.jit import compiled
+from uavswarm.core.lawkernels import initial_phase_xy, separated_start_of
+from uavswarm.sim.enginecontrol import PHASE, REF_X, control_run, publish_run
+from uavswarm.sim.enginemeter import adjacent_run, closest_run, mark_violations, sample_error
+from uavswarm.sim.engineradio import (
+    all_pairs,
+    build_table,
+    deliver_run,
+    draw_losses,
+    gust_steps,
+    table_stale,
+)
+from uavswarm.sim.kernels import jitable
+
+Array = NDArray[np.float64]
+
+
+@jitable
+def _run_tick(
+    r: int, k: int, now: float, dt: float, count: int, last: bool, window: bool, sidx: int, w: Any
+) -> None:
+    """Tick ``k`` of run ``r``: its agents' control, the radio, the vehicles, the table, the meter.
+
+    ``w`` is the engine's world (``fly``'s argument): every array and parameter."""
+    (
+        tick,
+        substeps,
+        h,
+        sparse,
+        moved2,
+        reach2,
+        fleet,
+        ctl,
+        u,
+        radio,
+        table,
+        scratch,
+        wind,
+        law,
+        form,
+        ctl_p,
+        rep,
+        gains,
+        meter,
+    ) = w
+    pos, vel, euler, rates, params = fleet
+    heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
+    cols, counts, built_xy = table
+    winds, draws = wind[3], wind[4]
+    n = ctl.shape[1]
+    control_run(
+        r,
+        now,
+        dt,
+        pos,
+        vel,
+        ctl,
+        u,
+        heard,
+        heard_t,
+        cols,
+        counts,
+        scratch,
+        law,
+        form,
+        ctl_p,
+        rep,
+        gains,
+        timeout,
+        tick,
+    )
+    # Publish this tick's states; deliver those sent ``delay`` ticks ago over today's links.
+    ring = pub.shape[0]
+    publish_run(r, k % ring, now, pos, vel, ctl, pub)
+    if k >= delay:
+        deliver_run(
+            r, now, (k - delay) % ring, pos, pub, heard, heard_t, cols, counts, rho_comm2, loss, draws
+        )
+    a, b = r * n, r * n + n
+    advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], params, h, substeps, winds[:, a:b, :])
+    if sparse and table_stale(r, pos, built_xy, moved2):
+        build_table(r, now, pos, heard_t, cols, counts, built_xy, reach2, timeout)
+    # Measured on the true positions after the physics step.
+    (
+        lam,
+        rho_c,
+        rho_comm,
+        run_min,
+        phase_min,
+        violated,
+        pos_sum,
+        errors,
+        final,
+        mean,
+        record,
+        rec_pos,
+        rec_ref,
+        rec_phase,
+        shape,
+        alpha,
+        tx,
+        ty,
+    ) = meter
+    closest = closest_run(r, pos, cols, counts, sparse, rho_comm)
+    run_min[r] = min(run_min[r], closest)
+    phase_min[r] = min(phase_min[r], closest)
+    if closest < rho_c:
+        mark_violations(r, pos, cols, counts, rho_c * rho_c, violated)
+    if window:
+        for i in range(n):
+            for c in range(3):
+                pos_sum[r, i, c] += pos[a + i, c]
+    if last:
+        avg = np.empty((n, 2))
+        for i in range(n):
+            avg[i, 0], avg[i, 1] = pos_sum[r, i, 0] / max(1, count), pos_sum[r, i, 1] / max(1, count)
+        adjacent_run(avg, shape, alpha, tx, ty, mean[r])
+        pos_sum[r, :, :] = 0.0
+    if sidx >= 0:
+        adj = np.empty(final.shape[1])
+        adjacent_run(pos[a:b, 0:2], shape, alpha, tx, ty, adj)
+        errors[r, sidx] = sample_error(adj, lam)
+        if last:
+            final[r, :] = adj
+        if record:
+            rec_pos[sidx, r, :, :] = pos[a:b, :]
+            for i in range(n):
+                rec_ref[sidx, r, i, 0], rec_ref[sidx, r, i, 1] = ctl[r, i, REF_X], ctl[r, i, REF_X + 1]
+                rec_phase[sidx, r, i] = ctl[r, i, PHASE]
+
+
+@jitable
+def _draws(k: int, w: Any) -> None:
+    """Tick ``k``'s random draws, shared by the runs: the losses of its delivery, then its gusts."""
+    radio, wind = w[9], w[12]
+    rng, gusty, gust, winds, draws, g_rate, g_accel, g_short, g_long = wind
+    if k >= radio[3] and radio[5] > 0.0:
+        draw_losses(rng, draws)
+    if gusty:
+        gust_steps(rng, gust, winds, g_rate, g_accel, g_short, g_long, w[2])
+
+
+def _fly(
+    k0: int, k1: int, end: int, window_ticks: int, count: int, samples: NDArray[np.int64], w: Any
+) -> int:
+    """Ticks k0 <= k < k1 of one formation (it ends at tick ``end``) of every run, serially;
+    ``count`` ticks of the averaging window are behind; returns how many are now."""
+    tick, runs = w[0], w[7].shape[0]
+    for k in range(k0, k1):
+        _draws(k, w)
+        last = k + 1 == end
+        window = k + 1 > end - window_ticks
+        count += 1 if window else 0
+        for r in range(runs):
+            _run_tick(r, k, k * tick, tick if k > 0 else 0.0, count, last, window, samples[k - k0], w)
+        if last:
+            count = 0
+    return count
+
+
+def _fly_parallel(
+    k0: int, k1: int, end: int, window_ticks: int, count: int, samples: NDArray[np.int64], w: Any
+) -> int:
+    """``fly`` with each tick's runs spread over the cores."""
+    tick, runs = w[0], w[7].shape[0]
+    for k in range(k0, k1):
+        _draws(k, w)
+        last = k + 1 == end
+        window = k + 1 > end - window_ticks
+        count += 1 if window else 0
+        for r in numba.prange(runs):
+            _run_tick(r, k, k * tick, tick if k > 0 else 0.0, count, last, window, samples[k - k0], w)
+        if last:
+            count = 0
+    return count
+
+
+fly = compiled(_fly)
+fly_parallel = compiled(_fly_parallel, parallel=True)
+
+
+def _setup(
+    pos: Array,
+    sparse: bool,
+    heard_t: Array,
+    cols: NDArray[np.int64],
+    counts: NDArray[np.int64],
+    built_xy: Array,
+    reach2: float,
+    timeout: float,
+) -> None:
+    """Every run's table at the start: every pair for small swarms, else built."""
+    for r in range(cols.shape[0]):
+        if sparse:
+            build_table(r, 0.0, pos, heard_t, cols, counts, built_xy, reach2, timeout)
+        else:
+            all_pairs(r, cols, counts)
+
+
+setup_tables = compiled(_setup)
+
+
+def _start_phases(
+    pos: Array,
+    ctl: Array,
+    rho_comm2: float,
+    unrolled: bool,
+    shape: int,
+    radius: float,
+    alpha: float,
+    tx: float,
+    ty: float,
+    fixed: float,
+    has_fixed: bool,
+) -> None:
+    """Each robot's phase when the first formation starts, all hovering (``PhaseLaw.start_phase``
+    among the robots in range, as AgentController picks it), into ``ctl[..., PHASE]``."""
+    runs, n = ctl.shape[0], ctl.shape[1]
+    own = np.empty(n)
+    ids = np.empty(n)
+    peers = np.empty(n)
+    for r in range(runs):
+        for i in range(n):
+            q = r * n + i
+            own[i] = initial_phase_xy(unrolled, shape, radius, alpha, tx, ty, pos[q, 0], pos[q, 1], fixed)
+        for i in range(n):
+            q = r * n + i
+            c = 0
+            for j in range(n):
+                p = r * n + j
+                dx, dy = pos[q, 0] - pos[p, 0], pos[q, 1] - pos[p, 1]
+                if j != i and dx * dx + dy * dy < rho_comm2:
+                    ids[c], peers[c] = j + 1.0, own[j]
+                    c += 1
+            phase = own[i]
+            if unrolled:
+                phase = separated_start_of(i + 1.0, own[i], ids, peers, c, fixed, has_fixed)
+            ctl[r, i, PHASE] = wrap(phase)
+
+
+start_phases = compiled(_start_phases)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from uavswarm.agent.profile_watch import ProfileWatch
 from uavswarm.core.constants import VehicleParams
-from uavswarm.core.control_kernels import bounded_phase_step, integrates, ramped
+from uavswarm.core.control_kernels import bounded_phase_step, integrates, norm_xy, ramped
 from uavswarm.core.formation import Formation, expected_spacing, joining_phase, map_phase, wrap
 from uavswarm.core.lawapi import FormationLaw, Heard, extrapolated, max_rate
 from uavswarm.core.laws import PhaseLaw
@@ -263,7 +263,7 @@ class AgentController:
         spacing = lam = None
         if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
             refs = [n.state.ref for n in neighbours.values() if n.state.mode is AgentMode.IN_FORMATION]
-            spacing = min((math.hypot(ref[0] - r[0], ref[1] - r[1]) for r in refs), default=None)
+            spacing = min((norm_xy(ref[0] - r[0], ref[1] - r[1]) for r in refs), default=None)
             if refs and self.command is not None:
                 lam = expected_spacing(self.command.formation, len(refs) + 1)
         rep = total_force(
@@ -274,8 +274,8 @@ class AgentController:
             self.config.repulsion.influence(
                 spacing,
                 lam,
-                math.hypot(m.pos[0] - ref[0], m.pos[1] - ref[1]),
-                math.hypot(m.vel[0], m.vel[1]),
+                norm_xy(m.pos[0] - ref[0], m.pos[1] - ref[1]),
+                norm_xy(m.vel[0], m.vel[1]),
             ),
         )
         if self._watch.climbs_away(m, ref):

@@ -87,6 +87,12 @@ def _gain_row(
     )
 
 
+def norm_xy(x: float, y: float) -> float:
+    """sqrt(x^2 + y^2): a horizontal distance [m] or speed [m/s].  A kernel (not math.hypot,
+    whose last bit differs between Python and numba)."""
+    return math.sqrt(x * x + y * y)
+
+
 def integrated(z: float, e: float, dt: float, integrate: bool, limit: float, leak: float) -> float:
     """One integral state z of eq. (9) [m s] after dt [s] of the position error e [m]: within
     +-``limit`` while it integrates; else it bleeds off with time constant ``leak`` [s]
@@ -108,7 +114,7 @@ def integrates(ex: float, ey: float, ez: float, within: float) -> bool:
 def bounded_error_xy(ex: float, ey: float, max_error: float) -> tuple[float, float]:
     """The horizontal position error the gains see [m]: a reference far away is followed at
     a bounded speed, seen at most ``max_error`` away (inf: as it is).  A kernel."""
-    e = math.hypot(ex, ey)
+    e = norm_xy(ex, ey)
     if e > max_error:
         s = max_error / e
         return ex * s, ey * s

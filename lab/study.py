@@ -87,11 +87,14 @@ def _finite(values: np.ndarray) -> list[float]:
     return [float(v) for v in values if math.isfinite(float(v))]
 
 
-def run_cell(cell: Cell, seeds: int, law: FormationLaw | None = None) -> list[dict[str, object]]:
-    """One row per formation of the cell's timeline."""
+def run_cell(
+    cell: Cell, seeds: int, law: FormationLaw | None = None, *, parallel: bool = False
+) -> list[dict[str, object]]:
+    """One row per formation of the cell's timeline; ``parallel``: its seeds spread over the
+    cores (the sweep spreads the cells instead)."""
     spec = cell_spec(cell, seeds, seed=1000 * cell.n + (7 if cell.disturbed else 0), law=law)
     t0 = time.perf_counter()
-    result = simulate_batch(spec)
+    result = simulate_batch(spec, parallel=parallel)
     wall = time.perf_counter() - t0
     rows: list[dict[str, object]] = []
     for ph in result.phases:

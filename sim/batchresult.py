@@ -12,10 +12,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from uavswarm.core.batched import has_array_form
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.lawapi import FormationLaw
+from uavswarm.core.laws import PhaseLaw
 
 if TYPE_CHECKING:
     from uavswarm.sim.batchsim import BatchSpec
@@ -72,19 +72,23 @@ class PhaseResult:
         return out
 
 
-def law_path(law: FormationLaw) -> str:
-    """How the simulator runs ``law``: "array" (its array form, all robots at once) or
-    "interpreted" (its scalar rate per robot per tick: sim/batchcontrol.py)."""
-    return "array" if has_array_form(law) else "interpreted"
+def law_path(law: FormationLaw, engine: str = "compiled") -> str:
+    """How the simulator runs ``law`` on ``engine`` (sim/batchsim.py ``Engine``): "compiled"
+    (the agent's kernels compiled, sim/engine.py), "array" (the numpy engine's array forms
+    of the built-in laws) or "interpreted" (a law from outside: its scalar rate called per
+    robot per tick, sim/batchcontrol.py)."""
+    if not isinstance(law, PhaseLaw):
+        return "interpreted"
+    return "compiled" if engine == "compiled" else "array"
 
 
 def fallback_notice(law: FormationLaw) -> str | None:
     """The one line that says the simulator falls back to the interpreted path, or None."""
-    if has_array_form(law):
+    if isinstance(law, PhaseLaw):
         return None
     return (
-        f"law {law.name}: no array form; the simulator falls back to the per-agent interpreted "
-        "path (its rate called per robot per tick, slower)"
+        f"law {law.name}: not a built-in law, so not compiled; the simulator falls back to the "
+        "per-agent interpreted path (its rate called per robot per tick, slower)"
     )
 
 
@@ -99,6 +103,8 @@ class BatchResult:
     final_positions: Array = field(default_factory=lambda: np.zeros(0))
     """(runs, N, 3) [m]."""
     sim_seconds: float = 0.0
+    engine: str = "compiled"
+    """The engine that flew it (sim/batchsim.py ``Engine``)."""
     times: Array = field(default_factory=lambda: np.zeros(0))
     """Sample times when recorded (samples,) [s]."""
     positions: Array = field(default_factory=lambda: np.zeros(0))
@@ -134,7 +140,7 @@ class BatchResult:
         return {
             "agents": self.spec.agents,
             "law": str(self.spec.controller.law.name),
-            "law_path": law_path(self.spec.controller.law),
+            "law_path": law_path(self.spec.controller.law, self.engine),
             "seed": self.spec.seed + run,
             "adjacent_distances": last["adjacent_distances"],
             "lambda": last["lambda"],

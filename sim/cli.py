@@ -16,7 +16,7 @@ from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.position_control import ObserverParams
 from uavswarm.core.timelines import ScenarioParams, paper_2
 from uavswarm.sim.batchresult import BatchResult, fallback_notice, law_path
-from uavswarm.sim.batchsim import BatchSpec, Disturbance, simulate_batch
+from uavswarm.sim.batchsim import BatchSpec, Disturbance, Engine, engine_for, simulate_batch
 from uavswarm.world.sim import Layout
 
 MAX_SIM_AGENTS = 1024
@@ -58,6 +58,13 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--loss", type=float, default=0.0, help="radio loss probability (default: 0)")
     p.add_argument("--latency", type=float, default=0.0, help="radio latency [s] (default: 0)")
     p.add_argument("--gusts", type=float, default=0.0, help="peak gust acceleration [m/s^2] (default: 0)")
+    p.add_argument(
+        "--engine",
+        choices=[e.value for e in Engine],
+        default=None,
+        help="compiled: the agent's kernels compiled (the built-in laws); numpy: the array forms, "
+        "the baseline (default: compiled for the built-in laws, numpy for a law from outside)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -135,15 +142,18 @@ def sim(args: argparse.Namespace) -> int:
     notice = fallback_notice(spec.controller.law)
     if notice is not None:
         print(notice, file=sys.stderr)
+    engine = engine_for(spec.controller.law) if args.engine is None else Engine(args.engine)
+    if engine is Engine.COMPILED and notice is not None:
+        raise OfflineError(f"--engine compiled runs the built-in laws only, not {spec.controller.law.name}")
     t0 = time.perf_counter()
-    result = simulate_batch(spec)
+    result = simulate_batch(spec, engine=engine)
     wall = time.perf_counter() - t0
     runs = [result.to_json(r) for r in range(spec.runs)]
     speed = {"wall_s": round(wall, 3), "x_real_time": round(result.sim_seconds * spec.runs / wall, 1)}
     if args.json:
         out = dict(runs[0]) if spec.runs == 1 else {"agents": spec.agents, "runs": runs}
         out.update(speed)
-        out["law_path"] = law_path(spec.controller.law)
+        out["law_path"] = law_path(spec.controller.law, result.engine)
         if notice is not None:
             out["notice"] = notice
         print(json.dumps(out))

@@ -21,11 +21,11 @@ from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.core.lawapi import max_rate
 from uavswarm.core.laws import MAX_HOPS, LawName, PhaseLaw
 from uavswarm.core.position_control import INTEGRAL_LEAK, INTEGRAL_LIMIT, design_lqr
+from uavswarm.sim import neighbours
 from uavswarm.sim.batchresult import BatchResult, PhaseResult
 from uavswarm.sim.enginecontrol import CTL, STATE, Z_REF
 from uavswarm.sim.engineloop import fly, fly_parallel, setup_tables, start_phases
 from uavswarm.sim.engineradio import G_LEN, GUST
-from uavswarm.sim.neighbours import SKIN, SPARSE_FROM
 
 if TYPE_CHECKING:
     from uavswarm.sim.batchsim import BatchSpec
@@ -90,8 +90,9 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
         dist.loss,
         spec.neighbour_timeout,
     )
-    sparse = n >= SPARSE_FROM
-    reach2, moved2 = (spec.rho_comm + SKIN) ** 2, (0.499 * SKIN) ** 2
+    sparse = n >= neighbours.SPARSE_FROM
+    skin = neighbours.SKIN
+    reach2, moved2 = (spec.rho_comm + skin) ** 2, (0.499 * skin) ** 2
     cols, counts, built_xy = (
         np.zeros((m, n, n), dtype=np.int64),
         np.zeros((m, n), dtype=np.int64),

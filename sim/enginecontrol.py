@@ -20,6 +20,7 @@ from uavswarm.core.control_kernels import (
     integrates,
     lagged_xy,
     lqr_command,
+    norm_xy,
     observed_xy,
     ramped,
 )
@@ -127,10 +128,10 @@ def control_run(
         near = math.inf
         for c in range(cnt):
             h = heard[r, i, slots[r, c]]
-            near = min(near, math.hypot(rx - h[S_REF], ry - h[S_REF + 1]))
+            near = min(near, norm_xy(rx - h[S_REF], ry - h[S_REF + 1]))
         lam = spacing(shape, radius, alpha, cnt + 1) if cnt > 0 else math.inf
         r0 = influence_distance(
-            rho_0, fraction, floor, transit, braking, near, lam, math.hypot(ex, ey), math.hypot(vx, vy)
+            rho_0, fraction, floor, transit, braking, near, lam, norm_xy(ex, ey), norm_xy(vx, vy)
         )
         fx = fy = fz = 0.0
         for c in range(cnt):

@@ -177,15 +177,36 @@ def _fly(
 def _fly_parallel(
     k0: int, k1: int, end: int, window_ticks: int, count: int, samples: NDArray[np.int64], w: Any
 ) -> int:
-    """``fly`` with each tick's runs spread over the cores."""
-    tick, runs = w[0], w[7].shape[0]
+    """``fly`` with each tick's runs spread over the cores.
+
+    numba hands a parallel loop's variables to its threads one by one and cannot hand
+    them a tuple of arrays: ``w`` is taken apart here and put together again in the loop.
+    """
+    (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
+     ctl_p, rep, gains, meter) = w  # fmt: skip
+    pos, vel, euler, rates, params = fleet
+    heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
+    cols, counts, built_xy = table
+    sc0, sc1, sc2, sc3, sc4 = scratch
+    winds, draws = wind[3], wind[4]
+    (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record, rec_pos,
+     rec_ref, rec_phase, shape, alpha, tx, ty) = meter  # fmt: skip
+    runs = ctl.shape[0]
     for k in range(k0, k1):
         _draws(k, w)
         last = k + 1 == end
         window = k + 1 > end - window_ticks
         count += 1 if window else 0
+        sidx = samples[k - k0]
         for r in numba.prange(runs):
-            _run_tick(r, k, k * tick, tick if k > 0 else 0.0, count, last, window, samples[k - k0], w)
+            world = (
+                tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params), ctl, u,
+                (heard, heard_t, pub, delay, rho_comm2, loss, timeout), (cols, counts, built_xy),
+                (sc0, sc1, sc2, sc3, sc4), (0, False, winds, winds, draws), law, form, ctl_p, rep, gains,
+                (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record,
+                 rec_pos, rec_ref, rec_phase, shape, alpha, tx, ty),
+            )  # fmt: skip
+            _run_tick(r, k, k * tick, tick if k > 0 else 0.0, count, last, window, sidx, world)
         if last:
             count = 0
     return count

@@ -34,6 +34,7 @@ KERNELS: tuple[Callable[..., Any], ...] = (
     control_kernels._gain_row,
     control_kernels.integrated,
     control_kernels.integrates,
+    control_kernels.norm_xy,
     control_kernels.bounded_error_xy,
     control_kernels.observed_xy,
     control_kernels.lagged_xy,

@@ -78,4 +78,6 @@ def simulate_numpy(spec: BatchSpec) -> BatchResult:
             table.build(pos[..., 0:2], radio.heard_t, now)
         assert control.formation is not None
         xy2 = meter.after_step(k, current, control.formation, control.ref_xy, control.phase)
-    return meter.result()
+    result = meter.result()
+    result.engine = "numpy"
+    return result

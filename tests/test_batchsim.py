@@ -11,7 +11,7 @@ import pytest
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.sim import neighbours
 from uavswarm.sim.batchresult import BatchResult
-from uavswarm.sim.batchsim import BatchSpec, Disturbance, simulate_batch
+from uavswarm.sim.batchsim import BatchSpec, Disturbance, Engine, simulate_batch
 from uavswarm.sim.neighbours import NeighbourTable
 
 
@@ -53,9 +53,10 @@ SPECS = {
 
 @pytest.mark.parametrize("name", sorted(SPECS))
 def test_table_gives_what_all_pairs_give(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """On the numpy engine, whose table is shared by the runs and may fall back to all pairs."""
     spec = SPECS[name]
     monkeypatch.setattr(neighbours, "SPARSE_FROM", 10**9)
-    dense = _arrays(simulate_batch(spec))
+    dense = _arrays(simulate_batch(spec, engine=Engine.NUMPY))
     built: list[bool] = []
     build = NeighbourTable.build
 
@@ -66,8 +67,20 @@ def test_table_gives_what_all_pairs_give(name: str, monkeypatch: pytest.MonkeyPa
     monkeypatch.setattr(NeighbourTable, "build", spy)
     monkeypatch.setattr(neighbours, "SPARSE_FROM", 2)
     monkeypatch.setattr(neighbours, "DENSE_FRACTION", 0.95)
-    sparse = _arrays(simulate_batch(spec))
+    sparse = _arrays(simulate_batch(spec, engine=Engine.NUMPY))
     assert False in built, "the table was never used"
+    for key, value in dense.items():
+        np.testing.assert_array_equal(sparse[key], value, err_msg=key)
+
+
+@pytest.mark.parametrize("name", sorted(SPECS))
+def test_compiled_table_gives_what_all_pairs_give(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """On the compiled engine, each run's table of its own (sim/engineradio.py)."""
+    spec = SPECS[name]
+    monkeypatch.setattr(neighbours, "SPARSE_FROM", 10**9)
+    dense = _arrays(simulate_batch(spec, engine=Engine.COMPILED))
+    monkeypatch.setattr(neighbours, "SPARSE_FROM", 2)
+    sparse = _arrays(simulate_batch(spec, engine=Engine.COMPILED))
     for key, value in dense.items():
         np.testing.assert_array_equal(sparse[key], value, err_msg=key)
 

@@ -162,7 +162,7 @@ def test_interpreted_path_flies_as_the_array_form(n: int, disturbance: Disturban
     line = Formation(Shape.LINE, 0.8, math.pi / 4, altitude=0.8)
     fast = _spec(PhaseLaw(), n, line, duration=6.0, runs=2, seed=3, disturbance=disturbance)
     slow = dataclasses.replace(fast, controller=AgentConfig(id=1, law=Delegate(PhaseLaw())))
-    assert law_path(fast.controller.law) == "array" and fallback_notice(fast.controller.law) is None
+    assert law_path(fast.controller.law) == "compiled" and fallback_notice(fast.controller.law) is None
     assert law_path(slow.controller.law) == "interpreted"
     a, b = simulate_batch(fast), simulate_batch(slow)
     np.testing.assert_allclose(b.final_positions, a.final_positions, atol=1e-9)
@@ -222,7 +222,7 @@ def test_sim_says_it_falls_back(capsys: pytest.CaptureFixture[str]) -> None:
     assert captured.err.strip() == out["notice"]
     assert operator_cli.main(["sim", "--agents", "3", "--duration", "5", "--json"]) == 0
     captured = capsys.readouterr()
-    assert json.loads(captured.out)["law_path"] == "array" and captured.err == ""
+    assert json.loads(captured.out)["law_path"] == "compiled" and captured.err == ""
 
 
 def test_study_writes_the_page_of_a_plugin_law(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

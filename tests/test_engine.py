@@ -1,0 +1,179 @@
+"""The compiled engine (sim/engine.py) against the numpy engine (sim/numpyengine.py), and
+the kernels it compiles against the same kernels interpreted, as the agent runs them."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from uavswarm.core import control_kernels, formation, lawkernels, repulsion
+from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.jit import ENABLED, interpreted
+from uavswarm.core.laws import LawName, PhaseLaw
+from uavswarm.sim import engine, engineloop
+from uavswarm.sim.batchresult import BatchResult
+from uavswarm.sim.batchsim import DISTURBED, BatchSpec, Disturbance, Engine, simulate_batch
+from uavswarm.sim.kernels import KERNELS
+
+POSITION_TOLERANCE = 1e-9
+"""The largest difference allowed between the engines' positions [m]."""
+
+TIMELINE = (
+    (0.0, Formation(Shape.CIRCLE, 0.8)),
+    (3.0, Formation(Shape.LINE, 0.8, math.pi / 4)),
+    (6.0, Formation(Shape.SECTOR, 0.8, 3 * math.pi / 2)),
+)
+
+
+def _spec(n: int, disturbed: bool, law: PhaseLaw) -> BatchSpec:
+    from uavswarm.agent.controller import AgentConfig
+
+    return BatchSpec(
+        agents=n,
+        timeline=TIMELINE if n < 16 else ((0.0, Formation(Shape.CIRCLE, 6.0)),),
+        duration=9.0 if n < 16 else 3.0,
+        runs=2,
+        seed=3,
+        controller=AgentConfig(id=1, law=law),
+        disturbance=DISTURBED if disturbed else Disturbance(),
+        record=True,
+    )
+
+
+def _largest_difference(a: BatchResult, b: BatchResult) -> float:
+    """The largest difference between two flights' positions [m], at every sample and the end."""
+    return float(
+        max(np.abs(a.positions - b.positions).max(), np.abs(a.final_positions - b.final_positions).max())
+    )
+
+
+@pytest.mark.parametrize("disturbed", [False, True], ids=["calm", "disturbed"])
+@pytest.mark.parametrize(
+    ("n", "law"),
+    [(4, PhaseLaw()), (4, PhaseLaw.named(LawName.PAPER_SELF)), (64, PhaseLaw())],
+    ids=["4", "4-paper-self", "64"],
+)
+def test_compiled_engine_flies_as_the_numpy_engine(n: int, law: PhaseLaw, disturbed: bool) -> None:
+    """The same flights, the same random draws (loss, gusts): the positions agree to rounding.
+    The engines order a few sums differently (numpy's pairwise sums and matrix products,
+    the kernels' sums in id order), so they differ in the last bits; measured: at most
+    3e-13 m over these cells."""
+    spec = _spec(n, disturbed, law)
+    a = simulate_batch(spec, engine=Engine.NUMPY)
+    b = simulate_batch(spec, engine=Engine.COMPILED)
+    assert a.engine == "numpy" and b.engine == "compiled"
+    diff = _largest_difference(a, b)
+    print(f"N = {n} {law.name} {'disturbed' if disturbed else 'calm'}: largest difference {diff:.2e} m")
+    assert diff <= POSITION_TOLERANCE
+    np.testing.assert_allclose(b.phases_trace, a.phases_trace, atol=1e-9)
+    np.testing.assert_array_equal(b.rho_c_violations, a.rho_c_violations)
+    np.testing.assert_allclose(b.min_distance, a.min_distance, atol=1e-9)
+    for pa, pb in zip(a.phases, b.phases, strict=True):
+        np.testing.assert_array_equal(pb.times, pa.times)
+        np.testing.assert_allclose(pb.errors, pa.errors, atol=1e-9)
+        np.testing.assert_allclose(pb.adjacent, pa.adjacent, atol=1e-9)
+        np.testing.assert_allclose(pb.adjacent_mean, pa.adjacent_mean, atol=1e-9)
+
+
+def test_the_engine_interpreted_flies_as_compiled(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The engine's loops run as Python (``interpreted``) give the compiled flight exactly."""
+    spec = BatchSpec(
+        agents=4,
+        timeline=TIMELINE[:2],
+        duration=3.2,
+        seed=2,
+        disturbance=DISTURBED,
+        record=True,
+    )
+    compiled = simulate_batch(spec, engine=Engine.COMPILED)
+    for name in ("fly", "start_phases", "setup_tables"):
+        monkeypatch.setattr(engine, name, interpreted(getattr(engineloop, name)))
+    plain = simulate_batch(spec, engine=Engine.COMPILED)
+    np.testing.assert_array_equal(plain.positions, compiled.positions)
+    np.testing.assert_array_equal(plain.phases_trace, compiled.phases_trace)
+
+
+def test_parallel_runs_fly_as_serial_ones() -> None:
+    spec = BatchSpec(agents=5, timeline=TIMELINE[:1], duration=2.0, runs=9, disturbance=DISTURBED)
+    a = simulate_batch(spec, parallel=False)
+    b = simulate_batch(spec, parallel=True)
+    np.testing.assert_array_equal(b.final_positions, a.final_positions)
+    np.testing.assert_array_equal(b.phases[0].errors, a.phases[0].errors)
+
+
+def _arguments(fn: object, rng: random.Random) -> list[object]:
+    """Random arguments for one kernel, by its parameters' names and annotations."""
+    import inspect
+
+    out: list[object] = []
+    for p in inspect.signature(fn).parameters.values():  # type: ignore[arg-type]
+        kind = str(p.annotation)
+        if p.name in ("shape",):
+            out.append(rng.choice([formation.CIRCLE_CODE, formation.LINE_CODE, formation.SECTOR_CODE]))
+        elif p.name in ("hops", "count", "n", "size", "seen", "at"):
+            out.append({"hops": rng.randint(1, 6), "n": rng.randint(2, 9)}.get(p.name, 0))
+        elif "bool" in kind:
+            out.append(rng.random() < 0.5)
+        elif "Sequence" in kind:
+            out.append(np.array([rng.uniform(-4.0, 4.0) for _ in range(40)]))
+        else:
+            positive = p.name in ("limit", "leak", "lag", "h", "time_constant")
+            out.append(rng.uniform(0.01, 2.0) if positive else rng.uniform(-4.0, 4.0))
+    return out
+
+
+@pytest.mark.skipif(not ENABLED, reason="compilation is off (UAVSWARM_NO_JIT)")
+@pytest.mark.parametrize("kernel", KERNELS, ids=lambda k: f"{k.__module__.rsplit('.', 1)[-1]}.{k.__name__}")
+def test_kernel_compiled_gives_what_it_gives_interpreted(kernel: object) -> None:
+    """Every kernel the engine compiles, on random arguments: bit for bit the agent's numbers."""
+    import numba
+
+    fast = numba.njit(kernel)
+    rng = random.Random(7)
+    for _ in range(300):
+        args = _arguments(kernel, rng)
+        plain_args = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+        want = kernel(*plain_args)  # type: ignore[operator]
+        got = fast(*args)
+        assert np.array_equal(np.asarray(got), np.asarray(want), equal_nan=True), (kernel, args)
+        for a, b in zip(args, plain_args, strict=True):
+            if isinstance(a, np.ndarray):
+                np.testing.assert_array_equal(a, b)  # the same scratch written
+
+
+def test_ring_and_kuramoto_kernels_compiled_on_heard_sets() -> None:
+    """The phase-rate kernels on realistic heard sets (ties, the fixed node, hops)."""
+    import numba
+
+    rate = numba.njit(lawkernels.phase_rate)
+    rng = random.Random(3)
+    for _ in range(2000):
+        count = rng.randint(0, 12)
+        grid = rng.random() < 0.3
+        phases = np.array(
+            [rng.choice([k * math.pi / 4 - math.pi for k in range(8)]) if grid else rng.uniform(-3.2, 3.2)
+             for _ in range(count)] + [0.0] * (16 - count)
+        )  # fmt: skip
+        ids = np.array([float(rng.randint(1, 20)) for _ in range(16)])
+        args = (
+            rng.random() < 0.5, rng.random() < 0.5, rng.uniform(0.5, 3.0), rng.randint(1, 16),
+            float(rng.randint(1, 20)), rng.uniform(-math.pi, math.pi), ids, phases, count,
+            rng.choice([math.pi, 0.7, -2.0]), rng.random() < 0.6,
+        )  # fmt: skip
+        want = lawkernels.phase_rate(*args, [0.0] * 16, [0.0] * 16)
+        assert rate(*args, np.zeros(16), np.zeros(16)) == want
+
+
+def test_the_agent_classes_call_the_kernels() -> None:
+    """Each formula exists once: the agent's classes give what the kernels give."""
+    f = Formation(Shape.SECTOR, 0.9, 3 * math.pi / 2, target=(0.1, -0.2))
+    assert formation.map_phase(f, 0.4, 1.0) == formation.reference_xy(2, 0.9, f.alpha, 0.1, -0.2, 0.4, 1.0)
+    p = repulsion.RepulsionParams()
+    assert repulsion.pair_force((0.1, 0.0, 1.0), (0.0, 0.2, 0.0), (0.0, 0.3, 1.0), (0.0, 0.0, 0.0), p) == (
+        repulsion.pair_force_of(0.1, -0.3, 0.0, 0.0, 0.2, 0.0, p.k_rep, p.k_rep_v, p.k_rep_close,
+                                p.min_distance, p.rho_0)
+    )  # fmt: skip
+    assert control_kernels.norm_xy(3.0, 4.0) == 5.0

@@ -40,7 +40,9 @@ from uavswarm.lab.benchruns import lockstep_run, progress, realtime_run, sim_run
 from uavswarm.lab.procstat import cpu_steal, machine, steal_percent
 
 SIZES = (4, 16, 32, 64)
-SIM_SIZES = (4, 64, 256)
+SIM_SIZES = (4, 64, 256, 1024)
+SIM_ENGINES = ("compiled", "numpy")
+"""The simulator's engines (``operator sim --engine``): the compiled one and its baseline."""
 QUICK_SIZES = (4,)
 QUICK_SIM_SIZES = (4, 64)
 SCALE_SIZES = (16, 32, 64)
@@ -138,10 +140,10 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             progress(json.dumps(doc["lockstep"]))
         except RuntimeError as exc:
             progress(f"lockstep failed: {exc}")
-    for n in opts.sim_sizes:
-        doc["simulator"].append(sim_run(n))
-    for n, runs in opts.sim_stacked:
-        doc["simulator"].append(sim_run(n, runs))
+    # Each on the compiled engine and on the numpy engine, its baseline, one after the other.
+    for n, runs in [*((n, 1) for n in opts.sim_sizes), *opts.sim_stacked]:
+        for engine in SIM_ENGINES:
+            doc["simulator"].append(sim_run(n, runs, engine))
     doc["wall_s"] = round(time.monotonic() - t0, 1)
     doc["cpu_steal_percent"] = steal_percent(steal0, cpu_steal())
     doc["largest_n_held"] = largest_held(doc["realtime"])

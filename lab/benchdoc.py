@@ -307,14 +307,26 @@ def _simulator(runs: list[dict[str, Any]]) -> list[str]:
         "as the law study runs its cells); x real time counts the simulated seconds of all",
         "the flights per wall second.",
         "",
-        "| N | flights | simulated per flight (s) | wall (s) | x real time | steal |",
-        "|---|---|---|---|---|---|",
+        "the flights per wall second. Each on the compiled engine and on the numpy engine, its",
+        "baseline (`--engine numpy`); the ratio is the compiled one's speed over the numpy one's,",
+        "and first call is the compiled engine's, loaded from numba's cache (not in wall).",
+        "",
+        "| N | flights | engine | simulated per flight (s) | wall (s) | x real time | ratio | first call (s) | steal |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    lines += [
-        f"| {s['agents']} | {s.get('runs', 1)} | {s['simulated_s']:g} | {s['wall_s']:.2f} | {s['x_real_time']} "
-        f"| {_steal(s)} |"
-        for s in runs
-    ]
+    base = {(s["agents"], s.get("runs", 1)): s for s in runs if s.get("engine") == "numpy"}
+    for s in runs:
+        ref = base.get((s["agents"], s.get("runs", 1)))
+        ratio = (
+            "-"
+            if ref is None or s.get("engine") == "numpy"
+            else f"{s['x_real_time'] / ref['x_real_time']:.0f}x"
+        )
+        jit = "-" if s.get("jit_s") is None else f"{s['jit_s']:.2f}"
+        lines.append(
+            f"| {s['agents']} | {s.get('runs', 1)} | {s.get('engine', 'numpy')} | {s['simulated_s']:g} "
+            f"| {s['wall_s']:.2f} | {s['x_real_time']} | {ratio} | {jit} | {_steal(s)} |"
+        )
     return lines
 
 

@@ -353,10 +353,13 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
     }
 
 
-def sim_run(n: int, runs: int = 1) -> dict[str, Any]:
-    """One ``operator sim`` of ``runs`` stacked flights of N = n on a circle of lambda = 1 m."""
-    duration = STACKED_DURATION.get(n, 5.0) if runs > 1 else SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
-    progress(f"in-process simulator, N = {n}, {runs} flight(s), {duration:g} s simulated")
+def sim_run(n: int, runs: int = 1, engine: str = "compiled", duration: float | None = None) -> dict[str, Any]:
+    """One ``operator sim`` of ``runs`` stacked flights of N = n on a circle of lambda = 1 m, on
+    ``engine`` (``--engine``: compiled, or numpy, the baseline), ``duration`` simulated
+    seconds per flight (None: the bench's)."""
+    if duration is None:
+        duration = STACKED_DURATION.get(n, 5.0) if runs > 1 else SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
+    progress(f"in-process simulator ({engine}), N = {n}, {runs} flight(s), {duration:g} s simulated")
     f = circle(n)
     steal0 = cpu_steal()
     proc = subprocess.run(
@@ -375,6 +378,8 @@ def sim_run(n: int, runs: int = 1) -> dict[str, Any]:
             str(duration),
             "--runs",
             str(runs),
+            "--engine",
+            engine,
             "--json",
         ],
         capture_output=True,
@@ -387,9 +392,12 @@ def sim_run(n: int, runs: int = 1) -> dict[str, Any]:
     return {
         "agents": n,
         "runs": runs,
+        "engine": engine,
         "cpu_steal_percent": steal_percent(steal0, cpu_steal()),
         "simulated_s": duration,
         "wall_s": out["wall_s"],
         # Simulated seconds of all the flights per wall second.
         "x_real_time": out["x_real_time"],
+        # The compiled engine's first call in the process (loaded from the cache), not in wall_s.
+        "jit_s": out.get("jit_s"),
     }

@@ -145,11 +145,19 @@ def sim(args: argparse.Namespace) -> int:
     engine = engine_for(spec.controller.law) if args.engine is None else Engine(args.engine)
     if engine is Engine.COMPILED and notice is not None:
         raise OfflineError(f"--engine compiled runs the built-in laws only, not {spec.controller.law.name}")
+    jit = None
+    if engine is Engine.COMPILED:
+        from uavswarm.sim.engine import warm_up
+
+        jit = warm_up(spec)
     t0 = time.perf_counter()
     result = simulate_batch(spec, engine=engine)
     wall = time.perf_counter() - t0
     runs = [result.to_json(r) for r in range(spec.runs)]
     speed = {"wall_s": round(wall, 3), "x_real_time": round(result.sim_seconds * spec.runs / wall, 1)}
+    if jit is not None:
+        # The compiled engine's first call (compiled, or loaded from numba's cache), not in wall_s.
+        speed["jit_s"] = round(jit, 3)
     if args.json:
         out = dict(runs[0]) if spec.runs == 1 else {"agents": spec.agents, "runs": runs}
         out.update(speed)
@@ -178,7 +186,8 @@ def render_sim(result: BatchResult, runs: list[dict[str, object]], speed: dict[s
     viol = int(result.rho_c_violations.sum())
     lines.append(
         f"min distance over the run {result.min_distance.min():.3f} m; pairs closer than rho_c: {viol}; "
-        f"{speed['x_real_time']}x real time ({speed['wall_s']} s)"
+        f"{speed['x_real_time']}x real time ({speed['wall_s']} s"
+        + (f", and {speed['jit_s']} s to compile or load the engine)" if "jit_s" in speed else ")")
     )
     return "\n".join(lines)
 

@@ -10,7 +10,9 @@ and gathers what the loop measured into a ``BatchResult``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -56,6 +58,27 @@ def formation_tuple(
         fixed is not None,
         max_rate(law, f),
     )
+
+
+def uses_parallel(spec: BatchSpec, parallel: bool | None = None) -> bool:
+    """Whether ``simulate_compiled`` spreads the runs over the cores (None: from ``PARALLEL_FROM``)."""
+    return spec.runs >= PARALLEL_FROM if parallel is None else parallel
+
+
+def warm_up(spec: BatchSpec, *, parallel: bool | None = None) -> float:
+    """Compile the engine's loops for ``spec``, or load them from the cache, by flying two
+    ticks of two robots; returns the seconds it took (the first call's cost)."""
+    t0 = time.perf_counter()
+    tiny = dataclasses.replace(
+        spec,
+        agents=2,
+        timeline=spec.timeline[:1],
+        duration=2.0 / spec.control_rate,
+        start_positions=((0.0, 0.0), (1.0, 0.0)),
+        record=False,
+    )
+    simulate_compiled(tiny, parallel=uses_parallel(spec, parallel))
+    return time.perf_counter() - t0
 
 
 def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> BatchResult:
@@ -150,7 +173,7 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
     )
     gains = np.array(design_lqr(cfg.lqr, v).flat)
     u = np.zeros((m * n, 4))
-    loop = fly_parallel if (m >= PARALLEL_FROM if parallel is None else parallel) else fly
+    loop = fly_parallel if uses_parallel(spec, parallel) else fly
 
     command_ticks = [round(t / tick) for t, _ in spec.timeline]
     if command_ticks[0] != 0:

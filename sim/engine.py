@@ -34,6 +34,10 @@ if TYPE_CHECKING:
 
 PARALLEL_FROM = 8
 """Batches of this many runs or more spread them over the cores (``fly_parallel``)."""
+CHUNK = 100
+"""Ticks flown between two draws of the random numbers they use (and two parallel launches)."""
+BUFFER = 40_000_000
+"""Bytes of those draws at most."""
 
 
 def law_tuple(law: PhaseLaw) -> tuple[bool, bool, float, int, bool]:
@@ -132,12 +136,15 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
     gusty = dist.gust_accel > 0.0 and dist.gust_rate > 0.0
     gust = np.zeros((m * n, GUST))
     gust[:, G_LEN] = 1.0
+    # The draws of ``chunk`` ticks at a time, made before the runs fly them (about 40 MB at most).
+    per_tick = (m * n * n if dist.loss > 0.0 else 0) + (substeps * m * n * 3 if gusty else 0)
+    chunk = max(1, min(CHUNK, BUFFER // (8 * max(1, per_tick))))
     wind = (
         rng,
         gusty,
         gust,
-        np.zeros((substeps if gusty else 0, m * n, 3)),
-        np.zeros(m * n * n if dist.loss > 0.0 else 0),
+        np.zeros((chunk, substeps if gusty else 0, m * n, 3)),
+        np.zeros((chunk, m * n * n if dist.loss > 0.0 else 0)),
         dist.gust_rate,
         dist.gust_accel,
         float(dist.gust_duration[0]),
@@ -184,7 +191,6 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
     run_min = np.full(m, np.inf)
     violated = np.zeros((m, n, n), dtype=bool)
     pos_sum = np.zeros((m, n, 3))
-    count = 0
     rec: dict[str, list[Any]] = {"t": [], "pos": [], "ref": [], "phase": []}
     result = BatchResult(spec=spec, sim_seconds=ends[-1] * tick)
     for c, (_, f) in enumerate(spec.timeline):
@@ -245,7 +251,7 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
             meter,
         )
         if k1 > k0:
-            count = loop(k0, k1, k1, window_ticks, count, samples, w)
+            loop(k0, k1, window_ticks, samples, chunk, w)
         times = np.array([k * tick + tick for k in sampled])
         if spec.record:
             rec["t"].extend(times.tolist())

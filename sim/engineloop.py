@@ -33,11 +33,22 @@ Array = NDArray[np.float64]
 
 @jitable
 def _run_tick(
-    r: int, k: int, now: float, dt: float, count: int, last: bool, window: bool, sidx: int, w: Any
+    r: int,
+    k: int,
+    now: float,
+    dt: float,
+    count: int,
+    last: bool,
+    window: bool,
+    sidx: int,
+    w: Any,
+    draws: Array,
+    winds: Array,
 ) -> None:
     """Tick ``k`` of run ``r``: its agents' control, the radio, the vehicles, the table, the meter.
 
-    ``w`` is the engine's world (``fly``'s argument): every array and parameter."""
+    ``w`` is the engine's world (``fly``'s argument): every array and parameter; ``draws``
+    and ``winds`` this tick's loss draws and gusts."""
     (
         tick,
         substeps,
@@ -51,7 +62,7 @@ def _run_tick(
         radio,
         table,
         scratch,
-        wind,
+        _wind,
         law,
         form,
         ctl_p,
@@ -62,7 +73,6 @@ def _run_tick(
     pos, vel, euler, rates, params = fleet
     heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
     cols, counts, built_xy = table
-    winds, draws = wind[3], wind[4]
     n = ctl.shape[1]
     control_run(
         r,
@@ -146,38 +156,48 @@ def _run_tick(
 
 
 @jitable
-def _draws(k: int, w: Any) -> None:
-    """Tick ``k``'s random draws, shared by the runs: the losses of its delivery, then its gusts."""
+def _draws(c0: int, c1: int, w: Any) -> None:
+    """The random draws of ticks c0 <= k < c1, shared by the runs, in the numpy engine's order:
+    each tick the losses of its delivery, then its gusts."""
     radio, wind = w[9], w[12]
     rng, gusty, gust, winds, draws, g_rate, g_accel, g_short, g_long = wind
-    if k >= radio[3] and radio[5] > 0.0:
-        draw_losses(rng, draws)
-    if gusty:
-        gust_steps(rng, gust, winds, g_rate, g_accel, g_short, g_long, w[2])
+    for k in range(c0, c1):
+        if k >= radio[3] and radio[5] > 0.0:
+            draw_losses(rng, draws[k - c0])
+        if gusty:
+            gust_steps(rng, gust, winds[k - c0], g_rate, g_accel, g_short, g_long, w[2])
 
 
-def _fly(
-    k0: int, k1: int, end: int, window_ticks: int, count: int, samples: NDArray[np.int64], w: Any
-) -> int:
-    """Ticks k0 <= k < k1 of one formation (it ends at tick ``end``) of every run, serially;
-    ``count`` ticks of the averaging window are behind; returns how many are now."""
-    tick, runs = w[0], w[7].shape[0]
-    for k in range(k0, k1):
-        _draws(k, w)
+@jitable
+def _run_chunk(
+    r: int, c0: int, c1: int, k0: int, end: int, window_ticks: int, samples: NDArray[np.int64], w: Any
+) -> None:
+    """Ticks c0 <= k < c1 of run ``r`` in the formation of ticks k0 <= k < ``end``; its last
+    ``window_ticks`` are averaged."""
+    tick, winds, draws = w[0], w[12][3], w[12][4]
+    for k in range(c0, c1):
         last = k + 1 == end
         window = k + 1 > end - window_ticks
-        count += 1 if window else 0
+        count = k + 1 - max(k0, end - window_ticks)
+        _run_tick(r, k, k * tick, tick if k > 0 else 0.0, count, last, window, samples[k - k0], w,
+                  draws[k - c0], winds[k - c0])  # fmt: skip
+
+
+def _fly(k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any) -> None:
+    """Ticks k0 <= k < k1, one formation, of every run, serially: ``chunk`` ticks at a time,
+    their draws first (``w``'s buffers hold ``chunk`` ticks)."""
+    runs = w[7].shape[0]
+    for c0 in range(k0, k1, chunk):
+        c1 = min(k1, c0 + chunk)
+        _draws(c0, c1, w)
         for r in range(runs):
-            _run_tick(r, k, k * tick, tick if k > 0 else 0.0, count, last, window, samples[k - k0], w)
-        if last:
-            count = 0
-    return count
+            _run_chunk(r, c0, c1, k0, k1, window_ticks, samples, w)
 
 
 def _fly_parallel(
-    k0: int, k1: int, end: int, window_ticks: int, count: int, samples: NDArray[np.int64], w: Any
-) -> int:
-    """``fly`` with each tick's runs spread over the cores.
+    k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
+) -> None:
+    """``fly`` with the runs spread over the cores, each flying the chunk's ticks in its thread.
 
     numba hands a parallel loop's variables to its threads one by one and cannot hand
     them a tuple of arrays: ``w`` is taken apart here and put together again in the loop.
@@ -192,12 +212,9 @@ def _fly_parallel(
     (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record, rec_pos,
      rec_ref, rec_phase, shape, alpha, tx, ty) = meter  # fmt: skip
     runs = ctl.shape[0]
-    for k in range(k0, k1):
-        _draws(k, w)
-        last = k + 1 == end
-        window = k + 1 > end - window_ticks
-        count += 1 if window else 0
-        sidx = samples[k - k0]
+    for c0 in range(k0, k1, chunk):
+        c1 = min(k1, c0 + chunk)
+        _draws(c0, c1, w)
         for r in numba.prange(runs):
             world = (
                 tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params), ctl, u,
@@ -206,10 +223,7 @@ def _fly_parallel(
                 (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record,
                  rec_pos, rec_ref, rec_phase, shape, alpha, tx, ty),
             )  # fmt: skip
-            _run_tick(r, k, k * tick, tick if k > 0 else 0.0, count, last, window, sidx, world)
-        if last:
-            count = 0
-    return count
+            _run_chunk(r, c0, c1, k0, k1, window_ticks, samples, world)
 
 
 fly = compiled(_fly)

@@ -11,17 +11,17 @@ angles in rad, thrust in N, times in s.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 from uavswarm.core.constants import G
 from uavswarm.core.formation import wrap
+from uavswarm.core.kerneltypes import Floats
 
 GAIN_ROW = 9
 """A row of the flat gains ``LqrGains.flat``: K_x's six entries, then K_I's three."""
 
 
 def lqr_command(
-    k: Sequence[float],
+    k: Floats,
     e0: float,
     e1: float,
     e2: float,
@@ -61,7 +61,7 @@ def lqr_command(
 
 
 def _gain_row(
-    k: Sequence[float],
+    k: Floats,
     at: int,
     e0: float,
     e1: float,

@@ -61,7 +61,7 @@ if ENABLED:
     import numba
 
     # numba reads the variable when it is first imported; set it too in case it was.
-    numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+    numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]  # type: ignore[attr-defined]
 
 
 def compiled(fn: F, *, parallel: bool = False) -> F:

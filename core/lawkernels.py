@@ -11,9 +11,9 @@ Python (core/laws.py gives them its arguments); the simulator compiles them
 from __future__ import annotations
 
 import math
-from collections.abc import MutableSequence, Sequence
 
 from uavswarm.core.formation import TWO_PI, natural_phase_xy, wrap
+from uavswarm.core.kerneltypes import Floats, MutableFloats
 
 START_TIE = 1e-3
 """Start phases closer than this [rad] count as tied and are ordered by id (``start_phase``)."""
@@ -24,15 +24,15 @@ def phase_rate(
     count_self: bool,
     gain: float,
     hops: int,
-    own_id: int,
+    own_id: float,
     own_phase: float,
-    ids: Sequence[float],
-    phases: Sequence[float],
+    ids: Floats,
+    phases: Floats,
     count: int,
     fixed_phase: float,
     has_fixed: bool,
-    fronts: MutableSequence[float],
-    backs: MutableSequence[float],
+    fronts: MutableFloats,
+    backs: MutableFloats,
 ) -> float:
     """``PhaseLaw.rate`` [rad/s] of robot ``own_id`` at ``own_phase`` [rad] from the first
     ``count`` heard ``ids`` and phases (already read as the law reads them), the fixed node
@@ -46,7 +46,7 @@ def phase_rate(
 
 def kuramoto_rate_of(
     own_phase: float,
-    phases: Sequence[float],
+    phases: Floats,
     count: int,
     fixed_phase: float,
     has_fixed: bool,
@@ -73,14 +73,14 @@ def kuramoto_rate_of(
 def ring_rate_of(
     own_id: float,
     own_phase: float,
-    ids: Sequence[float],
-    phases: Sequence[float],
+    ids: Floats,
+    phases: Floats,
     count: int,
     fixed_phase: float,
     has_fixed: bool,
     hops: int,
-    fronts: MutableSequence[float],
-    backs: MutableSequence[float],
+    fronts: MutableFloats,
+    backs: MutableFloats,
 ) -> float:
     """Move toward the midpoint of the nearest node ahead and behind: (gap_a - gap_b)/2 [rad/s
     at gain 1], over the first ``count`` heard ``ids`` and ``phases`` [rad] and the fixed
@@ -137,7 +137,7 @@ def ring_rate_of(
     return rate
 
 
-def _keep_smallest(kept: MutableSequence[float], seen: int, size: int, value: float) -> int:
+def _keep_smallest(kept: MutableFloats, seen: int, size: int, value: float) -> int:
     """Insert ``value`` into ``kept``, the smallest ``size`` of the ``seen`` values so far in
     ascending order; returns ``seen + 1``.  A kernel."""
     j = seen if seen < size else size - 1
@@ -172,8 +172,8 @@ def initial_phase_xy(
 def separated_start_of(
     own_id: float,
     own_phase: float,
-    ids: Sequence[float],
-    phases: Sequence[float],
+    ids: Floats,
+    phases: Floats,
     count: int,
     fixed_phase: float,
     has_fixed: bool,

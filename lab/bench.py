@@ -87,9 +87,11 @@ class BenchOptions:
     runs_dir: Path = Path("runs/bench")
 
     def __post_init__(self) -> None:
-        sizes = (*self.sizes, *self.scale_sizes, *self.sim_sizes, *(c[0] for c in self.sim_stacked))
+        sizes = (*self.sizes, *self.scale_sizes, *(c[0] for c in self.sim_stacked))
         if any(not 2 <= n <= 256 for n in sizes):
             raise ValueError("benchmark sizes must be in [2, 256]")
+        if any(not 2 <= n <= 1024 for n in self.sim_sizes):
+            raise ValueError("simulator sizes must be in [2, 1024]")
         if any(not 1 <= c[1] <= 10_000 for c in self.sim_stacked):
             raise ValueError("stacked simulator batches must have 1 to 10000 flights")
         if self.recorder_agents and not 2 <= self.recorder_agents <= 256:

@@ -314,7 +314,7 @@ def _simulator(runs: list[dict[str, Any]]) -> list[str]:
         "| N | flights | engine | simulated per flight (s) | wall (s) | x real time | ratio | first call (s) | steal |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    base = {(s["agents"], s.get("runs", 1)): s for s in runs if s.get("engine") == "numpy"}
+    base = {(s["agents"], s.get("runs", 1)): s for s in runs if s.get("engine", "numpy") == "numpy"}
     for s in runs:
         ref = base.get((s["agents"], s.get("runs", 1)))
         ratio = (

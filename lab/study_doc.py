@@ -141,9 +141,8 @@ rho_comm cannot be held by any law: neighbours would be out of radio range.
 
 ## How the study flies
 
-`sim/batchsim.py`: the agents' control law (the array forms of the
-formulas the agent process runs, `core/batched.py`, checked equal to them by
-`tests/test_batched.py`) at 100 Hz, the world's nonlinear 6-DoF model at
+`sim/batchsim.py`: the agents' control law (the kernels the agent process
+runs, compiled: `sim/engine.py`) at 100 Hz, the world's nonlinear 6-DoF model at
 500 Hz, the radio's range model (rho_comm = {rho_comm} m, X-Y distance), and
 neighbours forgotten after 0.3 s unheard. Each flight starts hovering at 0.8 m;
 the first command arrives at t = 0. Starts: `transitions` flies the paper's

@@ -136,6 +136,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
         ],
         "simulator": [
             {"agents": 4, "simulated_s": 20.0, "wall_s": 0.04, "x_real_time": 500.0},
+            {"agents": 4, "engine": "compiled", "simulated_s": 20.0, "wall_s": 0.004, "x_real_time": 5000.0}
+            | {"jit_s": 0.41},
             {"agents": 4, "runs": 50, "simulated_s": 20.0, "wall_s": 1.0, "x_real_time": 1000.0}
             | {"cpu_steal_percent": 2.5},
         ],
@@ -159,8 +161,9 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     )
     assert "| 2.00 % |" in period_row and period_row.endswith("| 31.5 % |")
     assert "**5.0x real time**" in text
-    assert "| 4 | 1 | 20 | 0.04 | 500.0 | - |" in text
-    assert "| 4 | 50 | 20 | 1.00 | 1000.0 | 2.5 % |" in text
+    assert "| 4 | 1 | numpy | 20 | 0.04 | 500.0 | - | - | - |" in text
+    assert "| 4 | 1 | compiled | 20 | 0.00 | 5000.0 | 10x | 0.41 | - |" in text  # the ratio to numpy's
+    assert "| 4 | 50 | numpy | 20 | 1.00 | 1000.0 | - | - | 2.5 % |" in text
     assert "| 1000 (2.00) |" in text
     md, js = bench.write_document(doc, tmp_path / "docs")
     assert (md, js) == (tmp_path / "docs" / "performance.md", tmp_path / "docs" / "performance.json")

@@ -117,7 +117,7 @@ def _arguments(fn: object, rng: random.Random) -> list[object]:
             out.append({"hops": rng.randint(1, 6), "n": rng.randint(2, 9)}.get(p.name, 0))
         elif "bool" in kind:
             out.append(rng.random() < 0.5)
-        elif "Sequence" in kind:
+        elif "Floats" in kind:
             out.append(np.array([rng.uniform(-4.0, 4.0) for _ in range(40)]))
         else:
             positive = p.name in ("limit", "leak", "lag", "h", "time_constant")

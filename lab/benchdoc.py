@@ -305,8 +305,6 @@ def _simulator(runs: list[dict[str, Any]]) -> list[str]:
         "",
         "One flight, and stacked batches (`--runs K`: K flights, one seed each, in one array,",
         "as the law study runs its cells); x real time counts the simulated seconds of all",
-        "the flights per wall second.",
-        "",
         "the flights per wall second. Each on the compiled engine and on the numpy engine, its",
         "baseline (`--engine numpy`); the ratio is the compiled one's speed over the numpy one's,",
         "and first call is the compiled engine's, loaded from numba's cache (not in wall).",
@@ -319,7 +317,7 @@ def _simulator(runs: list[dict[str, Any]]) -> list[str]:
         ref = base.get((s["agents"], s.get("runs", 1)))
         ratio = (
             "-"
-            if ref is None or s.get("engine") == "numpy"
+            if ref is None or s.get("engine", "numpy") == "numpy"
             else f"{s['x_real_time'] / ref['x_real_time']:.0f}x"
         )
         jit = "-" if s.get("jit_s") is None else f"{s['jit_s']:.2f}"

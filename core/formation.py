@@ -78,13 +78,26 @@ class Formation:
 def wrap(angle: float) -> float:
     """Wrap an angle [rad] to (-pi, pi].  A kernel.
 
-    Python's float modulo (exact, and the result in [0, 2 pi)), which numba compiles
-    to the same arithmetic; 0 stands for 2 pi, so that -pi becomes pi.
+    Python's float modulo (``mod_2pi``: exact, the result in [0, 2 pi)); 0 stands for
+    2 pi, so that -pi becomes pi.
     """
-    a = (angle + math.pi) % TWO_PI
+    a = mod_2pi(angle + math.pi)
     if a <= 0.0:
         a = TWO_PI
     return a - math.pi
+
+
+def mod_2pi(x: float) -> float:
+    """x % (2 pi) [rad], bit for bit Python's float modulo.  A kernel.
+
+    Within a turn of [0, 2 pi) the remainder is x or x + 2 pi, found without the division
+    (compiled, fmod costs 30 ns where the comparisons cost 5).
+    """
+    if 0.0 < x < TWO_PI:
+        return x
+    if -TWO_PI < x < 0.0:
+        return x + TWO_PI
+    return x % TWO_PI
 
 
 def expected_spacing(formation: Formation, n: int) -> float:

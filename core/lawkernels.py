@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from uavswarm.core.formation import TWO_PI, natural_phase_xy, wrap
+from uavswarm.core.formation import TWO_PI, mod_2pi, natural_phase_xy, wrap
 from uavswarm.core.kerneltypes import Floats, MutableFloats
 
 START_TIE = 1e-3
@@ -110,12 +110,12 @@ def ring_rate_of(
     ahead = behind = TWO_PI
     # The robots ahead (less than pi, and before the fixed node) and behind (from pi on,
     # and past the fixed node): the h nearest of each side, kept sorted in the scratch.
-    fix = (fixed_phase - own_phase) % TWO_PI if has_fixed else 0.0
+    fix = mod_2pi(fixed_phase - own_phase) if has_fixed else 0.0
     front_below = min(math.pi, fix) if has_fixed else math.pi
     back_above = fix if has_fixed else -1.0
     n_front = n_back = 0
     for k in range(count):
-        forward = (phases[k] - own_phase) % TWO_PI
+        forward = mod_2pi(phases[k] - own_phase)
         if forward == 0.0 and ids[k] < own_id:
             forward = TWO_PI  # same phase, lower id: it sits just behind us
         ahead = min(ahead, forward)

@@ -107,11 +107,15 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
     fleet = (pos, vel, euler, rates, QuadrotorModel(spec.vehicle).params)
     ctl = np.zeros((m, n, CTL))
     ctl[..., Z_REF] = pos[:, 2].reshape(m, n)
-    heard, heard_t = np.zeros((m, n, n, STATE)), np.full((m, n, n), -np.inf)
+    # The states sent, in a ring deep enough to hold every state still fresh enough to be
+    # used (sent at most the latency plus the neighbour timeout ago); each robot keeps the
+    # slot of the last it heard from each other one.
+    ring = delay + math.ceil(spec.neighbour_timeout / tick) + 2
+    heard, heard_t = np.zeros((m, n, n), dtype=np.int64), np.full((m, n, n), -np.inf)
     radio = (
         heard,
         heard_t,
-        np.zeros((delay + 1, m, n, STATE)),
+        np.zeros((ring, m, n, STATE)),
         delay,
         spec.rho_comm**2,
         dist.loss,

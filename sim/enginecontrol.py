@@ -42,7 +42,7 @@ EST_X, EST_Y, APP_X, APP_Y, LAST_VX, LAST_VY = 8, 9, 10, 11, 12, 13
 """The observer's estimate and attitude-lag model [m/s^2] and the last velocity [m/s]."""
 CTL = 14
 
-# What robot i last heard from robot j, along the last axis of ``heard`` (runs, N, N, STATE):
+# A state as sent, along the last axis of the radio's ring ``pub`` (slots, runs, N, STATE):
 # AgentState's phase, pos, vel, ref, phase_rate and t.
 S_PHASE, S_POS, S_VEL, S_REF, S_RATE, S_T = 0, 1, 4, 7, 9, 10
 STATE = 11
@@ -57,8 +57,9 @@ def control_run(
     vel: Array,
     ctl: Array,
     u: Array,
-    heard: Array,
+    heard: Ints,
     heard_t: Array,
+    pub: Array,
     cols: Ints,
     counts: Ints,
     scratch: tuple[Array, Array, Ints, Array, Array],
@@ -74,7 +75,9 @@ def control_run(
     updates ``ctl[r]`` and writes U = [phi, theta, psi, T] into ``u`` (runs * N, 4).
 
     ``pos``, ``vel`` (runs * N, 3); the states heard over each robot's ``counts[r, i]``
-    slots ``cols[r, i]`` (sim/engineradio.py), valid while younger than ``timeout`` [s].
+    slots ``cols[r, i]`` (sim/engineradio.py): ``heard[r, i, j]`` the slot of the ring
+    ``pub`` that holds the last state robot i heard from robot j, at ``heard_t[r, i, j]``
+    [s], valid while younger than ``timeout`` [s].
     """
     ids, phases, slots, fronts, backs = scratch
     kuramoto, count_self, gain, hops, predicts = law
@@ -93,7 +96,7 @@ def control_run(
         for s in range(counts[r, i]):
             j = cols[r, i, s]
             if now - heard_t[r, i, j] <= timeout:
-                h = heard[r, i, j]
+                h = pub[heard[r, i, j], r, j]
                 p = h[S_PHASE]
                 if predicts:
                     p = extrapolated(p, h[S_RATE], now - h[S_T] - dt)
@@ -127,7 +130,8 @@ def control_run(
         # reference heard) and lambda for the robots heard; eqs. (19)-(21) over them.
         near = math.inf
         for c in range(cnt):
-            h = heard[r, i, slots[r, c]]
+            j = slots[r, c]
+            h = pub[heard[r, i, j], r, j]
             near = min(near, norm_xy(rx - h[S_REF], ry - h[S_REF + 1]))
         lam = spacing(shape, radius, alpha, cnt + 1) if cnt > 0 else math.inf
         r0 = influence_distance(
@@ -135,7 +139,8 @@ def control_run(
         )
         fx = fy = fz = 0.0
         for c in range(cnt):
-            h = heard[r, i, slots[r, c]]
+            j = slots[r, c]
+            h = pub[heard[r, i, j], r, j]
             ax, ay, az = pair_force_of(
                 px - h[S_POS],
                 py - h[S_POS + 1],

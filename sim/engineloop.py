@@ -84,6 +84,7 @@ def _run_tick(
         u,
         heard,
         heard_t,
+        pub,
         cols,
         counts,
         scratch,
@@ -99,9 +100,7 @@ def _run_tick(
     ring = pub.shape[0]
     publish_run(r, k % ring, now, pos, vel, ctl, pub)
     if k >= delay:
-        deliver_run(
-            r, now, (k - delay) % ring, pos, pub, heard, heard_t, cols, counts, rho_comm2, loss, draws
-        )
+        deliver_run(r, now, (k - delay) % ring, pos, heard, heard_t, cols, counts, rho_comm2, loss, draws)
     a, b = r * n, r * n + n
     advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], params, h, substeps, winds[:, a:b, :])
     if sparse and table_stale(r, pos, built_xy, moved2):

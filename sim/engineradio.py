@@ -35,8 +35,7 @@ def deliver_run(
     now: float,
     slot: int,
     pos: Array,
-    pub: Array,
-    heard: Array,
+    heard: Ints,
     heard_t: Array,
     cols: Ints,
     counts: Ints,
@@ -44,9 +43,10 @@ def deliver_run(
     loss: float,
     draws: Array,
 ) -> None:
-    """The states in ``pub[slot]`` heard at ``now`` [s] in run ``r`` over today's links: pairs
-    of its table within rho_comm in X-Y (squared: ``rho_comm2`` [m^2]) whose draw, when
-    ``loss`` > 0, is not below it."""
+    """The states in the ring's ``slot`` heard at ``now`` [s] in run ``r`` over today's links:
+    pairs of its table within rho_comm in X-Y (squared: ``rho_comm2`` [m^2]) whose draw,
+    when ``loss`` > 0, is not below it.  A receiver keeps the slot (``heard``), not a copy:
+    the ring is deep enough that a state is overwritten only once it is too old to be used."""
     n = heard.shape[1]
     for i in range(n):
         q = r * n + i
@@ -55,7 +55,7 @@ def deliver_run(
             p = r * n + j
             dx, dy = pos[q, 0] - pos[p, 0], pos[q, 1] - pos[p, 1]
             if dx * dx + dy * dy < rho_comm2 and (loss <= 0.0 or draws[q * n + j] >= loss):
-                heard[r, i, j, :] = pub[slot, r, j, :]
+                heard[r, i, j] = slot
                 heard_t[r, i, j] = now
 
 

@@ -17,6 +17,7 @@ from uavswarm.core.jit import ENABLED
 
 KERNELS: tuple[Callable[..., Any], ...] = (
     formation.wrap,
+    formation.mod_2pi,
     formation.spacing,
     formation.reference_xy,
     formation.natural_phase_xy,

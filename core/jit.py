@@ -9,9 +9,9 @@ kernel interpreted: the same numbers, far slower (for a debugger or a profiler).
 
 The cache.  numba checks a cached function against its own source file only, so a
 compiled engine in sim/ would not notice a change to a kernel of core/ that it
-inlines.  So the cache lives in a directory named by a digest of every source file of
-core/ and sim/ (``kernel_digest``): a changed kernel is a new directory, compiled
-afresh.  It is under the user's cache directory ($XDG_CACHE_HOME, else ~/.cache), so
+inlines.  So the cache lives in a directory named by a digest of the source files of
+core/ and of the compiled engine (``KERNEL_SOURCES``, ``kernel_digest``): a changed
+kernel is a new directory, compiled afresh.  It is under the user's cache directory ($XDG_CACHE_HOME, else ~/.cache), so
 a read-only install works; ``NUMBA_CACHE_DIR`` set by the user is used as it is.
 This module must be imported before numba is (the agent never imports it).
 """
@@ -32,7 +32,7 @@ ENABLED = os.environ.get("UAVSWARM_NO_JIT", "") not in ("1", "true", "yes")
 PACKAGE = Path(__file__).resolve().parent.parent
 """The package's root folder (core/, sim/, ... beside each other)."""
 
-KERNEL_FOLDERS = ("core", "sim")
+KERNEL_SOURCES = ("core/*.py", "sim/kernels.py", "sim/engine*.py")
 """Where the compiled code and the kernels it inlines live."""
 
 
@@ -52,7 +52,7 @@ def cache_dir(environ: dict[str, str] | os._Environ[str] = os.environ) -> str:
     if given:
         return given
     base = environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    sources = [p for folder in KERNEL_FOLDERS for p in (PACKAGE / folder).glob("*.py")]
+    sources = [p for pattern in KERNEL_SOURCES for p in PACKAGE.glob(pattern)]
     return str(Path(base) / "uavswarm" / "numba" / kernel_digest(sources))
 
 

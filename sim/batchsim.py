@@ -1,25 +1,25 @@
 """The fast in-process simulator: many flights of N robots at once, on a simulated clock.
 
-Every robot runs the agent's control law (the array forms in core/batched.py of
-the formulas the agent process runs, checked equal by tests/test_batched.py):
-the virtual-phase law of its neighbours' phases, the mapping to its reference,
-repulsion from the neighbours it hears, LQR with integral action, all at the
-control rate; the vehicles fly the world's model (core/dynamics.py) at the
-physics rate; the radio is the world's link model (core/radio.py: range in the
-X-Y plane) with loss and latency.  ``runs`` independent flights (one seed each)
-are stacked along the first axis, so a sweep cell of 50 seeds costs about what
-one flight costs.  From N = 32 the terms over pairs run over each robot's
-neighbour table (sim/neighbours.py) instead of all N^2 pairs: the same
+Every robot runs the agent's control law: the virtual-phase law of its neighbours'
+phases, the mapping to its reference, repulsion from the neighbours it hears, LQR
+with integral action and the gust observer, at the control rate; the vehicles fly
+the world's model (core/dynamics.py) at the physics rate; the radio is the world's
+link model (core/radio.py: range in the X-Y plane) with loss and latency.  ``runs``
+independent flights (one seed each) are flown together.  From N = 32 the terms over
+pairs run over each robot's neighbour table instead of all N^2 pairs: the same
 numbers, for a fraction of the work.
 
-What it leaves out of the agent: take-off, landing and the failure modes of
-agent/controller.py.  Each flight starts hovering at its start positions when
-the first command arrives; for take-off, faults and the paper's scenarios with
-the exact AgentController and World, use sim/closedloop.py (slower).
+Two engines fly it (``Engine``): the compiled one (sim/engine.py), the agent's own
+kernels of core/ compiled with numba into one loop, for the built-in laws; and the
+numpy one (sim/numpyengine.py), the law's array forms (core/batched.py), which flies
+a law from outside on its interpreted path and is the compiled engine's baseline.
 
-This module is the spec and the tick loop; the loop's parts: sim/batchcontrol.py
-the agents' control law, sim/batchradio.py the radio between them, sim/gusts.py the
-wind, sim/batchmeter.py what is measured (sim/batchresult.py: the result).
+What it leaves out of the agent: take-off, landing and the failure modes of
+agent/controller.py.  Each flight starts hovering at its start positions when the
+first command arrives; for take-off, faults and the paper's scenarios with the exact
+AgentController and World, use sim/closedloop.py (slower).
+
+This module is the spec and the choice of engine.
 """
 
 from __future__ import annotations

@@ -11,9 +11,9 @@ The cache.  numba checks a cached function against its own source file only, so 
 compiled engine in sim/ would not notice a change to a kernel of core/ that it
 inlines.  So the cache lives in a directory named by a digest of the source files of
 core/ and of the compiled engine (``KERNEL_SOURCES``, ``kernel_digest``): a changed
-kernel is a new directory, compiled afresh.  It is under the user's cache directory ($XDG_CACHE_HOME, else ~/.cache), so
-a read-only install works; ``NUMBA_CACHE_DIR`` set by the user is used as it is.
-This module must be imported before numba is (the agent never imports it).
+kernel is a new directory, compiled afresh.  It is under the user's cache directory
+($XDG_CACHE_HOME, else ~/.cache), so a read-only install works; ``NUMBA_CACHE_DIR``
+set by the user is used as it is.  This module must be imported before numba is (the agent never imports it).
 """
 
 from __future__ import annotations

@@ -79,7 +79,14 @@ def control_run(
     ``pub`` that holds the last state robot i heard from robot j, at ``heard_t[r, i, j]``
     [s], valid while younger than ``timeout`` [s].
     """
-    ids, phases, slots, fronts, backs = scratch
+    # The run's scratch, taken once: numba counts references to each view it makes.
+    ids, phases, slots, fronts, backs = (
+        scratch[0][r],
+        scratch[1][r],
+        scratch[2][r],
+        scratch[3][r],
+        scratch[4][r],
+    )
     kuramoto, count_self, gain, hops, predicts = law
     shape, radius, alpha, tx, ty, altitude, fixed, has_fixed, limit = form
     v_speed, within, max_err, int_limit, leak, observe, tau, obs_limit, lag, mass, hover, tilt, max_thrust = (
@@ -88,7 +95,6 @@ def control_run(
     k_rep, k_rep_v, k_rep_close, min_d, rho_0, fraction, floor, transit, braking, max_accel = rep
     n = ctl.shape[1]
     for i in range(n):
-        row = ctl[r, i]
         q = r * n + i
         # The phases heard, each read as the law reads it: its age is counted from its
         # sender's send time plus one control period (AgentController.step).
@@ -96,13 +102,15 @@ def control_run(
         for s in range(counts[r, i]):
             j = cols[r, i, s]
             if now - heard_t[r, i, j] <= timeout:
-                h = pub[heard[r, i, j], r, j]
-                p = h[S_PHASE]
+                # Scalars read in place: a view of the row would cost numba two atomic
+                # reference counts per slot, more than the rest of the loop.
+                at = heard[r, i, j]
+                p = pub[at, r, j, S_PHASE]
                 if predicts:
-                    p = extrapolated(p, h[S_RATE], now - h[S_T] - dt)
-                ids[r, cnt] = j + 1.0
-                phases[r, cnt] = p
-                slots[r, cnt] = j
+                    p = extrapolated(p, pub[at, r, j, S_RATE], now - pub[at, r, j, S_T] - dt)
+                ids[cnt] = j + 1.0
+                phases[cnt] = p
+                slots[cnt] = j
                 cnt += 1
         rate = phase_rate(
             kuramoto,
@@ -110,44 +118,44 @@ def control_run(
             gain,
             hops,
             i + 1.0,
-            row[PHASE],
-            ids[r],
-            phases[r],
+            ctl[r, i, PHASE],
+            ids,
+            phases,
             cnt,
             fixed,
             has_fixed,
-            fronts[r],
-            backs[r],
+            fronts,
+            backs,
         )
-        row[PHASE], row[RATE] = bounded_phase_step(row[PHASE], rate, limit, dt)
-        rx, ry = reference_xy(shape, radius, alpha, tx, ty, row[PHASE], fixed)
-        row[REF_X], row[REF_Y] = rx, ry
-        row[Z_REF] = ramped(row[Z_REF], altitude, v_speed * dt)
+        ctl[r, i, PHASE], ctl[r, i, RATE] = bounded_phase_step(ctl[r, i, PHASE], rate, limit, dt)
+        rx, ry = reference_xy(shape, radius, alpha, tx, ty, ctl[r, i, PHASE], fixed)
+        ctl[r, i, REF_X], ctl[r, i, REF_Y] = rx, ry
+        ctl[r, i, Z_REF] = ramped(ctl[r, i, Z_REF], altitude, v_speed * dt)
         px, py, pz = pos[q, 0], pos[q, 1], pos[q, 2]
         vx, vy, vz = vel[q, 0], vel[q, 1], vel[q, 2]
-        ex, ey, ez = px - rx, py - ry, pz - row[Z_REF]
+        ex, ey, ez = px - rx, py - ry, pz - ctl[r, i, Z_REF]
         # The repulsion's influence distance from the spacing being formed (the nearest
         # reference heard) and lambda for the robots heard; eqs. (19)-(21) over them.
         near = math.inf
         for c in range(cnt):
-            j = slots[r, c]
-            h = pub[heard[r, i, j], r, j]
-            near = min(near, norm_xy(rx - h[S_REF], ry - h[S_REF + 1]))
+            j = slots[c]
+            at = heard[r, i, j]
+            near = min(near, norm_xy(rx - pub[at, r, j, S_REF], ry - pub[at, r, j, S_REF + 1]))
         lam = spacing(shape, radius, alpha, cnt + 1) if cnt > 0 else math.inf
         r0 = influence_distance(
             rho_0, fraction, floor, transit, braking, near, lam, norm_xy(ex, ey), norm_xy(vx, vy)
         )
         fx = fy = fz = 0.0
         for c in range(cnt):
-            j = slots[r, c]
-            h = pub[heard[r, i, j], r, j]
+            j = slots[c]
+            at = heard[r, i, j]
             ax, ay, az = pair_force_of(
-                px - h[S_POS],
-                py - h[S_POS + 1],
-                pz - h[S_POS + 2],
-                vx - h[S_VEL],
-                vy - h[S_VEL + 1],
-                vz - h[S_VEL + 2],
+                px - pub[at, r, j, S_POS],
+                py - pub[at, r, j, S_POS + 1],
+                pz - pub[at, r, j, S_POS + 2],
+                vx - pub[at, r, j, S_VEL],
+                vy - pub[at, r, j, S_VEL + 1],
+                vz - pub[at, r, j, S_VEL + 2],
                 k_rep,
                 k_rep_v,
                 k_rep_close,
@@ -160,27 +168,27 @@ def control_run(
         fx, fy, fz = bounded_force(fx, fy, fz, max_accel)
         # Eq. (9)'s integral on the true error; the gains see its x-y part bounded.
         on = integrates(ex, ey, ez, within)
-        row[INT_X] = integrated(row[INT_X], ex, dt, on, int_limit, leak)
-        row[INT_X + 1] = integrated(row[INT_X + 1], ey, dt, on, int_limit, leak)
-        row[INT_X + 2] = integrated(row[INT_X + 2], ez, dt, on, int_limit, leak)
+        ctl[r, i, INT_X] = integrated(ctl[r, i, INT_X], ex, dt, on, int_limit, leak)
+        ctl[r, i, INT_X + 1] = integrated(ctl[r, i, INT_X + 1], ey, dt, on, int_limit, leak)
+        ctl[r, i, INT_X + 2] = integrated(ctl[r, i, INT_X + 2], ez, dt, on, int_limit, leak)
         bx, by = bounded_error_xy(ex, ey, max_err)
         if observe:
             if dt > 0.0:
-                row[EST_X], row[EST_Y] = observed_xy(
-                    row[EST_X],
-                    row[EST_Y],
-                    row[APP_X],
-                    row[APP_Y],
+                ctl[r, i, EST_X], ctl[r, i, EST_Y] = observed_xy(
+                    ctl[r, i, EST_X],
+                    ctl[r, i, EST_Y],
+                    ctl[r, i, APP_X],
+                    ctl[r, i, APP_Y],
                     vx,
                     vy,
-                    row[LAST_VX],
-                    row[LAST_VY],
+                    ctl[r, i, LAST_VX],
+                    ctl[r, i, LAST_VY],
                     tick,
                     tau,
                     obs_limit,
                 )
-            row[LAST_VX], row[LAST_VY] = vx, vy
-            fx, fy = fx - row[EST_X], fy - row[EST_Y]
+            ctl[r, i, LAST_VX], ctl[r, i, LAST_VY] = vx, vy
+            fx, fy = fx - ctl[r, i, EST_X], fy - ctl[r, i, EST_Y]
         roll, pitch, thrust = lqr_command(
             gains,
             bx,
@@ -189,9 +197,9 @@ def control_run(
             vx,
             vy,
             vz,
-            row[INT_X],
-            row[INT_X + 1],
-            row[INT_X + 2],
+            ctl[r, i, INT_X],
+            ctl[r, i, INT_X + 1],
+            ctl[r, i, INT_X + 2],
             fx,
             fy,
             fz,
@@ -201,7 +209,9 @@ def control_run(
             max_thrust,
         )
         if observe:
-            row[APP_X], row[APP_Y] = lagged_xy(row[APP_X], row[APP_Y], roll, pitch, dt, lag)
+            ctl[r, i, APP_X], ctl[r, i, APP_Y] = lagged_xy(
+                ctl[r, i, APP_X], ctl[r, i, APP_Y], roll, pitch, dt, lag
+            )
         u[q, 0], u[q, 1], u[q, 2], u[q, 3] = roll, pitch, 0.0, thrust
 
 
@@ -212,11 +222,10 @@ def publish_run(r: int, slot: int, now: float, pos: Array, vel: Array, ctl: Arra
     n = ctl.shape[1]
     for i in range(n):
         q = r * n + i
-        out = pub[slot, r, i]
-        out[S_PHASE] = ctl[r, i, PHASE]
+        pub[slot, r, i, S_PHASE] = ctl[r, i, PHASE]
         for a in range(3):
-            out[S_POS + a] = pos[q, a]
-            out[S_VEL + a] = vel[q, a]
-        out[S_REF], out[S_REF + 1] = ctl[r, i, REF_X], ctl[r, i, REF_Y]
-        out[S_RATE] = ctl[r, i, RATE]
-        out[S_T] = now
+            pub[slot, r, i, S_POS + a] = pos[q, a]
+            pub[slot, r, i, S_VEL + a] = vel[q, a]
+        pub[slot, r, i, S_REF], pub[slot, r, i, S_REF + 1] = ctl[r, i, REF_X], ctl[r, i, REF_Y]
+        pub[slot, r, i, S_RATE] = ctl[r, i, RATE]
+        pub[slot, r, i, S_T] = now

@@ -58,9 +58,11 @@ def _largest_difference(a: BatchResult, b: BatchResult) -> float:
 )
 def test_compiled_engine_flies_as_the_numpy_engine(n: int, law: PhaseLaw, disturbed: bool) -> None:
     """The same flights, the same random draws (loss, gusts): the positions agree to rounding.
-    The engines order a few sums differently (numpy's pairwise sums and matrix products,
-    the kernels' sums in id order), so they differ in the last bits; measured: at most
-    3e-13 m over these cells."""
+    The engines order a few sums differently (numpy's pairwise sums and BLAS's matrix
+    products, the kernels' sums in id order as the agent adds them) and numpy's sqrt of a
+    sum of squares is the kernels' too, so they differ in the last bits; measured: at most
+    1.6e-15 m over these cells (64 robots bunched in the paper's R = 0.8 m for 9 s, where
+    the repulsion acts all the time: 3e-13 m)."""
     spec = _spec(n, disturbed, law)
     a = simulate_batch(spec, engine=Engine.NUMPY)
     b = simulate_batch(spec, engine=Engine.COMPILED)

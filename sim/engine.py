@@ -129,7 +129,8 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
         np.zeros((m, n), dtype=np.int64),
         np.zeros((m, n, 2)),
     )
-    setup_tables(pos, sparse, heard_t, cols, counts, built_xy, reach2, spec.neighbour_timeout)
+    table = (cols, counts, built_xy, np.zeros((m, n), dtype=np.int64), np.full((m, n), -np.inf))
+    setup_tables(pos, sparse, heard, heard_t, table, reach2, spec.neighbour_timeout)
     scratch = (
         np.zeros((m, n)),
         np.zeros((m, n)),
@@ -244,7 +245,7 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
             ctl,
             u,
             radio,
-            (cols, counts, built_xy),
+            table,
             scratch,
             wind,
             law_tuple(law),

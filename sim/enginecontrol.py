@@ -75,8 +75,9 @@ def control_run(
     updates ``ctl[r]`` and writes U = [phi, theta, psi, T] into ``u`` (runs * N, 4).
 
     ``pos``, ``vel`` (runs * N, 3); the states heard over each robot's ``counts[r, i]``
-    slots ``cols[r, i]`` (sim/engineradio.py): ``heard[r, i, j]`` the slot of the ring
-    ``pub`` that holds the last state robot i heard from robot j, at ``heard_t[r, i, j]``
+    slots ``cols[r, i]`` (sim/engineradio.py): ``heard[r, i, s]`` the slot of the ring
+    ``pub`` that holds the last state robot i heard from robot ``cols[r, i, s]``, at
+    ``heard_t[r, i, s]``
     [s], valid while younger than ``timeout`` [s].
     """
     # The run's scratch, taken once: numba counts references to each view it makes.
@@ -101,16 +102,16 @@ def control_run(
         cnt = 0
         for s in range(counts[r, i]):
             j = cols[r, i, s]
-            if now - heard_t[r, i, j] <= timeout:
+            if now - heard_t[r, i, s] <= timeout:
                 # Scalars read in place: a view of the row would cost numba two atomic
                 # reference counts per slot, more than the rest of the loop.
-                at = heard[r, i, j]
+                at = heard[r, i, s]
                 p = pub[at, r, j, S_PHASE]
                 if predicts:
                     p = extrapolated(p, pub[at, r, j, S_RATE], now - pub[at, r, j, S_T] - dt)
                 ids[cnt] = j + 1.0
                 phases[cnt] = p
-                slots[cnt] = j
+                slots[cnt] = s
                 cnt += 1
         rate = phase_rate(
             kuramoto,
@@ -138,8 +139,8 @@ def control_run(
         # reference heard) and lambda for the robots heard; eqs. (19)-(21) over them.
         near = math.inf
         for c in range(cnt):
-            j = slots[c]
-            at = heard[r, i, j]
+            j = cols[r, i, slots[c]]
+            at = heard[r, i, slots[c]]
             near = min(near, norm_xy(rx - pub[at, r, j, S_REF], ry - pub[at, r, j, S_REF + 1]))
         lam = spacing(shape, radius, alpha, cnt + 1) if cnt > 0 else math.inf
         r0 = influence_distance(
@@ -147,8 +148,8 @@ def control_run(
         )
         fx = fy = fz = 0.0
         for c in range(cnt):
-            j = slots[c]
-            at = heard[r, i, j]
+            j = cols[r, i, slots[c]]
+            at = heard[r, i, slots[c]]
             ax, ay, az = pair_force_of(
                 px - pub[at, r, j, S_POS],
                 py - pub[at, r, j, S_POS + 1],

@@ -72,7 +72,7 @@ def _run_tick(
     ) = w
     pos, vel, euler, rates, params = fleet
     heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
-    cols, counts, built_xy = table
+    cols, counts, built_xy, spare_k, spare_t = table
     n = ctl.shape[1]
     control_run(
         r,
@@ -104,7 +104,7 @@ def _run_tick(
     a, b = r * n, r * n + n
     advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], params, h, substeps, winds[:, a:b, :])
     if sparse and table_stale(r, pos, built_xy, moved2):
-        build_table(r, now, pos, heard_t, cols, counts, built_xy, reach2, timeout)
+        build_table(r, now, pos, heard, heard_t, cols, counts, built_xy, reach2, timeout, spare_k, spare_t)
     # Measured on the true positions after the physics step.
     (
         lam,
@@ -205,7 +205,7 @@ def _fly_parallel(
      ctl_p, rep, gains, meter) = w  # fmt: skip
     pos, vel, euler, rates, params = fleet
     heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
-    cols, counts, built_xy = table
+    cols, counts, built_xy, spare_k, spare_t = table
     sc0, sc1, sc2, sc3, sc4 = scratch
     winds, draws = wind[3], wind[4]
     (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record, rec_pos,
@@ -217,7 +217,8 @@ def _fly_parallel(
         for r in numba.prange(runs):
             world = (
                 tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params), ctl, u,
-                (heard, heard_t, pub, delay, rho_comm2, loss, timeout), (cols, counts, built_xy),
+                (heard, heard_t, pub, delay, rho_comm2, loss, timeout),
+                (cols, counts, built_xy, spare_k, spare_t),
                 (sc0, sc1, sc2, sc3, sc4), (0, False, winds, winds, draws), law, form, ctl_p, rep, gains,
                 (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record,
                  rec_pos, rec_ref, rec_phase, shape, alpha, tx, ty),
@@ -232,17 +233,19 @@ fly_parallel = compiled(_fly_parallel, parallel=True)
 def _setup(
     pos: Array,
     sparse: bool,
+    heard: NDArray[np.int64],
     heard_t: Array,
-    cols: NDArray[np.int64],
-    counts: NDArray[np.int64],
-    built_xy: Array,
+    table: tuple[NDArray[np.int64], NDArray[np.int64], Array, NDArray[np.int64], Array],
     reach2: float,
     timeout: float,
 ) -> None:
     """Every run's table at the start: every pair for small swarms, else built."""
+    cols, counts, built_xy, spare_k, spare_t = table
     for r in range(cols.shape[0]):
         if sparse:
-            build_table(r, 0.0, pos, heard_t, cols, counts, built_xy, reach2, timeout)
+            build_table(
+                r, 0.0, pos, heard, heard_t, cols, counts, built_xy, reach2, timeout, spare_k, spare_t
+            )
         else:
             all_pairs(r, cols, counts)
 

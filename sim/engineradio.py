@@ -55,8 +55,8 @@ def deliver_run(
             p = r * n + j
             dx, dy = pos[q, 0] - pos[p, 0], pos[q, 1] - pos[p, 1]
             if dx * dx + dy * dy < rho_comm2 and (loss <= 0.0 or draws[q * n + j] >= loss):
-                heard[r, i, j] = slot
-                heard_t[r, i, j] = now
+                heard[r, i, s] = slot
+                heard_t[r, i, s] = now
 
 
 @jitable
@@ -77,31 +77,46 @@ def build_table(
     r: int,
     now: float,
     pos: Array,
+    heard: Ints,
     heard_t: Array,
     cols: Ints,
     counts: Ints,
     built_xy: Array,
     reach2: float,
     timeout: float,
+    spare_k: Ints,
+    spare_t: Array,
 ) -> None:
     """Run ``r``'s table from its X-Y positions: each robot's robots within the reach
     (squared ``reach2`` [m^2]: rho_comm plus the skin) or heard within ``timeout`` [s], in
-    id order, so that sums over the slots add in the order of the sums over all robots."""
+    id order, so that sums over the slots add in the order of the sums over all robots.
+
+    What each robot heard is kept per slot (``heard``, ``heard_t`` [r, i, slot]: read in
+    order, in a few cache lines), so it moves with the slots; ``spare_k``, ``spare_t``
+    (runs, N) are scratch, ``spare_t`` -inf throughout between calls.  A robot outside
+    the old table cannot have been heard, so what it heard of the others is all in its
+    old slots."""
     n = cols.shape[1]
     for i in range(n):
         q = r * n + i
         built_xy[r, i, 0], built_xy[r, i, 1] = pos[q, 0], pos[q, 1]
     for i in range(n):
         q = r * n + i
+        for s in range(counts[r, i]):
+            spare_k[r, cols[r, i, s]] = heard[r, i, s]
+            spare_t[r, cols[r, i, s]] = heard_t[r, i, s]
         c = 0
         for j in range(n):
             if j == i:
                 continue
             p = r * n + j
             dx, dy = pos[q, 0] - pos[p, 0], pos[q, 1] - pos[p, 1]
-            if dx * dx + dy * dy < reach2 or now - heard_t[r, i, j] <= timeout:
+            if dx * dx + dy * dy < reach2 or now - spare_t[r, j] <= timeout:
                 cols[r, i, c] = j
+                heard[r, i, c] = spare_k[r, j]
+                heard_t[r, i, c] = spare_t[r, j]
                 c += 1
+            spare_t[r, j] = -math.inf
         counts[r, i] = c
 
 

@@ -48,9 +48,20 @@ def lqr_command(
     eq. (22) drops because the paper's robots share one altitude, as m f_z on the thrust.
     Tilting loses vertical thrust: it is divided by cos to keep the altitude.  A kernel.
     """
-    u0 = -_gain_row(k, 0, e0, e1, e2, e3, e4, e5, z0, z1, z2)
-    u1 = -_gain_row(k, GAIN_ROW, e0, e1, e2, e3, e4, e5, z0, z1, z2)
-    u3 = -_gain_row(k, 3 * GAIN_ROW, e0, e1, e2, e3, e4, e5, z0, z1, z2)
+    # Rows 0, 1 and 3 of [K_x K_I] [e z] (row 2, yaw, is not commanded), written out: a
+    # function per row costs the agent more than the products.
+    u0 = -(
+        k[0] * e0 + k[1] * e1 + k[2] * e2 + k[3] * e3 + k[4] * e4 + k[5] * e5
+        + k[6] * z0 + k[7] * z1 + k[8] * z2
+    )  # fmt: skip
+    u1 = -(
+        k[9] * e0 + k[10] * e1 + k[11] * e2 + k[12] * e3 + k[13] * e4 + k[14] * e5
+        + k[15] * z0 + k[16] * z1 + k[17] * z2
+    )  # fmt: skip
+    u3 = -(
+        k[27] * e0 + k[28] * e1 + k[29] * e2 + k[30] * e3 + k[31] * e4 + k[32] * e5
+        + k[33] * z0 + k[34] * z1 + k[35] * z2
+    )  # fmt: skip
     u0 += -fy / G
     u1 += fx / G
     u3 += mass * fz
@@ -58,33 +69,6 @@ def lqr_command(
     pitch = min(tilt, max(-tilt, u1))
     thrust = (hover + u3) / max(0.5, math.cos(roll) * math.cos(pitch))
     return roll, pitch, min(max_thrust, max(0.0, thrust))
-
-
-def _gain_row(
-    k: Floats,
-    at: int,
-    e0: float,
-    e1: float,
-    e2: float,
-    e3: float,
-    e4: float,
-    e5: float,
-    z0: float,
-    z1: float,
-    z2: float,
-) -> float:
-    """One row of [K_x K_I] [e z], the row starting at ``k[at]``.  A kernel."""
-    return (
-        k[at] * e0
-        + k[at + 1] * e1
-        + k[at + 2] * e2
-        + k[at + 3] * e3
-        + k[at + 4] * e4
-        + k[at + 5] * e5
-        + k[at + 6] * z0
-        + k[at + 7] * z1
-        + k[at + 8] * z2
-    )
 
 
 def norm_xy(x: float, y: float) -> float:

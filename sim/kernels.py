@@ -32,7 +32,6 @@ KERNELS: tuple[Callable[..., Any], ...] = (
     repulsion.pair_force_of,
     repulsion.bounded_force,
     control_kernels.lqr_command,
-    control_kernels._gain_row,
     control_kernels.integrated,
     control_kernels.integrates,
     control_kernels.norm_xy,

@@ -23,6 +23,7 @@ from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.core.lawapi import max_rate
 from uavswarm.core.laws import MAX_HOPS, LawName, PhaseLaw
 from uavswarm.core.position_control import INTEGRAL_LEAK, INTEGRAL_LIMIT, design_lqr
+from uavswarm.core.repulsion import RepulsionParams
 from uavswarm.sim import neighbours
 from uavswarm.sim.batchresult import BatchResult, PhaseResult
 from uavswarm.sim.enginecontrol import CTL, STATE, Z_REF
@@ -64,6 +65,46 @@ def formation_tuple(
     )
 
 
+def control_tuple(
+    spec: BatchSpec,
+) -> tuple[float, float, float, float, float, bool, float, float, float, float, float, float, float]:
+    """The agents' position loop as ``control_run`` takes it (sim/enginecontrol.py)."""
+    cfg, obs, v = spec.controller, spec.controller.observer, spec.vehicle
+    return (
+        cfg.vertical_speed,
+        cfg.integrate_within,
+        math.inf if cfg.max_tracking_error is None else cfg.max_tracking_error,
+        INTEGRAL_LIMIT,
+        INTEGRAL_LEAK,
+        obs is not None,
+        1.0 if obs is None else obs.time_constant,
+        1.0 if obs is None else obs.limit,
+        1.0 if obs is None else obs.attitude_lag,
+        v.mass,
+        v.hover_thrust,
+        v.max_tilt,
+        v.max_thrust,
+    )
+
+
+def repulsion_tuple(
+    rp: RepulsionParams,
+) -> tuple[float, float, float, float, float, float, float, float, float, float]:
+    """``RepulsionParams`` as ``control_run`` takes them (``spacing_fraction`` None: 0)."""
+    return (
+        rp.k_rep,
+        rp.k_rep_v,
+        rp.k_rep_close,
+        rp.min_distance,
+        rp.rho_0,
+        0.0 if rp.spacing_fraction is None else rp.spacing_fraction,
+        rp.rho_0_floor,
+        rp.transit_gain,
+        rp.braking_time,
+        rp.max_accel,
+    )
+
+
 def uses_parallel(spec: BatchSpec, parallel: bool | None = None) -> bool:
     """Whether ``simulate_compiled`` spreads the runs over the cores (None: from ``PARALLEL_FROM``)."""
     return spec.runs >= PARALLEL_FROM if parallel is None else parallel
@@ -87,7 +128,11 @@ def warm_up(spec: BatchSpec, *, parallel: bool | None = None) -> float:
 
 def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> BatchResult:
     """Fly ``spec`` (its law a ``PhaseLaw``) on the compiled engine; ``parallel`` None: spread
-    the runs over the cores from ``PARALLEL_FROM`` runs."""
+    the runs over the cores from ``PARALLEL_FROM`` runs.
+
+    Long, for a reason: it lays out every array the compiled loop reads and writes, in
+    the order of the loop's world tuple (sim/engineloop.py), which is easier to check
+    against the loop in one place than split over helpers passing them back."""
     from uavswarm.sim.batchsim import start_positions
 
     law = spec.controller.law
@@ -155,34 +200,8 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
         float(dist.gust_duration[0]),
         float(dist.gust_duration[1]),
     )
-    obs, rp, v = cfg.observer, cfg.repulsion, spec.vehicle
-    ctl_p = (
-        cfg.vertical_speed,
-        cfg.integrate_within,
-        math.inf if cfg.max_tracking_error is None else cfg.max_tracking_error,
-        INTEGRAL_LIMIT,
-        INTEGRAL_LEAK,
-        obs is not None,
-        1.0 if obs is None else obs.time_constant,
-        1.0 if obs is None else obs.limit,
-        1.0 if obs is None else obs.attitude_lag,
-        v.mass,
-        v.hover_thrust,
-        v.max_tilt,
-        v.max_thrust,
-    )
-    rep = (
-        rp.k_rep,
-        rp.k_rep_v,
-        rp.k_rep_close,
-        rp.min_distance,
-        rp.rho_0,
-        0.0 if rp.spacing_fraction is None else rp.spacing_fraction,
-        rp.rho_0_floor,
-        rp.transit_gain,
-        rp.braking_time,
-        rp.max_accel,
-    )
+    v = spec.vehicle
+    ctl_p, rep = control_tuple(spec), repulsion_tuple(cfg.repulsion)
     gains = np.array(design_lqr(cfg.lqr, v).flat)
     u = np.zeros((m * n, 4))
     loop = fly_parallel if uses_parallel(spec, parallel) else fly

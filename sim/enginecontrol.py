@@ -74,6 +74,9 @@ def control_run(
     """One control tick at ``now`` [s], dt [s] after the last, of every robot of run ``r``:
     updates ``ctl[r]`` and writes U = [phi, theta, psi, T] into ``u`` (runs * N, 4).
 
+    One function, for a reason: it is AgentController.step's control tick for each robot in
+    the agent's order, each step one of the agent's kernels, compiled into one loop.
+
     ``pos``, ``vel`` (runs * N, 3); the states heard over each robot's ``counts[r, i]``
     slots ``cols[r, i]`` (sim/engineradio.py): ``heard[r, i, s]`` the slot of the ring
     ``pub`` that holds the last state robot i heard from robot ``cols[r, i, s]``, at

@@ -48,7 +48,8 @@ def _run_tick(
     """Tick ``k`` of run ``r``: its agents' control, the radio, the vehicles, the table, the meter.
 
     ``w`` is the engine's world (``fly``'s argument): every array and parameter; ``draws``
-    and ``winds`` this tick's loss draws and gusts."""
+    and ``winds`` this tick's loss draws and gusts.  Long, for a reason: the tick's parts
+    in the numpy engine's order (sim/numpyengine.py), which the flights' equality needs."""
     (
         tick,
         substeps,

@@ -36,7 +36,8 @@ from uavswarm.common.session import NetworkOptions, add_network_arguments
 from uavswarm.lab.benchdoc import largest_held, render, tuned
 from uavswarm.lab.benchfloor import idle_run, skeleton_run
 from uavswarm.lab.benchrecord import recording
-from uavswarm.lab.benchruns import lockstep_run, progress, realtime_run, sim_run
+from uavswarm.lab.benchruns import lockstep_run, progress, realtime_run
+from uavswarm.lab.benchsim import sim_run
 from uavswarm.lab.procstat import cpu_steal, machine, steal_percent
 
 SIZES = (4, 16, 32, 64)

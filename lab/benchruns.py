@@ -1,5 +1,6 @@
-"""The runs of ``operator bench``: a world and N agent processes in real time, the same
-in lockstep, and the in-process simulator, each measured on this machine.
+"""The runs of ``operator bench``: a world and N agent processes in real time and the
+same in lockstep, each measured on this machine (the in-process simulator's runs:
+lab/benchsim.py).
 
 lab/bench.py decides which runs to make and writes the document; this module makes
 one run and returns what it measured (lab/benchcollect.py reduces the messages).
@@ -8,7 +9,6 @@ one run and returns what it measured (lab/benchcollect.py reduces the messages).
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import math
 import os
@@ -50,12 +50,6 @@ LOG = logging.getLogger("operator")
 
 SPACING_TOLERANCE = 0.05
 """The circle counts as formed when every adjacent distance is within this fraction of lambda."""
-
-SIM_DURATION = {4: 20.0, 64: 10.0}
-"""Simulated seconds per in-process run (larger N: 5 s, the simulator being slower there)."""
-
-STACKED_DURATION = {4: 20.0, 16: 5.0}
-"""Simulated seconds per flight of a stacked batch (others: 5 s)."""
 
 DEFAULT_DELIVERY = WorldNodeOptions().radio_delivery.value
 """The world's radio delivery when none is given: the runs at the defaults use it."""
@@ -350,54 +344,4 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
         },
         "wall_ms_per_tick": round(1e3 * wall / ticks, 3),
         "exit_codes_ok": all(c == 0 for c in codes.values()),
-    }
-
-
-def sim_run(n: int, runs: int = 1, engine: str = "compiled", duration: float | None = None) -> dict[str, Any]:
-    """One ``operator sim`` of ``runs`` stacked flights of N = n on a circle of lambda = 1 m, on
-    ``engine`` (``--engine``: compiled, or numpy, the baseline), ``duration`` simulated
-    seconds per flight (None: the bench's)."""
-    if duration is None:
-        duration = STACKED_DURATION.get(n, 5.0) if runs > 1 else SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
-    progress(f"in-process simulator ({engine}), N = {n}, {runs} flight(s), {duration:g} s simulated")
-    f = circle(n)
-    steal0 = cpu_steal()
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "uavswarm.operator.cli",
-            "sim",
-            "--agents",
-            str(n),
-            "--shape",
-            "circle",
-            "--radius",
-            f"{f.radius:.6f}",
-            "--duration",
-            str(duration),
-            "--runs",
-            str(runs),
-            "--engine",
-            engine,
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        stdin=subprocess.DEVNULL,
-        check=True,
-    )
-    out = json.loads(proc.stdout)
-    return {
-        "agents": n,
-        "runs": runs,
-        "engine": engine,
-        "cpu_steal_percent": steal_percent(steal0, cpu_steal()),
-        "simulated_s": duration,
-        "wall_s": out["wall_s"],
-        # Simulated seconds of all the flights per wall second.
-        "x_real_time": out["x_real_time"],
-        # The compiled engine's first call in the process (loaded from the cache), not in wall_s.
-        "jit_s": out.get("jit_s"),
     }

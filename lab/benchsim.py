@@ -1,0 +1,68 @@
+"""The in-process simulator's runs of ``operator bench``: ``operator sim`` in a process of
+its own, on the compiled engine or the numpy one (its baseline), timed by itself."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from typing import Any
+
+from uavswarm.lab.benchruns import circle, progress
+from uavswarm.lab.procstat import cpu_steal, steal_percent
+
+SIM_DURATION = {4: 20.0, 64: 10.0}
+"""Simulated seconds per in-process run (larger N: 5 s, the simulator being slower there)."""
+
+STACKED_DURATION = {4: 20.0, 16: 5.0}
+"""Simulated seconds per flight of a stacked batch (others: 5 s)."""
+
+
+def sim_run(n: int, runs: int = 1, engine: str = "compiled", duration: float | None = None) -> dict[str, Any]:
+    """One ``operator sim`` of ``runs`` stacked flights of N = n on a circle of lambda = 1 m, on
+    ``engine`` (``--engine``: compiled, or numpy, the baseline), ``duration`` simulated
+    seconds per flight (None: the bench's)."""
+    if duration is None:
+        duration = STACKED_DURATION.get(n, 5.0) if runs > 1 else SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
+    progress(f"in-process simulator ({engine}), N = {n}, {runs} flight(s), {duration:g} s simulated")
+    f = circle(n)
+    steal0 = cpu_steal()
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "uavswarm.operator.cli",
+            "sim",
+            "--agents",
+            str(n),
+            "--shape",
+            "circle",
+            "--radius",
+            f"{f.radius:.6f}",
+            "--duration",
+            str(duration),
+            "--runs",
+            str(runs),
+            "--engine",
+            engine,
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        stdin=subprocess.DEVNULL,
+        check=True,
+    )
+    out = json.loads(proc.stdout)
+    return {
+        "agents": n,
+        "runs": runs,
+        "engine": engine,
+        "cpu_steal_percent": steal_percent(steal0, cpu_steal()),
+        "simulated_s": duration,
+        "wall_s": out["wall_s"],
+        # Simulated seconds of all the flights per wall second.
+        "x_real_time": out["x_real_time"],
+        # The compiled engine's first call in the process (loaded from the cache), not in wall_s.
+        "jit_s": out.get("jit_s"),
+    }

@@ -205,6 +205,10 @@ class QuadrotorModel:
         )
         """One row per profile, columns ``PARAMS``."""
 
+    def hover_thrust(self, i: int) -> float:
+        """The hover thrust m g of vehicle index ``i`` [N]."""
+        return self.vehicles[0 if len(self.vehicles) == 1 else i].hover_thrust
+
     def advance(
         self, state: FleetState, commands: Array, dt: float, steps: int = 1, winds: Array | None = None
     ) -> None:

@@ -112,8 +112,7 @@ def simulate(spec: SimSpec) -> SimResult:
             for rx in np.nonzero(links[tx])[0]:
                 if delivered(spec.radio, rng):
                     inboxes[int(rx)][tx + 1] = Neighbour(state=st, heard_at=now)
-        for _ in range(steps_per_tick):
-            world.step()
+        world.advance(steps_per_tick)
         if k % sample_every == 0:
             result.times.append(world.t)
             result.positions.append(world.fleet.pos.copy())

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from uavswarm.core.autopilot import autopilot_steps
+from uavswarm.core.jit import interpreted
 from uavswarm.core.radio import RadioParams, link_matrix
 from uavswarm.core.types import VehicleStatus
 from uavswarm.core.vehicles import MAMBO
@@ -119,3 +121,35 @@ def test_periodic_clock_keeps_its_rate_and_counts_late_ticks() -> None:
     assert clock.late == 1
     clock.wait()
     assert t[0] == pytest.approx(round(t[0] / 0.01) * 0.01, abs=1e-9)
+
+
+def _flown(chunk: int) -> tuple[np.ndarray, list[VehicleStatus], float]:
+    """Four vehicles: three take off, one of them fails, then all are left to their
+    autopilots; the physics advanced ``chunk`` steps at a time."""
+    w = World(WorldConfig(agents=4, layout=Layout.GRID))
+    for period in range(300):
+        if period < 150:
+            for vid in (1, 2, 3):
+                w.apply_control(vid, CLIMB if period < 40 else (0.02 * vid, -0.01, 0.1, MAMBO.hover_thrust))
+        if period == 60:
+            w.fail(2)
+        for _ in range(5 // chunk):
+            w.advance(chunk)
+    return np.hstack([w.fleet.pos, w.fleet.vel, w.fleet.euler, w.fleet.rates]), w.status, w.t
+
+
+def test_advancing_k_steps_at_once_is_k_single_steps(monkeypatch: pytest.MonkeyPatch) -> None:
+    one, status_one, t_one = _flown(1)
+    five, status_five, t_five = _flown(5)
+    assert np.array_equal(one, five) and status_one == status_five and t_one == t_five
+    # Commands stopped at period 150: the flown vehicles are in their failsafe landing.
+    assert status_five == [
+        VehicleStatus.LANDING,
+        VehicleStatus.FAILED,
+        VehicleStatus.LANDING,
+        VehicleStatus.LANDED,
+    ]
+    # The same kernel interpreted flies the same fleet.
+    monkeypatch.setattr("uavswarm.world.sim.autopilot_steps", interpreted(autopilot_steps))
+    slow, status_slow, _ = _flown(5)
+    assert np.allclose(slow, five, rtol=0.0, atol=1e-12) and status_slow == status_five

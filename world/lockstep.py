@@ -95,9 +95,13 @@ class LockstepClock:
             else:
                 # No agent to wait for (none alive, or only failed vehicles'): real time.
                 stop.wait(period)
-            for _ in range(measure_every):
-                node.step()
-                steps += 1
+            left = measure_every
+            while left:
+                # The steps of the period, cut where a truth is due.
+                k = min(left, truth_every - steps % truth_every)
+                node.advance(k)
+                steps += k
+                left -= k
                 if steps % truth_every == 0:
                     node.publish_truth()
             tick += 1

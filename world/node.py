@@ -243,10 +243,10 @@ class WorldNode:
 
     # What the clocks (world/realtime.py, world/lockstep.py) call.
 
-    def step(self) -> None:
-        """One physics step."""
+    def advance(self, steps: int) -> None:
+        """``steps`` physics steps, the commands held."""
         with self.cost.timed("physics"), self._lock:
-            self.world.step()
+            self.world.advance(steps)
 
     def live_vehicles(self) -> set[int]:
         """The agents alive whose vehicles have not failed."""

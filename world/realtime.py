@@ -43,8 +43,10 @@ def run_realtime(node: WorldNode, stop: threading.Event) -> None:
             if steps % measure_every == 0:
                 node.meter.start(busy_from)
                 busy = 0.0
-            node.step()
-            steps += 1
+            # The steps up to the next measurement or truth, or to the end of the backlog.
+            k = min(due - steps, measure_every - steps % measure_every, truth_every - steps % truth_every)
+            node.advance(k)
+            steps += k
             if steps % truth_every == 0:
                 node.publish_truth()
             if steps % measure_every == 0:

@@ -14,7 +14,8 @@ from enum import Enum
 
 import numpy as np
 
-from uavswarm.core.constants import G, VehicleParams
+from uavswarm.core.autopilot import CODES, FAILED, FLYING, LANDED, LANDING, NEVER, STATUSES, autopilot_steps
+from uavswarm.core.constants import VehicleParams
 from uavswarm.core.dynamics import FleetState, QuadrotorModel
 from uavswarm.core.radio import RadioParams, link_matrix
 from uavswarm.core.types import Truth, VehicleMeasurement, VehicleStatus, VehicleTruth
@@ -94,22 +95,21 @@ class World:
     t: float = 0.0
     """Simulation time [s]."""
     fleet: FleetState = field(init=False)
-    status: list[VehicleStatus] = field(init=False)
     _model: QuadrotorModel = field(init=False)
-    _hover: list[float] = field(init=False)
-    """Each vehicle's hover thrust m g [N]."""
+    _status: np.ndarray = field(init=False)
+    """Each vehicle's status code (core/autopilot.py)."""
     _commands: np.ndarray = field(init=False)
-    _last_command_t: list[float | None] = field(init=False)
+    _last_command_t: np.ndarray = field(init=False)
+    """When each vehicle's command last arrived [s], or ``NEVER``."""
     _failed: set[int] = field(default_factory=set)
 
     def __post_init__(self) -> None:
         n = self.config.agents
         self.fleet = FleetState.landed_at(initial_positions(self.config.layout, n, self.config.seed))
-        self.status = [VehicleStatus.LANDED] * n
         self._model = QuadrotorModel(self.config.vehicle)
-        self._hover = [v.hover_thrust for v in self.config.profiles]
+        self._status = np.full(n, CODES[VehicleStatus.LANDED], dtype=np.int64)
         self._commands = np.zeros((n, 4))
-        self._last_command_t = [None] * n
+        self._last_command_t = np.full(n, NEVER)
 
     @property
     def dt(self) -> float:
@@ -118,6 +118,11 @@ class World:
     @property
     def ids(self) -> range:
         return range(1, self.config.agents + 1)
+
+    @property
+    def status(self) -> list[VehicleStatus]:
+        """Each vehicle's status, index id - 1."""
+        return [STATUSES[c] for c in self._status.tolist()]
 
     def _index(self, vehicle_id: int) -> int:
         if not 1 <= vehicle_id <= self.config.agents:
@@ -131,16 +136,15 @@ class World:
             return
         self._commands[i] = u
         self._last_command_t[i] = self.t
-        if self.status[i] is VehicleStatus.LANDING or (
-            self.status[i] is VehicleStatus.LANDED and u[3] > self._hover[i]
-        ):
-            self.status[i] = VehicleStatus.FLYING
+        s = self._status[i]
+        if s == LANDING or (s == LANDED and u[3] > self._model.hover_thrust(i)):
+            self._status[i] = FLYING
 
     def fail(self, vehicle_id: int) -> None:
         """Radio dead and the vehicle leaves the formation: it lands in place."""
         i = self._index(vehicle_id)
         self._failed.add(vehicle_id)
-        self.status[i] = VehicleStatus.FAILED
+        self._status[i] = FAILED
 
     def recover(self, vehicle_id: int) -> None:
         """Radio back; the vehicle waits, landed, for its agent to take it off again."""
@@ -148,48 +152,35 @@ class World:
         if vehicle_id not in self._failed:
             return
         self._failed.discard(vehicle_id)
-        self._last_command_t[i] = None
-        self.status[i] = VehicleStatus.LANDED if self.fleet.pos[i, 2] <= 0.0 else VehicleStatus.LANDING
+        self._last_command_t[i] = NEVER
+        self._status[i] = LANDED if self.fleet.pos[i, 2] <= 0.0 else LANDING
 
     def is_failed(self, vehicle_id: int) -> bool:
         return vehicle_id in self._failed
 
     def step(self) -> None:
         """Advance the physics by one fixed step."""
-        cmds = self._commands.copy()
-        for i, status in enumerate(self.status):
-            last = self._last_command_t[i]
-            stale = last is None or self.t - last > self.config.failsafe_timeout
-            if status is VehicleStatus.FLYING and stale:
-                self.status[i] = status = VehicleStatus.LANDING
-            if status in (VehicleStatus.LANDING, VehicleStatus.FAILED) or (
-                status is VehicleStatus.LANDED and stale
-            ):
-                cmds[i] = self._failsafe_command(i)
-        self._model.advance(self.fleet, cmds, self.dt)
-        self.t += self.dt
-        on_ground = self.fleet.pos[:, 2] <= 0.0
-        for i, status in enumerate(self.status):
-            if (
-                on_ground[i]
-                and cmds[i, 3] <= self._hover[i]
-                and status
-                in (
-                    VehicleStatus.FLYING,
-                    VehicleStatus.LANDING,
-                )
-            ):
-                self.status[i] = VehicleStatus.LANDED
+        self.advance(1)
 
-    def _failsafe_command(self, i: int) -> np.ndarray:
-        """The autopilot's own landing: level, damp horizontal speed, descend slowly."""
-        vel = self.fleet.vel[i]
-        if self.fleet.pos[i, 2] <= 0.0:
-            return np.zeros(4)
-        ax, ay = -1.5 * vel[0], -1.5 * vel[1]
-        az = 3.0 * (-self.config.failsafe_descent - vel[2])
-        thrust = self.config.profiles[i].mass * (G + az)
-        return np.array([-ay / G, ax / G, 0.0, thrust])
+    def advance(self, steps: int) -> None:
+        """Advance the physics by ``steps`` fixed steps, the commands held: the vehicles'
+        autopilots and dynamics in one compiled call (core/autopilot.py)."""
+        f = self.fleet
+        self.t = autopilot_steps(
+            self.t,
+            self.dt,
+            int(steps),
+            self._status,
+            self._last_command_t,
+            self._commands,
+            self.config.failsafe_timeout,
+            self.config.failsafe_descent,
+            f.pos,
+            f.vel,
+            f.euler,
+            f.rates,
+            self._model.params,
+        )
 
     def measurement(self, vehicle_id: int, tick: int | None = None) -> VehicleMeasurement:
         """Vehicle ``vehicle_id`` now; ``tick`` stamps it in the lockstep clock."""
@@ -201,7 +192,7 @@ class World:
             pos=(float(f.pos[i, 0]), float(f.pos[i, 1]), float(f.pos[i, 2])),
             vel=(float(f.vel[i, 0]), float(f.vel[i, 1]), float(f.vel[i, 2])),
             euler=(float(f.euler[i, 0]), float(f.euler[i, 1]), float(f.euler[i, 2])),
-            status=self.status[i],
+            status=STATUSES[int(self._status[i])],
             tick=tick,
         )
 
@@ -209,6 +200,7 @@ class World:
         """Every vehicle whose radio works (``only``: of those ids), as ``measurement`` gives them."""
         f = self.fleet
         pos, vel, euler = f.pos.tolist(), f.vel.tolist(), f.euler.tolist()
+        status = self.status
         return [
             VehicleMeasurement(
                 id=vid,
@@ -216,7 +208,7 @@ class World:
                 pos=(pos[i][0], pos[i][1], pos[i][2]),
                 vel=(vel[i][0], vel[i][1], vel[i][2]),
                 euler=(euler[i][0], euler[i][1], euler[i][2]),
-                status=self.status[i],
+                status=status[i],
                 tick=tick,
             )
             for i, vid in enumerate(self.ids)
@@ -250,13 +242,14 @@ class World:
     def truth(self, alive: set[int] | None = None) -> Truth:
         f = self.fleet
         links = self.links(alive)
+        status = self.status
         pairs = tuple((int(i) + 1, int(j) + 1) for i, j in zip(*np.nonzero(np.triu(links)), strict=True))
         vehicles = tuple(
             VehicleTruth(
                 id=i + 1,
                 pos=(float(f.pos[i, 0]), float(f.pos[i, 1]), float(f.pos[i, 2])),
                 vel=(float(f.vel[i, 0]), float(f.vel[i, 1]), float(f.vel[i, 2])),
-                status=self.status[i],
+                status=status[i],
             )
             for i in range(f.count)
         )

@@ -19,11 +19,13 @@ agent/controller.py.  Each flight starts hovering at its start positions when th
 first command arrives; for take-off, faults and the paper's scenarios with the exact
 AgentController and World, use sim/closedloop.py (slower).
 
-This module is the spec and the choice of engine.
+This module is the spec, the choice of engine, and the split of a batch into chunks of
+runs (for a cluster, sim/cluster.py) and the join of their results.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from enum import StrEnum
@@ -160,3 +162,65 @@ def simulate_batch(
     from uavswarm.sim.numpyengine import simulate_numpy
 
     return simulate_numpy(spec)
+
+
+def shares_stream(spec: BatchSpec) -> bool:
+    """Whether the runs draw their losses and gusts from one random stream (seeded by
+    ``spec.seed``, drawn for all runs tick by tick): then a run's draws depend on how many
+    runs fly beside it, and the batch cannot be split without changing its numbers.  The
+    start positions are per run (seed + r) either way."""
+    d = spec.disturbance
+    return d.loss > 0.0 or (d.gust_accel > 0.0 and d.gust_rate > 0.0)
+
+
+def split_runs(spec: BatchSpec, parts: int) -> list[BatchSpec]:
+    """``spec`` as up to ``parts`` batches of consecutive seeds, sizes within one of each
+    other; one batch if the runs share a random stream (``shares_stream``).  Flown and
+    joined (``join_runs``) they give the numbers of ``spec`` flown whole."""
+    parts = 1 if shares_stream(spec) else max(1, min(parts, spec.runs))
+    base, extra = divmod(spec.runs, parts)
+    out, first = [], 0
+    for k in range(parts):
+        size = base + (1 if k < extra else 0)
+        out.append(dataclasses.replace(spec, seed=spec.seed + first, runs=size))
+        first += size
+    return out
+
+
+def join_runs(spec: BatchSpec, results: list[BatchResult]) -> BatchResult:
+    """The result of ``spec`` from those of its ``split_runs`` chunks, in seed order."""
+    if not results:
+        raise ValueError("nothing to join")
+    if sum(r.spec.runs for r in results) != spec.runs:
+        raise ValueError("the chunks do not add up to the batch's runs")
+    if len(results) == 1:
+        return dataclasses.replace(results[0], spec=spec)
+
+    def cat(arrays: list[Array], axis: int = 0) -> Array:
+        return np.concatenate(arrays, axis=axis)
+
+    phases = [
+        dataclasses.replace(
+            ph,
+            adjacent=cat([r.phases[p].adjacent for r in results]),
+            errors=cat([r.phases[p].errors for r in results]),
+            min_distance=cat([r.phases[p].min_distance for r in results]),
+            adjacent_mean=cat([r.phases[p].adjacent_mean for r in results]),
+        )
+        for p, ph in enumerate(results[0].phases)
+    ]
+    recorded = spec.record
+    first = results[0]
+    return BatchResult(
+        spec=spec,
+        phases=phases,
+        min_distance=cat([r.min_distance for r in results]),
+        rho_c_violations=np.concatenate([r.rho_c_violations for r in results]),
+        final_positions=cat([r.final_positions for r in results]),
+        sim_seconds=first.sim_seconds,
+        engine=first.engine,
+        times=first.times,
+        positions=cat([r.positions for r in results], 1) if recorded else first.positions,
+        references=cat([r.references for r in results], 1) if recorded else first.references,
+        phases_trace=cat([r.phases_trace for r in results], 1) if recorded else first.phases_trace,
+    )

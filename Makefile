@@ -8,12 +8,13 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: demo test unit system lint typecheck bench clean
 
-# The example law package (examples/splay-law) too: the tests fly its law.
+# The example law package (examples/splay-law) too: the tests fly its law; and the
+# cluster extra (Dask distributed): the tests start a scheduler and workers.
 $(STAMP): pyproject.toml examples/splay-law/pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is needed, found " + sys.version)'
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,viz]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,viz,cluster]'
 	$(BIN)/python -m pip install --quiet -e examples/splay-law
 	@touch $(STAMP)
 

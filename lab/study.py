@@ -3,7 +3,8 @@
 ``operator study`` flies every cell of the sweep (law x N x sizing x start x
 disturbance, ``seeds`` flights each) with sim/batchsim.py, keeps the
 per-cell summary as JSON, and renders docs/formation-laws.md with its tables and
-plots from that JSON.  Cells run in parallel over ``jobs`` processes.
+plots from that JSON.  Cells run in parallel over ``jobs`` processes, or on a Dask
+cluster with ``--scheduler`` (docs/cluster.md).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,6 +28,9 @@ from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.core.lawapi import FormationLaw
 from uavswarm.core.laws import DEFAULT_LAW, LawName
 from uavswarm.sim.batchsim import DISTURBED, NO_DISTURBANCE, BatchSpec, simulate_batch
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 LINE_ALPHA = math.pi / 4
 SECTOR_ALPHA = 3 * math.pi / 2
@@ -144,22 +149,42 @@ def cells(
     ]
 
 
-def sweep(todo: Sequence[Cell], seeds: int, jobs: int, log: bool = True) -> list[dict[str, object]]:
-    """Run the cells, the largest first so that the pool ends evenly."""
+def label(cell: Cell) -> str:
+    return f"{cell.law} N={cell.n} {cell.sizing} {cell.start}{' disturbed' if cell.disturbed else ''}"
+
+
+def _progress(k: int, total: int, cell: Cell, out: list[dict[str, object]]) -> None:
+    worst = max(float(r["spread_max"]) for r in out)  # type: ignore[arg-type]
+    closest = min(float(r["min_distance"]) for r in out)  # type: ignore[arg-type]
+    print(f"[{k}/{total}] {label(cell)}: spread <= {worst:.3f}, min {closest:.3f} m", flush=True)
+
+
+def sweep(
+    todo: Sequence[Cell], seeds: int, jobs: int, log: bool = True, client: Client | None = None
+) -> list[dict[str, object]]:
+    """Run the cells, the largest first so that the pool ends evenly: over ``jobs``
+    processes here, or on the Dask cluster of ``client`` (sim/cluster.py), one task per
+    cell.  The rows come in the same order either way, and are the same numbers: each
+    cell's seeds are its own (``run_cell``), whoever flies it."""
     order = sorted(todo, key=lambda c: -c.n * c.n * phase_seconds(c.n))
+    if client is not None:
+        from uavswarm.sim.cluster import run_all
+
+        done = [0]
+
+        def arrived(k: int, out: list[dict[str, object]]) -> None:
+            done[0] += 1
+            if log:
+                _progress(done[0], len(order), order[k], out)
+
+        items = [(f"cell {label(c)}", (c, seeds)) for c in order]
+        return [row for out in run_all(client, run_cell, items, arrived) for row in out]
     rows: list[dict[str, object]] = []
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         for k, out in enumerate(pool.map(run_cell, order, [seeds] * len(order))):
             rows.extend(out)
             if log:
-                c = order[k]
-                worst = max(float(r["spread_max"]) for r in out)  # type: ignore[arg-type]
-                closest = min(float(r["min_distance"]) for r in out)  # type: ignore[arg-type]
-                print(
-                    f"[{k + 1}/{len(order)}] {c.law} N={c.n} {c.sizing} {c.start}"
-                    f"{' disturbed' if c.disturbed else ''}: spread <= {worst:.3f}, min {closest:.3f} m",
-                    flush=True,
-                )
+                _progress(k + 1, len(order), order[k], out)
     return rows
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from uavswarm.agent.lawspec import LawSpecError, load_law, spec_help
 from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError
+from uavswarm.sim.cluster import add_scheduler_flags, connect, threads
 
 
 def _check(ok: bool, message: str) -> None:
@@ -41,7 +42,10 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         help="cells without and/or with disturbance (default: %(default)s)",
     )
     p.add_argument("--seeds", type=int, default=50, help="flights per cell (default: %(default)s)")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
+    p.add_argument(
+        "--jobs", type=int, default=os.cpu_count() or 1, help="processes here (default: all cores)"
+    )
+    add_scheduler_flags(p, "the cells (one task each)")
     p.add_argument("--results", default="docs/formation-laws.json", help="JSON of every cell")
     p.add_argument("--out", default="docs/formation-laws.md", help="the document to write")
     p.add_argument("--render-only", action="store_true", help="only re-render --out from --results")
@@ -68,10 +72,20 @@ def study(args: argparse.Namespace) -> int:
         _check(all(2 <= n <= 64 for n in ns), "--n values must be in [2, 64]")
         _check(1 <= args.seeds <= 1000, f"--seeds must be in [1, 1000], got {args.seeds}")
         _check(1 <= args.jobs <= 64, f"--jobs must be in [1, 64], got {args.jobs}")
+        client = None
+        if args.scheduler is not None:
+            client = connect(args.scheduler, args.scheduler_timeout)
         t0 = time.perf_counter()
         disturbances = {"both": (False, True), "none": (False,), "on": (True,)}[args.disturbance]
         todo = st.cells(laws, ns, disturbances, args.sizings or st.SIZINGS)
-        rows = st.sweep(todo, args.seeds, args.jobs)
+        try:
+            cluster: dict[str, int] = {}
+            if client is not None:
+                cluster = {"workers": len(client.nthreads()), "threads": threads(client)}
+            rows = st.sweep(todo, args.seeds, args.jobs, client=client)
+        finally:
+            if client is not None:
+                client.close()
         meta = {
             **st.machine(),
             "wall_s": round(time.perf_counter() - t0, 1),
@@ -79,6 +93,9 @@ def study(args: argparse.Namespace) -> int:
             "command": "operator study " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "operator study",
             "jobs": args.jobs,
         }
+        if cluster:
+            # The cells ran on a Dask cluster: its size when the sweep began, not this machine's.
+            meta["cluster"] = cluster
         if args.merge and results.exists():
             old_meta, old_rows = st.load(results)
             key = ("law", "n", "sizing", "start", "disturbed")

@@ -288,6 +288,7 @@ def _export(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     from uavswarm.operator import commands
     from uavswarm.sim import cli as offline
+    from uavswarm.sim.cluster import ClusterError
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -305,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "export":
             return _export(args)
         return commands.dispatch(args)
-    except (ArgumentError, offline.OfflineError) as exc:
+    except (ArgumentError, offline.OfflineError, ClusterError) as exc:
         parser.error(str(exc))
     except KeyboardInterrupt:
         return 130

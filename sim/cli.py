@@ -16,7 +16,17 @@ from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.position_control import ObserverParams
 from uavswarm.core.timelines import ScenarioParams, paper_2
 from uavswarm.sim.batchresult import BatchResult, fallback_notice, law_path
-from uavswarm.sim.batchsim import BatchSpec, Disturbance, Engine, engine_for, simulate_batch
+from uavswarm.sim.batchsim import (
+    BatchSpec,
+    Disturbance,
+    Engine,
+    engine_for,
+    join_runs,
+    shares_stream,
+    simulate_batch,
+    split_runs,
+)
+from uavswarm.sim.cluster import add_scheduler_flags, connect, run_all, threads
 from uavswarm.world.sim import Layout
 
 MAX_SIM_AGENTS = 1024
@@ -65,6 +75,7 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
         help="compiled: the agent's kernels compiled (the built-in laws); numpy: the array forms, "
         "the baseline (default: compiled for the built-in laws, numpy for a law from outside)",
     )
+    add_scheduler_flags(p, "the runs, in chunks of consecutive seeds")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -146,13 +157,19 @@ def sim(args: argparse.Namespace) -> int:
     if engine is Engine.COMPILED and notice is not None:
         raise OfflineError(f"--engine compiled runs the built-in laws only, not {spec.controller.law.name}")
     jit = None
-    if engine is Engine.COMPILED:
-        from uavswarm.sim.engine import warm_up
+    cluster: dict[str, object] = {}
+    if args.scheduler is not None:
+        t0 = time.perf_counter()
+        result, cluster = _on_cluster(spec, engine, args.scheduler, args.scheduler_timeout)
+        wall = time.perf_counter() - t0
+    else:
+        if engine is Engine.COMPILED:
+            from uavswarm.sim.engine import warm_up
 
-        jit = warm_up(spec)
-    t0 = time.perf_counter()
-    result = simulate_batch(spec, engine=engine)
-    wall = time.perf_counter() - t0
+            jit = warm_up(spec)
+        t0 = time.perf_counter()
+        result = simulate_batch(spec, engine=engine)
+        wall = time.perf_counter() - t0
     runs = [result.to_json(r) for r in range(spec.runs)]
     speed = {"wall_s": round(wall, 3), "x_real_time": round(result.sim_seconds * spec.runs / wall, 1)}
     if jit is not None:
@@ -162,12 +179,44 @@ def sim(args: argparse.Namespace) -> int:
         out = dict(runs[0]) if spec.runs == 1 else {"agents": spec.agents, "runs": runs}
         out.update(speed)
         out["law_path"] = law_path(spec.controller.law, result.engine)
+        if cluster:
+            out["cluster"] = cluster
         if notice is not None:
             out["notice"] = notice
         print(json.dumps(out))
         return 0
     print(render_sim(result, runs, speed))
     return 0
+
+
+def fly_chunk(spec: BatchSpec, engine: Engine) -> BatchResult:
+    """One chunk of runs, on a worker: one core (the worker's threads are its parallelism)."""
+    return simulate_batch(spec, engine=engine, parallel=False)
+
+
+def _on_cluster(
+    spec: BatchSpec, engine: Engine, address: str, timeout: float
+) -> tuple[BatchResult, dict[str, object]]:
+    """Fly ``spec`` on the Dask cluster at ``address``: its runs split into chunks of
+    consecutive seeds (two per worker thread), each a batch of its own, joined in seed
+    order; the same numbers as one call here (sim/batchsim.py ``split_runs``)."""
+    client = connect(address, timeout)
+    try:
+        workers = len(client.nthreads())
+        chunks = split_runs(spec, 2 * threads(client))
+        if len(chunks) == 1 and spec.runs > 1 and shares_stream(spec):
+            print(
+                "the runs draw their losses and gusts from one random stream, so they fly as one "
+                "chunk on one worker (split, their numbers would change)",
+                file=sys.stderr,
+            )
+        items = [
+            (f"runs {c.seed}..{c.seed + c.runs - 1} of {spec.agents} agents", (c, engine)) for c in chunks
+        ]
+        parts = run_all(client, fly_chunk, items)
+    finally:
+        client.close()
+    return join_runs(spec, parts), {"workers": workers, "chunks": len(chunks)}
 
 
 def render_sim(result: BatchResult, runs: list[dict[str, object]], speed: dict[str, float]) -> str:

@@ -1,0 +1,159 @@
+"""``--scheduler`` without a cluster: the address checked, a scheduler that does not answer
+refused with exit status 2, Dask imported only with the flag; and the split of a batch
+into chunks of seeds that the cluster flies (sim/batchsim.py), the same numbers as the
+batch flown whole.  The cluster itself: tests/system/test_cluster.py."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from uavswarm.core.formation import Formation, Shape
+from uavswarm.sim.batchsim import DISTURBED, BatchSpec, Disturbance, join_runs, simulate_batch, split_runs
+from uavswarm.sim.cluster import ClusterError, check_address
+
+OPERATOR = str(Path(sys.executable).parent / "operator")
+SIM = ["sim", "--agents", "3", "--runs", "2", "--duration", "2"]
+
+
+@pytest.mark.parametrize(
+    ("address", "expected"),
+    [
+        ("tcp://127.0.0.1:8786", "tcp://127.0.0.1:8786"),
+        ("127.0.0.1:8786", "tcp://127.0.0.1:8786"),
+        ("tcp://sched-1.lab.example:0900", "tcp://sched-1.lab.example:900"),
+        ("tcp://[::1]:8786", "tcp://[::1]:8786"),
+    ],
+)
+def test_scheduler_address_accepted(address: str, expected: str) -> None:
+    assert check_address(address) == expected
+
+
+@pytest.mark.parametrize(
+    "address",
+    ["", "tcp://", "tcp://host", "tcp://host:", "tcp://host:0", "tcp://host:65536", "http://host:8786",
+     "tcp://host:8786/path", "tcp://ho st:8786", "ucx://host:8786"],
+)  # fmt: skip
+def test_scheduler_address_refused(address: str) -> None:
+    with pytest.raises(ClusterError, match="--scheduler must be tcp://HOST:PORT"):
+        check_address(address)
+
+
+def _run(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [OPERATOR, *args], capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL
+    )
+
+
+@pytest.mark.parametrize("command", [SIM, ["study", "--laws", "ring-unrolled", "--n", "2", "--seeds", "1"]])
+def test_malformed_scheduler_is_a_usage_error(command: list[str], tmp_path: Path) -> None:
+    files = ["--results", str(tmp_path / "r.json"), "--out", str(tmp_path / "d.md")]
+    out = _run(*command, *(files if command[0] == "study" else []), "--scheduler", "tcp://nowhere")
+    assert out.returncode == 2
+    assert "--scheduler must be tcp://HOST:PORT" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def _closed_port() -> int:
+    """A loopback port nothing listens on (bound, then released)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_unreachable_scheduler_exits_2_within_its_timeout(tmp_path: Path) -> None:
+    address = f"tcp://127.0.0.1:{_closed_port()}"
+    for command in (SIM, ["study", "--laws", "ring-unrolled", "--n", "2", "--seeds", "1"]):
+        files = ["--results", str(tmp_path / "r.json"), "--out", str(tmp_path / "d.md")]
+        t0 = time.monotonic()
+        out = _run(*command, *(files if command[0] == "study" else []), "--scheduler", address,
+                   "--scheduler-timeout", "1.5")  # fmt: skip
+        assert out.returncode == 2, out.stderr
+        assert f"no Dask scheduler answered at {address} within 1.5 s" in out.stderr
+        assert "Traceback" not in out.stderr
+        assert time.monotonic() - t0 < 60
+        assert not (tmp_path / "r.json").exists()
+
+
+_NO_DASK = """
+import sys
+sys.modules["distributed"] = None  # as if the cluster extra were not installed
+from uavswarm.operator.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+_IMPORTS = """
+import sys
+from uavswarm.operator.cli import main
+main(sys.argv[1:])
+print(sorted(m for m in sys.modules if m.split(".")[0] in ("dask", "distributed")))
+"""
+
+
+def test_scheduler_without_dask_names_the_extra() -> None:
+    out = subprocess.run(
+        [sys.executable, "-c", _NO_DASK, *SIM, "--scheduler", "tcp://127.0.0.1:8786"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 2
+    assert "--scheduler needs Dask distributed: pip install -e '.[cluster]'" in out.stderr
+
+
+def test_without_the_flag_nothing_imports_dask() -> None:
+    out = subprocess.run(
+        [sys.executable, "-c", _IMPORTS, *SIM, "--engine", "numpy", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines()[-1] == "[]"
+
+
+def _spec(runs: int, disturbance: Disturbance) -> BatchSpec:
+    f = Formation(Shape.LINE, 0.8, 0.5, altitude=0.8)
+    return BatchSpec(
+        agents=3, timeline=((0.0, f),), duration=4.0, runs=runs, seed=11, disturbance=disturbance
+    )
+
+
+def test_split_runs_are_consecutive_seeds_of_even_sizes() -> None:
+    chunks = split_runs(_spec(7, Disturbance(latency=0.05)), 3)
+    assert [(c.seed, c.runs) for c in chunks] == [(11, 3), (14, 2), (16, 2)]
+    assert len(split_runs(_spec(2, Disturbance()), 5)) == 2
+    # Losses and gusts are drawn from one stream for all the runs: not split.
+    assert len(split_runs(_spec(7, DISTURBED), 3)) == 1
+    assert len(split_runs(_spec(7, Disturbance(loss=0.1)), 3)) == 1
+
+
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
+def test_chunks_joined_are_the_batch_flown_whole(engine: str) -> None:
+    """The runs are independent unless they share the random stream: flown in chunks
+    (one core each, as on a worker) and joined, the per-run JSON is the one call's."""
+    from uavswarm.sim.batchsim import Engine
+
+    spec = _spec(5, Disturbance(latency=0.05))
+    whole = simulate_batch(spec, engine=Engine(engine))
+    parts = [simulate_batch(c, engine=Engine(engine), parallel=False) for c in split_runs(spec, 3)]
+    joined = join_runs(spec, parts)
+    runs = [json.dumps(joined.to_json(r)) for r in range(5)]
+    assert runs == [json.dumps(whole.to_json(r)) for r in range(5)]
+    assert joined.final_positions.tobytes() == whole.final_positions.tobytes()
+
+
+def test_chunks_change_the_numbers_of_runs_sharing_the_stream() -> None:
+    """Why a lossy batch is not split: its runs' draws depend on the runs beside them."""
+    spec = _spec(4, Disturbance(loss=0.3))
+    whole = simulate_batch(spec)
+    halves = [simulate_batch(dataclasses.replace(spec, seed=s, runs=2)) for s in (11, 13)]
+    joined = join_runs(spec, halves)
+    assert json.dumps(joined.to_json(3)) != json.dumps(whole.to_json(3))

@@ -144,8 +144,6 @@ def run_all(
                 raise ClusterError(
                     f"{items[k][0]}: the workers running it died too often ({exc}); see the workers' logs"
                 ) from None
-            if k in results:
-                continue
             results[k] = out
             if on_result is not None:
                 on_result(k, out)

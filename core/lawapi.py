@@ -1,16 +1,17 @@
 """The interface a virtual-phase law implements (docs/extending.md): what it receives
-(``Heard``), what it returns (``FormationLaw``), and the helpers the runtime applies
-to any law (extrapolating heard phases, the rate bound, its parameters). The built-in
-laws are in core/laws.py."""
+(``Heard``), what it returns (``FormationLaw``), the kernel a law may offer the compiled
+simulator (``LawKernel``), and the helpers the runtime applies to any law (extrapolating
+heard phases, the rate bound, its parameters). The built-in laws are in core/laws.py."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import NamedTuple, Protocol, TypeVar, runtime_checkable
 
 from uavswarm.core.formation import Formation, wrap
+from uavswarm.core.kerneltypes import Floats
 
 MAX_PREDICTION = 0.3
 """The longest extrapolation of a heard phase [s]; older states count as this old
@@ -72,6 +73,68 @@ class FormationLaw(Protocol):
         """The phase [rad] of a robot hovering at ``xy`` [m] when ``formation`` starts,
         given the hovering peers it hears (id, x-y [m])."""
         ...
+
+
+RateKernel = Callable[
+    [float, float, Floats, Floats, Floats, Floats, int, float, bool, tuple[float | int | bool, ...]], float
+]
+"""A law's rate as a kernel: ``f(own_id, own_phase, ids, phases, rates, ages, count,
+fixed_phase, has_fixed, params) -> float`` [rad/s].  The heard neighbours are the first
+``count`` entries of ``ids`` (floats), ``phases`` [rad], ``rates`` [rad/s] and ``ages``
+[s], as ``Heard`` has them; ``fixed_phase`` [rad] counts only when ``has_fixed`` (it is
+pi otherwise); ``params`` is ``LawKernel.params``.  The rules (docs/extending.md): a
+plain module-level function of floats, ints, bools, a tuple of them and those
+sequences, which it only indexes; ``math``, loops, the kernels of core/ it calls
+(``extrapolated``, ``wrap``); no objects, no allocation, no numpy, no I/O."""
+
+
+class LawKernel(NamedTuple):
+    """What ``CompiledLaw.kernel`` returns: the rate as a kernel and the law's numbers."""
+
+    rate: RateKernel
+    params: tuple[float | int | bool, ...]
+    """The law's parameters as ``rate`` takes them (numbers and booleans, in its order)."""
+
+
+@runtime_checkable
+class CompiledLaw(Protocol):
+    """A ``FormationLaw`` that offers the simulator its rate as a kernel to compile.
+
+    Its ``rate`` must be ``kernel_rate(self.kernel(), ...)``, so that the agent runs the
+    kernel the simulator compiles (docs/extending.md)."""
+
+    def kernel(self) -> LawKernel:
+        """The rate kernel and its parameters."""
+        ...
+
+
+def law_kernel(law: FormationLaw) -> LawKernel | None:
+    """``law.kernel()`` when the law offers one, else None."""
+    return law.kernel() if isinstance(law, CompiledLaw) else None
+
+
+def kernel_rate(
+    kernel: LawKernel, own_id: int, own_phase: float, heard: Sequence[Heard], fixed_phase: float | None
+) -> float:
+    """``FormationLaw.rate`` through ``kernel``: the heard neighbours laid out as the
+    compiled simulator lays them out (ids as floats, the fixed node pi when there is none)."""
+    ids = [float(h.id) for h in heard]
+    phases = [h.phase for h in heard]
+    rates = [h.rate for h in heard]
+    ages = [h.age for h in heard]
+    fixed = math.pi if fixed_phase is None else fixed_phase
+    return kernel.rate(
+        float(own_id),
+        own_phase,
+        ids,
+        phases,
+        rates,
+        ages,
+        len(ids),
+        fixed,
+        fixed_phase is not None,
+        kernel.params,
+    )
 
 
 def extrapolated(phase: float, rate: float, age: float) -> float:

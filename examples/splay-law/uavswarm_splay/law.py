@@ -23,8 +23,9 @@ it spreads the N phases 2 pi / N apart over the whole circle, which the runtime
 maps onto the shape through the fixed node at pi (docs/extending.md says what
 that gives).
 
-``rate`` is scalar arithmetic over its arguments and the law's numeric fields,
-with no clock and no I/O: the rules of core/laws.py ``FormationLaw``.
+The rate is written once, as ``splay_rate``, a kernel by the rules for compiled code
+(docs/extending.md): ``SplayLaw.kernel`` offers it to the simulator, which compiles
+it, and ``SplayLaw.rate`` calls it for the agent.
 """
 
 from __future__ import annotations
@@ -34,8 +35,36 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from uavswarm.core.formation import Formation, Shape
-from uavswarm.core.lawapi import Heard, extrapolated
+from uavswarm.core.kerneltypes import Floats
+from uavswarm.core.lawapi import Heard, LawKernel, extrapolated, kernel_rate
 from uavswarm.core.laws import PAPER_FIXED_PHASE
+
+
+def splay_rate(
+    own_id: float,
+    own_phase: float,
+    ids: Floats,
+    phases: Floats,
+    rates: Floats,
+    ages: Floats,
+    count: int,
+    fixed_phase: float,
+    has_fixed: bool,
+    params: tuple[float, float, int, bool],
+) -> float:
+    """theta_k' = omega_0 - dU/dtheta_k [rad/s] over the first ``count`` heard phases;
+    ``params`` are (gain, omega, agents, predicts).  The fixed node is not a node of
+    this law.  A kernel (core/lawapi.py ``RateKernel``)."""
+    gain, omega, agents, predicts = params
+    n = agents if agents > 0 else count + 1
+    harmonics = n // 2
+    total = 0.0
+    for k in range(count):
+        theta = extrapolated(phases[k], rates[k], ages[k]) if predicts else phases[k]
+        diff = own_phase - theta
+        for m in range(1, harmonics + 1):
+            total += math.sin(m * diff) / m
+    return omega + gain * total / n
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,17 +93,15 @@ class SplayLaw:
         if self.max_speed is not None and not (math.isfinite(self.max_speed) and self.max_speed > 0.0):
             raise ValueError(f"splay max_speed must be positive and finite, got {self.max_speed}")
 
+    def kernel(self) -> LawKernel:
+        """``splay_rate`` and its parameters, for the compiled simulator."""
+        return LawKernel(
+            splay_rate, (float(self.gain), float(self.omega), int(self.agents), bool(self.predicts))
+        )
+
     def rate(self, own_id: int, own_phase: float, heard: Sequence[Heard], fixed_phase: float | None) -> float:
-        """theta_k' = omega_0 - dU/dtheta_k [rad/s]; the fixed node is not a node of this law."""
-        n = self.agents if self.agents > 0 else len(heard) + 1
-        harmonics = n // 2
-        total = 0.0
-        for h in heard:
-            theta = extrapolated(h.phase, h.rate, h.age) if self.predicts else h.phase
-            diff = own_phase - theta
-            for m in range(1, harmonics + 1):
-                total += math.sin(m * diff) / m
-        return self.omega + self.gain * total / n
+        """``splay_rate`` of the neighbours heard [rad/s]."""
+        return kernel_rate(self.kernel(), own_id, own_phase, heard, fixed_phase)
 
     def fixed_phase(self, formation: Formation) -> float | None:
         """The runtime's fixed node of line and sector: the paper's phi_vl = pi."""

@@ -14,7 +14,6 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 from uavswarm.core.constants import G, VehicleParams
 from uavswarm.core.control_kernels import (
@@ -118,13 +117,6 @@ class LqrGains:
     def flat(self) -> tuple[float, ...]:
         """[K_x K_I] row-major, rows of ``GAIN_ROW`` (``lqr_command``'s gains)."""
         return tuple(v for ks, ki in zip(self.k_state, self.k_int, strict=True) for v in (*ks, *ki))
-
-    @functools.cached_property
-    def arrays(self) -> tuple[Any, Any]:
-        """(K_x, K_I) as numpy arrays, made once, for the array forms of core/batched.py."""
-        import numpy as np
-
-        return np.asarray(self.k_state), np.asarray(self.k_int)
 
     def closed_loop_poles(self) -> list[complex]:
         """Eigenvalues of A_aug - B_aug K (numpy, imported here: analysis, not the agent's loop)."""

@@ -42,8 +42,6 @@ from uavswarm.lab.procstat import cpu_steal, machine, steal_percent
 
 SIZES = (4, 16, 32, 64)
 SIM_SIZES = (4, 64, 256, 1024)
-SIM_ENGINES = ("compiled", "numpy")
-"""The simulator's engines (``operator sim --engine``): the compiled one and its baseline."""
 QUICK_SIZES = (4,)
 QUICK_SIM_SIZES = (4, 64)
 SCALE_SIZES = (16, 32, 64)
@@ -55,6 +53,9 @@ SIM_STACKED = ((4, 50), (16, 50))
 RECORDER_AGENTS = 16
 """N of the run recorded live (``operator record --mcap``) beside the swarm."""
 DOCUMENT = "performance"
+BASELINE = "performance-baseline"
+"""The recorded baseline beside DOCUMENT: the simulator's deleted numpy engine, measured
+beside the compiled one (written by hand from one run of the bench; the bench keeps it)."""
 """The name of what the bench writes, as .md and .json (docs/performance.md)."""
 
 
@@ -143,10 +144,8 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             progress(json.dumps(doc["lockstep"]))
         except RuntimeError as exc:
             progress(f"lockstep failed: {exc}")
-    # Each on the compiled engine and on the numpy engine, its baseline, one after the other.
     for n, runs in [*((n, 1) for n in opts.sim_sizes), *opts.sim_stacked]:
-        for engine in SIM_ENGINES:
-            doc["simulator"].append(sim_run(n, runs, engine))
+        doc["simulator"].append(sim_run(n, runs))
     doc["wall_s"] = round(time.monotonic() - t0, 1)
     doc["cpu_steal_percent"] = steal_percent(steal0, cpu_steal())
     doc["largest_n_held"] = largest_held(doc["realtime"])
@@ -222,12 +221,20 @@ def _scale_runs(opts: BenchOptions, base: NetworkOptions, rt_priority: int | Non
 
 
 def write_document(doc: dict[str, Any], out_dir: Path) -> tuple[Path, Path]:
-    """``doc`` as DOCUMENT.md and DOCUMENT.json in ``out_dir``; their paths."""
+    """``doc`` as DOCUMENT.md and DOCUMENT.json in ``out_dir``, the recorded baseline
+    (``BASELINE``.json there, if any) rendered beside it; their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     md, js = out_dir / f"{DOCUMENT}.md", out_dir / f"{DOCUMENT}.json"
     js.write_text(json.dumps(doc, indent=2) + "\n")
-    md.write_text(render(doc))
+    md.write_text(render_document(out_dir))
     return md, js
+
+
+def render_document(out_dir: Path) -> str:
+    """DOCUMENT.md as rendered from DOCUMENT.json and ``BASELINE``.json in ``out_dir``."""
+    doc = json.loads((out_dir / f"{DOCUMENT}.json").read_text())
+    base = out_dir / f"{BASELINE}.json"
+    return render(doc, json.loads(base.read_text()) if base.exists() else None)
 
 
 def _sizes(text: str) -> tuple[int, ...]:

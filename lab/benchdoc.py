@@ -40,8 +40,9 @@ def _steal(r: dict[str, Any]) -> str:
     return "-" if steal is None else f"{steal:g} %"
 
 
-def render(doc: dict[str, Any]) -> str:
-    """The page of docs/performance.md for what ``operator bench`` measured."""
+def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
+    """The page of docs/performance.md for what ``operator bench`` measured, with the
+    recorded ``baseline`` of the simulator (docs/performance-baseline.json) if given."""
     lines = _header(doc)
     failed = [r for r in doc["realtime"] if "error" in r]
     rt = [r for r in doc["realtime"] if "error" not in r]
@@ -57,7 +58,7 @@ def render(doc: dict[str, Any]) -> str:
     if doc.get("floor"):
         lines += _floor(doc["floor"], rt)
     if doc["simulator"]:
-        lines += _simulator(doc["simulator"])
+        lines += _simulator(doc["simulator"], baseline)
     if doc.get("recording"):
         lines += _recording(doc["recording"], rt)
     if doc["lockstep"]:
@@ -297,34 +298,44 @@ def _recording(rec: dict[str, Any], rt: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _simulator(runs: list[dict[str, Any]]) -> list[str]:
-    """The in-process simulator, one flight and stacked batches."""
+def _simulator(runs: list[dict[str, Any]], baseline: dict[str, Any] | None) -> list[str]:
+    """The in-process simulator, one flight and stacked batches; the recorded baseline."""
     lines = [
         "",
         "## The in-process simulator (`operator sim`, circle of lambda = 1 m)",
         "",
         "One flight, and stacked batches (`--runs K`: K flights, one seed each, in one array,",
         "as the law study runs its cells); x real time counts the simulated seconds of all",
-        "the flights per wall second. Each on the compiled engine and on the numpy engine, its",
-        "baseline (`--engine numpy`); the ratio is the compiled one's speed over the numpy one's,",
-        "and first call is the compiled engine's, loaded from numba's cache (not in wall).",
+        "the flights per wall second, on the compiled engine; first call is the engine's,",
+        "loaded from numba's cache (not in wall).",
         "",
-        "| N | flights | engine | simulated per flight (s) | wall (s) | x real time | ratio | first call (s) | steal |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| N | flights | simulated per flight (s) | wall (s) | x real time | first call (s) | steal |",
+        "|---|---|---|---|---|---|---|",
     ]
-    base = {(s["agents"], s.get("runs", 1)): s for s in runs if s.get("engine", "numpy") == "numpy"}
     for s in runs:
-        ref = base.get((s["agents"], s.get("runs", 1)))
-        ratio = (
-            "-"
-            if ref is None or s.get("engine", "numpy") == "numpy"
-            else f"{s['x_real_time'] / ref['x_real_time']:.0f}x"
-        )
         jit = "-" if s.get("jit_s") is None else f"{s['jit_s']:.2f}"
         lines.append(
-            f"| {s['agents']} | {s.get('runs', 1)} | {s.get('engine', 'numpy')} | {s['simulated_s']:g} "
-            f"| {s['wall_s']:.2f} | {s['x_real_time']} | {ratio} | {jit} | {_steal(s)} |"
+            f"| {s['agents']} | {s.get('runs', 1)} | {s['simulated_s']:g} "
+            f"| {s['wall_s']:.2f} | {s['x_real_time']} | {jit} | {_steal(s)} |"
         )
+    if baseline:
+        m = baseline["machine"]
+        lines += [
+            "",
+            "The baseline, recorded: the simulator's numpy engine (the law's array forms, one numpy",
+            "call per formula per tick), since deleted, measured by this bench beside the compiled",
+            f"engine, one after the other, on this machine ({m['cores']} cores, {m['cpu']}); the ratio",
+            "is the compiled engine's speed over the numpy engine's (docs/performance-baseline.json).",
+            "",
+            "| N | flights | simulated per flight (s) | numpy x real time | compiled x real time | ratio | steal |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for s in baseline["simulator"]:
+            a, b = s["numpy"], s["compiled"]
+            lines.append(
+                f"| {s['agents']} | {s['runs']} | {s['simulated_s']:g} | {a['x_real_time']} "
+                f"| {b['x_real_time']} | {b['x_real_time'] / a['x_real_time']:.0f}x | {_steal(a)} |"
+            )
     return lines
 
 

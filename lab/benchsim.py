@@ -1,5 +1,5 @@
 """The in-process simulator's runs of ``operator bench``: ``operator sim`` in a process of
-its own, on the compiled engine or the numpy one (its baseline), timed by itself."""
+its own, on the compiled engine, timed by itself."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ STACKED_DURATION = {4: 20.0, 16: 5.0}
 
 def sim_run(n: int, runs: int = 1, engine: str = "compiled", duration: float | None = None) -> dict[str, Any]:
     """One ``operator sim`` of ``runs`` stacked flights of N = n on a circle of lambda = 1 m, on
-    ``engine`` (``--engine``: compiled, or numpy, the baseline), ``duration`` simulated
+    ``engine`` (``--engine``: compiled, or interpreted), ``duration`` simulated
     seconds per flight (None: the bench's)."""
     if duration is None:
         duration = STACKED_DURATION.get(n, 5.0) if runs > 1 else SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)

@@ -107,7 +107,7 @@ class Recorder:
         values.append(value)
 
     def flush(self) -> None:
-        """Send the batched series (``batch_scalars``), one call per series."""
+        """Send the series gathered (``batch_scalars``), one call per series."""
         for path, (times, values) in self._series.items():
             rr.send_columns(
                 path,

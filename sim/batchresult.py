@@ -1,6 +1,5 @@
 """What a batch of simulated flights measured (sim/batchsim.py): per formation and
-per run, adjacent distances, convergence, closest approaches; and the array forms of
-core/metrics.py the simulator measures with.  Pure code.
+per run, adjacent distances, convergence, closest approaches.  Pure code.
 """
 
 from __future__ import annotations
@@ -13,9 +12,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.constants import RHO_C
-from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.formation import Formation
 from uavswarm.core.lawapi import FormationLaw
-from uavswarm.core.laws import PhaseLaw
 
 if TYPE_CHECKING:
     from uavswarm.sim.batchsim import BatchSpec
@@ -72,23 +70,23 @@ class PhaseResult:
         return out
 
 
-def law_path(law: FormationLaw, engine: str = "compiled") -> str:
-    """How the simulator runs ``law`` on ``engine`` (sim/batchsim.py ``Engine``): "compiled"
-    (the agent's kernels compiled, sim/engine.py), "array" (the numpy engine's array forms
-    of the built-in laws) or "interpreted" (a law from outside: its scalar rate called per
-    robot per tick, sim/batchcontrol.py)."""
-    if not isinstance(law, PhaseLaw):
-        return "interpreted"
-    return "compiled" if engine == "compiled" else "array"
+def law_path(law: FormationLaw) -> str:
+    """How the simulator runs ``law``: "compiled" (its kernel compiled into the engine's
+    loop, sim/engine.py) or "interpreted" (the fallback: the same loop as Python, the law's
+    ``rate`` called per robot per tick, sim/enginelaw.py)."""
+    return "compiled" if fallback_notice(law) is None else "interpreted"
 
 
 def fallback_notice(law: FormationLaw) -> str | None:
-    """The one line that says the simulator falls back to the interpreted path, or None."""
-    if isinstance(law, PhaseLaw):
+    """The one line that says the simulator falls back to the interpreted path, and why, or None."""
+    from uavswarm.sim.enginelaw import fallback_reason
+
+    reason = fallback_reason(law)
+    if reason is None:
         return None
     return (
-        f"law {law.name}: not a built-in law, so not compiled; the simulator falls back to the "
-        "per-agent interpreted path (its rate called per robot per tick, slower)"
+        f"law {law.name}: not compiled, {reason}; the simulator falls back to the interpreted "
+        "path (the engine's loop as Python, the law's rate called per robot per tick, slower)"
     )
 
 
@@ -104,7 +102,7 @@ class BatchResult:
     """(runs, N, 3) [m]."""
     sim_seconds: float = 0.0
     engine: str = "compiled"
-    """The engine that flew it (sim/batchsim.py ``Engine``)."""
+    """How the engine ran (sim/batchsim.py ``Engine``): "compiled" or "interpreted"."""
     times: Array = field(default_factory=lambda: np.zeros(0))
     """Sample times when recorded (samples,) [s]."""
     positions: Array = field(default_factory=lambda: np.zeros(0))
@@ -140,7 +138,7 @@ class BatchResult:
         return {
             "agents": self.spec.agents,
             "law": str(self.spec.controller.law.name),
-            "law_path": law_path(self.spec.controller.law, self.engine),
+            "law_path": self.engine,
             "seed": self.spec.seed + run,
             "adjacent_distances": last["adjacent_distances"],
             "lambda": last["lambda"],
@@ -151,33 +149,3 @@ class BatchResult:
             "rho_c_violations": int(self.rho_c_violations[run]),
             "phases": phases,
         }
-
-
-def adjacent_distances(formation: Formation, xy: Array) -> Array:
-    """core.metrics.adjacent_distances for every run: xy (runs, N, 2) -> (runs, pairs) [m]."""
-    tx, ty = formation.target
-    rel = xy - np.array([tx, ty])
-    if formation.shape is Shape.LINE:
-        key = rel[..., 0] * math.cos(formation.alpha) + rel[..., 1] * math.sin(formation.alpha)
-    else:
-        key = np.arctan2(rel[..., 1], rel[..., 0])
-    order = np.argsort(key, axis=-1, kind="stable")
-    s = np.take_along_axis(xy, order[..., None], axis=-2)
-    if formation.shape is Shape.CIRCLE and xy.shape[-2] > 2:
-        s = np.concatenate([s, s[..., :1, :]], axis=-2)
-    d = np.diff(s, axis=-2)
-    return np.asarray(np.sqrt((d * d).sum(axis=-1)))
-
-
-def pair_distances2(pos: Array) -> tuple[Array, Array]:
-    """Squared X-Y and 3-D distances between the vehicles of each run (runs, N, N) [m^2];
-    the diagonal is inf."""
-    d = pos[:, :, None, :] - pos[:, None, :, :]
-    d *= d
-    xy2 = d[..., 0] + d[..., 1]
-    d2 = xy2 + d[..., 2]
-    n = pos.shape[1]
-    idx = np.arange(n)
-    xy2[:, idx, idx] = np.inf
-    d2[:, idx, idx] = np.inf
-    return xy2, d2

@@ -9,10 +9,11 @@ independent flights (one seed each) are flown together.  From N = 32 the terms o
 pairs run over each robot's neighbour table instead of all N^2 pairs: the same
 numbers, for a fraction of the work.
 
-Two engines fly it (``Engine``): the compiled one (sim/engine.py), the agent's own
-kernels of core/ compiled with numba into one loop, for the built-in laws; and the
-numpy one (sim/numpyengine.py), the law's array forms (core/batched.py), which flies
-a law from outside on its interpreted path and is the compiled engine's baseline.
+One engine flies it (sim/engine.py): the agent's own kernels of core/ compiled with
+numba into one loop, with the law's rate kernel, a built-in law's or the one a law
+from outside offers (core/lawapi.py ``LawKernel``).  The same loop runs as Python
+(``Engine.INTERPRETED``) for a law that offers no kernel or whose kernel does not
+compile, its ``rate`` called per robot per tick: slower, and the same numbers.
 
 What it leaves out of the agent: take-off, landing and the failure modes of
 agent/controller.py.  Each flight starts hovering at its start positions when the
@@ -35,7 +36,6 @@ from uavswarm.agent.controller import AgentConfig
 from uavswarm.core.constants import RHO_COMM, VehicleParams
 from uavswarm.core.formation import Formation
 from uavswarm.core.lawapi import FormationLaw
-from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.vehicles import MAMBO
 from uavswarm.sim.batchresult import BatchResult
 from uavswarm.world.sim import Layout, initial_positions
@@ -131,32 +131,29 @@ def start_positions(spec: BatchSpec) -> Array:
 
 
 class Engine(StrEnum):
-    """How ``simulate_batch`` flies the agents' law."""
+    """How ``simulate_batch`` runs the engine's loop."""
 
     COMPILED = "compiled"
-    """The agent's kernels compiled into one loop (sim/engine.py): the built-in laws."""
-    NUMPY = "numpy"
-    """The array forms over all robots and runs (sim/numpyengine.py): a law from outside
-    (its rate called per robot, the interpreted path), or the built-in laws as a baseline."""
+    """Compiled with numba, the law's kernel in it (sim/engine.py)."""
+    INTERPRETED = "interpreted"
+    """The same loop as Python, the law's ``rate`` called per robot per tick: the fallback
+    for a law the engine cannot compile (sim/enginelaw.py ``fallback_reason``)."""
 
 
 def engine_for(law: FormationLaw) -> Engine:
     """The engine ``simulate_batch`` flies ``law`` on by default."""
-    return Engine.COMPILED if isinstance(law, PhaseLaw) else Engine.NUMPY
+    from uavswarm.sim.enginelaw import fallback_reason
+
+    return Engine.COMPILED if fallback_reason(law) is None else Engine.INTERPRETED
 
 
 def simulate_batch(
     spec: BatchSpec, *, engine: Engine | None = None, parallel: bool | None = None
 ) -> BatchResult:
     """Fly ``spec.runs`` flights of the timeline and measure each formation, on ``engine``
-    (None: ``engine_for`` the law); ``parallel`` as ``simulate_compiled`` takes it."""
+    (None: ``engine_for`` the law); ``parallel`` as ``simulate_compiled`` takes it.
+    ValueError if ``engine`` is COMPILED and the law cannot be compiled."""
+    from uavswarm.sim.engine import simulate_compiled
+
     chosen = engine_for(spec.controller.law) if engine is None else engine
-    if chosen is Engine.COMPILED:
-        if not isinstance(spec.controller.law, PhaseLaw):
-            raise ValueError(f"law {spec.controller.law.name}: only the built-in laws run compiled")
-        from uavswarm.sim.engine import simulate_compiled
-
-        return simulate_compiled(spec, parallel=parallel)
-    from uavswarm.sim.numpyengine import simulate_numpy
-
-    return simulate_numpy(spec)
+    return simulate_compiled(spec, parallel=parallel, interpreted=chosen is Engine.INTERPRETED)

@@ -15,7 +15,7 @@ from uavswarm.agent.flags import add_law_flags, add_phase_reading_flags, add_veh
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.position_control import ObserverParams
 from uavswarm.core.timelines import ScenarioParams, paper_2
-from uavswarm.sim.batchresult import BatchResult, fallback_notice, law_path
+from uavswarm.sim.batchresult import BatchResult, fallback_notice
 from uavswarm.sim.batchsim import BatchSpec, Disturbance, Engine, engine_for, simulate_batch
 from uavswarm.world.sim import Layout
 
@@ -62,8 +62,9 @@ def add_sim_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
         "--engine",
         choices=[e.value for e in Engine],
         default=None,
-        help="compiled: the agent's kernels compiled (the built-in laws); numpy: the array forms, "
-        "the baseline (default: compiled for the built-in laws, numpy for a law from outside)",
+        help="compiled: the engine's loop compiled with the law's kernel; interpreted: the same loop "
+        "as Python, the law's rate called per robot per tick (default: compiled, or interpreted for "
+        "a law the engine cannot compile, which a line on stderr says)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -144,7 +145,7 @@ def sim(args: argparse.Namespace) -> int:
         print(notice, file=sys.stderr)
     engine = engine_for(spec.controller.law) if args.engine is None else Engine(args.engine)
     if engine is Engine.COMPILED and notice is not None:
-        raise OfflineError(f"--engine compiled runs the built-in laws only, not {spec.controller.law.name}")
+        raise OfflineError(f"--engine compiled: {notice}")
     jit = None
     if engine is Engine.COMPILED:
         from uavswarm.sim.engine import warm_up
@@ -161,7 +162,7 @@ def sim(args: argparse.Namespace) -> int:
     if args.json:
         out = dict(runs[0]) if spec.runs == 1 else {"agents": spec.agents, "runs": runs}
         out.update(speed)
-        out["law_path"] = law_path(spec.controller.law, result.engine)
+        out["law_path"] = result.engine
         if notice is not None:
             out["notice"] = notice
         print(json.dumps(out))

@@ -16,6 +16,7 @@ import numpy as np
 from uavswarm.agent.controller import AgentConfig, AgentController, Measurement, Neighbour
 from uavswarm.core.constants import VehicleParams
 from uavswarm.core.formation import Formation
+from uavswarm.core.lawapi import FormationLaw
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.position_control import LqrWeights
 from uavswarm.core.radio import RadioParams, delivered
@@ -32,7 +33,7 @@ class SimSpec:
     timeline: tuple[tuple[float, FormationCommand], ...]
     """(time [s], command) pairs, in time order."""
     duration: float
-    law: PhaseLaw = PhaseLaw()
+    law: FormationLaw = PhaseLaw()
     layout: Layout = Layout.PAPER
     seed: int = 0
     radio: RadioParams = RadioParams()

@@ -1,8 +1,10 @@
 """The compiled engine of the in-process simulator: sim/batchsim.py's flights, the control
 law being the agent's kernels (core/) compiled with the radio, the vehicles and the
 meter into one loop over runs, robots and each robot's neighbour slots
-(sim/engineloop.py).  For the built-in laws (``PhaseLaw``); a law from outside flies
-on the numpy engine's interpreted path (sim/numpyengine.py).
+(sim/engineloop.py).  The built-in laws (``PhaseLaw``) run their kernels of core/; a
+law from outside runs the kernel it offers (core/lawapi.py ``LawKernel``), compiled
+into the same loop; one that offers none, or whose kernel does not compile, flies the
+same loop as Python, its ``rate`` called per robot per tick (sim/enginelaw.py).
 
 This module sets the flight up (the arrays, the parameters as the kernels take them)
 and gathers what the loop measured into a ``BatchResult``.
@@ -20,14 +22,16 @@ import numpy as np
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.dynamics import QuadrotorModel
 from uavswarm.core.formation import Formation, Shape, expected_spacing
-from uavswarm.core.lawapi import max_rate
+from uavswarm.core.jit import interpreted as plain
+from uavswarm.core.lawapi import FormationLaw, max_rate
 from uavswarm.core.laws import MAX_HOPS, LawName, PhaseLaw
 from uavswarm.core.position_control import INTEGRAL_LEAK, INTEGRAL_LIMIT, design_lqr
 from uavswarm.core.repulsion import RepulsionParams
 from uavswarm.sim import neighbours
 from uavswarm.sim.batchresult import BatchResult, PhaseResult
 from uavswarm.sim.enginecontrol import CTL, STATE, Z_REF
-from uavswarm.sim.engineloop import fly, fly_parallel, setup_tables, start_phases
+from uavswarm.sim.enginelaw import fallback_reason, law_loops, law_start_phases
+from uavswarm.sim.engineloop import setup_tables, start_phases
 from uavswarm.sim.engineradio import G_LEN, GUST
 
 if TYPE_CHECKING:
@@ -41,13 +45,28 @@ BUFFER = 40_000_000
 """Bytes of those draws at most."""
 
 
-def law_tuple(law: PhaseLaw) -> tuple[bool, bool, float, int, bool]:
-    """The law as ``phase_rate`` takes it: kuramoto, count_self, gain, hops, predicts."""
-    return law.kuramoto, law.name is LawName.PAPER_SELF, float(law.gain), int(law.hops), bool(law.predicts)
+def law_tuple(
+    law: FormationLaw, params: tuple[Any, ...]
+) -> tuple[tuple[bool, bool, bool, float, int, bool], tuple[Any, ...]]:
+    """The law as ``control_run`` takes it: (builtin, kuramoto, count_self, gain, hops,
+    predicts) of a built-in law (all off for any other), and the params of its kernel."""
+    if not isinstance(law, PhaseLaw):
+        return (False, False, False, 1.0, 1, False), params
+    return (
+        (
+            True,
+            law.kuramoto,
+            law.name is LawName.PAPER_SELF,
+            float(law.gain),
+            int(law.hops),
+            bool(law.predicts),
+        ),
+        params,
+    )
 
 
 def formation_tuple(
-    law: PhaseLaw, f: Formation
+    law: FormationLaw, f: Formation
 ) -> tuple[int, float, float, float, float, float, float, bool, float]:
     """The formation as the kernels take it: shape, R, alpha, target, altitude, the fixed
     node (pi when there is none, as map_phase reads it), whether there is one, the rate bound."""
@@ -111,8 +130,8 @@ def uses_parallel(spec: BatchSpec, parallel: bool | None = None) -> bool:
 
 
 def warm_up(spec: BatchSpec, *, parallel: bool | None = None) -> float:
-    """Compile the engine's loops for ``spec``, or load them from the cache, by flying two
-    ticks of two robots; returns the seconds it took (the first call's cost)."""
+    """Compile the engine's loops for ``spec``'s law, or load them from the cache, by flying
+    two ticks of two robots; returns the seconds it took (the first call's cost)."""
     t0 = time.perf_counter()
     tiny = dataclasses.replace(
         spec,
@@ -126,9 +145,13 @@ def warm_up(spec: BatchSpec, *, parallel: bool | None = None) -> float:
     return time.perf_counter() - t0
 
 
-def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> BatchResult:
-    """Fly ``spec`` (its law a ``PhaseLaw``) on the compiled engine; ``parallel`` None: spread
-    the runs over the cores from ``PARALLEL_FROM`` runs.
+def simulate_compiled(
+    spec: BatchSpec, *, parallel: bool | None = None, interpreted: bool = False
+) -> BatchResult:
+    """Fly ``spec`` on the compiled engine; ``parallel`` None: spread the runs over the cores
+    from ``PARALLEL_FROM`` runs.  ``interpreted``: the same loops as Python, the law's
+    ``rate`` called per robot per tick (a built-in law's kernels interpreted); it must be
+    set for a law with a ``fallback_reason``.
 
     Long, for a reason: it lays out every array the compiled loop reads and writes, in
     the order of the loop's world tuple (sim/engineloop.py), which is easier to check
@@ -136,7 +159,12 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
     from uavswarm.sim.batchsim import start_positions
 
     law = spec.controller.law
-    assert isinstance(law, PhaseLaw)
+    if not interpreted and (reason := fallback_reason(law)) is not None:
+        raise ValueError(f"law {law.name} cannot be compiled: {reason}")
+    fly, fly_parallel, _, params = law_loops(law, interpreted)
+    setup, starts = (
+        (plain(setup_tables), plain(start_phases)) if interpreted else (setup_tables, start_phases)
+    )
     cfg, m, n = spec.controller, spec.runs, spec.agents
     dist = spec.disturbance
     rng = np.random.default_rng(spec.seed)
@@ -175,13 +203,15 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
         np.zeros((m, n, 2)),
     )
     table = (cols, counts, built_xy, np.zeros((m, n), dtype=np.int64), np.full((m, n), -np.inf))
-    setup_tables(pos, sparse, heard, heard_t, table, reach2, spec.neighbour_timeout)
+    setup(pos, sparse, heard, heard_t, table, reach2, spec.neighbour_timeout)
     scratch = (
         np.zeros((m, n)),
         np.zeros((m, n)),
         np.zeros((m, n), dtype=np.int64),
         np.zeros((m, MAX_HOPS)),
         np.zeros((m, MAX_HOPS)),
+        np.zeros((m, n)),
+        np.zeros((m, n)),
     )
     gusty = dist.gust_accel > 0.0 and dist.gust_rate > 0.0
     gust = np.zeros((m * n, GUST))
@@ -204,7 +234,7 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
     ctl_p, rep = control_tuple(spec), repulsion_tuple(cfg.repulsion)
     gains = np.array(design_lqr(cfg.lqr, v).flat)
     u = np.zeros((m * n, 4))
-    loop = fly_parallel if uses_parallel(spec, parallel) else fly
+    loop = fly_parallel if uses_parallel(spec, parallel) and not interpreted else fly
 
     command_ticks = [round(t / tick) for t, _ in spec.timeline]
     if command_ticks[0] != 0:
@@ -216,14 +246,17 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
     violated = np.zeros((m, n, n), dtype=bool)
     pos_sum = np.zeros((m, n, 3))
     rec: dict[str, list[Any]] = {"t": [], "pos": [], "ref": [], "phase": []}
-    result = BatchResult(spec=spec, sim_seconds=ends[-1] * tick)
+    result = BatchResult(
+        spec=spec, sim_seconds=ends[-1] * tick, engine="interpreted" if interpreted else "compiled"
+    )
     for c, (_, f) in enumerate(spec.timeline):
         k0, k1 = command_ticks[c], ends[c]
         form = formation_tuple(law, f)
-        if c == 0:
-            start_phases(
-                pos, ctl, spec.rho_comm**2, law.name is LawName.RING_UNROLLED, *form[:5], form[6], form[7]
-            )
+        if c == 0 and isinstance(law, PhaseLaw):
+            unrolled = law.name is LawName.RING_UNROLLED
+            starts(pos, ctl, spec.rho_comm**2, unrolled, *form[:5], form[6], form[7])
+        elif c == 0:
+            law_start_phases(law, f, pos, ctl, spec.rho_comm**2)
         sampled = [k for k in range(k0, k1) if k % sample_every == 0 or k + 1 == k1]
         samples = np.full(max(0, k1 - k0), -1, dtype=np.int64)
         samples[np.array(sampled, dtype=np.int64) - k0] = np.arange(len(sampled))
@@ -267,7 +300,7 @@ def simulate_compiled(spec: BatchSpec, *, parallel: bool | None = None) -> Batch
             table,
             scratch,
             wind,
-            law_tuple(law),
+            law_tuple(law, params),
             form,
             ctl_p,
             rep,

@@ -9,6 +9,7 @@ the engine's loops (``jitable``).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,7 +26,8 @@ from uavswarm.core.control_kernels import (
     ramped,
 )
 from uavswarm.core.formation import reference_xy, spacing
-from uavswarm.core.lawapi import extrapolated
+from uavswarm.core.kerneltypes import Floats
+from uavswarm.core.lawapi import RateKernel, extrapolated
 from uavswarm.core.lawkernels import phase_rate
 from uavswarm.core.repulsion import bounded_force, influence_distance, pair_force_of
 from uavswarm.sim.kernels import jitable
@@ -62,14 +64,15 @@ def control_run(
     pub: Array,
     cols: Ints,
     counts: Ints,
-    scratch: tuple[Array, Array, Ints, Array, Array],
-    law: tuple[bool, bool, float, int, bool],
+    scratch: tuple[Array, Array, Ints, Array, Array, Array, Array],
+    law: tuple[tuple[bool, bool, bool, float, int, bool], tuple[Any, ...]],
     form: tuple[int, float, float, float, float, float, float, bool, float],
     ctl_p: tuple[float, float, float, float, float, bool, float, float, float, float, float, float, float],
     rep: tuple[float, float, float, float, float, float, float, float, float, float],
     gains: Array,
     timeout: float,
     tick: float,
+    rate_fn: RateKernel,
 ) -> None:
     """One control tick at ``now`` [s], dt [s] after the last, of every robot of run ``r``:
     updates ``ctl[r]`` and writes U = [phi, theta, psi, T] into ``u`` (runs * N, 4).
@@ -82,16 +85,22 @@ def control_run(
     ``pub`` that holds the last state robot i heard from robot ``cols[r, i, s]``, at
     ``heard_t[r, i, s]``
     [s], valid while younger than ``timeout`` [s].
+
+    ``law`` is (the built-in law, the params of a law's kernel): a built-in law
+    (``law[0][0]``) runs ``phase_rate``; any other runs its kernel ``rate_fn`` (core/lawapi.py
+    ``RateKernel``) with ``law[1]``, over the heard phases, rates and ages as sent.
     """
     # The run's scratch, taken once: numba counts references to each view it makes.
-    ids, phases, slots, fronts, backs = (
+    ids, phases, slots, fronts, backs, rates, ages = (
         scratch[0][r],
         scratch[1][r],
         scratch[2][r],
         scratch[3][r],
         scratch[4][r],
+        scratch[5][r],
+        scratch[6][r],
     )
-    kuramoto, count_self, gain, hops, predicts = law
+    (builtin, kuramoto, count_self, gain, hops, predicts), params = law
     shape, radius, alpha, tx, ty, altitude, fixed, has_fixed, limit = form
     v_speed, within, max_err, int_limit, leak, observe, tau, obs_limit, lag, mass, hover, tilt, max_thrust = (
         ctl_p
@@ -110,27 +119,33 @@ def control_run(
                 # reference counts per slot, more than the rest of the loop.
                 at = heard[r, i, s]
                 p = pub[at, r, j, S_PHASE]
-                if predicts:
+                if not builtin:
+                    rates[cnt] = pub[at, r, j, S_RATE]
+                    ages[cnt] = now - pub[at, r, j, S_T] - dt
+                elif predicts:
                     p = extrapolated(p, pub[at, r, j, S_RATE], now - pub[at, r, j, S_T] - dt)
                 ids[cnt] = j + 1.0
                 phases[cnt] = p
                 slots[cnt] = s
                 cnt += 1
-        rate = phase_rate(
-            kuramoto,
-            count_self,
-            gain,
-            hops,
-            i + 1.0,
-            ctl[r, i, PHASE],
-            ids,
-            phases,
-            cnt,
-            fixed,
-            has_fixed,
-            fronts,
-            backs,
-        )
+        if builtin:
+            rate = phase_rate(
+                kuramoto,
+                count_self,
+                gain,
+                hops,
+                i + 1.0,
+                ctl[r, i, PHASE],
+                ids,
+                phases,
+                cnt,
+                fixed,
+                has_fixed,
+                fronts,
+                backs,
+            )
+        else:
+            rate = rate_fn(i + 1.0, ctl[r, i, PHASE], ids, phases, rates, ages, cnt, fixed, has_fixed, params)
         ctl[r, i, PHASE], ctl[r, i, RATE] = bounded_phase_step(ctl[r, i, PHASE], rate, limit, dt)
         rx, ry = reference_xy(shape, radius, alpha, tx, ty, ctl[r, i, PHASE], fixed)
         ctl[r, i, REF_X], ctl[r, i, REF_Y] = rx, ry
@@ -217,6 +232,23 @@ def control_run(
                 ctl[r, i, APP_X], ctl[r, i, APP_Y], roll, pitch, dt, lag
             )
         u[q, 0], u[q, 1], u[q, 2], u[q, 3] = roll, pitch, 0.0, thrust
+
+
+@jitable
+def no_rate(
+    own_id: float,
+    own_phase: float,
+    ids: Floats,
+    phases: Floats,
+    rates: Floats,
+    ages: Floats,
+    count: int,
+    fixed_phase: float,
+    has_fixed: bool,
+    params: tuple[float | int | bool, ...],
+) -> float:
+    """The kernel ``control_run`` is given with a built-in law, which does not call it."""
+    return 0.0
 
 
 @jitable

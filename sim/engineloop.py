@@ -1,11 +1,18 @@
 """The compiled engine's loops (sim/engine.py): the flight of every run over the ticks of
 one formation, serial (``fly``) or with the runs spread over the cores (``fly_parallel``:
 the same tick, each run in its own thread; the random draws, shared by the runs, are
-made before them in the order the numpy engine makes them), and the start phases.
+made before them, in tick order), and the start phases.
+
+The loops are made per law kernel (``loops``): a law from outside offers its rate as a
+kernel (core/lawapi.py ``LawKernel``), which the loops call, so that numba compiles
+the kernel into them; the built-in laws' loops take ``no_rate``.  Each law's loops are
+cached on disk under a name of their own (``compiled_loops``).
 """
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
 from typing import Any
 
 import numba
@@ -15,6 +22,7 @@ from numpy.typing import NDArray
 from uavswarm.core.dynamics import advance_fleet
 from uavswarm.core.formation import wrap
 from uavswarm.core.jit import compiled
+from uavswarm.core.lawapi import RateKernel
 from uavswarm.core.lawkernels import initial_phase_xy, separated_start_of
 from uavswarm.sim.enginecontrol import PHASE, REF_X, control_run, publish_run
 from uavswarm.sim.enginemeter import adjacent_run, closest_run, mark_violations, sample_error
@@ -44,12 +52,14 @@ def _run_tick(
     w: Any,
     draws: Array,
     winds: Array,
+    rate_fn: RateKernel,
 ) -> None:
     """Tick ``k`` of run ``r``: its agents' control, the radio, the vehicles, the table, the meter.
 
     ``w`` is the engine's world (``fly``'s argument): every array and parameter; ``draws``
-    and ``winds`` this tick's loss draws and gusts.  Long, for a reason: the tick's parts
-    in the numpy engine's order (sim/numpyengine.py), which the flights' equality needs."""
+    and ``winds`` this tick's loss draws and gusts; ``rate_fn`` the law's kernel.  Long, for
+    a reason: the tick's parts in the order the agents and the world take them, which
+    is easier to check in one place."""
     (
         tick,
         substeps,
@@ -96,6 +106,7 @@ def _run_tick(
         gains,
         timeout,
         tick,
+        rate_fn,
     )
     # Publish this tick's states; deliver those sent ``delay`` ticks ago over today's links.
     ring = pub.shape[0]
@@ -157,8 +168,8 @@ def _run_tick(
 
 @jitable
 def _draws(c0: int, c1: int, w: Any) -> None:
-    """The random draws of ticks c0 <= k < c1, shared by the runs, in the numpy engine's order:
-    each tick the losses of its delivery, then its gusts."""
+    """The random draws of ticks c0 <= k < c1, shared by the runs, in tick order: each tick
+    the losses of its delivery, then its gusts."""
     radio, wind = w[9], w[12]
     rng, gusty, gust, winds, draws, g_rate, g_accel, g_short, g_long = wind
     for k in range(c0, c1):
@@ -170,7 +181,15 @@ def _draws(c0: int, c1: int, w: Any) -> None:
 
 @jitable
 def _run_chunk(
-    r: int, c0: int, c1: int, k0: int, end: int, window_ticks: int, samples: NDArray[np.int64], w: Any
+    r: int,
+    c0: int,
+    c1: int,
+    k0: int,
+    end: int,
+    window_ticks: int,
+    samples: NDArray[np.int64],
+    w: Any,
+    rate_fn: RateKernel,
 ) -> None:
     """Ticks c0 <= k < c1 of run ``r`` in the formation of ticks k0 <= k < ``end``; its last
     ``window_ticks`` are averaged."""
@@ -180,55 +199,76 @@ def _run_chunk(
         window = k + 1 > end - window_ticks
         count = k + 1 - max(k0, end - window_ticks)
         _run_tick(r, k, k * tick, tick if k > 0 else 0.0, count, last, window, samples[k - k0], w,
-                  draws[k - c0], winds[k - c0])  # fmt: skip
+                  draws[k - c0], winds[k - c0], rate_fn)  # fmt: skip
 
 
-def _fly(k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any) -> None:
-    """Ticks k0 <= k < k1, one formation, of every run, serially: ``chunk`` ticks at a time,
-    their draws first (``w``'s buffers hold ``chunk`` ticks)."""
-    runs = w[7].shape[0]
-    for c0 in range(k0, k1, chunk):
-        c1 = min(k1, c0 + chunk)
-        _draws(c0, c1, w)
-        for r in range(runs):
-            _run_chunk(r, c0, c1, k0, k1, window_ticks, samples, w)
+Loop = Callable[[int, int, int, NDArray[np.int64], int, Any], None]
+"""``fly``'s signature: k0, k1, window_ticks, samples, chunk, the world."""
 
 
-def _fly_parallel(
-    k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
-) -> None:
-    """``fly`` with the runs spread over the cores, each flying the chunk's ticks in its thread.
+def loops(rate_fn: RateKernel) -> tuple[Loop, Loop]:
+    """The serial and the parallel loop (plain Python) that call ``rate_fn``, a law's kernel."""
 
-    numba hands a parallel loop's variables to its threads one by one and cannot hand
-    them a tuple of arrays: ``w`` is taken apart here and put together again in the loop.
-    """
-    (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
-     ctl_p, rep, gains, meter) = w  # fmt: skip
-    pos, vel, euler, rates, params = fleet
-    heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
-    cols, counts, built_xy, spare_k, spare_t = table
-    sc0, sc1, sc2, sc3, sc4 = scratch
-    winds, draws = wind[3], wind[4]
-    (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record, rec_pos,
-     rec_ref, rec_phase, shape, alpha, tx, ty) = meter  # fmt: skip
-    runs = ctl.shape[0]
-    for c0 in range(k0, k1, chunk):
-        c1 = min(k1, c0 + chunk)
-        _draws(c0, c1, w)
-        for r in numba.prange(runs):
-            world = (
-                tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params), ctl, u,
-                (heard, heard_t, pub, delay, rho_comm2, loss, timeout),
-                (cols, counts, built_xy, spare_k, spare_t),
-                (sc0, sc1, sc2, sc3, sc4), (0, False, winds, winds, draws), law, form, ctl_p, rep, gains,
-                (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record,
-                 rec_pos, rec_ref, rec_phase, shape, alpha, tx, ty),
-            )  # fmt: skip
-            _run_chunk(r, c0, c1, k0, k1, window_ticks, samples, world)
+    def _fly(k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any) -> None:
+        """Ticks k0 <= k < k1, one formation, of every run, serially: ``chunk`` ticks at a time,
+        their draws first (``w``'s buffers hold ``chunk`` ticks)."""
+        runs = w[7].shape[0]
+        for c0 in range(k0, k1, chunk):
+            c1 = min(k1, c0 + chunk)
+            _draws(c0, c1, w)
+            for r in range(runs):
+                _run_chunk(r, c0, c1, k0, k1, window_ticks, samples, w, rate_fn)
+
+    def _fly_parallel(
+        k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
+    ) -> None:
+        """``fly`` with the runs spread over the cores, each flying the chunk's ticks in its thread.
+
+        numba hands a parallel loop's variables to its threads one by one and cannot hand
+        them a tuple of arrays or of tuples: ``w`` is taken apart here and put together
+        again in the loop.
+        """
+        (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
+         ctl_p, rep, gains, meter) = w  # fmt: skip
+        pos, vel, euler, rates, params = fleet
+        heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
+        cols, counts, built_xy, spare_k, spare_t = table
+        sc0, sc1, sc2, sc3, sc4, sc5, sc6 = scratch
+        winds, draws = wind[3], wind[4]
+        law_of, law_params = law
+        (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record, rec_pos,
+         rec_ref, rec_phase, shape, alpha, tx, ty) = meter  # fmt: skip
+        runs = ctl.shape[0]
+        for c0 in range(k0, k1, chunk):
+            c1 = min(k1, c0 + chunk)
+            _draws(c0, c1, w)
+            for r in numba.prange(runs):
+                world = (
+                    tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params), ctl, u,
+                    (heard, heard_t, pub, delay, rho_comm2, loss, timeout),
+                    (cols, counts, built_xy, spare_k, spare_t),
+                    (sc0, sc1, sc2, sc3, sc4, sc5, sc6), (0, False, winds, winds, draws),
+                    (law_of, law_params), form, ctl_p, rep, gains,
+                    (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record,
+                     rec_pos, rec_ref, rec_phase, shape, alpha, tx, ty),
+                )  # fmt: skip
+                _run_chunk(r, c0, c1, k0, k1, window_ticks, samples, world, rate_fn)
+
+    return _fly, _fly_parallel
 
 
-fly = compiled(_fly)
-fly_parallel = compiled(_fly_parallel, parallel=True)
+_COMPILED: dict[str, tuple[Loop, Loop]] = {}
+
+
+def compiled_loops(rate_fn: RateKernel, name: str) -> tuple[Loop, Loop]:
+    """``loops(rate_fn)`` compiled, once per process; numba caches them on disk under ``name``
+    (letters, digits and _ kept), which must change when ``rate_fn``'s source does."""
+    if name not in _COMPILED:
+        serial, parallel = loops(rate_fn)
+        tag = re.sub(r"[^A-Za-z0-9_]", "_", name)
+        serial.__qualname__, parallel.__qualname__ = f"fly_{tag}", f"fly_parallel_{tag}"
+        _COMPILED[name] = (compiled(serial), compiled(parallel, parallel=True))
+    return _COMPILED[name]
 
 
 def _setup(

@@ -2,7 +2,7 @@
 the closest approach and the pairs within rho_c (over the neighbour table where it
 holds every pair within rho_comm), the positions averaged over the end of each
 formation, and at each sample the adjacent distances and their error
-(sim/batchmeter.py's measures, core/metrics.py's adjacent distances).  Plain functions
+(core/metrics.py's adjacent distances, per run).  Plain functions
 over arrays, compiled into the engine's loops.
 """
 

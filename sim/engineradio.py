@@ -1,11 +1,14 @@
 """The radio and the wind inside the compiled engine (sim/engine.py): delivery of the
 states sent a latency ago over the links of the moment (range in the X-Y plane, loss
 per delivery, core/radio.py's link model), the neighbour table each robot's pair terms
-run over (a Verlet list, as sim/neighbours.py describes it), and the gusts
-(sim/gusts.py's model).  Plain functions over arrays, compiled into the engine's loops.
+run over (a Verlet list, as sim/neighbours.py describes it), and the gusts: each
+vehicle is struck at random, a Poisson process, each gust a 1 - cos pulse of
+acceleration in a random horizontal direction.  Plain functions over arrays, compiled
+into the engine's loops.
 
-The random draws are made in the order the numpy engine makes them, from the same
-``numpy.random.Generator`` (numba draws from its bit generator): per delivery one
+The random draws are made in a fixed order from one ``numpy.random.Generator`` (numba
+draws from its bit generator), so that the serial and the parallel loop, and the loops
+compiled and interpreted, fly alike: per delivery one
 uniform for every ordered pair of every run, all pairs whether in range or not, so
 that a flight does not depend on the table; per physics step one per vehicle, then the
 new gusts' lengths and directions.

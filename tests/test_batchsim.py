@@ -12,7 +12,7 @@ from uavswarm.core.formation import Formation, Shape
 from uavswarm.sim import neighbours
 from uavswarm.sim.batchresult import BatchResult
 from uavswarm.sim.batchsim import BatchSpec, Disturbance, Engine, simulate_batch
-from uavswarm.sim.neighbours import NeighbourTable
+from uavswarm.sim.engineradio import all_pairs, build_table, table_stale
 
 
 def _arrays(r: BatchResult) -> dict[str, np.ndarray]:
@@ -52,30 +52,8 @@ SPECS = {
 
 
 @pytest.mark.parametrize("name", sorted(SPECS))
-def test_table_gives_what_all_pairs_give(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """On the numpy engine, whose table is shared by the runs and may fall back to all pairs."""
-    spec = SPECS[name]
-    monkeypatch.setattr(neighbours, "SPARSE_FROM", 10**9)
-    dense = _arrays(simulate_batch(spec, engine=Engine.NUMPY))
-    built: list[bool] = []
-    build = NeighbourTable.build
-
-    def spy(self: NeighbourTable, xy: np.ndarray, heard_t: np.ndarray, now: float) -> None:
-        build(self, xy, heard_t, now)
-        built.append(self.dense)
-
-    monkeypatch.setattr(NeighbourTable, "build", spy)
-    monkeypatch.setattr(neighbours, "SPARSE_FROM", 2)
-    monkeypatch.setattr(neighbours, "DENSE_FRACTION", 0.95)
-    sparse = _arrays(simulate_batch(spec, engine=Engine.NUMPY))
-    assert False in built, "the table was never used"
-    for key, value in dense.items():
-        np.testing.assert_array_equal(sparse[key], value, err_msg=key)
-
-
-@pytest.mark.parametrize("name", sorted(SPECS))
 def test_compiled_table_gives_what_all_pairs_give(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """On the compiled engine, each run's table of its own (sim/engineradio.py)."""
+    """Each run's table of its own (sim/engineradio.py) against all pairs."""
     spec = SPECS[name]
     monkeypatch.setattr(neighbours, "SPARSE_FROM", 10**9)
     dense = _arrays(simulate_batch(spec, engine=Engine.COMPILED))
@@ -87,19 +65,30 @@ def test_compiled_table_gives_what_all_pairs_give(name: str, monkeypatch: pytest
 
 def test_table_holds_every_pair_in_range_and_every_pair_heard() -> None:
     rng = np.random.default_rng(3)
-    xy = rng.uniform(-6.0, 6.0, (2, 40, 2))
-    heard_t = np.full((2, 40, 40), -np.inf)
-    heard_t[0, 3, 17] = 0.95  # heard 0.05 s ago, from far away
-    xy[0, 17] = xy[0, 3] + (7.0, 0.0)
-    table = NeighbourTable(2, 40, 2.0, 0.3, skin=0.5)
-    table.build(xy, heard_t, 1.0)
-    assert not table.dense
+    runs, n, skin = 2, 40, 0.5
+    pos = np.zeros((runs * n, 3))
+    pos[:, :2] = rng.uniform(-6.0, 6.0, (runs * n, 2))
+    pos[17, :2] = pos[3, :2] + (7.0, 0.0)
+    heard, heard_t = np.zeros((runs, n, n), dtype=np.int64), np.full((runs, n, n), -np.inf)
+    cols, counts = np.zeros((runs, n, n), dtype=np.int64), np.zeros((runs, n), dtype=np.int64)
+    # Robot 3 of run 0 heard robot 17, from far away, 0.05 s ago: in its old slots (all pairs).
+    for r in range(runs):
+        all_pairs(r, cols, counts)
+    heard_t[0, 3, list(cols[0, 3, : counts[0, 3]]).index(17)] = 0.95
+    built_xy = np.zeros((runs, n, 2))
+    spare_k, spare_t = np.zeros((runs, n), dtype=np.int64), np.full((runs, n), -np.inf)
+    for r in range(runs):
+        build_table(
+            r, 1.0, pos, heard, heard_t, cols, counts, built_xy, (2.0 + skin) ** 2, 0.3, spare_k, spare_t
+        )
+    xy = pos[:, :2].reshape(runs, n, 2)
     d = np.sqrt(((xy[:, :, None, :] - xy[:, None, :, :]) ** 2).sum(axis=-1))
-    for r in range(2):
-        for i in range(40):
-            kept = set(table.cols[r, i][~table.pad[r, i]].tolist())
-            near = {j for j in range(40) if j != i and d[r, i, j] < 2.5}
-            assert kept == near | ({17} if (r, i) == (0, 3) else set())
-            assert list(table.cols[r, i][~table.pad[r, i]]) == sorted(kept)
-    assert not table.stale(xy + 0.17)
-    assert table.stale(xy + np.array([0.0, 0.25]))
+    for r in range(runs):
+        for i in range(n):
+            kept = list(cols[r, i, : counts[r, i]])
+            near = {j for j in range(n) if j != i and d[r, i, j] < 2.0 + skin}
+            assert set(kept) == near | ({17} if (r, i) == (0, 3) else set())
+            assert kept == sorted(kept)
+    moved2 = (0.499 * skin) ** 2
+    assert not table_stale(0, pos + 0.17, built_xy, moved2)
+    assert table_stale(0, pos + np.array([0.0, 0.25, 0.0]), built_xy, moved2)

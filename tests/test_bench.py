@@ -135,11 +135,10 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             | {"radio_delivery": "period", "rt_priority": 20, "cpu_steal_percent": 31.5},
         ],
         "simulator": [
-            {"agents": 4, "simulated_s": 20.0, "wall_s": 0.04, "x_real_time": 500.0},
             {"agents": 4, "engine": "compiled", "simulated_s": 20.0, "wall_s": 0.004, "x_real_time": 5000.0}
             | {"jit_s": 0.41},
             {"agents": 4, "runs": 50, "simulated_s": 20.0, "wall_s": 1.0, "x_real_time": 1000.0}
-            | {"cpu_steal_percent": 2.5},
+            | {"cpu_steal_percent": 2.5, "jit_s": 0.3},
         ],
         "lockstep": {
             "agents": 4,
@@ -161,14 +160,38 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     )
     assert "| 2.00 % |" in period_row and period_row.endswith("| 31.5 % |")
     assert "**5.0x real time**" in text
-    assert "| 4 | 1 | numpy | 20 | 0.04 | 500.0 | - | - | - |" in text
-    assert "| 4 | 1 | compiled | 20 | 0.00 | 5000.0 | 10x | 0.41 | - |" in text  # the ratio to numpy's
-    assert "| 4 | 50 | numpy | 20 | 1.00 | 1000.0 | - | - | 2.5 % |" in text
+    assert "| 4 | 1 | 20 | 0.00 | 5000.0 | 0.41 | - |" in text
+    assert "| 4 | 50 | 20 | 1.00 | 1000.0 | 0.30 | 2.5 % |" in text
+    assert "numpy engine" not in text  # no baseline given
     assert "| 1000 (2.00) |" in text
     md, js = bench.write_document(doc, tmp_path / "docs")
     assert (md, js) == (tmp_path / "docs" / "performance.md", tmp_path / "docs" / "performance.json")
     assert md.read_text() == text
     assert js.read_text() == json.dumps(doc, indent=2) + "\n"  # the JSON beside it
+    # The recorded baseline beside it, when the folder has one.
+    baseline = {
+        "machine": {"cpu": "a CPU", "cores": 2},
+        "simulator": [
+            {"agents": 4, "runs": 1, "simulated_s": 20.0}
+            | {"numpy": {"x_real_time": 25.0, "cpu_steal_percent": 0.0}, "compiled": {"x_real_time": 1250.0}}
+        ],
+    }
+    (tmp_path / "docs" / "performance-baseline.json").write_text(json.dumps(baseline))
+    md, _ = bench.write_document(doc, tmp_path / "docs")
+    text = md.read_text()
+    assert "numpy engine" in text and "since deleted" in text and "(2 cores, a CPU)" in text
+    assert "| 4 | 1 | 20 | 25.0 | 1250.0 | 50x | 0 % |" in text
+
+
+def test_the_checked_in_page_renders_from_its_json() -> None:
+    """docs/performance.md is what ``make bench`` would write from docs/performance.json and the
+    recorded baseline beside it: regenerable, nothing edited by hand."""
+    docs = Path(__file__).resolve().parent.parent / "docs"
+    assert bench.render_document(docs) == (docs / "performance.md").read_text()
+    assert all(
+        s.get("engine", "compiled") == "compiled"
+        for s in json.loads((docs / "performance.json").read_text())["simulator"]
+    )
 
 
 def test_document_sets_the_recorded_run_beside_the_one_alone() -> None:

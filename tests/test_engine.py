@@ -1,5 +1,6 @@
-"""The compiled engine (sim/engine.py) against the numpy engine (sim/numpyengine.py), and
-the kernels it compiles against the same kernels interpreted, as the agent runs them."""
+"""The compiled engine (sim/engine.py) against the same loops interpreted, the law's rate
+called per robot as the agent calls it, and the kernels it compiles against the same
+kernels interpreted, as the agent runs them."""
 
 from __future__ import annotations
 
@@ -8,18 +9,19 @@ import random
 
 import numpy as np
 import pytest
+from uavswarm_splay import SplayLaw
 
 from uavswarm.core import control_kernels, formation, lawkernels, repulsion
 from uavswarm.core.formation import Formation, Shape
-from uavswarm.core.jit import ENABLED, interpreted
+from uavswarm.core.jit import ENABLED
+from uavswarm.core.lawapi import FormationLaw
 from uavswarm.core.laws import LawName, PhaseLaw
-from uavswarm.sim import engine, engineloop
 from uavswarm.sim.batchresult import BatchResult
 from uavswarm.sim.batchsim import DISTURBED, BatchSpec, Disturbance, Engine, simulate_batch
 from uavswarm.sim.kernels import KERNELS
 
 POSITION_TOLERANCE = 1e-9
-"""The largest difference allowed between the engines' positions [m]."""
+"""The largest difference allowed between the compiled and the interpreted flight [m]."""
 
 TIMELINE = (
     (0.0, Formation(Shape.CIRCLE, 0.8)),
@@ -28,13 +30,13 @@ TIMELINE = (
 )
 
 
-def _spec(n: int, disturbed: bool, law: PhaseLaw) -> BatchSpec:
+def _spec(n: int, disturbed: bool, law: FormationLaw) -> BatchSpec:
     from uavswarm.agent.controller import AgentConfig
 
     return BatchSpec(
         agents=n,
         timeline=TIMELINE if n < 16 else ((0.0, Formation(Shape.CIRCLE, 6.0)),),
-        duration=9.0 if n < 16 else 3.0,
+        duration=9.0 if n < 16 else 1.0,
         runs=2,
         seed=3,
         controller=AgentConfig(id=1, law=law),
@@ -53,20 +55,25 @@ def _largest_difference(a: BatchResult, b: BatchResult) -> float:
 @pytest.mark.parametrize("disturbed", [False, True], ids=["calm", "disturbed"])
 @pytest.mark.parametrize(
     ("n", "law"),
-    [(4, PhaseLaw()), (4, PhaseLaw.named(LawName.PAPER_SELF)), (64, PhaseLaw())],
-    ids=["4", "4-paper-self", "64"],
+    [
+        (4, PhaseLaw()),
+        (4, PhaseLaw.named(LawName.PAPER_SELF)),
+        (4, SplayLaw()),
+        (5, SplayLaw(agents=5)),
+        (32, PhaseLaw()),
+    ],
+    ids=["4", "4-paper-self", "4-splay", "5-splay-n", "32"],
 )
-def test_compiled_engine_flies_as_the_numpy_engine(n: int, law: PhaseLaw, disturbed: bool) -> None:
-    """The same flights, the same random draws (loss, gusts): the positions agree to rounding.
-    The engines order a few sums differently (numpy's pairwise sums and BLAS's matrix
-    products, the kernels' sums in id order as the agent adds them) and numpy's sqrt of a
-    sum of squares is the kernels' too, so they differ in the last bits; measured: at most
-    1.6e-15 m over these cells (64 robots bunched in the paper's R = 0.8 m for 9 s, where
-    the repulsion acts all the time: 3e-13 m)."""
+def test_the_engine_interpreted_flies_as_compiled(n: int, law: FormationLaw, disturbed: bool) -> None:
+    """The same loops run as Python (a law from outside's ``rate`` called per robot per tick,
+    as the agent calls it; a built-in law's kernels interpreted) and compiled, the same
+    random draws (loss, gusts): the positions agree to rounding (the built-in laws' bit
+    for bit; a law's kernel compiled may round a libm call differently).  N = 32 flies
+    over the neighbour table."""
     spec = _spec(n, disturbed, law)
-    a = simulate_batch(spec, engine=Engine.NUMPY)
+    a = simulate_batch(spec, engine=Engine.INTERPRETED)
     b = simulate_batch(spec, engine=Engine.COMPILED)
-    assert a.engine == "numpy" and b.engine == "compiled"
+    assert a.engine == "interpreted" and b.engine == "compiled"
     diff = _largest_difference(a, b)
     print(f"N = {n} {law.name} {'disturbed' if disturbed else 'calm'}: largest difference {diff:.2e} m")
     assert diff <= POSITION_TOLERANCE
@@ -78,24 +85,8 @@ def test_compiled_engine_flies_as_the_numpy_engine(n: int, law: PhaseLaw, distur
         np.testing.assert_allclose(pb.errors, pa.errors, atol=1e-9)
         np.testing.assert_allclose(pb.adjacent, pa.adjacent, atol=1e-9)
         np.testing.assert_allclose(pb.adjacent_mean, pa.adjacent_mean, atol=1e-9)
-
-
-def test_the_engine_interpreted_flies_as_compiled(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The engine's loops run as Python (``interpreted``) give the compiled flight exactly."""
-    spec = BatchSpec(
-        agents=4,
-        timeline=TIMELINE[:2],
-        duration=3.2,
-        seed=2,
-        disturbance=DISTURBED,
-        record=True,
-    )
-    compiled = simulate_batch(spec, engine=Engine.COMPILED)
-    for name in ("fly", "start_phases", "setup_tables"):
-        monkeypatch.setattr(engine, name, interpreted(getattr(engineloop, name)))
-    plain = simulate_batch(spec, engine=Engine.COMPILED)
-    np.testing.assert_array_equal(plain.positions, compiled.positions)
-    np.testing.assert_array_equal(plain.phases_trace, compiled.phases_trace)
+    if isinstance(law, PhaseLaw):
+        np.testing.assert_array_equal(a.positions, b.positions)
 
 
 def test_parallel_runs_fly_as_serial_ones() -> None:

@@ -1,6 +1,6 @@
-"""A law from outside: the interface (core/laws.py FormationLaw), loading it by
---law (agent/lawspec.py), the simulator's interpreted path, and the example
-package's splay-state law (examples/splay-law), which the Makefile installs."""
+"""A law from outside: the interface (core/lawapi.py FormationLaw), loading it by
+--law (agent/lawspec.py), the simulator's compiled and interpreted paths, and the
+example package's splay-state law (examples/splay-law), which the Makefile installs."""
 
 from __future__ import annotations
 
@@ -14,22 +14,29 @@ from pathlib import Path
 import numpy as np
 import pytest
 from uavswarm_splay import SplayLaw
+from uavswarm_splay.law import splay_rate
 
 from uavswarm.agent import cli as agent_cli
 from uavswarm.agent.controller import AgentConfig
 from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters
 from uavswarm.core.formation import TWO_PI, Formation, Shape, expected_spacing
-from uavswarm.core.lawapi import FormationLaw, Heard, law_parameters
+from uavswarm.core.jit import ENABLED
+from uavswarm.core.kerneltypes import Floats
+from uavswarm.core.lawapi import CompiledLaw, FormationLaw, Heard, LawKernel, law_parameters
 from uavswarm.core.laws import LawName, PhaseLaw
+from uavswarm.core.metrics import adjacent_distances
+from uavswarm.core.types import FormationCommand
 from uavswarm.operator import cli as operator_cli
+from uavswarm.sim import closedloop
 from uavswarm.sim.batchresult import fallback_notice, law_path
-from uavswarm.sim.batchsim import BatchSpec, Disturbance, simulate_batch
+from uavswarm.sim.batchsim import BatchSpec, Disturbance, Engine, simulate_batch
+from uavswarm.world.sim import Layout
 
 
 @dataclass(frozen=True, slots=True)
 class Delegate:
-    """A built-in law seen only through the interface: the simulator has no array form
-    for it, so it runs on the interpreted path."""
+    """A built-in law seen only through the interface: it offers no kernel, so the simulator
+    falls back to the interpreted path."""
 
     inner: PhaseLaw
 
@@ -55,6 +62,38 @@ class Delegate:
         peers_xy: Sequence[tuple[int, tuple[float, float]]],
     ) -> float:
         return self.inner.start_phase(formation, own_id, xy, peers_xy)
+
+
+def _unregistered(rate: float) -> float:
+    return rate
+
+
+def uncompiled_rate(
+    own_id: float,
+    own_phase: float,
+    ids: Floats,
+    phases: Floats,
+    rates: Floats,
+    ages: Floats,
+    count: int,
+    fixed_phase: float,
+    has_fixed: bool,
+    params: tuple[float, float, int, bool],
+) -> float:
+    """``splay_rate`` through a helper that is no kernel: numba does not compile it."""
+    return _unregistered(
+        splay_rate(own_id, own_phase, ids, phases, rates, ages, count, fixed_phase, has_fixed, params)
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class UncompiledSplay(SplayLaw):
+    """The splay law with a kernel that breaks the rules for compiled code."""
+
+    name: str = "splay-uncompiled"
+
+    def kernel(self) -> LawKernel:
+        return LawKernel(uncompiled_rate, SplayLaw.kernel(self).params)
 
 
 class NotALaw:
@@ -154,27 +193,105 @@ def test_operator_up_refuses_a_bad_law_before_starting_anything(
     assert not out.exists()  # no process was started: none wrote its log there
 
 
+def test_the_splay_law_is_compiled_and_the_others_say_why_not() -> None:
+    assert isinstance(SplayLaw(), CompiledLaw) and not isinstance(Delegate(PhaseLaw()), CompiledLaw)
+    assert law_path(SplayLaw()) == "compiled" and fallback_notice(SplayLaw()) is None
+    assert law_path(PhaseLaw()) == "compiled" and fallback_notice(PhaseLaw()) is None
+    notice = fallback_notice(Delegate(PhaseLaw()))
+    assert law_path(Delegate(PhaseLaw())) == "interpreted" and notice is not None
+    assert "offers no kernel" in notice and "falls back to the interpreted path" in notice
+    notice = fallback_notice(UncompiledSplay())
+    assert notice is not None and "its kernel uncompiled_rate does not compile" in notice, notice
+    with pytest.raises(ValueError, match="cannot be compiled: it offers no kernel"):
+        line = Formation(Shape.LINE, 0.8, math.pi / 4, altitude=0.8)
+        simulate_batch(_spec(Delegate(PhaseLaw()), 3, line, duration=1.0), engine=Engine.COMPILED)
+
+
+def test_the_agent_runs_the_kernel_the_simulator_compiles() -> None:
+    heard = (Heard(2, 0.4, 0.1, 0.05), Heard(5, -2.0, -0.3, 0.5), Heard(3, 3.0, 0.0, 0.0))
+    law = SplayLaw(agents=4, omega=0.2)
+    kernel = law.kernel()
+    args = (
+        1.0,
+        0.3,
+        [2.0, 5.0, 3.0],
+        [0.4, -2.0, 3.0],
+        [0.1, -0.3, 0.0],
+        [0.05, 0.5, 0.0],
+        3,
+        math.pi,
+        False,
+    )
+    assert law.rate(1, 0.3, heard, None) == kernel.rate(*args, kernel.params)
+    if ENABLED:
+        import numba
+
+        import uavswarm.sim.kernels  # noqa: F401 (registers extrapolated for compiled callers)
+
+        compiled = numba.njit(kernel.rate)
+        arrays = [np.array(a) if isinstance(a, list) else a for a in args]
+        assert compiled(*arrays, kernel.params) == pytest.approx(law.rate(1, 0.3, heard, None), abs=1e-15)
+
+
 @pytest.mark.parametrize(
     ("n", "disturbance"),
     [(4, Disturbance()), (5, Disturbance(loss=0.2, latency=0.05))],
 )
-def test_interpreted_path_flies_as_the_array_form(n: int, disturbance: Disturbance) -> None:
+def test_a_law_without_kernel_falls_back_and_flies_as_compiled(n: int, disturbance: Disturbance) -> None:
+    """The interpreted path (the engine's loop as Python, the law's rate per robot per tick)
+    flies the built-in law seen through the interface as the compiled engine flies it."""
     line = Formation(Shape.LINE, 0.8, math.pi / 4, altitude=0.8)
     fast = _spec(PhaseLaw(), n, line, duration=6.0, runs=2, seed=3, disturbance=disturbance)
     slow = dataclasses.replace(fast, controller=AgentConfig(id=1, law=Delegate(PhaseLaw())))
-    assert law_path(fast.controller.law) == "compiled" and fallback_notice(fast.controller.law) is None
-    assert law_path(slow.controller.law) == "interpreted"
     a, b = simulate_batch(fast), simulate_batch(slow)
+    assert a.engine == "compiled" and b.engine == "interpreted"
+    np.testing.assert_allclose(b.final_positions, a.final_positions, atol=1e-9)
+
+
+def test_a_kernel_that_does_not_compile_falls_back() -> None:
+    circle = Formation(Shape.CIRCLE, 0.8, 0.0, altitude=0.8)
+    fast = _spec(SplayLaw(), 4, circle, duration=4.0, seed=2, disturbance=Disturbance(loss=0.2, latency=0.05))
+    slow = dataclasses.replace(fast, controller=AgentConfig(id=1, law=UncompiledSplay()))
+    a, b = simulate_batch(fast), simulate_batch(slow)
+    assert a.engine == "compiled" and b.engine == "interpreted"
     np.testing.assert_allclose(b.final_positions, a.final_positions, atol=1e-9)
 
 
 def test_interpreted_path_over_the_neighbour_table() -> None:
-    # From N = 32 the simulator gives each robot slots of its neighbours (heard_ids).
+    # From N = 32 the simulator gives each robot slots of its neighbours.
     sector = Formation(Shape.SECTOR, 3.0, 3 * math.pi / 2, altitude=0.8)
     fast = _spec(PhaseLaw(), 32, sector, duration=0.5, seed=1)
     slow = dataclasses.replace(fast, controller=AgentConfig(id=1, law=Delegate(PhaseLaw())))
     a, b = simulate_batch(fast), simulate_batch(slow)
     np.testing.assert_allclose(b.final_positions, a.final_positions, atol=1e-9)
+
+
+@pytest.mark.parametrize("n", [3, 4, 6])
+def test_the_agents_fly_the_splay_law_as_the_engine(n: int) -> None:
+    """The agent's path, the real AgentController per robot in the closed loop with the
+    World (sim/closedloop.py), against the compiled engine, from the paper's start
+    positions.  Not to rounding: the agents take off first, drift a little on the way up
+    and start the formation a tick or two apart, where the engine starts it hovering,
+    all at once; so the splay state both end in is turned by a few hundredths of a
+    radian (measured: 0.064 rad at N = 3, 0.023 at N = 4, 0.004 at N = 6).  The phases
+    relative to each other agree within 1e-4 rad, and the distances."""
+    circle = Formation(Shape.CIRCLE, 0.8, 0.0, altitude=0.8)
+    agents = closedloop.simulate(
+        closedloop.SimSpec(
+            agents=n,
+            timeline=((0.0, FormationCommand(epoch=1, formation=circle)),),
+            duration=25.0,
+            law=SplayLaw(),
+            layout=Layout.PAPER,
+        )
+    )
+    engine = simulate_batch(_spec(SplayLaw(), n, circle, duration=20.0, layout=Layout.PAPER, record=True))
+    assert engine.engine == "compiled"
+    turned = np.angle(np.exp(1j * (np.array(agents.phases[-1]) - engine.phases_trace[-1, 0])))
+    assert abs(turned.mean()) < 0.1
+    np.testing.assert_allclose(turned - turned.mean(), 0.0, atol=1e-3)
+    final = [(float(x), float(y)) for x, y, _ in agents.positions[-1]]
+    np.testing.assert_allclose(adjacent_distances(circle, final), engine.phases[0].adjacent[0], atol=0.005)
 
 
 @pytest.mark.parametrize("n", [3, 4, 5, 6])
@@ -213,16 +330,20 @@ def test_splay_law_on_line_and_sector(n: int) -> None:
 
 
 def test_sim_says_it_falls_back(capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["sim", "--agents", "3", "--law", "splay", "--duration", "5", "--json"]
+    argv = ["sim", "--agents", "3", "--law", f"{__name__}:UncompiledSplay", "--duration", "5", "--json"]
     assert operator_cli.main(argv) == 0
     captured = capsys.readouterr()
     out = json.loads(captured.out)
-    assert out["law"] == "splay" and out["law_path"] == "interpreted"
-    assert "falls back to the per-agent interpreted path" in out["notice"]
+    assert out["law"] == "splay-uncompiled" and out["law_path"] == "interpreted"
+    assert "falls back to the interpreted path" in out["notice"] and "does not compile" in out["notice"]
     assert captured.err.strip() == out["notice"]
-    assert operator_cli.main(["sim", "--agents", "3", "--duration", "5", "--json"]) == 0
-    captured = capsys.readouterr()
-    assert json.loads(captured.out)["law_path"] == "compiled" and captured.err == ""
+    for law in ("splay", "ring-unrolled"):
+        assert operator_cli.main(["sim", "--agents", "3", "--law", law, "--duration", "5", "--json"]) == 0
+        captured = capsys.readouterr()
+        assert json.loads(captured.out)["law_path"] == "compiled" and captured.err == ""
+    with pytest.raises(SystemExit):
+        operator_cli.main([*argv, "--engine", "compiled"])
+    assert "--engine compiled: law splay-uncompiled" in capsys.readouterr().err
 
 
 def test_study_writes_the_page_of_a_plugin_law(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -230,7 +351,7 @@ def test_study_writes_the_page_of_a_plugin_law(tmp_path: Path, capsys: pytest.Ca
     argv = ["study", "--law", "splay", "--n", "3", "--sizings", "R=0.8", "--disturbance", "none"]
     argv += ["--seeds", "2", "--jobs", "1", "--results", str(results), "--out", str(page)]
     assert operator_cli.main(argv) == 0
-    assert "falls back to the per-agent interpreted path" in capsys.readouterr().err
+    assert "falls back" not in capsys.readouterr().err  # compiled
     rows = json.loads(results.read_text())["rows"]
     assert {r["law"] for r in rows} == {"splay"} and len(rows) == 6  # 3 transitions + 3 random
     circle = [r for r in rows if r["shape"] == "circle"]

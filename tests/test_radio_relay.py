@@ -1,7 +1,7 @@
 """The world's radio relay without a network, driven as zenoh drives it (each state
 through the state callback, or in lockstep with the agent's reply; the loop's flush of
 delayed deliveries and its per-period measurements): who hears whom, what is dropped,
-deliveries batched per receiver and split to fit one message, and in lockstep the
+deliveries grouped per receiver and split to fit one message, and in lockstep the
 states of a tick delivered with the next tick's measurements."""
 
 from __future__ import annotations

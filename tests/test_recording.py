@@ -62,18 +62,18 @@ def record(path: Path, batch: bool) -> None:
     rec.disconnect()
 
 
-def test_batched_series_equal_the_logged_ones(tmp_path: Path) -> None:
+def test_series_sent_at_once_equal_the_logged_ones(tmp_path: Path) -> None:
     record(tmp_path / "logged.rrd", batch=False)
-    record(tmp_path / "batched.rrd", batch=True)
-    logged, batched = series(tmp_path / "logged.rrd"), series(tmp_path / "batched.rrd")
+    record(tmp_path / "columns.rrd", batch=True)
+    logged, columns = series(tmp_path / "logged.rrd"), series(tmp_path / "columns.rrd")
     assert {"/plots/pairwise/1-2", "/plots/pairwise/2-3", "/plots/phase/3", "/plots/tracking/1"} <= set(
         logged
     )
-    assert batched.keys() == logged.keys()
+    assert columns.keys() == logged.keys()
     for entity, points in logged.items():
         assert len(points) >= 100, entity
-        assert [t for t, _ in batched[entity]] == pytest.approx([t for t, _ in points]), entity
-        assert [v for _, v in batched[entity]] == [v for _, v in points], entity
+        assert [t for t, _ in columns[entity]] == pytest.approx([t for t, _ in points]), entity
+        assert [v for _, v in columns[entity]] == [v for _, v in points], entity
 
 
 def test_report_refuses_a_vehicle_the_run_did_not_fly(

@@ -1,0 +1,142 @@
+"""How the compiled engine (sim/engine.py) runs a law: the built-in laws' kernels of core/,
+a law from outside's own kernel compiled into the engine's loops, or, when a law offers
+no kernel or its kernel does not compile, the same loops run as Python with the law's
+``rate`` called per robot per tick (the fallback, ``fallback_reason`` says why).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from uavswarm.core.formation import Formation, wrap
+from uavswarm.core.jit import ENABLED
+from uavswarm.core.kerneltypes import Floats
+from uavswarm.core.lawapi import FormationLaw, Heard, LawKernel, RateKernel, law_kernel
+from uavswarm.core.laws import PhaseLaw
+from uavswarm.sim.enginecontrol import PHASE, no_rate
+from uavswarm.sim.engineloop import Loop, compiled_loops, loops
+from uavswarm.sim.kernels import jitable
+
+Array = NDArray[np.float64]
+
+_CHECKED: dict[tuple[Callable[..., Any], str], str | None] = {}
+
+
+def kernel_problem(kernel: LawKernel) -> str | None:
+    """Why ``kernel`` cannot be compiled into the engine, or None: it is not a plain
+    module-level function, or numba does not compile it on the engine's arguments
+    (numba's message), or it does not return a float.  Checked once per process."""
+    fn = kernel.rate
+    key = (fn, repr(tuple(type(p) for p in kernel.params)))
+    if key in _CHECKED:
+        return _CHECKED[key]
+    name = getattr(fn, "__qualname__", repr(fn))
+    problem: str | None = None
+    if not inspect.isfunction(fn) or "<locals>" in fn.__qualname__ or fn.__closure__:
+        problem = f"its kernel {name} is not a plain module-level function"
+    elif ENABLED:
+        import numba
+
+        jitable(fn)
+        args = (
+            1.0,
+            0.0,
+            np.zeros(1),
+            np.zeros(1),
+            np.zeros(1),
+            np.zeros(1),
+            0,
+            math.pi,
+            False,
+            kernel.params,
+        )
+        try:
+            check: Callable[..., Any] = numba.njit(cache=True)(fn)
+            out = check(*args)
+        except numba.core.errors.NumbaError as exc:
+            first = next((line for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+            problem = f"its kernel {name} does not compile ({first.strip()})"
+        else:
+            if not isinstance(out, float):
+                problem = f"its kernel {name} returns {type(out).__name__}, not a float"
+    _CHECKED[key] = problem
+    return problem
+
+
+def fallback_reason(law: FormationLaw) -> str | None:
+    """Why the engine cannot compile ``law``, or None (a built-in law, or a sound kernel)."""
+    if isinstance(law, PhaseLaw):
+        return None
+    kernel = law_kernel(law)
+    if kernel is None:
+        return "it offers no kernel (core/lawapi.py CompiledLaw)"
+    return kernel_problem(kernel)
+
+
+def law_rate(
+    own_id: float,
+    own_phase: float,
+    ids: Floats,
+    phases: Floats,
+    rates: Floats,
+    ages: Floats,
+    count: int,
+    fixed_phase: float,
+    has_fixed: bool,
+    params: tuple[Any, ...],
+) -> float:
+    """The kernel of the fallback: ``params[0].rate`` of the heard neighbours, as the agent
+    calls it (plain Python, never compiled)."""
+    law: FormationLaw = params[0]
+    heard = tuple(Heard(int(ids[k]), float(phases[k]), float(rates[k]), float(ages[k])) for k in range(count))
+    return float(law.rate(int(own_id), float(own_phase), heard, fixed_phase if has_fixed else None))
+
+
+def _source_digest(fn: Callable[..., Any]) -> str:
+    """A short digest of the file that defines ``fn`` (its qualified name when there is none)."""
+    try:
+        source = Path(inspect.getsourcefile(fn) or "").read_bytes()
+    except (OSError, TypeError):
+        source = repr(fn).encode()
+    return hashlib.sha256(source).hexdigest()[:16]
+
+
+def law_loops(law: FormationLaw, interpreted: bool) -> tuple[Loop, Loop, RateKernel, tuple[Any, ...]]:
+    """The serial and parallel loops that fly ``law``, the kernel they call and its params:
+    compiled (``interpreted`` False; the law must have no ``fallback_reason``) or plain Python."""
+    kernel = None if isinstance(law, PhaseLaw) else law_kernel(law)
+    if interpreted:
+        if isinstance(law, PhaseLaw):
+            return (*loops(no_rate), no_rate, ())
+        return (*loops(law_rate), law_rate, (law,))
+    if kernel is None:
+        return (*compiled_loops(no_rate, "builtin"), no_rate, ())
+    fn = kernel.rate
+    name = f"{fn.__module__}.{fn.__qualname__}.{_source_digest(fn)}"
+    return (*compiled_loops(fn, name), fn, kernel.params)
+
+
+def law_start_phases(
+    law: FormationLaw, formation: Formation, pos: Array, ctl: Array, rho_comm2: float
+) -> None:
+    """Each robot's phase when the first formation starts, all hovering: ``law.start_phase``
+    among the robots in range (id, x-y), as AgentController picks it, into ``ctl[..., PHASE]``."""
+    runs, n = ctl.shape[0], ctl.shape[1]
+    xy = pos[:, 0:2].reshape(runs, n, 2).tolist()
+    for r in range(runs):
+        pts = [(float(x), float(y)) for x, y in xy[r]]
+        for i in range(n):
+            peers = []
+            for j in range(n):
+                dx, dy = pts[i][0] - pts[j][0], pts[i][1] - pts[j][1]
+                if j != i and dx * dx + dy * dy < rho_comm2:
+                    peers.append((j + 1, pts[j]))
+            ctl[r, i, PHASE] = wrap(law.start_phase(formation, i + 1, pts[i], peers))

@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import inspect
 import math
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -62,13 +63,19 @@ def kernel_problem(kernel: LawKernel) -> str | None:
             check: Callable[..., Any] = numba.njit(cache=True)(fn)
             out = check(*args)
         except numba.core.errors.NumbaError as exc:
-            first = next((line for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
-            problem = f"its kernel {name} does not compile ({first.strip()})"
+            problem = f"its kernel {name} does not compile ({_what(exc)})"
         else:
             if not isinstance(out, float):
                 problem = f"its kernel {name} returns {type(out).__name__}, not a float"
     _CHECKED[key] = problem
     return problem
+
+
+def _what(exc: Exception) -> str:
+    """The line of numba's message that says what failed (not which pipeline step)."""
+    lines = [re.sub(r"\x1b\[[0-9;]*m", "", line).strip() for line in str(exc).splitlines()]
+    said = [line for line in lines if line and not line.startswith(("Failed in", "During:"))]
+    return said[0] if said else type(exc).__name__
 
 
 def fallback_reason(law: FormationLaw) -> str | None:

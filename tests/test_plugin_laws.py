@@ -346,15 +346,25 @@ def test_sim_says_it_falls_back(capsys: pytest.CaptureFixture[str]) -> None:
     assert "--engine compiled: law splay-uncompiled" in capsys.readouterr().err
 
 
-def test_study_writes_the_page_of_a_plugin_law(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    ("law", "name", "path"),
+    [("splay", "splay", "compiled"), (f"{__name__}:UncompiledSplay", "splay-uncompiled", "interpreted")],
+    ids=["compiled", "fallback"],
+)
+def test_study_writes_the_page_of_a_plugin_law(
+    law: str, name: str, path: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The study's rows and page name the law as --law gave it."""
     results, page = tmp_path / "laws.json", tmp_path / "laws.md"
-    argv = ["study", "--law", "splay", "--n", "3", "--sizings", "R=0.8", "--disturbance", "none"]
+    argv = ["study", "--law", law, "--n", "3", "--sizings", "R=0.8", "--disturbance", "none"]
     argv += ["--seeds", "2", "--jobs", "1", "--results", str(results), "--out", str(page)]
     assert operator_cli.main(argv) == 0
-    assert "falls back" not in capsys.readouterr().err  # compiled
+    err = capsys.readouterr().err
+    assert ("falls back to the interpreted path" in err) is (path == "interpreted"), err
+    assert path == "compiled" or f"law {name}: not compiled" in err
     rows = json.loads(results.read_text())["rows"]
-    assert {r["law"] for r in rows} == {"splay"} and len(rows) == 6  # 3 transitions + 3 random
+    assert {r["law"] for r in rows} == {law} and len(rows) == 6  # 3 transitions + 3 random
     circle = [r for r in rows if r["shape"] == "circle"]
     assert max(float(r["spread_max"]) for r in circle) < 0.02
     text = page.read_text()
-    assert "| `splay` |" in text
+    assert f"| `{law}` |" in text

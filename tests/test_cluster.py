@@ -110,7 +110,7 @@ def test_scheduler_without_dask_names_the_extra() -> None:
 
 def test_without_the_flag_nothing_imports_dask() -> None:
     out = subprocess.run(
-        [sys.executable, "-c", _IMPORTS, *SIM, "--engine", "numpy", "--json"],
+        [sys.executable, "-c", _IMPORTS, *SIM, "--json"],
         capture_output=True,
         text=True,
         timeout=120,
@@ -135,7 +135,7 @@ def test_split_runs_are_consecutive_seeds_of_even_sizes() -> None:
     assert len(split_runs(_spec(7, Disturbance(loss=0.1)), 3)) == 1
 
 
-@pytest.mark.parametrize("engine", ["compiled", "numpy"])
+@pytest.mark.parametrize("engine", ["compiled", "interpreted"])
 def test_chunks_joined_are_the_batch_flown_whole(engine: str) -> None:
     """The runs are independent unless they share the random stream: flown in chunks
     (one core each, as on a worker) and joined, the per-run JSON is the one call's."""

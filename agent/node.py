@@ -269,7 +269,9 @@ class AgentNode:
             # takes it from the reply).
             state=s.declare_publisher(keys.agent_state(self.id), express=self._lockstep),
             diag=s.declare_publisher(keys.diagnostics("agent", self.id)),
-            control=s.declare_publisher(keys.vehicle_control(self.id), express=True),
+            # Not express: a put then costs zenoh far less CPU, and at N = 32 fewer ticks
+            # were late (docs/scaling.md).
+            control=s.declare_publisher(keys.vehicle_control(self.id)),
         )
         token = s.liveliness().declare_token(keys.alive_agent(self.id))
         LOG.info(

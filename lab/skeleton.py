@@ -56,7 +56,7 @@ def relay(
         session.liveliness().declare_subscriber(keys.skeleton_alive_any, on_alive, history=True),
         session.declare_subscriber(keys.skeleton_from_any, on_reply),
     ]
-    pubs = [session.declare_publisher(keys.skeleton_to(i), express=True) for i in range(1, agents + 1)]
+    pubs = [session.declare_publisher(keys.skeleton_to(i)) for i in range(1, agents + 1)]
     t0 = time.monotonic()
     while len(alive) < agents:
         if time.monotonic() - t0 > ready:
@@ -101,7 +101,7 @@ def relay(
 def agent(keys: Keys, session: zenoh.Session, agent_id: int) -> dict[str, object]:
     """Answer each message with WORK of busy work and a reply, until the relay says stop."""
     stop = threading.Event()
-    pub = session.declare_publisher(keys.skeleton_from(agent_id), express=True)
+    pub = session.declare_publisher(keys.skeleton_from(agent_id))
     payload = bytes(PAYLOAD)
     window: list[float] = []
     """CPU and wall clock at the first message."""

@@ -305,9 +305,8 @@ class WorldNode:
         if not self.options.per_period:
             # Relaying each state as it comes; per period the states come with the controls.
             subs.append(s.declare_subscriber(k.agent_state_any, self._on_state))
-        self._measured_pubs = {
-            vid: s.declare_publisher(k.vehicle_measured(vid), express=True) for vid in w.ids
-        }
+        # Not express, as the agents' controls (agent/node.py).
+        self._measured_pubs = {vid: s.declare_publisher(k.vehicle_measured(vid)) for vid in w.ids}
         self._truth_pub = s.declare_publisher(k.truth)
         self._diag_pub = s.declare_publisher(k.diagnostics("world", 0))
         self._relaying = True

@@ -38,6 +38,7 @@ from uavswarm.lab.benchfloor import idle_run, skeleton_run
 from uavswarm.lab.benchrecord import recording
 from uavswarm.lab.benchruns import lockstep_run, progress, realtime_run
 from uavswarm.lab.benchsim import sim_run
+from uavswarm.lab.benchstartup import TOPOLOGIES, startup_run
 from uavswarm.lab.procstat import cpu_steal, machine, steal_percent
 
 SIZES = (4, 16, 32, 64)
@@ -45,6 +46,9 @@ SIM_SIZES = (4, 64, 256, 1024)
 QUICK_SIZES = (4,)
 QUICK_SIM_SIZES = (4, 64)
 SCALE_SIZES = (16, 32, 64)
+LOCKSTEP_SCALE = (16, 32, 64)
+STARTUP_SIZES = (64,)
+"""N of the lockstep runs at scale, after the lockstep run of ``lockstep_agents``."""
 SCALE_RT_PRIORITY = 20
 """The agents' SCHED_FIFO priority in the runs tuned for scale (the world's: one below)."""
 SIM_STACKED = ((4, 50), (16, 50))
@@ -71,6 +75,10 @@ class BenchOptions:
     """(N, flights) of the stacked simulator batches."""
     lockstep_agents: int = 4
     """N of the lockstep run; 0 skips it."""
+    lockstep_scale: tuple[int, ...] = LOCKSTEP_SCALE
+    """Further N of lockstep runs, their x real time at scale."""
+    startup_sizes: tuple[int, ...] = STARTUP_SIZES
+    """N of the start-up runs, one per zenoh topology (lab/benchstartup.py)."""
     floor: bool = True
     """Also the skeleton of the runtime's messages at each N of ``sizes``, and one idle
     zenoh process (lab/benchfloor.py)."""
@@ -98,6 +106,8 @@ class BenchOptions:
             raise ValueError("stacked simulator batches must have 1 to 10000 flights")
         if self.recorder_agents and not 2 <= self.recorder_agents <= 256:
             raise ValueError(f"--recorder-agents must be 0 or in [2, 256], got {self.recorder_agents}")
+        if any(not 2 <= n <= 256 for n in (*self.lockstep_scale, *self.startup_sizes)):
+            raise ValueError("--lockstep-scale and --startup-sizes must be in [2, 256]")
         if self.lockstep_agents and not 2 <= self.lockstep_agents <= 256:
             raise ValueError(f"--lockstep-agents must be 0 or in [2, 256], got {self.lockstep_agents}")
         if not (self.measure > 0.0 and self.traffic > 0.0 and self.converge >= self.measure):
@@ -116,6 +126,8 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             "sim_sizes": list(opts.sim_sizes),
             "sim_stacked": [list(c) for c in opts.sim_stacked],
             "lockstep_agents": opts.lockstep_agents,
+            "lockstep_scale": list(opts.lockstep_scale),
+            "startup_sizes": list(opts.startup_sizes),
             "recorder_agents": opts.recorder_agents,
             "floor": opts.floor,
             "measure": opts.measure,
@@ -125,6 +137,8 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         "realtime": _default_runs(opts, base),
         "simulator": [],
         "lockstep": None,
+        "lockstep_scale": [],
+        "startup": [],
         "recording": None,
         "floor": None,
     }
@@ -142,8 +156,23 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         try:
             doc["lockstep"] = lockstep_run(opts.lockstep_agents, base, opts)
             progress(json.dumps(doc["lockstep"]))
+            if opts.floor:
+                doc["lockstep"]["floor"] = skeleton_run(
+                    opts.lockstep_agents, base, opts.lockstep_duration / 2, lockstep=True
+                )
         except RuntimeError as exc:
             progress(f"lockstep failed: {exc}")
+    for n in opts.lockstep_scale:
+        try:
+            doc["lockstep_scale"].append(lockstep_run(n, base, opts))
+            progress(json.dumps(doc["lockstep_scale"][-1]))
+        except RuntimeError as exc:
+            progress(f"lockstep at N = {n} failed: {exc}")
+            doc["lockstep_scale"].append({"agents": n, "error": str(exc)})
+    for n in opts.startup_sizes:
+        for topology in TOPOLOGIES:
+            doc["startup"].append(startup_run(n, topology, base, opts.runs_dir))
+            progress(json.dumps(doc["startup"][-1]))
     for n, runs in [*((n, 1) for n in opts.sim_sizes), *opts.sim_stacked]:
         doc["simulator"].append(sim_run(n, runs))
     doc["wall_s"] = round(time.monotonic() - t0, 1)
@@ -281,6 +310,20 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         "--lockstep-agents", type=int, default=4, help="N of the lockstep run, 0: skip (default: 4)"
     )
     p.add_argument(
+        "--lockstep-scale",
+        type=_sizes,
+        default=None,
+        help=f"further N of lockstep runs (default: {','.join(map(str, LOCKSTEP_SCALE))}; quick: none; "
+        "'' for none)",
+    )
+    p.add_argument(
+        "--startup-sizes",
+        type=_sizes,
+        default=None,
+        help=f"N of the start-up runs, one per zenoh topology (default: {','.join(map(str, STARTUP_SIZES))};"
+        " quick: none; '' for none)",
+    )
+    p.add_argument(
         "--measure", type=float, default=None, help="statistics window per N [s] (default: 15, quick 8)"
     )
     p.add_argument(
@@ -311,6 +354,12 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
             else (QUICK_SIM_SIZES if quick else SIM_SIZES),
             sim_stacked=SIM_STACKED[:1] if quick else SIM_STACKED,
             lockstep_agents=args.lockstep_agents,
+            startup_sizes=args.startup_sizes
+            if args.startup_sizes is not None
+            else (() if quick else STARTUP_SIZES),
+            lockstep_scale=args.lockstep_scale
+            if args.lockstep_scale is not None
+            else (() if quick else LOCKSTEP_SCALE),
             floor=not args.no_floor,
             recorder_agents=args.recorder_agents
             if args.recorder_agents is not None

@@ -48,11 +48,13 @@ def idle_run(base: NetworkOptions, seconds: float = 10.0) -> dict[str, Any]:
     return _result(_skeleton("idle", net, "--duration", str(seconds)), seconds + 30.0)
 
 
-def skeleton_run(n: int, base: NetworkOptions, measure: float) -> dict[str, Any]:
+def skeleton_run(n: int, base: NetworkOptions, measure: float, lockstep: bool = False) -> dict[str, Any]:
     """The skeleton at N = ``n`` for ``measure`` [s]: the relay's late ticks and CPU, the
-    agents' CPU and the slowest agent's reply rate."""
-    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-skeleton{n}")
-    progress(f"floor: skeleton of {n} agent processes and a relay for {measure:g} s")
+    agents' CPU and the slowest agent's reply rate; ``lockstep``: the relay waits for every
+    reply before the next tick, and its ticks per second are the x real time of the floor."""
+    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-skeleton{n}{'-lockstep' if lockstep else ''}")
+    clock = " in lockstep" if lockstep else ""
+    progress(f"floor: skeleton of {n} agent processes and a relay{clock} for {measure:g} s")
     agents = [_skeleton("agent", net, "--id", str(i)) for i in range(1, n + 1)]
     try:
         relay = _result(
@@ -65,6 +67,7 @@ def skeleton_run(n: int, base: NetworkOptions, measure: float) -> dict[str, Any]
                 str(measure),
                 "--ready-timeout",
                 str(START_TIMEOUT),
+                *(["--lockstep"] if lockstep else []),
             ),
             START_TIMEOUT + measure + 30.0,
         )
@@ -78,6 +81,11 @@ def skeleton_run(n: int, base: NetworkOptions, measure: float) -> dict[str, Any]
     out: dict[str, Any] = {"agents": n, "relay": relay}
     if "error" in relay or not cpu:
         return out | {"error": relay.get("error", "no agent measured")}
+    if lockstep:
+        return out | {
+            "x_real_time": relay["x_real_time"],
+            "agent_cpu_percent": {"mean": round(statistics.fmean(cpu), 2), "max": round(max(cpu), 2)},
+        }
     return out | {
         "late_fraction": round(relay["late_ticks"] / max(1, relay["ticks"]), 5),
         "agent_cpu_percent": {"mean": round(statistics.fmean(cpu), 2), "max": round(max(cpu), 2)},

@@ -4,8 +4,8 @@ agent process every control period (as the world puts the measurements), and eac
 agent does WORK seconds of busy work and puts one state-sized reply (as an agent puts
 its state); same zenoh configuration (common/session.py), one process per agent.
 
-Roles, as ``python -m uavswarm.lab.skeleton ROLE``: ``relay --agents N``, ``agent
---id I`` and ``idle`` (a zenoh session doing nothing: the cost of being a zenoh
+Roles, as ``python -m uavswarm.lab.skeleton ROLE``: ``relay --agents N [--lockstep]``,
+``agent --id I`` and ``idle`` (a zenoh session doing nothing: the cost of being a zenoh
 process). Each prints one JSON line of what it measured when it ends.
 """
 
@@ -36,12 +36,17 @@ def _cpu() -> float:
 
 
 def relay(
-    keys: Keys, session: zenoh.Session, agents: int, duration: float, ready: float
+    keys: Keys, session: zenoh.Session, agents: int, duration: float, ready: float, lockstep: bool = False
 ) -> dict[str, object]:
-    """Wait for ``agents`` agents, then a message to each every PERIOD for ``duration`` [s]."""
+    """Wait for ``agents`` agents, then a message to each every PERIOD for ``duration`` [s];
+    ``lockstep``: the next messages as soon as every agent has replied (as the lockstep
+    clock waits for every agent), and the ticks per second as x real time."""
     alive: set[str] = set()
     replies = dict.fromkeys(range(1, agents + 1), 0)
     lock = threading.Lock()
+    answered = threading.Condition(lock)
+    awaited = [0]
+    """Lockstep: the replies the tick still waits for."""
 
     def on_alive(sample: zenoh.Sample) -> None:
         with lock:
@@ -51,6 +56,9 @@ def relay(
         i = int(str(sample.key_expr).rsplit("/", 1)[1])
         with lock:
             replies[i] = replies.get(i, 0) + 1
+            awaited[0] -= 1
+            if awaited[0] == 0:
+                answered.notify()
 
     handles = [
         session.liveliness().declare_subscriber(keys.skeleton_alive_any, on_alive, history=True),
@@ -72,6 +80,16 @@ def relay(
         for i in replies:
             replies[i] = 0
     while time.monotonic() - wall0 < duration:
+        if lockstep:
+            with lock:
+                awaited[0] = agents
+            for p in pubs:
+                p.put(payload)
+            with lock:
+                if not answered.wait_for(lambda: awaited[0] <= 0, timeout=1.0):
+                    return {"role": "relay", "agents": agents, "error": f"tick {ticks}: a reply missing"}
+            ticks += 1
+            continue
         meter.start(clock.wait())
         for p in pubs:
             p.put(payload)
@@ -85,6 +103,16 @@ def relay(
     with lock:
         counts = sorted(replies.values())
     rates = [n / wall for n in counts]
+    if lockstep:
+        return {
+            "role": "relay",
+            "agents": agents,
+            "startup_s": round(startup, 2),
+            "ticks": ticks,
+            "x_real_time": round(ticks * PERIOD / wall, 2),
+            "tick_ms": round(1000 * wall / ticks, 3),
+            "cpu_percent": round(100 * cpu / wall, 1),
+        }
     return {
         "role": "relay",
         "agents": agents,
@@ -147,13 +175,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--id", type=int, default=1, help="agent: its id")
     p.add_argument("--duration", type=float, default=15.0, help="relay, idle: how long to measure [s]")
     p.add_argument("--ready-timeout", type=float, default=90.0, help="relay: wait for the agents [s]")
+    p.add_argument("--lockstep", action="store_true", help="relay: each tick as soon as every agent replied")
     add_network_arguments(p)
     args = p.parse_args(argv)
     net: NetworkOptions = options_from_args(args)
     keys = Keys(net.swarm)
     with open_session(net) as session:
         if args.role == "relay":
-            out = relay(keys, session, args.agents, args.duration, args.ready_timeout)
+            out = relay(keys, session, args.agents, args.duration, args.ready_timeout, args.lockstep)
         elif args.role == "agent":
             out = agent(keys, session, args.id)
         else:

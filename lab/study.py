@@ -54,9 +54,14 @@ class Cell:
     disturbed: bool
 
 
+LARGE_N = (32, 64)
+"""The large swarms the study flies with the default law, at lambda = 1 m only (at
+R = 0.8 m their lambda would be below rho_c)."""
+
+
 def phase_seconds(n: int) -> float:
     """How long each formation is given [s]: the ring laws slow down as N grows."""
-    return 30.0 if n <= 6 else 45.0 if n <= 8 else 60.0
+    return 30.0 if n <= 6 else 45.0 if n <= 8 else 60.0 if n <= 16 else 240.0 if n <= 32 else 600.0
 
 
 def formation(shape: Shape, n: int, sizing: str) -> Formation:

@@ -151,7 +151,9 @@ carried over; `random-<shape>` forms that shape straight away. Both start from
 random hover positions (`--layout random`: at least 0.4 m apart in a square of
 half-width max(1.5, 0.5 sqrt N) m), a different draw per seed. Sizing:
 R = 0.8 m as in the paper, or R chosen per shape so that lambda = 1 m. Each
-formation is given 30 s (N <= 6), 45 s (N = 8) or 60 s (N >= 12).
+formation is given 30 s (N <= 6), 45 s (N = 8), 60 s (N = 12, 16), 240 s (N = 32)
+or 600 s (N = 64). The large swarms (N = 32, 64) fly at lambda = 1 m only: at
+R = 0.8 m their lambda would be below rho_c.
 
 Disturbed cells add 20 % radio loss (per delivery), 50 ms latency, and wind
 gusts: 1 - cos pulses of 0.3 m/s^2 peak, 1-3 s long, random direction, about one
@@ -307,8 +309,14 @@ def render(rows: list[Row], meta: dict[str, object], out: Path) -> None:
         "| closest approach | formations below rho_c | flights |"
     )
     text.append("|---|---|---|---|---|---|---|---|---|")
-    for law in laws:
-        lr = [r for r in rows if r["law"] == law]
+    # The large swarms (lab/study.py LARGE_N) on lines of their own: their verdicts are
+    # not the small swarms'.
+    groups = [(law, [r for r in rows if r["law"] == law and _int(r, "n") <= 16]) for law in laws] + [
+        (law, [r for r in rows if r["law"] == law and _int(r, "n") > 16]) for law in laws
+    ]
+    for law, lr in groups:
+        if not lr:
+            continue
         s = _summary(lr)
         ns = sorted({_int(r, "n") for r in lr})
         windy = (
@@ -349,6 +357,6 @@ def render(rows: list[Row], meta: dict[str, object], out: Path) -> None:
                 seeds = sorted({_int(r, "seeds") for r in cell_rows})
                 kind = "disturbed" if disturbed else "no disturbance"
                 text.append(f"### {sizing}, {kind} ({seeds[0]} seeds per cell)\n")
-                text.extend(_table(cell_rows, ns))
+                text.extend(_table(cell_rows, [n for n in ns if any(_int(r, "n") == n for r in cell_rows)]))
                 text.append("")
     out.write_text("\n".join(text).rstrip() + "\n")

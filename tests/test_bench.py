@@ -149,7 +149,20 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             "formed_after_simulated_s": 6.4,
             "cpu_ms_per_tick": {"world": 1.0, "agent_mean": 0.5, "all": 3.0},
             "wall_ms_per_tick": 2.0,
+            "floor": {"agents": 4, "relay": {"cpu_percent": 40.0}, "x_real_time": 12.5}
+            | {"agent_cpu_percent": {"mean": 20.0, "max": 21.0}},
         },
+        "lockstep_scale": [
+            {"agents": 32, "wall_s": 20.0, "simulated_s": 10.0, "x_real_time": 0.5, "formed": False}
+            | {"formed_after_simulated_s": None, "wall_ms_per_tick": 20.0, "cpu_steal_percent": 1.0}
+            | {"cpu_ms_per_tick": {"world": 4.0, "agent_mean": 1.0, "all": 36.0}},
+            {"agents": 64, "error": "the swarm of 64 did not come up"},
+        ],
+        "startup": [
+            {"agents": 64, "topology": "peer", "all_alive_s": 9.5, "all_hovering_s": 14.2}
+            | {"cpu_steal_percent": 0.0},
+            {"agents": 64, "topology": "client", "error": "60 of 64 agents seen alive"},
+        ],
     }
     assert benchdoc.largest_held(doc["realtime"]) == 16
     text = benchdoc.render(doc)
@@ -160,6 +173,11 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     )
     assert "| 2.00 % |" in period_row and period_row.endswith("| 31.5 % |")
     assert "**5.0x real time**" in text
+    assert "waits for every reply (100 us of work each) before the next tick: **12.5x real time**" in text
+    assert "| 32 | 0.5 | no | 20.0 | 4.0 / 1.0 / 36.0 | 1 % |" in text
+    assert "| 64 | failed: the swarm of 64 did not come up | | | | |" in text
+    assert "| 64 | peer | 9.5 | 14.2 | 0 % |" in text
+    assert "| 64 | client | failed: 60 of 64 agents seen alive | | |" in text
     assert "| 4 | 1 | 20 | 0.00 | 5000.0 | 0.41 | - |" in text
     assert "| 4 | 50 | 20 | 1.00 | 1000.0 | 0.30 | 2.5 % |" in text
     assert "numpy engine" not in text  # no baseline given

@@ -152,7 +152,11 @@ class AgentController:
 
     def offer_command(self, cmd: FormationCommand) -> bool:
         """Adopt ``cmd`` if it is newer than the one applied; True if adopted."""
-        if self.command is not None and command_order(cmd) <= command_order(self.command):
+        current = self.command
+        if current is not None and (
+            cmd.epoch < current.epoch
+            or (cmd.epoch == current.epoch and command_order(cmd) <= command_order(current))
+        ):
             return False
         self.command = cmd
         return True

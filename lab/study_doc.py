@@ -139,6 +139,22 @@ lambda| / lambda at a sample) hovers near 5 %, and some flights never stay
 within 2 % (a "-" in the t2 column below). And a formation whose lambda exceeds
 rho_comm cannot be held by any law: neighbours would be out of radio range.
 
+Large swarms (N = 32 and 64, lambda = 1 m, so R = 5.1 m and 10.2 m) show a
+failure the small ones do not: at N = 64 the circle from random hover positions
+does not settle. In each such flight one to four robots run away. A robot whose
+reference gets more than rho_comm ahead of it along the ring (during the
+fly-out, a start phase can sit up to about 0.3 rad from the robot's bearing, an
+arc that grows with R: up to 1.45 m at N = 32, 3.2 m at N = 64) hears its
+neighbours on one side only; its phase rate is then held at the bound, its
+reference laps the ring at 0.3 m/s, and the robot, following at that same
+speed, never catches up. The other robots' phases stay even around it (within
+1-13 % of the gap) while it passes through them. Traced on four flights each:
+no runaway at N = 32, one in four flights at N = 48, and none at N = 64 with
+rho_comm = 2.5 m. Lines and sectors at N = 64 do settle, from a circle with
+runaways too (the ring is cut at the fixed node), but slowly: t2 up to 525 s of
+their 600 s. A fix (a robot that hears neighbours on one side only holds its
+phase, or goes back to its bearing) is not in the law yet.
+
 ## How the study flies
 
 `sim/batchsim.py`: the agents' control law (the kernels the agent process

@@ -30,6 +30,7 @@ import threading
 import time
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 import zenoh
 
@@ -49,6 +50,8 @@ from uavswarm.world.sim import World
 LOG = logging.getLogger("uav-world")
 
 DIAGNOSTICS_PERIOD = 1.0
+CONTROL_QUEUE = 4096
+"""Real time: the controls zenoh queues for the loop, at most (it takes them every physics step)."""
 """How often the world publishes its diagnostics [s, wall clock]."""
 
 
@@ -128,6 +131,8 @@ class WorldNode:
         """Where each measurement period's CPU goes (common/costmeter.py)."""
         """The loop's period and work per measurement period, for the diagnostics."""
         self._next_diag = 0.0
+        self._control_queue: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]] | None = None
+        """Real time: the controls waiting for the loop."""
 
     # Callbacks (zenoh threads) -------------------------------------------------
 
@@ -243,6 +248,14 @@ class WorldNode:
 
     # What the clocks (world/realtime.py, world/lockstep.py) call.
 
+    def take_controls(self) -> None:
+        """The controls that came since the last call, applied (real time)."""
+        queue = self._control_queue
+        if queue is None:
+            return
+        while (sample := queue.try_recv()) is not None:
+            self._on_control(sample)
+
     def advance(self, steps: int) -> None:
         """``steps`` physics steps, the commands held."""
         with self.cost.timed("physics"), self._lock:
@@ -297,8 +310,16 @@ class WorldNode:
 
     def run(self, stop: threading.Event) -> int:
         k, s, w = self.keys, self.session, self.world
+        if self.options.clock is ClockMode.LOCKSTEP:
+            # The lockstep clock waits on the replies: they are handled as they come.
+            controls: zenoh.Subscriber[Any] = s.declare_subscriber(k.vehicle_control_any, self._on_control)
+        else:
+            # In real time the loop takes the controls before each physics step
+            # (``take_controls``): zenoh's threads queue them without the interpreter.
+            queue = s.declare_subscriber(k.vehicle_control_any, zenoh.handlers.FifoChannel(CONTROL_QUEUE))
+            self._control_queue = controls = queue
         subs = [
-            s.declare_subscriber(k.vehicle_control_any, self._on_control),
+            controls,
             s.declare_subscriber(k.fault_command, self._on_fault),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_liveliness, history=True),
         ]

@@ -43,6 +43,7 @@ def run_realtime(node: WorldNode, stop: threading.Event) -> None:
             if steps % measure_every == 0:
                 node.meter.start(busy_from)
                 busy = 0.0
+            node.take_controls()
             # The steps up to the next measurement or truth, or to the end of the backlog.
             k = min(due - steps, measure_every - steps % measure_every, truth_every - steps % truth_every)
             node.advance(k)

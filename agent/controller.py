@@ -155,7 +155,10 @@ class AgentController:
         current = self.command
         if current is not None and (
             cmd.epoch < current.epoch
-            or (cmd.epoch == current.epoch and command_order(cmd) <= command_order(current))
+            or (
+                cmd.epoch == current.epoch
+                and (cmd == current or command_order(cmd) <= command_order(current))
+            )
         ):
             return False
         self.command = cmd

@@ -140,10 +140,18 @@ def total_force(
     params: RepulsionParams,
     rho_0: float | None = None,
 ) -> Vec3:
-    """F_rep_i = sum over heard neighbours of eq. (20), eq. (21), bounded in norm (``bounded_force``)."""
+    """F_rep_i = sum over heard neighbours of eq. (20), eq. (21), bounded in norm (``bounded_force``).
+
+    ``pair_force`` of each neighbour, its arguments read once (the agent runs this every tick)."""
+    k, k_v, k_close, d_min = params.k_rep, params.k_rep_v, params.k_rep_close, params.min_distance
+    r0 = params.rho_0 if rho_0 is None else rho_0
+    xi, yi, zi = pos_i
+    ui, vi, wi = vel_i
     fx = fy = fz = 0.0
-    for pos_j, vel_j in others:
-        px, py, pz = pair_force(pos_i, vel_i, pos_j, vel_j, params, rho_0)
+    for (xj, yj, zj), (uj, vj, wj) in others:
+        px, py, pz = pair_force_of(
+            xi - xj, yi - yj, zi - zj, ui - uj, vi - vj, wi - wj, k, k_v, k_close, d_min, r0
+        )
         fx += px
         fy += py
         fz += pz

@@ -37,6 +37,19 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _wait_listening(port: int, timeout: float) -> None:
+    """Until something accepts connections on 127.0.0.1:``port``; RuntimeError after ``timeout`` [s]."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                return
+        except OSError:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the router did not listen on port {port} within {timeout:g} s") from None
+            time.sleep(0.05)
+
+
 def _network(topology: str, base: NetworkOptions, endpoint: str) -> NetworkOptions:
     if topology == "peer":
         return base
@@ -49,7 +62,8 @@ def startup_run(n: int, topology: str, base: NetworkOptions, runs_dir: Path) -> 
     sees every one alive (their liveliness tokens), and until every agent hovers."""
     if topology not in TOPOLOGIES:
         raise ValueError(f"topology must be one of {TOPOLOGIES}, got {topology!r}")
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    port = _free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
     net = _network(topology, dataclasses.replace(base, swarm=f"bench{os.getpid()}-up{n}{topology}"), endpoint)
     progress(f"start-up of {n} agent processes and the world, {topology}")
     out = runs_dir / f"startup-{n}-{topology}"
@@ -65,6 +79,8 @@ def startup_run(n: int, topology: str, base: NetworkOptions, runs_dir: Path) -> 
             )
     steal0 = cpu_steal()
     try:
+        if router is not None:
+            _wait_listening(port, 30.0)
         with _observed(net) as (obs, _col):
             swarm = _start(n, net, out, "realtime")
             t0 = time.monotonic()

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from uavswarm.agent.controller import AgentConfig
-from uavswarm.agent.lawspec import load_law
+from uavswarm.agent.lawspec import load_law, parse_parameters
 from uavswarm.core.constants import PAPER_RADIUS, RHO_C, RHO_COMM
 from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.core.lawapi import FormationLaw
@@ -52,6 +52,13 @@ class Cell:
     """"transitions": circle, line, sector in turn, phases carried over (Section VI-C);
     "random-<shape>": that shape straight from random hover positions."""
     disturbed: bool
+    params: tuple[str, ...] = ()
+    """The law's parameters set, as ``--law-param`` takes them (NAME=VALUE)."""
+
+    @property
+    def law_label(self) -> str:
+        """The law as the study's rows and page name it: its spec, and its parameters set."""
+        return " ".join((self.law, *self.params))
 
 
 LARGE_N = (32, 64)
@@ -88,7 +95,7 @@ def cell_spec(cell: Cell, seeds: int, seed: int = 0, law: FormationLaw | None = 
         duration=len(timeline) * length,
         runs=seeds,
         seed=seed,
-        controller=AgentConfig(id=1, law=law or load_law(cell.law)),
+        controller=AgentConfig(id=1, law=law or parse_parameters(load_law(cell.law), cell.params)),
         disturbance=DISTURBED if cell.disturbed else NO_DISTURBANCE,
     )
 
@@ -112,6 +119,7 @@ def run_cell(
         rows.append(
             {
                 **asdict(cell),
+                "law": cell.law_label,
                 "shape": ph.formation.shape.value,
                 "radius": ph.formation.radius,
                 "lambda": ph.lam,
@@ -141,11 +149,15 @@ def cells(
     ns: Iterable[int],
     disturbances: Iterable[bool] = (False, True),
     sizings: Iterable[str] = SIZINGS,
+    params: Iterable[str] = (),
 ) -> list[Cell]:
+    """Every cell of ``laws`` x ``ns`` x ``sizings`` x the starts x ``disturbances``, the
+    laws with ``params`` set (NAME=VALUE, as ``--law-param`` takes them)."""
     sizings = list(sizings)
     disturbances = list(disturbances)
+    given = tuple(params)
     return [
-        Cell(law, n, sizing, start, disturbed)
+        Cell(law, n, sizing, start, disturbed, given)
         for law in laws
         for n in ns
         for sizing in sizings
@@ -155,7 +167,7 @@ def cells(
 
 
 def label(cell: Cell) -> str:
-    return f"{cell.law} N={cell.n} {cell.sizing} {cell.start}{' disturbed' if cell.disturbed else ''}"
+    return f"{cell.law_label} N={cell.n} {cell.sizing} {cell.start}{' disturbed' if cell.disturbed else ''}"
 
 
 def _progress(k: int, total: int, cell: Cell, out: list[dict[str, object]]) -> None:

@@ -9,7 +9,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from uavswarm.agent.lawspec import LawSpecError, load_law, spec_help
+from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters, spec_help
 from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError
 from uavswarm.sim.cluster import add_scheduler_flags, connect, threads
@@ -30,6 +30,14 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         default=None,
         metavar="LAW",
         help=spec_help() + " (default: the four built-in laws)",
+    )
+    p.add_argument(
+        "--law-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set one of the laws' parameters (repeatable; each law studied must have it; "
+        "docs/extending.md); the page names the law with them",
     )
     p.add_argument("--n", nargs="+", type=int, default=None, help="robot counts (default: 2 3 4 5 6 8 12 16)")
     p.add_argument(
@@ -63,7 +71,7 @@ def study(args: argparse.Namespace) -> int:
         laws = args.laws or st.law_names()
         for spec in laws:
             try:
-                notice = fallback_notice(load_law(spec))
+                notice = fallback_notice(parse_parameters(load_law(spec), args.law_param))
             except LawSpecError as exc:
                 raise OfflineError(str(exc)) from None
             if notice is not None:
@@ -77,7 +85,7 @@ def study(args: argparse.Namespace) -> int:
             client = connect(args.scheduler, args.scheduler_timeout)
         t0 = time.perf_counter()
         disturbances = {"both": (False, True), "none": (False,), "on": (True,)}[args.disturbance]
-        todo = st.cells(laws, ns, disturbances, args.sizings or st.SIZINGS)
+        todo = st.cells(laws, ns, disturbances, args.sizings or st.SIZINGS, args.law_param)
         try:
             cluster: dict[str, int] = {}
             if client is not None:

@@ -170,6 +170,7 @@ def test_law_parameters_are_set_by_name_and_type() -> None:
         ["operator", "sim", "--agents", "3", "--law", "json:dumps"],
         ["operator", "sim", "--agents", "3", "--law", "splay", "--law-param", "nope=1"],
         ["operator", "study", "--law", "uavswarm_splay.law:Nope", "--n", "3"],
+        ["operator", "study", "--law", "splay", "ring", "--law-param", "omega=0.5", "--n", "3"],
     ],
 )
 def test_the_commands_exit_2_on_a_bad_law(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
@@ -368,3 +369,25 @@ def test_study_writes_the_page_of_a_plugin_law(
     assert max(float(r["spread_max"]) for r in circle) < 0.02
     text = page.read_text()
     assert f"| `{law}` |" in text
+
+
+def test_study_sets_a_laws_parameters_and_names_the_law_with_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--law-param`` on the study: the law flies with it (a weaker coupling forms the
+    splay state later) and its rows and page name the law with it."""
+    converge: dict[str, float] = {}
+    for params in ([], ["--law-param", "gain=0.3"]):
+        results, page = tmp_path / f"laws{len(params)}.json", tmp_path / f"laws{len(params)}.md"
+        argv = ["study", "--law", "splay", *params, "--n", "3", "--sizings", "R=0.8"]
+        argv += ["--disturbance", "none", "--seeds", "2", "--jobs", "1"]
+        assert operator_cli.main([*argv, "--results", str(results), "--out", str(page)]) == 0
+        rows = json.loads(results.read_text())["rows"]
+        label = "splay gain=0.3" if params else "splay"
+        assert {r["law"] for r in rows} == {label} and f"| `{label}` |" in page.read_text()
+        circle = next(r for r in rows if r["start"] == "random-circle")
+        assert circle["converged_5"] >= 1
+        converge[label] = float(circle["converge_5_median"])
+    capsys.readouterr()
+    # Within 5 % in 7.7 s (median of two flights) at gain 1, 14.6 s at 0.3.
+    assert converge["splay gain=0.3"] > 1.5 * converge["splay"], converge

@@ -50,6 +50,8 @@ class Collector:
     traffic_bytes: Counter[str] = field(default_factory=Counter)
     radio_states: int = 0
     """States inside the radio deliveries counted in ``traffic``."""
+    states_by_agent: Counter[str] = field(default_factory=Counter)
+    """The states counted in ``traffic``, by their key (one agent each)."""
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def on_diag(self, sample: zenoh.Sample) -> None:
@@ -81,6 +83,8 @@ class Collector:
             self.traffic[kind] += 1
             self.traffic_bytes[kind] += len(payload)
             self.radio_states += states
+            if kind == "state":
+                self.states_by_agent[str(sample.key_expr)] += 1
 
     def windows(self, role: str, t0: float, t1: float) -> dict[int, list[Diagnostics]]:
         out: dict[int, list[Diagnostics]] = {}
@@ -166,9 +170,17 @@ def world_summary(diags: list[Diagnostics], t_first: float, t_last: float) -> di
     }
 
 
-def traffic_summary(col: Collector, seconds: float) -> dict[str, Any]:
-    """Messages and bytes per second on the swarm's keys, by kind, over ``seconds`` [s] of counting."""
+def traffic_summary(col: Collector, seconds: float, agents: int) -> dict[str, Any]:
+    """Messages and bytes per second on the swarm's keys, by kind, over ``seconds`` [s] of
+    counting; and the rate at which the observer heard each of the ``agents`` agents'
+    states (an agent not heard counts as 0)."""
+    heard = sorted(col.states_by_agent.values()) + [0] * max(0, agents - len(col.states_by_agent))
+    heard.sort()
     return {
+        "state_hz_per_agent": {
+            "min": round(heard[0] / seconds, 1) if heard else 0.0,
+            "median": round(heard[len(heard) // 2] / seconds, 1) if heard else 0.0,
+        },
         "messages": round(sum(col.traffic.values()) / seconds),
         "bytes": round(sum(col.traffic_bytes.values()) / seconds),
         "by_kind": {

@@ -170,8 +170,11 @@ def _traffic(rt: list[dict[str, Any]], traffic: float) -> list[str]:
         " after the statistics window; a radio delivery carries one state, or with latency",
         "every state due for its receiver at once (per period: the states ride in `measured`).",
         "",
-        "| N | configuration | messages/s | kB/s | by kind (messages/s) | radio states/s (per delivery) |",
-        "|---|---|---|---|---|---|",
+        "Each agent's states as that subscriber heard them: the slowest agent's rate and the median.",
+        "",
+        "| N | configuration | messages/s | kB/s | by kind (messages/s) | radio states/s (per delivery) "
+        "| states heard per agent, slowest / median (Hz) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rt:
         t = r["traffic_per_s"]
@@ -179,8 +182,11 @@ def _traffic(rt: list[dict[str, Any]], traffic: float) -> list[str]:
         states = t.get("radio_states")
         deliveries = t["by_kind"].get("radio", {}).get("messages", 0)
         per = f"{states} ({states / deliveries:.2f})" if states is not None and deliveries else "-"
+        hz = t.get("state_hz_per_agent")
+        heard = f"{hz['min']} / {hz['median']}" if hz else "-"
         lines.append(
-            f"| {r['agents']} | {_configuration(r)} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} | {per} |"
+            f"| {r['agents']} | {_configuration(r)} | {t['messages']} | {t['bytes'] / 1e3:.0f} | {kinds} | {per} "
+            f"| {heard} |"
         )
     return lines
 

@@ -298,7 +298,7 @@ def _realtime_figures(col: Collector, w: _Window) -> dict[str, Any]:
             "p50": round(radio["p50_ms"] / raw["p50_ms"], 2) if raw["deliveries"] else None,
             "p99": round(radio["p99_ms"] / raw["p99_ms"], 2) if raw["deliveries"] else None,
         },
-        "traffic_per_s": traffic_summary(col, w.traffic_s),
+        "traffic_per_s": traffic_summary(col, w.traffic_s, len(agent_cpu)),
     }
 
 

@@ -95,8 +95,14 @@ def test_traffic_counts_the_states_inside_radio_deliveries() -> None:
     col.on_any(cast(Any, Sample(k.agent_state(2), msg.encode_radio_delivery([(2, b"a")]))))
     assert col.traffic["radio"] == 2
     assert col.radio_states == 2
-    per_s = benchcollect.traffic_summary(col, 2.0)
+    per_s = benchcollect.traffic_summary(col, 2.0, 3)
     assert (per_s["messages"], per_s["by_kind"]["radio"]["messages"], per_s["radio_states"]) == (2, 1, 1)
+    # Each agent's states as heard: agent 2 once in 2 s, agents 1 and 3 never.
+    assert per_s["state_hz_per_agent"] == {"min": 0.0, "median": 0.0}
+    for _ in range(3):
+        col.on_any(cast(Any, Sample(k.agent_state(1), b"s")))
+        col.on_any(cast(Any, Sample(k.agent_state(3), b"s")))
+    assert benchcollect.traffic_summary(col, 2.0, 3)["state_hz_per_agent"] == {"min": 0.5, "median": 1.5}
 
 
 def realtime_result(n: int, late: float, converged: bool) -> dict[str, Any]:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from uavswarm.lab.benchdocclock import lockstep_scale_section, lockstep_section, startup_section, steal
+
 LATE_TARGET = 0.01
 """Largest fraction of late ticks for an N to count as held in real time."""
 SPACING = 1.0
@@ -35,9 +37,7 @@ def _configuration(r: dict[str, Any]) -> str:
     return ", ".join(parts)
 
 
-def _steal(r: dict[str, Any]) -> str:
-    steal = r.get("cpu_steal_percent")
-    return "-" if steal is None else f"{steal:g} %"
+_steal = steal
 
 
 def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
@@ -62,11 +62,11 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
     if doc.get("recording"):
         lines += _recording(doc["recording"], rt)
     if doc["lockstep"]:
-        lines += _lockstep(doc["lockstep"], doc["machine"]["cores"])
+        lines += lockstep_section(doc["lockstep"], doc["machine"]["cores"])
     if doc.get("lockstep_scale"):
-        lines += _lockstep_scale(doc["lockstep_scale"])
+        lines += lockstep_scale_section(doc["lockstep_scale"])
     if doc.get("startup"):
-        lines += _startup(doc["startup"])
+        lines += startup_section(doc["startup"])
     lines.append("")
     return "\n".join(lines)
 
@@ -347,84 +347,3 @@ def _simulator(runs: list[dict[str, Any]], baseline: dict[str, Any] | None) -> l
                 f"| {b['x_real_time']} | {b['x_real_time'] / a['x_real_time']:.0f}x | {_steal(a)} |"
             )
     return lines
-
-
-def _lockstep(ls: dict[str, Any], cores: int) -> list[str]:
-    """The lockstep clock's speed and CPU per tick."""
-    return [
-        "",
-        "## The lockstep clock (`operator up --clock lockstep`)",
-        "",
-        f"N = {ls['agents']} agent processes and the world: {ls['simulated_s']:g} s simulated in"
-        f" {ls['wall_s']:g} s of wall clock after the command, **{ls['x_real_time']}x real time**;"
-        f" circle formed: {'yes, after ' + str(ls['formed_after_simulated_s']) + ' s simulated' if ls['formed'] else 'no'}.",
-        f"CPU steal during the run: {_steal(ls)}. "
-        f"Per 10 ms tick: {ls['wall_ms_per_tick']} ms of wall clock; CPU {ls['cpu_ms_per_tick']['world']} ms in the world,"
-        f" {ls['cpu_ms_per_tick']['agent_mean']} ms per agent, {ls['cpu_ms_per_tick']['all']} ms in all"
-        f" (the tick's critical path is world -> agents -> world, the cores are {cores}).",
-        *_lockstep_floor(ls.get("floor")),
-    ]
-
-
-def _lockstep_scale(runs: list[dict[str, Any]]) -> list[str]:
-    """The lockstep clock at larger N: x real time and CPU per tick."""
-    lines = [
-        "",
-        "At larger N, each run as the one above (the circle of lambda = 1 m, 20 s of wall clock"
-        " after the command):",
-        "",
-        "| N | x real time | circle formed (simulated s) | wall per tick (ms) | CPU per tick: world / agent / all (ms) | steal |",
-        "|---|---|---|---|---|---|",
-    ]
-    for ls in runs:
-        if "error" in ls:
-            lines.append(f"| {ls['agents']} | failed: {ls['error']} | | | | |")
-            continue
-        cpu = ls["cpu_ms_per_tick"]
-        formed = f"yes, {ls['formed_after_simulated_s']}" if ls["formed"] else "no"
-        lines.append(
-            f"| {ls['agents']} | {ls['x_real_time']} | {formed} | {ls['wall_ms_per_tick']} "
-            f"| {cpu['world']} / {cpu['agent_mean']} / {cpu['all']} | {_steal(ls)} |"
-        )
-    return lines
-
-
-def _startup(runs: list[dict[str, Any]]) -> list[str]:
-    """Start-up by zenoh topology."""
-    lines = [
-        "",
-        "## Start-up by zenoh topology",
-        "",
-        "The world and N agent processes started at once (lab/benchstartup.py): seconds until an"
-        " observer, whose session is opened as the swarm's, sees every process alive (their"
-        " liveliness tokens), and until every agent hovers (take-off included). peer: a full peer"
-        " mesh, multicast scouting on the loopback interface (the default); peer-router: peers that"
-        " find each other through a router (`uav-router`, multicast off), then talk directly;"
-        " client: every process a client of the router, which routes every message.",
-        "",
-        "| N | topology | all alive (s) | all hovering (s) | steal |",
-        "|---|---|---|---|---|",
-    ]
-    for r in runs:
-        if "error" in r:
-            lines.append(f"| {r['agents']} | {r['topology']} | failed: {r['error']} | | |")
-            continue
-        hover = "-" if r["all_hovering_s"] is None else r["all_hovering_s"]
-        lines.append(f"| {r['agents']} | {r['topology']} | {r['all_alive_s']} | {hover} | {_steal(r)} |")
-    return lines
-
-
-def _lockstep_floor(floor: dict[str, Any] | None) -> list[str]:
-    """The skeleton in lockstep beside the lockstep run: the floor of its x real time."""
-    if not floor:
-        return []
-    if "error" in floor:
-        return ["", f"The floor in lockstep was not measured: {floor['error']}."]
-    return [
-        "",
-        f"The floor in lockstep, in the same run: the skeleton's relay (lab/skeleton.py `--lockstep`)"
-        f" puts a 300-byte message to each of its {floor['agents']} agent processes and waits for"
-        f" every reply (100 us of work each) before the next tick: **{floor['x_real_time']}x real time**"
-        f" (relay CPU {floor['relay']['cpu_percent']} %, each agent"
-        f" {floor['agent_cpu_percent']['mean']} %).",
-    ]

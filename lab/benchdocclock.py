@@ -1,0 +1,94 @@
+"""docs/performance.md's sections on the lockstep clock (its speed, its floor, at larger N)
+and on start-up by zenoh topology, from ``operator bench``'s JSON (lab/benchdoc.py renders
+the rest)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def steal(r: dict[str, Any]) -> str:
+    """CPU steal of a run, as the tables show it."""
+    value = r.get("cpu_steal_percent")
+    return "-" if value is None else f"{value:g} %"
+
+
+def lockstep_section(ls: dict[str, Any], cores: int) -> list[str]:
+    """The lockstep clock's speed and CPU per tick."""
+    return [
+        "",
+        "## The lockstep clock (`operator up --clock lockstep`)",
+        "",
+        f"N = {ls['agents']} agent processes and the world: {ls['simulated_s']:g} s simulated in"
+        f" {ls['wall_s']:g} s of wall clock after the command, **{ls['x_real_time']}x real time**;"
+        f" circle formed: {'yes, after ' + str(ls['formed_after_simulated_s']) + ' s simulated' if ls['formed'] else 'no'}.",
+        f"CPU steal during the run: {steal(ls)}. "
+        f"Per 10 ms tick: {ls['wall_ms_per_tick']} ms of wall clock; CPU {ls['cpu_ms_per_tick']['world']} ms in the world,"
+        f" {ls['cpu_ms_per_tick']['agent_mean']} ms per agent, {ls['cpu_ms_per_tick']['all']} ms in all"
+        f" (the tick's critical path is world -> agents -> world, the cores are {cores}).",
+        *_lockstep_floor(ls.get("floor")),
+    ]
+
+
+def lockstep_scale_section(runs: list[dict[str, Any]]) -> list[str]:
+    """The lockstep clock at larger N: x real time and CPU per tick."""
+    lines = [
+        "",
+        "At larger N, each run as the one above (the circle of lambda = 1 m, 20 s of wall clock"
+        " after the command):",
+        "",
+        "| N | x real time | circle formed (simulated s) | wall per tick (ms) | CPU per tick: world / agent / all (ms) | steal |",
+        "|---|---|---|---|---|---|",
+    ]
+    for ls in runs:
+        if "error" in ls:
+            lines.append(f"| {ls['agents']} | failed: {ls['error']} | | | | |")
+            continue
+        cpu = ls["cpu_ms_per_tick"]
+        formed = f"yes, {ls['formed_after_simulated_s']}" if ls["formed"] else "no"
+        lines.append(
+            f"| {ls['agents']} | {ls['x_real_time']} | {formed} | {ls['wall_ms_per_tick']} "
+            f"| {cpu['world']} / {cpu['agent_mean']} / {cpu['all']} | {steal(ls)} |"
+        )
+    return lines
+
+
+def startup_section(runs: list[dict[str, Any]]) -> list[str]:
+    """Start-up by zenoh topology."""
+    lines = [
+        "",
+        "## Start-up by zenoh topology",
+        "",
+        "The world and N agent processes started at once (lab/benchstartup.py): seconds until an"
+        " observer, whose session is opened as the swarm's, sees every process alive (their"
+        " liveliness tokens), and until every agent hovers (take-off included). peer: a full peer"
+        " mesh, multicast scouting on the loopback interface (the default); peer-router: peers that"
+        " find each other through a router (`uav-router`, multicast off), then talk directly;"
+        " client: every process a client of the router, which routes every message.",
+        "",
+        "| N | topology | all alive (s) | all hovering (s) | steal |",
+        "|---|---|---|---|---|",
+    ]
+    for r in runs:
+        if "error" in r:
+            lines.append(f"| {r['agents']} | {r['topology']} | failed: {r['error']} | | |")
+            continue
+        hover = "-" if r["all_hovering_s"] is None else r["all_hovering_s"]
+        lines.append(f"| {r['agents']} | {r['topology']} | {r['all_alive_s']} | {hover} | {steal(r)} |")
+    return lines
+
+
+def _lockstep_floor(floor: dict[str, Any] | None) -> list[str]:
+    """The skeleton in lockstep beside the lockstep run: the floor of its x real time."""
+    if not floor:
+        return []
+    if "error" in floor:
+        return ["", f"The floor in lockstep was not measured: {floor['error']}."]
+    return [
+        "",
+        f"The floor in lockstep, in the same run: the skeleton's relay (lab/skeleton.py `--lockstep`)"
+        f" puts a 300-byte message to each of its {floor['agents']} agent processes and waits for"
+        f" every reply (100 us of work each) before the next tick: **{floor['x_real_time']}x real time**"
+        f" (relay CPU {floor['relay']['cpu_percent']} %, each agent"
+        f" {floor['agent_cpu_percent']['mean']} %).",
+    ]

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.constants import G
-from uavswarm.core.dynamics import NO_WIND, advance_fleet
+from uavswarm.core.dynamics import NO_WIND, PARAMS, advance_fleet
 from uavswarm.core.jit import compiled
 from uavswarm.core.types import VehicleStatus
 
@@ -34,8 +34,8 @@ CODES = {s: code for code, s in enumerate(STATUSES)}
 NEVER = math.nan
 """``last_command_t`` of a vehicle that has had no command since it (re)started."""
 
-# The columns of ``QuadrotorModel.params`` the autopilot reads (core/dynamics.PARAMS).
-_HOVER, _MASS = 8, 11
+# The columns of ``QuadrotorModel.params`` the autopilot reads.
+_HOVER, _MASS = PARAMS.index("hover"), PARAMS.index("mass")
 
 
 @compiled

@@ -50,9 +50,9 @@ from uavswarm.world.sim import World
 LOG = logging.getLogger("uav-world")
 
 DIAGNOSTICS_PERIOD = 1.0
+"""How often the world publishes its diagnostics [s, wall clock]."""
 CONTROL_QUEUE = 4096
 """Real time: the controls zenoh queues for the loop, at most (it takes them every physics step)."""
-"""How often the world publishes its diagnostics [s, wall clock]."""
 
 
 class ClockMode(Enum):

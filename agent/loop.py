@@ -1,14 +1,16 @@
-"""The agent's control loop, on the process's main thread: tick by tick it reads what
-the zenoh callbacks stored (agent/node.py), steps the pure controller
-(agent/controller.py) and publishes the agent's state and control.
+"""The agent's control loop: tick by tick it reads what the zenoh callbacks stored
+(agent/node.py), steps the pure controller (agent/controller.py) and publishes the
+agent's control and state.
 
-Real time: a tick every control period on the monotonic clock (PeriodicClock); the
-controller's time keeps the wall's pace up to two periods past the newest
-measurement's timestamp (SourcePacedClock). Lockstep: a tick on each new
-measurement, on its timestamp, and a reply (a ``control`` carrying the tick's
-number) to every one; when the world asks again for the tick last answered (it
-resends a measurement whose reply it has not had), the same reply goes again and
-the controller does not step twice.
+Real time, on the process's main thread: a tick every control period on the monotonic
+clock (PeriodicClock); the controller's time keeps the wall's pace up to two periods
+past the newest measurement's timestamp (SourcePacedClock). Lockstep: a tick on each
+new measurement, on its timestamp, stepped in the measurement's callback as it comes
+(no second thread to wake: the tick is on the world's critical path), and a reply (a
+``control`` carrying the tick's number) to every one; when the world asks again for
+the tick last answered (it resends a measurement whose reply it has not had), the
+same reply goes again and the controller does not step twice.  The main thread then
+only waits, and lands the vehicle on a stop when the world is silent.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ class ControlLoop:
         """Lockstep: when the last measurement came [s, monotonic]."""
         self._stale_logged = False
         self._seen = 0
-        """Lockstep: the number of the last measurement taken (AgentNode.wait_measurement)."""
+        """Lockstep: the number of the last measurement answered (AgentNode's count)."""
         self._next_diag = 0.0
         self._last_reply: tuple[int, bytes] | None = None
         """Lockstep: the last tick answered and the reply sent for it."""
@@ -89,6 +91,16 @@ class ControlLoop:
         """Lockstep: stopping with no world to see the touch-down."""
         self._carry_state = carry_state
         """Whether each control carries the state: the world is the radio."""
+        self._stop = threading.Event()
+        """The stop request of ``run`` (lockstep: the measurement's callback reads it)."""
+        self._answering = threading.Lock()
+        """Lockstep: held while a measurement is answered, or the world's silence handled."""
+        self._over = threading.Event()
+        """Lockstep: the loop is to end (landed after a stop, or a tick raised)."""
+        self._failure: BaseException | None = None
+        """Lockstep: what a tick stepped in the callback raised, raised again by ``iterate``."""
+        if lockstep:
+            node.on_measured = self.answer
 
     def run(self, stop: threading.Event) -> None:
         """Tick until the vehicle has landed after ``stop``, or there is nothing to land."""
@@ -96,10 +108,17 @@ class ControlLoop:
             pass
 
     def iterate(self, stop: threading.Event) -> bool:
-        """One pass: a tick stepped and published, or none to step; False once the loop is to end."""
-        t = self._lockstep_tick(stop) if self._lockstep else self._realtime_tick()
-        if t is None:
-            return not self._ended
+        """One pass: a tick stepped and published, or none to step; False once the loop is to end.
+
+        Lockstep: the ticks are stepped in the measurement's callback (``answer``); the
+        pass waits for the next and handles the world's silence."""
+        self._stop = stop
+        if self._lockstep:
+            return self._lockstep_pass(stop)
+        return self._tick(stop, self._realtime_tick())
+
+    def _tick(self, stop: threading.Event, t: _Tick) -> bool:
+        """Tick ``t`` stepped and published; False once the loop is to end."""
         cost, clock = self._node.cost, time.perf_counter
         t0 = clock()
         out = self._step(stop, t)
@@ -107,52 +126,77 @@ class ControlLoop:
         cost.add("control", t1 - t0)
         encode = put = 0.0
         payload = None
-        if out.state is not None:
-            payload = msg.encode_agent_state(out.state, sent=time.monotonic())
-            t2 = clock()
-            self._pubs.state.put(payload)
-            t1, encode, put = clock(), encode + t2 - t1, put + clock() - t2
         if out.u is not None or t.tick is not None:
             # The control carries the state too, for the world's radio: delivering per
             # period (and always in lockstep) it relays the states that came with the
             # controls, one message per agent per period; in lockstep it so has each
-            # state when the reply lets time advance (two messages may be handled in
-            # either order), and the neighbours hear it with the next tick.
+            # state when the reply lets time advance, and the neighbours hear it with
+            # the next tick.  The control goes first: the world waits for it.
+            if out.state is not None:
+                payload = msg.encode_agent_state(out.state, sent=time.monotonic())
             reply = msg.encode_control_input(
                 ControlInput(id=self._node.id, u=out.u, tick=t.tick), payload if self._carry_state else None
             )
             t2 = clock()
             self._pubs.control.put(reply)
-            encode, put = encode + t2 - t1, put + clock() - t2
+            t1, encode, put = clock(), t2 - t1, clock() - t2
             if t.tick is not None:
                 self._last_reply = (t.tick, reply)
+        if out.state is not None:
+            if payload is None:
+                payload = msg.encode_agent_state(out.state, sent=time.monotonic())
+            t2 = clock()
+            self._pubs.state.put(payload)
+            encode, put = encode + t2 - t1, put + clock() - t2
         cost.add("encode", encode)
         cost.add("put", put)
         self._report()
         return not self._finished(t.now, out)
 
-    def _lockstep_tick(self, stop: threading.Event) -> _Tick | None:
-        """Lockstep: the tick of the next measurement; None if there is none to step (the
-        world silent, or asking again for the tick last answered)."""
+    def answer(self, seq: int, m: VehicleMeasurement) -> None:
+        """Lockstep: measurement number ``seq``, of the world's tick ``m.tick``, answered
+        (on zenoh's thread, as it comes): the tick stepped and its reply put; a tick
+        the world asks for again gets the same reply, and the controller does not
+        step twice.  What the step raises ends the loop, raised again by ``iterate``."""
+        with self._answering:
+            if self._over.is_set() or seq <= self._seen:
+                return
+            self._seen = seq
+            self._last_wall_measured = time.monotonic()
+            if self._last_reply is not None and m.tick == self._last_reply[0]:
+                # The world asks again (our reply was lost or slow): same answer.
+                self._pubs.control.put(self._last_reply[1])
+                return
+            try:
+                if not self._tick(self._stop, _Tick(now=m.t, tick=m.tick, fresh=m)):
+                    self._over.set()
+            except BaseException as exc:
+                self._failure = exc
+                self._over.set()
+
+    def _lockstep_pass(self, stop: threading.Event) -> bool:
+        """Lockstep, on the main thread: the measurement that came before the loop
+        answered; then a wait of 0.1 s [wall] for the loop's end; the world silent
+        since, what a stop asks for.  False once the loop is to end."""
         node = self._node
-        tick_m = node.wait_measurement(self._seen, 0.1)
-        wall = time.monotonic()
-        if tick_m is None:
-            # The world is silent (not started, paused, gone): no tick to answer.
-            if stop.is_set() and wall - self._last_wall_measured > node.options.world_silence_on_stop:
-                LOG.warning("stopping before touch-down was seen: no world")
-                self._ended = True
-            elif stop.is_set() and self._landing_since is None:
-                node.controller.request_landing()
-                self._landing_since = node.now()
-            return None
-        self._seen, m = tick_m
-        self._last_wall_measured = wall
-        if self._last_reply is not None and m.tick == self._last_reply[0]:
-            # The world asks again (our reply was lost or slow): same answer.
-            self._pubs.control.put(self._last_reply[1])
-            return None
-        return _Tick(now=m.t, tick=m.tick, fresh=m)
+        latest = node.latest_measurement()
+        if latest is not None:
+            self.answer(*latest)
+        self._over.wait(0.1)
+        with self._answering:
+            if self._failure is not None:
+                raise self._failure
+            wall = time.monotonic()
+            over = self._over.is_set()
+            if not over and wall - self._last_wall_measured >= 0.1:
+                # The world is silent (not started, paused, gone): no tick to answer.
+                if stop.is_set() and wall - self._last_wall_measured > node.options.world_silence_on_stop:
+                    LOG.warning("stopping before touch-down was seen: no world")
+                    self._ended = True
+                elif stop.is_set() and self._landing_since is None:
+                    node.controller.request_landing()
+                    self._landing_since = node.now()
+            return not (over or self._ended)
 
     def _realtime_tick(self) -> _Tick:
         """Real time: the next tick of the periodic clock, on the time paced to the world's."""

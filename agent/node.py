@@ -25,6 +25,7 @@ import math
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
@@ -91,9 +92,12 @@ class AgentNode:
         self._lockstep = options.clock is ClockMode.LOCKSTEP
         self._measurement: tuple[float, VehicleMeasurement] | None = None
         """(receipt time on the run's clock, the measurement)."""
-        self._fresh = threading.Condition(self._lock)
-        """Lockstep: notified when a measurement arrives."""
         self._fresh_seq = 0
+        """The number of measurements received."""
+        self.on_measured: Callable[[int, VehicleMeasurement], None] | None = None
+        """Lockstep: the control loop's answer to a measurement (agent/loop.py), called in
+        the measurement's callback with its number: the tick is stepped and answered on
+        the thread zenoh hands the measurement to, with no second thread to wake."""
         self.control_now = time.monotonic()
         """Real time: the control loop's time at its latest tick (SourcePacedClock; agent/loop.py sets it)."""
         self._clock_mismatch_logged = False
@@ -107,8 +111,22 @@ class AgentNode:
 
     # Callbacks (zenoh threads) -------------------------------------------------
 
-    @metered("receive")
     def _on_measurement(self, sample: zenoh.Sample) -> None:
+        taken = self._take_measurement(sample)
+        answer = self.on_measured
+        if taken is not None and answer is not None:
+            answer(*taken)
+
+    def _take_measurement(self, sample: zenoh.Sample) -> tuple[int, VehicleMeasurement] | None:
+        """The measurement and the states that came with it, decoded and stored; with its
+        number, None if it was rejected."""
+        start = time.perf_counter()
+        try:
+            return self._store_measurement(sample)
+        finally:
+            self.cost.add("receive", time.perf_counter() - start)
+
+    def _store_measurement(self, sample: zenoh.Sample) -> tuple[int, VehicleMeasurement] | None:
         self._rt.enter()
         key = str(sample.key_expr)
         try:
@@ -116,7 +134,7 @@ class AgentNode:
             msg.check_sender(m.id, self.id)
         except msg.MessageError as exc:
             self.rejects.reject(key, str(exc))
-            return
+            return None
         if radio and self.options.radio is RadioMode.WORLD:
             # Per-period delivery (lockstep, or the world's --radio-delivery period): the
             # states that came with the measurement, heard before it.
@@ -132,7 +150,7 @@ class AgentNode:
         with self._lock:
             self._measurement = (m.t if self._lockstep else time.monotonic(), m)
             self._fresh_seq += 1
-            self._fresh.notify_all()
+            return self._fresh_seq, m
 
     def now(self) -> float:
         """Now on the run's clock [s]: the latest measurement's time in lockstep, else the
@@ -243,14 +261,11 @@ class AgentNode:
         airborne = m.status is VehicleStatus.FLYING
         return Measurement(t=m.t, pos=m.pos, vel=m.vel, airborne=airborne), neighbours
 
-    def wait_measurement(self, seen: int, timeout: float) -> tuple[int, VehicleMeasurement] | None:
-        """Lockstep: the newest measurement once one newer than number ``seen`` has come."""
+    def latest_measurement(self) -> tuple[int, VehicleMeasurement] | None:
+        """The newest measurement and its number; None before the first."""
         with self._lock:
-            if self._fresh_seq == seen:
-                self._fresh.wait(timeout)
-            if self._fresh_seq == seen or self._measurement is None:
-                return None
-            return self._fresh_seq, self._measurement[1]
+            latest = self._measurement
+            return (self._fresh_seq, latest[1]) if latest is not None else None
 
     def run(self, stop: threading.Event) -> int:
         keys, s = self.keys, self.session

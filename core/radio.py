@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.constants import RHO_COMM
+from uavswarm.core.jit import compiled
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,15 +37,47 @@ class RadioParams:
             raise ValueError(f"radio latency must be in [0, 10] s, got {self.latency}")
 
 
+@compiled
+def in_range(ax: float, ay: float, bx: float, by: float, rho_comm2: float) -> bool:
+    """The range rule: radios at (ax, ay) and (bx, by) [m] are within rho_comm of each
+    other in the X-Y plane (``rho_comm2``: rho_comm squared [m^2])."""
+    dx, dy = ax - bx, ay - by
+    return dx * dx + dy * dy < rho_comm2
+
+
+@compiled
+def link_lists(
+    pos: NDArray[np.float64], up: NDArray[np.bool_], rho_comm2: float, linked: NDArray[np.int64]
+) -> None:
+    """Who hears whom in a fleet: ``linked[i, 0]`` the number of radios that radio i
+    hears, ``linked[i, 1:1 + count]`` their indices in ascending order; for radios both
+    up and ``in_range``, i != j.  ``pos`` (n, >= 2) [m], ``up`` (n,), ``linked`` (n, n + 1)."""
+    n = pos.shape[0]
+    for i in range(n):
+        linked[i, 0] = 0
+    for i in range(n):
+        if not up[i]:
+            continue
+        for j in range(i + 1, n):
+            if up[j] and in_range(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], rho_comm2):
+                linked[i, 0] += 1
+                linked[i, linked[i, 0]] = j
+                linked[j, 0] += 1
+                linked[j, linked[j, 0]] = i
+
+
 def link_matrix(
     positions_xy: NDArray[np.float64], up: NDArray[np.bool_], rho_comm: float
 ) -> NDArray[np.bool_]:
     """links[i, j]: radios i and j are both up and within rho_comm (2-D), i != j."""
-    diff = positions_xy[:, None, :] - positions_xy[None, :, :]
-    dist2 = np.einsum("ijk,ijk->ij", diff, diff)
-    links = (dist2 < rho_comm * rho_comm) & up[:, None] & up[None, :]
-    np.fill_diagonal(links, False)
-    return np.asarray(links, dtype=np.bool_)
+    n = positions_xy.shape[0]
+    linked = np.empty((n, n + 1), dtype=np.int64)
+    link_lists(np.ascontiguousarray(positions_xy, dtype=np.float64), np.asarray(up, dtype=np.bool_),
+               rho_comm * rho_comm, linked)  # fmt: skip
+    links = np.zeros((n, n), dtype=np.bool_)
+    for i in range(n):
+        links[i, linked[i, 1 : 1 + linked[i, 0]]] = True
+    return links
 
 
 def delivered(params: RadioParams, rng: random.Random) -> bool:

@@ -10,6 +10,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, cast
 
+import pytest
+
 from uavswarm.agent.controller import AgentConfig, AgentController, Measurement, Neighbour, StepOutput
 from uavswarm.agent.loop import ControlLoop, Publishers
 from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions
@@ -87,3 +89,33 @@ def test_a_resent_tick_gets_the_same_reply_and_the_controller_steps_once() -> No
     assert controller.steps == 2
     assert msg.decode_control_input(pubs["control"].payloads[-1]).tick == 6
     assert len(pubs["state"].payloads) == 2
+
+
+def test_lockstep_steps_the_tick_as_the_measurement_comes() -> None:
+    """On the callback's thread: the reply is out before the loop's own thread runs."""
+    node, controller, pubs, _ = lockstep_loop()
+    measured(node, 3)
+    assert controller.steps == 1
+    assert msg.decode_control_input(pubs["control"].payloads[-1]).tick == 3
+
+
+@dataclass
+class FailingController(AgentController):
+    def step(
+        self, now: float, measurement: Measurement | None, neighbours: Mapping[int, Neighbour]
+    ) -> StepOutput:
+        raise ArithmeticError("the law diverged")
+
+
+def test_what_a_tick_in_the_callback_raises_the_loop_raises() -> None:
+    node = AgentNode(
+        cast(Any, None), KEYS, FailingController(AgentConfig(id=ID)), NodeOptions(clock=ClockMode.LOCKSTEP)
+    )
+    pubs = {"state": FakePublisher(), "control": FakePublisher(), "diag": FakePublisher()}
+    loop = ControlLoop(node, Publishers(**cast(Any, pubs)), lockstep=True, carry_state=True)
+    measured(node, 1)  # zenoh's thread: the callback must not die of it
+    assert not pubs["control"].payloads
+    with pytest.raises(ArithmeticError, match="diverged"):
+        loop.iterate(threading.Event())
+    measured(node, 2)  # the loop is over: no further tick
+    assert not pubs["control"].payloads

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -46,6 +48,19 @@ def test_radio_links_are_2d_range_limited() -> None:
     assert not links.diagonal().any() and (links == links.T).all()
     down = link_matrix(xy, np.array([True, False, True, True]), 2.0)
     assert not down[0, 1] and not down[1].any()
+
+
+def test_the_worlds_receivers_and_truth_links_follow_the_range_rule() -> None:
+    w = World(WorldConfig(agents=12, layout=Layout.RANDOM, seed=5, radio=RadioParams(rho_comm=1.5)))
+    w.fail(4)
+    xy = w.fleet.pos[:, :2]
+    expected = {
+        i: tuple(j for j in w.ids if j not in (i, 4) and i != 4 and math.dist(xy[i - 1], xy[j - 1]) < 1.5)
+        for i in w.ids
+    }
+    assert w.receivers() == expected
+    assert set(w.truth().links) == {(i, j) for i, js in expected.items() for j in js if i < j}
+    assert w.receivers(alive={1, 2, 3})[1] == tuple(j for j in expected[1] if j in (2, 3))
 
 
 def test_failed_vehicle_has_no_links_and_ignores_commands() -> None:

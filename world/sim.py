@@ -17,7 +17,7 @@ import numpy as np
 from uavswarm.core.autopilot import CODES, FAILED, FLYING, LANDED, LANDING, NEVER, STATUSES, autopilot_steps
 from uavswarm.core.constants import VehicleParams
 from uavswarm.core.dynamics import FleetState, QuadrotorModel
-from uavswarm.core.radio import RadioParams, link_matrix
+from uavswarm.core.radio import RadioParams, link_lists, link_matrix
 from uavswarm.core.types import Truth, VehicleMeasurement, VehicleStatus, VehicleTruth
 from uavswarm.core.vehicles import MAMBO
 
@@ -216,24 +216,25 @@ class World:
         ]
 
     def receivers(self, alive: set[int] | None = None) -> dict[int, tuple[int, ...]]:
-        """For each vehicle id, the ids its radio reaches now (``links`` as lists)."""
-        links = self.links(alive)
-        rows, cols = np.nonzero(links)
-        ends = np.cumsum(np.bincount(rows, minlength=links.shape[0])).tolist()
-        ids = (cols + 1).tolist()
-        start = 0
-        out: dict[int, tuple[int, ...]] = {}
-        for i, end in enumerate(ends):
-            out[i + 1] = tuple(ids[start:end])
-            start = end
-        return out
+        """For each vehicle id, the ids its radio reaches now, in ascending order."""
+        linked = self._link_lists(alive)
+        ids, counts = (linked + 1).tolist(), linked[:, 0].tolist()
+        return {i + 1: tuple(row[1 : 1 + c]) for i, (row, c) in enumerate(zip(ids, counts, strict=True))}
 
     def radio_up(self, alive: set[int] | None = None) -> np.ndarray:
         """Which radios work: not failed and, when ``alive`` is given, with a live agent."""
-        up = np.array([vid not in self._failed for vid in self.ids])
-        if alive is not None:
-            up &= np.array([vid in alive for vid in self.ids])
-        return up
+        failed = self._failed
+        if alive is None:
+            return np.array([vid not in failed for vid in self.ids], dtype=np.bool_)
+        return np.array([vid not in failed and vid in alive for vid in self.ids], dtype=np.bool_)
+
+    def _link_lists(self, alive: set[int] | None) -> np.ndarray:
+        """core/radio.py ``link_lists`` of the fleet now: (n, n + 1) indices."""
+        n = self.config.agents
+        linked = np.empty((n, n + 1), dtype=np.int64)
+        rho = self.config.radio.rho_comm
+        link_lists(self.fleet.pos, self.radio_up(alive), rho * rho, linked)
+        return linked
 
     def links(self, alive: set[int] | None = None) -> np.ndarray:
         """links[i, j] between indices, per the radio model."""
@@ -241,16 +242,12 @@ class World:
 
     def truth(self, alive: set[int] | None = None) -> Truth:
         f = self.fleet
-        links = self.links(alive)
+        linked = self._link_lists(alive).tolist()
         status = self.status
-        pairs = tuple((int(i) + 1, int(j) + 1) for i, j in zip(*np.nonzero(np.triu(links)), strict=True))
+        pairs = tuple((i + 1, j + 1) for i, row in enumerate(linked) for j in row[1 : 1 + row[0]] if j > i)
+        pos, vel = f.pos.tolist(), f.vel.tolist()
         vehicles = tuple(
-            VehicleTruth(
-                id=i + 1,
-                pos=(float(f.pos[i, 0]), float(f.pos[i, 1]), float(f.pos[i, 2])),
-                vel=(float(f.vel[i, 0]), float(f.vel[i, 1]), float(f.vel[i, 2])),
-                status=status[i],
-            )
-            for i in range(f.count)
+            VehicleTruth(id=i + 1, pos=(p[0], p[1], p[2]), vel=(v[0], v[1], v[2]), status=status[i])
+            for i, (p, v) in enumerate(zip(pos, vel, strict=True))
         )
         return Truth(t=self.t, vehicles=vehicles, links=pairs)

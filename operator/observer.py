@@ -26,6 +26,8 @@ LOG = logging.getLogger("operator")
 
 STATE_LOG_PERIOD = 0.05
 """Recorded agent states are thinned to one per agent every this long [s]."""
+STATE_RING = 4096
+"""Not recording: the newest agent states zenoh keeps for the observer to read, at most."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,8 +48,14 @@ class SwarmObserver:
         self._cond = threading.Condition()
         self.alive_agents: set[int] = set()
         self.world_alive = False
-        # Agent states arrive at N x 100 Hz: keep the bytes, decode on demand.
+        # Agent states arrive at N x 100 Hz: keep the bytes, decode on demand.  Not
+        # recording, zenoh keeps the newest in a ring that is read when a state is asked
+        # for (``_drain``): no callback per state, so a watching operator costs the
+        # swarm's CPU little; receipt times are then those of the reading.
         self._raw: dict[int, tuple[float, bytes]] = {}
+        self._ring: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]] | None = None
+        self._sender_of: dict[str, int] = {}
+        """The sender of each agent's state key seen."""
         self._decoded: dict[int, tuple[bytes, AgentState | None]] = {}
         self._raw_log: list[tuple[float, int, bytes]] = []
         self._last_logged: dict[int, float] = {}
@@ -61,18 +69,25 @@ class SwarmObserver:
         s, k = self.session, self.keys
         self._handles = [
             s.declare_subscriber(k.truth, self._on_truth),
-            s.declare_subscriber(k.agent_state_any, self._on_state),
+            (
+                s.declare_subscriber(k.agent_state_any, self._on_state)
+                if self.record
+                else s.declare_subscriber(k.agent_state_any, zenoh.handlers.RingChannel(STATE_RING))
+            ),
             s.declare_subscriber(k.diagnostics_any, self._on_diagnostics),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_alive, history=True),
             s.liveliness().declare_subscriber(k.alive_world, self._on_world_alive, history=True),
             s.liveliness().declare_token(k.alive_observer(str(s.zid()))),
         ]
+        if not self.record:
+            self._ring = self._handles[1]  # type: ignore[assignment]
         return self
 
     def __exit__(self, *exc: object) -> None:
         for h in self._handles:
             h.undeclare()  # type: ignore[attr-defined]
         self._handles = []
+        self._ring = None
 
     # Callbacks ---------------------------------------------------------------
 
@@ -102,12 +117,32 @@ class SwarmObserver:
                 self.truth_log.append(ts)
             self._cond.notify_all()
 
+    def _sender(self, key: str) -> int | None:
+        """The agent whose state key ``key`` is; None (counted as rejected) if none."""
+        if key not in self._sender_of:
+            try:
+                self._sender_of[key] = self.keys.id_in(key, "agent")
+            except KeyExprError as exc:
+                self.rejects.reject(key, str(exc))
+                return None
+        return self._sender_of[key]
+
+    def _drain(self) -> None:
+        """The states zenoh kept in the ring since the last reading, the newest of each
+        agent stored (under ``_cond``)."""
+        ring = self._ring
+        if ring is None:
+            return
+        now = time.monotonic()
+        while (sample := ring.try_recv()) is not None:
+            sender = self._sender(str(sample.key_expr))
+            if sender is not None:
+                self._raw[sender] = (now, sample.payload.to_bytes())
+
     def _on_state(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        try:
-            sender = self.keys.id_in(key, "agent")
-        except KeyExprError as exc:
-            self.rejects.reject(key, str(exc))
+        """Recording: each state as it comes."""
+        sender = self._sender(str(sample.key_expr))
+        if sender is None:
             return
         now = time.monotonic()
         raw = sample.payload.to_bytes()
@@ -202,9 +237,10 @@ class SwarmObserver:
 
     def live_states(self, max_age: float = 0.5) -> dict[int, AgentState]:
         """The latest state of each live agent heard within ``max_age`` [s]."""
-        now = time.monotonic()
         out = {}
         with self._cond:
+            self._drain()
+            now = time.monotonic()
             for i, (t, raw) in self._raw.items():
                 if i in self.alive_agents and now - t <= max_age:
                     state = self._decode(i, raw)

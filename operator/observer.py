@@ -43,7 +43,7 @@ class SwarmObserver:
     def __init__(self, session: zenoh.Session, keys: Keys, *, record: bool = False) -> None:
         self.session = session
         self.keys = keys
-        self.record = record
+        self._record = record
         self.rejects = RejectCounter(LOG)
         self._cond = threading.Condition()
         self.alive_agents: set[int] = set()
@@ -71,7 +71,7 @@ class SwarmObserver:
             s.declare_subscriber(k.truth, self._on_truth),
             (
                 s.declare_subscriber(k.agent_state_any, self._on_state)
-                if self.record
+                if self._record
                 else s.declare_subscriber(k.agent_state_any, zenoh.handlers.RingChannel(STATE_RING))
             ),
             s.declare_subscriber(k.diagnostics_any, self._on_diagnostics),
@@ -79,9 +79,27 @@ class SwarmObserver:
             s.liveliness().declare_subscriber(k.alive_world, self._on_world_alive, history=True),
             s.liveliness().declare_token(k.alive_observer(str(s.zid()))),
         ]
-        if not self.record:
+        if not self._record:
             self._ring = self._handles[1]  # type: ignore[assignment]
         return self
+
+    @property
+    def record(self) -> bool:
+        """Whether truths and states are logged as they come (``truth_log``, ``state_log``)."""
+        return self._record
+
+    @record.setter
+    def record(self, on: bool) -> None:
+        """Recording from now on takes each state as it comes: the ring gives way to a callback."""
+        self._record = on
+        ring = self._ring
+        if on and ring is not None:
+            callback = self.session.declare_subscriber(self.keys.agent_state_any, self._on_state)
+            with self._cond:
+                self._drain()
+                self._ring = None
+                self._handles[1] = callback
+            ring.undeclare()
 
     def __exit__(self, *exc: object) -> None:
         for h in self._handles:
@@ -113,7 +131,7 @@ class SwarmObserver:
         ts = TruthSample(received=time.monotonic(), truth=truth)
         with self._cond:
             self.truth = ts
-            if self.record:
+            if self._record:
                 self.truth_log.append(ts)
             self._cond.notify_all()
 
@@ -148,7 +166,7 @@ class SwarmObserver:
         raw = sample.payload.to_bytes()
         with self._cond:
             self._raw[sender] = (now, raw)
-            if self.record and now - self._last_logged.get(sender, -1.0) >= STATE_LOG_PERIOD:
+            if self._record and now - self._last_logged.get(sender, -1.0) >= STATE_LOG_PERIOD:
                 self._last_logged[sender] = now
                 self._raw_log.append((now, sender, raw))
 

@@ -1,6 +1,7 @@
-"""The world's lockstep wait, without a network, driven through the world's callbacks:
-who it waits for, when it resends, and that an agent that leaves (its liveliness
-token gone) ends the wait at once."""
+"""The world's lockstep clock, without a network, driven through the world's callbacks:
+the reply that completes a tick steps it and opens the next on its own thread; the
+supervisor resends to a silent agent and goes on without it after the timeout; an
+agent that leaves (its liveliness token gone) ends the wait at once."""
 
 from __future__ import annotations
 
@@ -45,6 +46,7 @@ def lockstep_node(agents: int = 3, timeout: float = 2.0) -> tuple[WorldNode, dic
     )
     pubs = {vid: FakePublisher() for vid in range(1, agents + 1)}
     node._measured_pubs = cast(Any, pubs)
+    node._truth_pub = node._diag_pub = cast(Any, FakePublisher())
     for vid in pubs:
         liveliness(node, vid, zenoh.SampleKind.PUT)
     assert node.lockstep.open_tick(TICK) == set(pubs)
@@ -52,58 +54,42 @@ def lockstep_node(agents: int = 3, timeout: float = 2.0) -> tuple[WorldNode, dic
     return node, pubs
 
 
-class WatchedCondition(threading.Condition):
-    """The clock's condition, telling the test once the world waits on it."""
-
-    def __init__(self, lock: threading.Lock) -> None:
-        super().__init__(lock)
-        self.waiting = threading.Event()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        self.waiting.set()
-        return super().wait(timeout)
+def ticks(pub: FakePublisher) -> list[int | None]:
+    """The ticks of the measurements put to one agent."""
+    return [msg.decode_vehicle_measurement(p).tick for p in pub.payloads]
 
 
-def once_waiting(node: WorldNode, action: Any) -> tuple[threading.Thread, WatchedCondition]:
-    """Run ``action`` on a thread once the world waits for replies: an agent whose reply
-    comes while the world waits (the stimulus of the world's wait)."""
-    clock = node.lockstep
-    cond = WatchedCondition(clock._lock)
-    clock._cond = cond
-
-    def run() -> None:
-        if cond.waiting.wait(10.0):
-            action()
-
-    t = threading.Thread(target=run)
-    t.start()
-    return t, cond
+def supervised(node: WorldNode, stop: threading.Event | None = None, within: float = 10.0) -> set[int]:
+    """The supervisor's steps until one does something (a tick closed, or time out)."""
+    deadline = time.monotonic() + within
+    before = node.lockstep._next
+    gone: set[int] = set()
+    while node.lockstep._next == before and time.monotonic() < deadline:
+        gone |= node.lockstep.supervise(stop or threading.Event(), 0.01)
+    return gone
 
 
-def test_waits_for_every_expected_reply() -> None:
-    node, _ = lockstep_node()
-
-    def reply_all() -> None:
-        reply(node, 1, tick=TICK - 1)  # a late reply to the tick before: not this one's
-        for vid in (1, 2, 3):
-            reply(node, vid)
-
-    t, cond = once_waiting(node, reply_all)
-    assert node.lockstep.await_replies({1, 2, 3}, threading.Event()) == set()
-    assert cond.waiting.is_set()  # it waited for the replies
-    t.join()
+def test_the_last_reply_steps_the_tick_and_opens_the_next() -> None:
+    node, pubs = lockstep_node()
+    t0 = node.world.t
+    reply(node, 1, tick=TICK - 1)  # a late reply to the tick before: not this one's
+    reply(node, 1)
+    reply(node, 2)
+    assert node.world.t == t0 and all(ticks(p) == [TICK] for p in pubs.values())
+    reply(node, 3)
+    assert node.world.t == pytest.approx(t0 + 0.01)
+    assert all(ticks(p) == [TICK, TICK + 1] for p in pubs.values())
 
 
 def test_an_agent_gone_ends_the_wait_at_once() -> None:
-    node, _ = lockstep_node(timeout=30.0)
+    node, pubs = lockstep_node(timeout=30.0)
     reply(node, 1)
     reply(node, 3)
-
-    t, _ = once_waiting(node, lambda: liveliness(node, 2, zenoh.SampleKind.DELETE))
+    liveliness(node, 2, zenoh.SampleKind.DELETE)
     start = time.monotonic()
-    assert node.lockstep.await_replies({1, 2, 3}, threading.Event()) == set()
+    assert supervised(node) == set()
     assert time.monotonic() - start < 10.0  # at once: long before the 30 s timeout
-    t.join()
+    assert ticks(pubs[1]) == [TICK, TICK + 1]  # the tick went on without 2
 
 
 def test_resends_the_tick_to_the_silent_agent_then_gives_up(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -111,21 +97,38 @@ def test_resends_the_tick_to_the_silent_agent_then_gives_up(monkeypatch: pytest.
     node, pubs = lockstep_node(timeout=1.5)
     reply(node, 1)
     reply(node, 3)
-    assert node.lockstep.await_replies({1, 2, 3}, threading.Event()) == {2}
-    assert len(pubs[1].payloads) == 1 and len(pubs[3].payloads) == 1
-    resent = [msg.decode_vehicle_measurement(p) for p in pubs[2].payloads[1:]]
+    assert supervised(node) == {2}
+    assert ticks(pubs[1]) == [TICK, TICK + 1] and ticks(pubs[3]) == [TICK, TICK + 1]
+    *resent, last = ticks(pubs[2])[1:]
     # Every 0.05 s for 1.5 s: up to 29 resends; 2 leave room for a thread kept off the CPU.
-    assert len(resent) >= 2 and all(m.id == 2 and m.tick == TICK for m in resent)
+    assert len(resent) >= 2 and set(resent) == {TICK} and last == TICK + 1
 
 
-def test_a_stop_request_ends_the_wait() -> None:
+def test_a_stop_request_ends_the_clock() -> None:
     node, _ = lockstep_node(timeout=30.0)
     stop = threading.Event()
-    t, _ = once_waiting(node, stop.set)
-    start = time.monotonic()
-    node.lockstep.await_replies({1, 2, 3}, stop)
-    assert time.monotonic() - start < 10.0  # at once: long before the 30 s timeout
-    t.join()
+    t = threading.Thread(target=node.lockstep.run, args=(stop,))
+    t.start()
+    stop.set()
+    t.join(10.0)
+    assert not t.is_alive()  # long before the 30 s timeout
+    reply(node, 1)
+    reply(node, 2)
+    reply(node, 3)
+    assert node.world.t == 0.0  # the clock has ended: no tick opens
+
+
+def test_what_a_tick_raises_on_a_replys_thread_the_supervisor_raises(monkeypatch: pytest.MonkeyPatch) -> None:
+    node, _ = lockstep_node(timeout=30.0)
+
+    def broken(steps: int) -> None:
+        raise FloatingPointError("the physics diverged")
+
+    monkeypatch.setattr(node, "advance", broken)
+    for vid in (1, 2, 3):
+        reply(node, vid)  # zenoh's thread: it must not die of it
+    with pytest.raises(FloatingPointError, match="diverged"):
+        node.lockstep.supervise(threading.Event(), 0.01)
 
 
 def test_the_state_a_reply_carries_rides_with_the_next_tick_once() -> None:
@@ -139,9 +142,7 @@ def test_the_state_a_reply_carries_rides_with_the_next_tick_once() -> None:
     reply(node, 1, state=b"state-1")  # asked again: the same reply
     reply(node, 2, state=b"state-2")
     reply(node, 3, tick=TICK - 1, state=b"state-3, late")  # a reply to the tick before
-    reply(node, 3)
-    assert node.lockstep.await_replies({1, 2, 3}, threading.Event()) == set()
-    node.lockstep.open_tick(TICK + 1)
+    reply(node, 3)  # the last: tick TICK + 1 opens
     heard = {vid: dict(msg.decode_measurement_and_radio(p.payloads[-1])[1]) for vid, p in pubs.items()}
     assert heard == {1: {2: b"state-2"}, 2: {1: b"state-1"}, 3: {1: b"state-1", 2: b"state-2"}}
     assert node.medium.superseded == 0

@@ -58,6 +58,7 @@ def relay_node(
     for vid in world.ids:
         node._on_agent_liveliness(cast(Any, FakeSample(KEYS.alive_agent(vid), FakePayload(b""))))
     node._measured_pubs = cast(Any, {vid: FakePublisher() for vid in world.ids})
+    node._truth_pub = node._diag_pub = cast(Any, FakePublisher())
     node._relaying = True
     node._update_radio()
     return node, session
@@ -188,7 +189,8 @@ def test_lockstep_a_ticks_states_ride_with_the_next_ticks_measurements() -> None
         reply(node, tx, 7, state)
     reply(node, 2, 7, two)  # asked again: the same reply, its state held once
     assert session.publishers == {}  # nothing relayed within the tick
-    assert node.lockstep.open_tick(8) == {1, 2, 3}
+    # The last reply stepped the period and opened tick 8, on its own thread.
+    assert node.world.t == pytest.approx(0.01)
     (m1, radio1), (m2, radio2), (m3, radio3) = (measured(node, rx)[-1] for rx in (1, 2, 3))
     assert (m1.tick, m2.tick, m3.tick) == (8, 8, 8)
     assert radio1 == [(2, two)]
@@ -207,12 +209,14 @@ def test_lockstep_a_resent_tick_carries_the_same_states(monkeypatch: pytest.Monk
     one = state_sample(1).payload.data
     node.lockstep.open_tick(2)
     reply(node, 1, 2, one)
-    reply(node, 2, 2)
-    node.lockstep.open_tick(3)
+    reply(node, 2, 2)  # the last: tick 3 opens
     reply(node, 1, 3)
-    assert node.lockstep.await_replies({1, 2}, threading.Event()) == {2}
-    sent = measured(node, 2)[1:]  # after tick 2's
-    assert len(sent) >= 2
+    deadline = time.monotonic() + 10.0
+    while not (gone := node.lockstep.supervise(threading.Event(), 0.01)) and time.monotonic() < deadline:
+        pass
+    assert gone == {2}
+    *sent, (after, _) = measured(node, 2)[1:]  # after tick 2's: tick 3's, and again, then 4's
+    assert len(sent) >= 2 and after.tick == 4  # the world went on without 2
     assert all(m.tick == 3 and radio == [(1, one)] for m, radio in sent)
 
 

@@ -30,6 +30,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +42,9 @@ from uavswarm.core.lawapi import FormationLaw
 from uavswarm.core.vehicles import MAMBO
 from uavswarm.sim.batchresult import BatchResult
 from uavswarm.world.sim import Layout, initial_positions
+
+if TYPE_CHECKING:
+    from uavswarm.sim.engine import Spread
 
 Array = NDArray[np.float64]
 
@@ -150,7 +154,7 @@ def engine_for(law: FormationLaw) -> Engine:
 
 
 def simulate_batch(
-    spec: BatchSpec, *, engine: Engine | None = None, parallel: bool | None = None
+    spec: BatchSpec, *, engine: Engine | None = None, parallel: bool | Spread | None = None
 ) -> BatchResult:
     """Fly ``spec.runs`` flights of the timeline and measure each formation, on ``engine``
     (None: ``engine_for`` the law); ``parallel`` as ``simulate_compiled`` takes it.

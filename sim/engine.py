@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from enum import StrEnum
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -31,7 +32,7 @@ from uavswarm.sim import neighbours
 from uavswarm.sim.batchresult import BatchResult, PhaseResult
 from uavswarm.sim.enginecontrol import CTL, STATE, Z_REF
 from uavswarm.sim.enginelaw import fallback_reason, law_loops, law_start_phases
-from uavswarm.sim.engineloop import setup_tables, start_phases
+from uavswarm.sim.engineloop import robot_blocks, setup_tables, start_phases
 from uavswarm.sim.engineradio import G_LEN, GUST
 
 if TYPE_CHECKING:
@@ -39,6 +40,10 @@ if TYPE_CHECKING:
 
 PARALLEL_FROM = 8
 """Batches of this many runs or more spread them over the cores (``fly_parallel``)."""
+ROBOTS_FROM = 64
+"""Smaller batches of flights of this many robots or more spread each flight's robots over
+the cores (``fly_robots``); below it, the two launches of threads per tick cost more
+than they save."""
 CHUNK = 100
 """Ticks flown between two draws of the random numbers they use (and two parallel launches)."""
 BUFFER = 40_000_000
@@ -124,12 +129,36 @@ def repulsion_tuple(
     )
 
 
-def uses_parallel(spec: BatchSpec, parallel: bool | None = None) -> bool:
-    """Whether ``simulate_compiled`` spreads the runs over the cores (None: from ``PARALLEL_FROM``)."""
-    return spec.runs >= PARALLEL_FROM if parallel is None else parallel
+class Spread(StrEnum):
+    """How ``simulate_compiled`` spreads a batch over the cores (sim/engineloop.py's loops)."""
+
+    SERIAL = "serial"
+    """One core: each run in turn (``fly``)."""
+    RUNS = "runs"
+    """Each run in its own thread (``fly_parallel``)."""
+    ROBOTS = "robots"
+    """Each run's robots in blocks, one per thread, tick by tick (``fly_robots``)."""
 
 
-def warm_up(spec: BatchSpec, *, parallel: bool | None = None) -> float:
+def spread_of(spec: BatchSpec, parallel: bool | Spread | None = None) -> Spread:
+    """The loop ``simulate_compiled`` flies ``spec`` on: ``parallel`` if it is a ``Spread``;
+    False: ``SERIAL``; True: over the cores, the runs if there are several, else the
+    robots; None: the runs from ``PARALLEL_FROM`` runs, else the robots from
+    ``ROBOTS_FROM`` robots (with more than one thread), else serial."""
+    if isinstance(parallel, Spread):
+        return parallel
+    if parallel is False:
+        return Spread.SERIAL
+    if parallel is True:
+        return Spread.RUNS if spec.runs > 1 else Spread.ROBOTS
+    if spec.runs >= PARALLEL_FROM:
+        return Spread.RUNS
+    if spec.agents >= ROBOTS_FROM and robot_blocks(spec.agents) > 1:
+        return Spread.ROBOTS
+    return Spread.SERIAL
+
+
+def warm_up(spec: BatchSpec, *, parallel: bool | Spread | None = None) -> float:
     """Compile the engine's loops for ``spec``'s law, or load them from the cache, by flying
     two ticks of two robots; returns the seconds it took (the first call's cost)."""
     t0 = time.perf_counter()
@@ -141,17 +170,18 @@ def warm_up(spec: BatchSpec, *, parallel: bool | None = None) -> float:
         start_positions=((0.0, 0.0), (1.0, 0.0)),
         record=False,
     )
-    simulate_compiled(tiny, parallel=uses_parallel(spec, parallel))
+    simulate_compiled(tiny, parallel=spread_of(spec, parallel))
     return time.perf_counter() - t0
 
 
 def simulate_compiled(
-    spec: BatchSpec, *, parallel: bool | None = None, interpreted: bool = False
+    spec: BatchSpec, *, parallel: bool | Spread | None = None, interpreted: bool = False
 ) -> BatchResult:
-    """Fly ``spec`` on the compiled engine; ``parallel`` None: spread the runs over the cores
-    from ``PARALLEL_FROM`` runs.  ``interpreted``: the same loops as Python, the law's
-    ``rate`` called per robot per tick (a built-in law's kernels interpreted); it must be
-    set for a law with a ``fallback_reason``.
+    """Fly ``spec`` on the compiled engine, spread over the cores as ``spread_of`` picks from
+    ``parallel``.  ``interpreted``: the same loops as Python, the law's ``rate`` called per
+    robot per tick (a built-in law's kernels interpreted), serial unless ``parallel`` is a
+    ``Spread`` (as Python a loop over the cores runs its blocks in turn); it must be set
+    for a law with a ``fallback_reason``.
 
     Long, for a reason: it lays out every array the compiled loop reads and writes, in
     the order of the loop's world tuple (sim/engineloop.py), which is easier to check
@@ -161,7 +191,8 @@ def simulate_compiled(
     law = spec.controller.law
     if not interpreted and (reason := fallback_reason(law)) is not None:
         raise ValueError(f"law {law.name} cannot be compiled: {reason}")
-    fly, fly_parallel, _, params = law_loops(law, interpreted)
+    flights, _, params = law_loops(law, interpreted)
+    spread = spread_of(spec, parallel if isinstance(parallel, Spread) or not interpreted else False)
     setup, starts = (
         (plain(setup_tables), plain(start_phases)) if interpreted else (setup_tables, start_phases)
     )
@@ -204,14 +235,16 @@ def simulate_compiled(
     )
     table = (cols, counts, built_xy, np.zeros((m, n), dtype=np.int64), np.full((m, n), -np.inf))
     setup(pos, sparse, heard, heard_t, table, reach2, spec.neighbour_timeout)
+    # The control's scratch: a row per run, or over the robots a row per block of them.
+    rows = robot_blocks(n) if spread is Spread.ROBOTS else m
     scratch = (
-        np.zeros((m, n)),
-        np.zeros((m, n)),
-        np.zeros((m, n), dtype=np.int64),
-        np.zeros((m, MAX_HOPS)),
-        np.zeros((m, MAX_HOPS)),
-        np.zeros((m, n)),
-        np.zeros((m, n)),
+        np.zeros((rows, n)),
+        np.zeros((rows, n)),
+        np.zeros((rows, n), dtype=np.int64),
+        np.zeros((rows, MAX_HOPS)),
+        np.zeros((rows, MAX_HOPS)),
+        np.zeros((rows, n)),
+        np.zeros((rows, n)),
     )
     gusty = dist.gust_accel > 0.0 and dist.gust_rate > 0.0
     gust = np.zeros((m * n, GUST))
@@ -234,7 +267,7 @@ def simulate_compiled(
     ctl_p, rep = control_tuple(spec), repulsion_tuple(cfg.repulsion)
     gains = np.array(design_lqr(cfg.lqr, v).flat)
     u = np.zeros((m * n, 4))
-    loop = fly_parallel if uses_parallel(spec, parallel) and not interpreted else fly
+    loop = {Spread.SERIAL: flights.serial, Spread.RUNS: flights.runs, Spread.ROBOTS: flights.robots}[spread]
 
     command_ticks = [round(t / tick) for t, _ in spec.timeline]
     if command_ticks[0] != 0:

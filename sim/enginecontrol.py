@@ -53,6 +53,9 @@ STATE = 11
 @jitable
 def control_run(
     r: int,
+    lo: int,
+    hi: int,
+    row: int,
     now: float,
     dt: float,
     pos: Array,
@@ -74,8 +77,12 @@ def control_run(
     tick: float,
     rate_fn: RateKernel,
 ) -> None:
-    """One control tick at ``now`` [s], dt [s] after the last, of every robot of run ``r``:
-    updates ``ctl[r]`` and writes U = [phi, theta, psi, T] into ``u`` (runs * N, 4).
+    """One control tick at ``now`` [s], dt [s] after the last, of robots lo <= i < hi of run
+    ``r``: updates their rows of ``ctl[r]`` and writes U = [phi, theta, psi, T] into their
+    rows of ``u`` (runs * N, 4), with row ``row`` of each ``scratch`` array (N wide).
+    Each robot reads only its own rows and the states it heard, and writes only its
+    own rows, so the robots of one run can be split into blocks flown at once, each
+    with a scratch row of its own (sim/engineloop.py ``fly_robots``).
 
     One function, for a reason: it is AgentController.step's control tick for each robot in
     the agent's order, each step one of the agent's kernels, compiled into one loop.
@@ -90,15 +97,15 @@ def control_run(
     (``law[0][0]``) runs ``phase_rate``; any other runs its kernel ``rate_fn`` (core/lawapi.py
     ``RateKernel``) with ``law[1]``, over the heard phases, rates and ages as sent.
     """
-    # The run's scratch, taken once: numba counts references to each view it makes.
+    # The scratch row, taken once: numba counts references to each view it makes.
     ids, phases, slots, fronts, backs, rates, ages = (
-        scratch[0][r],
-        scratch[1][r],
-        scratch[2][r],
-        scratch[3][r],
-        scratch[4][r],
-        scratch[5][r],
-        scratch[6][r],
+        scratch[0][row],
+        scratch[1][row],
+        scratch[2][row],
+        scratch[3][row],
+        scratch[4][row],
+        scratch[5][row],
+        scratch[6][row],
     )
     (builtin, kuramoto, count_self, gain, hops, predicts), params = law
     shape, radius, alpha, tx, ty, altitude, fixed, has_fixed, limit = form
@@ -107,7 +114,7 @@ def control_run(
     )
     k_rep, k_rep_v, k_rep_close, min_d, rho_0, fraction, floor, transit, braking, max_accel = rep
     n = ctl.shape[1]
-    for i in range(n):
+    for i in range(lo, hi):
         q = r * n + i
         # The phases heard, each read as the law reads it: its age is counted from its
         # sender's send time plus one control period (AgentController.step).
@@ -252,11 +259,13 @@ def no_rate(
 
 
 @jitable
-def publish_run(r: int, slot: int, now: float, pos: Array, vel: Array, ctl: Array, pub: Array) -> None:
-    """Run ``r``'s states of this tick, sent at ``now`` [s], into ``pub[slot]`` (the radio's
-    states in flight, sim/engineradio.py)."""
+def publish_run(
+    r: int, lo: int, hi: int, slot: int, now: float, pos: Array, vel: Array, ctl: Array, pub: Array
+) -> None:
+    """The states of this tick of robots lo <= i < hi of run ``r``, sent at ``now`` [s], into
+    ``pub[slot]`` (the radio's states in flight, sim/engineradio.py)."""
     n = ctl.shape[1]
-    for i in range(n):
+    for i in range(lo, hi):
         q = r * n + i
         pub[slot, r, i, S_PHASE] = ctl[r, i, PHASE]
         for a in range(3):

@@ -23,7 +23,7 @@ from uavswarm.core.kerneltypes import Floats
 from uavswarm.core.lawapi import FormationLaw, Heard, LawKernel, RateKernel, law_kernel
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.sim.enginecontrol import PHASE, no_rate
-from uavswarm.sim.engineloop import Loop, compiled_loops, loops
+from uavswarm.sim.engineloop import Loops, compiled_loops, loops
 from uavswarm.sim.kernels import jitable
 
 Array = NDArray[np.float64]
@@ -116,19 +116,20 @@ def _source_digest(fn: Callable[..., Any]) -> str:
     return hashlib.sha256(source).hexdigest()[:16]
 
 
-def law_loops(law: FormationLaw, interpreted: bool) -> tuple[Loop, Loop, RateKernel, tuple[Any, ...]]:
-    """The serial and parallel loops that fly ``law``, the kernel they call and its params:
-    compiled (``interpreted`` False; the law must have no ``fallback_reason``) or plain Python."""
+def law_loops(law: FormationLaw, interpreted: bool) -> tuple[Loops, RateKernel, tuple[Any, ...]]:
+    """The loops that fly ``law`` (serial, over the runs, over the robots), the kernel they
+    call and its params: compiled (``interpreted`` False; the law must have no
+    ``fallback_reason``) or plain Python."""
     kernel = None if isinstance(law, PhaseLaw) else law_kernel(law)
     if interpreted:
         if isinstance(law, PhaseLaw):
-            return (*loops(no_rate), no_rate, ())
-        return (*loops(law_rate), law_rate, (law,))
+            return loops(no_rate), no_rate, ()
+        return loops(law_rate), law_rate, (law,)
     if kernel is None:
-        return (*compiled_loops(no_rate, "builtin"), no_rate, ())
+        return compiled_loops(no_rate, "builtin"), no_rate, ()
     fn = kernel.rate
     name = f"{fn.__module__}.{fn.__qualname__}.{_source_digest(fn)}"
-    return (*compiled_loops(fn, name), fn, kernel.params)
+    return compiled_loops(fn, name), fn, kernel.params
 
 
 def law_start_phases(

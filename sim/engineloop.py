@@ -1,7 +1,16 @@
 """The compiled engine's loops (sim/engine.py): the flight of every run over the ticks of
-one formation, serial (``fly``) or with the runs spread over the cores (``fly_parallel``:
-the same tick, each run in its own thread; the random draws, shared by the runs, are
-made before them, in tick order), and the start phases.
+one formation, and the start phases.  Three loops fly the same ticks (sim/enginetick.py):
+
+- ``fly``, serial: each run in turn, on one core;
+- ``fly_parallel``, the runs spread over the cores: each run in its own thread, for
+  batches of many runs;
+- ``fly_robots``, each run's robots spread over the cores: each tick the agents' part
+  and then the vehicles' part run over blocks of the run's robots at once, one block
+  per thread, each with a scratch row of its own; the world's part (the table, the
+  meter) after them, serially.  For one large flight, or a few.
+
+In all three the random draws, shared by the runs, are made before the ticks that use
+them, in tick order, so that the three fly alike, bit for bit.
 
 The loops are made per law kernel (``loops``): a law from outside offers its rate as a
 kernel (core/lawapi.py ``LawKernel``), which the loops call, so that numba compiles
@@ -13,201 +22,47 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from uavswarm.core.dynamics import advance_fleet
 from uavswarm.core.formation import wrap
 from uavswarm.core.jit import compiled
 from uavswarm.core.lawapi import RateKernel
 from uavswarm.core.lawkernels import initial_phase_xy, separated_start_of
-from uavswarm.sim.enginecontrol import PHASE, REF_X, control_run, publish_run
-from uavswarm.sim.enginemeter import adjacent_run, closest_run, mark_violations, sample_error
-from uavswarm.sim.engineradio import (
-    all_pairs,
-    build_table,
-    deliver_run,
-    draw_losses,
-    gust_steps,
-    table_stale,
-)
-from uavswarm.sim.kernels import jitable
+from uavswarm.sim.enginecontrol import PHASE
+from uavswarm.sim.engineradio import all_pairs, build_table
+from uavswarm.sim.enginetick import agents_part, draws, run_chunk, vehicles_part, world_part
 
 Array = NDArray[np.float64]
-
-
-@jitable
-def _run_tick(
-    r: int,
-    k: int,
-    now: float,
-    dt: float,
-    count: int,
-    last: bool,
-    window: bool,
-    sidx: int,
-    w: Any,
-    draws: Array,
-    winds: Array,
-    rate_fn: RateKernel,
-) -> None:
-    """Tick ``k`` of run ``r``: its agents' control, the radio, the vehicles, the table, the meter.
-
-    ``w`` is the engine's world (``fly``'s argument): every array and parameter; ``draws``
-    and ``winds`` this tick's loss draws and gusts; ``rate_fn`` the law's kernel.  Long, for
-    a reason: the tick's parts in the order the agents and the world take them, which
-    is easier to check in one place."""
-    (
-        tick,
-        substeps,
-        h,
-        sparse,
-        moved2,
-        reach2,
-        fleet,
-        ctl,
-        u,
-        radio,
-        table,
-        scratch,
-        _wind,
-        law,
-        form,
-        ctl_p,
-        rep,
-        gains,
-        meter,
-    ) = w
-    pos, vel, euler, rates, params = fleet
-    heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
-    cols, counts, built_xy, spare_k, spare_t = table
-    n = ctl.shape[1]
-    control_run(
-        r,
-        now,
-        dt,
-        pos,
-        vel,
-        ctl,
-        u,
-        heard,
-        heard_t,
-        pub,
-        cols,
-        counts,
-        scratch,
-        law,
-        form,
-        ctl_p,
-        rep,
-        gains,
-        timeout,
-        tick,
-        rate_fn,
-    )
-    # Publish this tick's states; deliver those sent ``delay`` ticks ago over today's links.
-    ring = pub.shape[0]
-    publish_run(r, k % ring, now, pos, vel, ctl, pub)
-    if k >= delay:
-        deliver_run(r, now, (k - delay) % ring, pos, heard, heard_t, cols, counts, rho_comm2, loss, draws)
-    a, b = r * n, r * n + n
-    advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], params, h, substeps, winds[:, a:b, :])
-    if sparse and table_stale(r, pos, built_xy, moved2):
-        build_table(r, now, pos, heard, heard_t, cols, counts, built_xy, reach2, timeout, spare_k, spare_t)
-    # Measured on the true positions after the physics step.
-    (
-        lam,
-        rho_c,
-        rho_comm,
-        run_min,
-        phase_min,
-        violated,
-        pos_sum,
-        errors,
-        final,
-        mean,
-        record,
-        rec_pos,
-        rec_ref,
-        rec_phase,
-        shape,
-        alpha,
-        tx,
-        ty,
-    ) = meter
-    closest = closest_run(r, pos, cols, counts, sparse, rho_comm)
-    run_min[r] = min(run_min[r], closest)
-    phase_min[r] = min(phase_min[r], closest)
-    if closest < rho_c:
-        mark_violations(r, pos, cols, counts, rho_c * rho_c, violated)
-    if window:
-        for i in range(n):
-            for c in range(3):
-                pos_sum[r, i, c] += pos[a + i, c]
-    if last:
-        avg = np.empty((n, 2))
-        for i in range(n):
-            avg[i, 0], avg[i, 1] = pos_sum[r, i, 0] / max(1, count), pos_sum[r, i, 1] / max(1, count)
-        adjacent_run(avg, shape, alpha, tx, ty, mean[r])
-        pos_sum[r, :, :] = 0.0
-    if sidx >= 0:
-        adj = np.empty(final.shape[1])
-        adjacent_run(pos[a:b, 0:2], shape, alpha, tx, ty, adj)
-        errors[r, sidx] = sample_error(adj, lam)
-        if last:
-            final[r, :] = adj
-        if record:
-            rec_pos[sidx, r, :, :] = pos[a:b, :]
-            for i in range(n):
-                rec_ref[sidx, r, i, 0], rec_ref[sidx, r, i, 1] = ctl[r, i, REF_X], ctl[r, i, REF_X + 1]
-                rec_phase[sidx, r, i] = ctl[r, i, PHASE]
-
-
-@jitable
-def _draws(c0: int, c1: int, w: Any) -> None:
-    """The random draws of ticks c0 <= k < c1, shared by the runs, in tick order: each tick
-    the losses of its delivery, then its gusts."""
-    radio, wind = w[9], w[12]
-    rng, gusty, gust, winds, draws, g_rate, g_accel, g_short, g_long = wind
-    for k in range(c0, c1):
-        if k >= radio[3] and radio[5] > 0.0:
-            draw_losses(rng, draws[k - c0])
-        if gusty:
-            gust_steps(rng, gust, winds[k - c0], g_rate, g_accel, g_short, g_long, w[2])
-
-
-@jitable
-def _run_chunk(
-    r: int,
-    c0: int,
-    c1: int,
-    k0: int,
-    end: int,
-    window_ticks: int,
-    samples: NDArray[np.int64],
-    w: Any,
-    rate_fn: RateKernel,
-) -> None:
-    """Ticks c0 <= k < c1 of run ``r`` in the formation of ticks k0 <= k < ``end``; its last
-    ``window_ticks`` are averaged."""
-    tick, winds, draws = w[0], w[12][3], w[12][4]
-    for k in range(c0, c1):
-        last = k + 1 == end
-        window = k + 1 > end - window_ticks
-        count = k + 1 - max(k0, end - window_ticks)
-        _run_tick(r, k, k * tick, tick if k > 0 else 0.0, count, last, window, samples[k - k0], w,
-                  draws[k - c0], winds[k - c0], rate_fn)  # fmt: skip
-
 
 Loop = Callable[[int, int, int, NDArray[np.int64], int, Any], None]
 """``fly``'s signature: k0, k1, window_ticks, samples, chunk, the world."""
 
 
-def loops(rate_fn: RateKernel) -> tuple[Loop, Loop]:
-    """The serial and the parallel loop (plain Python) that call ``rate_fn``, a law's kernel."""
+class Loops(NamedTuple):
+    """The three loops that fly one law (see the module's docstring)."""
+
+    serial: Loop
+    runs: Loop
+    robots: Loop
+
+
+def robot_blocks(n: int) -> int:
+    """How many blocks ``fly_robots`` splits a run of N = ``n`` robots into: one per thread."""
+    return max(1, min(n, numba.get_num_threads()))
+
+
+def loops(rate_fn: RateKernel) -> Loops:
+    """The serial, the run-parallel and the robot-parallel loop (plain Python) that call
+    ``rate_fn``, a law's kernel.
+
+    numba hands a parallel loop's variables to its threads one by one and cannot hand
+    them a tuple of arrays or of tuples: the parallel loops take ``w`` apart and put it
+    together again inside the loop.
+    """
 
     def _fly(k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any) -> None:
         """Ticks k0 <= k < k1, one formation, of every run, serially: ``chunk`` ticks at a time,
@@ -215,59 +70,94 @@ def loops(rate_fn: RateKernel) -> tuple[Loop, Loop]:
         runs = w[7].shape[0]
         for c0 in range(k0, k1, chunk):
             c1 = min(k1, c0 + chunk)
-            _draws(c0, c1, w)
+            draws(c0, c1, w)
             for r in range(runs):
-                _run_chunk(r, c0, c1, k0, k1, window_ticks, samples, w, rate_fn)
+                run_chunk(r, c0, c1, k0, k1, window_ticks, samples, w, rate_fn)
 
     def _fly_parallel(
         k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
     ) -> None:
-        """``fly`` with the runs spread over the cores, each flying the chunk's ticks in its thread.
-
-        numba hands a parallel loop's variables to its threads one by one and cannot hand
-        them a tuple of arrays or of tuples: ``w`` is taken apart here and put together
-        again in the loop.
-        """
+        """``fly`` with the runs spread over the cores, each flying the chunk's ticks in its thread."""
         (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
          ctl_p, rep, gains, meter) = w  # fmt: skip
         pos, vel, euler, rates, params = fleet
         heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
         cols, counts, built_xy, spare_k, spare_t = table
         sc0, sc1, sc2, sc3, sc4, sc5, sc6 = scratch
-        winds, draws = wind[3], wind[4]
+        winds, losses = wind[3], wind[4]
         law_of, law_params = law
         (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record, rec_pos,
          rec_ref, rec_phase, shape, alpha, tx, ty) = meter  # fmt: skip
         runs = ctl.shape[0]
         for c0 in range(k0, k1, chunk):
             c1 = min(k1, c0 + chunk)
-            _draws(c0, c1, w)
+            draws(c0, c1, w)
             for r in numba.prange(runs):
                 world = (
                     tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params), ctl, u,
                     (heard, heard_t, pub, delay, rho_comm2, loss, timeout),
                     (cols, counts, built_xy, spare_k, spare_t),
-                    (sc0, sc1, sc2, sc3, sc4, sc5, sc6), (0, False, winds, winds, draws),
+                    (sc0, sc1, sc2, sc3, sc4, sc5, sc6), (0, False, winds, winds, losses),
                     (law_of, law_params), form, ctl_p, rep, gains,
                     (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record,
                      rec_pos, rec_ref, rec_phase, shape, alpha, tx, ty),
                 )  # fmt: skip
-                _run_chunk(r, c0, c1, k0, k1, window_ticks, samples, world, rate_fn)
+                run_chunk(r, c0, c1, k0, k1, window_ticks, samples, world, rate_fn)
 
-    return _fly, _fly_parallel
+    def _fly_robots(
+        k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
+    ) -> None:
+        """``fly`` with each run's robots spread over the cores: per tick, the agents' part
+        over the blocks at once, then the vehicles' part over them, then the world's part.
+        The blocks are as many as ``w``'s scratch rows, block b using row b; block b holds
+        the robots b N / blocks <= i < (b + 1) N / blocks."""
+        (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
+         ctl_p, rep, gains, _) = w  # fmt: skip
+        pos, vel, euler, rates, params = fleet
+        heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
+        cols, counts = table[0], table[1]
+        sc0, sc1, sc2, sc3, sc4, sc5, sc6 = scratch
+        winds, losses = wind[3], wind[4]
+        law_of, law_params = law
+        runs, n, blocks = ctl.shape[0], ctl.shape[1], sc0.shape[0]
+        for c0 in range(k0, k1, chunk):
+            c1 = min(k1, c0 + chunk)
+            draws(c0, c1, w)
+            for r in range(runs):
+                for k in range(c0, c1):
+                    dt, lost, gusts = tick if k > 0 else 0.0, losses[k - c0], winds[k - c0]
+                    for b in numba.prange(blocks):
+                        # Only what the agents' part reads; the rest is placeholders of its types.
+                        world = (
+                            tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params), ctl,
+                            u, (heard, heard_t, pub, delay, rho_comm2, loss, timeout), (cols, counts),
+                            (sc0, sc1, sc2, sc3, sc4, sc5, sc6), 0, (law_of, law_params), form, ctl_p,
+                            rep, gains, 0,
+                        )  # fmt: skip
+                        agents_part(r, b * n // blocks, (b + 1) * n // blocks, b, k, dt, world, lost, rate_fn)
+                    for b in numba.prange(blocks):
+                        vehicles_part(r, b * n // blocks, (b + 1) * n // blocks, n, substeps, h,
+                                      (pos, vel, euler, rates, params), u, gusts)  # fmt: skip
+                    world_part(r, k, k0, k1, window_ticks, samples, w)
+
+    return Loops(_fly, _fly_parallel, _fly_robots)
 
 
-_COMPILED: dict[str, tuple[Loop, Loop]] = {}
+_COMPILED: dict[str, Loops] = {}
 
 
-def compiled_loops(rate_fn: RateKernel, name: str) -> tuple[Loop, Loop]:
+def compiled_loops(rate_fn: RateKernel, name: str) -> Loops:
     """``loops(rate_fn)`` compiled, once per process; numba caches them on disk under ``name``
     (letters, digits and _ kept), which must change when ``rate_fn``'s source does."""
     if name not in _COMPILED:
-        serial, parallel = loops(rate_fn)
+        made = loops(rate_fn)
         tag = re.sub(r"[^A-Za-z0-9_]", "_", name)
-        serial.__qualname__, parallel.__qualname__ = f"fly_{tag}", f"fly_parallel_{tag}"
-        _COMPILED[name] = (compiled(serial), compiled(parallel, parallel=True))
+        made.serial.__qualname__ = f"fly_{tag}"
+        made.runs.__qualname__ = f"fly_parallel_{tag}"
+        made.robots.__qualname__ = f"fly_robots_{tag}"
+        _COMPILED[name] = Loops(
+            compiled(made.serial), compiled(made.runs, parallel=True), compiled(made.robots, parallel=True)
+        )
     return _COMPILED[name]
 
 

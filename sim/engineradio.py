@@ -35,6 +35,8 @@ GUST = 4
 @jitable
 def deliver_run(
     r: int,
+    lo: int,
+    hi: int,
     now: float,
     slot: int,
     pos: Array,
@@ -46,12 +48,15 @@ def deliver_run(
     loss: float,
     draws: Array,
 ) -> None:
-    """The states in the ring's ``slot`` heard at ``now`` [s] in run ``r`` over today's links:
-    pairs of its table within rho_comm in X-Y (squared: ``rho_comm2`` [m^2]) whose draw,
-    when ``loss`` > 0, is not below it.  A receiver keeps the slot (``heard``), not a copy:
-    the ring is deep enough that a state is overwritten only once it is too old to be used."""
+    """The states in the ring's ``slot`` heard at ``now`` [s] by robots lo <= i < hi of run
+    ``r`` over today's links: pairs of its table within rho_comm in X-Y (squared:
+    ``rho_comm2`` [m^2]) whose draw, when ``loss`` > 0, is not below it.  A receiver keeps
+    the slot (``heard``), not a copy: the ring is deep enough that a state is overwritten
+    only once it is too old to be used.  Each receiver writes only its own rows of
+    ``heard`` and ``heard_t``, and its draws were made before, in order, so blocks of
+    receivers can be served at once."""
     n = heard.shape[1]
-    for i in range(n):
+    for i in range(lo, hi):
         q = r * n + i
         for s in range(counts[r, i]):
             j = cols[r, i, s]

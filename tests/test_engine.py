@@ -4,6 +4,7 @@ kernels interpreted, as the agent runs them."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 
@@ -18,6 +19,8 @@ from uavswarm.core.lawapi import FormationLaw
 from uavswarm.core.laws import LawName, PhaseLaw
 from uavswarm.sim.batchresult import BatchResult
 from uavswarm.sim.batchsim import DISTURBED, BatchSpec, Disturbance, Engine, simulate_batch
+from uavswarm.sim.engine import ROBOTS_FROM, Spread, spread_of
+from uavswarm.sim.engineloop import robot_blocks
 from uavswarm.sim.kernels import KERNELS
 
 POSITION_TOLERANCE = 1e-9
@@ -95,6 +98,63 @@ def test_parallel_runs_fly_as_serial_ones() -> None:
     b = simulate_batch(spec, parallel=True)
     np.testing.assert_array_equal(b.final_positions, a.final_positions)
     np.testing.assert_array_equal(b.phases[0].errors, a.phases[0].errors)
+
+
+def _assert_identical(a: BatchResult, b: BatchResult) -> None:
+    """Every array two flights measured, bit for bit."""
+    for name in ("positions", "references", "phases_trace", "final_positions", "min_distance"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    np.testing.assert_array_equal(b.rho_c_violations, a.rho_c_violations)
+    for pa, pb in zip(a.phases, b.phases, strict=True):
+        for name in ("times", "errors", "adjacent", "adjacent_mean", "min_distance"):
+            np.testing.assert_array_equal(getattr(pb, name), getattr(pa, name), err_msg=name)
+
+
+@pytest.mark.parametrize("disturbed", [False, True], ids=["calm", "disturbed"])
+@pytest.mark.parametrize("law", [PhaseLaw(), SplayLaw()], ids=["builtin", "splay"])
+def test_the_robots_spread_over_the_cores_fly_as_serial(law: FormationLaw, disturbed: bool) -> None:
+    """``fly_robots`` (each run's robots in blocks, one per thread) against ``fly``: the same
+    flights bit for bit, calm and with loss, latency and gusts, over the neighbour table,
+    a built-in law and a law's kernel, two formations, two runs; N = 65 splits unevenly."""
+    spec = BatchSpec(
+        agents=65,
+        timeline=((0.0, Formation(Shape.CIRCLE, 6.0)), (2.0, Formation(Shape.LINE, 6.0))),
+        duration=4.0,
+        runs=2,
+        seed=5,
+        controller=_spec(65, disturbed, law).controller,
+        disturbance=DISTURBED if disturbed else Disturbance(),
+        record=True,
+    )
+    _assert_identical(
+        simulate_batch(spec, parallel=Spread.SERIAL), simulate_batch(spec, parallel=Spread.ROBOTS)
+    )
+
+
+def test_the_robot_loop_interpreted_flies_as_serial() -> None:
+    """The robot loop as Python, a law from outside's ``rate`` called per robot (the fallback's
+    path), flies as the serial loop as Python, bit for bit."""
+    spec = dataclasses.replace(_spec(33, True, SplayLaw()), duration=0.3)
+    a = simulate_batch(spec, engine=Engine.INTERPRETED, parallel=Spread.SERIAL)
+    b = simulate_batch(spec, engine=Engine.INTERPRETED, parallel=Spread.ROBOTS)
+    assert a.engine == b.engine == "interpreted"
+    _assert_identical(a, b)
+
+
+def test_the_loop_is_picked_from_the_batch() -> None:
+    """Many runs spread the runs; one large flight its robots; a small one, or one core, serial."""
+
+    def spread(n: int, runs: int, parallel: bool | Spread | None = None) -> Spread:
+        return spread_of(BatchSpec(agents=n, timeline=TIMELINE[:1], duration=1.0, runs=runs), parallel)
+
+    several = robot_blocks(ROBOTS_FROM) > 1
+    assert spread(4, 50) is Spread.RUNS
+    assert spread(ROBOTS_FROM, 1) is (Spread.ROBOTS if several else Spread.SERIAL)
+    assert spread(ROBOTS_FROM - 1, 1) is Spread.SERIAL
+    assert spread(1024, 50, parallel=False) is Spread.SERIAL
+    assert spread(1024, 1, parallel=True) is Spread.ROBOTS
+    assert spread(4, 2, parallel=True) is Spread.RUNS
+    assert spread(4, 1, parallel=Spread.ROBOTS) is Spread.ROBOTS
 
 
 def _arguments(fn: object, rng: random.Random) -> list[object]:

@@ -216,6 +216,8 @@ def simulate_compiled(
     # slot of the last it heard from each other one.
     ring = delay + math.ceil(spec.neighbour_timeout / tick) + 2
     heard, heard_t = np.zeros((m, n, n), dtype=np.int64), np.full((m, n, n), -np.inf)
+    # The links of a tick are of the X-Y positions at its start, kept apart from ``pos``
+    # (the world's part of each tick writes them), so that robots can move meanwhile.
     radio = (
         heard,
         heard_t,
@@ -224,6 +226,7 @@ def simulate_compiled(
         spec.rho_comm**2,
         dist.loss,
         spec.neighbour_timeout,
+        pos[:, :2].copy(),
     )
     sparse = n >= neighbours.SPARSE_FROM
     skin = neighbours.SKIN

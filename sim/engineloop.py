@@ -4,10 +4,10 @@ one formation, and the start phases.  Three loops fly the same ticks (sim/engine
 - ``fly``, serial: each run in turn, on one core;
 - ``fly_parallel``, the runs spread over the cores: each run in its own thread, for
   batches of many runs;
-- ``fly_robots``, each run's robots spread over the cores: each tick the agents' part
-  and then the vehicles' part run over blocks of the run's robots at once, one block
-  per thread, each with a scratch row of its own; the world's part (the table, the
-  meter) after them, serially.  For one large flight, or a few.
+- ``fly_robots``, each run's robots spread over the cores: each tick the robots' part
+  runs over blocks of the run's robots at once, one block per thread, each with a
+  scratch row of its own; the world's part (the table, the meter) after it, serially.
+  For one large flight, or a few.
 
 In all three the random draws, shared by the runs, are made before the ticks that use
 them, in tick order, so that the three fly alike, bit for bit.
@@ -34,7 +34,7 @@ from uavswarm.core.lawapi import RateKernel
 from uavswarm.core.lawkernels import initial_phase_xy, separated_start_of
 from uavswarm.sim.enginecontrol import PHASE
 from uavswarm.sim.engineradio import all_pairs, build_table
-from uavswarm.sim.enginetick import agents_part, draws, run_chunk, vehicles_part, world_part
+from uavswarm.sim.enginetick import draws, robots_part, run_chunk, world_part
 
 Array = NDArray[np.float64]
 
@@ -81,7 +81,7 @@ def loops(rate_fn: RateKernel) -> Loops:
         (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
          ctl_p, rep, gains, meter) = w  # fmt: skip
         pos, vel, euler, rates, params = fleet
-        heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
+        heard, heard_t, pub, delay, rho_comm2, loss, timeout, link_xy = radio
         cols, counts, built_xy, spare_k, spare_t = table
         sc0, sc1, sc2, sc3, sc4, sc5, sc6 = scratch
         winds, losses = wind[3], wind[4]
@@ -95,7 +95,7 @@ def loops(rate_fn: RateKernel) -> Loops:
             for r in numba.prange(runs):
                 world = (
                     tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params), ctl, u,
-                    (heard, heard_t, pub, delay, rho_comm2, loss, timeout),
+                    (heard, heard_t, pub, delay, rho_comm2, loss, timeout, link_xy),
                     (cols, counts, built_xy, spare_k, spare_t),
                     (sc0, sc1, sc2, sc3, sc4, sc5, sc6), (0, False, winds, winds, losses),
                     (law_of, law_params), form, ctl_p, rep, gains,
@@ -107,14 +107,14 @@ def loops(rate_fn: RateKernel) -> Loops:
     def _fly_robots(
         k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
     ) -> None:
-        """``fly`` with each run's robots spread over the cores: per tick, the agents' part
-        over the blocks at once, then the vehicles' part over them, then the world's part.
-        The blocks are as many as ``w``'s scratch rows, block b using row b; block b holds
-        the robots b N / blocks <= i < (b + 1) N / blocks."""
+        """``fly`` with each run's robots spread over the cores: per tick, the robots' part
+        over the blocks at once, then the world's part.  The blocks are as many as ``w``'s
+        scratch rows, block b using row b; block b holds the robots b N / blocks <= i <
+        (b + 1) N / blocks."""
         (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
          ctl_p, rep, gains, _) = w  # fmt: skip
         pos, vel, euler, rates, params = fleet
-        heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
+        heard, heard_t, pub, delay, rho_comm2, loss, timeout, link_xy = radio
         cols, counts = table[0], table[1]
         sc0, sc1, sc2, sc3, sc4, sc5, sc6 = scratch
         winds, losses = wind[3], wind[4]
@@ -127,17 +127,15 @@ def loops(rate_fn: RateKernel) -> Loops:
                 for k in range(c0, c1):
                     dt, lost, gusts = tick if k > 0 else 0.0, losses[k - c0], winds[k - c0]
                     for b in numba.prange(blocks):
-                        # Only what the agents' part reads; the rest is placeholders of its types.
+                        # Only what the robots' part reads; the rest is placeholders.
                         world = (
-                            tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params), ctl,
-                            u, (heard, heard_t, pub, delay, rho_comm2, loss, timeout), (cols, counts),
-                            (sc0, sc1, sc2, sc3, sc4, sc5, sc6), 0, (law_of, law_params), form, ctl_p,
-                            rep, gains, 0,
+                            tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params),
+                            ctl, u, (heard, heard_t, pub, delay, rho_comm2, loss, timeout, link_xy),
+                            (cols, counts), (sc0, sc1, sc2, sc3, sc4, sc5, sc6), 0, (law_of, law_params),
+                            form, ctl_p, rep, gains, 0,
                         )  # fmt: skip
-                        agents_part(r, b * n // blocks, (b + 1) * n // blocks, b, k, dt, world, lost, rate_fn)
-                    for b in numba.prange(blocks):
-                        vehicles_part(r, b * n // blocks, (b + 1) * n // blocks, n, substeps, h,
-                                      (pos, vel, euler, rates, params), u, gusts)  # fmt: skip
+                        lo, hi = b * n // blocks, (b + 1) * n // blocks
+                        robots_part(r, lo, hi, b, k, dt, world, lost, gusts, rate_fn)
                     world_part(r, k, k0, k1, window_ticks, samples, w)
 
     return Loops(_fly, _fly_parallel, _fly_robots)

@@ -39,7 +39,7 @@ def deliver_run(
     hi: int,
     now: float,
     slot: int,
-    pos: Array,
+    xy: Array,
     heard: Ints,
     heard_t: Array,
     cols: Ints,
@@ -49,19 +49,19 @@ def deliver_run(
     draws: Array,
 ) -> None:
     """The states in the ring's ``slot`` heard at ``now`` [s] by robots lo <= i < hi of run
-    ``r`` over today's links: pairs of its table within rho_comm in X-Y (squared:
-    ``rho_comm2`` [m^2]) whose draw, when ``loss`` > 0, is not below it.  A receiver keeps
-    the slot (``heard``), not a copy: the ring is deep enough that a state is overwritten
-    only once it is too old to be used.  Each receiver writes only its own rows of
-    ``heard`` and ``heard_t``, and its draws were made before, in order, so blocks of
-    receivers can be served at once."""
+    ``r`` over the links of the X-Y positions ``xy`` (runs * N, 2) [m]: pairs of its table
+    within rho_comm (squared: ``rho_comm2`` [m^2]) whose draw, when ``loss`` > 0, is not
+    below it.  A receiver keeps the slot (``heard``), not a copy: the ring is deep enough
+    that a state is overwritten only once it is too old to be used.  Each receiver
+    writes only its own rows of ``heard`` and ``heard_t``, and its draws were made
+    before, in order, so blocks of receivers can be served at once."""
     n = heard.shape[1]
     for i in range(lo, hi):
         q = r * n + i
         for s in range(counts[r, i]):
             j = cols[r, i, s]
             p = r * n + j
-            dx, dy = pos[q, 0] - pos[p, 0], pos[q, 1] - pos[p, 1]
+            dx, dy = xy[q, 0] - xy[p, 0], xy[q, 1] - xy[p, 1]
             if dx * dx + dy * dy < rho_comm2 and (loss <= 0.0 or draws[q * n + j] >= loss):
                 heard[r, i, s] = slot
                 heard_t[r, i, s] = now

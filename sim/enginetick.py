@@ -1,13 +1,13 @@
-"""One tick of one run inside the compiled engine (sim/engine.py), in three parts, which
-the loops of sim/engineloop.py call: the agents' part (control, publish, deliveries)
-and the vehicles' part over a block of the run's robots, then the world's part (the
-neighbour table and the meter) over the whole run.
+"""One tick of one run inside the compiled engine (sim/engine.py), in two parts, which
+the loops of sim/engineloop.py call: the robots' part over a block of the run's robots
+(control, the states sent, the deliveries, the physics), then the world's part over
+the whole run (the positions the links are made from, the neighbour table, the meter).
 
-The split is what lets one large flight use every core (``fly_robots``): in the
-agents' part a robot reads only its own rows, the states heard before this tick and
-the positions before this tick's physics, and writes only its own rows (its control
-state, command, state sent and what it heard); in the vehicles' part a vehicle steps
-alone.  So the blocks of one part can run at once, and a run split into blocks flies
+The split is what lets one large flight use every core (``fly_robots``): in the robots'
+part a robot reads its own rows, the states heard before this tick and the X-Y
+positions of the tick's start (``link_xy``, which the world's part wrote), and writes
+only its own rows (its control state, command, state sent, what it heard, its
+vehicle's state).  So the blocks can run at once, and a run split into blocks flies
 the same arithmetic, in the same order per robot, as the run flown whole.  The random
 draws are made before, in tick order (``draws``).
 """
@@ -30,41 +30,44 @@ Array = NDArray[np.float64]
 
 
 @jitable
-def agents_part(
-    r: int, lo: int, hi: int, row: int, k: int, dt: float, w: Any, losses: Array, rate_fn: RateKernel
+def robots_part(
+    r: int,
+    lo: int,
+    hi: int,
+    row: int,
+    k: int,
+    dt: float,
+    w: Any,
+    losses: Array,
+    winds: Array,
+    rate_fn: RateKernel,
 ) -> None:
     """Tick ``k`` of robots lo <= i < hi of run ``r``: their control (scratch row ``row``), dt
-    [s] after the last tick, the states they send, and the deliveries to them of the
-    states sent a latency ago, over today's links.
+    [s] after the last tick, the states they send, the deliveries to them of the states
+    sent a latency ago over the links of the tick's start, and their vehicles' physics
+    steps.
 
     ``w`` is the engine's world (``fly``'s argument): every array and parameter; ``losses``
-    this tick's loss draws; ``rate_fn`` the law's kernel."""
-    (tick, _, _, _, _, _, fleet, ctl, u, radio, table, scratch, _, law, form, ctl_p, rep, gains, _) = w
-    pos, vel = fleet[0], fleet[1]
-    heard, heard_t, pub, delay, rho_comm2, loss, timeout = radio
+    this tick's loss draws, ``winds`` its gusts (steps, runs * N, 3, or none); ``rate_fn``
+    the law's kernel."""
+    (tick, substeps, h, _, _, _, fleet, ctl, u, radio, table, scratch, _, law, form, ctl_p, rep, gains, _) = w
+    pos, vel, euler, rates, params = fleet
+    heard, heard_t, pub, delay, rho_comm2, loss, timeout, link_xy = radio
     cols, counts = table[0], table[1]
     now = k * tick
     control_run(r, lo, hi, row, now, dt, pos, vel, ctl, u, heard, heard_t, pub, cols, counts, scratch,
                 law, form, ctl_p, rep, gains, timeout, tick, rate_fn)  # fmt: skip
-    # Publish this tick's states; deliver those sent ``delay`` ticks ago over today's links.
-    # A state published now is never one a robot still reads (the ring is deeper than
-    # the latency plus the timeout), so the blocks may publish while others read.
+    # Publish this tick's states; deliver those sent ``delay`` ticks ago.  A state
+    # published now is never one a robot still reads (the ring is deeper than the
+    # latency plus the timeout), so the blocks may publish while others read; the links
+    # are of ``link_xy``, not of ``pos``, which the other blocks' physics move meanwhile.
     ring = pub.shape[0]
     publish_run(r, lo, hi, k % ring, now, pos, vel, ctl, pub)
     if k >= delay:
         slot = (k - delay) % ring
-        deliver_run(r, lo, hi, now, slot, pos, heard, heard_t, cols, counts, rho_comm2, loss, losses)
-
-
-@jitable
-def vehicles_part(
-    r: int, lo: int, hi: int, n: int, substeps: int, h: float, fleet: Any, u: Array, winds: Array
-) -> None:
-    """The ``substeps`` physics steps of h [s] of one control tick of vehicles lo <= i < hi of
-    run ``r`` (of N = ``n``), under their commands ``u`` and the gusts ``winds`` (this
-    tick's: steps, runs * N, 3, or none)."""
-    pos, vel, euler, rates, params = fleet
-    a, b = r * n + lo, r * n + hi
+        deliver_run(r, lo, hi, now, slot, link_xy, heard, heard_t, cols, counts, rho_comm2, loss, losses)
+    # The block's vehicles, through the tick's physics steps.
+    a, b = r * ctl.shape[1] + lo, r * ctl.shape[1] + hi
     advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], params, h, substeps, winds[:, a:b, :])
 
 
@@ -73,15 +76,18 @@ def world_part(
     r: int, k: int, k0: int, end: int, window_ticks: int, samples: NDArray[np.int64], w: Any
 ) -> None:
     """After the physics of tick ``k`` of run ``r``, in the formation of ticks k0 <= k < ``end``:
-    the neighbour table rebuilt when stale, and the meter on the true positions (the
+    the positions the next tick's links are made from, the neighbour table rebuilt
+    when stale, and the meter on the true positions (the
     closest approach, the pairs within rho_c, the positions averaged over the last
     ``window_ticks``, the sample ``samples[k - k0]`` if one is taken at this tick)."""
     (tick, _, _, sparse, moved2, reach2, fleet, ctl, _, radio, table, _, _, _, _, _, _, _, meter) = w
     pos = fleet[0]
-    heard, heard_t, timeout = radio[0], radio[1], radio[6]
+    heard, heard_t, timeout, link_xy = radio[0], radio[1], radio[6], radio[7]
     cols, counts, built_xy, spare_k, spare_t = table
     n = ctl.shape[1]
     a, b = r * n, r * n + n
+    for q in range(a, b):
+        link_xy[q, 0], link_xy[q, 1] = pos[q, 0], pos[q, 1]
     if sparse and table_stale(r, pos, built_xy, moved2):
         now = k * tick
         build_table(r, now, pos, heard, heard_t, cols, counts, built_xy, reach2, timeout, spare_k, spare_t)
@@ -148,6 +154,5 @@ def run_chunk(
     tick, winds, losses = w[0], w[12][3], w[12][4]
     n = w[7].shape[1]
     for k in range(c0, c1):
-        agents_part(r, 0, n, r, k, tick if k > 0 else 0.0, w, losses[k - c0], rate_fn)
-        vehicles_part(r, 0, n, n, w[1], w[2], w[6], w[8], winds[k - c0])
+        robots_part(r, 0, n, r, k, tick if k > 0 else 0.0, w, losses[k - c0], winds[k - c0], rate_fn)
         world_part(r, k, k0, end, window_ticks, samples, w)

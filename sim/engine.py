@@ -40,10 +40,11 @@ if TYPE_CHECKING:
 
 PARALLEL_FROM = 8
 """Batches of this many runs or more spread them over the cores (``fly_parallel``)."""
-ROBOTS_FROM = 64
+ROBOTS_FROM = 32
 """Smaller batches of flights of this many robots or more spread each flight's robots over
-the cores (``fly_robots``); below it, the two launches of threads per tick cost more
-than they save."""
+the cores (``fly_robots``).  Measured on two cores, one flight: 0.96 times the serial
+loop's speed at N = 16, 1.07 at 24, 1.13 at 32, 1.34 at 64, 1.8 at 256; below it,
+waking the threads at every tick costs more than they save."""
 CHUNK = 100
 """Ticks flown between two draws of the random numbers they use (and two parallel launches)."""
 BUFFER = 40_000_000
@@ -137,7 +138,11 @@ class Spread(StrEnum):
     RUNS = "runs"
     """Each run in its own thread (``fly_parallel``)."""
     ROBOTS = "robots"
-    """Each run's robots in blocks, one per thread, tick by tick (``fly_robots``)."""
+    """Each run's robots in blocks, one per thread, tick by tick (``fly_robots``).  It waits
+    for every thread at every tick, so it wants a core per thread: beside another busy
+    process it runs several times slower than ``SERIAL`` (measured on two cores, N = 256:
+    7x real time against 48x), so a caller that shares the cores passes
+    ``parallel=False``, as a cluster's workers do."""
 
 
 def spread_of(spec: BatchSpec, parallel: bool | Spread | None = None) -> Spread:

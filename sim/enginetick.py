@@ -24,12 +24,12 @@ from uavswarm.core.lawapi import RateKernel
 from uavswarm.sim.enginecontrol import PHASE, REF_X, control_run, publish_run
 from uavswarm.sim.enginemeter import adjacent_run, closest_run, mark_violations, sample_error
 from uavswarm.sim.engineradio import build_table, deliver_run, draw_losses, gust_steps, table_stale
-from uavswarm.sim.kernels import jitable
+from uavswarm.sim.kernels import inlined, jitable
 
 Array = NDArray[np.float64]
 
 
-@jitable
+@inlined
 def robots_part(
     r: int,
     lo: int,
@@ -71,7 +71,7 @@ def robots_part(
     advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], params, h, substeps, winds[:, a:b, :])
 
 
-@jitable
+@inlined
 def world_part(
     r: int, k: int, k0: int, end: int, window_ticks: int, samples: NDArray[np.int64], w: Any
 ) -> None:

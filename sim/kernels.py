@@ -56,5 +56,16 @@ def jitable(fn: F) -> F:
     return fn
 
 
+def inlined(fn: F) -> F:
+    """``fn`` registered as ``jitable`` does, and inlined by numba into each compiled caller
+    (``inline="always"``): for the parts of the engine's tick, called each tick with the
+    engine's whole world, whose call costs more than their work at small N."""
+    if ENABLED:
+        from numba.extending import register_jitable
+
+        register_jitable(inline="always")(fn)
+    return fn
+
+
 for _kernel in KERNELS:
     jitable(_kernel)

@@ -66,9 +66,11 @@ def robots_part(
     if k >= delay:
         slot = (k - delay) % ring
         deliver_run(r, lo, hi, now, slot, link_xy, heard, heard_t, cols, counts, rho_comm2, loss, losses)
-    # The block's vehicles, through the tick's physics steps.
+    # The block's vehicles, through the tick's physics steps (their rows of ``params`` if
+    # there is one per vehicle of a run).
     a, b = r * ctl.shape[1] + lo, r * ctl.shape[1] + hi
-    advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], params, h, substeps, winds[:, a:b, :])
+    own = params if params.shape[0] == 1 else params[lo:hi]
+    advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], own, h, substeps, winds[:, a:b, :])
 
 
 @inlined

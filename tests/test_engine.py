@@ -131,6 +131,21 @@ def test_the_robots_spread_over_the_cores_fly_as_serial(law: FormationLaw, distu
     )
 
 
+def test_the_robot_loop_gives_each_block_its_own_vehicles(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fleet with a parameter row per vehicle: each block flies its own vehicles' rows
+    (a heavier vehicle every third), as the serial loop does."""
+    from uavswarm.core.dynamics import QuadrotorModel
+    from uavswarm.core.vehicles import MAMBO
+    from uavswarm.sim import engine
+
+    heavy = dataclasses.replace(MAMBO, mass=1.3 * MAMBO.mass)
+    monkeypatch.setattr(engine, "QuadrotorModel", lambda v: QuadrotorModel([v, v, heavy] * 11))
+    spec = dataclasses.replace(_spec(33, False, PhaseLaw()), runs=1, duration=2.0)
+    _assert_identical(
+        simulate_batch(spec, parallel=Spread.SERIAL), simulate_batch(spec, parallel=Spread.ROBOTS)
+    )
+
+
 def test_the_robot_loop_interpreted_flies_as_serial() -> None:
     """The robot loop as Python, a law from outside's ``rate`` called per robot (the fallback's
     path), flies as the serial loop as Python, bit for bit."""

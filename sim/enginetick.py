@@ -79,9 +79,9 @@ def world_part(
 ) -> None:
     """After the physics of tick ``k`` of run ``r``, in the formation of ticks k0 <= k < ``end``:
     the positions the next tick's links are made from, the neighbour table rebuilt
-    when stale, and the meter on the true positions (the
-    closest approach, the pairs within rho_c, the positions averaged over the last
-    ``window_ticks``, the sample ``samples[k - k0]`` if one is taken at this tick)."""
+    when stale, and the meter on the true positions (the closest approach, the pairs
+    within rho_c, the positions averaged over the last ``window_ticks``, the sample
+    ``samples[k - k0]`` if one is taken at this tick)."""
     (tick, _, _, sparse, moved2, reach2, fleet, ctl, _, radio, table, _, _, _, _, _, _, _, meter) = w
     pos = fleet[0]
     heard, heard_t, timeout, link_xy = radio[0], radio[1], radio[6], radio[7]

@@ -22,6 +22,7 @@ from uavswarm.core.jit import ENABLED
 from uavswarm.core.kerneltypes import Floats
 from uavswarm.core.lawapi import FormationLaw, Heard, LawKernel, RateKernel, law_kernel
 from uavswarm.core.laws import PhaseLaw
+from uavswarm.core.radio import in_range
 from uavswarm.sim.enginecontrol import PHASE, no_rate
 from uavswarm.sim.engineloop import Loops, compiled_loops, loops
 from uavswarm.sim.kernels import jitable
@@ -144,7 +145,6 @@ def law_start_phases(
         for i in range(n):
             peers = []
             for j in range(n):
-                dx, dy = pts[i][0] - pts[j][0], pts[i][1] - pts[j][1]
-                if j != i and dx * dx + dy * dy < rho_comm2:
+                if j != i and in_range(pts[i][0], pts[i][1], pts[j][0], pts[j][1], rho_comm2):
                     peers.append((j + 1, pts[j]))
             ctl[r, i, PHASE] = wrap(law.start_phase(formation, i + 1, pts[i], peers))

@@ -32,6 +32,7 @@ from uavswarm.core.formation import wrap
 from uavswarm.core.jit import compiled
 from uavswarm.core.lawapi import RateKernel
 from uavswarm.core.lawkernels import initial_phase_xy, separated_start_of
+from uavswarm.core.radio import in_range
 from uavswarm.sim.enginecontrol import PHASE
 from uavswarm.sim.engineradio import all_pairs, build_table
 from uavswarm.sim.enginetick import draws, robots_part, run_chunk, world_part
@@ -210,8 +211,7 @@ def _start_phases(
             c = 0
             for j in range(n):
                 p = r * n + j
-                dx, dy = pos[q, 0] - pos[p, 0], pos[q, 1] - pos[p, 1]
-                if j != i and dx * dx + dy * dy < rho_comm2:
+                if j != i and in_range(pos[q, 0], pos[q, 1], pos[p, 0], pos[p, 1], rho_comm2):
                     ids[c], peers[c] = j + 1.0, own[j]
                     c += 1
             phase = own[i]

@@ -21,6 +21,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from uavswarm.core.radio import in_range
 from uavswarm.sim.kernels import jitable
 
 Array = NDArray[np.float64]
@@ -61,8 +62,8 @@ def deliver_run(
         for s in range(counts[r, i]):
             j = cols[r, i, s]
             p = r * n + j
-            dx, dy = xy[q, 0] - xy[p, 0], xy[q, 1] - xy[p, 1]
-            if dx * dx + dy * dy < rho_comm2 and (loss <= 0.0 or draws[q * n + j] >= loss):
+            heard_now = loss <= 0.0 or draws[q * n + j] >= loss
+            if heard_now and in_range(xy[q, 0], xy[q, 1], xy[p, 0], xy[p, 1], rho_comm2):
                 heard[r, i, s] = slot
                 heard_t[r, i, s] = now
 

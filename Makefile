@@ -22,7 +22,7 @@ demo: $(STAMP)
 	$(BIN)/operator up --agents 4 --scenario paper-2 --out runs/paper-2
 
 # Real-time scale at N = 4, 16, 32, 64, radio latency, message cost, the simulators
-# (under 10 minutes); writes docs/performance.md and docs/performance.json.
+# (about 13 minutes); writes docs/performance.md and docs/performance.json.
 bench: $(STAMP)
 	$(BIN)/operator bench $(BENCH_FLAGS)
 

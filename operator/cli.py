@@ -215,6 +215,14 @@ def _add_up_parser(sub: Subparsers) -> None:
         help="agents' control loops at SCHED_FIFO priority P, the world's at P - 1 (2-99; Linux, "
         "root or CAP_SYS_NICE; default: time-shared)",
     )
+    p.add_argument(
+        "--real-time-factor",
+        type=float,
+        default=None,
+        metavar="X",
+        help="with --clock lockstep: run at most X times real time; 1: real time, slower when the "
+        "slowest agent takes longer than a period to answer (default: as fast as they answer)",
+    )
     _add_scenario_args(p)
 
 

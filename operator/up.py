@@ -61,6 +61,12 @@ def _process_args(args: argparse.Namespace) -> tuple[list[str], list[str], tuple
             raise LawSpecError("--law-param needs --law")
     except LawSpecError as exc:
         raise ArgumentError(str(exc)) from None
+    if args.real_time_factor is not None:
+        if args.clock != "lockstep":
+            raise ArgumentError("--real-time-factor needs --clock lockstep")
+        if not 0.01 <= args.real_time_factor <= 1000.0:
+            raise ArgumentError(f"--real-time-factor must be in [0.01, 1000], got {args.real_time_factor}")
+        tuned_world = [*tuned_world, f"--real-time-factor={args.real_time_factor}"]
     world_args = ["--layout", args.layout, "--seed", str(args.seed), "--clock", args.clock, *tuned_world]
     law_args = [*(["--law", args.law] if args.law else []), *(f"--law-param={p}" for p in args.law_param)]
     agent_args = [*law_args, "--clock", args.clock, *tuned_agent]

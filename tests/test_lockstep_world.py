@@ -15,6 +15,7 @@ import zenoh
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.core.types import ControlInput
+from uavswarm.operator import cli as operator_cli
 from uavswarm.world import lockstep
 from uavswarm.world.node import ClockMode, WorldNode, WorldNodeOptions
 from uavswarm.world.sim import World, WorldConfig
@@ -36,13 +37,17 @@ def reply(node: WorldNode, vid: int, tick: int = TICK, state: bytes | None = Non
     node._on_control(cast(Any, FakeSample(KEYS.vehicle_control(vid), FakePayload(payload))))
 
 
-def lockstep_node(agents: int = 3, timeout: float = 2.0) -> tuple[WorldNode, dict[int, FakePublisher]]:
+def lockstep_node(
+    agents: int = 3, timeout: float = 2.0, real_time_factor: float | None = None
+) -> tuple[WorldNode, dict[int, FakePublisher]]:
     """A lockstep world whose agents are all alive and whose tick TICK is open."""
     node = WorldNode(
         cast(Any, None),
         KEYS,
         World(WorldConfig(agents=agents)),
-        WorldNodeOptions(clock=ClockMode.LOCKSTEP, lockstep_timeout=timeout),
+        WorldNodeOptions(
+            clock=ClockMode.LOCKSTEP, lockstep_timeout=timeout, real_time_factor=real_time_factor
+        ),
     )
     pubs = {vid: FakePublisher() for vid in range(1, agents + 1)}
     node._measured_pubs = cast(Any, pubs)
@@ -146,3 +151,72 @@ def test_the_state_a_reply_carries_rides_with_the_next_tick_once() -> None:
     heard = {vid: dict(msg.decode_measurement_and_radio(p.payloads[-1])[1]) for vid, p in pubs.items()}
     assert heard == {1: {2: b"state-2"}, 2: {1: b"state-1"}, 3: {1: b"state-1", 2: b"state-2"}}
     assert node.medium.superseded == 0
+
+
+def test_a_paced_tick_answered_early_opens_when_due() -> None:
+    """Paced at real time: the agents answer at once, so the next tick is early; the
+    supervisor opens it a period after this one opened, not the reply's thread."""
+    start = time.monotonic()
+    node, pubs = lockstep_node(real_time_factor=1.0)
+    t0 = node.world.t
+    for vid in pubs:
+        reply(node, vid)
+    assert node.world.t == pytest.approx(t0 + 0.01)  # the period is stepped at once
+    assert all(ticks(p) == [TICK] for p in pubs.values())  # the next tick is not open yet
+    supervised(node)
+    assert time.monotonic() - start >= 0.01
+    assert all(ticks(p) == [TICK, TICK + 1] for p in pubs.values())
+
+
+def test_a_paced_tick_answered_late_opens_at_once() -> None:
+    """Paced: answers that took longer than a period set the pace; the reply that
+    completes the tick opens the next on its own thread, with no wait."""
+    node, pubs = lockstep_node(real_time_factor=1.0)
+    node.lockstep._paced_at -= 0.05  # the tick was due 50 ms ago: its answers are late
+    for vid in pubs:
+        reply(node, vid)
+    assert all(ticks(p) == [TICK, TICK + 1] for p in pubs.values())
+
+
+def test_paced_ticks_keep_the_factor_of_real_time() -> None:
+    """At 2x real time, agents that answer at once: 20 ticks take at least 20 half-periods
+    of wall time and step 20 periods of simulated time."""
+    start = time.monotonic()  # before tick TICK opens: the pace counts from its opening
+    node, pubs = lockstep_node(real_time_factor=2.0)
+    t0 = node.world.t
+    stop = threading.Event()
+
+    def supervise() -> None:
+        while not stop.is_set():
+            node.lockstep.supervise(stop, 0.01)
+
+    supervisor = threading.Thread(target=supervise)
+    supervisor.start()
+    try:
+        for tick in range(TICK, TICK + 20):
+            deadline = time.monotonic() + 10.0
+            while ticks(pubs[1])[-1] != tick and time.monotonic() < deadline:
+                time.sleep(0.0005)
+            for vid in pubs:
+                reply(node, vid, tick=tick)
+        deadline = time.monotonic() + 10.0
+        while ticks(pubs[1])[-1] != TICK + 20 and time.monotonic() < deadline:
+            time.sleep(0.0005)
+        elapsed = time.monotonic() - start
+    finally:
+        stop.set()
+        with node.lockstep._lock:
+            node.lockstep._cond.notify_all()
+        supervisor.join(10.0)
+    assert ticks(pubs[1])[-1] == TICK + 20
+    assert node.world.t == pytest.approx(t0 + 0.2)
+    assert elapsed >= 20 * 0.005
+
+
+def test_a_bad_real_time_factor_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(ValueError, match=r"real-time factor must be in \[0.01, 1000\], got 0.0"):
+        WorldNodeOptions(clock=ClockMode.LOCKSTEP, real_time_factor=0.0)
+    with pytest.raises(SystemExit) as exit_:
+        operator_cli.main(["up", "--agents", "2", "--real-time-factor", "1"])
+    assert exit_.value.code == 2
+    assert "--real-time-factor needs --clock lockstep" in capsys.readouterr().err

@@ -70,6 +70,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="lockstep: go on without a live agent's reply after this long [s, wall]",
     )
     p.add_argument(
+        "--real-time-factor",
+        type=float,
+        default=None,
+        metavar="X",
+        help="lockstep: run at most X times real time (1: real time while every agent answers "
+        "within a period, slower at the pace of the slowest answer, bounded by --lockstep-timeout) "
+        "(default: as fast as the agents answer)",
+    )
+    p.add_argument(
         "--radio-delivery",
         choices=[d.value for d in RadioDelivery],
         default=WorldNodeOptions().radio_delivery.value,
@@ -103,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
             truth_rate=args.truth_rate,
             clock=ClockMode(args.clock),
             lockstep_timeout=args.lockstep_timeout,
+            real_time_factor=args.real_time_factor,
             radio_delivery=RadioDelivery(args.radio_delivery),
             rt_priority=args.rt_priority,
         )

@@ -17,6 +17,13 @@ LOCKSTEP_RESEND and is waited for at most ``lockstep_timeout`` (a frozen process
 keeps its token until the zenoh lease expires); with no agent to wait for, time
 advances at real time.
 
+Paced (``real_time_factor``): a tick opens no sooner than one period / factor [wall]
+after the one before was due, so the clock runs at that factor of real time while
+every agent answers within the period, and slower, at the pace of the slowest
+answer (bounded by ``lockstep_timeout``), when one does not: a swarm too large for
+the machine flies slower than real time instead of on stale controls. An early
+tick's opening is left to the supervisor, which wakes when it is due.
+
 The clock runs inside the world process's adapter (world/node.py): the adapter's
 callbacks tell it of replies and liveliness, and it publishes through the adapter.
 """
@@ -72,6 +79,10 @@ class LockstepClock:
         """What closing a tick raised on a callback's thread, raised again by ``run``."""
         self._resent = 0
         """Measurements sent again to agents slow to reply."""
+        self._paced_at = 0.0
+        """Paced: when the open tick was due to open [s, monotonic] (the pace's reference)."""
+        self._open_at: float | None = None
+        """Paced: when the next tick is due to open, while the supervisor waits to open it."""
 
     # The adapter's callbacks (zenoh's threads).
 
@@ -99,13 +110,14 @@ class LockstepClock:
 
     # Ticks.
 
-    def open_tick(self, tick: int) -> set[int]:
+    def open_tick(self, tick: int, due: float | None = None) -> set[int]:
         """Tick ``tick``: the measurements stamped with it, carrying the states the world
         received in the last tick; the agents whose replies it awaits (none: the
-        supervisor advances time at real time)."""
+        supervisor advances time at real time).  ``due``: when a paced tick was due."""
         node = self._node
         expected = node.live_vehicles()
         now = time.monotonic()
+        self._paced_at = now if due is None else due
         with self._lock:
             self._tick = tick if expected else None
             self._replied = set()
@@ -150,10 +162,24 @@ class LockstepClock:
         now = time.monotonic()
         node.meter.done(now)
         if not self._ended:
-            self.open_tick(self._next)
+            due = self._pace_due(now)
+            if due is None:
+                self.open_tick(self._next)
+            else:  # early: the supervisor opens it when due
+                with self._lock:
+                    self._open_at = due
+                    self._cond.notify_all()
         if truth_last:
             node.publish_truth()
         node.diagnostics(now)
+
+    def _pace_due(self, now: float) -> float | None:
+        """Paced: when the next tick is due to open, if that is after ``now``; else None."""
+        factor = self._node.options.real_time_factor
+        if factor is None:
+            return None
+        due = self._paced_at + 1.0 / (self._node.options.measure_rate * factor)
+        return due if due > now else None
 
     # The supervisor (the world's main thread).
 
@@ -189,18 +215,27 @@ class LockstepClock:
 
         It closes a tick whose every awaited agent still alive has replied (one has
         gone), or whose timeout has passed (the agents it went on without are
-        returned); resends the tick to the agents slow to reply; and with no agent to
-        wait for, lets a period of real time pass, then opens the next tick."""
+        returned); resends the tick to the agents slow to reply; opens a paced tick
+        when it is due; and with no agent to wait for, lets a period of real time pass,
+        then opens the next tick."""
         timeout = self._node.options.lockstep_timeout
         missing: set[int] = set()
         radio: Deliveries = {}
+        due: float | None = None
         with self._lock:
             if self._failure is not None:
                 raise self._failure
             if self._ended:
                 return set()
             tick = self._tick
-            if tick is None:
+            if self._open_at is not None:
+                now = time.monotonic()
+                if now < self._open_at:
+                    self._cond.wait(self._open_at - now)
+                    return set()
+                due, self._open_at = self._open_at, None
+                action = "open"
+            elif tick is None:
                 if self._awaited:  # a tick being closed on a reply's thread
                     self._cond.wait(LOCKSTEP_RESEND)
                     return set()
@@ -235,6 +270,10 @@ class LockstepClock:
         elif action == "close":
             self._close_and_open()
             return missing
+        elif action == "open":
+            with self._driving:
+                if not self._ended:
+                    self.open_tick(self._next, due)
         else:
             with self._driving:
                 if self._tick == tick:

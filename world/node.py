@@ -84,6 +84,9 @@ class WorldNodeOptions:
     clock: ClockMode = ClockMode.REALTIME
     lockstep_timeout: float = 2.0
     """Lockstep: the longest wait for a live agent's reply to a tick before going on without it [s, wall]."""
+    real_time_factor: float | None = None
+    """Lockstep: run at most this many times real time (1.0: real time, slower only while the
+    slowest agent takes longer than a period to answer); None: as fast as the agents answer."""
     radio_delivery: RadioDelivery = RadioDelivery.PERIOD
     """Real time: when the radio delivers (lockstep delivers per period whatever this is)."""
     rt_priority: int | None = None
@@ -98,6 +101,8 @@ class WorldNodeOptions:
     def __post_init__(self) -> None:
         if not self.lockstep_timeout > 0.0:
             raise ValueError(f"lockstep timeout must be positive, got {self.lockstep_timeout}")
+        if self.real_time_factor is not None and not 0.01 <= self.real_time_factor <= 1000.0:
+            raise ValueError(f"real-time factor must be in [0.01, 1000], got {self.real_time_factor}")
         if not 20.0 <= self.truth_rate <= 1000.0:
             raise ValueError(f"truth rate must be in [20, 1000] Hz, got {self.truth_rate}")
         if not 1.0 <= self.measure_rate <= 1000.0:

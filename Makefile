@@ -21,8 +21,8 @@ $(STAMP): pyproject.toml examples/splay-law/pyproject.toml
 demo: $(STAMP)
 	$(BIN)/operator up --agents 4 --scenario paper-2 --out runs/paper-2
 
-# Real-time scale at N = 4, 16, 32, 64, radio latency, message cost, the simulators
-# (about 13 minutes); writes docs/performance.md and docs/performance.json.
+# Real-time scale at N = 4, 16, 32, 64, radio latency, message cost, the simulators, lockstep
+# (about 15-18 minutes); writes docs/performance.md and docs/performance.json.
 bench: $(STAMP)
 	$(BIN)/operator bench $(BENCH_FLAGS)
 

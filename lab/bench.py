@@ -36,7 +36,7 @@ from uavswarm.common.session import NetworkOptions, add_network_arguments
 from uavswarm.lab.benchdoc import largest_held, render, tuned
 from uavswarm.lab.benchfloor import idle_run, skeleton_run
 from uavswarm.lab.benchrecord import recording
-from uavswarm.lab.benchruns import lockstep_run, progress, realtime_run
+from uavswarm.lab.benchruns import lockstep_run, paced_run, progress, realtime_run
 from uavswarm.lab.benchsim import sim_run
 from uavswarm.lab.benchstartup import TOPOLOGIES, startup_run
 from uavswarm.lab.procstat import cpu_steal, machine, steal_percent
@@ -48,6 +48,8 @@ QUICK_SIM_SIZES = (4, 64)
 SCALE_SIZES = (16, 32, 64)
 LOCKSTEP_SCALE = (16, 32, 64)
 STARTUP_SIZES = (64,)
+PACED_SIZES = (32, 64)
+"""N of the lockstep runs paced at real time (``--real-time-factor 1``)."""
 """N of the lockstep runs at scale, after the lockstep run of ``lockstep_agents``."""
 SCALE_RT_PRIORITY = 20
 """The agents' SCHED_FIFO priority in the runs tuned for scale (the world's: one below)."""
@@ -79,6 +81,8 @@ class BenchOptions:
     """Further N of lockstep runs, their x real time at scale."""
     startup_sizes: tuple[int, ...] = STARTUP_SIZES
     """N of the start-up runs, one per zenoh topology (lab/benchstartup.py)."""
+    paced_sizes: tuple[int, ...] = PACED_SIZES
+    """N of the lockstep runs paced at real time (lab/benchruns.py ``paced_run``)."""
     floor: bool = True
     """Also the skeleton of the runtime's messages at each N of ``sizes``, and one idle
     zenoh process (lab/benchfloor.py)."""
@@ -93,6 +97,8 @@ class BenchOptions:
     """Longest wait for the circle to form after the command [s]."""
     lockstep_duration: float = 20.0
     """Wall time of the lockstep run after its command [s]."""
+    paced_duration: float = 120.0
+    """Longest wait of a paced run for the circle after the command [s, wall]."""
     out_dir: Path = Path("docs")
     runs_dir: Path = Path("runs/bench")
 
@@ -106,8 +112,8 @@ class BenchOptions:
             raise ValueError("stacked simulator batches must have 1 to 10000 flights")
         if self.recorder_agents and not 2 <= self.recorder_agents <= 256:
             raise ValueError(f"--recorder-agents must be 0 or in [2, 256], got {self.recorder_agents}")
-        if any(not 2 <= n <= 256 for n in (*self.lockstep_scale, *self.startup_sizes)):
-            raise ValueError("--lockstep-scale and --startup-sizes must be in [2, 256]")
+        if any(not 2 <= n <= 256 for n in (*self.lockstep_scale, *self.startup_sizes, *self.paced_sizes)):
+            raise ValueError("--lockstep-scale, --startup-sizes and --paced-sizes must be in [2, 256]")
         if self.lockstep_agents and not 2 <= self.lockstep_agents <= 256:
             raise ValueError(f"--lockstep-agents must be 0 or in [2, 256], got {self.lockstep_agents}")
         if not (self.measure > 0.0 and self.traffic > 0.0 and self.converge >= self.measure):
@@ -128,6 +134,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             "lockstep_agents": opts.lockstep_agents,
             "lockstep_scale": list(opts.lockstep_scale),
             "startup_sizes": list(opts.startup_sizes),
+            "paced_sizes": list(opts.paced_sizes),
             "recorder_agents": opts.recorder_agents,
             "floor": opts.floor,
             "measure": opts.measure,
@@ -139,6 +146,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         "lockstep": None,
         "lockstep_scale": [],
         "startup": [],
+        "paced": [],
         "recording": None,
         "floor": None,
     }
@@ -169,6 +177,13 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         except RuntimeError as exc:
             progress(f"lockstep at N = {n} failed: {exc}")
             doc["lockstep_scale"].append({"agents": n, "error": str(exc)})
+    for n in opts.paced_sizes:
+        try:
+            doc["paced"].append(paced_run(n, base, opts))
+            progress(json.dumps(doc["paced"][-1]))
+        except RuntimeError as exc:
+            progress(f"paced lockstep at N = {n} failed: {exc}")
+            doc["paced"].append({"agents": n, "error": str(exc)})
     for n in opts.startup_sizes:
         for topology in TOPOLOGIES:
             doc["startup"].append(startup_run(n, topology, base, opts.runs_dir))
@@ -317,6 +332,13 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         "'' for none)",
     )
     p.add_argument(
+        "--paced-sizes",
+        type=_sizes,
+        default=None,
+        help=f"N of lockstep runs paced at real time, --real-time-factor 1 (default: "
+        f"{','.join(map(str, PACED_SIZES))}; quick: none; '' for none)",
+    )
+    p.add_argument(
         "--startup-sizes",
         type=_sizes,
         default=None,
@@ -360,6 +382,7 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
             lockstep_scale=args.lockstep_scale
             if args.lockstep_scale is not None
             else (() if quick else LOCKSTEP_SCALE),
+            paced_sizes=args.paced_sizes if args.paced_sizes is not None else (() if quick else PACED_SIZES),
             floor=not args.no_floor,
             recorder_agents=args.recorder_agents
             if args.recorder_agents is not None

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from uavswarm.lab.benchdocclock import lockstep_scale_section, lockstep_section, startup_section, steal
+from uavswarm.lab.benchdocclock import (
+    lockstep_scale_section,
+    lockstep_section,
+    paced_section,
+    startup_section,
+    steal,
+)
 
 LATE_TARGET = 0.01
 """Largest fraction of late ticks for an N to count as held in real time."""
@@ -65,6 +71,8 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
         lines += lockstep_section(doc["lockstep"], doc["machine"]["cores"])
     if doc.get("lockstep_scale"):
         lines += lockstep_scale_section(doc["lockstep_scale"])
+    if doc.get("paced"):
+        lines += paced_section(doc["paced"])
     if doc.get("startup"):
         lines += startup_section(doc["startup"])
     lines.append("")

@@ -53,6 +53,37 @@ def lockstep_scale_section(runs: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def paced_section(runs: list[dict[str, Any]]) -> list[str]:
+    """The lockstep clock paced at real time: start-up, the circle, the pace, the closest approach."""
+    lines = [
+        "",
+        "## The lockstep clock paced at real time (`--clock lockstep --real-time-factor 1`)",
+        "",
+        "The world opens a tick no sooner than a period after the last was due, and as soon as"
+        " the slowest agent has answered when that is later (lab/benchruns.py `paced_run`):"
+        " real time where the machine allows it, slower where it does not. From the start of the"
+        " processes: every process alive, every vehicle airborne, every agent hovering [s, wall];"
+        " then the circle of lambda = 1 m (a wait of at most 120 s of wall clock), the pace"
+        " (simulated over wall seconds after the command) and the closest approach of two"
+        " flying vehicles over the run (rho_c = 0.16 m).",
+        "",
+        "| N | all alive (s) | all airborne (s) | all hovering (s) | circle formed: simulated / wall (s) "
+        "| x real time | closest approach (m) | steal |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in runs:
+        if "error" in r:
+            lines.append(f"| {r['agents']} | failed: {r['error']} | | | | | | |")
+            continue
+        formed = f"{r['formed_after_simulated_s']} / {r['formed_after_wall_s']}" if r["formed"] else "no"
+        closest = "-" if r["closest_approach_m"] is None else r["closest_approach_m"]
+        lines.append(
+            f"| {r['agents']} | {r['all_alive_s']} | {r['all_airborne_s']} | {r['all_hovering_s']} "
+            f"| {formed} | {r['x_real_time']} | {closest} | {steal(r)} |"
+        )
+    return lines
+
+
 def startup_section(runs: list[dict[str, Any]]) -> list[str]:
     """Start-up by zenoh topology."""
     lines = [

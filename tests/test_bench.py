@@ -169,6 +169,17 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             | {"cpu_steal_percent": 0.0},
             {"agents": 64, "topology": "client", "error": "60 of 64 agents seen alive"},
         ],
+        "paced": [
+            {"agents": 32, "real_time_factor": 1.0, "all_alive_s": 8.4, "all_airborne_s": 9.3}
+            | {"all_hovering_s": 17.4, "formed": True, "formed_after_wall_s": 86.4}
+            | {"formed_after_simulated_s": 39.5, "x_real_time": 0.452, "closest_approach_m": 0.439}
+            | {"cpu_steal_percent": 0.0, "exit_codes_ok": True},
+            {"agents": 64, "real_time_factor": 1.0, "all_alive_s": 24.2, "all_airborne_s": 26.1}
+            | {"all_hovering_s": 44.6, "formed": False, "formed_after_wall_s": None}
+            | {"formed_after_simulated_s": None, "x_real_time": 0.069, "closest_approach_m": 0.43}
+            | {"cpu_steal_percent": 15.2, "exit_codes_ok": False},
+            {"agents": 128, "error": "all alive not reached within 60 s"},
+        ],
     }
     assert benchdoc.largest_held(doc["realtime"]) == 16
     text = benchdoc.render(doc)
@@ -184,6 +195,9 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     assert "| 64 | failed: the swarm of 64 did not come up | | | | |" in text
     assert "| 64 | peer | 9.5 | 14.2 | 0 % |" in text
     assert "| 64 | client | failed: 60 of 64 agents seen alive | | |" in text
+    assert "| 32 | 8.4 | 9.3 | 17.4 | 39.5 / 86.4 | 0.452 | 0.439 | 0 % |" in text
+    assert "| 64 | 24.2 | 26.1 | 44.6 | no | 0.069 | 0.43 | 15.2 % |" in text
+    assert "| 128 | failed: all alive not reached within 60 s | | | | | | |" in text
     assert "| 4 | 1 | 20 | 0.00 | 5000.0 | 0.41 | - |" in text
     assert "| 4 | 50 | 20 | 1.00 | 1000.0 | 0.30 | 2.5 % |" in text
     assert "numpy engine" not in text  # no baseline given
@@ -329,6 +343,8 @@ def test_cpu_steal_share() -> None:
 def test_options_refused() -> None:
     with pytest.raises(ValueError, match="sizes"):
         bench.BenchOptions(sizes=(1,))
+    with pytest.raises(ValueError, match="--paced-sizes must be in"):
+        bench.BenchOptions(paced_sizes=(300,))
     with pytest.raises(ValueError, match="lockstep"):
         bench.BenchOptions(lockstep_agents=1)
     with pytest.raises(ValueError, match="recorder"):

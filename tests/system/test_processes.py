@@ -1,5 +1,5 @@
-"""Process-level behaviour: direct radio mode, the world's per-period radio delivery,
-and Ctrl-C of ``operator up``."""
+"""Process-level behaviour: direct radio mode, the lockstep world paced at a factor of
+real time, the world's per-period radio delivery, and Ctrl-C of ``operator up``."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import subprocess
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -37,6 +38,21 @@ def test_direct_radio_mode_forms_a_circle(start_swarm: Callable[..., RunningSwar
     _circle_of_four_who_hear_each_other(swarm, swarm_name)
     log = (swarm.local.out_dir / "agent-1.log").read_text()
     assert "radio direct" in log
+
+
+def test_lockstep_paced_at_twice_real_time_forms_a_circle_no_faster(
+    start_swarm: Callable[..., RunningSwarm], swarm_name: str
+) -> None:
+    """``--real-time-factor 2``: the lockstep world waits for every agent and opens no
+    tick sooner than half a period after the last was due, so its simulated time runs
+    at most twice as fast as the wall's, and the agents still form the circle."""
+    swarm = start_swarm(4, swarm_name, world_args=["--real-time-factor", "2"])
+    swarm.wait(lambda o: o.truth is not None, 30.0, "the world's truth")
+    sim0, wall0 = swarm.sim_time, time.monotonic()
+    _circle_of_four_who_hear_each_other(swarm, swarm_name)
+    sim, wall = swarm.sim_time - sim0, time.monotonic() - wall0
+    assert sim > 1.0  # the circle took simulated time
+    assert sim <= 2.0 * wall + 0.05  # a truth's skew at either end: at most 20 ms simulated each
 
 
 @pytest.mark.realtime

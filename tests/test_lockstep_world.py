@@ -109,6 +109,29 @@ def test_resends_the_tick_to_the_silent_agent_then_gives_up(monkeypatch: pytest.
     assert len(resent) >= 2 and set(resent) == {TICK} and last == TICK + 1
 
 
+def test_an_agent_gone_on_without_is_not_waited_for_until_it_replies(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A frozen agent (alive, silent) holds up the tick that times out, not the ticks after
+    it: they go on without it, its measurements still going to it; its first reply puts it
+    back in the wait from the next tick on."""
+    monkeypatch.setattr(lockstep, "LOCKSTEP_RESEND", 0.05)
+    node, pubs = lockstep_node(timeout=0.3)
+    reply(node, 1)
+    reply(node, 3)
+    assert supervised(node) == {2}  # TICK went on without 2 after the timeout
+    reply(node, 1, tick=TICK + 1)
+    reply(node, 3, tick=TICK + 1)  # TICK + 1 does not wait for 2: TICK + 2 opens at once
+    assert all(ticks(p)[-1] == TICK + 2 for p in pubs.values())  # 2 still gets its measurements
+    reply(node, 2, tick=TICK + 2)  # 2 is back
+    reply(node, 1, tick=TICK + 2)
+    reply(node, 3, tick=TICK + 2)
+    assert ticks(pubs[1])[-1] == TICK + 3
+    reply(node, 1, tick=TICK + 3)
+    reply(node, 3, tick=TICK + 3)
+    assert ticks(pubs[1])[-1] == TICK + 3  # TICK + 3 waits for 2 again
+    reply(node, 2, tick=TICK + 3)
+    assert ticks(pubs[1])[-1] == TICK + 4
+
+
 def test_a_stop_request_ends_the_clock() -> None:
     node, _ = lockstep_node(timeout=30.0)
     stop = threading.Event()

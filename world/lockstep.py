@@ -14,8 +14,10 @@ next tick's measurements, off that path; it is the same state.  The world's main
 thread supervises: an agent whose liveliness token goes is dropped from the wait at
 once; one that is alive but silent gets the tick's measurement again every
 LOCKSTEP_RESEND and is waited for at most ``lockstep_timeout`` (a frozen process
-keeps its token until the zenoh lease expires); with no agent to wait for, time
-advances at real time.
+keeps its token until the zenoh lease expires); one the world went on without is
+not waited for again until it replies (its measurements still go to it), so a
+frozen agent holds up one tick, not every tick until its lease expires; with no
+agent to wait for, time advances at real time.
 
 Paced (``real_time_factor``): a tick opens no sooner than one period / factor [wall]
 after the one before was due, so the clock runs at that factor of real time while
@@ -63,6 +65,8 @@ class LockstepClock:
         self._replied: set[int] = set()
         self._awaited: set[int] = set()
         """The agents whose replies the open tick waits for."""
+        self._excused: set[int] = set()
+        """Agents a tick went on without at its timeout: not waited for until they reply."""
         self._opened_at = 0.0
         """When the open tick's measurements went out [s, monotonic]."""
         self._resend_at = 0.0
@@ -92,6 +96,7 @@ class LockstepClock:
         holds the state the reply carries for the radio). The reply that completes the
         tick closes it and opens the next, here."""
         with self._lock:
+            self._excused.discard(vid)  # it answers: waited for again from the next tick
             if tick != self._tick:
                 return
             if first is not None and vid not in self._replied:
@@ -106,6 +111,7 @@ class LockstepClock:
         """The agents alive now: one gone is no longer waited for (the supervisor sees to it)."""
         with self._lock:
             self._alive = alive
+            self._excused &= alive
             self._cond.notify_all()
 
     # Ticks.
@@ -115,10 +121,11 @@ class LockstepClock:
         received in the last tick; the agents whose replies it awaits (none: the
         supervisor advances time at real time).  ``due``: when a paced tick was due."""
         node = self._node
-        expected = node.live_vehicles()
+        live = node.live_vehicles()
         now = time.monotonic()
         self._paced_at = now if due is None else due
         with self._lock:
+            expected = live - self._excused
             self._tick = tick if expected else None
             self._replied = set()
             self._awaited = expected
@@ -251,7 +258,13 @@ class LockstepClock:
                         self._cond.wait(wake - now)
                         return set()
                     if now >= self._opened_at + timeout:
-                        LOG.warning("lockstep tick %s: no reply from agents %s", tick, sorted(missing))
+                        LOG.warning(
+                            "lockstep tick %s: no reply from agents %s: going on without them until they"
+                            " reply",
+                            tick,
+                            sorted(missing),
+                        )
+                        self._excused |= missing
                         action = "close"
                     else:
                         action = "resend"

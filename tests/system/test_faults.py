@@ -162,6 +162,38 @@ def test_sigstop_then_sigcont(start_swarm: Callable[..., RunningSwarm], swarm_na
     assert min_distance(swarm.observer) > RHO_C
 
 
+def test_lockstep_goes_on_without_a_frozen_agent_after_one_timeout(
+    start_swarm: Callable[..., RunningSwarm], swarm_name: str
+) -> None:
+    """Lockstep: a frozen agent keeps its token until its 10 s lease expires; the world
+    waits --lockstep-timeout for it once, then goes on without it (its vehicle lands
+    itself, the others re-space) until it answers again after SIGCONT."""
+    swarm = start_swarm(4, swarm_name, world_args=["--lockstep-timeout", "0.5"])
+    put(swarm, "set-formation", "circle")
+    swarm.wait(spaced(CIRCLE, 4), 30.0, "four evenly spaced")
+    frozen = swarm.local.child("agent-2").process
+    frozen.send_signal(signal.SIGSTOP)
+    try:
+        t_frozen = swarm.sim_time
+        swarm.wait_wall(
+            lambda o: sim_time(o) - t_frozen >= 1.0, 8.0, "a second of simulated time without agent 2"
+        )
+        assert 2 in swarm.observer.alive_agents  # its lease has not expired: the world did not wait for it
+        swarm.wait(
+            lambda o: o.vehicle_status(2) in (VehicleStatus.LANDING, VehicleStatus.LANDED),
+            2.0,
+            "the frozen agent's vehicle lands itself",
+        )
+        swarm.wait(spaced(CIRCLE, 3), 15.0, "three evenly spaced")
+    finally:
+        frozen.send_signal(signal.SIGCONT)
+    swarm.wait(spaced(CIRCLE, 4), 25.0, "four evenly spaced after SIGCONT")
+    assert frozen.poll() is None
+    assert min_distance(swarm.observer) > RHO_C
+    log = (swarm.local.out_dir / "world.log").read_text()
+    assert "no reply from agents [2]: going on without them until they reply" in log
+
+
 def test_world_killed_and_restarted(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
     swarm = start_swarm(4, swarm_name)
     put(swarm, "set-formation", "circle")

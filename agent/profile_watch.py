@@ -24,6 +24,10 @@ Input = tuple[float, float, float, float]
 
 LOG = logging.getLogger("agent")
 
+DESCENDING = 0.05
+"""A vehicle coming down faster than this [m/s] is not climbing away, however far above
+its reference it is: a landing's reference runs ahead of the vehicle, down to below
+the ground."""
 TAKEOFF_TIMEOUT = 5.0
 """A vehicle still on the ground this long after its take-off began is reported: its
 thrust limit or weight is not what the agent's profile says [s]."""
@@ -54,9 +58,16 @@ class ProfileWatch:
     _last_thrust: float = 0.0
 
     def climbs_away(self, m: Measured, ref: Vec3) -> bool:
-        """True at the tick the altitude bound is first crossed (the descent then begins)."""
+        """True at the tick the altitude bound is first crossed while the vehicle is not coming
+        down (the descent then begins)."""
         bound = self.max_altitude_excess
-        if self.descent is not None or bound is None or not m.airborne or m.pos[2] - ref[2] <= bound:
+        if (
+            self.descent is not None
+            or bound is None
+            or not m.airborne
+            or m.pos[2] - ref[2] <= bound
+            or m.vel[2] < -DESCENDING
+        ):
             return False
         v = self.vehicle
         self.fault = (

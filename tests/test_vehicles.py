@@ -215,6 +215,34 @@ def test_the_altitude_fault_is_reported() -> None:
     assert out.u is not None and out.u[3] < MAMBO.hover_thrust  # descending, whatever it weighs
 
 
+def test_a_landing_from_hover_is_not_taken_for_a_lighter_vehicle() -> None:
+    """On a landing the altitude reference runs down at 0.5 m/s to below the ground, ahead
+    of the vehicle, which comes down after it: a Mambo falls more than the altitude bound
+    behind it, and that is no altitude fault."""
+    world = World(WorldConfig(agents=1, vehicle=(MAMBO,)))
+    c = _agent(MAMBO)
+    t, lowest_gap = 0.0, 0.0
+    for k in range(6000):
+        t = k * 0.01
+        if k == 2000:
+            assert c.mode is AgentMode.HOVERING
+            c.request_landing()
+        m = world.measurement(1)
+        out = c.step(
+            t, Measurement(t=m.t, pos=m.pos, vel=m.vel, airborne=m.status is VehicleStatus.FLYING), {}
+        )
+        if out.u is not None:
+            world.apply_control(1, out.u)
+        world.advance(5)
+        if out.state is not None and c.mode is AgentMode.LANDING:
+            lowest_gap = max(lowest_gap, m.pos[2] - out.state.ref[2])
+        if out.done:
+            break
+    assert out.done and c.mode is AgentMode.LANDED
+    assert lowest_gap > 0.5  # the reference did run more than the bound ahead of the vehicle
+    assert c.fault is None
+
+
 def test_an_agent_that_believes_a_crazyflie_on_a_mambo_stays_on_the_ground() -> None:
     """Heavier than believed: the Crazyflie's 0.60 N cannot lift a Mambo's 0.62 N."""
     tl = paper_scenario_2()

@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -22,6 +23,40 @@ from typing import IO
 from uavswarm.common.session import NetworkOptions, as_argv
 
 LOG = logging.getLogger("operator")
+
+
+class Grace:
+    """A grace of ``seconds``: of the wall clock, or with ``clock`` (the world's simulated
+    time) of that clock while it moves: agents land in the world's time, which on a
+    loaded machine, or paced to its slowest agent, runs slower than the wall.  A clock
+    that has not moved for ``seconds`` of wall time ends the grace too (the world is
+    gone or stuck).  ``wall`` is the monotonic clock (a parameter for tests)."""
+
+    def __init__(
+        self,
+        seconds: float,
+        clock: Callable[[], float] | None = None,
+        wall: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.seconds, self._clock, self._wall = seconds, clock, wall
+        self._start = wall()
+        self._sim_start = self._sim_last = clock() if clock is not None else 0.0
+        self._moved = self._start
+
+    def over(self) -> bool:
+        now = self._wall()
+        if self._clock is None:
+            return now - self._start >= self.seconds
+        sim = self._clock()
+        if sim != self._sim_last:
+            self._sim_last, self._moved = sim, now
+        return sim - self._sim_start >= self.seconds or now - self._moved >= self.seconds
+
+    def describe(self) -> str:
+        """What ran out, for the log."""
+        if self._clock is None:
+            return f"{self.seconds:.0f} s"
+        return f"{self.seconds:.0f} s of the world's time ({self._wall() - self._start:.0f} s of wall clock)"
 
 
 def tuning_args(
@@ -135,33 +170,35 @@ class LocalSwarm:
         names = {c.name for c in self.children}
         return [self.child(n) for n in sorted(names) if self.child(n).process.poll() is not None]
 
-    def stop(self, timeout: float = 20.0) -> dict[str, int]:
+    def stop(self, timeout: float = 20.0, clock: Callable[[], float] | None = None) -> dict[str, int]:
         """SIGTERM the agents (they land and exit), then the world; SIGKILL stragglers.
 
+        The agents' grace is ``timeout`` seconds of the wall clock, or with ``clock``
+        (the world's simulated time) of that clock while it moves (``Grace``).
         Returns the exit status of each process that was still running.
         """
         codes: dict[str, int] = {}
         running = [c for c in self.children if c.process.poll() is None]
-        self._terminate([c for c in running if c.name != "world"], timeout, codes)
-        self._terminate([c for c in running if c.name == "world"], 10.0, codes)
+        self._terminate([c for c in running if c.name != "world"], Grace(timeout, clock), codes)
+        self._terminate([c for c in running if c.name == "world"], Grace(10.0), codes)
         for c in self.children:
             c.log_file.close()
         return codes
 
     @staticmethod
-    def _terminate(children: list[Child], timeout: float, codes: dict[str, int]) -> None:
+    def _terminate(children: list[Child], grace: Grace, codes: dict[str, int]) -> None:
         for c in children:
             c.process.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + timeout
         for c in children:
-            try:
-                c.process.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
+            while c.process.poll() is None and not grace.over():
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    c.process.wait(0.1)
+            if c.process.poll() is None:
                 LOG.warning(
-                    "%s (pid %d) did not stop in %.0f s: its threads' tracebacks are in %s; killing it",
+                    "%s (pid %d) did not stop in %s: its threads' tracebacks are in %s; killing it",
                     c.name,
                     c.pid,
-                    timeout,
+                    grace.describe(),
                     c.log_path,
                 )
                 c.process.send_signal(signal.SIGQUIT)  # faulthandler: every thread's traceback

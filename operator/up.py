@@ -136,7 +136,8 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
             else:
                 _watch(obs, swarm, stop)
             crashed = [c.name for c in swarm.crashed()]
-            codes = swarm.stop()
+            # The agents land in the world's time: slower than the wall when the world is.
+            codes = swarm.stop(clock=lambda: obs.truth.truth.t if obs.truth is not None else 0.0)
         if report is not None and flight is not None:
             # After the stop: the recording of a large swarm takes a while to write.
             _save_run(out, report, flight)

@@ -35,8 +35,9 @@ from uavswarm.common.runtime import RealtimeError, RealtimePriority
 from uavswarm.common.session import NetworkOptions, add_network_arguments
 from uavswarm.lab.benchdoc import largest_held, render, tuned
 from uavswarm.lab.benchfloor import idle_run, skeleton_run
+from uavswarm.lab.benchpaced import paced_run
 from uavswarm.lab.benchrecord import recording
-from uavswarm.lab.benchruns import lockstep_run, paced_run, progress, realtime_run
+from uavswarm.lab.benchruns import lockstep_run, progress, realtime_run
 from uavswarm.lab.benchsim import sim_run
 from uavswarm.lab.benchstartup import TOPOLOGIES, startup_run
 from uavswarm.lab.procstat import cpu_steal, machine, steal_percent
@@ -170,20 +171,17 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
                 )
         except RuntimeError as exc:
             progress(f"lockstep failed: {exc}")
-    for n in opts.lockstep_scale:
-        try:
-            doc["lockstep_scale"].append(lockstep_run(n, base, opts))
-            progress(json.dumps(doc["lockstep_scale"][-1]))
-        except RuntimeError as exc:
-            progress(f"lockstep at N = {n} failed: {exc}")
-            doc["lockstep_scale"].append({"agents": n, "error": str(exc)})
-    for n in opts.paced_sizes:
-        try:
-            doc["paced"].append(paced_run(n, base, opts))
-            progress(json.dumps(doc["paced"][-1]))
-        except RuntimeError as exc:
-            progress(f"paced lockstep at N = {n} failed: {exc}")
-            doc["paced"].append({"agents": n, "error": str(exc)})
+    for key, label, sizes, run_one in (
+        ("lockstep_scale", "lockstep", opts.lockstep_scale, lockstep_run),
+        ("paced", "paced lockstep", opts.paced_sizes, paced_run),
+    ):
+        for n in sizes:
+            try:
+                doc[key].append(run_one(n, base, opts))
+                progress(json.dumps(doc[key][-1]))
+            except RuntimeError as exc:
+                progress(f"{label} at N = {n} failed: {exc}")
+                doc[key].append({"agents": n, "error": str(exc)})
     for n in opts.startup_sizes:
         for topology in TOPOLOGIES:
             doc["startup"].append(startup_run(n, topology, base, opts.runs_dir))

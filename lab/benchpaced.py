@@ -1,0 +1,102 @@
+"""``operator bench``'s lockstep runs paced at real time (``--real-time-factor 1``): a
+world and N agent processes from the start to the circle, and the closest approach on
+the way (lab/benchruns.py has the other runs of the swarm)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from uavswarm.common.session import NetworkOptions
+from uavswarm.core.types import VehicleStatus
+from uavswarm.lab.benchruns import _hovering, _observed, _spaced, _stop, circle, progress
+from uavswarm.lab.procstat import cpu_steal, steal_percent
+from uavswarm.operator.launcher import LocalSwarm
+from uavswarm.operator.observer import SwarmObserver
+
+if TYPE_CHECKING:
+    from uavswarm.lab.bench import BenchOptions
+
+
+PACED_FACTOR = 1.0
+"""The real-time factor of the paced runs: real time, or slower when the agents are."""
+
+
+def paced_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any]:
+    """N agent processes and a lockstep world paced at real time (``--real-time-factor 1``):
+    from the start, when every process is alive, every vehicle airborne and every agent
+    hovering [s, wall]; after the command, the circle (simulated and wall seconds), the
+    pace (simulated over wall seconds) and the closest approach of two flying vehicles."""
+    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-paced{n}")
+    formation = circle(n)
+    progress(f"lockstep paced at {PACED_FACTOR:g}x real time, N = {n}")
+    closest = [math.inf]
+
+    def flying(o: SwarmObserver) -> list[tuple[float, float, float]]:
+        truth = o.truth
+        vehicles = () if truth is None else truth.truth.vehicles
+        return [v.pos for v in vehicles if v.status is VehicleStatus.FLYING]
+
+    def watched(predicate: Callable[[SwarmObserver], bool]) -> Callable[[SwarmObserver], bool]:
+        """``predicate``, the closest approach of the vehicles flying updated on every check."""
+
+        def check(o: SwarmObserver) -> bool:
+            ps = flying(o)
+            for i, p in enumerate(ps):
+                for q in ps[i + 1 :]:
+                    closest[0] = min(closest[0], math.dist(p, q))
+            return predicate(o)
+
+        return check
+
+    with _observed(net) as (obs, _col):
+        swarm = LocalSwarm(
+            agents=n,
+            net=net,
+            out_dir=opts.runs_dir / f"paced-{n}",
+            world_args=[
+                *("--clock", "lockstep", f"--real-time-factor={PACED_FACTOR:g}"),
+                *("--log-level", "WARNING"),
+            ],
+            agent_args=["--clock", "lockstep", "--log-level", "WARNING"],
+        )
+        steal0 = cpu_steal()
+        t0 = time.monotonic()
+        swarm.__enter__()
+        try:
+            since: dict[str, float | None] = {}
+            for name, predicate in (
+                ("all_alive_s", lambda o: o.world_alive and len(o.alive_agents) >= n),
+                ("all_airborne_s", lambda o: len(flying(o)) == n),
+                ("all_hovering_s", _hovering(n)),
+            ):
+                ok = obs.wait_until(watched(predicate), 60.0)
+                since[name] = round(time.monotonic() - t0, 1) if ok else None
+                if not ok or swarm.crashed():
+                    what = name.removesuffix("_s").replace("_", " ")
+                    raise RuntimeError(f"{what} not reached within 60 s:\n{swarm.tail_logs()}")
+            sim0 = obs.truth.truth.t if obs.truth is not None else 0.0
+            w0 = time.monotonic()
+            obs.command(formation)
+            formed = obs.wait_until(watched(_spaced(formation, n)), opts.paced_duration)
+            wall = time.monotonic() - w0
+            sim = (obs.truth.truth.t if obs.truth is not None else sim0) - sim0
+            steal = steal_percent(steal0, cpu_steal())
+        finally:
+            codes = _stop(swarm)
+    return {
+        "agents": n,
+        "real_time_factor": PACED_FACTOR,
+        **since,
+        "formed": formed,
+        "formed_after_wall_s": round(wall, 1) if formed else None,
+        "formed_after_simulated_s": round(sim, 1) if formed else None,
+        "x_real_time": round(sim / wall, 3) if wall > 0 else None,
+        "closest_approach_m": round(closest[0], 3) if math.isfinite(closest[0]) else None,
+        "cpu_steal_percent": steal,
+        "exit_codes_ok": all(c == 0 for c in codes.values()),
+    }

@@ -22,6 +22,7 @@ from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
+from uavswarm.world.node import ClockMode, WorldNodeOptions
 
 
 def _up_vehicles(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -64,8 +65,10 @@ def _process_args(args: argparse.Namespace) -> tuple[list[str], list[str], tuple
     if args.real_time_factor is not None:
         if args.clock != "lockstep":
             raise ArgumentError("--real-time-factor needs --clock lockstep")
-        if not 0.01 <= args.real_time_factor <= 1000.0:
-            raise ArgumentError(f"--real-time-factor must be in [0.01, 1000], got {args.real_time_factor}")
+        try:  # the world's own check, before any process starts
+            WorldNodeOptions(clock=ClockMode.LOCKSTEP, real_time_factor=args.real_time_factor)
+        except ValueError as exc:
+            raise ArgumentError(f"--real-time-factor: {exc}") from None
         tuned_world = [*tuned_world, f"--real-time-factor={args.real_time_factor}"]
     world_args = ["--layout", args.layout, "--seed", str(args.seed), "--clock", args.clock, *tuned_world]
     law_args = [*(["--law", args.law] if args.law else []), *(f"--law-param={p}" for p in args.law_param)]

@@ -7,7 +7,13 @@ import sys
 import threading
 
 from uavswarm.agent.controller import AgentConfig, AgentController
-from uavswarm.agent.flags import add_law_flags, add_phase_reading_flags, add_vehicle_flag, law_from_args
+from uavswarm.agent.flags import (
+    add_law_flags,
+    add_phase_reading_flags,
+    add_vehicle_flag,
+    law_from_args,
+    reference_lead_of,
+)
 from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions, RadioMode
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import (
@@ -156,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
             ),
             takeoff_altitude=args.takeoff_altitude,
             max_tracking_error=args.max_tracking_error or None,
+            reference_lead=reference_lead_of(args),
             observer=ObserverParams(time_constant=args.gust_observer) if args.gust_observer else None,
             vehicle=args.vehicle,
         )

@@ -15,7 +15,14 @@ from dataclasses import dataclass, field
 
 from uavswarm.agent.profile_watch import ProfileWatch
 from uavswarm.core.constants import VehicleParams
-from uavswarm.core.control_kernels import bounded_phase_step, integrates, norm_xy, ramped
+from uavswarm.core.control_kernels import (
+    REFERENCE_LEAD,
+    bounded_phase_step,
+    integrates,
+    norm_xy,
+    ramped,
+    waiting_rate,
+)
 from uavswarm.core.formation import Formation, expected_spacing, joining_phase, map_phase, wrap
 from uavswarm.core.lawapi import FormationLaw, Heard, extrapolated, max_rate
 from uavswarm.core.laws import PhaseLaw
@@ -63,6 +70,10 @@ class AgentConfig:
     max_tracking_error: float | None = 0.2
     """The LQR sees a horizontal reference at most this far away [m], so a robot far
     from its slot flies to it at a bounded speed (about 0.5 m/s); None: unbounded."""
+    reference_lead: float | None = REFERENCE_LEAD
+    """The reference waits for a robot it is more than this far ahead of along its shape
+    (``waiting_rate``) [m], so that a robot lagging its reference still hears neighbours
+    on both sides of its phase; None: it never waits."""
     observer: ObserverParams | None = ObserverParams()
     """Gust rejection: the horizontal acceleration-disturbance observer whose estimate
     the position loop feeds forward (core/position_control.py); None: eq. (9) alone."""
@@ -84,6 +95,10 @@ class AgentConfig:
             math.isfinite(self.max_altitude_excess) and self.max_altitude_excess > 0.0
         ):
             raise ValueError(f"max altitude excess must be positive, got {self.max_altitude_excess}")
+        if self.reference_lead is not None and not (
+            math.isfinite(self.reference_lead) and self.reference_lead > 0.0
+        ):
+            raise ValueError(f"reference lead must be positive, got {self.reference_lead}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -200,7 +215,7 @@ class AgentController:
             peers = [(h.id, extrapolated(h.phase, h.rate, h.age)) for h in heard]
             self._pick_phase(now, measurement, peers, neighbours)
         if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
-            self._step_phase(dt, heard)
+            self._step_phase(dt, heard, measurement)
         ref = self._reference(dt, measurement)
         self._last_ref = ref
         u = None if self.mode is AgentMode.LANDED else self._control(dt, measurement, ref, neighbours)
@@ -353,12 +368,27 @@ class AgentController:
         tx, ty = self.command.formation.target if self.command is not None else (0.0, 0.0)
         return math.atan2(m.pos[1] - ty, m.pos[0] - tx)
 
-    def _step_phase(self, dt: float, heard: tuple[Heard, ...]) -> None:
+    def _step_phase(self, dt: float, heard: tuple[Heard, ...], m: Measurement) -> None:
         assert self.command is not None and self.phase is not None
-        law = self.config.law
-        fixed = law.fixed_phase(self.command.formation)
+        law, formation = self.config.law, self.command.formation
+        fixed = law.fixed_phase(formation)
         rate = law.rate(self.config.id, self.phase, heard, fixed)
-        limit = max_rate(law, self.command.formation)
+        if self.config.reference_lead is not None:
+            tx, ty = formation.target
+            rate = waiting_rate(
+                rate,
+                formation.shape.code,
+                formation.radius,
+                formation.alpha,
+                tx,
+                ty,
+                self.phase,
+                math.pi if fixed is None else fixed,
+                m.pos[0],
+                m.pos[1],
+                self.config.reference_lead,
+            )
+        limit = max_rate(law, formation)
         self.phase, self._phase_rate = bounded_phase_step(self.phase, rate, limit, dt)
 
     def _formation(self) -> Formation | None:

@@ -4,9 +4,11 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters, spec_help
 from uavswarm.core.constants import VehicleParams
+from uavswarm.core.control_kernels import REFERENCE_LEAD
 from uavswarm.core.lawapi import FormationLaw, with_parameters
 from uavswarm.core.laws import DEFAULT_GAINS, DEFAULT_LAW, MAX_HOPS, PhaseLaw
 from uavswarm.core.position_control import ObserverParams
@@ -58,7 +60,8 @@ def _set(law: FormationLaw, key: str, value: object, flag: str) -> FormationLaw:
 
 
 def add_phase_reading_flags(p: argparse.ArgumentParser) -> None:
-    """--predict-phases, --ring-hops and --gust-observer, the same on uav-agent and operator sim."""
+    """--predict-phases, --ring-hops, --gust-observer and --reference-lead, the same on uav-agent
+    and operator sim."""
     p.add_argument(
         "--predict-phases",
         action=argparse.BooleanOptionalAction,
@@ -83,6 +86,23 @@ def add_phase_reading_flags(p: argparse.ArgumentParser) -> None:
         help="time constant of the acceleration-disturbance observer whose estimate the "
         "position loop feeds forward [s] (0: off, eq. (9) alone; default: %(default)s)",
     )
+    p.add_argument(
+        "--reference-lead",
+        type=float,
+        default=REFERENCE_LEAD,
+        metavar="M",
+        help="the reference waits for its robot once more than this far ahead of it along the "
+        "shape [m] (0: never; default: %(default)s)",
+    )
+
+
+def reference_lead_of(args: argparse.Namespace) -> float | None:
+    """--reference-lead as ``AgentConfig.reference_lead`` (0: None); ValueError when negative or
+    not finite."""
+    lead = float(args.reference_lead)
+    if not (math.isfinite(lead) and lead >= 0.0):
+        raise ValueError(f"--reference-lead must be 0 or a positive distance, got {args.reference_lead}")
+    return lead or None
 
 
 def law_with_flags(law: FormationLaw, args: argparse.Namespace) -> FormationLaw:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from uavswarm.core.constants import G
-from uavswarm.core.formation import wrap
+from uavswarm.core.formation import CIRCLE_CODE, LINE_CODE, reference_xy, wrap
 from uavswarm.core.kerneltypes import Floats
 
 GAIN_ROW = 9
@@ -155,3 +155,57 @@ def bounded_phase_step(phase: float, rate: float, limit: float, dt: float) -> tu
     unbounded), wrapped to (-pi, pi], and the rate applied.  A kernel."""
     applied = max(-limit, min(limit, rate))
     return wrap(phase + dt * applied), applied
+
+
+REFERENCE_LEAD = 0.5
+"""How far a reference may run ahead of its robot along the shape before it waits
+(``waiting_rate``) [m].  A robot whose reference is less than rho_comm - lambda ahead of
+it still hears a neighbour ahead of its phase (1 m with lambda = 1 m and rho_comm = 2 m;
+the reference stops at twice this lead).  Measured in the in-process simulator
+(docs/formation-laws.md): a circle of N = 64 at lambda = 1 m settled in 16 of 16 calm
+and 6 of 6 disturbed flights at 0.5 m, and in 2 of 8 at 1 m; at 0.3 m the paper's
+scenario with N = 6 took 15.2 s instead of 13.4 s to form its sector."""
+
+
+def waiting_rate(
+    rate: float,
+    shape: int,
+    radius: float,
+    alpha: float,
+    tx: float,
+    ty: float,
+    phase: float,
+    fixed_phase: float,
+    px: float,
+    py: float,
+    lead: float,
+) -> float:
+    """The phase rate [rad/s] with the reference waiting for its robot at (px, py) [m].
+
+    The reference of ``phase`` moves along its shape (``reference_xy``) in the direction
+    of ``rate``; ``ahead`` is how far it is ahead of the robot along that direction [m],
+    the robot's error projected on the shape's tangent.  Up to ``lead`` ahead the rate is
+    as given; beyond, it shrinks linearly to zero at twice ``lead``, so the reference
+    waits for a robot that lags it instead of running on (inf: never).  A rate that
+    brings the reference back toward the robot is never changed.  This is the
+    path-following coordination's virtual target that slows for its vehicle: a robot
+    whose reference got more than the radio's range ahead of it would hear its
+    neighbours on one side only, and the ring laws would hold its phase rate at the
+    bound, the reference lapping the ring at the robot's own speed.  A kernel.
+    """
+    if rate == 0.0 or not math.isfinite(lead):
+        return rate
+    if shape == CIRCLE_CODE:
+        sx, sy = -math.sin(phase), math.cos(phase)
+    elif shape == LINE_CODE:
+        sx, sy = math.cos(alpha), math.sin(alpha)
+    else:
+        ang = wrap(phase - fixed_phase + math.pi) * alpha / (2.0 * math.pi)
+        sx, sy = -math.sin(ang), math.cos(ang)
+    if rate < 0.0:
+        sx, sy = -sx, -sy
+    rx, ry = reference_xy(shape, radius, alpha, tx, ty, phase, fixed_phase)
+    ahead = (rx - px) * sx + (ry - py) * sy
+    if ahead <= lead:
+        return rate
+    return rate * max(0.0, 2.0 - ahead / lead)

@@ -11,7 +11,13 @@ import time
 import numpy as np
 
 from uavswarm.agent.controller import AgentConfig
-from uavswarm.agent.flags import add_law_flags, add_phase_reading_flags, add_vehicle_flag, law_from_args
+from uavswarm.agent.flags import (
+    add_law_flags,
+    add_phase_reading_flags,
+    add_vehicle_flag,
+    law_from_args,
+    reference_lead_of,
+)
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.position_control import ObserverParams
 from uavswarm.core.timelines import ScenarioParams, paper_2
@@ -107,6 +113,10 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
         f"--gust-observer must be 0 or a positive time constant, got {args.gust_observer}",
     )
     observer = ObserverParams(time_constant=args.gust_observer) if args.gust_observer else None
+    try:
+        lead = reference_lead_of(args)
+    except ValueError as exc:
+        raise OfflineError(str(exc)) from None
     target = (float(args.target[0]), float(args.target[1]))
     if args.scenario == "paper-2":
         alpha_f = math.pi / 4 if args.alpha is None else args.alpha
@@ -141,7 +151,7 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
         duration=duration,
         runs=args.runs,
         seed=args.seed,
-        controller=AgentConfig(id=1, law=law, observer=observer, vehicle=args.vehicle),
+        controller=AgentConfig(id=1, law=law, observer=observer, vehicle=args.vehicle, reference_lead=lead),
         layout=layout,
         rho_comm=args.rho_comm,
         disturbance=gusts,

@@ -92,7 +92,7 @@ def formation_tuple(
 
 def control_tuple(
     spec: BatchSpec,
-) -> tuple[float, float, float, float, float, bool, float, float, float, float, float, float, float]:
+) -> tuple[float, float, float, float, float, bool, float, float, float, float, float, float, float, float]:
     """The agents' position loop as ``control_run`` takes it (sim/enginecontrol.py)."""
     cfg, obs, v = spec.controller, spec.controller.observer, spec.vehicle
     return (
@@ -109,6 +109,7 @@ def control_tuple(
         v.hover_thrust,
         v.max_tilt,
         v.max_thrust,
+        math.inf if cfg.reference_lead is None else cfg.reference_lead,
     )
 
 

@@ -24,6 +24,7 @@ from uavswarm.core.control_kernels import (
     norm_xy,
     observed_xy,
     ramped,
+    waiting_rate,
 )
 from uavswarm.core.formation import reference_xy, spacing
 from uavswarm.core.kerneltypes import Floats
@@ -70,7 +71,9 @@ def control_run(
     scratch: tuple[Array, Array, Ints, Array, Array, Array, Array],
     law: tuple[tuple[bool, bool, bool, float, int, bool], tuple[Any, ...]],
     form: tuple[int, float, float, float, float, float, float, bool, float],
-    ctl_p: tuple[float, float, float, float, float, bool, float, float, float, float, float, float, float],
+    ctl_p: tuple[
+        float, float, float, float, float, bool, float, float, float, float, float, float, float, float
+    ],
     rep: tuple[float, float, float, float, float, float, float, float, float, float],
     gains: Array,
     timeout: float,
@@ -109,9 +112,22 @@ def control_run(
     )
     (builtin, kuramoto, count_self, gain, hops, predicts), params = law
     shape, radius, alpha, tx, ty, altitude, fixed, has_fixed, limit = form
-    v_speed, within, max_err, int_limit, leak, observe, tau, obs_limit, lag, mass, hover, tilt, max_thrust = (
-        ctl_p
-    )
+    (
+        v_speed,
+        within,
+        max_err,
+        int_limit,
+        leak,
+        observe,
+        tau,
+        obs_limit,
+        lag,
+        mass,
+        hover,
+        tilt,
+        max_thrust,
+        lead,
+    ) = ctl_p
     k_rep, k_rep_v, k_rep_close, min_d, rho_0, fraction, floor, transit, braking, max_accel = rep
     n = ctl.shape[1]
     for i in range(lo, hi):
@@ -153,6 +169,9 @@ def control_run(
             )
         else:
             rate = rate_fn(i + 1.0, ctl[r, i, PHASE], ids, phases, rates, ages, cnt, fixed, has_fixed, params)
+        rate = waiting_rate(
+            rate, shape, radius, alpha, tx, ty, ctl[r, i, PHASE], fixed, pos[q, 0], pos[q, 1], lead
+        )
         ctl[r, i, PHASE], ctl[r, i, RATE] = bounded_phase_step(ctl[r, i, PHASE], rate, limit, dt)
         rx, ry = reference_xy(shape, radius, alpha, tx, ty, ctl[r, i, PHASE], fixed)
         ctl[r, i, REF_X], ctl[r, i, REF_Y] = rx, ry

@@ -40,6 +40,7 @@ KERNELS: tuple[Callable[..., Any], ...] = (
     control_kernels.lagged_xy,
     control_kernels.ramped,
     control_kernels.bounded_phase_step,
+    control_kernels.waiting_rate,
 )
 """Every kernel the engine reaches, directly or through another kernel."""
 

@@ -14,6 +14,7 @@ from uavswarm.agent.controller import (
     Neighbour,
     command_order,
 )
+from uavswarm.core.control_kernels import REFERENCE_LEAD
 from uavswarm.core.formation import Formation, Shape, joining_phase
 from uavswarm.core.laws import ring_rate
 from uavswarm.core.types import AgentMode, AgentState, FormationCommand
@@ -191,3 +192,26 @@ def test_landing_on_request_then_done() -> None:
     out = a.step(t + 0.02, meas(0.0, airborne=False), {})
     assert a.mode is AgentMode.LANDED and out.done and out.u is None
     assert a.step(t + 0.03, None, {}).done
+
+
+@pytest.mark.parametrize(("lead", "waits"), [(REFERENCE_LEAD, True), (None, False)])
+def test_the_agent_holds_a_phase_whose_reference_ran_ahead(lead: float | None, waits: bool) -> None:
+    """The runaway's signature: every robot it hears is behind it in phase, so the ring law
+    drives its phase forward at the bound; its vehicle is 1 rad behind on a circle of 3 m."""
+    a = AgentController(AgentConfig(id=1, reference_lead=lead))
+    circle = Formation(Shape.CIRCLE, 3.0)
+    t = fly_to_formation(a)
+    a.offer_command(FormationCommand(epoch=1, formation=circle))
+    a.step(t + 0.01, meas(0.8, xy=(3.0, 0.0)), {})
+    assert a.phase is not None
+    own = a.phase
+    behind = {2: peer(2, own - 0.2), 3: peer(3, own - 0.4)}
+    lagging = Measurement(t=0.0, pos=(3.0 * math.cos(own - 1.0), 3.0 * math.sin(own - 1.0), 0.8),
+                          vel=(0.0, 0.0, 0.0), airborne=True)  # fmt: skip
+    out = a.step(t + 0.02, lagging, behind)
+    assert out.state is not None
+    bound = a.config.law.max_rate(circle)
+    if waits:
+        assert out.state.phase_rate == 0.0 and a.phase == own
+    else:
+        assert out.state.phase_rate == pytest.approx(bound)

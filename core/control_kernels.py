@@ -162,9 +162,9 @@ REFERENCE_LEAD = 0.5
 (``waiting_rate``) [m].  A robot whose reference is less than rho_comm - lambda ahead of
 it still hears a neighbour ahead of its phase (1 m with lambda = 1 m and rho_comm = 2 m;
 the reference stops at twice this lead).  Measured in the in-process simulator
-(docs/formation-laws.md): a circle of N = 64 at lambda = 1 m settled in 16 of 16 calm
-and 6 of 6 disturbed flights at 0.5 m, and in 2 of 8 at 1 m; at 0.3 m the paper's
-scenario with N = 6 took 15.2 s instead of 13.4 s to form its sector."""
+(docs/formation-laws.md): a circle of N = 64 at lambda = 1 m settles in every flight
+at 0.3-0.5 m, and in 2 of 8 at 1 m; at 0.3 m the paper's scenario with N = 6 took
+15.2 s instead of 13.4 s to form its sector."""
 
 
 def waiting_rate(

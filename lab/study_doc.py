@@ -54,7 +54,10 @@ rho_0 = 1 m (core/repulsion.py, `RepulsionParams.influence`; `uav-agent
 --transit-gain`, `--braking-time`). Within that distance, besides eq. (20)'s
 damping of the relative velocity (K_rep^v = 0.4 /s), the speed at which a pair
 closes in is damped at 1 /s more (`--closing-damping`; 0 gives eq. (20) as
-printed).
+printed). And the reference waits for its robot: a phase rate that would carry
+the reference further ahead of the robot, along the shape, than 0.5 m is
+scaled down linearly to zero at 1 m (core/control_kernels.py `waiting_rate`,
+`--reference-lead`; 0 never waits).
 
 Why the default differs from the paper's law (tests/test_laws.py,
 tests/test_closed_loop.py and tests/test_study.py pin the main points):
@@ -139,21 +142,30 @@ lambda| / lambda at a sample) hovers near 5 %, and some flights never stay
 within 2 % (a "-" in the t2 column below). And a formation whose lambda exceeds
 rho_comm cannot be held by any law: neighbours would be out of radio range.
 
-Large swarms (N = 32 and 64, lambda = 1 m, so R = 5.1 m and 10.2 m) show a
-failure the small ones do not: at N = 64 the circle from random hover positions
-does not settle. In each such flight one to four robots run away. A robot whose
-reference gets more than rho_comm ahead of it along the ring (during the
-fly-out, a start phase can sit up to about 0.3 rad from the robot's bearing, an
-arc that grows with R: up to 1.45 m at N = 32, 3.2 m at N = 64) hears its
-neighbours on one side only; its phase rate is then held at the bound, its
+Large swarms (N = 32 and 64, lambda = 1 m, so R = 5.1 m and 10.2 m) showed a
+failure the small ones do not, before the reference waited for its robot: at
+N = 64 the circle from random hover positions did not settle, one to four
+robots running away in each flight. A robot whose reference gets more than
+rho_comm ahead of it along the ring (during the fly-out a start phase can sit
+up to about 0.3 rad from the robot's bearing, an arc that grows with R: up to
+1.45 m at N = 32, 3.2 m at N = 64) hears its neighbours on one side of its
+phase only; the ring law then holds its phase rate at the bound, its
 reference laps the ring at 0.3 m/s, and the robot, following at that same
-speed, never catches up. The other robots' phases stay even around it (within
-1-13 % of the gap) while it passes through them. Traced on four flights each:
-no runaway at N = 32, one in four flights at N = 48, and none at N = 64 with
-rho_comm = 2.5 m. Lines and sectors at N = 64 do settle, from a circle with
-runaways too (the ring is cut at the fixed node), but slowly: t2 up to 525 s of
-their 600 s. A fix (a robot that hears neighbours on one side only holds its
-phase, or goes back to its bearing) is not in the law yet.
+speed, never catches up. The wait keeps the reference within 1 m (twice the
+0.5 m lead) of the robot, so that it hears a neighbour ahead of its phase as
+long as lambda is below rho_comm - 1 m. Measured on the circle at N = 64
+(`operator sim --reference-lead`, 8 calm flights per lead): 8 of 8 settle at
+0.3, 0.4 and 0.5 m (and 6 of 6 disturbed flights at 0.3 and 0.5 m), 2 of 8 at
+1 m, and 0 of 4 without the wait; at 0.3 m the
+paper's scenario with N = 6 takes 15.2 s instead of 13.4 s to form its
+sector, at 0.5 m it is unchanged (tests/test_closed_loop.py). The wait slows
+nothing while each robot keeps up with its reference. Against the same study
+without it: every flight of N = 64 now stays within 2 % of lambda (its circle's
+worst spread was 57 %), its lines form in 100-260 s instead of 240-390 s (t5),
+and its sectors from random hover positions take up to 8 % longer; for N <= 16
+the verdicts are the same (0 of 96 calm cells above 2 %, 0 of 96 disturbed above
+5 %), transitions into a sector are up to 6 s faster and sectors formed from
+random hover positions up to 2.9 s slower (t5).
 
 ## How the study flies
 

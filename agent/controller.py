@@ -373,21 +373,21 @@ class AgentController:
         law, formation = self.config.law, self.command.formation
         fixed = law.fixed_phase(formation)
         rate = law.rate(self.config.id, self.phase, heard, fixed)
-        if self.config.reference_lead is not None:
-            tx, ty = formation.target
-            rate = waiting_rate(
-                rate,
-                formation.shape.code,
-                formation.radius,
-                formation.alpha,
-                tx,
-                ty,
-                self.phase,
-                math.pi if fixed is None else fixed,
-                m.pos[0],
-                m.pos[1],
-                self.config.reference_lead,
-            )
+        lead = self.config.reference_lead
+        tx, ty = formation.target
+        rate = waiting_rate(
+            rate,
+            formation.shape.code,
+            formation.radius,
+            formation.alpha,
+            tx,
+            ty,
+            self.phase,
+            math.pi if fixed is None else fixed,
+            m.pos[0],
+            m.pos[1],
+            math.inf if lead is None else lead,
+        )
         limit = max_rate(law, formation)
         self.phase, self._phase_rate = bounded_phase_step(self.phase, rate, limit, dt)
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from uavswarm.core.constants import G
-from uavswarm.core.formation import CIRCLE_CODE, LINE_CODE, reference_xy, wrap
+from uavswarm.core.formation import reference_tangent, reference_xy, wrap
 from uavswarm.core.kerneltypes import Floats
 
 GAIN_ROW = 9
@@ -195,13 +195,7 @@ def waiting_rate(
     """
     if rate == 0.0 or not math.isfinite(lead):
         return rate
-    if shape == CIRCLE_CODE:
-        sx, sy = -math.sin(phase), math.cos(phase)
-    elif shape == LINE_CODE:
-        sx, sy = math.cos(alpha), math.sin(alpha)
-    else:
-        ang = wrap(phase - fixed_phase + math.pi) * alpha / (2.0 * math.pi)
-        sx, sy = -math.sin(ang), math.cos(ang)
+    sx, sy = reference_tangent(shape, alpha, phase, fixed_phase)
     if rate < 0.0:
         sx, sy = -sx, -sy
     rx, ry = reference_xy(shape, radius, alpha, tx, ty, phase, fixed_phase)

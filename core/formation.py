@@ -138,15 +138,31 @@ def reference_xy(
     """
     if shape == CIRCLE_CODE:
         ang, rad = phase, radius
+    elif shape == LINE_CODE:
+        ang, rad = alpha, radius * fixed_psi(phase, fixed_phase)
     else:
-        # psi = +-pi exactly at the fixed node; the robots on either side of it
-        # take the two ends of the line or the sector.
-        psi = wrap(phase - fixed_phase + math.pi)
-        if shape == LINE_CODE:
-            ang, rad = alpha, radius * psi
-        else:
-            ang, rad = psi * alpha / TWO_PI, radius
+        ang, rad = fixed_psi(phase, fixed_phase) * alpha / TWO_PI, radius
     return tx + rad * math.cos(ang), ty + rad * math.sin(ang)
+
+
+def fixed_psi(phase: float, fixed_phase: float) -> float:
+    """psi of eqs. (16)-(17): the phase [rad] wrapped to (-pi, pi] around the fixed node.
+    psi = +-pi exactly at the fixed node; the robots on either side of it take the two
+    ends of the line or the sector.  A kernel."""
+    return wrap(phase - fixed_phase + math.pi)
+
+
+def reference_tangent(shape: int, alpha: float, phase: float, fixed_phase: float) -> tuple[float, float]:
+    """The unit direction in which the reference of ``phase`` (``reference_xy``) moves as
+    the phase grows: along the circle, along the line (alpha_F), along the sector's arc
+    (alpha_S > 0).  A kernel."""
+    if shape == CIRCLE_CODE:
+        ang = phase
+    elif shape == LINE_CODE:
+        return math.cos(alpha), math.sin(alpha)
+    else:
+        ang = fixed_psi(phase, fixed_phase) * alpha / TWO_PI
+    return -math.sin(ang), math.cos(ang)
 
 
 def even_phases(n: int, fixed_phase: float | None, offset: float = 0.0) -> list[float]:

@@ -20,6 +20,8 @@ KERNELS: tuple[Callable[..., Any], ...] = (
     formation.mod_2pi,
     formation.spacing,
     formation.reference_xy,
+    formation.fixed_psi,
+    formation.reference_tangent,
     formation.natural_phase_xy,
     lawapi.extrapolated,
     lawkernels.phase_rate,

@@ -67,9 +67,14 @@ DEFAULT_GAINS = {
     LawName.PAPER: 1.0,
     LawName.PAPER_SELF: 1.0,
     LawName.RING: 1.0,
-    # k = 3 brings N = 6 lines and sectors within 5 % in < 10 s with the vehicles
-    # in the loop (docs/formation-laws.md); k = 1 takes > 15 s.
-    LawName.RING_UNROLLED: 3.0,
+    # Where the vehicles set the pace (N <= 8) k hardly matters: k = 1 takes
+    # > 15 s to bring N = 6 lines and sectors within 5 %, k = 3 < 10 s, k = 6 the
+    # same.  Where the phases do (the gaps' consensus over a ring of 32 or 64,
+    # whose slowest mode decays as k), k = 6 forms a circle of 32 from the bunched
+    # start in 28 s instead of 41 s, and lines and sectors of 64 in 130-140 s
+    # instead of 220-240 s (docs/formation-laws.md).  The ring's fastest mode,
+    # 2.7 k /s with four pairs, leaves forward Euler stable below 0.12 s ticks.
+    LawName.RING_UNROLLED: 6.0,
 }
 
 DEFAULT_MAX_SPEED: dict[LawName, float | None] = {

@@ -37,7 +37,7 @@ entry point of `uavswarm.laws`; [extending.md](extending.md)).
 | `paper` | eq. (13) / (15) as printed: harmonics m = 1..floor(\\|N_i*\\|/2) | pi / pi | bearing | none | as heard |
 | `paper-self` | the same, harmonics 1..floor((\\|N_i*\\|+1)/2) (the agent counted) | pi / pi | bearing | none | as heard |
 | `ring` | toward the midpoint of the nearest node ahead and behind, k (gap_a - gap_b)/2, k = 1 /s | pi / pi | bearing | none | as heard |
-| `ring-unrolled` (default) | as `ring`, k = 3 /s, plus the 2nd to 4th nearest nodes ahead and behind where heard on both sides: k (a_m - b_m)/(2m) | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s | extrapolated to the present |
+| `ring-unrolled` (default) | as `ring`, k = 6 /s, plus the 2nd to 4th nearest nodes ahead and behind where heard on both sides: k (a_m - b_m)/(2m) | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s | extrapolated to the present |
 
 Every law runs with the same position loop and safety layer (agent/controller.py):
 LQR with integral action (eq. 9), the horizontal error the LQR sees bounded to
@@ -82,8 +82,14 @@ tests/test_closed_loop.py and tests/test_study.py pin the main points):
   two robots whose phases sit either side of pi get references at opposite ends
   of the line and cross the formation: the closest approaches of a circle ->
   line switch come there, about a second after the switch.
-- k = 3 /s: N = 6 lines and sectors come within 5 % in under 10 s with the
-  vehicles in the loop; k = 1 /s takes over 15 s.
+- k = 6 /s. Up to N = 8 the vehicles set the pace and k hardly matters above
+  3 /s: N = 6 lines and sectors come within 5 % in under 10 s with the vehicles
+  in the loop, where k = 1 /s takes over 15 s. From N = 12 the phases do: the
+  gaps even out by consensus around the ring, whose slowest mode decays as k,
+  and k = 6 forms a circle of 32 from the world's start layout in 28 s where
+  k = 3 took 41 s, and halves the time of lines and sectors of 64. The ring's
+  fastest mode, 2.7 k /s with four pairs, keeps forward Euler stable for ticks
+  below 0.12 s.
 - The start phase is the phase whose reference is nearest the robot (the bearing
   for a circle and a sector, the position along the line for a line), so a line
   formed from scattered robots keeps their order along it. Near ties are broken

@@ -239,7 +239,7 @@ def test_further_pairs_speed_up_the_slow_mode_of_a_sector() -> None:
     start = [wrap(p + 0.3 * math.sin(math.pi * (k + 1) / 17)) for k, p in enumerate(even)]
 
     def error_after(hops: int) -> float:
-        law = PhaseLaw(hops=hops, max_speed=None)
+        law = PhaseLaw(gain=3.0, hops=hops, max_speed=None)
         end = integrate(law, start, f, 10.0)
         return max(abs(wrap(a - b)) for a, b in zip(end, even, strict=True))
 

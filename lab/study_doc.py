@@ -166,12 +166,22 @@ long as lambda is below rho_comm - 1 m. Measured on the circle at N = 64
 paper's scenario with N = 6 takes 15.2 s instead of 13.4 s to form its
 sector, at 0.5 m it is unchanged (tests/test_closed_loop.py). The wait slows
 nothing while each robot keeps up with its reference. Against the same study
-without it: every flight of N = 64 now stays within 2 % of lambda (its circle's
-worst spread was 57 %), its lines form in 100-260 s instead of 240-390 s (t5),
-and its sectors from random hover positions take up to 8 % longer; for N <= 16
-the verdicts are the same (0 of 96 calm cells above 2 %, 0 of 96 disturbed above
-5 %), transitions into a sector are up to 6 s faster and sectors formed from
-random hover positions up to 2.9 s slower (t5).
+without it (both at k = 3): every flight of N = 64 stays within 2 % of lambda
+(its circle's worst spread was 57 %), its lines formed in 100-260 s instead of
+240-390 s (t5), and its sectors from random hover positions took up to 8 %
+longer; for N <= 16 the verdicts were the same.
+
+The gain k = 6 (k = 3 before), against the same study at k = 3 with the wait:
+the worst t5 of N = 64 is 61 s instead of 98 s for the circle, 162 s instead of
+256 s for lines and 220 s instead of 432 s for sectors from random hover
+positions; at N = 32, 20 s instead of 32 s, 64 s instead of 86 s, 71 s instead
+of 132 s; the worst spread of N = 32 and 64 is 1.0 % instead of 2.4 %. For
+N <= 16 the verdicts are the same (0 of 96 calm cells above 2 %, 0 of 96
+disturbed above 5 %, none below rho_c, the closest approach 0.198 m instead of
+0.201 m); lines and sectors of 12 and 16 from random hover positions form up to
+15 s sooner and most other cells within a second of before; the one cell
+markedly slower is the disturbed line of 16 from random hover, 42 s instead of
+35 s.
 
 ## How the study flies
 

@@ -71,9 +71,10 @@ DEFAULT_GAINS = {
     # > 15 s to bring N = 6 lines and sectors within 5 %, k = 3 < 10 s, k = 6 the
     # same.  Where the phases do (the gaps' consensus over a ring of 32 or 64,
     # whose slowest mode decays as k), k = 6 forms a circle of 32 from the bunched
-    # start in 28 s instead of 41 s, and lines and sectors of 64 in 130-140 s
-    # instead of 220-240 s (docs/formation-laws.md).  The ring's fastest mode,
-    # 2.7 k /s with four pairs, leaves forward Euler stable below 0.12 s ticks.
+    # start in 28 s instead of 41 s, and lines and sectors of 64 in at most 162 s
+    # and 220 s instead of 256 s and 432 s (docs/formation-laws.md).  The ring's
+    # fastest mode, 2.7 k /s with four pairs, leaves forward Euler stable below
+    # 0.12 s ticks.
     LawName.RING_UNROLLED: 6.0,
 }
 
@@ -94,8 +95,8 @@ DEFAULT_HOPS = {
     LawName.RING: 1,
     # Nearest-neighbour gaps alone spread a disturbance over the ring like heat along
     # a rod: with a fixed node (line, sector) the slowest mode decays at
-    # k (pi / (N + 1))^2 / 2, 20 s at N = 16.  Pairs further out, as far as the robot
-    # hears them on both sides, speed it up (``ring_rate``).
+    # k (pi / (N + 1))^2 / 2, 10 s at N = 16 (k = 6).  Pairs further out, as far as
+    # the robot hears them on both sides, speed it up (``ring_rate``).
     LawName.RING_UNROLLED: 4,
 }
 
@@ -125,13 +126,13 @@ class PhaseLaw:
     """
 
     name: LawName = DEFAULT_LAW
-    gain: float = 3.0
-    max_speed: float | None = 0.3
+    gain: float = DEFAULT_GAINS[DEFAULT_LAW]
+    max_speed: float | None = DEFAULT_MAX_SPEED[DEFAULT_LAW]
     """Bound on the speed of the reference the phase moves [m/s]: |dphi/dt| <= max_speed / R.
     None: unbounded, as in the paper."""
-    predicts: bool = True
+    predicts: bool = DEFAULT_PREDICTS[DEFAULT_LAW]
     """Extrapolate each heard phase to the present (``predicted``); False: use it as heard."""
-    hops: int = 4
+    hops: int = DEFAULT_HOPS[DEFAULT_LAW]
     """The ring laws' pairs of nodes: 1 is the nearest node ahead and behind only; h > 1
     adds the m-th nearest ahead and behind for m <= h where it hears both (``ring_rate``)."""
 

@@ -105,8 +105,8 @@ tests/test_closed_loop.py and tests/test_study.py pin the main points):
   faster than the vehicles follow.
 - The further pairs (`PhaseLaw.hops` = 4, `--ring-hops`): the nearest pair alone
   spreads an unevenness along a line or a sector like heat along a rod, its
-  slowest mode decaying at k (pi / (N + 1))^2 / 2 (20 s at N = 16). The m-th
-  nearest node ahead and behind, for m <= 4 and as far as heard on both sides,
+  slowest mode decaying at k (pi / (N + 1))^2 / 2 (10 s at N = 16 and k = 6).
+  The m-th nearest node ahead and behind, for m <= 4 and as far as heard on both sides,
   adds k (a_m - b_m) / (2 m), zero in the even ring (so the equilibrium is the
   ring law's) and about 10 times faster for the slow mode where a robot hears
   four robots each way. The pairs stop at the fixed node (a line or a sector is

@@ -8,9 +8,19 @@ import random
 
 import pytest
 
+from uavswarm.agent.controller import AgentConfig
+from uavswarm.agent.lawspec import load_law
 from uavswarm.core.formation import TWO_PI, Formation, Shape, map_phase, wrap
 from uavswarm.core.lawapi import MAX_PREDICTION, Heard
-from uavswarm.core.laws import START_TIE, LawName, PhaseLaw, kuramoto_rate, ring_rate, separated_start_phase
+from uavswarm.core.laws import (
+    DEFAULT_LAW,
+    START_TIE,
+    LawName,
+    PhaseLaw,
+    kuramoto_rate,
+    ring_rate,
+    separated_start_phase,
+)
 from uavswarm.core.metrics import spacing
 
 
@@ -37,6 +47,14 @@ def final_spread(law: PhaseLaw, n: int, shape: Shape, seed: int, seconds: float 
     fixed = law.fixed_phase(f)
     refs = [map_phase(f, p, fixed if fixed is not None else math.pi) for p in ph]
     return spacing(f, refs).spread
+
+
+def test_the_default_law_is_one_set_of_parameters() -> None:
+    """A bare PhaseLaw() (the default of AgentConfig and the simulators) is the law that
+    `--law ring-unrolled` names: the same gain, speed bound, prediction and pairs."""
+    assert PhaseLaw() == PhaseLaw.named(DEFAULT_LAW) == load_law(DEFAULT_LAW.value)
+    assert AgentConfig(id=1).law == PhaseLaw()
+    assert (PhaseLaw().gain, PhaseLaw().max_speed, PhaseLaw().hops) == (6.0, 0.3, 4)
 
 
 @pytest.mark.parametrize("n", [3, 4, 5, 6])

@@ -74,17 +74,21 @@ def test_tight_sector_forms_once_the_repulsion_floor_yields() -> None:
 
 def test_n16_random_sector_forms_fast_with_further_pairs_and_apart_with_transit_repulsion() -> None:
     """N = 16 from random starts into a sector of R = 0.8 m (lambda = 0.22 m, 6 cm above
-    rho_c).  The nearest pairs alone leave the gaps' slow mode (t2 55 s over 10 seeds);
-    the further pairs form it in about half the time.  Repulsion only within 0.8 lambda
-    let arriving robots pass within rho_c of their settled neighbours (9 of 10 flights);
+    rho_c).  At k = 3 the nearest pairs alone leave the gaps' slow mode (t2 56 s over
+    4 seeds) and the further pairs form it in 23 s, as the default k = 6 does with them
+    (the nearest pairs alone at k = 6: 29 s).  Repulsion only within 0.8 lambda let
+    arriving robots pass within rho_c of their settled neighbours (9 of 10 flights);
     with the influence grown by the tracking error and the speed none does."""
     cell = Cell("ring-unrolled", 16, "R=0.8", "random-sector", False)
     rows = run_cell(cell, seeds=4)[0]
     assert rows["spread_max"] <= 0.02, rows
     assert rows["converged_2"] == 4 and rows["converge_2_max"] <= 40.0, rows
     assert rows["min_distance"] > RHO_C, rows
-    nearest = run_cell(cell, seeds=4, law=dataclasses.replace(PhaseLaw(), hops=1))[0]
+    slow = dataclasses.replace(PhaseLaw(), gain=3.0)
+    nearest = run_cell(cell, seeds=4, law=dataclasses.replace(slow, hops=1))[0]
     assert nearest["converged_2"] < 4 or nearest["converge_2_max"] > 45.0, nearest
+    further = run_cell(cell, seeds=4, law=slow)[0]
+    assert further["converged_2"] == 4 and further["converge_2_max"] <= 40.0, further
     config = AgentConfig(id=1)
     plain = dataclasses.replace(config.repulsion, transit_gain=0.0, braking_time=0.0)
     spec = dataclasses.replace(

@@ -160,9 +160,10 @@ reference laps the ring at 0.3 m/s, and the robot, following at that same
 speed, never catches up. The wait keeps the reference within 1 m (twice the
 0.5 m lead) of the robot, so that it hears a neighbour ahead of its phase as
 long as lambda is below rho_comm - 1 m. Measured on the circle at N = 64
-(`operator sim --reference-lead`, 8 calm flights per lead): 8 of 8 settle at
-0.3, 0.4 and 0.5 m (and 6 of 6 disturbed flights at 0.3 and 0.5 m), 2 of 8 at
-1 m, and 0 of 4 without the wait; at 0.3 m the
+(`operator sim --reference-lead`, 8 calm flights per lead, k = 3): 8 of 8
+settle at 0.3, 0.4 and 0.5 m (and 6 of 6 disturbed flights at 0.3 and 0.5 m),
+2 of 8 at 1 m, and 0 of 4 without the wait (at k = 6 too: from the world's
+start layout, `--layout paper`, the spread stays at 23 % without it); at 0.3 m the
 paper's scenario with N = 6 takes 15.2 s instead of 13.4 s to form its
 sector, at 0.5 m it is unchanged (tests/test_closed_loop.py). The wait slows
 nothing while each robot keeps up with its reference. Against the same study

@@ -87,9 +87,9 @@ tests/test_closed_loop.py and tests/test_study.py pin the main points):
   in the loop, where k = 1 /s takes over 15 s. From N = 12 the phases do: the
   gaps even out by consensus around the ring, whose slowest mode decays as k,
   and k = 6 forms a circle of 32 from the world's start layout in 28 s where
-  k = 3 took 41 s, and halves the time of lines and sectors of 64. The ring's
-  fastest mode, 2.7 k /s with four pairs, keeps forward Euler stable for ticks
-  below 0.12 s.
+  k = 3 took 41 s, and takes a third to a half off the time of lines and
+  sectors of 64. The ring's fastest mode, 2.7 k /s with four pairs, keeps
+  forward Euler stable for ticks below 0.12 s.
 - The start phase is the phase whose reference is nearest the robot (the bearing
   for a circle and a sector, the position along the line for a line), so a line
   formed from scattered robots keeps their order along it. Near ties are broken

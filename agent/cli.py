@@ -6,7 +6,8 @@ import argparse
 import sys
 import threading
 
-from uavswarm.agent.controller import AgentConfig, AgentController
+from uavswarm.agent.config import AgentConfig
+from uavswarm.agent.controller import AgentController
 from uavswarm.agent.flags import (
     add_law_flags,
     add_phase_reading_flags,

@@ -13,10 +13,9 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.profile_watch import ProfileWatch
-from uavswarm.core.constants import VehicleParams
 from uavswarm.core.control_kernels import (
-    REFERENCE_LEAD,
     bounded_phase_step,
     integrates,
     norm_xy,
@@ -24,18 +23,14 @@ from uavswarm.core.control_kernels import (
     waiting_rate,
 )
 from uavswarm.core.formation import Formation, expected_spacing, joining_phase, map_phase, wrap
-from uavswarm.core.lawapi import FormationLaw, Heard, extrapolated, max_rate
-from uavswarm.core.laws import PhaseLaw
+from uavswarm.core.lawapi import Heard, extrapolated, max_rate
 from uavswarm.core.position_control import (
     DisturbanceObserver,
-    LqrWeights,
-    ObserverParams,
     PositionController,
     design_lqr,
 )
-from uavswarm.core.repulsion import RepulsionParams, total_force
+from uavswarm.core.repulsion import total_force
 from uavswarm.core.types import AgentMode, AgentState, FormationCommand, Vec3
-from uavswarm.core.vehicles import MAMBO
 
 LOG = logging.getLogger("agent")
 
@@ -53,52 +48,6 @@ def command_order(cmd: FormationCommand) -> tuple[object, ...]:
     wins, and two different commands with the same epoch are ordered by content."""
     f = cmd.formation
     return (cmd.epoch, f.shape.value, f.radius, f.alpha, f.target, f.altitude)
-
-
-@dataclass(frozen=True, slots=True)
-class AgentConfig:
-    id: int
-    law: FormationLaw = PhaseLaw()
-    lqr: LqrWeights = LqrWeights()
-    repulsion: RepulsionParams = RepulsionParams()
-    takeoff_altitude: float = 0.8
-    """Hover altitude before the first formation command [m]."""
-    vertical_speed: float = 0.5
-    """Speed of the altitude reference during take-off, altitude changes and landing [m/s]."""
-    integrate_within: float = 0.4
-    """The integral action of eq. (9) runs only while |position error| < this [m]."""
-    max_tracking_error: float | None = 0.2
-    """The LQR sees a horizontal reference at most this far away [m], so a robot far
-    from its slot flies to it at a bounded speed (about 0.5 m/s); None: unbounded."""
-    reference_lead: float | None = REFERENCE_LEAD
-    """The reference waits for a robot it is more than this far ahead of along its shape
-    (``waiting_rate``) [m], so that a robot lagging its reference still hears neighbours
-    on both sides of its phase; None: it never waits."""
-    observer: ObserverParams | None = ObserverParams()
-    """Gust rejection: the horizontal acceleration-disturbance observer whose estimate
-    the position loop feeds forward (core/position_control.py); None: eq. (9) alone."""
-    vehicle: VehicleParams = MAMBO
-    """The vehicle the agent believes it flies: its LQR is designed for it, eq. (6)."""
-    max_altitude_excess: float | None = 0.5
-    """Airborne more than this above its altitude reference, the vehicle does not fly as
-    its profile says (lighter or stronger): a fault, and it descends (``FaultDescent``)
-    and stays landed [m]; None: no bound."""
-
-    def __post_init__(self) -> None:
-        if self.id < 1:
-            raise ValueError(f"agent id must be >= 1, got {self.id}")
-        if not (0.1 <= self.takeoff_altitude <= 50.0):
-            raise ValueError(f"take-off altitude must be in [0.1, 50] m, got {self.takeoff_altitude}")
-        if not self.vertical_speed > 0.0:
-            raise ValueError(f"vertical speed must be positive, got {self.vertical_speed}")
-        if self.max_altitude_excess is not None and not (
-            math.isfinite(self.max_altitude_excess) and self.max_altitude_excess > 0.0
-        ):
-            raise ValueError(f"max altitude excess must be positive, got {self.max_altitude_excess}")
-        if self.reference_lead is not None and not (
-            math.isfinite(self.reference_lead) and self.reference_lead > 0.0
-        ):
-            raise ValueError(f"reference lead must be positive, got {self.reference_lead}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -373,7 +322,6 @@ class AgentController:
         law, formation = self.config.law, self.command.formation
         fixed = law.fixed_phase(formation)
         rate = law.rate(self.config.id, self.phase, heard, fixed)
-        lead = self.config.reference_lead
         tx, ty = formation.target
         rate = waiting_rate(
             rate,
@@ -386,7 +334,7 @@ class AgentController:
             math.pi if fixed is None else fixed,
             m.pos[0],
             m.pos[1],
-            math.inf if lead is None else lead,
+            self.config.waiting_lead,
         )
         limit = max_rate(law, formation)
         self.phase, self._phase_rate = bounded_phase_step(self.phase, rate, limit, dt)

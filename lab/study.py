@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from uavswarm.agent.controller import AgentConfig
+from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.lawspec import load_law, parse_parameters
 from uavswarm.core.constants import PAPER_RADIUS, RHO_C, RHO_COMM
 from uavswarm.core.formation import Formation, Shape, expected_spacing

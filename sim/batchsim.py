@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from uavswarm.agent.controller import AgentConfig
+from uavswarm.agent.config import AgentConfig
 from uavswarm.core.constants import RHO_COMM, VehicleParams
 from uavswarm.core.formation import Formation
 from uavswarm.core.lawapi import FormationLaw

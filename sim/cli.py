@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from uavswarm.agent.controller import AgentConfig
+from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.flags import (
     add_law_flags,
     add_phase_reading_flags,

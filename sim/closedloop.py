@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from uavswarm.agent.controller import AgentConfig, AgentController, Measurement, Neighbour
+from uavswarm.agent.config import AgentConfig
+from uavswarm.agent.controller import AgentController, Measurement, Neighbour
 from uavswarm.core.constants import VehicleParams
 from uavswarm.core.formation import Formation
 from uavswarm.core.lawapi import FormationLaw

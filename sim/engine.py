@@ -109,7 +109,7 @@ def control_tuple(
         v.hover_thrust,
         v.max_tilt,
         v.max_thrust,
-        math.inf if cfg.reference_lead is None else cfg.reference_lead,
+        cfg.waiting_lead,
     )
 
 

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
+from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.controller import (
-    AgentConfig,
     AgentController,
     Measurement,
     Neighbour,

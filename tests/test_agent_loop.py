@@ -12,7 +12,8 @@ from typing import Any, cast
 
 import pytest
 
-from uavswarm.agent.controller import AgentConfig, AgentController, Measurement, Neighbour, StepOutput
+from uavswarm.agent.config import AgentConfig
+from uavswarm.agent.controller import AgentController, Measurement, Neighbour, StepOutput
 from uavswarm.agent.loop import ControlLoop, Publishers
 from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions
 from uavswarm.common import messages as msg

@@ -34,7 +34,7 @@ TIMELINE = (
 
 
 def _spec(n: int, disturbed: bool, law: FormationLaw) -> BatchSpec:
-    from uavswarm.agent.controller import AgentConfig
+    from uavswarm.agent.config import AgentConfig
 
     return BatchSpec(
         agents=n,

@@ -8,7 +8,7 @@ import random
 
 import pytest
 
-from uavswarm.agent.controller import AgentConfig
+from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.lawspec import load_law
 from uavswarm.core.formation import TWO_PI, Formation, Shape, map_phase, wrap
 from uavswarm.core.lawapi import MAX_PREDICTION, Heard

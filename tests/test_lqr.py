@@ -78,7 +78,8 @@ def test_agent_imports_neither_control_nor_scipy_nor_numpy() -> None:
     """numpy alone is 15 MB of an agent's RSS (10.8 MB bare, 26.0 MB after import numpy)."""
     code = (
         "import sys; import uavswarm.agent.cli, uavswarm.agent.node; "
-        "from uavswarm.agent.controller import AgentController, AgentConfig; "
+        "from uavswarm.agent.config import AgentConfig; "
+        "from uavswarm.agent.controller import AgentController; "
         "AgentController(AgentConfig(id=1)); "
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('control', 'scipy', 'numpy')); "
         "print(bad); sys.exit(1 if bad else 0)"

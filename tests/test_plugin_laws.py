@@ -17,7 +17,7 @@ from uavswarm_splay import SplayLaw
 from uavswarm_splay.law import splay_rate
 
 from uavswarm.agent import cli as agent_cli
-from uavswarm.agent.controller import AgentConfig
+from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters
 from uavswarm.core.formation import TWO_PI, Formation, Shape, expected_spacing
 from uavswarm.core.jit import ENABLED

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from uavswarm.agent.controller import AgentConfig
+from uavswarm.agent.config import AgentConfig
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.control_kernels import REFERENCE_LEAD, waiting_rate
 from uavswarm.core.formation import CIRCLE_CODE, LINE_CODE, SECTOR_CODE, Formation, Shape

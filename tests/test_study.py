@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from uavswarm.agent.controller import AgentConfig
+from uavswarm.agent.config import AgentConfig
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.lab.study import Cell, cell_spec, run_cell

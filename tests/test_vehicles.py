@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from uavswarm.agent import cli as agent_cli
-from uavswarm.agent.controller import AgentConfig, AgentController, Measurement
+from uavswarm.agent.config import AgentConfig
+from uavswarm.agent.controller import AgentController, Measurement
 from uavswarm.agent.profile_watch import TAKEOFF_TIMEOUT
 from uavswarm.core.constants import G, VehicleParams
 from uavswarm.core.position_control import LqrWeights, design_lqr, linear_model

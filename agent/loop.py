@@ -4,7 +4,10 @@ agent's control and state.
 
 Real time, on the process's main thread: a tick every control period on the monotonic
 clock (PeriodicClock); the controller's time keeps the wall's pace up to two periods
-past the newest measurement's timestamp (SourcePacedClock). Lockstep: a tick on each
+past the newest measurement's timestamp (SourcePacedClock), and a tick that finds
+that time held (a simulated world behind real time) steps and puts nothing and waits
+for the world's next measurement, so that such a world gets one control per agent per
+measurement, not one per control period. Lockstep: a tick on each
 new measurement, on its timestamp, stepped in the measurement's callback as it comes
 (no second thread to wake: the tick is on the world's critical path), and a reply (a
 ``control`` carrying the tick's number) to every one; when the world asks again for
@@ -39,6 +42,11 @@ DIAGNOSTICS_PERIOD = 1.0
 SOURCE_LEAD_PERIODS = 2.0
 """Real time: the control loop's time keeps within this many control periods of the
 newest measurement's timestamp (SourcePacedClock)."""
+HELD = 1e-6
+"""Real time: a tick that moves the controller's time on by less than this [s] finds it held."""
+HOLD_WAIT = 0.1
+"""Real time, the controller's time held by the world's: the longest wait for the
+world's next measurement before the loop ticks again [s, wall]."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,7 +123,22 @@ class ControlLoop:
         self._stop = stop
         if self._lockstep:
             return self._lockstep_pass(stop)
-        return self._tick(stop, self._realtime_tick())
+        node = self._node
+        held, seen = node.control_now, node.measurements_received()
+        t = self._realtime_tick()
+        if t.now - held < HELD and not stop.is_set():
+            # The controller's time is held (a simulated world behind real time): nothing
+            # has changed since the last tick, so nothing is stepped or put, and the loop
+            # waits for the world's next measurement instead of the next period: a
+            # control for the same time, or a tick to find nothing new, would only cost
+            # the world the CPU it is short of. The next tick comes with the measurement.
+            self._meter.start(time.monotonic())
+            self._report()
+            self._meter.pause()
+            node.wait_measurement(seen, HOLD_WAIT)
+            self.clock.restart()
+            return True
+        return self._tick(stop, t)
 
     def _tick(self, stop: threading.Event, t: _Tick) -> bool:
         """Tick ``t`` stepped and published; False once the loop is to end."""

@@ -89,6 +89,8 @@ class AgentNode:
         self.id = controller.config.id
         self.rejects = RejectCounter(LOG)
         self._lock = threading.Lock()
+        self._measured = threading.Condition(self._lock)
+        """Notified on each measurement stored (``wait_measurement``)."""
         self._lockstep = options.clock is ClockMode.LOCKSTEP
         self._measurement: tuple[float, VehicleMeasurement] | None = None
         """(receipt time on the run's clock, the measurement)."""
@@ -150,6 +152,7 @@ class AgentNode:
         with self._lock:
             self._measurement = (m.t if self._lockstep else time.monotonic(), m)
             self._fresh_seq += 1
+            self._measured.notify_all()
             return self._fresh_seq, m
 
     def now(self) -> float:
@@ -260,6 +263,15 @@ class AgentNode:
             return None, neighbours
         airborne = m.status is VehicleStatus.FLYING
         return Measurement(t=m.t, pos=m.pos, vel=m.vel, airborne=airborne), neighbours
+
+    def measurements_received(self) -> int:
+        """The number of measurements received so far."""
+        return self._fresh_seq
+
+    def wait_measurement(self, after: int, timeout: float) -> bool:
+        """Wait up to ``timeout`` [s, wall] for a measurement after the ``after``-th; whether one came."""
+        with self._measured:
+            return self._measured.wait_for(lambda: self._fresh_seq > after, timeout)
 
     def latest_measurement(self) -> tuple[int, VehicleMeasurement] | None:
         """The newest measurement and its number; None before the first."""

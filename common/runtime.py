@@ -81,6 +81,12 @@ class PeriodicClock:
         self._k = 0
         self.late = 0
 
+    def restart(self) -> None:
+        """The next tick at once, the ticks after it a period apart from it; none counted
+        as late for the time before (a loop that waited on something else meanwhile)."""
+        self._start = self._now() - self.period
+        self._k = 0
+
     def wait(self) -> float:
         """Sleep until the next deadline; return the time.
 
@@ -257,6 +263,10 @@ class TickMeter:
                 self._late += 1
         self._last_start = now
         self._tick_start = now
+
+    def pause(self) -> None:
+        """The loop waits on something else: the gap to the next ``start`` is not a period."""
+        self._last_start = None
 
     def done(self, now: float) -> None:
         """The tick's work ends now (it started at ``start``)."""

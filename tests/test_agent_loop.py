@@ -1,23 +1,27 @@
 """The agent's control loop without a network, fed through the agent's measurement
 callback: in lockstep, a tick the world asks for again (its resend of a measurement
 whose reply it has not had) gets the same reply, byte for byte, and the controller
-does not step twice on it."""
+does not step twice on it; in real time, a tick whose time the world holds (a world
+behind real time) steps nothing and puts nothing."""
 
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, cast
 
 import pytest
 
+from uavswarm.agent import loop as loop_module
 from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.controller import AgentController, Measurement, Neighbour, StepOutput
 from uavswarm.agent.loop import ControlLoop, Publishers
 from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
+from uavswarm.common.runtime import PeriodicClock
 from uavswarm.core.types import VehicleMeasurement, VehicleStatus
 
 from .fakes import FakePayload, FakePublisher, FakeSample
@@ -37,7 +41,7 @@ class CountingController(AgentController):
         return super().step(now, measurement, neighbours)
 
 
-def measured(node: AgentNode, tick: int) -> None:
+def measured(node: AgentNode, tick: int, lockstep: bool = True) -> None:
     """The world's measurement of tick ``tick`` (a hovering vehicle), as zenoh hands it to the agent."""
     m = VehicleMeasurement(
         id=ID,
@@ -46,7 +50,7 @@ def measured(node: AgentNode, tick: int) -> None:
         vel=(0.0, 0.0, 0.0),
         euler=(0.0, 0.0, 0.0),
         status=VehicleStatus.FLYING,
-        tick=tick,
+        tick=tick if lockstep else None,
     )
     payload = FakePayload(msg.encode_vehicle_measurement(m))
     node._on_measurement(cast(Any, FakeSample(KEYS.vehicle_measured(ID), payload)))
@@ -120,3 +124,54 @@ def test_what_a_tick_in_the_callback_raises_the_loop_raises() -> None:
         loop.iterate(threading.Event())
     measured(node, 2)  # the loop is over: no further tick
     assert not pubs["control"].payloads
+
+
+def test_real_time_steps_nothing_while_the_world_holds_the_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A world at a standstill (its measurements' time not moving): the controller's
+    time goes at most two periods past the newest measurement, then the ticks are
+    idle, with nothing put, each waiting for the world's next measurement; with it
+    the loop steps again; a stop is stepped whatever the world does."""
+    monkeypatch.setattr(loop_module, "HOLD_WAIT", 0.01)
+    controller = CountingController(AgentConfig(id=ID))
+    node = AgentNode(cast(Any, None), KEYS, controller, NodeOptions())
+    pubs = {"state": FakePublisher(), "control": FakePublisher(), "diag": FakePublisher()}
+    loop = ControlLoop(node, Publishers(**cast(Any, pubs)), lockstep=False, carry_state=True)
+    skipped = [0.0]
+
+    def sleep(seconds: float) -> None:
+        skipped[0] += seconds
+
+    # The wall, its sleeps skipped: the loop runs its periods at once.
+    stop = threading.Event()
+    measured(node, 1, lockstep=False)
+    loop.clock = PeriodicClock(0.01, now=lambda: time.monotonic() + skipped[0], sleep=sleep)
+    for _ in range(10):
+        assert loop.iterate(stop)
+    stepped = controller.steps
+    assert 1 <= stepped <= 3  # up to the lead of two periods
+    assert len(pubs["control"].payloads) == len(pubs["state"].payloads) == stepped
+    assert loop.clock.late == 0  # waiting for the world is not a late tick
+    held = node.control_now
+
+    measured(node, 2, lockstep=False)  # the world moves on by one period
+    for _ in range(5):
+        assert loop.iterate(stop)
+    assert controller.steps == stepped + 1
+    assert node.control_now == pytest.approx(held + 0.01)
+    assert len(pubs["control"].payloads) == stepped + 1
+
+    # Held, the loop waits for the measurement, not for its timeout.
+    monkeypatch.setattr(loop_module, "HOLD_WAIT", 30.0)
+    world = threading.Timer(0.05, measured, (node, 3), {"lockstep": False})
+    world.start()
+    started = time.monotonic()
+    assert loop.iterate(stop)  # held: returns when measurement 3 comes
+    world.join()
+    assert time.monotonic() - started < 30.0
+    assert controller.steps == stepped + 1
+    assert loop.iterate(stop)
+    assert controller.steps == stepped + 2  # the tick that came with it
+
+    stop.set()
+    assert loop.iterate(stop)
+    assert controller.steps == stepped + 3  # a stop is stepped (the landing is asked for)

@@ -158,6 +158,17 @@ def test_tick_meter_counts_late_ticks_and_resets_per_window() -> None:
     assert again is not None and again.count == 0 and again.window == pytest.approx(1.0)
 
 
+def test_tick_meter_counts_no_period_across_a_pause() -> None:
+    meter = TickMeter(0.01)
+    meter.start(0.0)
+    meter.pause()  # the loop waits on something else: the gap is not a period
+    meter.start(0.5)
+    meter.start(0.51)
+    stats = meter.window(0.51)
+    assert stats is not None and (stats.count, stats.late) == (1, 0)
+    assert stats.period_max == pytest.approx(0.01)
+
+
 def test_latency_meter() -> None:
     meter = LatencyMeter()
     assert meter.window() is None

@@ -136,6 +136,13 @@ def test_periodic_clock_keeps_its_rate_and_counts_late_ticks() -> None:
     assert clock.late == 1
     clock.wait()
     assert t[0] == pytest.approx(round(t[0] / 0.01) * 0.01, abs=1e-9)
+    t[0] += 0.0537  # the loop waited on something else: restarted, not late
+    clock.restart()
+    restarted = t[0]
+    clock.wait()
+    assert t[0] == restarted and clock.late == 1  # the next tick at once
+    clock.wait()
+    assert t[0] == pytest.approx(restarted + 0.01)
 
 
 def _flown(chunk: int) -> tuple[np.ndarray, list[VehicleStatus], float]:

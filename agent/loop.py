@@ -126,12 +126,13 @@ class ControlLoop:
         node = self._node
         held, seen = node.control_now, node.measurements_received()
         t = self._realtime_tick()
-        if t.now - held < HELD and not stop.is_set():
+        if t.now - held < HELD and not (stop.is_set() and self._landing_since is None):
             # The controller's time is held (a simulated world behind real time): nothing
             # has changed since the last tick, so nothing is stepped or put, and the loop
             # waits for the world's next measurement instead of the next period: a
             # control for the same time, or a tick to find nothing new, would only cost
             # the world the CPU it is short of. The next tick comes with the measurement.
+            # A stop is stepped at once (it asks for the landing), the landing then so.
             self._meter.start(time.monotonic())
             self._report()
             self._meter.pause()

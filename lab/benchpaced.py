@@ -87,7 +87,7 @@ def paced_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any
             sim = (obs.truth.truth.t if obs.truth is not None else sim0) - sim0
             steal = steal_percent(steal0, cpu_steal())
         finally:
-            codes = _stop(swarm)
+            codes = _stop(swarm, obs)
     return {
         "agents": n,
         "real_time_factor": PACED_FACTOR,

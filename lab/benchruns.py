@@ -138,9 +138,11 @@ def _bring_up(obs: SwarmObserver, swarm: LocalSwarm, n: int) -> float:
     return time.monotonic() - t0
 
 
-def _stop(swarm: LocalSwarm) -> dict[str, int]:
+def _stop(swarm: LocalSwarm, obs: SwarmObserver) -> dict[str, int]:
+    """The swarm stopped as `operator up` stops it: the agents' grace in the world's time
+    while it moves (a swarm slower than real time lands in it)."""
     crashed = [c.name for c in swarm.crashed()]
-    codes = swarm.stop()
+    codes = swarm.stop(clock=lambda: obs.truth.truth.t if obs.truth is not None else 0.0)
     if crashed:
         LOG.warning("processes exited early: %s", crashed)
     return codes
@@ -255,7 +257,7 @@ def realtime_run(
             progress(f"N = {n}: all hover after {startup:.1f} s; circle R = {formation.radius:.2f} m")
             window = _measure(obs, col, swarm, net, formation, opts)
         finally:
-            codes = _stop(swarm)
+            codes = _stop(swarm, obs)
     return {
         "agents": n,
         **config,
@@ -326,7 +328,7 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
             cpu = {name: cpu_seconds(pid) - cpu0[name] for name, pid in pids.items()}
             steal = steal_percent(steal0, cpu_steal())
         finally:
-            codes = _stop(swarm)
+            codes = _stop(swarm, obs)
     ticks = max(1.0, sim * 100.0)
     agent_cpu = [v for k, v in cpu.items() if k != "world"]
     return {

@@ -97,7 +97,7 @@ def startup_run(n: int, topology: str, base: NetworkOptions, runs_dir: Path) -> 
                 hover = obs.wait_until(_hovering(n), HOVER_TIMEOUT)
                 t_hover = time.monotonic() - t0
             finally:
-                codes = _stop(swarm)
+                codes = _stop(swarm, obs)
     finally:
         if router is not None:
             router.terminate()

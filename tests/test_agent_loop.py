@@ -130,7 +130,7 @@ def test_real_time_steps_nothing_while_the_world_holds_the_time(monkeypatch: pyt
     """A world at a standstill (its measurements' time not moving): the controller's
     time goes at most two periods past the newest measurement, then the ticks are
     idle, with nothing put, each waiting for the world's next measurement; with it
-    the loop steps again; a stop is stepped whatever the world does."""
+    the loop steps again; a stop is stepped at once, the landing then with the world."""
     monkeypatch.setattr(loop_module, "HOLD_WAIT", 0.01)
     controller = CountingController(AgentConfig(id=ID))
     node = AgentNode(cast(Any, None), KEYS, controller, NodeOptions())
@@ -172,6 +172,9 @@ def test_real_time_steps_nothing_while_the_world_holds_the_time(monkeypatch: pyt
     assert loop.iterate(stop)
     assert controller.steps == stepped + 2  # the tick that came with it
 
+    monkeypatch.setattr(loop_module, "HOLD_WAIT", 0.01)
     stop.set()
     assert loop.iterate(stop)
     assert controller.steps == stepped + 3  # a stop is stepped (the landing is asked for)
+    assert loop.iterate(stop)
+    assert controller.steps == stepped + 3  # and the landing waits for the world too

@@ -22,6 +22,7 @@ run, lab/benchcollect.py reduces what it heard, lab/benchdoc.py renders the page
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import subprocess
 import sys
@@ -51,6 +52,8 @@ LOCKSTEP_SCALE = (16, 32, 64)
 STARTUP_SIZES = (64,)
 PACED_SIZES = (32, 64)
 """N of the lockstep runs paced at real time (``--real-time-factor 1``)."""
+COURSE_SIZES = (64,)
+"""N of the real-time runs at the defaults from the start to the circle."""
 """N of the lockstep runs at scale, after the lockstep run of ``lockstep_agents``."""
 SCALE_RT_PRIORITY = 20
 """The agents' SCHED_FIFO priority in the runs tuned for scale (the world's: one below)."""
@@ -83,7 +86,9 @@ class BenchOptions:
     startup_sizes: tuple[int, ...] = STARTUP_SIZES
     """N of the start-up runs, one per zenoh topology (lab/benchstartup.py)."""
     paced_sizes: tuple[int, ...] = PACED_SIZES
-    """N of the lockstep runs paced at real time (lab/benchruns.py ``paced_run``)."""
+    """N of the lockstep runs paced at real time (lab/benchpaced.py ``paced_run``)."""
+    course_sizes: tuple[int, ...] = COURSE_SIZES
+    """N of the real-time runs at the defaults from the start to the circle (``paced_run``)."""
     floor: bool = True
     """Also the skeleton of the runtime's messages at each N of ``sizes``, and one idle
     zenoh process (lab/benchfloor.py)."""
@@ -100,6 +105,9 @@ class BenchOptions:
     """Wall time of the lockstep run after its command [s]."""
     paced_duration: float = 120.0
     """Longest wait of a paced run for the circle after the command [s, wall]."""
+    course_duration: float = 600.0
+    """Longest wait of a real-time course for the circle after the command [s, wall]: a
+    swarm that slows the world to a quarter of real time takes minutes."""
     out_dir: Path = Path("docs")
     runs_dir: Path = Path("runs/bench")
 
@@ -113,8 +121,11 @@ class BenchOptions:
             raise ValueError("stacked simulator batches must have 1 to 10000 flights")
         if self.recorder_agents and not 2 <= self.recorder_agents <= 256:
             raise ValueError(f"--recorder-agents must be 0 or in [2, 256], got {self.recorder_agents}")
-        if any(not 2 <= n <= 256 for n in (*self.lockstep_scale, *self.startup_sizes, *self.paced_sizes)):
-            raise ValueError("--lockstep-scale, --startup-sizes and --paced-sizes must be in [2, 256]")
+        runs = (*self.lockstep_scale, *self.startup_sizes, *self.paced_sizes, *self.course_sizes)
+        if any(not 2 <= n <= 256 for n in runs):
+            raise ValueError(
+                "--lockstep-scale, --startup-sizes, --paced-sizes and --course-sizes must be in [2, 256]"
+            )
         if self.lockstep_agents and not 2 <= self.lockstep_agents <= 256:
             raise ValueError(f"--lockstep-agents must be 0 or in [2, 256], got {self.lockstep_agents}")
         if not (self.measure > 0.0 and self.traffic > 0.0 and self.converge >= self.measure):
@@ -136,6 +147,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             "lockstep_scale": list(opts.lockstep_scale),
             "startup_sizes": list(opts.startup_sizes),
             "paced_sizes": list(opts.paced_sizes),
+            "course_sizes": list(opts.course_sizes),
             "recorder_agents": opts.recorder_agents,
             "floor": opts.floor,
             "measure": opts.measure,
@@ -148,6 +160,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         "lockstep_scale": [],
         "startup": [],
         "paced": [],
+        "course": [],
         "recording": None,
         "floor": None,
     }
@@ -174,6 +187,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
     for key, label, sizes, run_one in (
         ("lockstep_scale", "lockstep", opts.lockstep_scale, lockstep_run),
         ("paced", "paced lockstep", opts.paced_sizes, paced_run),
+        ("course", "real-time course", opts.course_sizes, functools.partial(paced_run, realtime=True)),
     ):
         for n in sizes:
             try:
@@ -337,6 +351,14 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         f"{','.join(map(str, PACED_SIZES))}; quick: none; '' for none)",
     )
     p.add_argument(
+        "--course-sizes",
+        type=_sizes,
+        default=None,
+        help="N of real-time runs at the defaults from the start to the circle: start-up, the circle, "
+        f"the pace and the closest approach (default: {','.join(map(str, COURSE_SIZES))}; quick: none; "
+        "'' for none)",
+    )
+    p.add_argument(
         "--startup-sizes",
         type=_sizes,
         default=None,
@@ -381,6 +403,9 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
             if args.lockstep_scale is not None
             else (() if quick else LOCKSTEP_SCALE),
             paced_sizes=args.paced_sizes if args.paced_sizes is not None else (() if quick else PACED_SIZES),
+            course_sizes=args.course_sizes
+            if args.course_sizes is not None
+            else (() if quick else COURSE_SIZES),
             floor=not args.no_floor,
             recorder_agents=args.recorder_agents
             if args.recorder_agents is not None

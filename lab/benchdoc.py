@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from uavswarm.lab.benchdocclock import (
+    course_section,
     lockstep_scale_section,
     lockstep_section,
     paced_section,
@@ -73,6 +74,8 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
         lines += lockstep_scale_section(doc["lockstep_scale"])
     if doc.get("paced"):
         lines += paced_section(doc["paced"])
+    if doc.get("course"):
+        lines += course_section(doc["course"])
     if doc.get("startup"):
         lines += startup_section(doc["startup"])
     lines.append("")

@@ -1,6 +1,7 @@
-"""``operator bench``'s lockstep runs paced at real time (``--real-time-factor 1``): a
-world and N agent processes from the start to the circle, and the closest approach on
-the way (lab/benchruns.py has the other runs of the swarm)."""
+"""``operator bench``'s runs of a swarm from its start to the circle, and the closest
+approach on the way: the lockstep clock paced at real time (``--real-time-factor 1``),
+or the real-time clock at the defaults, however slow the machine makes it
+(lab/benchruns.py has the other runs of the swarm)."""
 
 from __future__ import annotations
 
@@ -26,14 +27,23 @@ PACED_FACTOR = 1.0
 """The real-time factor of the paced runs: real time, or slower when the agents are."""
 
 
-def paced_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any]:
-    """N agent processes and a lockstep world paced at real time (``--real-time-factor 1``):
-    from the start, when every process is alive, every vehicle airborne and every agent
-    hovering [s, wall]; after the command, the circle (simulated and wall seconds), the
-    pace (simulated over wall seconds) and the closest approach of two flying vehicles."""
-    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-paced{n}")
+def paced_run(n: int, base: NetworkOptions, opts: BenchOptions, realtime: bool = False) -> dict[str, Any]:
+    """N agent processes and a lockstep world paced at real time (``--real-time-factor 1``),
+    or with ``realtime`` every process at its defaults (the real-time clock): from the
+    start, when every process is alive, every vehicle airborne and every agent hovering
+    [s, wall]; after the command, the circle (simulated and wall seconds), the pace
+    (simulated over wall seconds) and the closest approach of two flying vehicles."""
+    tag = "course" if realtime else "paced"
+    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-{tag}{n}")
     formation = circle(n)
-    progress(f"lockstep paced at {PACED_FACTOR:g}x real time, N = {n}")
+    if realtime:
+        progress(f"real time at the defaults, N = {n}, from the start to the circle")
+        clock_args: list[str] = []
+        clock: dict[str, Any] = {"clock": "realtime"}
+    else:
+        progress(f"lockstep paced at {PACED_FACTOR:g}x real time, N = {n}")
+        clock_args = ["--clock", "lockstep"]
+        clock = {"real_time_factor": PACED_FACTOR}
     closest = [math.inf]
 
     def flying(o: SwarmObserver) -> list[tuple[float, float, float]]:
@@ -57,12 +67,13 @@ def paced_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any
         swarm = LocalSwarm(
             agents=n,
             net=net,
-            out_dir=opts.runs_dir / f"paced-{n}",
+            out_dir=opts.runs_dir / f"{tag}-{n}",
             world_args=[
-                *("--clock", "lockstep", f"--real-time-factor={PACED_FACTOR:g}"),
+                *clock_args,
+                *([] if realtime else [f"--real-time-factor={PACED_FACTOR:g}"]),
                 *("--log-level", "WARNING"),
             ],
-            agent_args=["--clock", "lockstep", "--log-level", "WARNING"],
+            agent_args=[*clock_args, "--log-level", "WARNING"],
         )
         steal0 = cpu_steal()
         t0 = time.monotonic()
@@ -82,7 +93,8 @@ def paced_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any
             sim0 = obs.truth.truth.t if obs.truth is not None else 0.0
             w0 = time.monotonic()
             obs.command(formation)
-            formed = obs.wait_until(watched(_spaced(formation, n)), opts.paced_duration)
+            wait = opts.course_duration if realtime else opts.paced_duration
+            formed = obs.wait_until(watched(_spaced(formation, n)), wait)
             wall = time.monotonic() - w0
             sim = (obs.truth.truth.t if obs.truth is not None else sim0) - sim0
             steal = steal_percent(steal0, cpu_steal())
@@ -90,7 +102,7 @@ def paced_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any
             codes = _stop(swarm, obs)
     return {
         "agents": n,
-        "real_time_factor": PACED_FACTOR,
+        **clock,
         **since,
         "formed": formed,
         "formed_after_wall_s": round(wall, 1) if formed else None,

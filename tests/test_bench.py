@@ -180,6 +180,12 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             | {"cpu_steal_percent": 15.2, "exit_codes_ok": False},
             {"agents": 128, "error": "all alive not reached within 60 s"},
         ],
+        "course": [
+            {"agents": 64, "clock": "realtime", "all_alive_s": 22.6, "all_airborne_s": 27.0}
+            | {"all_hovering_s": 41.4, "formed": True, "formed_after_wall_s": 329.9}
+            | {"formed_after_simulated_s": 79.8, "x_real_time": 0.242, "closest_approach_m": 0.392}
+            | {"cpu_steal_percent": 0.0, "exit_codes_ok": True},
+        ],
     }
     assert benchdoc.largest_held(doc["realtime"]) == 16
     text = benchdoc.render(doc)
@@ -198,6 +204,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     assert "| 32 | 8.4 | 9.3 | 17.4 | 39.5 / 86.4 | 0.452 | 0.439 | 0 % |" in text
     assert "| 64 | 24.2 | 26.1 | 44.6 | no | 0.069 | 0.43 | 15.2 % |" in text
     assert "| 128 | failed: all alive not reached within 60 s | | | | | | |" in text
+    course = text.index("## Real time at the defaults, from the start to the circle")
+    assert "| 64 | 22.6 | 27.0 | 41.4 | 79.8 / 329.9 | 0.242 | 0.392 | 0 % |" in text[course:]
     assert "| 4 | 1 | 20 | 0.00 | 5000.0 | 0.41 | - |" in text
     assert "| 4 | 50 | 20 | 1.00 | 1000.0 | 0.30 | 2.5 % |" in text
     assert "numpy engine" not in text  # no baseline given
@@ -343,8 +351,10 @@ def test_cpu_steal_share() -> None:
 def test_options_refused() -> None:
     with pytest.raises(ValueError, match="sizes"):
         bench.BenchOptions(sizes=(1,))
-    with pytest.raises(ValueError, match="--paced-sizes must be in"):
+    with pytest.raises(ValueError, match="--paced-sizes and --course-sizes must be in"):
         bench.BenchOptions(paced_sizes=(300,))
+    with pytest.raises(ValueError, match="--course-sizes must be in"):
+        bench.BenchOptions(course_sizes=(1,))
     with pytest.raises(ValueError, match="lockstep"):
         bench.BenchOptions(lockstep_agents=1)
     with pytest.raises(ValueError, match="recorder"):

@@ -42,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sim_parser(sub)
     add_study_parser(sub)
-    from uavswarm.lab.bench import add_bench_parser
+    from uavswarm.lab.benchcli import add_bench_parser
 
     add_bench_parser(sub)
     return parser

@@ -277,7 +277,7 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
 
 
 def _bench(args: argparse.Namespace, net: NetworkOptions) -> int:
-    from uavswarm.lab.bench import bench
+    from uavswarm.lab.benchcli import bench
 
     return bench(args, net)
 

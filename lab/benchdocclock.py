@@ -55,10 +55,8 @@ def lockstep_scale_section(runs: list[dict[str, Any]]) -> list[str]:
 
 def paced_section(runs: list[dict[str, Any]]) -> list[str]:
     """The lockstep clock paced at real time."""
-    return [
-        "",
-        "## The lockstep clock paced at real time (`--clock lockstep --real-time-factor 1`)",
-        "",
+    return _course_section(
+        "The lockstep clock paced at real time (`--clock lockstep --real-time-factor 1`)",
         "The world opens a tick no sooner than a period after the last was due, and as soon as"
         " the slowest agent has answered when that is later (lab/benchpaced.py `paced_run`):"
         " real time where the machine allows it, slower where it does not. From the start of the"
@@ -66,27 +64,30 @@ def paced_section(runs: list[dict[str, Any]]) -> list[str]:
         " then the circle of lambda = 1 m (a wait of at most 120 s of wall clock), the pace"
         " (simulated over wall seconds after the command) and the closest approach of two"
         " flying vehicles over the run (rho_c = 0.16 m).",
-        *_course_table(runs),
-    ]
+        runs,
+    )
 
 
 def course_section(runs: list[dict[str, Any]]) -> list[str]:
     """The real-time clock at the defaults, from the start to the circle."""
-    return [
-        "",
-        "## Real time at the defaults, from the start to the circle",
-        "",
+    return _course_section(
+        "Real time at the defaults, from the start to the circle",
         "Every process at its defaults, as `operator up --agents N` starts them"
         " (lab/benchpaced.py `paced_run`, `realtime`): where the machine cannot keep the world at"
         " real time, the world falls behind and the agents follow its time, each tick on the"
         " newest measurement (docs/faults.md). The same figures as the paced runs above, the"
         " circle waited for up to 600 s of wall clock.",
-        *_course_table(runs),
-    ]
+        runs,
+    )
 
 
-def _course_table(runs: list[dict[str, Any]]) -> list[str]:
+def _course_section(title: str, text: str, runs: list[dict[str, Any]]) -> list[str]:
+    """A section of runs from the start to the circle: ``title``, ``text``, one row per run."""
     lines = [
+        "",
+        f"## {title}",
+        "",
+        text,
         "",
         "| N | all alive (s) | all airborne (s) | all hovering (s) | circle formed: simulated / wall (s) "
         "| x real time | closest approach (m) | steal |",

@@ -38,12 +38,16 @@ def paced_run(n: int, base: NetworkOptions, opts: BenchOptions, realtime: bool =
     formation = circle(n)
     if realtime:
         progress(f"real time at the defaults, N = {n}, from the start to the circle")
-        clock_args: list[str] = []
+        world_clock: list[str] = []
+        agent_clock: list[str] = []
         clock: dict[str, Any] = {"clock": "realtime"}
+        wait = opts.course_duration
     else:
         progress(f"lockstep paced at {PACED_FACTOR:g}x real time, N = {n}")
-        clock_args = ["--clock", "lockstep"]
+        world_clock = ["--clock", "lockstep", f"--real-time-factor={PACED_FACTOR:g}"]
+        agent_clock = ["--clock", "lockstep"]
         clock = {"real_time_factor": PACED_FACTOR}
+        wait = opts.paced_duration
     closest = [math.inf]
 
     def flying(o: SwarmObserver) -> list[tuple[float, float, float]]:
@@ -68,12 +72,8 @@ def paced_run(n: int, base: NetworkOptions, opts: BenchOptions, realtime: bool =
             agents=n,
             net=net,
             out_dir=opts.runs_dir / f"{tag}-{n}",
-            world_args=[
-                *clock_args,
-                *([] if realtime else [f"--real-time-factor={PACED_FACTOR:g}"]),
-                *("--log-level", "WARNING"),
-            ],
-            agent_args=[*clock_args, "--log-level", "WARNING"],
+            world_args=[*world_clock, "--log-level", "WARNING"],
+            agent_args=[*agent_clock, "--log-level", "WARNING"],
         )
         steal0 = cpu_steal()
         t0 = time.monotonic()
@@ -93,7 +93,6 @@ def paced_run(n: int, base: NetworkOptions, opts: BenchOptions, realtime: bool =
             sim0 = obs.truth.truth.t if obs.truth is not None else 0.0
             w0 = time.monotonic()
             obs.command(formation)
-            wait = opts.course_duration if realtime else opts.paced_duration
             formed = obs.wait_until(watched(_spaced(formation, n)), wait)
             wall = time.monotonic() - w0
             sim = (obs.truth.truth.t if obs.truth is not None else sim0) - sim0

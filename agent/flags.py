@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters, spec_help
+from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, parse_parameters
 from uavswarm.core.constants import VehicleParams
 from uavswarm.core.control_kernels import REFERENCE_LEAD
 from uavswarm.core.lawapi import FormationLaw, with_parameters
@@ -17,8 +17,8 @@ from uavswarm.core.vehicles import PROFILES, ProfileError, load_profile
 
 def add_law_flags(p: argparse.ArgumentParser) -> None:
     """--law, --gain and --law-param, the same on uav-agent and operator sim."""
-    p.add_argument(
-        "--law", default=DEFAULT_LAW.value, metavar="LAW", help=spec_help() + " (default: %(default)s)"
+    add_law_argument(
+        p, "--law", default=DEFAULT_LAW.value, metavar="LAW", help_suffix=" (default: %(default)s)"
     )
     p.add_argument(
         "--gain",

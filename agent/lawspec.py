@@ -6,8 +6,8 @@ The same on uav-agent, operator up, operator sim and operator study.  No zenoh h
 
 from __future__ import annotations
 
+import argparse
 import importlib
-import importlib.metadata
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,19 +24,44 @@ class LawSpecError(ValueError):
     """A --law or --law-param value that names no usable law; the message says what is wrong."""
 
 
+def _entry_points() -> list[Any]:
+    """The laws registered under ``uavswarm.laws`` by the installed packages.
+
+    importlib.metadata is imported here, not with the module: importing it and
+    scanning the installed packages cost a process about 0.1 s of CPU, which every
+    agent paid at start-up for a help text it never prints."""
+    import importlib.metadata
+
+    return list(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
+
+
 def entry_point_names() -> list[str]:
-    """The laws registered under ``uavswarm.laws`` by the installed packages."""
-    return sorted(ep.name for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
+    """The names of the laws registered under ``uavswarm.laws``."""
+    return sorted(ep.name for ep in _entry_points())
 
 
-def spec_help() -> str:
-    """What --law accepts, for the help texts."""
-    registered = entry_point_names()
-    return (
-        f"virtual-phase law: {', '.join(n.value for n in LawName)}"
-        + (f", or a registered one ({', '.join(registered)})" if registered else "")
-        + ", or package.module:Name (docs/extending.md, docs/formation-laws.md)"
+class _Registered:
+    """The registered laws in a help text, looked up when the help is printed."""
+
+    def __str__(self) -> str:
+        names = entry_point_names()
+        return f", or a registered one ({', '.join(names)})" if names else ""
+
+
+def add_law_argument(
+    p: argparse.ArgumentParser, *flags: str, help_suffix: str, **kwargs: Any
+) -> argparse.Action:
+    """``p``'s argument ``flags`` that names a law (``load_law``), with a help text that
+    says what it accepts, the registered laws included, followed by ``help_suffix``."""
+    action = p.add_argument(
+        *flags,
+        help=f"virtual-phase law: {', '.join(n.value for n in LawName)}%(registered)s, or "
+        "package.module:Name (docs/extending.md, docs/formation-laws.md)" + help_suffix,
+        **kwargs,
     )
+    # argparse expands %(name)s in a help text from the action's attributes, as it prints it.
+    action.registered = _Registered()  # type: ignore[attr-defined]
+    return action
 
 
 def load_law(spec: str) -> FormationLaw:
@@ -59,7 +84,7 @@ def load_law(spec: str) -> FormationLaw:
                 raise LawSpecError(f"--law {spec!r}: module {module_name!r} has no attribute {attr!r}")
             obj = getattr(obj, part)
         return _as_law(spec, obj)
-    eps = [ep for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP) if ep.name == spec]
+    eps = [ep for ep in _entry_points() if ep.name == spec]
     if not eps:
         raise LawSpecError(
             f"--law {spec!r}: no such law (built-in: {', '.join(n.value for n in LawName)}; "

@@ -9,7 +9,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters, spec_help
+from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, parse_parameters
 from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError
 from uavswarm.sim.cluster import add_scheduler_flags, connect, threads
@@ -23,13 +23,14 @@ def _check(ok: bool, message: str) -> None:
 def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     text = "run the formation-law sweep and write docs/formation-laws.md"
     p = sub.add_parser("study", help=text, description=text)
-    p.add_argument(
+    add_law_argument(
+        p,
         "--laws",
         "--law",
         nargs="+",
         default=None,
         metavar="LAW",
-        help=spec_help() + " (default: the four built-in laws)",
+        help_suffix=" (default: the four built-in laws)",
     )
     p.add_argument(
         "--law-param",

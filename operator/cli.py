@@ -11,7 +11,7 @@ import math
 import sys
 from typing import TYPE_CHECKING
 
-from uavswarm.agent.lawspec import spec_help
+from uavswarm.agent.lawspec import add_law_argument
 from uavswarm.common.session import add_network_arguments
 from uavswarm.core.formation import Shape
 from uavswarm.core.vehicles import PROFILES
@@ -163,12 +163,12 @@ def _add_up_parser(sub: Subparsers) -> None:
         help="take-off layout (default: %(default)s)",
     )
     p.add_argument("--seed", type=int, default=0, help="world seed (default: %(default)s)")
-    p.add_argument(
+    add_law_argument(
+        p,
         "--law",
         default=None,
         metavar="LAW",
-        help=spec_help() + " of every agent, checked here before any process starts "
-        "(default: the agents' default)",
+        help_suffix=" of every agent, checked here before any process starts (default: the agents' default)",
     )
     p.add_argument(
         "--law-param",

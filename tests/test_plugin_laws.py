@@ -7,6 +7,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import subprocess
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -130,6 +132,24 @@ def test_load_law_by_name_module_path_and_entry_point() -> None:
     assert load_law("ring") == PhaseLaw.named("ring")
     assert load_law("uavswarm_splay.law:SplayLaw") == SplayLaw()
     assert load_law("splay") == SplayLaw()  # the example package's entry point
+
+
+def test_an_agent_starts_without_scanning_for_registered_laws() -> None:
+    """Importing importlib.metadata and scanning the installed packages cost an agent
+    about 0.1 s of CPU at start-up: the registered laws are looked up only for a law
+    that is neither built in nor a module path, and for the help text as it prints."""
+    code = (
+        "import sys; from uavswarm.agent import cli; "
+        "args = cli.build_parser().parse_args(['--id', '1', '--law', 'ring']); "
+        "from uavswarm.agent.flags import law_from_args; law_from_args(args); "
+        "print('importlib.metadata' in sys.modules)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert (r.returncode, r.stdout.strip()) == (0, "False"), r.stderr
+    help_text = " ".join(agent_cli.build_parser().format_help().split()).replace(
+        "ring- unrolled", "ring-unrolled"
+    )
+    assert "ring-unrolled, or a registered one (splay), or package.module:Name" in help_text
 
 
 @pytest.mark.parametrize(

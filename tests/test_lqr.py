@@ -9,7 +9,7 @@ import control
 import numpy as np
 import pytest
 
-from uavswarm.core.lqr import RiccatiError, lqr, solve_care
+from uavswarm.core.lqr import RiccatiError, _subsystems, lqr, solve_care
 from uavswarm.core.position_control import LqrWeights, design_lqr, linear_model
 
 
@@ -38,6 +38,24 @@ def test_equals_python_control(weights: LqrWeights) -> None:
     np.testing.assert_allclose(s, s_ref, rtol=1e-9, atol=1e-10)
     # Repeated complex poles come in any order: compare the characteristic polynomials.
     np.testing.assert_allclose(np.poly(poles).real, np.poly(poles_ref).real, rtol=1e-8)
+
+
+def test_independent_axes_are_solved_apart_to_the_same_gains() -> None:
+    """The position loop is three axes, each (position, velocity, integral) with its own
+    input, and yaw drives no state: solved block by block, to python-control's gains,
+    and to the same gains as when weights too small to matter couple them (solved whole)."""
+    a, b, q, r = augmented(LqrWeights())
+    parts = _subsystems(*(m.tolist() for m in (a, b, q, r)))
+    assert parts is not None
+    assert sorted(sorted(states) for states, _ in parts) == [[0, 3, 6], [1, 4, 7], [2, 5, 8]]
+    k, _ = lqr(a, b, q, r)
+    assert k[2] == [0.0] * 9  # yaw: no state to drive
+    coupled = q.copy()
+    coupled[0, 1] = coupled[1, 0] = coupled[1, 2] = coupled[2, 1] = 1e-300
+    assert _subsystems(*(m.tolist() for m in (a, b, coupled, r))) is None
+    k_whole, _ = lqr(a, b, coupled, r)
+    np.testing.assert_allclose(k, k_whole, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(k, control.lqr(a, b, q, r)[0], rtol=1e-9, atol=1e-10)
 
 
 def test_agent_gains_equal_python_control() -> None:

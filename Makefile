@@ -10,12 +10,18 @@ STAMP  := $(VENV)/.installed
 
 # The example law package (examples/splay-law) too: the tests fly its law; and the
 # cluster extra (Dask distributed): the tests start a scheduler and workers.
+# Byte-compiled once here: an editable install under PYTHONDONTWRITEBYTECODE never
+# writes its .pyc, and every process would compile the modules it imports again
+# (about 0.07 s of CPU per agent at start-up; 65 processes start at N = 64).
+COMPILE := $(BIN)/python -m compileall -q -x '/(\.venv|tests|runs|build)/' agent common core operator record sim world lab
+
 $(STAMP): pyproject.toml examples/splay-law/pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python >= 3.11 is needed, found " + sys.version)'
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev,viz,cluster]'
 	$(BIN)/python -m pip install --quiet -e examples/splay-law
+	$(COMPILE)
 	@touch $(STAMP)
 
 demo: $(STAMP)

@@ -16,6 +16,7 @@ from uavswarm.common.session import add_network_arguments
 from uavswarm.core.formation import Shape
 from uavswarm.core.vehicles import PROFILES
 from uavswarm.operator.args import ArgumentError, add_formation_args, finite, positive_id
+from uavswarm.operator.launcher import ROUTER_FROM
 from uavswarm.world.sim import Layout
 
 
@@ -193,6 +194,14 @@ def _add_up_parser(sub: Subparsers) -> None:
         metavar="[ID=]PROFILE",
         help="the vehicles the world flies, if not those of --vehicle (the agents then believe a "
         "profile that is not their vehicle's: a mismatch; docs/vehicles.md)",
+    )
+    p.add_argument(
+        "--topology",
+        choices=["mesh", "router"],
+        default=None,
+        help="how the processes find each other: a full peer mesh, or every one a client of a "
+        f"router started here (uav-router on 127.0.0.1, scouting on lo) (default: router from "
+        f"{ROUTER_FROM} agents when no zenoh network option is given, else mesh; docs/scaling.md)",
     )
     p.add_argument(
         "--ready-timeout",

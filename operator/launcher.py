@@ -9,9 +9,12 @@ agents first and stops the world last.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import json
 import logging
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -23,6 +26,14 @@ from typing import IO
 from uavswarm.common.session import NetworkOptions, as_argv
 
 LOG = logging.getLogger("operator")
+
+ROUTER_FROM = 32
+"""From this N, ``operator up`` runs every process as a client of a router it starts
+(``LocalRouter``) unless the zenoh network is given. Measured on a slow 2-core machine
+(docs/scaling.md): at N = 64 all alive after 8.8 s instead of 21-24 s in the peer
+mesh, all hovering after 19-20 s instead of 38-48 s; at N = 32 real time and the
+paced lockstep clock no worse. Smaller swarms keep the mesh, which needs nothing
+else running."""
 
 
 class Grace:
@@ -85,6 +96,98 @@ class Child:
     @property
     def pid(self) -> int:
         return self.process.pid
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_listening(port: int, timeout: float) -> None:
+    """Until something accepts connections on 127.0.0.1:``port``; RuntimeError after ``timeout`` [s]."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                return
+        except OSError:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the router did not listen on port {port} within {timeout:g} s") from None
+            time.sleep(0.05)
+
+
+@dataclass
+class LocalRouter:
+    """A zenoh router on 127.0.0.1 (``uav-router``) whose clients a swarm's processes are,
+    instead of a full peer mesh. Use as a context manager, entered before the swarm and
+    left after it.
+
+    Each process then opens one session, to the router, instead of one to each of the
+    others (N (N + 1) / 2 in a mesh), each opened after multicast scouting: 65
+    processes start in half the time and each takes less CPU and memory
+    (docs/scaling.md). The router scouts on the loopback interface, so that a tool
+    outside the swarm that opens a peer session confined to this machine finds it and
+    sees the swarm through it, as it sees a mesh."""
+
+    out_dir: Path
+    port: int = 0
+    """0: a free port."""
+    child: Child | None = None
+
+    @property
+    def endpoint(self) -> str:
+        return f"tcp/127.0.0.1:{self.port}"
+
+    def client_options(self, net: NetworkOptions) -> NetworkOptions:
+        """``net`` as a client of this router, scouting off."""
+        return dataclasses.replace(net, mode="client", connect=(self.endpoint,), no_multicast=True)
+
+    def __enter__(self) -> LocalRouter:
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.port = self.port or free_port()
+        config = self.out_dir / "router.json5"
+        config.write_text(
+            json.dumps(
+                {
+                    "mode": "router",
+                    "listen": {"endpoints": [self.endpoint]},
+                    "scouting": {"multicast": {"enabled": True, "interface": "lo"}},
+                },
+                indent=2,
+            )
+            + "\n"
+        )
+        log_path = self.out_dir / "router.log"
+        log_file = log_path.open("wb")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "uavswarm.common.router", "-c", str(config), "--log-level", "WARNING"],
+            stdin=subprocess.DEVNULL,
+            stdout=log_file,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        self.child = Child(name="router", process=proc, log_path=log_path, log_file=log_file)
+        try:
+            wait_listening(self.port, 30.0)
+        except RuntimeError:
+            self.__exit__()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        c = self.child
+        if c is None:
+            return
+        if c.process.poll() is None:
+            c.process.send_signal(signal.SIGTERM)
+            try:
+                c.process.wait(10.0)
+            except subprocess.TimeoutExpired:
+                c.process.kill()
+                c.process.wait()
+        c.log_file.close()
 
 
 @dataclass

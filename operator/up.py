@@ -4,6 +4,7 @@ played against them, the run's report, flight log and recordings written."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import threading
@@ -17,12 +18,24 @@ from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.core.vehicles import PROFILES, ProfileError, fleet_profiles, fleet_specs
 from uavswarm.operator.args import ArgumentError
 from uavswarm.operator.commands import _err, _print_report, _save_run, _scenario_params, _status_table
-from uavswarm.operator.launcher import LocalSwarm, tuning_args
+from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, tuning_args
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
 from uavswarm.world.node import ClockMode, WorldNodeOptions
+
+
+def topology(args: argparse.Namespace, net: NetworkOptions) -> str:
+    """``mesh`` or ``router``: ``--topology`` if given, else ``router`` from ROUTER_FROM
+    agents when no zenoh network option (``--mode``, ``--connect``, ``--listen``,
+    ``--config`` or $ZENOH_CONFIG, ``--no-multicast``) is given."""
+    given = bool(net.mode or net.connect or net.listen or net.config or net.no_multicast)
+    if args.topology == "router" and given:
+        raise ArgumentError("--topology router starts its own router: give no zenoh network options with it")
+    if args.topology is not None:
+        return str(args.topology)
+    return "router" if args.agents >= ROUTER_FROM and not given else "mesh"
 
 
 def _up_vehicles(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -92,6 +105,7 @@ def _watch(obs: SwarmObserver, swarm: LocalSwarm, stop: threading.Event) -> None
 
 def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     world_args, agent_args, agent_vehicles = _process_args(args)
+    through_router = topology(args, net) == "router"
     sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
     out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     stop = threading.Event()
@@ -99,7 +113,13 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     code = 0
     report: RunReport | None = None
     flight: FlightLog | None = None
-    with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
+    with contextlib.ExitStack() as stack:
+        router = stack.enter_context(LocalRouter(out)) if through_router else None
+        if router is not None:
+            net = router.client_options(net)
+            print(f"every process a client of the router on {router.endpoint}", file=sys.stderr)
+        session = stack.enter_context(open_session(net))
+        obs = stack.enter_context(SwarmObserver(session, Keys(net.swarm)))
         swarm = LocalSwarm(
             agents=args.agents,
             net=net,
@@ -110,6 +130,8 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
         )
         with swarm:
             pids = {c.name: c.pid for c in swarm.children}
+            if router is not None and router.child is not None:
+                pids["router"] = router.child.pid
             (out / "processes.json").write_text(json.dumps(pids, indent=2))
             print(
                 f"started world and {args.agents} agents (swarm {net.swarm}), pids {list(pids.values())}; "

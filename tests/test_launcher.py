@@ -1,9 +1,17 @@
 """The grace ``operator up`` gives its processes to stop (operator/launcher.py ``Grace``):
-of the wall clock, or of the world's simulated time while that clock moves."""
+of the wall clock, or of the world's simulated time while that clock moves; and the
+topology it starts them in (operator/up.py ``topology``)."""
 
 from __future__ import annotations
 
-from uavswarm.operator.launcher import Grace
+import argparse
+
+import pytest
+
+from uavswarm.common.session import NetworkOptions
+from uavswarm.operator.args import ArgumentError
+from uavswarm.operator.launcher import ROUTER_FROM, Grace
+from uavswarm.operator.up import topology
 
 
 class Clocks:
@@ -47,3 +55,25 @@ def test_a_stopped_world_clock_ends_the_grace_after_its_seconds_of_wall() -> Non
     c.wall += 0.1
     assert grace.over()
     assert "20 s of the world's time" in grace.describe()
+
+
+def test_up_runs_a_swarm_of_32_or_more_through_a_router_of_its_own_unless_told_otherwise() -> None:
+    def args(agents: int, topology: str | None = None) -> argparse.Namespace:
+        return argparse.Namespace(agents=agents, topology=topology)
+
+    default = NetworkOptions()
+    assert topology(args(ROUTER_FROM - 1), default) == "mesh"
+    assert topology(args(ROUTER_FROM), default) == "router"
+    assert topology(args(64, "mesh"), default) == "mesh"
+    assert topology(args(4, "router"), default) == "router"
+    # The user's own network wins: no router of ours beside it.
+    for given in (
+        NetworkOptions(connect=("tcp/10.0.0.2:7447",)),
+        NetworkOptions(mode="client"),
+        NetworkOptions(listen=("tcp/0.0.0.0:7447",)),
+        NetworkOptions(config="zenoh.json5"),
+        NetworkOptions(no_multicast=True),
+    ):
+        assert topology(args(64), given) == "mesh"
+        with pytest.raises(ArgumentError, match="--topology router starts its own router"):
+            topology(args(64, "router"), given)

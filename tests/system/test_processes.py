@@ -83,10 +83,17 @@ def _gone(pid: int) -> bool:
 
 
 @pytest.mark.realtime
-def test_ctrl_c_of_up_lands_and_leaves_nothing_running(swarm_name: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize("topology", ["mesh", "router"])
+def test_ctrl_c_of_up_lands_and_leaves_nothing_running(
+    swarm_name: str, tmp_path: Path, topology: str
+) -> None:
+    """Through a router too (``--topology router``, the default from 32 agents): an
+    ``operator status`` with no network flags finds it and sees the swarm through it,
+    and the router is stopped after the world."""
     out = tmp_path / "up"
+    command = [str(BIN / "operator"), "up", "--agents", "3", "--out", str(out), "--swarm", swarm_name]
     proc = subprocess.Popen(
-        [str(BIN / "operator"), "up", "--agents", "3", "--out", str(out), "--swarm", swarm_name],
+        [*command, "--topology", topology],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -95,7 +102,9 @@ def test_ctrl_c_of_up_lands_and_leaves_nothing_running(swarm_name: str, tmp_path
     pids: list[int] = []
     try:
         wait_for(lambda: (out / "processes.json").exists(), 30.0, "processes.json")
-        pids = [int(p) for p in json.loads((out / "processes.json").read_text()).values()]
+        processes = json.loads((out / "processes.json").read_text())
+        assert ("router" in processes) == (topology == "router")
+        pids = [int(p) for p in processes.values()]
         r_status: dict[str, object] = {}
 
         def all_hovering() -> bool:
@@ -108,6 +117,7 @@ def test_ctrl_c_of_up_lands_and_leaves_nothing_running(swarm_name: str, tmp_path
         _, stderr = proc.communicate(timeout=60)
         assert proc.returncode == 0, stderr
         assert "all 4 processes exited 0" in stderr
+        assert ("a client of the router on tcp/127.0.0.1:" in stderr) == (topology == "router")
         for pid in pids:
             assert _gone(pid), f"pid {pid} still running"
         for i in (1, 2, 3):

@@ -63,7 +63,7 @@ def paced_section(runs: list[dict[str, Any]]) -> list[str]:
         " processes: every process alive, every vehicle airborne, every agent hovering [s, wall];"
         " then the circle of lambda = 1 m (a wait of at most 120 s of wall clock), the pace"
         " (simulated over wall seconds after the command) and the closest approach of two"
-        " flying vehicles over the run (rho_c = 0.16 m).",
+        " flying vehicles over the run (rho_c = 0.16 m)." + _topology_note(runs),
         runs,
     )
 
@@ -76,9 +76,20 @@ def course_section(runs: list[dict[str, Any]]) -> list[str]:
         " (lab/benchpaced.py `paced_run`, `realtime`): where the machine cannot keep the world at"
         " real time, the world falls behind and the agents follow its time, each tick on the"
         " newest measurement (docs/faults.md). The same figures as the paced runs above, the"
-        " circle waited for up to 600 s of wall clock.",
+        " circle waited for up to 600 s of wall clock." + _topology_note(runs),
         runs,
     )
+
+
+def _topology_note(runs: list[dict[str, Any]]) -> str:
+    """Which runs had every process a client of a router (``operator up``'s topology from
+    32 agents), when the runs say."""
+    routed = [str(r["agents"]) for r in runs if r.get("topology") == "router"]
+    meshed = [str(r["agents"]) for r in runs if r.get("topology") == "mesh"]
+    if not routed:
+        return " Every process a peer of the full mesh." if meshed else ""
+    through = f" At N = {', '.join(routed)} every process a client of a router of the run's own, as `operator up` runs them"
+    return through + (f"; at N = {', '.join(meshed)} a peer of the full mesh." if meshed else ".")
 
 
 def _course_section(title: str, text: str, runs: list[dict[str, Any]]) -> list[str]:
@@ -117,17 +128,22 @@ def startup_section(runs: list[dict[str, Any]]) -> list[str]:
         " liveliness tokens), and until every agent hovers (take-off included). peer: a full peer"
         " mesh, multicast scouting on the loopback interface (the default); peer-router: peers that"
         " find each other through a router (`uav-router`, multicast off), then talk directly;"
-        " client: every process a client of the router, which routes every message.",
+        " client: every process a client of the router, which routes every message. CPU at"
+        " start-up: the CPU time the median agent process and the world had used when all were"
+        " alive (interpreter, imports, the zenoh session, the controller's design, discovery).",
         "",
-        "| N | topology | all alive (s) | all hovering (s) | steal |",
-        "|---|---|---|---|---|",
+        "| N | topology | all alive (s) | all hovering (s) | CPU at start-up, agent / world (s) | steal |",
+        "|---|---|---|---|---|---|",
     ]
     for r in runs:
         if "error" in r:
-            lines.append(f"| {r['agents']} | {r['topology']} | failed: {r['error']} | | |")
+            lines.append(f"| {r['agents']} | {r['topology']} | failed: {r['error']} | | | |")
             continue
         hover = "-" if r["all_hovering_s"] is None else r["all_hovering_s"]
-        lines.append(f"| {r['agents']} | {r['topology']} | {r['all_alive_s']} | {hover} | {steal(r)} |")
+        cpu = "-" if r.get("agent_cpu_s") is None else f"{r['agent_cpu_s']} / {r.get('world_cpu_s', '-')}"
+        lines.append(
+            f"| {r['agents']} | {r['topology']} | {r['all_alive_s']} | {hover} | {cpu} | {steal(r)} |"
+        )
     return lines
 
 

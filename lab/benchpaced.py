@@ -5,18 +5,20 @@ or the real-time clock at the defaults, however slow the machine makes it
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from uavswarm.common.session import NetworkOptions
 from uavswarm.core.types import VehicleStatus
 from uavswarm.lab.benchruns import _hovering, _observed, _spaced, _stop, circle, progress
 from uavswarm.lab.procstat import cpu_steal, steal_percent
-from uavswarm.operator.launcher import LocalSwarm
+from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm
 from uavswarm.operator.observer import SwarmObserver
 
 if TYPE_CHECKING:
@@ -32,9 +34,22 @@ def paced_run(n: int, base: NetworkOptions, opts: BenchOptions, realtime: bool =
     or with ``realtime`` every process at its defaults (the real-time clock): from the
     start, when every process is alive, every vehicle airborne and every agent hovering
     [s, wall]; after the command, the circle (simulated and wall seconds), the pace
-    (simulated over wall seconds) and the closest approach of two flying vehicles."""
+    (simulated over wall seconds) and the closest approach of two flying vehicles. As
+    ``operator up`` runs them: from ROUTER_FROM agents every process a client of a
+    router of the run's own (operator/launcher.py ``LocalRouter``)."""
     tag = "course" if realtime else "paced"
-    net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-{tag}{n}")
+    out = opts.runs_dir / f"{tag}-{n}"
+    with LocalRouter(out) if n >= ROUTER_FROM else contextlib.nullcontext() as router:
+        net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-{tag}{n}")
+        result = _from_start_to_circle(
+            n, net if router is None else router.client_options(net), out, opts, realtime
+        )
+    return {**result, "topology": "mesh" if router is None else "router"}
+
+
+def _from_start_to_circle(
+    n: int, net: NetworkOptions, out: Path, opts: BenchOptions, realtime: bool
+) -> dict[str, Any]:
     formation = circle(n)
     if realtime:
         progress(f"real time at the defaults, N = {n}, from the start to the circle")
@@ -71,7 +86,7 @@ def paced_run(n: int, base: NetworkOptions, opts: BenchOptions, realtime: bool =
         swarm = LocalSwarm(
             agents=n,
             net=net,
-            out_dir=opts.runs_dir / f"{tag}-{n}",
+            out_dir=out,
             world_args=[*world_clock, "--log-level", "WARNING"],
             agent_args=[*agent_clock, "--log-level", "WARNING"],
         )

@@ -5,24 +5,26 @@ all hover, for each way the sessions can find each other.
 Topologies (``TOPOLOGIES``): ``peer`` (the default: a full peer mesh, multicast
 scouting on the loopback interface), ``peer-router`` (peers that find each other
 through a router, multicast off: the router's gossip, then direct links), ``client``
-(every process a client of one router, which routes every message).  The router is
-``uav-router`` on loopback; the observer opens its session the same way as the swarm.
+(every process a client of one router, which routes every message: ``operator up``'s
+topology from N = 32).  The router is ``uav-router`` on loopback
+(operator/launcher.py ``LocalRouter``); the observer opens its session the same way
+as the swarm.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
-import socket
-import subprocess
-import sys
+import statistics
 import time
 from pathlib import Path
 from typing import Any
 
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchruns import _hovering, _observed, _start, _stop, progress
-from uavswarm.lab.procstat import cpu_steal, steal_percent
+from uavswarm.lab.procstat import cpu_seconds, cpu_steal, steal_percent
+from uavswarm.operator.launcher import Child, LocalRouter, LocalSwarm
 
 TOPOLOGIES = ("peer", "peer-router", "client")
 ALIVE_TIMEOUT = 120.0
@@ -31,56 +33,45 @@ HOVER_TIMEOUT = 60.0
 """Longest wait, after that, for every agent to hover [s]."""
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait_listening(port: int, timeout: float) -> None:
-    """Until something accepts connections on 127.0.0.1:``port``; RuntimeError after ``timeout`` [s]."""
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-                return
-        except OSError:
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"the router did not listen on port {port} within {timeout:g} s") from None
-            time.sleep(0.05)
-
-
-def _network(topology: str, base: NetworkOptions, endpoint: str) -> NetworkOptions:
-    if topology == "peer":
+def _network(topology: str, base: NetworkOptions, router: LocalRouter | None) -> NetworkOptions:
+    if router is None:
         return base
-    mode = "client" if topology == "client" else "peer"
-    return dataclasses.replace(base, mode=mode, connect=(endpoint,), no_multicast=True)
+    if topology == "client":
+        return router.client_options(base)
+    return dataclasses.replace(base, mode="peer", connect=(router.endpoint,), no_multicast=True)
+
+
+def _cpu_until_now(swarm: LocalSwarm) -> dict[str, float | None]:
+    """CPU seconds the processes have used since their start: the median agent's and the
+    world's (what 65 processes starting at once on two cores share)."""
+    agents = [c for c in (_cpu(a) for a in swarm.agent_children) if c is not None]
+    world = _cpu(swarm.child("world"))
+    return {
+        "agent_cpu_s": round(statistics.median(agents), 3) if agents else None,
+        "world_cpu_s": None if world is None else round(world, 3),
+    }
+
+
+def _cpu(child: Child) -> float | None:
+    try:
+        return cpu_seconds(child.pid)
+    except OSError:  # it has exited
+        return None
 
 
 def startup_run(n: int, topology: str, base: NetworkOptions, runs_dir: Path) -> dict[str, Any]:
     """The world and ``n`` agents started at once in ``topology``: seconds until an observer
-    sees every one alive (their liveliness tokens), and until every agent hovers."""
+    sees every one alive (their liveliness tokens), and until every agent hovers; and the
+    CPU time the median agent and the world had used when all were alive."""
     if topology not in TOPOLOGIES:
         raise ValueError(f"topology must be one of {TOPOLOGIES}, got {topology!r}")
-    port = _free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    net = _network(topology, dataclasses.replace(base, swarm=f"bench{os.getpid()}-up{n}{topology}"), endpoint)
     progress(f"start-up of {n} agent processes and the world, {topology}")
     out = runs_dir / f"startup-{n}-{topology}"
     out.mkdir(parents=True, exist_ok=True)
-    router = None
-    if topology != "peer":
-        with (out / "router.log").open("wb") as log:
-            router = subprocess.Popen(
-                [sys.executable, "-m", "uavswarm.common.router", "-l", endpoint, "--log-level", "WARNING"],
-                stdin=subprocess.DEVNULL,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-            )
+    base = dataclasses.replace(base, swarm=f"bench{os.getpid()}-up{n}{topology}")
     steal0 = cpu_steal()
-    try:
-        if router is not None:
-            _wait_listening(port, 30.0)
+    with LocalRouter(out) if topology != "peer" else contextlib.nullcontext() as router:
+        net = _network(topology, base, router)
         with _observed(net) as (obs, _col):
             swarm = _start(n, net, out, "realtime")
             t0 = time.monotonic()
@@ -91,6 +82,7 @@ def startup_run(n: int, topology: str, base: NetworkOptions, runs_dir: Path) -> 
                     ALIVE_TIMEOUT,
                 )
                 t_alive = time.monotonic() - t0
+                started = _cpu_until_now(swarm)
                 if not alive or swarm.crashed():
                     seen = len(obs.alive_agents)
                     return {"agents": n, "topology": topology, "error": f"{seen} of {n} agents seen alive"}
@@ -98,19 +90,12 @@ def startup_run(n: int, topology: str, base: NetworkOptions, runs_dir: Path) -> 
                 t_hover = time.monotonic() - t0
             finally:
                 codes = _stop(swarm, obs)
-    finally:
-        if router is not None:
-            router.terminate()
-            try:
-                router.wait(10.0)
-            except subprocess.TimeoutExpired:
-                router.kill()
-                router.wait()
     return {
         "agents": n,
         "topology": topology,
         "all_alive_s": round(t_alive, 2),
         "all_hovering_s": round(t_hover, 2) if hover else None,
+        **started,
         "cpu_steal_percent": steal_percent(steal0, cpu_steal()),
         "exit_codes_ok": all(c == 0 for c in codes.values()),
     }

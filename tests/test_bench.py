@@ -166,18 +166,18 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
         ],
         "startup": [
             {"agents": 64, "topology": "peer", "all_alive_s": 9.5, "all_hovering_s": 14.2}
-            | {"cpu_steal_percent": 0.0},
+            | {"agent_cpu_s": 0.36, "world_cpu_s": 2.1, "cpu_steal_percent": 0.0},
             {"agents": 64, "topology": "client", "error": "60 of 64 agents seen alive"},
         ],
         "paced": [
             {"agents": 32, "real_time_factor": 1.0, "all_alive_s": 8.4, "all_airborne_s": 9.3}
             | {"all_hovering_s": 17.4, "formed": True, "formed_after_wall_s": 86.4}
             | {"formed_after_simulated_s": 39.5, "x_real_time": 0.452, "closest_approach_m": 0.439}
-            | {"cpu_steal_percent": 0.0, "exit_codes_ok": True},
+            | {"cpu_steal_percent": 0.0, "exit_codes_ok": True, "topology": "mesh"},
             {"agents": 64, "real_time_factor": 1.0, "all_alive_s": 24.2, "all_airborne_s": 26.1}
             | {"all_hovering_s": 44.6, "formed": False, "formed_after_wall_s": None}
             | {"formed_after_simulated_s": None, "x_real_time": 0.069, "closest_approach_m": 0.43}
-            | {"cpu_steal_percent": 15.2, "exit_codes_ok": False},
+            | {"cpu_steal_percent": 15.2, "exit_codes_ok": False, "topology": "router"},
             {"agents": 128, "error": "all alive not reached within 60 s"},
         ],
         "course": [
@@ -199,11 +199,16 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     assert "waits for every reply (100 us of work each) before the next tick: **12.5x real time**" in text
     assert "| 32 | 0.5 | no | 20.0 | 4.0 / 1.0 / 36.0 | 1 % |" in text
     assert "| 64 | failed: the swarm of 64 did not come up | | | | |" in text
-    assert "| 64 | peer | 9.5 | 14.2 | 0 % |" in text
-    assert "| 64 | client | failed: 60 of 64 agents seen alive | | |" in text
+    assert "| 64 | peer | 9.5 | 14.2 | 0.36 / 2.1 | 0 % |" in text
+    assert "| 64 | client | failed: 60 of 64 agents seen alive | | | |" in text
     assert "| 32 | 8.4 | 9.3 | 17.4 | 39.5 / 86.4 | 0.452 | 0.439 | 0 % |" in text
     assert "| 64 | 24.2 | 26.1 | 44.6 | no | 0.069 | 0.43 | 15.2 % |" in text
     assert "| 128 | failed: all alive not reached within 60 s | | | | | | |" in text
+    paced = text.index("## The lockstep clock paced at real time")
+    assert (
+        "At N = 64 every process a client of a router of the run's own, as `operator up` runs them;"
+        " at N = 32 a peer of the full mesh." in text[paced:]
+    )
     course = text.index("## Real time at the defaults, from the start to the circle")
     assert "| 64 | 22.6 | 27.0 | 41.4 | 79.8 / 329.9 | 0.242 | 0.392 | 0 % |" in text[course:]
     assert "| 4 | 1 | 20 | 0.00 | 5000.0 | 0.41 | - |" in text

@@ -29,8 +29,9 @@ from uavswarm.world.node import ClockMode, WorldNodeOptions
 def topology(args: argparse.Namespace, net: NetworkOptions) -> str:
     """``mesh`` or ``router``: ``--topology`` if given, else ``router`` from ROUTER_FROM
     agents when no zenoh network option (``--mode``, ``--connect``, ``--listen``,
-    ``--config`` or $ZENOH_CONFIG, ``--no-multicast``) is given."""
-    given = bool(net.mode or net.connect or net.listen or net.config or net.no_multicast)
+    ``--config`` or $ZENOH_CONFIG, ``--no-multicast``, ``--user``) is given: the user's
+    own network wins."""
+    given = bool(net.mode or net.connect or net.listen or net.config or net.no_multicast or net.user)
     if args.topology == "router" and given:
         raise ArgumentError("--topology router starts its own router: give no zenoh network options with it")
     if args.topology is not None:

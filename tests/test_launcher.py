@@ -73,6 +73,7 @@ def test_up_runs_a_swarm_of_32_or_more_through_a_router_of_its_own_unless_told_o
         NetworkOptions(listen=("tcp/0.0.0.0:7447",)),
         NetworkOptions(config="zenoh.json5"),
         NetworkOptions(no_multicast=True),
+        NetworkOptions(user="agent", password_file="pw"),
     ):
         assert topology(args(64), given) == "mesh"
         with pytest.raises(ArgumentError, match="--topology router starts its own router"):

@@ -105,17 +105,17 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def wait_listening(port: int, timeout: float) -> None:
-    """Until something accepts connections on 127.0.0.1:``port``; RuntimeError after ``timeout`` [s]."""
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-                return
-        except OSError:
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"the router did not listen on port {port} within {timeout:g} s") from None
-            time.sleep(0.05)
+def _accepts(port: int) -> bool:
+    """Whether something accepts connections on 127.0.0.1:``port``."""
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+LISTEN_TIMEOUT = 30.0
+"""Longest wait for a router to listen [s]."""
 
 
 @dataclass
@@ -169,11 +169,16 @@ class LocalRouter:
             start_new_session=True,
         )
         self.child = Child(name="router", process=proc, log_path=log_path, log_file=log_file)
-        try:
-            wait_listening(self.port, 30.0)
-        except RuntimeError:
-            self.__exit__()
-            raise
+        deadline = time.monotonic() + LISTEN_TIMEOUT
+        while not _accepts(self.port):
+            if proc.poll() is not None or time.monotonic() > deadline:
+                self.__exit__()
+                tail = log_path.read_text(errors="replace")[-2000:]
+                raise RuntimeError(
+                    f"the router did not listen on {self.endpoint} within {LISTEN_TIMEOUT:g} s "
+                    f"(exit status {proc.poll()}); its log, {log_path}:\n{tail}"
+                )
+            time.sleep(0.05)
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -115,7 +115,11 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     report: RunReport | None = None
     flight: FlightLog | None = None
     with contextlib.ExitStack() as stack:
-        router = stack.enter_context(LocalRouter(out)) if through_router else None
+        try:
+            router = stack.enter_context(LocalRouter(out)) if through_router else None
+        except RuntimeError as exc:
+            _err(str(exc))
+            return 1
         if router is not None:
             net = router.client_options(net)
             print(f"every process a client of the router on {router.endpoint}", file=sys.stderr)

@@ -63,7 +63,7 @@ def paced_section(runs: list[dict[str, Any]]) -> list[str]:
         " processes: every process alive, every vehicle airborne, every agent hovering [s, wall];"
         " then the circle of lambda = 1 m (a wait of at most 120 s of wall clock), the pace"
         " (simulated over wall seconds after the command) and the closest approach of two"
-        " flying vehicles over the run (rho_c = 0.16 m)." + _topology_note(runs),
+        " flying vehicles over the run (rho_c = 0.16 m).",
         runs,
     )
 
@@ -76,7 +76,7 @@ def course_section(runs: list[dict[str, Any]]) -> list[str]:
         " (lab/benchpaced.py `paced_run`, `realtime`): where the machine cannot keep the world at"
         " real time, the world falls behind and the agents follow its time, each tick on the"
         " newest measurement (docs/faults.md). The same figures as the paced runs above, the"
-        " circle waited for up to 600 s of wall clock." + _topology_note(runs),
+        " circle waited for up to 600 s of wall clock.",
         runs,
     )
 
@@ -93,12 +93,13 @@ def _topology_note(runs: list[dict[str, Any]]) -> str:
 
 
 def _course_section(title: str, text: str, runs: list[dict[str, Any]]) -> list[str]:
-    """A section of runs from the start to the circle: ``title``, ``text``, one row per run."""
+    """A section of runs from the start to the circle: ``title``, ``text`` with the runs'
+    topology, one row per run."""
     lines = [
         "",
         f"## {title}",
         "",
-        text,
+        text + _topology_note(runs),
         "",
         "| N | all alive (s) | all airborne (s) | all hovering (s) | circle formed: simulated / wall (s) "
         "| x real time | closest approach (m) | steal |",

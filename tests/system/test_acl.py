@@ -19,7 +19,7 @@ from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode
-from uavswarm.operator.launcher import LocalSwarm
+from uavswarm.operator.launcher import LocalSwarm, free_port
 from uavswarm.operator.observer import SwarmObserver
 
 from .conftest import BIN, operator_cli, wait_for
@@ -45,12 +45,6 @@ def profile(tmp: Path, port: int) -> Path:
 def creds(acl: Path, user: str, password: str | None = None) -> list[str]:
     pw = acl / f"{password or user}.password"
     return ["--config", str(acl / "client.json5"), "--user", user, "--password-file", str(pw)]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def test_only_the_operator_user_commands_the_swarm(swarm_name: str, tmp_path: Path) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
 import urllib.request
@@ -11,6 +10,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+
+from uavswarm.operator.launcher import free_port
 
 from .conftest import BIN, RunningSwarm, operator_cli, wait_for
 
@@ -42,12 +43,6 @@ def verify(path: Path) -> None:
     )
     assert out.returncode == 0, out.stdout + out.stderr
     assert "verified without error" in out.stdout + out.stderr
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def test_watch_serves_the_web_viewer_and_records(

@@ -158,8 +158,12 @@ class ControlLoop:
             # the next tick.  The control goes first: the world waits for it.
             if out.state is not None:
                 payload = msg.encode_agent_state(out.state, sent=time.monotonic())
+            # The control says which measurement it answers: a world behind real time
+            # waits for it (world/answers.py).
+            answers = out.state.t if out.state is not None else None
             reply = msg.encode_control_input(
-                ControlInput(id=self._node.id, u=out.u, tick=t.tick), payload if self._carry_state else None
+                ControlInput(id=self._node.id, u=out.u, tick=t.tick, t=answers),
+                payload if self._carry_state else None,
             )
             t2 = clock()
             self._pubs.control.put(reply)

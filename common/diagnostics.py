@@ -52,6 +52,24 @@ class LatencyStats:
 
 
 @dataclass(frozen=True, slots=True)
+class AnswerStats:
+    """The controls over one diagnostics window."""
+
+    fresh: int
+    """Vehicle-periods flown on a control that answered the period's first measurement."""
+    late: int
+    """Vehicle-periods flown only on a control that answered the measurement before it."""
+    stale: int
+    """Vehicle-periods flown only on controls older than that."""
+    waits: int
+    """Periods the world waited for answers before flying them."""
+    waited: float
+    """Time spent waiting [s, wall]."""
+    gave_up: int
+    """Waits that ended at the bound with answers still missing."""
+
+
+@dataclass(frozen=True, slots=True)
 class Diagnostics:
     """What a process has dropped, and how its loop keeps time."""
 
@@ -73,3 +91,5 @@ class Diagnostics:
     """Agents: why the vehicle does not fly as that profile says; None: no fault seen."""
     cost: tuple[tuple[str, float], ...] = ()
     """(part of the work, mean seconds per tick over the window) (common/costmeter.py)."""
+    answers: AnswerStats | None = None
+    """The world, in real time: how fresh the controls it flew were (world/answers.py)."""

@@ -20,7 +20,14 @@ import msgspec
 from msgspec import UNSET, Struct
 
 from uavswarm.common import wire
-from uavswarm.common.diagnostics import MAX_COST_PARTS, MAX_DIAG_KEYS, Diagnostics, LatencyStats, TickStats
+from uavswarm.common.diagnostics import (
+    MAX_COST_PARTS,
+    MAX_DIAG_KEYS,
+    AnswerStats,
+    Diagnostics,
+    LatencyStats,
+    TickStats,
+)
 from uavswarm.common.wire import MAX_PAYLOAD, MAX_RADIO_BATCH, RADIO_BATCH_BYTES
 from uavswarm.core.formation import Formation
 from uavswarm.core.types import (
@@ -133,7 +140,7 @@ def encode_vehicle_measurement(m: VehicleMeasurement, radio: Sequence[tuple[int,
 def encode_control_input(c: ControlInput, state: bytes | None = None) -> bytes:
     """``state``: the agent's state payload of the tick, which a world delivering per
     period (and in lockstep) relays, so that it needs no other message from the agent."""
-    return _encode(wire.Control(id=c.id, u=c.u, tick=c.tick, state=state))
+    return _encode(wire.Control(id=c.id, u=c.u, tick=c.tick, state=state, t=c.t))
 
 
 def encode_truth(t: Truth) -> bytes:
@@ -158,6 +165,7 @@ def encode_diagnostics(d: Diagnostics) -> bytes:
             vehicle=UNSET if d.vehicle is None else d.vehicle,
             fault=UNSET if d.fault is None else d.fault[:512],
             cost=list(d.cost[:MAX_COST_PARTS]) or UNSET,
+            answers=UNSET if d.answers is None else wire.AnswerStats(**dataclasses.asdict(d.answers)),
         )
     )
 
@@ -282,6 +290,7 @@ def decode_diagnostics(payload: bytes) -> Diagnostics:
         vehicle=None if w.vehicle is UNSET else w.vehicle,
         fault=None if w.fault is UNSET else w.fault,
         cost=tuple(w.cost) if w.cost else (),
+        answers=_as(AnswerStats, w.answers) if w.answers else None,
     )
 
 

@@ -135,6 +135,8 @@ class Control(Struct, omit_defaults=True):
     tick: Count | None = None
     state: Annotated[bytes, Meta(max_length=MAX_RELAYED_STATE)] | None = None
     """The agent's state of the tick (the payload it put on agent/<id>/state), for the radio."""
+    t: Time | None = None
+    """The time of the measurement the control was computed from [s, the world's clock]."""
 
 
 class Vehicle(Struct):
@@ -176,6 +178,17 @@ class LatencyStats(Struct):
     max: Seconds
 
 
+class AnswerStats(Struct):
+    """The world's ``answers`` of diagnostics."""
+
+    fresh: Count
+    late: Count
+    stale: Count
+    waits: Count
+    waited: Seconds
+    gave_up: Count
+
+
 class Diagnostics(Struct):
     """diag/<role>/<id>."""
 
@@ -195,3 +208,4 @@ class Diagnostics(Struct):
         | UnsetType
         | None
     ) = UNSET
+    answers: AnswerStats | UnsetType | None = UNSET

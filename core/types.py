@@ -125,6 +125,9 @@ class ControlInput:
     id: int
     u: tuple[float, float, float, float] | None
     tick: int | None = None
+    t: float | None = None
+    """The time of the measurement it was computed from [s, the measurement source's
+    clock]; None: not said."""
 
     def __post_init__(self) -> None:
         if self.u is None and self.tick is None:

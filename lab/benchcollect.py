@@ -170,6 +170,26 @@ def world_summary(diags: list[Diagnostics], t_first: float, t_last: float) -> di
     }
 
 
+def controls_summary(diags: list[Diagnostics]) -> dict[str, Any] | None:
+    """The world's ``answers`` (real time, world/answers.py): the shares of vehicle-periods
+    flown on a control that answered the period's first measurement (fresh), only the
+    one before (late) or an older one (stale), and the world's waits for the answers;
+    None without any."""
+    stats = [d.answers for d in diags if d.answers is not None]
+    if not stats:
+        return None
+    fresh, late, stale = (sum(getattr(s, part) for s in stats) for part in ("fresh", "late", "stale"))
+    periods = max(1, fresh + late + stale)
+    return {
+        "fresh_fraction": round(fresh / periods, 4),
+        "late_fraction": round(late / periods, 4),
+        "stale_fraction": round(stale / periods, 4),
+        "waits": sum(s.waits for s in stats),
+        "waited_s": round(sum(s.waited for s in stats), 2),
+        "gave_up": sum(s.gave_up for s in stats),
+    }
+
+
 def traffic_summary(col: Collector, seconds: float, agents: int) -> dict[str, Any]:
     """Messages and bytes per second on the swarm's keys, by kind, over ``seconds`` [s] of
     counting; and the rate at which the observer heard each of the ``agents`` agents'

@@ -10,12 +10,13 @@ import dataclasses
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from uavswarm.common.session import NetworkOptions
 from uavswarm.core.types import VehicleStatus
+from uavswarm.lab.benchcollect import controls_summary
 from uavswarm.lab.benchruns import _hovering, _observed, _spaced, _stop, circle, progress
 from uavswarm.lab.procstat import cpu_steal, steal_percent
 from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm
@@ -29,26 +30,34 @@ PACED_FACTOR = 1.0
 """The real-time factor of the paced runs: real time, or slower when the agents are."""
 
 
-def paced_run(n: int, base: NetworkOptions, opts: BenchOptions, realtime: bool = False) -> dict[str, Any]:
+def paced_run(
+    n: int,
+    base: NetworkOptions,
+    opts: BenchOptions,
+    realtime: bool = False,
+    world_args: Sequence[str] = (),
+) -> dict[str, Any]:
     """N agent processes and a lockstep world paced at real time (``--real-time-factor 1``),
     or with ``realtime`` every process at its defaults (the real-time clock): from the
     start, when every process is alive, every vehicle airborne and every agent hovering
     [s, wall]; after the command, the circle (simulated and wall seconds), the pace
     (simulated over wall seconds) and the closest approach of two flying vehicles. As
     ``operator up`` runs them: from ROUTER_FROM agents every process a client of a
-    router of the run's own (operator/launcher.py ``LocalRouter``)."""
+    router of the run's own (operator/launcher.py ``LocalRouter``). ``world_args``: more
+    of the world's options. In real time the result has the world's ``controls``
+    (``controls_summary``) after the command."""
     tag = "course" if realtime else "paced"
     out = opts.runs_dir / f"{tag}-{n}"
     with LocalRouter(out) if n >= ROUTER_FROM else contextlib.nullcontext() as router:
         net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-{tag}{n}")
         result = _from_start_to_circle(
-            n, net if router is None else router.client_options(net), out, opts, realtime
+            n, net if router is None else router.client_options(net), out, opts, realtime, world_args
         )
     return {**result, "topology": "mesh" if router is None else "router"}
 
 
 def _from_start_to_circle(
-    n: int, net: NetworkOptions, out: Path, opts: BenchOptions, realtime: bool
+    n: int, net: NetworkOptions, out: Path, opts: BenchOptions, realtime: bool, world_args: Sequence[str]
 ) -> dict[str, Any]:
     formation = circle(n)
     if realtime:
@@ -82,12 +91,12 @@ def _from_start_to_circle(
 
         return check
 
-    with _observed(net) as (obs, _col):
+    with _observed(net) as (obs, col):
         swarm = LocalSwarm(
             agents=n,
             net=net,
             out_dir=out,
-            world_args=[*world_clock, "--log-level", "WARNING"],
+            world_args=[*world_clock, *world_args, "--log-level", "WARNING"],
             agent_args=[*agent_clock, "--log-level", "WARNING"],
         )
         steal0 = cpu_steal()
@@ -112,6 +121,7 @@ def _from_start_to_circle(
             wall = time.monotonic() - w0
             sim = (obs.truth.truth.t if obs.truth is not None else sim0) - sim0
             steal = steal_percent(steal0, cpu_steal())
+            worlds = [d for t, d in col.diags if d.role == "world" and t > w0]
         finally:
             codes = _stop(swarm, obs)
     return {
@@ -125,4 +135,5 @@ def _from_start_to_circle(
         "closest_approach_m": round(closest[0], 3) if math.isfinite(closest[0]) else None,
         "cpu_steal_percent": steal,
         "exit_codes_ok": all(c == 0 for c in codes.values()),
+        **({"controls": controls_summary(worlds)} if realtime else {}),
     }

@@ -30,6 +30,7 @@ from uavswarm.core.types import AgentMode, VehicleStatus
 from uavswarm.lab.benchcollect import (
     Collector,
     agent_tick_summary,
+    controls_summary,
     cost_summary,
     radio_summary,
     raw_summary,
@@ -291,7 +292,11 @@ def _realtime_figures(col: Collector, w: _Window) -> dict[str, Any]:
         "world": world_summary(
             worlds, world_times[0] if world_times else 0.0, world_times[-1] if world_times else 0.0
         )
-        | {"cpu_percent": round(w.cpu["world"], 1), "rss_mb": round(w.rss["world"], 1)},
+        | {
+            "cpu_percent": round(w.cpu["world"], 1),
+            "rss_mb": round(w.rss["world"], 1),
+            "controls": controls_summary(worlds),
+        },
         "agent_cpu_percent": {"mean": round(statistics.fmean(agent_cpu), 1), "max": round(max(agent_cpu), 1)},
         "agent_rss_mb": {"mean": round(statistics.fmean(agent_rss), 1), "max": round(max(agent_rss), 1)},
         "radio_latency": radio,

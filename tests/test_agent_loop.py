@@ -79,6 +79,7 @@ def test_a_resent_tick_gets_the_same_reply_and_the_controller_steps_once() -> No
     (reply,) = pubs["control"].payloads
     assert msg.decode_control_input(reply).tick == 5
     assert msg.decode_control_input(reply).u is not None  # a vehicle in the air: a command
+    assert msg.decode_control_input(reply).t == 0.01 * 5  # the measurement it answers
     assert len(pubs["state"].payloads) == 1
     # The reply carries the state put for the observers: the world relays that one.
     assert msg.decode_control_and_state(reply)[1] == pubs["state"].payloads[0]

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from uavswarm.common import messages as msg
 from uavswarm.common import wire
-from uavswarm.common.diagnostics import Diagnostics
+from uavswarm.common.diagnostics import AnswerStats, Diagnostics
 from uavswarm.common.keys import KeyExprError, Keys, validate_swarm
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.types import (
@@ -62,6 +62,8 @@ def test_round_trips() -> None:
     assert msg.decode_vehicle_measurement(msg.encode_vehicle_measurement(MEAS)) == MEAS
     c = ControlInput(id=4, u=(0.01, -0.02, 0.0, 0.6))
     assert msg.decode_control_input(msg.encode_control_input(c)) == c
+    answering = ControlInput(id=4, u=(0.01, -0.02, 0.0, 0.6), t=12.34)
+    assert msg.decode_control_input(msg.encode_control_input(answering)) == answering
     assert msg.decode_truth(msg.encode_truth(TRUTH)) == TRUTH
     state = msg.encode_agent_state(STATE)
     assert msg.decode_radio_delivery(msg.encode_radio_delivery([(3, state), (5, b"\xc1")])) == [
@@ -111,6 +113,9 @@ def test_encodings_are_the_documented_maps() -> None:
     )
     assert msg.encode_control_input(ControlInput(id=4, u=None, tick=9)) == msgpack.packb(
         {"id": 4, "u": None, "tick": 9}
+    )
+    assert msg.encode_control_input(ControlInput(id=4, u=(0.0, 0.1, 0.0, 0.6), t=2.5), b"s") == msgpack.packb(
+        {"id": 4, "u": [0.0, 0.1, 0.0, 0.6], "state": b"s", "t": 2.5}, use_bin_type=True
     )
     assert msg.encode_fault_command(FaultCommand(FaultAction.FAIL, 2)) == msgpack.packb(
         {"action": "fail", "id": 2}
@@ -380,7 +385,23 @@ def test_diagnostics_round_trip_and_refusals() -> None:
     assert msg.decode_diagnostics(msg.encode_diagnostics(w)) == w
     costed = Diagnostics("agent", 2, (), cost=(("control", 1.5e-4), ("put", 2.25e-5)))
     assert msg.decode_diagnostics(msg.encode_diagnostics(costed)) == costed
+    answers = Diagnostics(
+        "world", 0, (), answers=AnswerStats(fresh=310, late=4, stale=2, waits=1, waited=0.004, gave_up=0)
+    )
+    assert msg.decode_diagnostics(msg.encode_diagnostics(answers)) == answers
     for bad in (
+        {
+            "role": "world",
+            "id": 0,
+            "rejected": [],
+            "answers": {"fresh": -1, "late": 0, "stale": 0, "waits": 0, "waited": 0.0, "gave_up": 0},
+        },
+        {
+            "role": "world",
+            "id": 0,
+            "rejected": [],
+            "answers": {"fresh": 1, "late": 0, "stale": 0, "waits": 0, "waited": -1.0, "gave_up": 0},
+        },
         {"role": "agent", "id": 1, "rejected": [], "cost": [["control", -1.0]]},
         {"role": "agent", "id": 1, "rejected": [], "cost": [["x" * 33, 1.0]]},
         {"role": "agent", "id": 1, "rejected": [], "cost": [["p", 1.0]] * 17},

@@ -79,6 +79,16 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: as fast as the agents answer)",
     )
     p.add_argument(
+        "--answer-wait",
+        type=float,
+        default=WorldNodeOptions().answer_wait,
+        metavar="S",
+        help="real time, when the world is behind it: before flying a period, wait up to S "
+        "seconds [wall] for the controls answering the measurement before, so that no vehicle "
+        "flies on a control more than a period old and the world runs at the pace of the "
+        "slowest answer; 0: no wait (default: %(default)s)",
+    )
+    p.add_argument(
         "--radio-delivery",
         choices=[d.value for d in RadioDelivery],
         default=WorldNodeOptions().radio_delivery.value,
@@ -115,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
             real_time_factor=args.real_time_factor,
             radio_delivery=RadioDelivery(args.radio_delivery),
             rt_priority=args.rt_priority,
+            answer_wait=args.answer_wait,
         )
         RealtimePriority(args.rt_priority).check()
     except (ValueError, RealtimeError) as exc:

@@ -42,6 +42,7 @@ from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.messages import radio_batches
 from uavswarm.common.runtime import RealtimePriority, RejectCounter, TickMeter
 from uavswarm.core.types import FaultAction
+from uavswarm.world.answers import Answers
 from uavswarm.world.lockstep import LockstepClock
 from uavswarm.world.medium import Deliveries, RadioMedium
 from uavswarm.world.realtime import run_realtime
@@ -53,6 +54,8 @@ DIAGNOSTICS_PERIOD = 1.0
 """How often the world publishes its diagnostics [s, wall clock]."""
 CONTROL_QUEUE = 4096
 """Real time: the controls zenoh queues for the loop, at most (it takes them every physics step)."""
+ANSWER_POLL = 0.0005
+"""Real time, waiting for answers: how often the controls are taken [s, wall]."""
 
 
 class ClockMode(Enum):
@@ -92,6 +95,10 @@ class WorldNodeOptions:
     rt_priority: int | None = None
     """SCHED_FIFO priority of the loop and of the control and state callbacks
     (common/runtime.py RealtimePriority); None: the default scheduling."""
+    answer_wait: float = 0.1
+    """Real time, behind it: before flying a period, the longest wait for the controls
+    answering the measurement before, so that none is more than a period old [s, wall];
+    0: no wait (world/answers.py)."""
 
     @property
     def per_period(self) -> bool:
@@ -107,6 +114,8 @@ class WorldNodeOptions:
             raise ValueError(f"truth rate must be in [20, 1000] Hz, got {self.truth_rate}")
         if not 1.0 <= self.measure_rate <= 1000.0:
             raise ValueError(f"measurement rate must be in [1, 1000] Hz, got {self.measure_rate}")
+        if not 0.0 <= self.answer_wait <= 10.0:
+            raise ValueError(f"answer wait must be in [0, 10] s, got {self.answer_wait}")
 
 
 class WorldNode:
@@ -138,6 +147,8 @@ class WorldNode:
         self._next_diag = 0.0
         self._control_queue: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]] | None = None
         """Real time: the controls waiting for the loop."""
+        self.answers = Answers()
+        """Real time: which measurement each vehicle's newest control answers (world/answers.py)."""
 
     # Callbacks (zenoh threads) -------------------------------------------------
 
@@ -157,6 +168,9 @@ class WorldNode:
         if c.u is not None:
             with self._lock:
                 self.world.apply_control(vid, c.u)
+            if c.tick is None and c.t is not None:
+                # Real time: on the loop's thread (``take_controls``), as ``answers`` is read.
+                self.answers.answered(vid, c.t)
         # Per period the radio relays the state each control carries (the agent puts it
         # on agent/<id>/state too, for observers); as it comes, it relays that copy.
         relay = None
@@ -260,6 +274,34 @@ class WorldNode:
             return
         while (sample := queue.try_recv()) is not None:
             self._on_control(sample)
+
+    def note_published(self) -> None:
+        """Real time: the measurements of now went out (``Answers.published``)."""
+        with self._lock:
+            t, flying = self.world.t, self.world.flying()
+        self.answers.published(t, flying)
+
+    def await_answers(self, stop: threading.Event) -> None:
+        """Real time, behind it: the controls taken as they come until none of the answers
+        to the measurement before the newest is missing (``Answers.missing``), or for
+        ``answer_wait``."""
+        bound = self.options.answer_wait
+        if bound <= 0.0:
+            return
+        with self._lock:
+            flying = self.world.flying()
+        self.take_controls()
+        if not self.answers.missing(flying):
+            return
+        start = time.monotonic()
+        deadline = start + bound
+        while True:
+            stop.wait(ANSWER_POLL)
+            self.take_controls()
+            now = time.monotonic()
+            if not self.answers.missing(flying) or now >= deadline or stop.is_set():
+                break
+        self.answers.waited(now - start, gave_up=bool(self.answers.missing(flying)))
 
     def advance(self, steps: int) -> None:
         """``steps`` physics steps, the commands held."""
@@ -382,6 +424,7 @@ class WorldNode:
             ticks=ticks,
             sim_time=self.world.t,
             cost=self.cost.window(ticks.count if ticks is not None else 0),
+            answers=None if self.options.clock is ClockMode.LOCKSTEP else self.answers.window(),
         )
         self._diag_pub.put(msg.encode_diagnostics(d))
 

@@ -4,7 +4,9 @@ deliveries when due.
 
 A world starved of CPU drops the backlog beyond ``max_catch_up`` and runs slower
 than real time, rather than integrating a long stretch on controls held from before
-it. The loop runs inside the world process's adapter (world/node.py) and publishes
+it; and before each period it waits, bounded, for the answers to the measurement
+before (world/answers.py), rather than fly on controls several periods old. The
+loop runs inside the world process's adapter (world/node.py) and publishes
 through it.
 """
 
@@ -55,7 +57,13 @@ def run_realtime(node: WorldNode, stop: threading.Event) -> None:
                     node.publish_period(None, time.monotonic())
                 else:
                     node.publish_measurements(None)
+                node.note_published()
                 node.meter.worked(busy + time.monotonic() - busy_from)
+                if steps < due:
+                    # Behind real time, the next period is due already: it is flown on
+                    # controls at most a period old, the answers to the measurement before
+                    # waited for (bounded), and the world runs at the pace of the slowest.
+                    node.await_answers(stop)
             else:
                 busy += time.monotonic() - busy_from
         if not per_period and node.medium.next_due() is not None:

@@ -124,6 +124,10 @@ class World:
         """Each vehicle's status, index id - 1."""
         return [STATUSES[c] for c in self._status.tolist()]
 
+    def flying(self) -> list[int]:
+        """The ids of the vehicles flying under their agents' control."""
+        return [i + 1 for i in np.flatnonzero(self._status == FLYING).tolist()]
+
     def _index(self, vehicle_id: int) -> int:
         if not 1 <= vehicle_id <= self.config.agents:
             raise ValueError(f"no vehicle {vehicle_id} in a world of {self.config.agents}")

@@ -1,0 +1,78 @@
+"""Real time: which measurement each vehicle's newest control answers, pure.
+
+An agent's control carries the time ``t`` of the measurement it was computed from
+(docs/protocol.md). The world notes it as each control comes (``answered``) and,
+at each measurement it publishes (``published``), counts the period just flown,
+per flying vehicle: *fresh* if its control answered the measurement at the
+period's start, *late* if only the one before (a control one period old, as an
+agent's clock out of phase with the world's gives now and then in real time),
+*stale* if older (its agent answers later than that, or not at all).
+
+A world that cannot keep real time waits, bounded, for the answers it is missing
+before it flies the next period (world/realtime.py): the answers to the
+measurement before the newest, from the vehicles whose agents answered the one
+before that (``missing``). So no vehicle flies a period on a control older than
+real time gives at worst (late, never stale), while the agents compute their
+answers to the newest measurement as the world flies; and an agent gone silent
+(killed, frozen, landed) holds the world once, for the bound, and not again until
+it answers. The clock is passed in; world/node.py is the adapter.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection
+
+from uavswarm.common.diagnostics import AnswerStats
+
+NEVER = -math.inf
+
+
+class Answers:
+    def __init__(self) -> None:
+        self._answered: dict[int, float] = {}
+        """Per vehicle, the time of the newest measurement its control answered [s]."""
+        self._published = (NEVER, NEVER, NEVER)
+        """The times of the three newest measurements published, oldest first [s]."""
+        self._fresh = self._late = self._stale = self._waits = self._gave_up = 0
+        self._waited = 0.0
+
+    def answered(self, vid: int, t: float) -> None:
+        """Vehicle ``vid``'s control, computed from its measurement of time ``t`` [s], came."""
+        if t > self._answered.get(vid, NEVER):
+            self._answered[vid] = t
+
+    def published(self, t: float, flying: Collection[int]) -> None:
+        """The measurements of time ``t`` [s] go out; ``flying``: the vehicles that flew
+        the period before them under their agents' control."""
+        _, before, start = self._published
+        if start > NEVER:
+            for vid in flying:
+                answered = self._answered.get(vid, NEVER)
+                if answered >= start:
+                    self._fresh += 1
+                elif answered >= before > NEVER:
+                    self._late += 1
+                else:
+                    self._stale += 1
+        self._published = (before, start, t)
+
+    def missing(self, flying: Collection[int]) -> set[int]:
+        """Of ``flying``, the vehicles whose agents answered the measurement two before
+        the newest but not yet the one before the newest: the answers to wait for."""
+        older, before, _ = self._published
+        answered = self._answered
+        return {v for v in flying if v in answered and older <= answered[v] < before}
+
+    def waited(self, seconds: float, *, gave_up: bool) -> None:
+        """A wait for answers of ``seconds`` [s], which ended at its bound if ``gave_up``."""
+        self._waits += 1
+        self._waited += seconds
+        self._gave_up += gave_up
+
+    def window(self) -> AnswerStats:
+        """The counts since the last call, reset."""
+        stats = AnswerStats(self._fresh, self._late, self._stale, self._waits, self._waited, self._gave_up)
+        self._fresh = self._late = self._stale = self._waits = self._gave_up = 0
+        self._waited = 0.0
+        return stats

@@ -75,10 +75,28 @@ def course_section(runs: list[dict[str, Any]]) -> list[str]:
         "Every process at its defaults, as `operator up --agents N` starts them"
         " (lab/benchpaced.py `paced_run`, `realtime`): where the machine cannot keep the world at"
         " real time, the world falls behind and the agents follow its time, each tick on the"
-        " newest measurement (docs/faults.md). The same figures as the paced runs above, the"
-        " circle waited for up to 600 s of wall clock.",
+        " newest measurement, and the world waits (bounded) for the answers to the measurement"
+        " before each period it flies (docs/faults.md). The same figures as the paced runs above,"
+        " the circle waited for up to 600 s of wall clock.",
         runs,
-    )
+    ) + _controls_lines(runs)
+
+
+def _controls_lines(runs: list[dict[str, Any]]) -> list[str]:
+    """The controls the world flew after the command (``controls_summary``), where the runs have them."""
+    lines = []
+    for r in runs:
+        c = r.get("controls")
+        if not c or "late_fraction" not in c:
+            continue
+        lines.append(
+            f"- N = {r['agents']}, the vehicle-periods after the command: {100 * c['fresh_fraction']:.1f} %"
+            f" flown on a control that answered the period's first measurement,"
+            f" {100 * c['late_fraction']:.1f} % on one a period older, {100 * c['stale_fraction']:.2f} %"
+            f" on older ones; the world waited {c['waits']} times for answers ({c['waited_s']} s),"
+            f" {c['gave_up']} of them to the bound."
+        )
+    return ["", *lines] if lines else []
 
 
 def _topology_note(runs: list[dict[str, Any]]) -> str:

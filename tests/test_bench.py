@@ -184,7 +184,11 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             {"agents": 64, "clock": "realtime", "all_alive_s": 22.6, "all_airborne_s": 27.0}
             | {"all_hovering_s": 41.4, "formed": True, "formed_after_wall_s": 329.9}
             | {"formed_after_simulated_s": 79.8, "x_real_time": 0.242, "closest_approach_m": 0.392}
-            | {"cpu_steal_percent": 0.0, "exit_codes_ok": True},
+            | {"cpu_steal_percent": 0.0, "exit_codes_ok": True}
+            | {
+                "controls": {"fresh_fraction": 0.4627, "late_fraction": 0.537, "stale_fraction": 0.0004}
+                | {"waits": 3186, "waited_s": 161.93, "gave_up": 18}
+            },
         ],
     }
     assert benchdoc.largest_held(doc["realtime"]) == 16
@@ -211,6 +215,11 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     )
     course = text.index("## Real time at the defaults, from the start to the circle")
     assert "| 64 | 22.6 | 27.0 | 41.4 | 79.8 / 329.9 | 0.242 | 0.392 | 0 % |" in text[course:]
+    assert (
+        "- N = 64, the vehicle-periods after the command: 46.3 % flown on a control that answered"
+        " the period's first measurement, 53.7 % on one a period older, 0.04 % on older ones;"
+        " the world waited 3186 times for answers (161.93 s), 18 of them to the bound." in text[course:]
+    )
     assert "| 4 | 1 | 20 | 0.00 | 5000.0 | 0.41 | - |" in text
     assert "| 4 | 50 | 20 | 1.00 | 1000.0 | 0.30 | 2.5 % |" in text
     assert "numpy engine" not in text  # no baseline given

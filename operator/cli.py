@@ -232,6 +232,14 @@ def _add_up_parser(sub: Subparsers) -> None:
         help="with --clock lockstep: run at most X times real time; 1: real time, slower when the "
         "slowest agent takes longer than a period to answer (default: as fast as they answer)",
     )
+    p.add_argument(
+        "--answer-wait",
+        type=float,
+        default=None,
+        metavar="S",
+        help="real time, the world behind it: before flying a period, wait up to S seconds [wall] "
+        "for the controls answering the measurement before; 0: no wait (default: the world's, 0.1)",
+    )
     _add_scenario_args(p)
 
 

@@ -84,6 +84,14 @@ def _process_args(args: argparse.Namespace) -> tuple[list[str], list[str], tuple
         except ValueError as exc:
             raise ArgumentError(f"--real-time-factor: {exc}") from None
         tuned_world = [*tuned_world, f"--real-time-factor={args.real_time_factor}"]
+    if args.answer_wait is not None:
+        if args.clock != "realtime":
+            raise ArgumentError("--answer-wait is for --clock realtime")
+        try:
+            WorldNodeOptions(answer_wait=args.answer_wait)
+        except ValueError as exc:
+            raise ArgumentError(f"--answer-wait: {exc}") from None
+        tuned_world = [*tuned_world, f"--answer-wait={args.answer_wait}"]
     world_args = ["--layout", args.layout, "--seed", str(args.seed), "--clock", args.clock, *tuned_world]
     law_args = [*(["--law", args.law] if args.law else []), *(f"--law-param={p}" for p in args.law_param)]
     agent_args = [*law_args, "--clock", args.clock, *tuned_agent]

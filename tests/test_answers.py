@@ -13,6 +13,8 @@ import pytest
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.core.types import ControlInput
+from uavswarm.operator import cli as operator_cli
+from uavswarm.operator import up
 from uavswarm.world.answers import Answers
 from uavswarm.world.node import WorldNode, WorldNodeOptions
 from uavswarm.world.sim import World, WorldConfig
@@ -152,7 +154,23 @@ def test_no_wait_at_zero() -> None:
     assert queue.polls == polls
 
 
-def test_answer_wait_out_of_range_is_refused() -> None:
+def test_answer_wait_out_of_range_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
     for bad in (-0.1, 11.0):
         with pytest.raises(ValueError, match="answer wait"):
             WorldNodeOptions(answer_wait=bad)
+    for argv, said in (
+        (["--answer-wait", "-1"], "--answer-wait: answer wait must be in [0, 10] s, got -1.0"),
+        (["--answer-wait", "0.2", "--clock", "lockstep"], "--answer-wait is for --clock realtime"),
+    ):
+        with pytest.raises(SystemExit) as exit_:
+            operator_cli.main(["up", "--agents", "2", *argv])
+        assert exit_.value.code == 2
+        assert said in capsys.readouterr().err
+
+
+def test_operator_up_passes_the_answer_wait_to_the_world() -> None:
+    args = operator_cli.build_parser().parse_args(["up", "--agents", "2", "--answer-wait", "0"])
+    world_args, _, _ = up._process_args(args)
+    assert "--answer-wait=0.0" in world_args
+    args = operator_cli.build_parser().parse_args(["up", "--agents", "2"])
+    assert not any(a.startswith("--answer-wait") for a in up._process_args(args)[0])

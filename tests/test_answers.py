@@ -1,6 +1,6 @@
 """Real time: which measurement each vehicle's control answers, and the world's bounded
 wait for the answers it is missing when it is behind real time (world/answers.py, and
-``WorldNode.await_answers`` fed as zenoh's control queue feeds it)."""
+world/realtime.py ``await_answers`` fed as zenoh's control queue feeds it)."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from uavswarm.operator import cli as operator_cli
 from uavswarm.operator import up
 from uavswarm.world.answers import Answers
 from uavswarm.world.node import WorldNode, WorldNodeOptions
+from uavswarm.world.realtime import await_answers, note_published
 from uavswarm.world.sim import World, WorldConfig
 
 from .fakes import FakePayload, FakeSample
@@ -96,16 +97,16 @@ def behind(answer_wait: float) -> tuple[WorldNode, ControlQueue, float]:
     node = WorldNode(cast(Any, None), KEYS, world, WorldNodeOptions(answer_wait=answer_wait))
     queue = ControlQueue()
     node._control_queue = cast(Any, queue)
-    node.note_published()
+    note_published(node)
     for vid in world.ids:
         queue.add(control(vid, world.t))
     node.take_controls()
     assert world.flying() == [1, 2, 3]
     world.advance(5)
-    node.note_published()
+    note_published(node)
     due = world.t
     world.advance(5)
-    node.note_published()
+    note_published(node)
     return node, queue, due
 
 
@@ -114,7 +115,7 @@ def test_the_world_waits_for_the_answers_as_they_come() -> None:
     queue.add(control(1, due))
     queue.add(control(2, due), at_poll=queue.polls + 2)
     queue.add(control(3, node.world.t), at_poll=queue.polls + 4)
-    node.await_answers(threading.Event())
+    await_answers(node, threading.Event())
     stats = node.answers.window()
     assert (stats.waits, stats.gave_up) == (1, 0)
     assert stats.waited < 5.0  # ended by the last answer, not by the bound
@@ -125,7 +126,7 @@ def test_no_wait_when_every_answer_is_in() -> None:
     node, queue, due = behind(answer_wait=5.0)
     for vid in (1, 2, 3):
         queue.add(control(vid, due))
-    node.await_answers(threading.Event())
+    await_answers(node, threading.Event())
     assert node.answers.window().waits == 0
 
 
@@ -133,23 +134,23 @@ def test_a_silent_agent_holds_the_world_for_the_bound_once() -> None:
     node, queue, due = behind(answer_wait=0.02)
     queue.add(control(1, due))
     queue.add(control(2, due))
-    node.await_answers(threading.Event())  # 3 does not answer
+    await_answers(node, threading.Event())  # 3 does not answer
     stats = node.answers.window()
     assert (stats.waits, stats.gave_up) == (1, 1)
     assert stats.waited >= 0.02
     due = node.world.t
     node.world.advance(5)
-    node.note_published()
+    note_published(node)
     for vid in (1, 2):
         queue.add(control(vid, due))
-    node.await_answers(threading.Event())
+    await_answers(node, threading.Event())
     assert node.answers.window().waits == 0  # 3 is no longer waited for
 
 
 def test_no_wait_at_zero() -> None:
     node, queue, _ = behind(answer_wait=0.0)
     polls = queue.polls
-    node.await_answers(threading.Event())
+    await_answers(node, threading.Event())
     assert node.answers.window().waits == 0
     assert queue.polls == polls
 

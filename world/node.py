@@ -54,8 +54,6 @@ DIAGNOSTICS_PERIOD = 1.0
 """How often the world publishes its diagnostics [s, wall clock]."""
 CONTROL_QUEUE = 4096
 """Real time: the controls zenoh queues for the loop, at most (it takes them every physics step)."""
-ANSWER_POLL = 0.0005
-"""Real time, waiting for answers: how often the controls are taken [s, wall]."""
 
 
 class ClockMode(Enum):
@@ -275,33 +273,10 @@ class WorldNode:
         while (sample := queue.try_recv()) is not None:
             self._on_control(sample)
 
-    def note_published(self) -> None:
-        """Real time: the measurements of now went out (``Answers.published``)."""
+    def flying_now(self) -> tuple[float, list[int]]:
+        """The simulation time and the vehicles flying under their agents' control."""
         with self._lock:
-            t, flying = self.world.t, self.world.flying()
-        self.answers.published(t, flying)
-
-    def await_answers(self, stop: threading.Event) -> None:
-        """Real time, behind it: the controls taken as they come until none of the answers
-        to the measurement before the newest is missing (``Answers.missing``), or for
-        ``answer_wait``."""
-        bound = self.options.answer_wait
-        if bound <= 0.0:
-            return
-        with self._lock:
-            flying = self.world.flying()
-        self.take_controls()
-        if not self.answers.missing(flying):
-            return
-        start = time.monotonic()
-        deadline = start + bound
-        while True:
-            stop.wait(ANSWER_POLL)
-            self.take_controls()
-            now = time.monotonic()
-            if not self.answers.missing(flying) or now >= deadline or stop.is_set():
-                break
-        self.answers.waited(now - start, gave_up=bool(self.answers.missing(flying)))
+            return self.world.t, self.world.flying()
 
     def advance(self, steps: int) -> None:
         """``steps`` physics steps, the commands held."""

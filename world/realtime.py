@@ -22,6 +22,9 @@ if TYPE_CHECKING:
 
 LOG = logging.getLogger("uav-world")
 
+ANSWER_POLL = 0.0005
+"""Waiting for answers: how often the controls are taken [s, wall]."""
+
 
 def run_realtime(node: WorldNode, stop: threading.Event) -> None:
     w = node.world
@@ -57,13 +60,13 @@ def run_realtime(node: WorldNode, stop: threading.Event) -> None:
                     node.publish_period(None, time.monotonic())
                 else:
                     node.publish_measurements(None)
-                node.note_published()
+                note_published(node)
                 node.meter.worked(busy + time.monotonic() - busy_from)
                 if steps < due:
                     # Behind real time, the next period is due already: it is flown on
                     # controls at most a period old, the answers to the measurement before
                     # waited for (bounded), and the world runs at the pace of the slowest.
-                    node.await_answers(stop)
+                    await_answers(node, stop)
             else:
                 busy += time.monotonic() - busy_from
         if not per_period and node.medium.next_due() is not None:
@@ -73,3 +76,31 @@ def run_realtime(node: WorldNode, stop: threading.Event) -> None:
         stop.wait(max(0.0, next_due - time.monotonic()))
     if dropped > 0.0:
         LOG.warning("fell behind real time: dropped %.3f s of simulation", dropped)
+
+
+def note_published(node: WorldNode) -> None:
+    """The measurements of now went out (``Answers.published``)."""
+    t, flying = node.flying_now()
+    node.answers.published(t, flying)
+
+
+def await_answers(node: WorldNode, stop: threading.Event) -> None:
+    """Behind real time: the controls taken as they come until none of the answers to
+    the measurement before the newest is missing (``Answers.missing``), or for the
+    world's ``answer_wait``."""
+    bound = node.options.answer_wait
+    if bound <= 0.0:
+        return
+    _, flying = node.flying_now()
+    node.take_controls()
+    if not node.answers.missing(flying):
+        return
+    start = time.monotonic()
+    deadline = start + bound
+    while True:
+        stop.wait(ANSWER_POLL)
+        node.take_controls()
+        now = time.monotonic()
+        if not node.answers.missing(flying) or now >= deadline or stop.is_set():
+            break
+    node.answers.waited(now - start, gave_up=bool(node.answers.missing(flying)))

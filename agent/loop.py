@@ -156,11 +156,12 @@ class ControlLoop:
             # controls, one message per agent per period; in lockstep it so has each
             # state when the reply lets time advance, and the neighbours hear it with
             # the next tick.  The control goes first: the world waits for it.
+            # The control says which measurement it answers (the state's): a world behind
+            # real time waits for it (world/answers.py).
+            answers = None
             if out.state is not None:
                 payload = msg.encode_agent_state(out.state, sent=time.monotonic())
-            # The control says which measurement it answers: a world behind real time
-            # waits for it (world/answers.py).
-            answers = out.state.t if out.state is not None else None
+                answers = out.state.t
             reply = msg.encode_control_input(
                 ControlInput(id=self._node.id, u=out.u, tick=t.tick, t=answers),
                 payload if self._carry_state else None,

@@ -136,7 +136,7 @@ class Control(Struct, omit_defaults=True):
     state: Annotated[bytes, Meta(max_length=MAX_RELAYED_STATE)] | None = None
     """The agent's state of the tick (the payload it put on agent/<id>/state), for the radio."""
     t: Time | None = None
-    """The time of the measurement the control was computed from [s, the world's clock]."""
+    """The time of the measurement the control was computed from [s, the measurement source's clock]."""
 
 
 class Vehicle(Struct):

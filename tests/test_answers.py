@@ -115,7 +115,7 @@ def test_the_world_waits_for_the_answers_as_they_come() -> None:
     queue.add(control(1, due))
     queue.add(control(2, due), at_poll=queue.polls + 2)
     queue.add(control(3, node.world.t), at_poll=queue.polls + 4)
-    await_answers(node, threading.Event())
+    await_answers(node, node.world.flying(), threading.Event())
     stats = node.answers.window()
     assert (stats.waits, stats.gave_up) == (1, 0)
     assert stats.waited < 5.0  # ended by the last answer, not by the bound
@@ -126,7 +126,7 @@ def test_no_wait_when_every_answer_is_in() -> None:
     node, queue, due = behind(answer_wait=5.0)
     for vid in (1, 2, 3):
         queue.add(control(vid, due))
-    await_answers(node, threading.Event())
+    await_answers(node, node.world.flying(), threading.Event())
     assert node.answers.window().waits == 0
 
 
@@ -134,7 +134,7 @@ def test_a_silent_agent_holds_the_world_for_the_bound_once() -> None:
     node, queue, due = behind(answer_wait=0.02)
     queue.add(control(1, due))
     queue.add(control(2, due))
-    await_answers(node, threading.Event())  # 3 does not answer
+    await_answers(node, node.world.flying(), threading.Event())  # 3 does not answer
     stats = node.answers.window()
     assert (stats.waits, stats.gave_up) == (1, 1)
     assert stats.waited >= 0.02
@@ -143,14 +143,14 @@ def test_a_silent_agent_holds_the_world_for_the_bound_once() -> None:
     note_published(node)
     for vid in (1, 2):
         queue.add(control(vid, due))
-    await_answers(node, threading.Event())
+    await_answers(node, node.world.flying(), threading.Event())
     assert node.answers.window().waits == 0  # 3 is no longer waited for
 
 
 def test_no_wait_at_zero() -> None:
     node, queue, _ = behind(answer_wait=0.0)
     polls = queue.polls
-    await_answers(node, threading.Event())
+    await_answers(node, node.world.flying(), threading.Event())
     assert node.answers.window().waits == 0
     assert queue.polls == polls
 

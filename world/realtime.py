@@ -60,13 +60,13 @@ def run_realtime(node: WorldNode, stop: threading.Event) -> None:
                     node.publish_period(None, time.monotonic())
                 else:
                     node.publish_measurements(None)
-                note_published(node)
+                flying = note_published(node)
                 node.meter.worked(busy + time.monotonic() - busy_from)
                 if steps < due:
                     # Behind real time, the next period is due already: it is flown on
                     # controls at most a period old, the answers to the measurement before
                     # waited for (bounded), and the world runs at the pace of the slowest.
-                    await_answers(node, stop)
+                    await_answers(node, flying, stop)
             else:
                 busy += time.monotonic() - busy_from
         if not per_period and node.medium.next_due() is not None:
@@ -78,29 +78,29 @@ def run_realtime(node: WorldNode, stop: threading.Event) -> None:
         LOG.warning("fell behind real time: dropped %.3f s of simulation", dropped)
 
 
-def note_published(node: WorldNode) -> None:
-    """The measurements of now went out (``Answers.published``)."""
+def note_published(node: WorldNode) -> list[int]:
+    """The measurements of now went out (``Answers.published``); the vehicles flying."""
     t, flying = node.flying_now()
     node.answers.published(t, flying)
+    return flying
 
 
-def await_answers(node: WorldNode, stop: threading.Event) -> None:
-    """Behind real time: the controls taken as they come until none of the answers to
-    the measurement before the newest is missing (``Answers.missing``), or for the
-    world's ``answer_wait``."""
+def await_answers(node: WorldNode, flying: list[int], stop: threading.Event) -> None:
+    """Behind real time: the controls taken as they come until none of the answers of
+    ``flying`` to the measurement before the newest is missing (``Answers.missing``),
+    or for the world's ``answer_wait``."""
     bound = node.options.answer_wait
     if bound <= 0.0:
         return
-    _, flying = node.flying_now()
     node.take_controls()
-    if not node.answers.missing(flying):
+    missing = node.answers.missing(flying)
+    if not missing:
         return
-    start = time.monotonic()
+    start = now = time.monotonic()
     deadline = start + bound
-    while True:
+    while missing and now < deadline and not stop.is_set():
         stop.wait(ANSWER_POLL)
         node.take_controls()
+        missing = node.answers.missing(flying)
         now = time.monotonic()
-        if not node.answers.missing(flying) or now >= deadline or stop.is_set():
-            break
-    node.answers.waited(now - start, gave_up=bool(node.answers.missing(flying)))
+    node.answers.waited(now - start, gave_up=bool(missing))

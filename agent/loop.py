@@ -42,8 +42,11 @@ DIAGNOSTICS_PERIOD = 1.0
 SOURCE_LEAD_PERIODS = 2.0
 """Real time: the control loop's time keeps within this many control periods of the
 newest measurement's timestamp (SourcePacedClock)."""
-HELD = 1e-6
-"""Real time: a tick that moves the controller's time on by less than this [s] finds it held."""
+HELD = 1e-4
+"""Real time: a tick that moves the controller's time on by less than this [s] finds it held.
+Not much less: a tick that lands a few microseconds short of the lead (the clocks' jitter)
+leaves the next one that much to move, and stepping on it would answer the same
+measurement again."""
 HOLD_WAIT = 0.1
 """Real time, the controller's time held by the world's: the longest wait for the
 world's next measurement before the loop ticks again [s, wall]."""

@@ -121,12 +121,17 @@ def test_sigkill_then_restart(
     first = swarm.sim_time
     epoch = max(s.epoch for s in obs.live_states().values())
     swarm.wait(
-        lambda o: o.live_states().get(victim) is not None and o.live_states()[victim].epoch == epoch,
+        lambda o: (st := o.live_states().get(victim)) is not None and st.epoch == epoch,
         1.0,
         "restarted agent adopts the current formation",
     )
     assert swarm.sim_time - first <= 1.0
-    swarm.wait(lambda o: o.live_states()[victim].mode is AgentMode.IN_FORMATION, 15.0, "rejoined")
+    # A state not heard for 0.5 s of wall clock (a loaded machine) is not live: wait on.
+    swarm.wait(
+        lambda o: (st := o.live_states().get(victim)) is not None and st.mode is AgentMode.IN_FORMATION,
+        15.0,
+        "rejoined",
+    )
     swarm.wait(spaced(formation, 5), 20.0, "five evenly spaced again")
     assert min_distance(obs) > RHO_C
     assert not swarm.local.crashed(), [c.name for c in swarm.local.crashed()]

@@ -362,7 +362,7 @@ def test_partition_drops_and_rejoins(tmp_path: Path) -> None:
             lan.restore(victim)
             t_restore = time.monotonic()
             wait(
-                lambda o: vid in o.live_states() and o.live_states()[vid].mode is AgentMode.IN_FORMATION,
+                lambda o: (st := o.live_states().get(vid)) is not None and st.mode is AgentMode.IN_FORMATION,
                 45.0,
                 f"{victim} reconnected, heard again and in formation",
             )

@@ -179,6 +179,7 @@ class ControlLoop:
                 payload = msg.encode_agent_state(out.state, sent=time.monotonic())
             t2 = clock()
             self._pubs.state.put(payload)
+            self._node.state_payload = payload
             encode, put = encode + t2 - t1, put + clock() - t2
         cost.add("encode", encode)
         cost.add("put", put)

@@ -107,6 +107,8 @@ class AgentNode:
         self.cost = CostMeter()
         """Where each tick's CPU goes (common/costmeter.py): ``receive`` here, the rest in the loop."""
         self._neighbours: dict[int, Neighbour] = {}
+        self.state_payload: bytes | None = None
+        """The latest state put on agent/<id>/state, as sent: the answer to a get of it."""
         self._commands: queue.SimpleQueue[FormationCommand] = queue.SimpleQueue()
         self._world_alive: bool | None = None
         self._rt = RealtimePriority(options.rt_priority)
@@ -214,6 +216,13 @@ class AgentNode:
                     return
             self._neighbours[sender] = Neighbour(state=state, heard_at=now)
 
+    def _on_state_query(self, query: zenoh.Query) -> None:
+        """A get of agent/<id>/state (an observer reading the swarm once, not every
+        state): answered with the latest state put; none before the first."""
+        payload = self.state_payload
+        if payload is not None:
+            query.reply(self.keys.agent_state(self.id), payload)
+
     def _on_peer_liveliness(self, sample: zenoh.Sample) -> None:
         """A peer's token gone (killed, or its lease expired): drop it now, not after the timeout."""
         if sample.kind != zenoh.SampleKind.DELETE:
@@ -291,6 +300,8 @@ class AgentNode:
             s.liveliness().declare_subscriber(keys.alive_world, self._on_world_liveliness, history=True),
             s.liveliness().declare_subscriber(keys.alive_agent_any, self._on_peer_liveliness),
         ]
+        # An observer reads the swarm's states with a get when it looks (operator/observer.py).
+        queryable = s.declare_queryable(keys.agent_state(self.id), self._on_state_query)
         pubs = Publishers(
             # Express in lockstep: observers see each tick's state as it is sent (the world
             # takes it from the reply).
@@ -318,6 +329,7 @@ class AgentNode:
             loop.run(stop)
         finally:
             token.undeclare()
+            queryable.undeclare()
             for sub in subs:
                 sub.undeclare()
         LOG.info(

@@ -1,8 +1,13 @@
 """The operator's view of a swarm: one more zenoh peer that listens and commands.
 
-It records ground truth and agent states as they arrive (with the local
-monotonic receipt time), tracks the agents' liveliness tokens, and puts
-formation commands with a fresh, increasing epoch.
+It keeps the newest ground truth as it arrives (with the local monotonic receipt
+time), tracks the agents' liveliness tokens, and puts formation commands with a
+fresh, increasing epoch.  The agents' states it asks for when it reads them (a get
+of agent/*/state, answered by each agent with its latest state), at most every
+ASK_EVERY: a watching operator then costs the swarm nothing per tick, where a
+subscription to every state at the control rate costs each agent a send per tick
+and the observer a receipt (docs/scaling.md).  Recording, it subscribes to every
+state and keeps it as it comes.
 """
 
 from __future__ import annotations
@@ -26,8 +31,14 @@ LOG = logging.getLogger("operator")
 
 STATE_LOG_PERIOD = 0.05
 """Recorded agent states are thinned to one per agent every this long [s]."""
-STATE_RING = 4096
-"""Not recording: the newest agent states zenoh keeps for the observer to read, at most."""
+ASK_EVERY = 0.1
+"""Not recording: a reading of the states asks the agents again only this long [s, wall]
+after the last asking; a reading in between has the answers to that one."""
+ASK_WAIT = 0.2
+"""A reading that asks waits this long [s, wall] at most for every live agent's answer;
+answers that come later are read by the next reading."""
+ASK_TIMEOUT = 1.0
+"""How long zenoh keeps a get open for late answers [s]."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,7 +49,8 @@ class TruthSample:
 
 
 class SwarmObserver:
-    """Subscribes to a swarm's truth, agent states and liveliness. Use as a context manager."""
+    """Subscribes to a swarm's truth and liveliness, and asks for its agents' states when they are
+    read (recording: subscribes to them too). Use as a context manager."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, *, record: bool = False) -> None:
         self.session = session
@@ -48,12 +60,11 @@ class SwarmObserver:
         self._cond = threading.Condition()
         self.alive_agents: set[int] = set()
         self.world_alive = False
-        # Agent states arrive at N x 100 Hz: keep the bytes, decode on demand.  Not
-        # recording, zenoh keeps the newest in a ring that is read when a state is asked
-        # for (``_drain``): no callback per state, so a watching operator costs the
-        # swarm's CPU little; receipt times are then those of the reading.
+        # The newest state of each agent as it came (recording) or as it answered a get
+        # (``_ask``), with its receipt time: kept as bytes, decoded when read.
         self._raw: dict[int, tuple[float, bytes]] = {}
-        self._ring: zenoh.Subscriber[zenoh.handlers.Handler[zenoh.Sample]] | None = None
+        self._asked_at: float | None = None
+        """When the states were last asked for [s, monotonic]; None: never."""
         self._sender_of: dict[str, int] = {}
         """The sender of each agent's state key seen."""
         self._decoded: dict[int, tuple[bytes, AgentState | None]] = {}
@@ -69,18 +80,13 @@ class SwarmObserver:
         s, k = self.session, self.keys
         self._handles = [
             s.declare_subscriber(k.truth, self._on_truth),
-            (
-                s.declare_subscriber(k.agent_state_any, self._on_state)
-                if self._record
-                else s.declare_subscriber(k.agent_state_any, zenoh.handlers.RingChannel(STATE_RING))
-            ),
             s.declare_subscriber(k.diagnostics_any, self._on_diagnostics),
             s.liveliness().declare_subscriber(k.alive_agent_any, self._on_agent_alive, history=True),
             s.liveliness().declare_subscriber(k.alive_world, self._on_world_alive, history=True),
             s.liveliness().declare_token(k.alive_observer(str(s.zid()))),
         ]
-        if not self._record:
-            self._ring = self._handles[1]  # type: ignore[assignment]
+        if self._record:
+            self._handles.append(s.declare_subscriber(k.agent_state_any, self._on_state))
         return self
 
     @property
@@ -90,22 +96,15 @@ class SwarmObserver:
 
     @record.setter
     def record(self, on: bool) -> None:
-        """Recording from now on takes each state as it comes: the ring gives way to a callback."""
+        """Recording from now on takes each state as it comes (a subscription to every state)."""
+        if on and not self._record:
+            self._handles.append(self.session.declare_subscriber(self.keys.agent_state_any, self._on_state))
         self._record = on
-        ring = self._ring
-        if on and ring is not None:
-            callback = self.session.declare_subscriber(self.keys.agent_state_any, self._on_state)
-            with self._cond:
-                self._drain()
-                self._ring = None
-                self._handles[1] = callback
-            ring.undeclare()
 
     def __exit__(self, *exc: object) -> None:
         for h in self._handles:
             h.undeclare()  # type: ignore[attr-defined]
         self._handles = []
-        self._ring = None
 
     # Callbacks ---------------------------------------------------------------
 
@@ -145,17 +144,43 @@ class SwarmObserver:
                 return None
         return self._sender_of[key]
 
-    def _drain(self) -> None:
-        """The states zenoh kept in the ring since the last reading, the newest of each
-        agent stored (under ``_cond``)."""
-        ring = self._ring
-        if ring is None:
+    def _ask(self) -> None:
+        """Not recording: the agents asked for their states, unless they were within
+        ASK_EVERY; an asking waits up to ASK_WAIT for every live agent's answer (under
+        ``_cond``, which the wait releases)."""
+        if self._record:
             return
         now = time.monotonic()
-        while (sample := ring.try_recv()) is not None:
-            sender = self._sender(str(sample.key_expr))
-            if sender is not None:
-                self._raw[sender] = (now, sample.payload.to_bytes())
+        if self._asked_at is not None and now - self._asked_at < ASK_EVERY:
+            return
+        self._asked_at = now
+        self.session.get(
+            self.keys.agent_state_any,
+            self._on_answer,
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            timeout=ASK_TIMEOUT,
+        )
+        deadline = now + ASK_WAIT
+        while any(self._raw.get(i, (-1.0, b""))[0] < now for i in self.alive_agents):
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return
+            self._cond.wait(left)
+
+    def _on_answer(self, reply: zenoh.Reply) -> None:
+        """An agent's answer to ``_ask``: its latest state."""
+        sample = reply.ok
+        if sample is None:
+            return
+        sender = self._sender(str(sample.key_expr))
+        if sender is None:
+            return
+        raw = sample.payload.to_bytes()
+        with self._cond:
+            if not self._record:
+                self._raw[sender] = (time.monotonic(), raw)
+                self._cond.notify_all()
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         """Recording: each state as it comes."""
@@ -257,7 +282,7 @@ class SwarmObserver:
         """The latest state of each live agent heard within ``max_age`` [s]."""
         out = {}
         with self._cond:
-            self._drain()
+            self._ask()
             now = time.monotonic()
             for i, (t, raw) in self._raw.items():
                 if i in self.alive_agents and now - t <= max_age:

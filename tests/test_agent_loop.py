@@ -2,7 +2,8 @@
 callback: in lockstep, a tick the world asks for again (its resend of a measurement
 whose reply it has not had) gets the same reply, byte for byte, and the controller
 does not step twice on it; in real time, a tick whose time the world holds (a world
-behind real time) steps nothing and puts nothing."""
+behind real time) steps nothing and puts nothing; a get of the agent's state is
+answered with the state it last put."""
 
 from __future__ import annotations
 
@@ -95,6 +96,29 @@ def test_a_resent_tick_gets_the_same_reply_and_the_controller_steps_once() -> No
     assert controller.steps == 2
     assert msg.decode_control_input(pubs["control"].payloads[-1]).tick == 6
     assert len(pubs["state"].payloads) == 2
+
+
+class FakeQuery:
+    def __init__(self) -> None:
+        self.replies: list[tuple[str, bytes]] = []
+
+    def reply(self, key: str, payload: bytes) -> None:
+        self.replies.append((key, payload))
+
+
+def test_a_get_of_the_state_is_answered_with_the_latest_state_put() -> None:
+    """An observer reads the swarm with a get of agent/<id>/state: the state last put,
+    byte for byte, on the agent's own key; nothing before the first."""
+    node, _, pubs, _ = lockstep_loop()
+    before = FakeQuery()
+    node._on_state_query(cast(Any, before))
+    assert before.replies == []
+    for tick in (3, 4):
+        measured(node, tick)
+    query = FakeQuery()
+    node._on_state_query(cast(Any, query))
+    assert query.replies == [(KEYS.agent_state(ID), pubs["state"].payloads[-1])]
+    assert msg.decode_agent_state(query.replies[0][1]).t == 0.04
 
 
 def test_lockstep_steps_the_tick_as_the_measurement_comes() -> None:

@@ -1,17 +1,24 @@
-"""The operator's view of a swarm without a network: the agent states zenoh kept in the
-observer's ring are read when a state is asked for, the newest of each agent kept and
-a state on a key that names no agent refused."""
+"""The operator's view of a swarm without a network: not recording, a reading of the
+agents' states asks them for their latest (a get of agent/*/state), at most every
+ASK_EVERY, and waits a bounded time for every live agent's answer; the newest answer
+of each live agent is kept and an answer on a key that names no agent refused.
+Recording, the states come from a subscription to every state and nothing is asked."""
 
 from __future__ import annotations
 
-from collections import deque
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any, cast
 
+import pytest
 import zenoh
 
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.core.types import AgentMode, AgentState
+from uavswarm.operator import observer as observer_module
 from uavswarm.operator.observer import SwarmObserver
 
 from .fakes import FakePayload, FakeSample
@@ -19,14 +26,28 @@ from .fakes import FakePayload, FakeSample
 KEYS = Keys("t")
 
 
-class FakeRing:
-    """A zenoh ring channel's reading side: the samples kept, oldest first."""
+@dataclass
+class FakeReply:
+    ok: FakeSample | None
 
-    def __init__(self) -> None:
-        self.samples: deque[FakeSample] = deque()
 
-    def try_recv(self) -> FakeSample | None:
-        return self.samples.popleft() if self.samples else None
+@dataclass
+class AskingSession:
+    """A session that keeps each get's key, options and answer callback; ``answer``
+    (optional) runs inside ``get``, as an agent answering at once would."""
+
+    gets: list[tuple[str, dict[str, Any], Callable[[Any], None]]] = field(default_factory=list)
+    answer: Callable[[Callable[[Any], None]], None] | None = None
+    subscribed: list[str] = field(default_factory=list)
+
+    def get(self, key: str, callback: Callable[[Any], None], **options: Any) -> None:
+        self.gets.append((key, options, callback))
+        if self.answer is not None:
+            self.answer(callback)
+
+    def declare_subscriber(self, key: str, _handler: object) -> object:
+        self.subscribed.append(key)
+        return object()
 
 
 def state(vid: int, t: float) -> bytes:
@@ -37,29 +58,97 @@ def state(vid: int, t: float) -> bytes:
     return msg.encode_agent_state(s)
 
 
-def test_states_kept_in_the_ring_are_read_when_asked_for() -> None:
-    obs = SwarmObserver(cast(Any, None), KEYS)
-    ring = FakeRing()
-    obs._ring = cast(Any, ring)
-    obs.alive_agents = {1, 2}
-    assert obs.live_states() == {}
-    for t in (1.0, 1.01):
-        for vid in (1, 2, 3):
-            ring.samples.append(FakeSample(KEYS.agent_state(vid), FakePayload(state(vid, t))))
-    ring.samples.append(FakeSample(KEYS.agent_state(1).replace("/1/", "/01/"), FakePayload(state(1, 9.0))))
+def answer(vid: int, t: float, key: str | None = None) -> FakeReply:
+    return FakeReply(FakeSample(key or KEYS.agent_state(vid), FakePayload(state(vid, t))))
+
+
+def observer(session: AskingSession, alive: set[int]) -> SwarmObserver:
+    obs = SwarmObserver(cast(Any, session), KEYS)
+    obs.alive_agents = set(alive)
+    return obs
+
+
+def test_a_reading_asks_every_agent_and_keeps_the_live_agents_answers(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(observer_module, "ASK_WAIT", 0.05)  # agent 2 never answers
+
+    def agents_answer(callback: Callable[[Any], None]) -> None:
+        callback(answer(1, 1.0))
+        callback(answer(3, 1.0))  # no liveliness token: not live
+        callback(answer(1, 9.0, KEYS.agent_state(1).replace("/1/", "/01/")))  # names no agent
+        callback(FakeReply(None))  # an error reply: nothing
+
+    session = AskingSession(answer=agents_answer)
+    obs = observer(session, {1, 2})
     states = obs.live_states()
-    # The newest of each live agent; 3 has no token; the key that names no agent is refused.
-    assert {i: s.t for i, s in states.items()} == {1: 1.01, 2: 1.01}
-    assert obs.rejects.total == 1 and not ring.samples
-    assert obs.live_states() == states  # read again: nothing new, the same states
+    assert {i: s.t for i, s in states.items()} == {1: 1.0}
+    assert obs.rejects.total == 1
+    ((key, options, _),) = session.gets
+    assert key == KEYS.agent_state_any
+    assert options["target"] == zenoh.QueryTarget.ALL
+    assert options["consolidation"] == zenoh.ConsolidationMode.NONE
+    assert session.subscribed == []  # no state comes unasked
+
+
+def test_readings_within_ask_every_have_the_last_answers_and_ask_nothing(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(observer_module, "ASK_EVERY", 60.0)
+    t = [1.0]
+
+    def agents_answer(callback: Callable[[Any], None]) -> None:
+        for vid in (1, 2):
+            callback(answer(vid, t[0]))
+
+    session = AskingSession(answer=agents_answer)
+    obs = observer(session, {1, 2})
+    first = obs.live_states()
+    t[0] = 2.0
+    assert obs.live_states() == first and len(session.gets) == 1
+    monkeypatch.setattr(observer_module, "ASK_EVERY", 0.0)
+    assert {s.t for s in obs.live_states().values()} == {2.0} and len(session.gets) == 2
+
+
+def test_an_asking_waits_for_answers_that_come_later_and_no_longer_than_ask_wait(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(observer_module, "ASK_WAIT", 5.0)
+
+    def later(callback: Callable[[Any], None]) -> None:
+        def run() -> None:
+            # zenoh's thread: the reading holds the observer's lock while it asks, so
+            # these answers land only once it waits for them.
+            for vid in (1, 2):
+                callback(answer(vid, 1.0))
+
+        threading.Thread(target=run).start()
+
+    obs = observer(AskingSession(answer=later), {1, 2})
+    t0 = time.monotonic()
+    assert set(obs.live_states()) == {1, 2}
+    assert time.monotonic() - t0 < 4.0  # released by the last live agent's answer, not the bound
+
+    monkeypatch.setattr(observer_module, "ASK_WAIT", 0.1)
+    silent = observer(AskingSession(), {1})
+    t0 = time.monotonic()
+    assert silent.live_states() == {}
+    assert 0.1 <= time.monotonic() - t0 < 2.0
 
 
 def test_an_agent_gone_is_not_live() -> None:
-    obs = SwarmObserver(cast(Any, None), KEYS)
-    ring = FakeRing()
-    obs._ring = cast(Any, ring)
-    obs.alive_agents = {1}
-    ring.samples.append(FakeSample(KEYS.agent_state(1), FakePayload(state(1, 1.0))))
+    obs = observer(AskingSession(answer=lambda cb: cb(answer(1, 1.0))), {1})
     assert set(obs.live_states()) == {1}
     obs._on_agent_alive(cast(Any, FakeSample(KEYS.alive_agent(1), FakePayload(b""), zenoh.SampleKind.DELETE)))
     assert obs.live_states() == {}
+
+
+def test_recording_takes_every_state_as_it_comes_and_asks_nothing() -> None:
+    session = AskingSession()
+    obs = observer(session, {1})
+    obs.record = True
+    assert session.subscribed == [KEYS.agent_state_any]
+    obs._on_state(cast(Any, FakeSample(KEYS.agent_state(1), FakePayload(state(1, 1.0)))))
+    obs._on_answer(cast(Any, answer(1, 0.5)))  # a late answer to an earlier reading: not kept
+    assert {i: s.t for i, s in obs.live_states().items()} == {1: 1.0}
+    assert session.gets == [] and len(obs.state_log) == 1

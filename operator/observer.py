@@ -35,7 +35,7 @@ ASK_EVERY = 0.1
 """Not recording: a reading of the states asks the agents again only this long [s, wall]
 after the last asking; a reading in between has the answers to that one."""
 ASK_WAIT = 0.2
-"""A reading that asks waits this long [s, wall] at most for every live agent's answer;
+"""A reading that asks waits this long [s, wall] at most for the live agents' answers;
 answers that come later are read by the next reading."""
 ASK_TIMEOUT = 1.0
 """How long zenoh keeps a get open for late answers [s]."""
@@ -146,14 +146,18 @@ class SwarmObserver:
 
     def _ask(self) -> None:
         """Not recording: the agents asked for their states, unless they were within
-        ASK_EVERY; an asking waits up to ASK_WAIT for every live agent's answer (under
-        ``_cond``, which the wait releases)."""
+        ASK_EVERY.  An asking waits up to ASK_WAIT for the answers of the live agents
+        that answered the one before (the first, of every live agent), so an agent
+        frozen or not yet stepping holds one reading, not each (under ``_cond``, which
+        the wait releases)."""
         if self._record:
             return
         now = time.monotonic()
-        if self._asked_at is not None and now - self._asked_at < ASK_EVERY:
+        last = self._asked_at
+        if last is not None and now - last < ASK_EVERY:
             return
         self._asked_at = now
+        awaited = [i for i in self.alive_agents if last is None or self._raw.get(i, (-1.0, b""))[0] >= last]
         self.session.get(
             self.keys.agent_state_any,
             self._on_answer,
@@ -162,7 +166,7 @@ class SwarmObserver:
             timeout=ASK_TIMEOUT,
         )
         deadline = now + ASK_WAIT
-        while any(self._raw.get(i, (-1.0, b""))[0] < now for i in self.alive_agents):
+        while any(self._raw.get(i, (-1.0, b""))[0] < now for i in awaited):
             left = deadline - time.monotonic()
             if left <= 0.0:
                 return

@@ -1,8 +1,9 @@
 """The operator's view of a swarm without a network: not recording, a reading of the
 agents' states asks them for their latest (a get of agent/*/state), at most every
-ASK_EVERY, and waits a bounded time for every live agent's answer; the newest answer
-of each live agent is kept and an answer on a key that names no agent refused.
-Recording, the states come from a subscription to every state and nothing is asked."""
+ASK_EVERY, and waits a bounded time for the answers of the live agents that answered
+the asking before; the newest answer of each live agent is kept and an answer on a key
+that names no agent refused. Recording, the states come from a subscription to every
+state and nothing is asked."""
 
 from __future__ import annotations
 
@@ -134,6 +135,34 @@ def test_an_asking_waits_for_answers_that_come_later_and_no_longer_than_ask_wait
     t0 = time.monotonic()
     assert silent.live_states() == {}
     assert 0.1 <= time.monotonic() - t0 < 2.0
+
+
+def test_an_agent_silent_at_one_asking_is_not_waited_for_at_the_next(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A frozen agent holds one reading for ASK_WAIT, not every reading; once it answers
+    again it is waited for again."""
+    monkeypatch.setattr(observer_module, "ASK_EVERY", 0.0)
+    monkeypatch.setattr(observer_module, "ASK_WAIT", 0.3)
+    answering = {1}
+
+    def agents_answer(callback: Callable[[Any], None]) -> None:
+        for vid in sorted(answering):
+            callback(answer(vid, 1.0))
+
+    obs = observer(AskingSession(answer=agents_answer), {1, 2})
+
+    def reading() -> tuple[set[int], float]:
+        t0 = time.monotonic()
+        return set(obs.live_states()), time.monotonic() - t0
+
+    states, took = reading()
+    assert states == {1} and took >= 0.3  # the first asking waits for every live agent
+    states, took = reading()
+    assert states == {1} and took < 0.3  # 2 did not answer the last: not waited for
+    answering.add(2)
+    assert reading()[0] == {1, 2}
+    answering.discard(2)
+    states, took = reading()
+    assert 1 in states and took >= 0.3  # 2 answered the last: waited for again
 
 
 def test_an_agent_gone_is_not_live() -> None:

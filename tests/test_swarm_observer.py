@@ -156,10 +156,12 @@ def test_an_agent_silent_at_one_asking_is_not_waited_for_at_the_next(monkeypatch
 
     states, took = reading()
     assert states == {1} and took >= 0.3  # the first asking waits for every live agent
+    monkeypatch.setattr(observer_module, "ASK_WAIT", 30.0)
     states, took = reading()
-    assert states == {1} and took < 0.3  # 2 did not answer the last: not waited for
+    assert states == {1} and took < 20.0  # 2 did not answer the last: not waited for
     answering.add(2)
     assert reading()[0] == {1, 2}
+    monkeypatch.setattr(observer_module, "ASK_WAIT", 0.3)
     answering.discard(2)
     states, took = reading()
     assert 1 in states and took >= 0.3  # 2 answered the last: waited for again

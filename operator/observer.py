@@ -157,7 +157,7 @@ class SwarmObserver:
         if last is not None and now - last < ASK_EVERY:
             return
         self._asked_at = now
-        awaited = [i for i in self.alive_agents if last is None or self._raw.get(i, (-1.0, b""))[0] >= last]
+        awaited = [i for i in self.alive_agents if last is None or self._heard_at(i) >= last]
         self.session.get(
             self.keys.agent_state_any,
             self._on_answer,
@@ -165,12 +165,12 @@ class SwarmObserver:
             consolidation=zenoh.ConsolidationMode.NONE,
             timeout=ASK_TIMEOUT,
         )
-        deadline = now + ASK_WAIT
-        while any(self._raw.get(i, (-1.0, b""))[0] < now for i in awaited):
-            left = deadline - time.monotonic()
-            if left <= 0.0:
-                return
-            self._cond.wait(left)
+        self._cond.wait_for(lambda: all(self._heard_at(i) >= now for i in awaited), ASK_WAIT)
+
+    def _heard_at(self, agent: int) -> float:
+        """When agent ``agent``'s newest state came [s, monotonic]; -1 if none did (under ``_cond``)."""
+        kept = self._raw.get(agent)
+        return kept[0] if kept is not None else -1.0
 
     def _on_answer(self, reply: zenoh.Reply) -> None:
         """An agent's answer to ``_ask``: its latest state."""

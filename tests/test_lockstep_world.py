@@ -217,14 +217,10 @@ def test_paced_ticks_keep_the_factor_of_real_time() -> None:
     supervisor.start()
     try:
         for tick in range(TICK, TICK + 20):
-            deadline = time.monotonic() + 10.0
-            while ticks(pubs[1])[-1] != tick and time.monotonic() < deadline:
-                time.sleep(0.0005)
+            pubs[1].wait_until(lambda k=tick: ticks(pubs[1])[-1] == k, 10.0)
             for vid in pubs:
                 reply(node, vid, tick=tick)
-        deadline = time.monotonic() + 10.0
-        while ticks(pubs[1])[-1] != TICK + 20 and time.monotonic() < deadline:
-            time.sleep(0.0005)
+        pubs[1].wait_until(lambda: ticks(pubs[1])[-1] == TICK + 20, 10.0)
         elapsed = time.monotonic() - start
     finally:
         stop.set()

@@ -13,6 +13,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+import msgspec
+
 from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.profile_watch import ProfileWatch
 from uavswarm.core.control_kernels import (
@@ -50,8 +52,7 @@ def command_order(cmd: FormationCommand) -> tuple[object, ...]:
     return (cmd.epoch, f.shape.value, f.radius, f.alpha, f.target, f.altitude)
 
 
-@dataclass(frozen=True, slots=True)
-class Measurement:
+class Measurement(msgspec.Struct, frozen=True):
     """The vehicle's measured state, from the world or a motion-capture system."""
 
     t: float
@@ -62,8 +63,7 @@ class Measurement:
     """False while the vehicle rests on the ground or its autopilot has taken over."""
 
 
-@dataclass(frozen=True, slots=True)
-class Neighbour:
+class Neighbour(msgspec.Struct, frozen=True):
     """A neighbour as last heard over the radio."""
 
     state: AgentState
@@ -71,8 +71,7 @@ class Neighbour:
     """Local clock time of reception [s]."""
 
 
-@dataclass(frozen=True, slots=True)
-class StepOutput:
+class StepOutput(msgspec.Struct, frozen=True):
     u: tuple[float, float, float, float] | None
     """U = [phi, theta, psi, T] for the vehicle, or None while landed (send nothing)."""
     state: AgentState | None

@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import msgspec
 import zenoh
 
 from uavswarm.common import messages as msg
@@ -59,8 +60,7 @@ class Publishers:
     diag: zenoh.Publisher
 
 
-@dataclass(frozen=True, slots=True)
-class _Tick:
+class _Tick(msgspec.Struct, frozen=True):
     """One control tick to step."""
 
     now: float

@@ -1,16 +1,20 @@
 """The values the processes exchange, as the pure core computes with them.
 
-Frozen dataclasses and Enums with no knowledge of any encoding: the controller, the
-world's simulation and the in-process simulator build and read these, and
-common/messages.py maps them to and from the wire (docs/protocol.md).  Lengths in
+Frozen ``msgspec.Struct`` classes and Enums with no knowledge of any encoding: the
+controller, the world's simulation and the in-process simulator build and read these,
+and common/messages.py maps them to and from the wire (docs/protocol.md).  They are
+Structs, not frozen dataclasses, because every tick builds several: a frozen
+dataclass's constructor sets each field through ``object.__setattr__`` (1.6 us for
+an ``AgentState``), a frozen Struct's in C (0.1 us).  Lengths in
 metres, times in seconds, angles in radians, forces in newtons; the world frame has
 x and y horizontal and z up.  Vehicle and agent ids are integers >= 1.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from enum import Enum
+
+import msgspec
 
 from uavswarm.core.formation import Formation
 
@@ -44,8 +48,7 @@ class FaultAction(Enum):
     """The radio comes back; the vehicle waits, landed, for its agent."""
 
 
-@dataclass(frozen=True, slots=True)
-class FormationCommand:
+class FormationCommand(msgspec.Struct, frozen=True):
     """A formation command; the newest epoch wins."""
 
     epoch: int
@@ -53,16 +56,14 @@ class FormationCommand:
     formation: Formation
 
 
-@dataclass(frozen=True, slots=True)
-class FaultCommand:
+class FaultCommand(msgspec.Struct, frozen=True):
     """Fault injection on purpose: kill or restore vehicle ``id``'s radio (the world obeys)."""
 
     action: FaultAction
     id: int
 
 
-@dataclass(frozen=True, slots=True)
-class AgentState:
+class AgentState(msgspec.Struct, frozen=True):
     """What agent ``id`` publishes at its control rate on agent/<id>/state."""
 
     id: int
@@ -94,8 +95,7 @@ class AgentState:
         return self.command.epoch if self.command is not None else 0
 
 
-@dataclass(frozen=True, slots=True)
-class VehicleMeasurement:
+class VehicleMeasurement(msgspec.Struct, frozen=True):
     """The world's measurement of one vehicle, as a motion-capture system would give it."""
 
     id: int
@@ -113,8 +113,7 @@ class VehicleMeasurement:
     the world waits for every live agent's reply to it before advancing. None: real time."""
 
 
-@dataclass(frozen=True, slots=True)
-class ControlInput:
+class ControlInput(msgspec.Struct, frozen=True):
     """U = [phi, theta, psi, T] (rad, rad, rad, N) sent by agent ``id`` to its vehicle:
     commanded roll, pitch and yaw and total thrust, the paper's U.
 
@@ -134,8 +133,7 @@ class ControlInput:
             raise ValueError("a control input without u must be a lockstep reply (carry a tick)")
 
 
-@dataclass(frozen=True, slots=True)
-class VehicleTruth:
+class VehicleTruth(msgspec.Struct, frozen=True):
     id: int
     pos: Vec3
     """Position [m, world frame]."""
@@ -144,8 +142,7 @@ class VehicleTruth:
     status: VehicleStatus
 
 
-@dataclass(frozen=True, slots=True)
-class Truth:
+class Truth(msgspec.Struct, frozen=True):
     """Ground truth published by the world on world/truth (public contract)."""
 
     t: float

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
+import msgspec
 import pytest
 
 from uavswarm.agent.config import AgentConfig
@@ -98,7 +98,7 @@ def test_mode_machine_takes_off_hovers_and_enters_formation() -> None:
     t = fly_to_formation(a)
     a.offer_command(cmd(1))
     opposite = peer(2, 0.0, AgentMode.HOVERING)
-    opposite = Neighbour(state=dataclasses.replace(opposite.state, pos=(-0.5, 0.0, 0.8)), heard_at=0.0)
+    opposite = Neighbour(state=msgspec.structs.replace(opposite.state, pos=(-0.5, 0.0, 0.8)), heard_at=0.0)
     out = a.step(t + 0.01, meas(0.8), {2: opposite})
     assert a.mode is AgentMode.IN_FORMATION
     # The command that starts the formation came while hovering: the bearing, as in the paper.
@@ -113,7 +113,7 @@ def test_start_phase_tie_with_a_hovering_peer_is_broken_by_id() -> None:
     t = fly_to_formation(a)
     a.offer_command(cmd(1))
     behind = peer(2, 0.0, AgentMode.HOVERING)
-    behind = Neighbour(state=dataclasses.replace(behind.state, pos=(1.0, 0.0, 0.8)), heard_at=0.0)
+    behind = Neighbour(state=msgspec.structs.replace(behind.state, pos=(1.0, 0.0, 0.8)), heard_at=0.0)
     a.step(t + 0.01, meas(0.8), {2: behind})
     assert a.phase is not None
     start = a.phase - 0.01 * a._phase_rate  # before this tick's step of the law
@@ -140,9 +140,9 @@ def test_heard_phase_is_read_at_the_measurement_time() -> None:
     assert a.phase is not None
     own = a.phase
     moving = peer(2, own + 0.2)
-    moving = Neighbour(state=dataclasses.replace(moving.state, t=1.0, phase_rate=0.3), heard_at=0.0)
+    moving = Neighbour(state=msgspec.structs.replace(moving.state, t=1.0, phase_rate=0.3), heard_at=0.0)
     still = peer(3, own - 0.2)
-    still = Neighbour(state=dataclasses.replace(still.state, t=1.0), heard_at=0.0)
+    still = Neighbour(state=msgspec.structs.replace(still.state, t=1.0), heard_at=0.0)
     m = Measurement(t=1.1, pos=(0.5, 0.0, 0.8), vel=(0.0, 0.0, 0.0), airborne=True)
     out = a.step(t + 0.02, m, {2: moving, 3: still})
     # Heard as is, the two peers are symmetric and the rate would be 0.  Peer 2's

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import msgpack
+import msgspec
 import pytest
 
 from uavswarm.common import messages as msg
@@ -19,13 +18,13 @@ MEAS = VehicleMeasurement(
 
 
 def test_measurement_tick_round_trip_and_absent_in_real_time() -> None:
-    stamped = dataclasses.replace(MEAS, tick=41)
+    stamped = msgspec.structs.replace(MEAS, tick=41)
     assert msg.decode_vehicle_measurement(msg.encode_vehicle_measurement(stamped)) == stamped
     assert "tick" not in msgpack.unpackb(msg.encode_vehicle_measurement(MEAS))
 
 
 def test_measurement_carries_radio_states_and_refuses_bad_ones() -> None:
-    stamped = dataclasses.replace(MEAS, tick=41)
+    stamped = msgspec.structs.replace(MEAS, tick=41)
     states = [(1, b"state of 1"), (3, b"state of 3")]
     payload = msg.encode_vehicle_measurement(stamped, states)
     assert msg.decode_measurement_and_radio(payload) == (stamped, states)
@@ -104,7 +103,7 @@ def test_state_send_stamp_is_optional() -> None:
         command=None,
     )
     assert "sent" not in msgpack.unpackb(msg.encode_agent_state(state))
-    stamped = dataclasses.replace(state, sent=12345.678)
+    stamped = msgspec.structs.replace(state, sent=12345.678)
     assert msg.decode_agent_state(msg.encode_agent_state(stamped)) == stamped
 
 

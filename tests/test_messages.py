@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 from collections.abc import Callable
 
 import msgpack
+import msgspec
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -98,13 +98,13 @@ def test_encodings_are_the_documented_maps() -> None:
     assert msg.encode_formation_command(CMD) == msgpack.packb(formation)
     assert msg.encode_agent_state(STATE) == msgpack.packb(state)
     assert msg.encode_agent_state(STATE, sent=7.5) == msgpack.packb({**state, "sent": 7.5})
-    idle = dataclasses.replace(STATE, command=None, neighbours=(), phase_rate=0.0)
+    idle = msgspec.structs.replace(STATE, command=None, neighbours=(), phase_rate=0.0)
     assert msg.encode_agent_state(idle) == msgpack.packb(
         {**state, "epoch": 0, "formation": None, "neighbours": [], "phase_rate": 0.0}
     )
     meas = {"id": 2, "t": 3.0, "pos": [1, 2, 3], "vel": [0, 0, 0], "euler": [0.1, 0, 0], "status": "flying"}
     assert msg.encode_vehicle_measurement(MEAS) == msgpack.packb(meas)
-    stamped = dataclasses.replace(MEAS, tick=5)
+    stamped = msgspec.structs.replace(MEAS, tick=5)
     assert msg.encode_vehicle_measurement(stamped, [(4, b"s")]) == msgpack.packb(
         {**meas, "tick": 5, "radio": [[4, b"s"]]}, use_bin_type=True
     )
@@ -149,7 +149,7 @@ def test_any_valid_state_round_trips(
     command: FormationCommand | None,
     sent: float | None,
 ) -> None:
-    s = dataclasses.replace(
+    s = msgspec.structs.replace(
         STATE, pos=pos, vel=vel, phase=phase, mode=mode, neighbours=neighbours, command=command, sent=sent
     )
     assert msg.decode_agent_state(msg.encode_agent_state(s)) == s
@@ -170,10 +170,10 @@ def test_nil_is_absent_for_optional_fields() -> None:
 
 
 def test_float_subclasses_encode_as_floats() -> None:
-    state = dataclasses.replace(STATE, t=np.float64(12.5), pos=(np.float64(0.1), 0.2, 0.8))
+    state = msgspec.structs.replace(STATE, t=np.float64(12.5), pos=(np.float64(0.1), 0.2, 0.8))
     assert msg.encode_agent_state(state) == msg.encode_agent_state(STATE)
     with pytest.raises(TypeError, match="cannot encode"):
-        msg.encode_agent_state(dataclasses.replace(STATE, id=np.int64(3)))  # type: ignore[arg-type]
+        msg.encode_agent_state(msgspec.structs.replace(STATE, id=np.int64(3)))  # type: ignore[arg-type]
 
 
 def _nested(field: str, depth: int) -> bytes:

@@ -1,6 +1,10 @@
 """The control mathematics, the dynamics and the radio model import without zenoh,
 and the core, the controller, the world's simulation and the simulator without the
-wire codec: they own their types, common/messages.py maps them to the wire."""
+wire codec: they own their types, common/messages.py maps them to the wire.
+
+The core's types are msgspec Structs (a fast frozen record), so msgspec itself may be
+imported; what may not is the project's codec (common/messages.py, common/wire.py),
+msgpack, and any use of msgspec's encoders and decoders in those modules' sources."""
 
 from __future__ import annotations
 
@@ -45,8 +49,14 @@ print("ok")
 """
 
 NO_ZENOH = BLOCKER.format(BLOCKED={"zenoh"})
-NO_WIRE = BLOCKER.format(
-    BLOCKED={"zenoh", "msgpack", "msgspec", "uavswarm.common.messages", "uavswarm.common.wire"}
+NO_WIRE = BLOCKER.format(BLOCKED={"zenoh", "msgpack", "uavswarm.common.messages", "uavswarm.common.wire"})
+CODECS = (
+    "msgspec.msgpack",
+    "msgspec.json",
+    "msgspec.yaml",
+    "msgspec.toml",
+    "msgspec.convert",
+    "msgspec.to_builtins",
 )
 
 
@@ -70,6 +80,15 @@ def test_core_imports_without_the_wire_codec() -> None:
     out = subprocess.run([sys.executable, "-c", NO_WIRE, *CODEC_FREE], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
+
+
+def test_core_sources_use_no_encoder_or_decoder() -> None:
+    """msgspec gives the core its record type, not an encoding: the wire's layout is
+    common/wire.py's alone."""
+    sources = {m: (ROOT / Path(*m.split(".")[1:])).with_suffix(".py").read_text() for m in CODEC_FREE}
+    assert "class AgentState(msgspec.Struct" in sources["uavswarm.core.types"]
+    used = {m: [c for c in CODECS if c in text] for m, text in sources.items()}
+    assert not {m: c for m, c in used.items() if c}
 
 
 def test_blocker_really_blocks() -> None:

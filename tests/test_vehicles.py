@@ -3,10 +3,10 @@ and what an agent does when its profile is not the vehicle it flies."""
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import control
+import msgspec
 import numpy as np
 import pytest
 
@@ -261,7 +261,7 @@ def test_a_take_off_that_does_not_leave_the_ground_is_reported() -> None:
     m = Measurement(t=0.0, pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0), airborne=False)
     t = 0.0
     while t < TAKEOFF_TIMEOUT + 0.5:
-        c.step(t, dataclasses.replace(m, t=t), {})
+        c.step(t, msgspec.structs.replace(m, t=t), {})
         assert t > TAKEOFF_TIMEOUT or c.fault is None
         t += 0.01
     assert c.fault is not None and "still on the ground" in c.fault and "crazyflie" in c.fault

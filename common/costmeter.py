@@ -14,8 +14,7 @@ from __future__ import annotations
 import functools
 import threading
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import Protocol, TypeVar
 
 
@@ -24,21 +23,19 @@ class CostMeter:
 
     ``add`` may be called from any thread (zenoh's callbacks and the loop)."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
         self._sums: dict[str, float] = {}
         self._lock = threading.Lock()
+        self.clock = clock
+        """What ``timed`` and ``metered`` read [s]."""
 
     def add(self, part: str, seconds: float) -> None:
         with self._lock:
             self._sums[part] = self._sums.get(part, 0.0) + seconds
 
-    @contextmanager
-    def timed(self, part: str) -> Iterator[None]:
-        start = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.add(part, time.perf_counter() - start)
+    def timed(self, part: str) -> _Timed:
+        """``with meter.timed(part):`` adds the block's time to ``part``."""
+        return _Timed(self, part)
 
     def window(self, ticks: int) -> tuple[tuple[str, float], ...]:
         """(part, mean seconds per tick) since the last window, in the order first seen;
@@ -48,6 +45,22 @@ class CostMeter:
         if ticks <= 0:
             return ()
         return tuple((part, total / ticks) for part, total in sums.items())
+
+
+class _Timed:
+    """The context of ``CostMeter.timed``: a class, not a generator, as the world enters
+    several per measurement period (a ``contextlib.contextmanager`` costs 1 us more each)."""
+
+    __slots__ = ("_meter", "_part", "_start")
+
+    def __init__(self, meter: CostMeter, part: str) -> None:
+        self._meter, self._part, self._start = meter, part, 0.0
+
+    def __enter__(self) -> None:
+        self._start = self._meter.clock()
+
+    def __exit__(self, *_: object) -> None:
+        self._meter.add(self._part, self._meter.clock() - self._start)
 
 
 class Metered(Protocol):
@@ -64,11 +77,12 @@ def metered(part: str) -> Callable[[Callable[[_M, _A], None]], Callable[[_M, _A]
     def wrap(method: Callable[[_M, _A], None]) -> Callable[[_M, _A], None]:
         @functools.wraps(method)
         def timed(self: _M, arg: _A) -> None:
-            start = time.perf_counter()
+            cost = self.cost
+            start = cost.clock()
             try:
                 method(self, arg)
             finally:
-                self.cost.add(part, time.perf_counter() - start)
+                cost.add(part, cost.clock() - start)
 
         return timed
 

@@ -305,6 +305,16 @@ def test_cost_meter_means_per_tick_from_any_thread() -> None:
     assert meter.window(0) == ()
 
 
+def test_cost_meter_times_a_block_and_counts_one_that_raises() -> None:
+    clock = iter([10.0, 10.25, 20.0, 20.5])
+    meter = CostMeter(clock=lambda: next(clock))
+    with meter.timed("physics"):
+        pass
+    with pytest.raises(ZeroDivisionError), meter.timed("physics"):
+        _ = 1 / 0
+    assert dict(meter.window(3)) == {"physics": pytest.approx(0.75 / 3)}
+
+
 def test_cost_model_per_part_median_over_agents_and_its_table() -> None:
     def d(i: int, control: float) -> Diagnostics:
         return Diagnostics("agent", i, (), cost=(("receive", 1e-5), ("control", control)))

@@ -116,6 +116,8 @@ class AgentController:
     def offer_command(self, cmd: FormationCommand) -> bool:
         """Adopt ``cmd`` if it is newer than the one applied; True if adopted."""
         current = self.command
+        if cmd is current:  # each state heard carries it: one object (the codec caches commands)
+            return False
         if current is not None and (
             cmd.epoch < current.epoch
             or (

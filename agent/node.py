@@ -143,7 +143,7 @@ class AgentNode:
             # Per-period delivery (lockstep, or the world's --radio-delivery period): the
             # states that came with the measurement, heard before it.
             for sender, state in radio:
-                self._hear(sender, state, f"{key} radio from {sender}")
+                self._hear(sender, state, key, "radio from")
         if (m.tick is not None) != self._lockstep and not self._clock_mismatch_logged:
             self._clock_mismatch_logged = True
             LOG.warning(
@@ -185,7 +185,7 @@ class AgentNode:
                 self.rejects.reject(key, str(exc))
                 return
             for sender, state in states:
-                self._hear(sender, state, f"{key} from {sender}")
+                self._hear(sender, state, key, "from")
             return
         try:
             sender = self.keys.id_in(key, "agent")
@@ -194,13 +194,15 @@ class AgentNode:
             return
         self._hear(sender, payload, key)
 
-    def _hear(self, sender: int, payload: bytes, where: str) -> None:
-        """A neighbour's state heard: decoded, its id checked against ``sender``, stored."""
+    def _hear(self, sender: int, payload: bytes, key: str, relayed: str | None = None) -> None:
+        """A neighbour's state heard on ``key``: decoded, its id checked against ``sender``,
+        stored.  ``relayed``: how the message on ``key`` carried it, for a rejection's
+        count ("<key> <relayed> <sender>"), built only then."""
         try:
             state = msg.decode_agent_state(payload)
             msg.check_sender(state.id, sender)
         except msg.MessageError as exc:
-            self.rejects.reject(where, str(exc))
+            self.rejects.reject(key if relayed is None else f"{key} {relayed} {sender}", str(exc))
             return
         if sender == self.id:
             return

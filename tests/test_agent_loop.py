@@ -23,7 +23,7 @@ from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import PeriodicClock
-from uavswarm.core.types import VehicleMeasurement, VehicleStatus
+from uavswarm.core.types import AgentMode, AgentState, VehicleMeasurement, VehicleStatus
 
 from .fakes import FakePayload, FakePublisher, FakeSample
 
@@ -125,6 +125,34 @@ def test_lockstep_steps_the_tick_as_the_measurement_comes() -> None:
     """On the callback's thread: the reply is out before the loop's own thread runs."""
     node, controller, pubs, _ = lockstep_loop()
     measured(node, 3)
+    assert controller.steps == 1
+    assert msg.decode_control_input(pubs["control"].payloads[-1]).tick == 3
+
+
+def test_a_bad_state_with_the_measurement_is_counted_alone_and_the_rest_heard() -> None:
+    """The states the world's radio delivers with a measurement: one that does not
+    decode and one whose id is not its sender's are each dropped and counted under
+    "<key> radio from <sender>"; the good one is heard and the tick still answered."""
+    node, controller, pubs, _ = lockstep_loop()
+
+    def state(i: int) -> bytes:
+        return msg.encode_agent_state(
+            AgentState(
+                id=i, t=0.0, pos=(float(i), 0.0, 0.8), vel=(0.0, 0.0, 0.0), phase=0.0,
+                mode=AgentMode.HOVERING, ref=(float(i), 0.0, 0.8), command=None,
+            )
+        )  # fmt: skip
+
+    m = VehicleMeasurement(
+        id=ID, t=0.03, pos=(0.5, 0.0, 0.8), vel=(0.0, 0.0, 0.0), euler=(0.0, 0.0, 0.0),
+        status=VehicleStatus.FLYING, tick=3,
+    )  # fmt: skip
+    radio = [(1, state(1)), (3, b"\xc1 not msgpack"), (4, state(5))]
+    payload = FakePayload(msg.encode_vehicle_measurement(m, radio))
+    node._on_measurement(cast(Any, FakeSample(KEYS.vehicle_measured(ID), payload)))
+    key = KEYS.vehicle_measured(ID)
+    assert dict(node.rejects.snapshot()) == {f"{key} radio from 3": 1, f"{key} radio from 4": 1}
+    assert set(node.snapshot(0.03, None)[1]) == {1}
     assert controller.steps == 1
     assert msg.decode_control_input(pubs["control"].payloads[-1]).tick == 3
 

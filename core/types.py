@@ -4,10 +4,10 @@ Frozen ``msgspec.Struct`` classes and Enums with no knowledge of any encoding: t
 controller, the world's simulation and the in-process simulator build and read these,
 and common/messages.py maps them to and from the wire (docs/protocol.md).  They are
 Structs, not frozen dataclasses, because every tick builds several: a frozen
-dataclass's constructor sets each field through ``object.__setattr__`` (1.6 us for
-an ``AgentState``), a frozen Struct's in C (0.1 us).  Lengths in
-metres, times in seconds, angles in radians, forces in newtons; the world frame has
-x and y horizontal and z up.  Vehicle and agent ids are integers >= 1.
+dataclass's constructor sets each field through ``object.__setattr__`` (1.6-2.2 us
+for an ``AgentState``), a frozen Struct's sets them in C (0.2-0.3 us; docs/codec.md).
+Lengths in metres, times in seconds, angles in radians, forces in newtons; the world
+frame has x and y horizontal and z up.  Vehicle and agent ids are integers >= 1.
 """
 
 from __future__ import annotations

@@ -77,6 +77,7 @@ def metered(part: str) -> Callable[[Callable[[_M, _A], None]], Callable[[_M, _A]
     def wrap(method: Callable[[_M, _A], None]) -> Callable[[_M, _A], None]:
         @functools.wraps(method)
         def timed(self: _M, arg: _A) -> None:
+            # Written out, not ``with self.cost.timed(part)``: 0.5 us a callback instead of 1.0.
             cost = self.cost
             start = cost.clock()
             try:

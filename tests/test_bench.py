@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 import threading
-import time
 from pathlib import Path
 from typing import Any, cast
 
@@ -278,28 +277,28 @@ def test_document_sets_the_recorded_run_beside_the_one_alone() -> None:
 
 
 def test_cost_meter_means_per_tick_from_any_thread() -> None:
-    meter = CostMeter()
+    # Each thread's own clock, which its callback moves on by the cost it simulates.
+    local = threading.local()
+    meter = CostMeter(clock=lambda: getattr(local, "t", 0.0))
 
     class Node:
         cost = meter
 
         @metered("receive")
         def on_sample(self, seconds: float) -> None:
-            time.sleep(seconds)
+            local.t = getattr(local, "t", 0.0) + seconds
 
     threads = [threading.Thread(target=Node().on_sample, args=(0.002,)) for _ in range(4)]
-    start = time.perf_counter()
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    elapsed = time.perf_counter() - start
     meter.add("control", 0.003)
     meter.add("control", 0.001)
     parts = dict(meter.window(2))
     assert parts["control"] == pytest.approx(0.002)
-    # Four sleeps of at least 2 ms over two ticks, each no longer than all of them took.
-    assert 0.004 <= parts["receive"] <= 4 * elapsed / 2
+    # Four callbacks of 2 ms each, on four threads, over two ticks.
+    assert parts["receive"] == pytest.approx(0.004)
     assert meter.window(2) == ()  # a new window
     meter.add("put", 1.0)
     assert meter.window(0) == ()

@@ -210,9 +210,26 @@ _decode_diagnostics = _decoder(wire.Diagnostics)
 
 
 @functools.lru_cache(maxsize=64)
-def _formation_command(w: wire.Formation) -> FormationCommand:
-    """Every agent state carries its command: remember the few in use."""
+def _remembered_command(w: wire.Formation) -> FormationCommand:
     return FormationCommand(epoch=w.epoch, formation=_as(Formation, w))
+
+
+_latest_command: tuple[wire.Formation, FormationCommand] | None = None
+"""The command decoded last, with its wire form: most states a receiver decodes carry it."""
+
+
+def _formation_command(w: wire.Formation) -> FormationCommand:
+    """Every agent state carries its command: remember the few in use.
+
+    The one decoded last is compared first: a Struct compares field by field in C,
+    where the cache's lookup hashes it, and its ``Shape`` hashes in Python."""
+    global _latest_command
+    latest = _latest_command
+    if latest is not None and latest[0] == w:
+        return latest[1]
+    command = _remembered_command(w)
+    _latest_command = (w, command)
+    return command
 
 
 def decode_formation_command(payload: bytes) -> FormationCommand:
@@ -256,7 +273,9 @@ def decode_measurement_and_radio(payload: bytes) -> tuple[VehicleMeasurement, li
     """A measurement and the (sender, state payload) pairs delivered with it (none in real
     time); the state payloads are not decoded (the receiver decodes and checks each)."""
     w = _decode_measurement(payload)
-    return _as(VehicleMeasurement, w), w.radio or []
+    # Built field by field: a sixth of the cost of ``_as`` (VehicleMeasurement has no checks).
+    m = VehicleMeasurement(id=w.id, t=w.t, pos=w.pos, vel=w.vel, euler=w.euler, status=w.status, tick=w.tick)
+    return m, w.radio or []
 
 
 def decode_control_input(payload: bytes) -> ControlInput:
@@ -268,7 +287,10 @@ def decode_control_and_state(payload: bytes) -> tuple[ControlInput, bytes | None
     """A control and the state payload it carries (not decoded: each receiver of the
     radio decodes and checks it); None without one."""
     w = _decode_control(payload)
-    return _as(ControlInput, w), w.state
+    try:  # field by field, as a measurement (above)
+        return ControlInput(id=w.id, u=w.u, tick=w.tick, t=w.t), w.state
+    except ValueError as exc:  # ControlInput's own check
+        raise MessageError(f"invalid ControlInput: {exc}") from None
 
 
 def decode_truth(payload: bytes) -> Truth:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from collections.abc import Callable
 
@@ -54,6 +55,15 @@ TRUTH = Truth(
     vehicles=(VehicleTruth(id=1, pos=(0, 0, 0.8), vel=(0, 0, 0), status=VehicleStatus.FLYING),),
     links=((1, 2),),
 )
+
+
+def test_states_carrying_different_commands_each_decode_to_their_own() -> None:
+    """The command decoded last is remembered: one that differs in any field is not it."""
+    other = FormationCommand(epoch=17, formation=dataclasses.replace(CMD.formation, radius=0.9))
+    later = FormationCommand(epoch=18, formation=CMD.formation)
+    for cmd in (CMD, other, CMD, later, CMD, None):
+        state = msgspec.structs.replace(STATE, command=cmd)
+        assert msg.decode_agent_state(msg.encode_agent_state(state)).command == cmd
 
 
 def test_round_trips() -> None:

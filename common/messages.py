@@ -273,8 +273,12 @@ def decode_measurement_and_radio(payload: bytes) -> tuple[VehicleMeasurement, li
     """A measurement and the (sender, state payload) pairs delivered with it (none in real
     time); the state payloads are not decoded (the receiver decodes and checks each)."""
     w = _decode_measurement(payload)
-    # Built field by field: a sixth of the cost of ``_as`` (VehicleMeasurement has no checks).
-    m = VehicleMeasurement(id=w.id, t=w.t, pos=w.pos, vel=w.vel, euler=w.euler, status=w.status, tick=w.tick)
+    try:  # field by field: a sixth of the cost of ``_as``, on every measurement
+        m = VehicleMeasurement(
+            id=w.id, t=w.t, pos=w.pos, vel=w.vel, euler=w.euler, status=w.status, tick=w.tick
+        )
+    except ValueError as exc:  # any check of VehicleMeasurement's own, as ``_as`` maps it
+        raise MessageError(f"invalid VehicleMeasurement: {exc}") from None
     return m, w.radio or []
 
 
@@ -287,7 +291,7 @@ def decode_control_and_state(payload: bytes) -> tuple[ControlInput, bytes | None
     """A control and the state payload it carries (not decoded: each receiver of the
     radio decodes and checks it); None without one."""
     w = _decode_control(payload)
-    try:  # field by field, as a measurement (above)
+    try:  # field by field, as a measurement (above), on every control
         return ControlInput(id=w.id, u=w.u, tick=w.tick, t=w.t), w.state
     except ValueError as exc:  # ControlInput's own check
         raise MessageError(f"invalid ControlInput: {exc}") from None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from uavswarm.core.jit import interpreted
 from uavswarm.core.radio import RadioParams, link_matrix
 from uavswarm.core.types import VehicleStatus
 from uavswarm.core.vehicles import MAMBO
-from uavswarm.world.sim import Layout, World, WorldConfig, initial_positions
+from uavswarm.world.sim import RANDOM_SEPARATION, Layout, World, WorldConfig, initial_positions
 
 HOVER = (0.0, 0.0, 0.0, MAMBO.hover_thrust)
 CLIMB = (0.0, 0.0, 0.0, 1.3 * MAMBO.hover_thrust)
@@ -105,6 +106,21 @@ def test_layouts_are_separated(layout: Layout, n: int) -> None:
     if n > 1:
         d = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(n) * 10
         assert d.min() >= 0.4
+
+
+@pytest.mark.parametrize("n", [2, 50, 300])
+def test_random_layout_keeps_the_points_of_checking_every_pair(n: int) -> None:
+    """The cells only skip points too far to matter: the same draws keep the same points as a
+    check against every point kept before."""
+    for seed in range(3):
+        rng = random.Random(seed)
+        half = max(1.5, 0.5 * math.sqrt(n))
+        kept: list[tuple[float, float]] = []
+        while len(kept) < n:
+            p = (rng.uniform(-half, half), rng.uniform(-half, half))
+            if all(math.dist(p, q) >= RANDOM_SEPARATION for q in kept):
+                kept.append(p)
+        assert np.array_equal(initial_positions(Layout.RANDOM, n, seed), np.array(kept))
 
 
 def test_config_validation() -> None:

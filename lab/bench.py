@@ -60,10 +60,10 @@ SIM_STACKED = ((4, 50), (16, 50))
 RECORDER_AGENTS = 16
 """N of the run recorded live (``operator record --mcap``) beside the swarm."""
 DOCUMENT = "performance"
+"""The name of what the bench writes, as .md and .json (docs/performance.md)."""
 BASELINE = "performance-baseline"
 """The recorded baseline beside DOCUMENT: the simulator's deleted numpy engine, measured
 beside the compiled one (written by hand from one run of the bench; the bench keeps it)."""
-"""The name of what the bench writes, as .md and .json (docs/performance.md)."""
 
 
 @dataclass(frozen=True, slots=True)

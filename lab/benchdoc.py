@@ -332,15 +332,25 @@ def _simulator(runs: list[dict[str, Any]], baseline: dict[str, Any] | None) -> l
         "flies its flights side by side, a smaller one of N >= 32 each flight's robots, a",
         "block of them per core flying each tick at once (sim/engineloop.py `fly_robots`; it",
         "wants the cores to itself: beside another busy process it is slower than one core).",
+    ]
+    repeated = [len(s["x_real_time_runs"]) for s in runs if "x_real_time_runs" in s]
+    if repeated:
+        lines += [
+            f"Each row is the median of {max(repeated)} runs, each in a process of its own, with the",
+            "range of all in brackets: a run lasts 0.01-0.5 s of wall, and one run alone scatters.",
+        ]
+    lines += [
         "",
         "| N | flights | simulated per flight (s) | wall (s) | x real time | first call (s) | steal |",
         "|---|---|---|---|---|---|---|",
     ]
     for s in runs:
         jit = "-" if s.get("jit_s") is None else f"{s['jit_s']:.2f}"
+        each = s.get("x_real_time_runs")
+        spread = f" ({min(each)}-{max(each)})" if each else ""
         lines.append(
             f"| {s['agents']} | {s.get('runs', 1)} | {s['simulated_s']:g} "
-            f"| {s['wall_s']:.2f} | {s['x_real_time']} | {jit} | {_steal(s)} |"
+            f"| {s['wall_s']:.2f} | {s['x_real_time']}{spread} | {jit} | {_steal(s)} |"
         )
     if baseline:
         m = baseline["machine"]

@@ -18,15 +18,50 @@ STACKED_DURATION = {4: 20.0, 16: 5.0}
 """Simulated seconds per flight of a stacked batch (others: 5 s)."""
 
 
-def sim_run(n: int, runs: int = 1, engine: str = "compiled", duration: float | None = None) -> dict[str, Any]:
-    """One ``operator sim`` of ``runs`` stacked flights of N = n on a circle of lambda = 1 m, on
-    ``engine`` (``--engine``: compiled, or interpreted), ``duration`` simulated
-    seconds per flight (None: the bench's)."""
+SIM_REPEATS = 5
+"""Runs of each simulator cell, each in a process of its own.  A run lasts 0.01-0.5 s of
+wall, and on a shared VM one run alone lands up to a quarter either side of the next; the
+page gives the median run and the range of all."""
+
+
+def sim_run(
+    n: int,
+    runs: int = 1,
+    engine: str = "compiled",
+    duration: float | None = None,
+    repeats: int = SIM_REPEATS,
+) -> dict[str, Any]:
+    """``repeats`` runs of ``operator sim`` of ``runs`` stacked flights of N = n on a circle of
+    lambda = 1 m, on ``engine`` (``--engine``: compiled, or interpreted), ``duration``
+    simulated seconds per flight (None: the bench's): the run of the median speed, with
+    every run's speed in ``x_real_time_runs`` (in the order run) and the steal over all."""
     if duration is None:
         duration = STACKED_DURATION.get(n, 5.0) if runs > 1 else SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
-    progress(f"in-process simulator ({engine}), N = {n}, {runs} flight(s), {duration:g} s simulated")
-    f = circle(n)
+    progress(
+        f"in-process simulator ({engine}), N = {n}, {runs} flight(s), {duration:g} s simulated,"
+        f" {repeats} times"
+    )
     steal0 = cpu_steal()
+    outs = [_sim_once(n, runs, engine, duration) for _ in range(repeats)]
+    median = sorted(outs, key=lambda o: float(o["x_real_time"]))[len(outs) // 2]
+    return {
+        "agents": n,
+        "runs": runs,
+        "engine": engine,
+        "cpu_steal_percent": steal_percent(steal0, cpu_steal()),
+        "simulated_s": duration,
+        "wall_s": median["wall_s"],
+        # Simulated seconds of all the flights per wall second.
+        "x_real_time": median["x_real_time"],
+        "x_real_time_runs": [o["x_real_time"] for o in outs],
+        # The compiled engine's first call in the process (loaded from the cache), not in wall_s.
+        "jit_s": median.get("jit_s"),
+    }
+
+
+def _sim_once(n: int, runs: int, engine: str, duration: float) -> dict[str, Any]:
+    """One ``operator sim --json`` in a process of its own, as ``sim_run`` describes it."""
+    f = circle(n)
     proc = subprocess.run(
         [
             sys.executable,
@@ -53,16 +88,5 @@ def sim_run(n: int, runs: int = 1, engine: str = "compiled", duration: float | N
         stdin=subprocess.DEVNULL,
         check=True,
     )
-    out = json.loads(proc.stdout)
-    return {
-        "agents": n,
-        "runs": runs,
-        "engine": engine,
-        "cpu_steal_percent": steal_percent(steal0, cpu_steal()),
-        "simulated_s": duration,
-        "wall_s": out["wall_s"],
-        # Simulated seconds of all the flights per wall second.
-        "x_real_time": out["x_real_time"],
-        # The compiled engine's first call in the process (loaded from the cache), not in wall_s.
-        "jit_s": out.get("jit_s"),
-    }
+    out: dict[str, Any] = json.loads(proc.stdout)
+    return out

@@ -143,7 +143,7 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             {"agents": 4, "engine": "compiled", "simulated_s": 20.0, "wall_s": 0.004, "x_real_time": 5000.0}
             | {"jit_s": 0.41},
             {"agents": 4, "runs": 50, "simulated_s": 20.0, "wall_s": 1.0, "x_real_time": 1000.0}
-            | {"cpu_steal_percent": 2.5, "jit_s": 0.3},
+            | {"cpu_steal_percent": 2.5, "jit_s": 0.3, "x_real_time_runs": [1100.0, 800.0, 1000.0]},
         ],
         "lockstep": {
             "agents": 4,
@@ -220,7 +220,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
         " the world waited 3186 times for answers (161.93 s), 18 of them to the bound." in text[course:]
     )
     assert "| 4 | 1 | 20 | 0.00 | 5000.0 | 0.41 | - |" in text
-    assert "| 4 | 50 | 20 | 1.00 | 1000.0 | 0.30 | 2.5 % |" in text
+    assert "| 4 | 50 | 20 | 1.00 | 1000.0 (800.0-1100.0) | 0.30 | 2.5 % |" in text
+    assert "Each row is the median of 3 runs, each in a process of its own" in text
     assert "numpy engine" not in text  # no baseline given
     assert "| 1000 (2.00) |" in text
     md, js = bench.write_document(doc, tmp_path / "docs")

@@ -23,11 +23,21 @@ def lockstep_section(ls: dict[str, Any], cores: int) -> list[str]:
         f" {ls['wall_s']:g} s of wall clock after the command, **{ls['x_real_time']}x real time**;"
         f" circle formed: {'yes, after ' + str(ls['formed_after_simulated_s']) + ' s simulated' if ls['formed'] else 'no'}.",
         f"CPU steal during the run: {steal(ls)}. "
-        f"Per 10 ms tick: {ls['wall_ms_per_tick']} ms of wall clock; CPU {ls['cpu_ms_per_tick']['world']} ms in the world,"
+        + _probe(ls)
+        + f"Per 10 ms tick: {ls['wall_ms_per_tick']} ms of wall clock; CPU {ls['cpu_ms_per_tick']['world']} ms in the world,"
         f" {ls['cpu_ms_per_tick']['agent_mean']} ms per agent, {ls['cpu_ms_per_tick']['all']} ms in all"
         f" (the tick's critical path is world -> agents -> world, the cores are {cores}).",
         *_lockstep_floor(ls.get("floor")),
     ]
+
+
+def _probe(ls: dict[str, Any]) -> str:
+    """The probe of a core's speed taken before the run, where the run has one."""
+    if "loop_ms" not in ls:
+        return ""
+    return (
+        f"A core just before it ran 10^6 Python additions in {ls['loop_ms']} ms (lab/procstat.py `loop_ms`). "
+    )
 
 
 def lockstep_scale_section(runs: list[dict[str, Any]]) -> list[str]:

@@ -1,10 +1,12 @@
 """The machine and its processes as ``operator bench`` reads them, from /proc: CPU, memory,
-package versions, the CPU time of a process and the CPU time the hypervisor stole."""
+package versions, the speed of a core at the moment, the CPU time of a process and the CPU
+time the hypervisor stole."""
 
 from __future__ import annotations
 
 import os
 import platform
+import time
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -42,6 +44,17 @@ def machine() -> dict[str, Any]:
         "packages": versions,
         "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
     }
+
+
+def loop_ms(count: int = 1_000_000) -> float:
+    """Milliseconds of a plain Python loop of ``count`` additions in this process: the speed of
+    one core at this moment.  A shared VM can change it by half from one minute to the next
+    with no CPU steal at all, so the bench takes it beside the runs whose speed it states."""
+    t0 = time.perf_counter()
+    total = 0
+    for i in range(count):
+        total += i
+    return round((time.perf_counter() - t0) * 1000.0, 1)
 
 
 # Processes, from /proc ---------------------------------------------------------

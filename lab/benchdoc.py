@@ -338,9 +338,9 @@ def _simulator(runs: list[dict[str, Any]], baseline: dict[str, Any] | None) -> l
         lines += [
             f"Each row is the median of {max(repeated)} runs, each in a process of its own, with the",
             "range of all in brackets: a run lasts 0.01-0.5 s of wall, and one run alone scatters.",
-            "A core's speed is probed just before each run: a loop of 10^6 Python additions, in ms",
-            "(lab/procstat.py `loop_ms`; the range of the probes). A shared VM's cores can run at",
-            "half speed for minutes with no CPU steal; the simulator then runs slower with them.",
+            "Each core's speed is probed just before each run: a loop of 10^6 Python additions, in",
+            "ms (lab/procstat.py `core_probe`; the range over the cores and runs). A shared VM's",
+            "cores can each run at half speed for seconds or minutes with no CPU steal at all.",
         ]
     lines += [
         "",
@@ -351,8 +351,8 @@ def _simulator(runs: list[dict[str, Any]], baseline: dict[str, Any] | None) -> l
         jit = "-" if s.get("jit_s") is None else f"{s['jit_s']:.2f}"
         each = s.get("x_real_time_runs")
         spread = f" ({min(each)}-{max(each)})" if each else ""
-        probes = s.get("loop_ms_runs")
-        probe = f"{min(probes)}-{max(probes)}" if probes else "-"
+        probes = [v for run in s.get("core_probe_ms_runs", []) for v in run]
+        probe = f"{min(probes):g}-{max(probes):g}" if probes else "-"
         lines.append(
             f"| {s['agents']} | {s.get('runs', 1)} | {s['simulated_s']:g} "
             f"| {s['wall_s']:.2f} | {s['x_real_time']}{spread} | {jit} | {probe} | {_steal(s)} |"

@@ -32,12 +32,11 @@ def lockstep_section(ls: dict[str, Any], cores: int) -> list[str]:
 
 
 def _probe(ls: dict[str, Any]) -> str:
-    """The probe of a core's speed taken before the run, where the run has one."""
-    if "loop_ms" not in ls:
+    """The probe of each core's speed taken before the run, where the run has one."""
+    if "core_probe_ms" not in ls:
         return ""
-    return (
-        f"A core just before it ran 10^6 Python additions in {ls['loop_ms']} ms (lab/procstat.py `loop_ms`). "
-    )
+    each = " / ".join(f"{v:g}" for v in ls["core_probe_ms"])
+    return f"Just before it each core ran 10^6 Python additions in {each} ms (lab/procstat.py `core_probe`). "
 
 
 def lockstep_scale_section(runs: list[dict[str, Any]]) -> list[str]:

@@ -39,7 +39,7 @@ from uavswarm.lab.benchcollect import (
 )
 from uavswarm.lab.benchdoc import SPACING, tuned
 from uavswarm.lab.benchrecord import Beside, nothing_beside
-from uavswarm.lab.procstat import cpu_seconds, cpu_steal, loop_ms, rss_mb, steal_percent
+from uavswarm.lab.procstat import core_probe, cpu_seconds, cpu_steal, rss_mb, steal_percent
 from uavswarm.operator.launcher import LocalSwarm, tuning_args
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.world.node import WorldNodeOptions
@@ -313,7 +313,7 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
     net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-ls{n}")
     formation = circle(n)
     progress(f"lockstep, N = {n}")
-    probe = loop_ms()
+    probe = core_probe()
     with _observed(net) as (obs, _col):
         swarm = _start(n, net, opts.runs_dir / f"lockstep-{n}", "lockstep")
         try:
@@ -343,8 +343,8 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
         "simulated_s": round(sim, 1),
         "x_real_time": round(sim / wall, 2),
         "cpu_steal_percent": steal,
-        # A core's speed just before the run (lab/procstat.py ``loop_ms``).
-        "loop_ms": probe,
+        # Each core's speed just before the run (lab/procstat.py ``core_probe``).
+        "core_probe_ms": probe,
         "formed": formed,
         "formed_after_simulated_s": round(formed_sim, 1) if formed_sim is not None else None,
         "cpu_ms_per_tick": {

@@ -9,7 +9,7 @@ import sys
 from typing import Any
 
 from uavswarm.lab.benchruns import circle, progress
-from uavswarm.lab.procstat import cpu_steal, loop_ms, steal_percent
+from uavswarm.lab.procstat import core_probe, cpu_steal, steal_percent
 
 SIM_DURATION = {4: 20.0, 64: 10.0}
 """Simulated seconds per in-process run (larger N: 5 s, the simulator being slower there)."""
@@ -34,8 +34,8 @@ def sim_run(
     """``repeats`` runs of ``operator sim`` of ``runs`` stacked flights of N = n on a circle of
     lambda = 1 m, on ``engine`` (``--engine``: compiled, or interpreted), ``duration``
     simulated seconds per flight (None: the bench's): the run of the median speed, with
-    every run's speed in ``x_real_time_runs`` (in the order run), the probe of a core's
-    speed taken just before each in ``loop_ms_runs``, and the steal over all."""
+    every run's speed in ``x_real_time_runs`` (in the order run), the probe of each core's
+    speed taken just before each in ``core_probe_ms_runs``, and the steal over all."""
     if duration is None:
         duration = STACKED_DURATION.get(n, 5.0) if runs > 1 else SIM_DURATION.get(n, 5.0 if n > 64 else 10.0)
     progress(
@@ -45,7 +45,7 @@ def sim_run(
     steal0 = cpu_steal()
     outs, probes = [], []
     for _ in range(repeats):
-        probes.append(loop_ms())
+        probes.append(core_probe())
         outs.append(_sim_once(n, runs, engine, duration))
     median = sorted(outs, key=lambda o: float(o["x_real_time"]))[len(outs) // 2]
     return {
@@ -58,8 +58,8 @@ def sim_run(
         # Simulated seconds of all the flights per wall second.
         "x_real_time": median["x_real_time"],
         "x_real_time_runs": [o["x_real_time"] for o in outs],
-        # A core's speed just before each run (lab/procstat.py ``loop_ms``).
-        "loop_ms_runs": probes,
+        # Each core's speed just before each run (lab/procstat.py ``core_probe``).
+        "core_probe_ms_runs": probes,
         # The compiled engine's first call in the process (loaded from the cache), not in wall_s.
         "jit_s": median.get("jit_s"),
     }

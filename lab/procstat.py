@@ -47,14 +47,28 @@ def machine() -> dict[str, Any]:
 
 
 def loop_ms(count: int = 1_000_000) -> float:
-    """Milliseconds of a plain Python loop of ``count`` additions in this process: the speed of
-    one core at this moment.  A shared VM can change it by half from one minute to the next
-    with no CPU steal at all, so the bench takes it beside the runs whose speed it states."""
+    """Milliseconds of a plain Python loop of ``count`` additions on the calling thread."""
     t0 = time.perf_counter()
     total = 0
     for i in range(count):
         total += i
     return round((time.perf_counter() - t0) * 1000.0, 1)
+
+
+def core_probe(count: int = 1_000_000) -> list[float]:
+    """``loop_ms`` on each CPU this process may run on, in turn (the thread pinned to it, then
+    let go): the speed of each core at this moment.  A shared VM's cores can each change
+    it by half from one second to the next with no CPU steal at all, so the bench takes it
+    beside the runs whose speed it states."""
+    allowed = os.sched_getaffinity(0)
+    try:
+        out = []
+        for cpu in sorted(allowed):
+            os.sched_setaffinity(0, {cpu})
+            out.append(loop_ms(count))
+        return out
+    finally:
+        os.sched_setaffinity(0, allowed)
 
 
 # Processes, from /proc ---------------------------------------------------------

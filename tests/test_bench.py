@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import threading
 from pathlib import Path
 from typing import Any, cast
@@ -144,11 +145,11 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             | {"jit_s": 0.41},
             {"agents": 4, "runs": 50, "simulated_s": 20.0, "wall_s": 1.0, "x_real_time": 1000.0}
             | {"cpu_steal_percent": 2.5, "jit_s": 0.3, "x_real_time_runs": [1100.0, 800.0, 1000.0]}
-            | {"loop_ms_runs": [95.0, 180.5, 97.2]},
+            | {"core_probe_ms_runs": [[95.0, 97.0], [180.5, 96.0], [97.2, 99.0]]},
         ],
         "lockstep": {
             "agents": 4,
-            "loop_ms": 96.5,
+            "core_probe_ms": [96.5, 180.0],
             "wall_s": 20.0,
             "simulated_s": 100.0,
             "x_real_time": 5.0,
@@ -201,7 +202,7 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     )
     assert "| 2.00 % |" in period_row and period_row.endswith("| 31.5 % |")
     assert "**5.0x real time**" in text
-    assert "A core just before it ran 10^6 Python additions in 96.5 ms" in text
+    assert "Just before it each core ran 10^6 Python additions in 96.5 / 180 ms" in text
     assert "waits for every reply (100 us of work each) before the next tick: **12.5x real time**" in text
     assert "| 32 | 0.5 | no | 20.0 | 4.0 / 1.0 / 36.0 | 1 % |" in text
     assert "| 64 | failed: the swarm of 64 did not come up | | | | |" in text
@@ -223,7 +224,7 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
         " the world waited 3186 times for answers (161.93 s), 18 of them to the bound." in text[course:]
     )
     assert "| 4 | 1 | 20 | 0.00 | 5000.0 | 0.41 | - | - |" in text
-    assert "| 4 | 50 | 20 | 1.00 | 1000.0 (800.0-1100.0) | 0.30 | 95.0-180.5 | 2.5 % |" in text
+    assert "| 4 | 50 | 20 | 1.00 | 1000.0 (800.0-1100.0) | 0.30 | 95-180.5 | 2.5 % |" in text
     assert "Each row is the median of 3 runs, each in a process of its own" in text
     assert "numpy engine" not in text  # no baseline given
     assert "| 1000 (2.00) |" in text
@@ -395,7 +396,11 @@ def test_options_refused() -> None:
     assert benchruns.circle(4).radius == pytest.approx(benchdoc.SPACING / math.sqrt(2))
 
 
-def test_core_probe_times_a_loop_in_milliseconds() -> None:
-    """The probe beside the simulator's runs grows with the loop it times."""
-    small, large = procstat.loop_ms(10_000), procstat.loop_ms(2_000_000)
-    assert 0.0 < small < large
+def test_core_probe_times_a_loop_on_each_core_and_lets_the_thread_go() -> None:
+    """The probe beside the simulator's runs: one time per CPU allowed, growing with the loop,
+    and the thread free to run anywhere again after it."""
+    allowed = os.sched_getaffinity(0)
+    small, large = procstat.core_probe(10_000), procstat.core_probe(2_000_000)
+    assert len(small) == len(large) == len(allowed)
+    assert all(0.0 < a < b for a, b in zip(small, large, strict=True))
+    assert os.sched_getaffinity(0) == allowed

@@ -20,8 +20,8 @@ STACKED_DURATION = {4: 20.0, 16: 5.0}
 
 SIM_REPEATS = 5
 """Runs of each simulator cell, each in a process of its own.  A run lasts 0.01-0.5 s of
-wall, and on a shared VM one run alone lands up to a quarter either side of the next; the
-page gives the median run and the range of all."""
+wall, and on a shared VM two runs in a row can differ in speed by half (50 stacked
+flights of N = 4: 4,068x and 5,990x); the page gives the median run and the range of all."""
 
 
 def sim_run(

@@ -117,12 +117,14 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
         "on under SCHED_FIFO at P, the world's at P - 1), as `operator up --rt-priority P`",
         "runs them; a run with another radio delivery than the default says which.",
         "Steal: the share of this virtual machine's CPU time its hypervisor gave to others",
-        "during the window (from /proc/stat).",
+        "during the window (from /proc/stat). Core probe: each core's time for 10^6 Python",
+        "additions just before the run (lab/procstat.py `core_probe`); a shared VM's core can",
+        "run at half speed with no steal at all.",
         "",
         "| N | configuration | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
         "| world work p50 / p99 (ms) | world real-time factor | CPU % per agent (mean / max) | world CPU % "
-        "| RSS per agent (MB) | world RSS (MB) | circle formed (s) | steal |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| RSS per agent (MB) | world RSS (MB) | circle formed (s) | core probe (ms) | steal |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rt:
         a, w = r["agent_ticks"], r["world"]
@@ -133,7 +135,7 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
             f"{a['work_p50_ms']:.2f} / {a['work_p99_ms']:.2f} | {w['work_p50_ms']:.2f} / {w['work_p99_ms']:.2f} | "
             f"{w['real_time_factor']:.3f} | {r['agent_cpu_percent']['mean']:.1f} / "
             f"{r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | {r['agent_rss_mb']['mean']:.0f} | "
-            f"{w['rss_mb']:.0f} | {formed} | {_steal(r)} |"
+            f"{w['rss_mb']:.0f} | {formed} | {_cores(r)} | {_steal(r)} |"
         )
     held = largest_held(rt)
     by_mode = [
@@ -147,6 +149,12 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
         f"{held if held is not None else 'none'} (by configuration: {', '.join(by_mode)}).",
     ]
     return lines
+
+
+def _cores(r: dict[str, Any]) -> str:
+    """A run's probe of each core's speed, as the tables show it."""
+    probe = r.get("core_probe_ms")
+    return "-" if not probe else " / ".join(f"{v:g}" for v in probe)
 
 
 def _radio(rt: list[dict[str, Any]]) -> list[str]:

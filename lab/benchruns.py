@@ -251,6 +251,7 @@ def realtime_run(
     what = f"radio delivery {delivery}, real-time priority {rt_priority or 'none'}"
     progress(f"real time, N = {n}, {what}: starting a world and {n} agents")
     out = opts.runs_dir / f"realtime-{n}{'-tuned' if is_tuned else ''}{'-beside' if beside else ''}"
+    probe = core_probe()
     with _observed(net) as (obs, col), (beside or nothing_beside)(net, out) as extra:
         swarm = _start(n, net, out, "realtime", delivery, rt_priority)
         try:
@@ -263,6 +264,8 @@ def realtime_run(
         "agents": n,
         **config,
         "cpu_steal_percent": window.steal,
+        # Each core's speed just before the run (lab/procstat.py ``core_probe``).
+        "core_probe_ms": probe,
         "lambda_m": SPACING,
         "radius_m": round(formation.radius, 3),
         "startup_to_hover_s": round(startup, 1),

@@ -138,7 +138,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
             realtime_result(32, 0.2, True),
             {"agents": 64, "error": "the swarm of 64 did not come up"},
             realtime_result(16, 0.02, True)
-            | {"radio_delivery": "period", "rt_priority": 20, "cpu_steal_percent": 31.5},
+            | {"radio_delivery": "period", "rt_priority": 20, "cpu_steal_percent": 31.5}
+            | {"core_probe_ms": [35.5, 70.0]},
         ],
         "simulator": [
             {"agents": 4, "engine": "compiled", "simulated_s": 20.0, "wall_s": 0.004, "x_real_time": 5000.0}
@@ -200,7 +201,7 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     period_row = next(
         line for line in text.splitlines() if line.startswith("| 16 | period radio, FIFO 20 | 10.00")
     )
-    assert "| 2.00 % |" in period_row and period_row.endswith("| 31.5 % |")
+    assert "| 2.00 % |" in period_row and period_row.endswith("| 35.5 / 70 | 31.5 % |")
     assert "**5.0x real time**" in text
     assert "Just before it each core ran 10^6 Python additions in 96.5 / 180 ms" in text
     assert "waits for every reply (100 us of work each) before the next tick: **12.5x real time**" in text

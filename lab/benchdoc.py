@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from uavswarm.lab.benchdocclock import (
+    cores,
     course_section,
     lockstep_scale_section,
     lockstep_section,
@@ -135,7 +136,7 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
             f"{a['work_p50_ms']:.2f} / {a['work_p99_ms']:.2f} | {w['work_p50_ms']:.2f} / {w['work_p99_ms']:.2f} | "
             f"{w['real_time_factor']:.3f} | {r['agent_cpu_percent']['mean']:.1f} / "
             f"{r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | {r['agent_rss_mb']['mean']:.0f} | "
-            f"{w['rss_mb']:.0f} | {formed} | {_cores(r)} | {_steal(r)} |"
+            f"{w['rss_mb']:.0f} | {formed} | {cores(r)} | {_steal(r)} |"
         )
     held = largest_held(rt)
     by_mode = [
@@ -149,12 +150,6 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
         f"{held if held is not None else 'none'} (by configuration: {', '.join(by_mode)}).",
     ]
     return lines
-
-
-def _cores(r: dict[str, Any]) -> str:
-    """A run's probe of each core's speed, as the tables show it."""
-    probe = r.get("core_probe_ms")
-    return "-" if not probe else " / ".join(f"{v:g}" for v in probe)
 
 
 def _radio(rt: list[dict[str, Any]]) -> list[str]:

@@ -31,12 +31,17 @@ def lockstep_section(ls: dict[str, Any], cores: int) -> list[str]:
     ]
 
 
+def cores(r: dict[str, Any]) -> str:
+    """A run's probe of each core's speed before it (ms per core), as the pages show it."""
+    probe = r.get("core_probe_ms")
+    return "-" if not probe else " / ".join(f"{v:g}" for v in probe)
+
+
 def _probe(ls: dict[str, Any]) -> str:
     """The probe of each core's speed taken before the run, where the run has one."""
     if "core_probe_ms" not in ls:
         return ""
-    each = " / ".join(f"{v:g}" for v in ls["core_probe_ms"])
-    return f"Just before it each core ran 10^6 Python additions in {each} ms (lab/procstat.py `core_probe`). "
+    return f"Just before it each core ran 10^6 Python additions in {cores(ls)} ms (lab/procstat.py `core_probe`). "
 
 
 def lockstep_scale_section(runs: list[dict[str, Any]]) -> list[str]:

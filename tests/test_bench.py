@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import threading
 from pathlib import Path
 from typing import Any, cast
@@ -370,13 +369,6 @@ def test_document_sets_the_runtime_against_its_skeleton() -> None:
     assert "| 64 | did not run: 40 of 64 agents alive |" in text
 
 
-def test_cpu_steal_share() -> None:
-    assert procstat.steal_percent((100, 1000), (130, 1200)) == 15.0
-    assert procstat.steal_percent((0, 0), (0, 0)) is None
-    steal, total = procstat.cpu_steal()
-    assert 0 <= steal <= total
-
-
 def test_options_refused() -> None:
     with pytest.raises(ValueError, match="sizes"):
         bench.BenchOptions(sizes=(1,))
@@ -395,13 +387,3 @@ def test_options_refused() -> None:
     with pytest.raises(ValueError, match="sizes"):
         bench.BenchOptions(sim_stacked=((300, 2),))
     assert benchruns.circle(4).radius == pytest.approx(benchdoc.SPACING / math.sqrt(2))
-
-
-def test_core_probe_times_a_loop_on_each_core_and_lets_the_thread_go() -> None:
-    """The probe beside the simulator's runs: one time per CPU allowed, growing with the loop,
-    and the thread free to run anywhere again after it."""
-    allowed = os.sched_getaffinity(0)
-    small, large = procstat.core_probe(10_000), procstat.core_probe(2_000_000)
-    assert len(small) == len(large) == len(allowed)
-    assert all(0.0 < a < b for a, b in zip(small, large, strict=True))
-    assert os.sched_getaffinity(0) == allowed

@@ -73,6 +73,28 @@ def compiled(fn: F, *, parallel: bool = False) -> F:
     return cast(F, numba.njit(cache=True, nogil=True, parallel=parallel)(fn))
 
 
+def jitable(fn: F) -> F:
+    """``fn`` registered for compiled callers (``numba.extending.register_jitable``): numba
+    compiles it into any compiled function that calls it; for Python it is itself, and
+    it is only itself when compilation is off."""
+    if ENABLED:
+        from numba.extending import register_jitable
+
+        register_jitable(fn)
+    return fn
+
+
+def inlined(fn: F) -> F:
+    """``fn`` registered as ``jitable`` does, and inlined by numba into each compiled caller
+    (``inline="always"``): for the parts of the engine's tick, called each tick with the
+    engine's whole world, whose call costs more than their work at small N."""
+    if ENABLED:
+        from numba.extending import register_jitable
+
+        register_jitable(inline="always")(fn)
+    return fn
+
+
 def interpreted(fn: Callable[..., Any]) -> Callable[..., Any]:
     """The plain Python function behind a ``compiled`` kernel."""
     return cast(Callable[..., Any], getattr(fn, "py_func", fn))

@@ -10,10 +10,10 @@ copy.  Registering the same function twice is harmless (numba keeps one overload
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any
 
 from uavswarm.core import control_kernels, formation, lawapi, lawkernels, repulsion
-from uavswarm.core.jit import ENABLED
+from uavswarm.core.jit import inlined, jitable
 
 KERNELS: tuple[Callable[..., Any], ...] = (
     formation.wrap,
@@ -47,28 +47,8 @@ KERNELS: tuple[Callable[..., Any], ...] = (
 """Every kernel the engine reaches, directly or through another kernel."""
 
 
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-def jitable(fn: F) -> F:
-    """``fn`` registered for compiled callers (itself, as Python, when compilation is off)."""
-    if ENABLED:
-        from numba.extending import register_jitable
-
-        register_jitable(fn)
-    return fn
-
-
-def inlined(fn: F) -> F:
-    """``fn`` registered as ``jitable`` does, and inlined by numba into each compiled caller
-    (``inline="always"``): for the parts of the engine's tick, called each tick with the
-    engine's whole world, whose call costs more than their work at small N."""
-    if ENABLED:
-        from numba.extending import register_jitable
-
-        register_jitable(inline="always")(fn)
-    return fn
-
+__all__ = ["KERNELS", "inlined", "jitable"]
+"""``jitable`` and ``inlined`` (core/jit.py) are the engine's to register its own functions."""
 
 for _kernel in KERNELS:
     jitable(_kernel)

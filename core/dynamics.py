@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.constants import G, VehicleParams
-from uavswarm.core.jit import compiled
+from uavswarm.core.jit import compiled, inlined
 from uavswarm.core.vehicles import MAMBO
 
 Array = NDArray[np.float64]
@@ -96,6 +96,32 @@ NO_WIND = np.zeros((0, 0, 3))
 """``advance_fleet``'s ``winds`` when there is no external acceleration."""
 
 
+SMALL_TURN = 0.05
+"""Largest angle step [rad] whose sine and cosine ``turned`` takes from their series."""
+
+_S3, _S5, _S7 = 1.0 / 6.0, 1.0 / 120.0, 1.0 / 5040.0
+_C2, _C4, _C6, _C8 = 0.5, 1.0 / 24.0, 1.0 / 720.0, 1.0 / 40320.0
+
+
+@inlined
+def turned(s: float, c: float, d: float, angle: float) -> tuple[float, float]:
+    """The sine and cosine of ``angle`` = a + d [rad] from those of a (``s``, ``c``).
+
+    The angle-addition formulas, with sin d and cos d from their Taylor series up to
+    d^7 and d^8: for |d| <= SMALL_TURN the remainders (below 6e-18 and 3e-20) are
+    under a double's rounding, so this agrees with math.sin and math.cos of ``angle``
+    to a few units in the last place, at a fraction of their cost.  A larger step
+    takes math.sin and math.cos of ``angle``.  A physics step turns the Euler angles
+    by a few milliradians, and the sines and cosines of eqs. (4)-(5) were most of
+    its cost."""
+    if abs(d) > SMALL_TURN:
+        return math.sin(angle), math.cos(angle)
+    d2 = d * d
+    sd = d * (1.0 - d2 * (_S3 - d2 * (_S5 - d2 * _S7)))
+    cd = 1.0 - d2 * (_C2 - d2 * (_C4 - d2 * (_C6 - d2 * _C8)))
+    return s * cd + c * sd, c * cd - s * sd
+
+
 @compiled
 def advance_fleet(
     pos: Array,
@@ -137,7 +163,10 @@ def advance_fleet(
         vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
         f, t, ps = euler[i, 0], euler[i, 1], euler[i, 2]
         p, q, r = rates[i, 0], rates[i, 1], rates[i, 2]
+        # The sines and cosines of the angles, exact at the start of each call, then turned
+        # with the angles step by step (``turned``).
         sf, cf, st, ct = math.sin(f), math.cos(f), math.sin(t), math.cos(t)
+        sp, cp = math.sin(ps), math.cos(ps)
         for k in range(steps):
             # The onboard attitude loop: PD on the Euler angles, torques Gamma = J (kp e - kd Omega);
             # eq. (5d): J Omega' = -Omega x J Omega + Gamma, divided through by J.
@@ -150,12 +179,12 @@ def advance_fleet(
             r += (e2 * kp - r * kd - g2 * ij2) * dt
             # Eq. (5c), written with Z-Y-X Euler angle rates.
             yz = sf * q + cf * r
-            f += (p + yz * (st / ct)) * dt
-            t += (cf * q - sf * r) * dt
-            ps += (yz / ct) * dt
+            df, dtheta, dpsi = (p + yz * (st / ct)) * dt, (cf * q - sf * r) * dt, (yz / ct) * dt
+            f, t, ps = f + df, t + dtheta, ps + dpsi
+            sf, cf = turned(sf, cf, df, f)
+            st, ct = turned(st, ct, dtheta, t)
+            sp, cp = turned(sp, cp, dpsi, ps)
             # Eq. (5b): m v' = -m g i3 + R T b3, R b3 the third column of eq. (4); eq. (5a).
-            sf, cf, st, ct = math.sin(f), math.cos(f), math.sin(t), math.cos(t)
-            sp, cp = math.sin(ps), math.cos(ps)
             cfst = cf * st
             d0, d1, d2 = (cfst * cp + sf * sp) * a, (cfst * sp - sf * cp) * a, cf * ct * a - g_dt
             if windy:

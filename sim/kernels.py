@@ -2,9 +2,10 @@
 
 The agent imports the kernels of core/ as plain Python and never imports numba; here
 each is registered with ``numba.extending.register_jitable``, which leaves the
-function as it is for Python and lets numba compile it, inlined, into any compiled
-function that calls it (sim/engine*.py).  So the engine runs the agent's code, not a
-copy.  Registering the same function twice is harmless (numba keeps one overload).
+function as it is for Python and lets numba compile it into any compiled function
+that calls it (sim/engine*.py), called or, for those of ``INLINED``, inlined.  So the
+engine runs the agent's code, not a copy.  Registering the same function twice is
+harmless (numba keeps one overload).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from uavswarm.core import control_kernels, formation, lawapi, lawkernels, repulsion
+from uavswarm.core import control_kernels, dynamics, formation, lawapi, lawkernels, repulsion
 from uavswarm.core.jit import inlined, jitable
 
 KERNELS: tuple[Callable[..., Any], ...] = (
@@ -43,12 +44,23 @@ KERNELS: tuple[Callable[..., Any], ...] = (
     control_kernels.ramped,
     control_kernels.bounded_phase_step,
     control_kernels.waiting_rate,
+    dynamics.turned,
 )
 """Every kernel the engine reaches, directly or through another kernel."""
 
+INLINED: tuple[Callable[..., Any], ...] = (
+    lawkernels.phase_rate,
+    lawkernels.kuramoto_rate_of,
+    lawkernels.ring_rate_of,
+    dynamics.turned,
+)
+"""The kernels of ``KERNELS`` numba inlines into each caller (``inlined``), the others being
+called: the phase rate, which takes four arrays, called per robot per tick (a call
+counts two atomic references per array, more than the rate's own work at small N),
+and the vehicle model's small step of a sine and cosine."""
 
 __all__ = ["KERNELS", "inlined", "jitable"]
 """``jitable`` and ``inlined`` (core/jit.py) are the engine's to register its own functions."""
 
 for _kernel in KERNELS:
-    jitable(_kernel)
+    (inlined if _kernel in INLINED else jitable)(_kernel)

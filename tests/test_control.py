@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from uavswarm.core.constants import G
-from uavswarm.core.dynamics import NO_WIND, FleetState, QuadrotorModel, advance_fleet, rotation_matrices
+from uavswarm.core.dynamics import (
+    NO_WIND,
+    SMALL_TURN,
+    FleetState,
+    QuadrotorModel,
+    advance_fleet,
+    rotation_matrices,
+    turned,
+)
 from uavswarm.core.jit import interpreted
 from uavswarm.core.position_control import LqrWeights, PositionController, design_lqr, linear_model
 from uavswarm.core.repulsion import RepulsionParams, pair_force, potential, total_force
@@ -142,6 +150,21 @@ def test_rotation_matrix_is_orthonormal_eq_4() -> None:
     assert r[1] == pytest.approx(np.eye(3))
 
 
+def test_a_small_turn_gives_the_sine_and_cosine_to_rounding() -> None:
+    """The physics steps turn their sines and cosines by the angle's step: within 1e-15 of
+    math.sin and math.cos of the new angle (a double's rounding is 1.1e-16 near 1)."""
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for a, d in zip(rng.uniform(-7.0, 7.0, 20000), rng.uniform(-SMALL_TURN, SMALL_TURN, 20000), strict=True):
+        angle = float(a + d)
+        s, c = turned(math.sin(a), math.cos(a), float(d), angle)
+        worst = max(worst, abs(s - math.sin(angle)), abs(c - math.cos(angle)))
+    assert worst < 1e-15
+    # The step at the bound, and a larger one, which takes the functions of the angle.
+    assert turned(0.0, 1.0, SMALL_TURN, SMALL_TURN)[0] == pytest.approx(math.sin(SMALL_TURN), abs=1e-16)
+    assert turned(0.0, 1.0, 0.3, 0.3) == (math.sin(0.3), math.cos(0.3))
+
+
 def test_dynamics_hold_hover_with_u_eq() -> None:
     state = FleetState.landed_at(np.array([[0.3, -0.4], [1.0, 1.0]]))
     state.pos[:, 2] = 1.0
@@ -208,7 +231,7 @@ def _copy(a: FleetState) -> FleetState:
 def test_the_compiled_model_is_the_interpreted_one_bitwise(vehicles: int, wind: bool) -> None:
     """advance_fleet compiled gives exactly what its Python source gives, through ground
     contact, yaw wrap, the limits and wind, for a mixed fleet; and five steps at once
-    are five single steps."""
+    are five single steps, to the rounding of the sines turned step by step (``turned``)."""
     rng = np.random.default_rng(vehicles)
     profiles = [CRAZYFLIE if i % 2 else MAMBO for i in range(vehicles)]
     model = QuadrotorModel(profiles)
@@ -229,7 +252,7 @@ def test_the_compiled_model_is_the_interpreted_one_bitwise(vehicles: int, wind: 
     assert grounded > 0 and a.pos[:, 2].max() > 0.0  # through ground contact, and flying
     for name in ("pos", "vel", "euler", "rates"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-        np.testing.assert_array_equal(getattr(a, name), getattr(c, name))
+        np.testing.assert_allclose(getattr(a, name), getattr(c, name), rtol=0.0, atol=1e-12)
 
 
 def test_the_model_clips_the_command_to_the_vehicles_limits() -> None:

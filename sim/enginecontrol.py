@@ -31,7 +31,7 @@ from uavswarm.core.kerneltypes import Floats
 from uavswarm.core.lawapi import RateKernel, extrapolated
 from uavswarm.core.lawkernels import phase_rate
 from uavswarm.core.repulsion import bounded_force, influence_distance, pair_force_of
-from uavswarm.sim.kernels import inlined, jitable
+from uavswarm.sim.kernels import jitable
 
 Array = NDArray[np.float64]
 Ints = NDArray[np.int64]
@@ -51,7 +51,7 @@ S_PHASE, S_POS, S_VEL, S_REF, S_RATE, S_T = 0, 1, 4, 7, 9, 10
 STATE = 11
 
 
-@inlined
+@jitable
 def control_run(
     r: int,
     lo: int,
@@ -277,7 +277,7 @@ def no_rate(
     return 0.0
 
 
-@inlined
+@jitable
 def publish_run(
     r: int, lo: int, hi: int, slot: int, now: float, pos: Array, vel: Array, ctl: Array, pub: Array
 ) -> None:

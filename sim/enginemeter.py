@@ -14,14 +14,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.formation import CIRCLE_CODE, LINE_CODE
-from uavswarm.sim.kernels import inlined, jitable
+from uavswarm.sim.kernels import jitable
 
 Array = NDArray[np.float64]
 Ints = NDArray[np.int64]
 Mask = NDArray[np.bool_]
 
 
-@inlined
+@jitable
 def closest_run(r: int, pos: Array, cols: Ints, counts: Ints, sparse: bool, rho_comm: float) -> float:
     """Run ``r``'s smallest 3-D distance between two vehicles [m]: over its table, and over
     all pairs when the table's closest is beyond rho_comm (the table cannot tell then)."""

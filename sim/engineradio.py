@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.radio import in_range
-from uavswarm.sim.kernels import inlined, jitable
+from uavswarm.sim.kernels import jitable
 
 Array = NDArray[np.float64]
 Ints = NDArray[np.int64]
@@ -33,7 +33,7 @@ G_LEFT, G_LEN, G_DIR_X, G_DIR_Y = 0, 1, 2, 3
 GUST = 4
 
 
-@inlined
+@jitable
 def deliver_run(
     r: int,
     lo: int,
@@ -129,7 +129,7 @@ def build_table(
         counts[r, i] = c
 
 
-@inlined
+@jitable
 def table_stale(r: int, pos: Array, built_xy: Array, moved2: float) -> bool:
     """Whether some vehicle of run ``r`` moved more than sqrt(``moved2``) [m] in X-Y since
     its table was built."""

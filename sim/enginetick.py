@@ -20,7 +20,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.dynamics import advance_fleet
-from uavswarm.core.jit import interpreted
 from uavswarm.core.lawapi import RateKernel
 from uavswarm.sim.enginecontrol import PHASE, REF_X, control_run, publish_run
 from uavswarm.sim.enginemeter import adjacent_run, closest_run, mark_violations, sample_error
@@ -28,11 +27,6 @@ from uavswarm.sim.engineradio import build_table, deliver_run, draw_losses, gust
 from uavswarm.sim.kernels import inlined, jitable
 
 Array = NDArray[np.float64]
-
-fleet_steps = inlined(interpreted(advance_fleet))
-"""The vehicle model (core/dynamics.py ``advance_fleet``, which the world calls compiled)
-inlined into the tick: a call would count two atomic references for each of its
-arrays and views, per run and tick."""
 
 
 @inlined
@@ -76,7 +70,7 @@ def robots_part(
     # there is one per vehicle of a run).
     a, b = r * ctl.shape[1] + lo, r * ctl.shape[1] + hi
     own = params if params.shape[0] == 1 else params[lo:hi]
-    fleet_steps(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], own, h, substeps, winds[:, a:b, :])
+    advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], own, h, substeps, winds[:, a:b, :])
 
 
 @inlined

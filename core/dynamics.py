@@ -112,8 +112,8 @@ def turned(s: float, c: float, d: float, angle: float) -> tuple[float, float]:
     under a double's rounding, so this agrees with math.sin and math.cos of ``angle``
     to a few units in the last place, at a fraction of their cost.  A larger step
     takes math.sin and math.cos of ``angle``.  A physics step turns the Euler angles
-    by a few milliradians, and the sines and cosines of eqs. (4)-(5) were most of
-    its cost."""
+    by a few milliradians, and taking the sines and cosines of eqs. (4)-(5) afresh
+    at each step was over a third of its cost."""
     if abs(d) > SMALL_TURN:
         return math.sin(angle), math.cos(angle)
     d2 = d * d

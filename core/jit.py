@@ -86,8 +86,9 @@ def jitable(fn: F) -> F:
 
 def inlined(fn: F) -> F:
     """``fn`` registered as ``jitable`` does, and inlined by numba into each compiled caller
-    (``inline="always"``): for the parts of the engine's tick, called each tick with the
-    engine's whole world, whose call costs more than their work at small N."""
+    (``inline="always"``): for small functions called each step or tick (the parts of the
+    engine's tick, the vehicle model's turned sines) whose call would cost more than their
+    work, e.g. in reference counts on the arrays passed."""
     if ENABLED:
         from numba.extending import register_jitable
 

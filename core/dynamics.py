@@ -171,7 +171,8 @@ def advance_fleet(
             # The onboard attitude loop: PD on the Euler angles, torques Gamma = J (kp e - kd Omega);
             # eq. (5d): J Omega' = -Omega x J Omega + Gamma, divided through by J.
             e0, e1, e2 = c0 - f, c1 - t, c2 - ps
-            e2 -= two_pi * round(e2 * inv_two_pi)
+            if e2 > math.pi or e2 < -math.pi:  # the yaw error the short way round; rarely taken
+                e2 -= two_pi * round(e2 * inv_two_pi)
             jw0, jw1, jw2 = p * j0, q * j1, r * j2
             g0, g1, g2 = q * jw2 - r * jw1, r * jw0 - p * jw2, p * jw1 - q * jw0
             p += (e0 * kp - p * kd - g0 * ij0) * dt

@@ -86,9 +86,9 @@ def jitable(fn: F) -> F:
 
 def inlined(fn: F) -> F:
     """``fn`` registered as ``jitable`` does, and inlined by numba into each compiled caller
-    (``inline="always"``): for small functions called each step or tick (the parts of the
-    engine's tick, the vehicle model's turned sines) whose call would cost more than their
-    work, e.g. in reference counts on the arrays passed."""
+    (``inline="always"``): for functions called each step or tick (the vehicle model's
+    turned sines, the phase rate) or each chunk of ticks (the engine's ``fly_ticks``) whose
+    call would cost more than their work, e.g. in reference counts on the arrays passed."""
     if ENABLED:
         from numba.extending import register_jitable
 

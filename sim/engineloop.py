@@ -35,7 +35,7 @@ from uavswarm.core.lawkernels import initial_phase_xy, separated_start_of
 from uavswarm.core.radio import in_range
 from uavswarm.sim.enginecontrol import PHASE
 from uavswarm.sim.engineradio import all_pairs, build_table
-from uavswarm.sim.enginetick import draws, robots_part, run_chunk, world_part
+from uavswarm.sim.enginetick import draws, fly_ticks, run_chunk
 
 Array = NDArray[np.float64]
 
@@ -113,31 +113,37 @@ def loops(rate_fn: RateKernel) -> Loops:
         scratch rows, block b using row b; block b holds the robots b N / blocks <= i <
         (b + 1) N / blocks."""
         (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
-         ctl_p, rep, gains, _) = w  # fmt: skip
+         ctl_p, rep, gains, meter) = w  # fmt: skip
         pos, vel, euler, rates, params = fleet
         heard, heard_t, pub, delay, rho_comm2, loss, timeout, link_xy = radio
-        cols, counts = table[0], table[1]
+        cols, counts, built_xy, spare_k, spare_t = table
         sc0, sc1, sc2, sc3, sc4, sc5, sc6 = scratch
         winds, losses = wind[3], wind[4]
         law_of, law_params = law
+        (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record, rec_pos,
+         rec_ref, rec_phase, shape, alpha, tx, ty) = meter  # fmt: skip
         runs, n, blocks = ctl.shape[0], ctl.shape[1], sc0.shape[0]
         for c0 in range(k0, k1, chunk):
             c1 = min(k1, c0 + chunk)
             draws(c0, c1, w)
             for r in range(runs):
                 for k in range(c0, c1):
-                    dt, lost, gusts = tick if k > 0 else 0.0, losses[k - c0], winds[k - c0]
                     for b in numba.prange(blocks):
-                        # Only what the robots' part reads; the rest is placeholders.
                         world = (
                             tick, substeps, h, sparse, moved2, reach2, (pos, vel, euler, rates, params),
-                            ctl, u, (heard, heard_t, pub, delay, rho_comm2, loss, timeout, link_xy),
-                            (cols, counts), (sc0, sc1, sc2, sc3, sc4, sc5, sc6), 0, (law_of, law_params),
-                            form, ctl_p, rep, gains, 0,
+                            ctl, u,
+                            (heard, heard_t, pub, delay, rho_comm2, loss, timeout, link_xy),
+                            (cols, counts, built_xy, spare_k, spare_t),
+                            (sc0, sc1, sc2, sc3, sc4, sc5, sc6), (0, False, winds, winds, losses),
+                            (law_of, law_params), form, ctl_p, rep, gains,
+                            (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean,
+                             record, rec_pos, rec_ref, rec_phase, shape, alpha, tx, ty),
                         )  # fmt: skip
                         lo, hi = b * n // blocks, (b + 1) * n // blocks
-                        robots_part(r, lo, hi, b, k, dt, world, lost, gusts, rate_fn)
-                    world_part(r, k, k0, k1, window_ticks, samples, w)
+                        fly_ticks(r, lo, hi, b, k, k + 1, k0, k1, window_ticks, samples, world, c0, rate_fn,
+                                  True, False)  # fmt: skip
+                    fly_ticks(r, 0, n, 0, k, k + 1, k0, k1, window_ticks, samples, w, c0, rate_fn,
+                              False, True)  # fmt: skip
 
     return Loops(_fly, _fly_parallel, _fly_robots)
 

@@ -76,7 +76,10 @@ def fly_ticks(
     n = ctl.shape[1]
     ring = pub.shape[0]
     a, b = r * n + lo, r * n + hi
+    # The block's vehicles' rows (and of ``params`` if there is one per vehicle of a run),
+    # taken once: each view costs its two reference counts too.
     own = params if params.shape[0] == 1 else params[lo:hi]
+    pos_b, vel_b, euler_b, rates_b, u_b = pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b]
     for k in range(c0, c1):
         now = k * tick
         if robots:
@@ -93,10 +96,8 @@ def fly_ticks(
                 slot = (k - delay) % ring
                 deliver_run(r, lo, hi, now, slot, link_xy, heard, heard_t, cols, counts, rho_comm2, loss,
                             losses[k - chunk0])  # fmt: skip
-            # The block's vehicles, through the tick's physics steps (their rows of ``params`` if
-            # there is one per vehicle of a run).
-            advance_fleet(pos[a:b], vel[a:b], euler[a:b], rates[a:b], u[a:b], own, h, substeps,
-                          winds[k - chunk0][:, a:b, :])  # fmt: skip
+            # The block's vehicles, through the tick's physics steps.
+            advance_fleet(pos_b, vel_b, euler_b, rates_b, u_b, own, h, substeps, winds[k - chunk0][:, a:b, :])
         if not world:
             continue
         q0, q1 = r * n, r * n + n

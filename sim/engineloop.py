@@ -35,7 +35,7 @@ from uavswarm.core.lawkernels import initial_phase_xy, separated_start_of
 from uavswarm.core.radio import in_range
 from uavswarm.sim.enginecontrol import PHASE
 from uavswarm.sim.engineradio import all_pairs, build_table
-from uavswarm.sim.enginetick import draws, fly_ticks, run_chunk
+from uavswarm.sim.enginetick import draws, robots_tick, run_chunk, world_tick
 
 Array = NDArray[np.float64]
 
@@ -140,10 +140,8 @@ def loops(rate_fn: RateKernel) -> Loops:
                              record, rec_pos, rec_ref, rec_phase, shape, alpha, tx, ty),
                         )  # fmt: skip
                         lo, hi = b * n // blocks, (b + 1) * n // blocks
-                        fly_ticks(r, lo, hi, b, k, k + 1, k0, k1, window_ticks, samples, world, c0, rate_fn,
-                                  True, False)  # fmt: skip
-                    fly_ticks(r, 0, n, 0, k, k + 1, k0, k1, window_ticks, samples, w, c0, rate_fn,
-                              False, True)  # fmt: skip
+                        robots_tick(r, lo, hi, b, k, k0, k1, window_ticks, samples, world, c0, rate_fn)
+                    world_tick(r, k, k0, k1, window_ticks, samples, w, c0, rate_fn)
 
     return Loops(_fly, _fly_parallel, _fly_robots)
 

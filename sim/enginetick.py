@@ -138,6 +138,43 @@ def fly_ticks(
 
 
 @jitable
+def robots_tick(
+    r: int,
+    lo: int,
+    hi: int,
+    row: int,
+    k: int,
+    k0: int,
+    end: int,
+    window_ticks: int,
+    samples: NDArray[np.int64],
+    w: Any,
+    chunk0: int,
+    rate_fn: RateKernel,
+) -> None:
+    """Tick ``k``'s robots' part (``fly_ticks``), for the robot-parallel loop's blocks: a call,
+    not inlined, so that the parallel loop's body stays small to compile."""
+    fly_ticks(r, lo, hi, row, k, k + 1, k0, end, window_ticks, samples, w, chunk0, rate_fn, True, False)
+
+
+@jitable
+def world_tick(
+    r: int,
+    k: int,
+    k0: int,
+    end: int,
+    window_ticks: int,
+    samples: NDArray[np.int64],
+    w: Any,
+    chunk0: int,
+    rate_fn: RateKernel,
+) -> None:
+    """Tick ``k``'s world's part (``fly_ticks``), for the robot-parallel loop, after its blocks."""
+    n = w[7].shape[1]
+    fly_ticks(r, 0, n, 0, k, k + 1, k0, end, window_ticks, samples, w, chunk0, rate_fn, False, True)
+
+
+@jitable
 def draws(c0: int, c1: int, w: Any) -> None:
     """The random draws of ticks c0 <= k < c1, shared by the runs, in tick order: each tick
     the losses of its delivery, then its gusts."""

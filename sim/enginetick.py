@@ -63,8 +63,8 @@ def fly_ticks(
     ``w`` is the engine's world (``fly``'s argument): every array and parameter; its
     draws are those of the chunk of ticks from ``chunk0``; ``rate_fn`` the law's kernel.
     The world is taken apart once, before the ticks: numba counts two atomic references
-    for each array it takes out of a tuple, which at every tick would cost as much as a
-    small swarm's control."""
+    for each array it takes out of a tuple, about forty arrays here, which at every
+    tick were a tenth of a small swarm's flight."""
     (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
      ctl_p, rep, gains, meter) = w  # fmt: skip
     pos, vel, euler, rates, params = fleet

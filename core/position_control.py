@@ -126,8 +126,13 @@ class LqrGains:
         return [complex(v) for v in np.linalg.eigvals(np.asarray(self.a_aug) - np.asarray(self.b_aug) @ k)]
 
 
+@functools.lru_cache(maxsize=32)
 def design_lqr(weights: LqrWeights = LqrWeights(), vehicle: VehicleParams = MAMBO) -> LqrGains:
-    """LQR gains with integral action on the linearised model (6) (as control.lqr gives them)."""
+    """LQR gains with integral action on the linearised model (6) (as control.lqr gives them).
+
+    Kept per weights and vehicle (both frozen, the gains too): the simulator asks for the
+    same gains for every cell of a study, and solving the Riccati equation takes a few
+    milliseconds."""
     a, b = linear_model(vehicle)
     # Augmented with the integral of the position error: z' = [I 0] X.
     a_aug = [row + [0.0] * 3 for row in a] + [[1.0 if j == i else 0.0 for j in range(9)] for i in range(3)]

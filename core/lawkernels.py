@@ -57,16 +57,24 @@ def kuramoto_rate_of(
 
     With ``count_self`` the harmonic bound is floor((|N_i*| + 1) / 2).  A robot
     with no neighbour keeps its phase: eq. (13) divides by |N_i|.  A kernel.
+
+    sin(m d) is sin((m - 1) d + d) by the angle-addition formulas, from the sine and
+    cosine of d: one sine-cosine pair per node instead of one sine per node and
+    harmonic, the same sums to a few units in the last place (they were most of a
+    compiled tick of the printed laws at N = 8).
     """
     nodes = count + (1 if has_fixed else 0)
-    if nodes == 0:
-        return 0.0
     harmonics = (nodes + 1) // 2 if count_self else nodes // 2
+    if harmonics == 0:
+        return 0.0
     total = 0.0
     for k in range(nodes):
         diff = own_phase - (phases[k] if k < count else fixed_phase)
+        s1, c1 = math.sin(diff), math.cos(diff)
+        s, c = 0.0, 1.0
         for m in range(1, harmonics + 1):
-            total += math.sin(m * diff) / m
+            s, c = s * c1 + c * s1, c * c1 - s * s1  # sin(m diff), cos(m diff)
+            total += s / m
     return total / nodes
 
 

@@ -84,6 +84,24 @@ def test_kuramoto_harmonic_bound() -> None:
     assert kuramoto_rate(0.3, [], None, count_self=True) == 0.0
 
 
+def test_kuramoto_rate_is_the_printed_sum_of_sines() -> None:
+    # Eq. (13) term by term, sin(m d) / m, against the kernel's turned sines: up to 32
+    # harmonics (N = 64), with and without the fixed node of eq. (15).
+    rng = random.Random(5)
+    for nodes in (2, 3, 8, 17, 64):
+        own = rng.uniform(-math.pi, math.pi)
+        phases = [rng.uniform(-math.pi, math.pi) for _ in range(nodes - 1)]
+        for fixed in (None, rng.uniform(-math.pi, math.pi)):
+            for count_self in (False, True):
+                heard = phases + ([fixed] if fixed is not None else [])
+                harmonics = (len(heard) + 1) // 2 if count_self else len(heard) // 2
+                printed = sum(
+                    math.sin(m * (own - p)) / m for p in heard for m in range(1, harmonics + 1)
+                ) / len(heard)
+                got = kuramoto_rate(own, phases, fixed, count_self=count_self)
+                assert abs(got - printed) < 1e-12, (nodes, fixed, count_self)
+
+
 def test_ring_rate_moves_to_midpoint() -> None:
     # Ahead at +1.0, behind at -0.4: midpoint offset (1.0 - 0.4) / 2 = 0.3.
     assert ring_rate(1, 0.0, [(2, 1.0), (3, -0.4)], None) == pytest.approx(0.3)

@@ -99,7 +99,9 @@ def _plots(rows: list[Row], figures: Path) -> list[str]:
         ("spread_max", "worst final spread [% of lambda]", "laws-spread.png", 100.0, True),
         ("min_distance", "closest approach [m]", "laws-min-distance.png", 1.0, False),
     ):
+        # Fixed margins rather than tight_layout, which draws the figure once more to fit them.
         fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharey=True)
+        fig.subplots_adjust(left=0.06, right=0.99, bottom=0.14, top=0.92, wspace=0.06)
         for ax, shape in zip(axes, ("circle", "line", "sector"), strict=True):
             for law in laws:
                 pts: dict[int, float] = {}
@@ -125,7 +127,6 @@ def _plots(rows: list[Row], figures: Path) -> list[str]:
             ax.grid(True, alpha=0.3)
         axes[0].set_ylabel(label)
         axes[-1].legend(fontsize=8)
-        fig.tight_layout()
         fig.savefig(figures / fname, dpi=90)
         plt.close(fig)
         names.append(f"![{label}](figures/{fname})")

@@ -60,8 +60,8 @@ def kuramoto_rate_of(
 
     sin(m d) is sin((m - 1) d + d) by the angle-addition formulas, from the sine and
     cosine of d: one sine-cosine pair per node instead of one sine per node and
-    harmonic, the same sums to a few units in the last place (they were most of a
-    compiled tick of the printed laws at N = 8).
+    harmonic, the same sums to a few units in the last place (the sines were a fifth
+    of a compiled study cell of the printed law at N = 8).
     """
     nodes = count + (1 if has_fixed else 0)
     harmonics = (nodes + 1) // 2 if count_self else nodes // 2

@@ -6,20 +6,27 @@ password and enforces the rules on what each may put; or without ``--config``
 as a plain router on 127.0.0.1:7447. It declares nothing itself. It takes
 zenohd's ``-c`` and ``-l`` flags, so that the command of docker-compose.yml's
 router service (the eclipse/zenoh image) runs on it where there is no Docker
-(tests/system/test_netns.py).
+(tests/system/test_netns.py).  Told to stop (SIGTERM, SIGINT), it closes its session
+and exits, waiting at most ``CLOSE_WAIT`` for zenoh's close, which can hang when every
+process of a swarm stops at once.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
+import os
 import sys
 import threading
 
 import zenoh
 
 from uavswarm.common.runtime import install_stop_handlers, setup_logging
-from uavswarm.common.session import zenoh_reason
+from uavswarm.common.session import closed_within, zenoh_reason
+
+CLOSE_WAIT = 5.0
+"""How long [s] a stopping router waits for zenoh's close before it exits without it."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,9 +58,16 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     install_stop_handlers(stop)
     zenoh.try_init_log_from_env()
-    with zenoh.open(cfg) as session:
+    session = zenoh.open(cfg)
+    try:
         log.info("router %s up", session.zid())
         stop.wait()
+    finally:
+        if not closed_within(session, CLOSE_WAIT):
+            # It holds no state: exit rather than hang past the stop (docker's, or a test's, SIGKILL).
+            log.warning("zenoh's close did not end within %.0f s: exiting without it", CLOSE_WAIT)
+            logging.shutdown()
+            os._exit(0)
     log.info("router stopped")
     return 0
 

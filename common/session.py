@@ -16,7 +16,9 @@ import argparse
 import json
 import logging
 import os
+import threading
 from dataclasses import dataclass
+from typing import Protocol
 
 import zenoh
 
@@ -190,3 +192,27 @@ def open_session(opts: NetworkOptions) -> zenoh.Session:
     session = zenoh.open(build_config(opts))
     LOG.debug("zenoh session %s open (swarm %s)", session.zid(), opts.swarm)
     return session
+
+
+class Closable(Protocol):
+    def close(self) -> None: ...
+
+
+def closed_within(session: Closable, seconds: float) -> bool:
+    """``session.close()``, waited for at most ``seconds`` [wall]; whether it ended.
+
+    zenoh's close waits for its transports to close, and has been seen to hang when
+    the peers close theirs at the same moment (every process of a swarm stopped at
+    once; eclipse-zenoh/zenoh#1267, #2675).  Here it runs on a daemon thread, so that a
+    process told to stop can stop; what the close raises is logged."""
+
+    def close() -> None:
+        try:
+            session.close()
+        except Exception as exc:  # a close that fails leaves nothing to keep
+            LOG.warning("zenoh session close: %s", zenoh_reason(exc))
+
+    t = threading.Thread(target=close, name="zenoh-close", daemon=True)
+    t.start()
+    t.join(seconds)
+    return not t.is_alive()

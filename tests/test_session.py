@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import threading
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,7 @@ from uavswarm.common.session import (
     add_network_arguments,
     as_argv,
     build_config,
+    closed_within,
     options_from_args,
 )
 
@@ -79,3 +81,32 @@ def test_bad_config_file_is_a_usage_error(
     with pytest.raises(ValueError, match=f"zenoh configuration {path}") as err:
         _parse(["--config", str(path)])
     assert ".rs:" not in str(err.value)
+
+
+class _Session:
+    """A session whose close blocks until ``release`` is set, or raises."""
+
+    def __init__(self, block: bool = False, fail: bool = False) -> None:
+        self.release, self.block, self.fail, self.closed = threading.Event(), block, fail, False
+
+    def close(self) -> None:
+        if self.block:
+            self.release.wait()
+        if self.fail:
+            raise RuntimeError("transport gone")
+        self.closed = True
+
+
+def test_a_close_that_hangs_is_given_up_on() -> None:
+    hung = _Session(block=True)
+    try:
+        assert closed_within(hung, 0.2) is False
+        assert not hung.closed
+    finally:
+        hung.release.set()
+
+
+def test_a_close_that_ends_or_fails_is_waited_for() -> None:
+    ok, failing = _Session(), _Session(fail=True)
+    assert closed_within(ok, 5.0) is True and ok.closed
+    assert closed_within(failing, 5.0) is True and not failing.closed

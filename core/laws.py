@@ -68,14 +68,15 @@ DEFAULT_GAINS = {
     LawName.PAPER_SELF: 1.0,
     LawName.RING: 1.0,
     # Where the vehicles set the pace (N <= 8) k hardly matters: k = 1 takes
-    # > 15 s to bring N = 6 lines and sectors within 5 %, k = 3 < 10 s, k = 6 the
-    # same.  Where the phases do (the gaps' consensus over a ring of 32 or 64,
-    # whose slowest mode decays as k), k = 6 forms a circle of 32 from the bunched
-    # start in 28 s instead of 41 s, and lines and sectors of 64 in at most 162 s
-    # and 220 s instead of 256 s and 432 s (docs/formation-laws.md).  The ring's
+    # > 15 s to bring N = 6 lines and sectors within 5 %, k = 3 < 10 s, k = 6 and
+    # 12 the same.  Where the phases do (the gaps' consensus over a ring of 32 or
+    # 64, whose slowest mode decays as k), k = 12 forms a circle of 32 from the
+    # bunched start in 24 s instead of 28 s at k = 6 (and no faster at k = 16-24),
+    # and lines and sectors of 64 from random hover positions in at most 124 s and
+    # 130 s instead of 162 s and 220 s (docs/formation-laws.md).  The ring's
     # fastest mode, 2.7 k /s with four pairs, leaves forward Euler stable below
-    # 0.12 s ticks.
-    LawName.RING_UNROLLED: 6.0,
+    # 0.06 s ticks; with 50 ms of radio latency the study's formations still settle.
+    LawName.RING_UNROLLED: 12.0,
 }
 
 DEFAULT_MAX_SPEED: dict[LawName, float | None] = {
@@ -95,7 +96,7 @@ DEFAULT_HOPS = {
     LawName.RING: 1,
     # Nearest-neighbour gaps alone spread a disturbance over the ring like heat along
     # a rod: with a fixed node (line, sector) the slowest mode decays at
-    # k (pi / (N + 1))^2 / 2, 10 s at N = 16 (k = 6).  Pairs further out, as far as
+    # k (pi / (N + 1))^2 / 2, 5 s at N = 16 (k = 12).  Pairs further out, as far as
     # the robot hears them on both sides, speed it up (``ring_rate``).
     LawName.RING_UNROLLED: 4,
 }

@@ -27,7 +27,7 @@ entry point of `uavswarm.laws`; [extending.md](extending.md)).
 | `paper` | eq. (13) / (15) as printed: harmonics m = 1..floor(\\|N_i*\\|/2) | pi / pi | bearing | none | as heard |
 | `paper-self` | the same, harmonics 1..floor((\\|N_i*\\|+1)/2) (the agent counted) | pi / pi | bearing | none | as heard |
 | `ring` | toward the midpoint of the nearest node ahead and behind, k (gap_a - gap_b)/2, k = 1 /s | pi / pi | bearing | none | as heard |
-| `ring-unrolled` (default) | as `ring`, k = 6 /s, plus the 2nd to 4th nearest nodes ahead and behind where heard on both sides: k (a_m - b_m)/(2m) | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s | extrapolated to the present |
+| `ring-unrolled` (default) | as `ring`, k = 12 /s, plus the 2nd to 4th nearest nodes ahead and behind where heard on both sides: k (a_m - b_m)/(2m) | alpha_F + pi/2 / pi | nearest point of the shape | 0.3 m/s | extrapolated to the present |
 
 Every law runs with the same position loop and safety layer (agent/controller.py):
 LQR with integral action (eq. 9), the horizontal error the LQR sees bounded to
@@ -72,14 +72,16 @@ tests/test_closed_loop.py and tests/test_study.py pin the main points):
   two robots whose phases sit either side of pi get references at opposite ends
   of the line and cross the formation: the closest approaches of a circle ->
   line switch come there, about a second after the switch.
-- k = 6 /s. Up to N = 8 the vehicles set the pace and k hardly matters above
+- k = 12 /s. Up to N = 8 the vehicles set the pace and k hardly matters above
   3 /s: N = 6 lines and sectors come within 5 % in under 10 s with the vehicles
   in the loop, where k = 1 /s takes over 15 s. From N = 12 the phases do: the
-  gaps even out by consensus around the ring, whose slowest mode decays as k,
-  and k = 6 forms a circle of 32 from the world's start layout in 28 s where
-  k = 3 took 41 s, and takes a third to a half off the time of lines and
-  sectors of 64. The ring's fastest mode, 2.7 k /s with four pairs, keeps
-  forward Euler stable for ticks below 0.12 s.
+  gaps even out by consensus around the ring, whose slowest mode decays as k.
+  A circle of 32 from the world's start layout comes within 5 % in 24 s at
+  k = 12, 28 s at k = 6 and 41 s at k = 3, and no sooner at k = 16-24; k = 12
+  takes a quarter to two fifths off k = 6's time for lines and sectors of 64
+  from random hover positions. The ring's fastest mode, 2.7 k /s with four
+  pairs, keeps forward Euler stable for ticks below 0.06 s, and the disturbed
+  cells' 50 ms of radio latency leave every formation settling (below).
 - The start phase is the phase whose reference is nearest the robot (the bearing
   for a circle and a sector, the position along the line for a line), so a line
   formed from scattered robots keeps their order along it. Near ties are broken
@@ -95,7 +97,7 @@ tests/test_closed_loop.py and tests/test_study.py pin the main points):
   faster than the vehicles follow.
 - The further pairs (`PhaseLaw.hops` = 4, `--ring-hops`): the nearest pair alone
   spreads an unevenness along a line or a sector like heat along a rod, its
-  slowest mode decaying at k (pi / (N + 1))^2 / 2 (10 s at N = 16 and k = 6).
+  slowest mode decaying at k (pi / (N + 1))^2 / 2 (5 s at N = 16 and k = 12).
   The m-th nearest node ahead and behind, for m <= 4 and as far as heard on both sides,
   adds k (a_m - b_m) / (2 m), zero in the even ring (so the equilibrium is the
   ring law's) and about 10 times faster for the slow mode where a robot hears
@@ -162,17 +164,18 @@ without it (both at k = 3): every flight of N = 64 stays within 2 % of lambda
 240-390 s (t5), and its sectors from random hover positions took up to 8 %
 longer; for N <= 16 the verdicts were the same.
 
-The gain k = 6 (k = 3 before), against the same study at k = 3 with the wait:
-the worst t5 of N = 64 is 61 s instead of 98 s for the circle, 162 s instead of
-256 s for lines and 220 s instead of 432 s for sectors from random hover
-positions; at N = 32, 20 s instead of 32 s, 64 s instead of 86 s, 71 s instead
-of 132 s; the worst spread of N = 32 and 64 is 1.0 % instead of 2.4 %. For
-N <= 16 the verdicts are the same (0 of 96 calm cells above 2 %, 0 of 96
-disturbed above 5 %, none below rho_c, the closest approach 0.198 m instead of
-0.201 m); lines and sectors of 12 and 16 from random hover positions form up to
-15 s sooner and most other cells within a second of before; the one cell
-markedly slower is the disturbed line of 16 from random hover, 42 s instead of
-35 s.
+The gain k = 12, against the same study at k = 6: the worst t5 of N = 64 is
+43 s instead of 61 s for the circle, 124 s instead of 162 s for lines and 130 s
+instead of 220 s for sectors from random hover positions; at N = 32, 18 s
+instead of 20 s, 51 s instead of 64 s, 45 s instead of 71 s. The lines and
+sectors that follow a formed circle (`transitions`) take about as long as before,
+and the worst spread of N = 32 and 64 is 1.0 % in both. For N <= 16 the verdicts are the same (0 of 96 calm cells above 2 %, 0 of
+96 disturbed above 5 %, none below rho_c, the closest approach 0.201 m instead
+of 0.198 m, the worst disturbed spread 3.7 % instead of 3.4 %); lines and
+sectors of 16 at lambda = 1 m from random hover positions form up to 5 s
+sooner, and 186 of the study's 216 cells within a second of before; no cell is
+more than a second slower. k = 6 had in turn taken a third to a half off the
+times of k = 3 for N = 32 and 64.
 
 ## How the study flies
 

@@ -54,7 +54,7 @@ def test_the_default_law_is_one_set_of_parameters() -> None:
     `--law ring-unrolled` names: the same gain, speed bound, prediction and pairs."""
     assert PhaseLaw() == PhaseLaw.named(DEFAULT_LAW) == load_law(DEFAULT_LAW.value)
     assert AgentConfig(id=1).law == PhaseLaw()
-    assert (PhaseLaw().gain, PhaseLaw().max_speed, PhaseLaw().hops) == (6.0, 0.3, 4)
+    assert (PhaseLaw().gain, PhaseLaw().max_speed, PhaseLaw().hops) == (12.0, 0.3, 4)
 
 
 @pytest.mark.parametrize("n", [3, 4, 5, 6])

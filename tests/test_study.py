@@ -75,10 +75,11 @@ def test_tight_sector_forms_once_the_repulsion_floor_yields() -> None:
 def test_n16_random_sector_forms_fast_with_further_pairs_and_apart_with_transit_repulsion() -> None:
     """N = 16 from random starts into a sector of R = 0.8 m (lambda = 0.22 m, 6 cm above
     rho_c).  At k = 3 the nearest pairs alone leave the gaps' slow mode (t2 56 s over
-    4 seeds) and the further pairs form it in 23 s, as the default k = 6 does with them
-    (the nearest pairs alone at k = 6: 29 s).  Repulsion only within 0.8 lambda let
-    arriving robots pass within rho_c of their settled neighbours (9 of 10 flights);
-    with the influence grown by the tracking error and the speed none does."""
+    4 seeds) and the further pairs form it in 23 s, as k = 6 does with them (the nearest
+    pairs alone at k = 6: 29 s), and the default k = 12.  Repulsion only within
+    0.8 lambda let arriving robots pass within rho_c of their settled neighbours (9 of
+    10 flights); with the influence grown by the tracking error and the speed none
+    does."""
     cell = Cell("ring-unrolled", 16, "R=0.8", "random-sector", False)
     rows = run_cell(cell, seeds=4)[0]
     assert rows["spread_max"] <= 0.02, rows

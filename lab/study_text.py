@@ -171,10 +171,11 @@ instead of 20 s, 51 s instead of 64 s, 45 s instead of 71 s. The lines and
 sectors that follow a formed circle (`transitions`) take about as long as before,
 and the worst spread of N = 32 and 64 is 1.0 % in both. For N <= 16 the verdicts
 are the same (0 of 96 calm cells above 2 %, 0 of 96 disturbed above 5 %, none
-below rho_c, the closest approach 0.201 m instead of 0.198 m, the worst disturbed spread 3.7 % instead of 3.4 %); lines and
-sectors of 16 at lambda = 1 m from random hover positions form up to 5 s
-sooner, and 186 of the study's 216 cells within a second of before; no cell is
-more than a second slower. k = 6 had in turn taken a third to a half off the
+below rho_c, the closest approach 0.201 m instead of 0.198 m, the worst
+disturbed spread 3.7 % instead of 3.4 %); lines and sectors of 16 at
+lambda = 1 m from random hover positions form up to 5 s sooner, and 186 of the
+study's 216 cells within a second of before; no cell is more than a second
+slower. k = 6 had in turn taken a third to a half off the
 times of k = 3 for N = 32 and 64.
 
 ## How the study flies

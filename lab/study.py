@@ -226,9 +226,43 @@ def load(path: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
     return data["meta"], data["rows"]
 
 
+ROW_KEY = ("law", "n", "sizing", "start", "disturbed")
+"""What names a row: its cell's law, N, sizing, start and disturbance."""
+
+
+def _seconds(d: dict[str, object], key: str) -> float:
+    v = d.get(key, 0.0)
+    return float(v) if isinstance(v, int | float) else 0.0
+
+
+def merge(
+    old_meta: dict[str, object],
+    old_rows: list[dict[str, object]],
+    meta: dict[str, object],
+    rows: list[dict[str, object]],
+) -> tuple[dict[str, object], list[dict[str, object]]]:
+    """An earlier sweep's results with a new one's: the new rows replace the old ones of
+    the same cells, the commands are listed in turn, and the wall time is the new run's
+    plus the earlier one's share for the rows kept (in proportion to the rows' own
+    ``wall_s``): a cell flown again counts once, not twice."""
+    done = {tuple(r[k] for k in ROW_KEY) for r in rows}
+    kept = [r for r in old_rows if tuple(r[k] for k in ROW_KEY) not in done]
+    old_cells = sum(_seconds(r, "wall_s") for r in old_rows)
+    kept_cells = sum(_seconds(r, "wall_s") for r in kept)
+    share = kept_cells / old_cells if old_cells > 0.0 else float(bool(kept))
+    old_wall = _seconds(old_meta, "wall_s")
+    earlier = old_meta.get("commands") or [old_meta.get("command", "operator study")]
+    merged = {
+        **meta,
+        "wall_s": round(_seconds(meta, "wall_s") + old_wall * share, 1),
+        "commands": [*earlier, meta["command"]],  # type: ignore[misc]
+    }
+    return merged, kept + rows
+
+
 def law_names() -> list[str]:
     return [law.value for law in LawName]
 
 
 DEFAULT = DEFAULT_LAW.value
-__all__ = ["RHO_COMM", "Cell", "cells", "load", "run_cell", "save", "sweep"]
+__all__ = ["RHO_COMM", "Cell", "cells", "load", "merge", "run_cell", "save", "sweep"]

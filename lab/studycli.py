@@ -106,13 +106,7 @@ def study(args: argparse.Namespace) -> int:
             # The cells ran on a Dask cluster: its size when the sweep began, not this machine's.
             meta["cluster"] = cluster
         if args.merge and results.exists():
-            old_meta, old_rows = st.load(results)
-            key = ("law", "n", "sizing", "start", "disturbed")
-            done = {tuple(r[k] for k in key) for r in rows}
-            rows = [r for r in old_rows if tuple(r[k] for k in key) not in done] + rows
-            meta["wall_s"] = round(float(meta["wall_s"]) + float(old_meta.get("wall_s", 0.0)), 1)  # type: ignore[arg-type]
-            earlier = old_meta.get("commands") or [old_meta.get("command", "operator study")]
-            meta["commands"] = [*earlier, meta["command"]]  # type: ignore[misc]
+            meta, rows = st.merge(*st.load(results), meta, rows)
         st.save(rows, results, meta)
     _check(results.exists(), f"--results {results} does not exist: run the sweep first")
     meta, rows = st.load(results)

@@ -15,7 +15,7 @@ import pytest
 from uavswarm.agent.config import AgentConfig
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.laws import PhaseLaw
-from uavswarm.lab.study import Cell, cell_spec, run_cell
+from uavswarm.lab.study import Cell, cell_spec, merge, run_cell
 from uavswarm.sim.batchsim import simulate_batch
 
 
@@ -170,3 +170,28 @@ def test_operator_sim_refuses_nonsense(argv: list[str], needle: str) -> None:
     )
     assert out.returncode == 2
     assert needle in out.stderr
+
+
+def _row(law: str, n: int, wall: float) -> dict[str, object]:
+    return {"law": law, "n": n, "sizing": "R=0.8", "start": "transitions", "disturbed": False, "wall_s": wall}
+
+
+def test_merge_counts_a_cell_flown_again_once() -> None:
+    """--merge: the new rows replace the old ones of their cells, and the page's wall time
+    is the new run's plus the earlier run's share for the rows it keeps."""
+    old_meta = {"wall_s": 100.0, "command": "operator study --laws ring"}
+    old = [_row("ring", 2, 30.0), _row("ring", 3, 10.0), _row("paper", 2, 10.0)]
+    new = [_row("ring", 2, 4.0), _row("ring", 3, 4.0)]
+    meta, rows = merge(old_meta, old, {"wall_s": 8.0, "command": "operator study --laws ring --merge"}, new)
+    assert [(r["law"], r["n"], r["wall_s"]) for r in rows] == [
+        ("paper", 2, 10.0),
+        ("ring", 2, 4.0),
+        ("ring", 3, 4.0),
+    ]
+    assert meta["wall_s"] == 8.0 + 100.0 * 10.0 / 50.0
+    assert meta["commands"] == ["operator study --laws ring", "operator study --laws ring --merge"]
+    # New cells only: the earlier run's wall counts whole.
+    meta, rows = merge(
+        old_meta, old, {"wall_s": 5.0, "command": "operator study --n 4 --merge"}, [_row("ring", 4, 5.0)]
+    )
+    assert meta["wall_s"] == 105.0 and len(rows) == 4

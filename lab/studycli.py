@@ -14,6 +14,9 @@ from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError
 from uavswarm.sim.cluster import add_scheduler_flags, connect, threads
 
+MAX_JOBS = 64
+"""The most processes ``--jobs`` starts here."""
+
 
 def _check(ok: bool, message: str) -> None:
     if not ok:
@@ -52,7 +55,10 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     )
     p.add_argument("--seeds", type=int, default=50, help="flights per cell (default: %(default)s)")
     p.add_argument(
-        "--jobs", type=int, default=os.cpu_count() or 1, help="processes here (default: all cores)"
+        "--jobs",
+        type=int,
+        default=min(os.cpu_count() or 1, MAX_JOBS),
+        help=f"processes here (default: all cores, at most {MAX_JOBS})",
     )
     add_scheduler_flags(p, "the cells (one task each)")
     p.add_argument("--results", default="docs/formation-laws.json", help="JSON of every cell")
@@ -80,7 +86,7 @@ def study(args: argparse.Namespace) -> int:
         ns = args.n or list(st.ALL_N)
         _check(all(2 <= n <= 64 for n in ns), "--n values must be in [2, 64]")
         _check(1 <= args.seeds <= 1000, f"--seeds must be in [1, 1000], got {args.seeds}")
-        _check(1 <= args.jobs <= 64, f"--jobs must be in [1, 64], got {args.jobs}")
+        _check(1 <= args.jobs <= MAX_JOBS, f"--jobs must be in [1, {MAX_JOBS}], got {args.jobs}")
         client = None
         if args.scheduler is not None:
             client = connect(args.scheduler, args.scheduler_timeout)

@@ -272,8 +272,9 @@ def _add_record_parser(sub: Subparsers) -> None:
     p.add_argument(
         "--normal-priority",
         action="store_true",
-        help="record at the normal CPU priority (default: the whole recorder under SCHED_IDLE on "
-        "Linux, on the CPU the swarm leaves idle; on a saturated machine it misses states instead)",
+        help="receive at the normal CPU priority (default: the recorder under SCHED_IDLE on Linux, "
+        "on the CPU the swarm leaves idle; on a saturated machine it misses states instead); "
+        "its writer thread stays under SCHED_IDLE",
     )
 
 

@@ -227,7 +227,8 @@ def load(path: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
 
 
 ROW_KEY = ("law", "n", "sizing", "start", "disturbed")
-"""What names a row: its cell's law, N, sizing, start and disturbance."""
+"""What names a cell's rows (one per formation of its timeline): its law, N, sizing, start
+and disturbance."""
 
 
 def _seconds(d: dict[str, object], key: str) -> float:
@@ -244,18 +245,19 @@ def merge(
     """An earlier sweep's results with a new one's: the new rows replace the old ones of
     the same cells, the commands are listed in turn, and the wall time is the new run's
     plus the earlier one's share for the rows kept (in proportion to the rows' own
-    ``wall_s``): a cell flown again counts once, not twice."""
+    ``wall_s``, or to their count where the rows have none): a cell flown again counts
+    once, not twice.  The earlier commands are listed only if a row of theirs is kept."""
     done = {tuple(r[k] for k in ROW_KEY) for r in rows}
     kept = [r for r in old_rows if tuple(r[k] for k in ROW_KEY) not in done]
     old_cells = sum(_seconds(r, "wall_s") for r in old_rows)
     kept_cells = sum(_seconds(r, "wall_s") for r in kept)
-    share = kept_cells / old_cells if old_cells > 0.0 else float(bool(kept))
+    share = kept_cells / old_cells if old_cells > 0.0 else len(kept) / len(old_rows) if old_rows else 0.0
     old_wall = _seconds(old_meta, "wall_s")
     earlier = old_meta.get("commands") or [old_meta.get("command", "operator study")]
     merged = {
         **meta,
         "wall_s": round(_seconds(meta, "wall_s") + old_wall * share, 1),
-        "commands": [*earlier, meta["command"]],  # type: ignore[misc]
+        "commands": [*(earlier if kept else []), meta["command"]],  # type: ignore[misc]
     }
     return merged, kept + rows
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from uavswarm.agent.cli import build_parser as agent_parser
+from uavswarm.common.session import add_network_arguments
 from uavswarm.operator.cli import build_parser as operator_parser
 from uavswarm.world.cli import build_parser as world_parser
 
@@ -49,9 +50,29 @@ FLAGS = sorted(
 )
 
 
+def _network_flags() -> set[str]:
+    parser = argparse.ArgumentParser()
+    add_network_arguments(parser)
+    return {flag for _, flag in _flags(parser, "")}
+
+
+NETWORK = _network_flags()
+
+
+def _names(text: str, flag: str) -> bool:
+    """``text`` names ``flag`` in code: not a longer flag that starts with it (``--law-param``
+    does not name ``--law``)."""
+    return re.search(rf"`{re.escape(flag)}(?![\w-])", text) is not None
+
+
 @pytest.mark.parametrize(("program", "flag"), FLAGS, ids=[f"{p} {f}" for p, f in FLAGS])
 def test_cli_md_names_the_flag(program: str, flag: str) -> None:
     text = DOC.read_text()
-    network = _section(text, "Network flags", code=False)
-    own = _section(text, program)
-    assert f"`{flag}" in own or f"`{flag}" in network, f"docs/cli.md does not name {program} {flag}"
+    where = _section(text, "Network flags", code=False) if flag in NETWORK else _section(text, program)
+    assert _names(where, flag), f"docs/cli.md does not name {program} {flag}"
+
+
+def test_a_longer_flag_does_not_name_a_shorter_one() -> None:
+    assert _names("`--law-param NAME=VALUE` and `--law NAME`", "--law")
+    assert not _names("`--law-param NAME=VALUE`, `--laws A B`", "--law")
+    assert _names("`--scheduler`", "--scheduler") and not _names("`--scheduler-timeout`", "--scheduler")

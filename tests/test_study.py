@@ -195,3 +195,17 @@ def test_merge_counts_a_cell_flown_again_once() -> None:
         old_meta, old, {"wall_s": 5.0, "command": "operator study --n 4 --merge"}, [_row("ring", 4, 5.0)]
     )
     assert meta["wall_s"] == 105.0 and len(rows) == 4
+
+
+def test_merge_of_a_sweep_flown_again_whole_keeps_only_its_command() -> None:
+    old = [_row("ring", 2, 30.0), _row("ring", 3, 10.0)]
+    again = [_row("ring", 2, 4.0), _row("ring", 3, 4.0)]
+    meta, rows = merge({"wall_s": 100.0, "commands": ["a", "b"]}, old, {"wall_s": 8.0, "command": "c"}, again)
+    assert meta["wall_s"] == 8.0 and meta["commands"] == ["c"] and rows == again
+
+
+def test_merge_shares_an_old_wall_by_the_rows_kept_when_rows_carry_none() -> None:
+    old = [{k: v for k, v in _row("ring", n, 0.0).items() if k != "wall_s"} for n in (2, 3, 4, 5)]
+    new = [_row("ring", 2, 8.0)]
+    meta, _ = merge({"wall_s": 100.0, "command": "a"}, old, {"wall_s": 8.0, "command": "b"}, new)
+    assert meta["wall_s"] == 8.0 + 75.0 and meta["commands"] == ["a", "b"]

@@ -126,7 +126,10 @@ class BenchOptions:
         if self.lockstep_agents and not 2 <= self.lockstep_agents <= 256:
             raise ValueError(f"--lockstep-agents must be 0 or in [2, 256], got {self.lockstep_agents}")
         if not (self.measure > 0.0 and self.traffic > 0.0 and self.converge >= self.measure):
-            raise ValueError("--measure and the traffic window must be positive, --converge >= --measure")
+            raise ValueError(
+                "--measure and the traffic window must be positive, "
+                "the wait for the circle no shorter than --measure"
+            )
 
 
 def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:

@@ -190,7 +190,8 @@ class _Window:
     """How long the messages were counted, after the window [s]."""
     converged: bool
     converge_s: float | None
-    """From the command until the circle formed [s]; None if it did not within --converge."""
+    """From the command until the circle formed [s]; None if it did not within the wait for it
+    (``BenchOptions.converge``)."""
 
 
 def _measure(

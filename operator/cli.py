@@ -282,7 +282,9 @@ def _add_report_parser(sub: Subparsers) -> None:
     text = "the paper's figures (Figs. 6-10) as PNGs and a summary from a recorded run"
     p = sub.add_parser("report", help=text, description=text)
     p.add_argument("run", metavar="RUN", help="a run directory (with flight.json.gz) or a flight.json.gz")
-    p.add_argument("--out", default=None, help="directory for the figures (default: RUN/figures)")
+    p.add_argument(
+        "--out", default=None, help="directory for the figures (default: figures/ beside the flight log)"
+    )
     p.add_argument(
         "--id",
         "--vehicle",

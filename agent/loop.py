@@ -146,7 +146,8 @@ class ControlLoop:
 
     def _tick(self, stop: threading.Event, t: _Tick) -> bool:
         """Tick ``t`` stepped and published; False once the loop is to end."""
-        cost, clock = self._node.cost, time.perf_counter
+        cost = self._node.cost
+        clock = cost.clock
         t0 = clock()
         out = self._step(stop, t)
         t1 = clock()

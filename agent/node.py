@@ -124,11 +124,12 @@ class AgentNode:
     def _take_measurement(self, sample: zenoh.Sample) -> tuple[int, VehicleMeasurement] | None:
         """The measurement and the states that came with it, decoded and stored; with its
         number, None if it was rejected."""
-        start = time.perf_counter()
+        cost = self.cost
+        start = cost.clock()
         try:
             return self._store_measurement(sample)
         finally:
-            self.cost.add("receive", time.perf_counter() - start)
+            cost.add("receive", cost.clock() - start)
 
     def _store_measurement(self, sample: zenoh.Sample) -> tuple[int, VehicleMeasurement] | None:
         self._rt.enter()

@@ -6,7 +6,8 @@ states heard, storing them), ``control`` (the controller's step), ``encode`` and
 ``put`` (its state and control). The world's, per measurement period: ``physics``,
 ``radio`` (the links and the period's deliveries), ``measured`` (encoding and putting
 the measurements), ``truth`` and ``receive`` (its callbacks: states and controls).
-Wall time on the monotonic clock, which on a machine with idle cores is CPU time.
+Each part is timed on the CPU clock of the thread doing it (``time.thread_time``): on a
+machine whose cores are all busy, wall time would count the waits for a core as work.
 """
 
 from __future__ import annotations
@@ -23,11 +24,12 @@ class CostMeter:
 
     ``add`` may be called from any thread (zenoh's callbacks and the loop)."""
 
-    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+    def __init__(self, clock: Callable[[], float] = time.thread_time) -> None:
         self._sums: dict[str, float] = {}
         self._lock = threading.Lock()
         self.clock = clock
-        """What ``timed`` and ``metered`` read [s]."""
+        """What ``timed``, ``metered`` and the processes' own timings read [s]: the calling
+        thread's CPU time, so that a part is timed on the thread that does it."""
 
     def add(self, part: str, seconds: float) -> None:
         with self._lock:

@@ -62,7 +62,7 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
         lines += _realtime(rt, doc["options"]["measure"])
         lines += _radio(rt)
         lines += _traffic(rt, doc["options"]["traffic"])
-        lines += _cost(rt)
+        lines += _cost(rt, doc["options"]["measure"])
     if doc.get("floor"):
         lines += _floor(doc["floor"], rt)
     if doc["simulator"]:
@@ -209,7 +209,16 @@ AGENT_PARTS = ("receive", "control", "encode", "put")
 WORLD_PARTS = ("physics", "radio", "measured", "truth", "receive")
 
 
-def _cost(rt: list[dict[str, Any]]) -> list[str]:
+def _rates(r: dict[str, Any], measure: float) -> tuple[float, float]:
+    """(an agent's ticks, the world's periods) per second in the run's window: 100 each while
+    the swarm keeps real time, fewer when the world falls behind and the agents wait for it."""
+    ticks, agents = r["agent_ticks"].get("ticks", 0), r["agent_ticks"].get("agents_reporting", 0)
+    agent_hz = ticks / (agents * measure) if ticks > 0 and agents > 0 and measure > 0 else 100.0
+    factor = r["world"].get("real_time_factor") or 1.0
+    return agent_hz, 100.0 * factor
+
+
+def _cost(rt: list[dict[str, Any]], measure: float) -> list[str]:
     """Where the CPU goes: the parts of an agent's tick and of the world's period."""
     rows = [r for r in rt if r.get("cost_us", {}).get("agent")]
     if not rows:
@@ -218,15 +227,18 @@ def _cost(rt: list[dict[str, Any]]) -> list[str]:
         "",
         "## Cost model: where the CPU goes",
         "",
-        "Each process times the parts of its work and reports the mean per tick once a second",
-        "(`cost` of `diag/<role>/<id>`, common/costmeter.py); below, the median over agents and",
-        "windows of the statistics window. Agent, per control tick [us]: receive (zenoh's",
-        "callbacks: decoding the measurement and the states heard), control (the controller's",
-        "step), encode and put (state and control). World, per 10 ms measurement period [us]:",
-        "physics (5 steps), radio (links and the period's deliveries), measured (encoding and",
-        "putting the measurements), truth, receive (its callbacks). Parts as CPU: their sum",
-        "at 100 Hz, as % of a core, beside the process's measured CPU; the rest is zenoh's own",
-        "threads and the interpreter between the parts.",
+        "Each process times the parts of its work on the CPU clock of the thread doing it",
+        "and reports the mean per tick once a second (`cost` of `diag/<role>/<id>`,",
+        "common/costmeter.py); below, the median over agents and windows of the statistics",
+        "window. Agent, per control tick [us]: receive (zenoh's callbacks: decoding the",
+        "measurement and the states heard), control (the controller's step), encode and put",
+        "(state and control). World, per 10 ms measurement period [us]: physics (5 steps),",
+        "radio (links and the period's deliveries), measured (encoding and putting the",
+        "measurements), truth, receive (its callbacks). Parts as CPU: their sum times the",
+        "ticks (periods) per second the process made in the window (fewer than 100 when the",
+        "world falls behind real time and the agents wait for it), as % of a core, beside",
+        "the process's measured CPU; the rest is zenoh's own threads and the interpreter",
+        "between the parts.",
         "",
         "| N | configuration | agent: " + " / ".join(AGENT_PARTS) + " | agent parts as CPU | agent CPU "
         "| world: " + " / ".join(WORLD_PARTS) + " | world parts as CPU | world CPU |",
@@ -235,12 +247,13 @@ def _cost(rt: list[dict[str, Any]]) -> list[str]:
     for r in rows:
         a, w = r["cost_us"]["agent"], r["cost_us"].get("world", {})
         a_sum, w_sum = sum(a.get(p, 0.0) for p in AGENT_PARTS), sum(w.get(p, 0.0) for p in WORLD_PARTS)
+        agent_hz, world_hz = _rates(r, measure)
         lines.append(
             f"| {r['agents']} | {_configuration(r)} | "
             + " / ".join(f"{a.get(p, 0.0):.0f}" for p in AGENT_PARTS)
-            + f" | {a_sum / 100:.1f} % | {r['agent_cpu_percent']['mean']:.1f} % | "
+            + f" | {a_sum * agent_hz / 1e4:.1f} % | {r['agent_cpu_percent']['mean']:.1f} % | "
             + " / ".join(f"{w.get(p, 0.0):.0f}" for p in WORLD_PARTS)
-            + f" | {w_sum / 100:.1f} % | {r['world']['cpu_percent']:.1f} % |"
+            + f" | {w_sum * world_hz / 1e4:.1f} % | {r['world']['cpu_percent']:.1f} % |"
         )
     return lines
 

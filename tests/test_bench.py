@@ -329,8 +329,9 @@ def test_cost_model_per_part_median_over_agents_and_its_table() -> None:
     r = realtime_result(16, 0.0, True) | {
         "cost_us": {"agent": summary | {"encode": 5.0, "put": 35.0}, "world": {"physics": 300.0}}
     }
-    text = benchdoc.render(
-        {
+
+    def row(r: dict[str, Any]) -> str:
+        doc = {
             "machine": procstat.machine(),
             "options": {"measure": 15.0, "traffic": 2.0},
             "wall_s": 1.0,
@@ -338,9 +339,17 @@ def test_cost_model_per_part_median_over_agents_and_its_table() -> None:
             "simulator": [],
             "lockstep": None,
         }
-    )
-    row = next(line for line in text.splitlines() if line.startswith("| 16 | default | 10 / 400 / 5 / 35 |"))
-    assert "| 4.5 % | 8.0 % | 300 / 0 / 0 / 0 / 0 | 3.0 % | 20.0 % |" in row
+        lines = benchdoc.render(doc).splitlines()
+        return next(line for line in lines if line.startswith("| 16 | default | 10 / 400 / 5 / 35 |"))
+
+    # At real time: 100 ticks and periods a second (16 agents x 15 s x 100 Hz).
+    r["agent_ticks"] |= {"ticks": 24_000, "agents_reporting": 16}
+    r["world"] |= {"real_time_factor": 1.0}
+    assert "| 4.5 % | 8.0 % | 300 / 0 / 0 / 0 / 0 | 3.0 % | 20.0 % |" in row(r)
+    # A world at 0.4x real time, whose agents tick at 40 Hz: the parts at the rates they ran.
+    r["agent_ticks"] |= {"ticks": 9_600}
+    r["world"] |= {"real_time_factor": 0.4}
+    assert "| 1.8 % | 8.0 % | 300 / 0 / 0 / 0 / 0 | 1.2 % | 20.0 % |" in row(r)
 
 
 def test_document_sets_the_runtime_against_its_skeleton() -> None:

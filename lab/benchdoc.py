@@ -48,6 +48,13 @@ def _configuration(r: dict[str, Any]) -> str:
 _steal = steal
 
 
+def _pss(r: dict[str, Any]) -> str:
+    """The PSS columns of a real-time run; dashes for a run recorded before PSS was."""
+    if "agent_pss_mb" not in r:
+        return "- | -"
+    return f"{r['agent_pss_mb']['mean']:.0f} | {r['swarm_pss_mb']:.0f}"
+
+
 def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
     """The page of docs/performance.md for what ``operator bench`` measured, with the
     recorded ``baseline`` of the simulator (docs/performance-baseline.json) if given."""
@@ -121,11 +128,16 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
         "during the window (from /proc/stat). Core probe: each core's time for 10^6 Python",
         "additions just before the run (lab/procstat.py `core_probe`); a shared VM's core can",
         "run at half speed with no steal at all.",
+        "Memory at the window's end (/proc/PID/smaps_rollup): RSS counts every page a process",
+        "maps, so each agent's counts its own copy of the pages all share (libpython, zenoh's",
+        "library); PSS divides each page among the processes that map it, and the swarm's PSS",
+        "(the agents' and the world's) is the memory they take together.",
         "",
         "| N | configuration | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
         "| world work p50 / p99 (ms) | world real-time factor | CPU % per agent (mean / max) | world CPU % "
-        "| RSS per agent (MB) | world RSS (MB) | circle formed (s) | core probe (ms) | steal |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| RSS per agent (MB) | world RSS (MB) | PSS per agent (MB) | swarm PSS (MB) | circle formed (s) "
+        "| core probe (ms) | steal |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rt:
         a, w = r["agent_ticks"], r["world"]
@@ -136,7 +148,7 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
             f"{a['work_p50_ms']:.2f} / {a['work_p99_ms']:.2f} | {w['work_p50_ms']:.2f} / {w['work_p99_ms']:.2f} | "
             f"{w['real_time_factor']:.3f} | {r['agent_cpu_percent']['mean']:.1f} / "
             f"{r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | {r['agent_rss_mb']['mean']:.0f} | "
-            f"{w['rss_mb']:.0f} | {formed} | {cores(r)} | {_steal(r)} |"
+            f"{w['rss_mb']:.0f} | {_pss(r)} | {formed} | {cores(r)} | {_steal(r)} |"
         )
     held = largest_held(rt)
     by_mode = [

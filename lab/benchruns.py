@@ -39,7 +39,7 @@ from uavswarm.lab.benchcollect import (
 )
 from uavswarm.lab.benchdoc import SPACING, tuned
 from uavswarm.lab.benchrecord import Beside, nothing_beside
-from uavswarm.lab.procstat import core_probe, cpu_seconds, cpu_steal, rss_mb, steal_percent
+from uavswarm.lab.procstat import Memory, core_probe, cpu_seconds, cpu_steal, memory_mb, steal_percent
 from uavswarm.operator.launcher import LocalSwarm, tuning_args
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.world.node import WorldNodeOptions
@@ -184,8 +184,8 @@ class _Window:
     """CPU steal over the window [%]."""
     cpu: dict[str, float]
     """Per process, its CPU use over the window [% of one core]."""
-    rss: dict[str, float]
-    """Per process, its resident memory at the window's end [MB]."""
+    memory: dict[str, Memory]
+    """Per process, its memory at the window's end."""
     traffic_s: float
     """How long the messages were counted, after the window [s]."""
     converged: bool
@@ -216,7 +216,7 @@ def _measure(
     t_end = time.monotonic()
     steal = steal_percent(steal0, cpu_steal())
     cpu = {name: 100.0 * (cpu_seconds(pid) - cpu0[name]) / (t_end - t_cmd) for name, pid in pids.items()}
-    rss = {name: rss_mb(pid) for name, pid in pids.items()}
+    memory = {name: memory_mb(pid) for name, pid in pids.items()}
     probe.wait(10.0)
     sub = obs.session.declare_subscriber(Keys(net.swarm).all, col.on_any)
     t_traffic = time.monotonic()
@@ -226,7 +226,7 @@ def _measure(
     if not converged:
         converged = obs.wait_until(_spaced(formation, n), t_cmd + opts.converge - time.monotonic())
     converge_s = time.monotonic() - t_cmd if converged else None
-    return _Window(t_cmd, t_end, steal, cpu, rss, traffic_s, converged, converge_s)
+    return _Window(t_cmd, t_end, steal, cpu, memory, traffic_s, converged, converge_s)
 
 
 def realtime_run(
@@ -284,7 +284,8 @@ def _realtime_figures(col: Collector, w: _Window) -> dict[str, Any]:
     worlds = [d for t, d in col.diags if d.role == "world" and w.t_cmd < t <= w.t_end]
     world_times = [t for t, d in col.diags if d.role == "world" and w.t_cmd < t <= w.t_end]
     agent_cpu = [v for k, v in w.cpu.items() if k != "world"]
-    agent_rss = [v for k, v in w.rss.items() if k != "world"]
+    agent_rss = [v.rss for k, v in w.memory.items() if k != "world"]
+    agent_pss = [v.pss for k, v in w.memory.items() if k != "world"]
     radio = radio_summary(agents)
     raw = raw_summary(col.raw)
     return {
@@ -298,11 +299,14 @@ def _realtime_figures(col: Collector, w: _Window) -> dict[str, Any]:
         )
         | {
             "cpu_percent": round(w.cpu["world"], 1),
-            "rss_mb": round(w.rss["world"], 1),
+            "rss_mb": round(w.memory["world"].rss, 1),
+            "pss_mb": round(w.memory["world"].pss, 1),
             "controls": controls_summary(worlds),
         },
         "agent_cpu_percent": {"mean": round(statistics.fmean(agent_cpu), 1), "max": round(max(agent_cpu), 1)},
         "agent_rss_mb": {"mean": round(statistics.fmean(agent_rss), 1), "max": round(max(agent_rss), 1)},
+        "agent_pss_mb": {"mean": round(statistics.fmean(agent_pss), 1), "max": round(max(agent_pss), 1)},
+        "swarm_pss_mb": round(sum(v.pss for v in w.memory.values()), 1),
         "radio_latency": radio,
         "raw_zenoh_latency": raw,
         "radio_over_raw": {

@@ -10,7 +10,7 @@ import time
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 # The machine ------------------------------------------------------------------
 
@@ -99,8 +99,22 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / _TICKS
 
 
-def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return 0.0
+class Memory(NamedTuple):
+    """A process's memory [MB]."""
+
+    rss: float
+    """Resident: every page it maps, shared or not."""
+    pss: float
+    """Proportional: each page it maps divided by the number of processes that map it, so
+    that the PSS of a swarm's processes adds up to the memory they take together (their
+    copies of libpython and zenoh's library counted once)."""
+
+
+def memory_mb(pid: int) -> Memory:
+    """RSS and PSS of ``pid`` (/proc/PID/smaps_rollup)."""
+    kb = {}
+    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+        name, _, rest = line.partition(":")
+        if name in ("Rss", "Pss"):
+            kb[name] = int(rest.split()[0])
+    return Memory(kb.get("Rss", 0) / 1024, kb.get("Pss", 0) / 1024)

@@ -112,6 +112,8 @@ def realtime_result(n: int, late: float, converged: bool) -> dict[str, Any]:
         "world": benchcollect.world_summary([], 0.0, 0.0) | {"cpu_percent": 20.0, "rss_mb": 50.0},
         "agent_cpu_percent": {"mean": 8.0, "max": 9.0},
         "agent_rss_mb": {"mean": 52.0, "max": 53.0},
+        "agent_pss_mb": {"mean": 21.0, "max": 22.0},
+        "swarm_pss_mb": 21.0 * n + 120.0,
         "radio_latency": lat,
         "raw_zenoh_latency": {"deliveries": 10, "p50_ms": 0.2, "p99_ms": 0.4},
         "radio_over_raw": {"p50": 2.5, "p99": 5.0},
@@ -201,6 +203,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
         line for line in text.splitlines() if line.startswith("| 16 | period radio, FIFO 20 | 10.00")
     )
     assert "| 2.00 % |" in period_row and period_row.endswith("| 35.5 / 70 | 31.5 % |")
+    # RSS per agent and the world's, then PSS per agent and the swarm's (16 x 21 + 120).
+    assert "| 52 | 50 | 21 | 456 | 12.0 |" in period_row
     assert "**5.0x real time**" in text
     assert "Just before it each core ran 10^6 Python additions in 96.5 / 180 ms" in text
     assert "waits for every reply (100 us of work each) before the next tick: **12.5x real time**" in text

@@ -1,0 +1,162 @@
+"""The agent's kernels interpreted or compiled: what compiling them would buy an agent process.
+
+    python -m uavswarm.lab.agentjit [--agents 16] [--duration 20] [--repeat 2]
+
+The agent runs the kernels of core/ as plain Python and never imports numba. This
+measures the alternative: each kernel the agent calls (sim/kernels.py ``KERNELS``)
+compiled with numba and called one by one from the agent's step, as it would be in an
+agent process. It flies the in-process closed loop (sim/closedloop.py, paper scenario 2)
+with each, in a process of its own, and prints per mode: the CPU of numba's import and
+the kernels' first calls (loaded from numba's cache), the agent's step in CPU
+microseconds on the second flight (the first one pays the loading), the private memory
+(Private_Dirty of /proc/self/smaps_rollup) that importing numpy and numba adds to an
+interpreter holding the agent's modules, and whether the flights agree.
+
+A compiled kernel takes its arguments through numba's dispatcher, which costs about
+what the kernel's own arithmetic does; the phase rate's lists go as arrays.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+AGENT_MODULES = (
+    "uavswarm.core.control_kernels",
+    "uavswarm.core.position_control",
+    "uavswarm.core.repulsion",
+    "uavswarm.core.laws",
+    "uavswarm.core.formation",
+    "uavswarm.core.lawapi",
+    "uavswarm.agent.controller",
+)
+"""The modules whose names the agent's step calls its kernels by."""
+
+
+def _private_mb() -> float:
+    with open("/proc/self/smaps_rollup") as f:
+        for line in f:
+            if line.startswith("Private_Dirty:"):
+                return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def _compile_kernels() -> None:
+    """Rebind every kernel the agent calls to its numba-compiled form."""
+    import numba
+    import numpy as np
+
+    import uavswarm.core.jit  # noqa: F401  (numba's cache directory: imported before numba)
+    from uavswarm.core import lawkernels
+    from uavswarm.sim.kernels import KERNELS
+
+    compiled: dict[int, Callable[..., Any]] = {id(fn): numba.njit(cache=True)(fn) for fn in KERNELS}
+    rate = compiled[id(lawkernels.phase_rate)]
+
+    def phase_rate(*args: Any) -> float:
+        # (kuramoto, count_self, gain, hops, own_id, own_phase, ids, phases, count,
+        #  fixed_phase, has_fixed, fronts, backs): own_id a float, the lists arrays.
+        a = list(args)
+        a[4] = float(a[4])
+        for i in (6, 7, 11, 12):
+            a[i] = np.asarray(a[i], dtype=np.float64)
+        return float(rate(*a))
+
+    for name in AGENT_MODULES:
+        module = importlib.import_module(name)
+        for attr, value in list(vars(module).items()):
+            if callable(value) and id(value) in compiled:
+                setattr(module, attr, phase_rate if value is lawkernels.phase_rate else compiled[id(value)])
+
+
+def _fly(mode: str, agents: int, duration: float) -> dict[str, Any]:
+    """One mode's figures, in this process."""
+    import uavswarm.agent.controller as controller
+
+    before = _private_mb()
+    cpu = time.process_time()
+    if mode == "compiled":
+        _compile_kernels()
+    imported = time.process_time() - cpu
+    added_mb = _private_mb() - before
+
+    from uavswarm.sim.closedloop import SimSpec, paper_scenario_2, simulate
+
+    spec = SimSpec(agents=agents, timeline=paper_scenario_2(), duration=duration)
+    step = controller.AgentController.step
+    spent = [0, 0]
+
+    def timed(self: controller.AgentController, *args: Any) -> Any:
+        t = time.thread_time_ns()
+        out = step(self, *args)
+        spent[0] += time.thread_time_ns() - t
+        spent[1] += 1
+        return out
+
+    setattr(controller.AgentController, "step", timed)  # noqa: B010 (the class's own step, timed)
+    simulate(spec)
+    first_step = spent[0] / spent[1] / 1e3
+    spent[:] = [0, 0]
+    result = simulate(spec)
+    step_us = spent[0] / spent[1] / 1e3
+    return {
+        "mode": mode,
+        "import_cpu_s": round(imported, 3),
+        "first_flight_step_us": round(first_step, 1),
+        "step_us": round(step_us, 1),
+        "import_private_mb": round(added_mb, 1),
+        "final_positions": [list(map(float, p)) for p in result.positions[-1]],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--agents", type=int, default=16)
+    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per flight")
+    p.add_argument("--repeat", type=int, default=2, help="processes per mode, alternating")
+    p.add_argument("--mode", choices=("interpreted", "compiled"), help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.mode:
+        print(json.dumps(_fly(a.mode, a.agents, a.duration)))
+        return 0
+    rows = []
+    for _ in range(a.repeat):
+        for mode in ("interpreted", "compiled"):
+            flags = ["--mode", mode, "--agents", str(a.agents), "--duration", str(a.duration)]
+            out = subprocess.run(
+                [sys.executable, "-m", "uavswarm.lab.agentjit", *flags],
+                check=True,
+                capture_output=True,
+                text=True,
+            )
+            rows.append(json.loads(out.stdout.splitlines()[-1]))
+    print(f"N = {a.agents}, paper scenario 2, {a.duration:g} s simulated per flight\n")
+    print(
+        "| agent's kernels | import (CPU s) | step, first flight (us) | step (us) "
+        "| private memory of the import (MB) |"
+    )
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['mode']} | {r['import_cpu_s']} | {r['first_flight_step_us']} | {r['step_us']} "
+            f"| {r['import_private_mb']} |"
+        )
+    ref = rows[0]["final_positions"]
+    worst = max(
+        abs(x - y)
+        for r in rows
+        for p, q in zip(r["final_positions"], ref, strict=True)
+        for x, y in zip(p, q, strict=True)
+    )
+    print(f"\nLargest difference of the final positions between the flights: {worst:.1e} m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

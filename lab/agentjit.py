@@ -1,6 +1,7 @@
 """The agent's kernels interpreted or compiled: what compiling them would buy an agent process.
 
     python -m uavswarm.lab.agentjit [--agents 16] [--duration 20] [--repeat 2]
+    python -m uavswarm.lab.agentjit --write-site DIR
 
 The agent runs the kernels of core/ as plain Python and never imports numba. This
 measures the alternative: each kernel the agent calls (sim/kernels.py ``KERNELS``)
@@ -14,6 +15,11 @@ interpreter holding the agent's modules, and whether the flights agree.
 
 A compiled kernel takes its arguments through numba's dispatcher, which costs about
 what the kernel's own arithmetic does; the phase rate's lists go as arrays.
+
+The same in the real processes: ``--write-site DIR`` writes DIR/sitecustomize.py, which
+compiles the kernels so (``compile_kernels``) in every agent process started with DIR
+on PYTHONPATH, e.g. ``PYTHONPATH=DIR operator bench --sizes 16,64 ...`` beside the same
+bench without it.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 AGENT_MODULES = (
@@ -47,7 +54,19 @@ def _private_mb() -> float:
     return 0.0
 
 
-def _compile_kernels() -> None:
+SITE = """\
+# Written by python -m uavswarm.lab.agentjit --write-site: in an agent process (uav-agent,
+# python -m uavswarm.agent.cli), the agent's kernels compiled with numba.
+import sys
+
+if "uavswarm.agent.cli" in sys.orig_argv or any(a.endswith("uav-agent") for a in sys.orig_argv):
+    from uavswarm.lab.agentjit import compile_kernels
+
+    compile_kernels()
+"""
+
+
+def compile_kernels() -> None:
     """Rebind every kernel the agent calls to its numba-compiled form."""
     import numba
     import numpy as np
@@ -82,7 +101,7 @@ def _fly(mode: str, agents: int, duration: float) -> dict[str, Any]:
     before = _private_mb()
     cpu = time.process_time()
     if mode == "compiled":
-        _compile_kernels()
+        compile_kernels()
     imported = time.process_time() - cpu
     added_mb = _private_mb() - before
 
@@ -120,8 +139,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--agents", type=int, default=16)
     p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per flight")
     p.add_argument("--repeat", type=int, default=2, help="processes per mode, alternating")
+    p.add_argument("--write-site", metavar="DIR", help="write DIR/sitecustomize.py (above) and exit")
     p.add_argument("--mode", choices=("interpreted", "compiled"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
+    if a.write_site:
+        site = Path(a.write_site)
+        site.mkdir(parents=True, exist_ok=True)
+        (site / "sitecustomize.py").write_text(SITE)
+        print(f"wrote {site / 'sitecustomize.py'}: agents with {site} on PYTHONPATH compile their kernels")
+        return 0
     if a.mode:
         print(json.dumps(_fly(a.mode, a.agents, a.duration)))
         return 0

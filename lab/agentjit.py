@@ -7,11 +7,11 @@ The agent runs the kernels of core/ as plain Python and never imports numba. Thi
 measures the alternative: each kernel the agent calls (sim/kernels.py ``KERNELS``)
 compiled with numba and called one by one from the agent's step, as it would be in an
 agent process. It flies the in-process closed loop (sim/closedloop.py, paper scenario 2)
-with each, in a process of its own, and prints per mode: the CPU of numba's import and
-the kernels' first calls (loaded from numba's cache), the agent's step in CPU
-microseconds on the second flight (the first one pays the loading), the private memory
-(Private_Dirty of /proc/self/smaps_rollup) that importing numpy and numba adds to an
-interpreter holding the agent's modules, and whether the flights agree.
+with each, in a process of its own, and prints per mode: the CPU of importing numpy and
+numba, the agent's step in CPU microseconds on the first flight (which pays for loading
+the kernels from numba's cache) and on the second, the private memory (Private_Dirty of
+/proc/self/smaps_rollup) that the import adds to an interpreter holding the agent's
+modules, and whether the flights agree.
 
 A compiled kernel takes its arguments through numba's dispatcher, which costs about
 what the kernel's own arithmetic does; the phase rate's lists go as arrays.

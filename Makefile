@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test unit system lint typecheck bench clean
+.PHONY: demo test unit system lint typecheck bench native clean
 
 # The example law package (examples/splay-law) too: the tests fly its law; and the
 # cluster extra (Dask distributed): the tests start a scheduler and workers.
@@ -24,12 +24,18 @@ $(STAMP): pyproject.toml examples/splay-law/pyproject.toml
 	$(COMPILE)
 	@touch $(STAMP)
 
-demo: $(STAMP)
+# The agents' control step compiled by mypyc (agent/native.py): once per change of the
+# sources (about 40 s of CPU), nothing when it is built; without it (no C compiler) the
+# agents run interpreted, and the tests of the build say why.
+native: $(STAMP)
+	@$(BIN)/python -m uavswarm.agent.native build || echo "no compiled build: the agents run their control step interpreted"
+
+demo: native
 	$(BIN)/operator up --agents 4 --scenario paper-2 --out runs/paper-2
 
 # Real-time scale at N = 4, 16, 32, 64, radio latency, message cost, the simulators, lockstep
 # (about 15-18 minutes); writes docs/performance.md and docs/performance.json.
-bench: $(STAMP)
+bench: native
 	$(BIN)/operator bench $(BENCH_FLAGS)
 
 lint: $(STAMP)
@@ -46,17 +52,17 @@ define run_pytest
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 endef
 
-unit: $(STAMP)
+unit: native
 	@$(call run_pytest,-m "not system")
 
-system: $(STAMP)
+system: native
 	@$(call run_pytest,-m "system and not realtime" -n 2)
 	@$(call run_pytest,-m "system and realtime")
 
 # The real-time system tests one at a time, with the unit tests beside them on the CPU
 # they leave idle; then the system tests on the lockstep clock on both cores
 # (tests/lanes.sh says why).
-test: lint typecheck
+test: lint typecheck native
 	@tests/lanes.sh $(BIN)/python
 
 clean:

@@ -6,6 +6,7 @@ import argparse
 import sys
 import threading
 
+from uavswarm.agent import native
 from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.controller import AgentController
 from uavswarm.agent.flags import (
@@ -142,7 +143,9 @@ def _add_repulsion_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, step: str | None = None) -> int:
+    """The agent; ``step``: which build of its control step agent/start.py selected
+    (agent/native.py), logged."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -180,6 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, RealtimeError) as exc:
         parser.error(str(exc))
     log = setup_logging(f"agent{args.id}", args.log_level)
+    log.info("control step %s", step if step is not None else native.running())
     stop = threading.Event()
     install_stop_handlers(stop)
     with open_session(net) as session:

@@ -211,7 +211,15 @@ _decode_diagnostics = _decoder(wire.Diagnostics)
 
 @functools.lru_cache(maxsize=64)
 def _remembered_command(w: wire.Formation) -> FormationCommand:
-    return FormationCommand(epoch=w.epoch, formation=_as(Formation, w))
+    # Built field by field, not converted by its annotations: in an agent's compiled build
+    # (agent/native.py) the core's classes carry mypyc's, which lose their element types.
+    try:
+        formation = Formation(
+            shape=w.shape, radius=w.radius, alpha=w.alpha, target=w.target, altitude=w.altitude
+        )
+    except ValueError as exc:  # its own checks
+        raise MessageError(f"invalid Formation: {exc}") from None
+    return FormationCommand(epoch=w.epoch, formation=formation)
 
 
 _latest_command: tuple[wire.Formation, FormationCommand] | None = None

@@ -12,48 +12,41 @@ compiled engine in sim/ would not notice a change to a kernel of core/ that it
 inlines.  So the cache lives in a directory named by a digest of the source files of
 core/ and of the compiled engine (``KERNEL_SOURCES``, ``kernel_digest``): a changed
 kernel is a new directory, compiled afresh.  It is under the user's cache directory
-($XDG_CACHE_HOME, else ~/.cache), so a read-only install works; ``NUMBA_CACHE_DIR``
+($XDG_CACHE_HOME, else ~/.cache; core/sourcecache.py), so a read-only install works; ``NUMBA_CACHE_DIR``
 set by the user is used as it is.  This module must be imported before numba is (the agent never imports it).
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar, cast
+
+from uavswarm.core.sourcecache import PACKAGE, cache_root, digest
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 ENABLED = os.environ.get("UAVSWARM_NO_JIT", "") not in ("1", "true", "yes")
 """Whether kernels are compiled in this process."""
 
-PACKAGE = Path(__file__).resolve().parent.parent
-"""The package's root folder (core/, sim/, ... beside each other)."""
-
 KERNEL_SOURCES = ("core/*.py", "sim/kernels.py", "sim/engine*.py")
 """Where the compiled code and the kernels it inlines live."""
 
 
 def kernel_digest(files: Iterable[Path]) -> str:
-    """A short digest of the names and contents of ``files``."""
-    h = hashlib.sha256()
-    for path in sorted(files):
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
+    """A short digest of the names and contents of ``files`` (core/sourcecache.py)."""
+    return digest(files)
 
 
-def cache_dir(environ: dict[str, str] | os._Environ[str] = os.environ) -> str:
+def cache_dir(environ: Mapping[str, str] = os.environ) -> str:
     """Where numba caches the compiled kernels: ``NUMBA_CACHE_DIR`` if set, else the user's
     cache directory / uavswarm / numba / the digest of the kernel sources."""
     given = environ.get("NUMBA_CACHE_DIR")
     if given:
         return given
-    base = environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     sources = [p for pattern in KERNEL_SOURCES for p in PACKAGE.glob(pattern)]
-    return str(Path(base) / "uavswarm" / "numba" / kernel_digest(sources))
+    return str(cache_root(environ) / "numba" / kernel_digest(sources))
 
 
 if ENABLED:

@@ -56,10 +56,10 @@ def _private_mb() -> float:
 
 SITE = """\
 # Written by python -m uavswarm.lab.agentjit --write-site: in an agent process (uav-agent,
-# python -m uavswarm.agent.cli), the agent's kernels compiled with numba.
+# python -m uavswarm.agent.start), the agent's kernels compiled with numba.
 import sys
 
-if "uavswarm.agent.cli" in sys.orig_argv or any(a.endswith("uav-agent") for a in sys.orig_argv):
+if "uavswarm.agent.start" in sys.orig_argv or any(a.endswith("uav-agent") for a in sys.orig_argv):
     from uavswarm.lab.agentjit import compile_kernels
 
     compile_kernels()

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from uavswarm.agent import native
 from uavswarm.common.runtime import RealtimeError, RealtimePriority
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchdoc import largest_held, render, tuned
@@ -153,6 +154,8 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             "measure": opts.measure,
             "traffic": opts.traffic,
             "converge": opts.converge,
+            # What the agents' control step runs as (agent/native.py), without the build's path.
+            "agent_step": native.would_run().split(" (/")[0],
         },
         "realtime": _default_runs(opts, base),
         "simulator": [],

@@ -105,6 +105,7 @@ def _header(doc: dict[str, Any]) -> list[str]:
         f"eclipse-zenoh {pk['eclipse-zenoh']}, numpy {pk['numpy']}, scipy {pk['scipy']}, control {pk['control']};",
         f"load average at start {m['load_average_at_start']}; {m['date']}; the run took {doc['wall_s']:.0f} s;",
         f"CPU steal over the run (the hypervisor's share of this machine's CPU time): {_steal(doc)}.",
+        f"The agents' control step: {doc['options'].get('agent_step', 'not recorded')} (agent/native.py).",
         "",
     ]
 

@@ -234,7 +234,7 @@ class LocalSwarm:
         """Start agent ``agent_id`` (again, after it died)."""
         args = [
             "-m",
-            "uavswarm.agent.cli",
+            "uavswarm.agent.start",
             "--id",
             str(agent_id),
             *as_argv(self.net),

@@ -131,7 +131,7 @@ def realtime_result(n: int, late: float, converged: bool) -> dict[str, Any]:
 def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> None:
     doc: dict[str, Any] = {
         "machine": procstat.machine(),
-        "options": {"measure": 15.0, "traffic": 2.0},
+        "options": {"measure": 15.0, "traffic": 2.0, "agent_step": "compiled"},
         "wall_s": 300.0,
         "realtime": [
             realtime_result(4, 0.0, True),
@@ -199,6 +199,7 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     text = benchdoc.render(doc)
     assert "late ticks <= 1 % and the circle formed: 16 (by configuration: default 16, tuned none)." in text
     assert "N = 64 (default) did not run: the swarm of 64 did not come up." in text
+    assert "The agents' control step: compiled (agent/native.py)." in text
     period_row = next(
         line for line in text.splitlines() if line.startswith("| 16 | period radio, FIFO 20 | 10.00")
     )

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from uavswarm.agent import native
 from uavswarm.common.keys import Keys
 from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.operator.launcher import LocalSwarm
@@ -37,6 +38,13 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
 def failed(request: pytest.FixtureRequest) -> bool:
     rep = getattr(request.node, "rep_call", None)
     return rep is None or rep.failed
+
+
+@pytest.fixture(scope="session", autouse=True)
+def agents_compiled() -> Path:
+    """The agents' compiled step (agent/native.py), built if missing (about 40 s of CPU, once
+    per change of the sources): the system tests fly the agents as `make demo` does."""
+    return native.build(quiet=True)
 
 
 @pytest.fixture

@@ -1,5 +1,6 @@
-"""Process-level behaviour: direct radio mode, the lockstep world paced at a factor of
-real time, the world's per-period radio delivery, and Ctrl-C of ``operator up``."""
+"""Process-level behaviour: the agents' compiled step, direct radio mode, the lockstep world
+paced at a factor of real time, the world's per-period radio delivery, and Ctrl-C of
+``operator up``."""
 
 from __future__ import annotations
 
@@ -30,6 +31,18 @@ def _circle_of_four_who_hear_each_other(swarm: RunningSwarm, swarm_name: str) ->
     swarm.wait(spaced(Formation(shape=Shape.CIRCLE, radius=0.8), 4), 25.0, "even circle")
     states = swarm.observer.live_states()
     assert all(len(s.neighbours) == 3 for s in states.values())
+
+
+def test_the_agents_fly_their_compiled_step(
+    start_swarm: Callable[..., RunningSwarm], swarm_name: str, agents_compiled: Path
+) -> None:
+    """Agent processes started as `operator up` starts them select the compiled build of
+    their step (agent/native.py; built by the session's fixture) and form the circle with it."""
+    swarm = start_swarm(4, swarm_name)
+    _circle_of_four_who_hear_each_other(swarm, swarm_name)
+    for i in range(1, 5):
+        log = (swarm.local.out_dir / f"agent-{i}.log").read_text()
+        assert f"control step compiled ({agents_compiled})" in log, log
 
 
 def test_direct_radio_mode_forms_a_circle(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:

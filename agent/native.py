@@ -69,8 +69,8 @@ DONE = "BUILT"
 
 
 OFF = ("UAVSWARM_NO_JIT", "UAVSWARM_NO_NATIVE")
-"""Either set to 1 (or true, yes) leaves the agent interpreted: the first everything compiled
-(core/jit.py), the second only the agent's build."""
+"""Either set to 1 (or true, yes) leaves the agent interpreted: the first turns off all
+compiled code (core/jit.py), the second only the agent's build."""
 
 
 def _off(environ: Mapping[str, str]) -> str | None:
@@ -96,32 +96,35 @@ def module_names() -> list[str]:
     return ["uavswarm." + m.removesuffix(".py").replace("/", ".") for m in MODULES]
 
 
-def would_run(environ: Mapping[str, str] = os.environ) -> str:
-    """What an agent process started with ``environ`` runs: "compiled (DIR)" or
-    "interpreted (why)"."""
+def _choice(environ: Mapping[str, str]) -> tuple[Path | None, str]:
     off = _off(environ)
     if off is not None:
-        return f"interpreted ({off})"
+        return None, f"interpreted ({off})"
     path = built(environ)
     if path is None:
         build = f"{sys.executable} -m uavswarm.agent.native build"
-        return f"interpreted (no compiled build of these sources: {build})"
-    return f"compiled ({path})"
+        return None, f"interpreted (no compiled build of these sources: {build})"
+    return path, f"compiled ({path})"
+
+
+def would_run(environ: Mapping[str, str] = os.environ) -> str:
+    """What an agent process started with ``environ`` runs: "compiled (DIR)" or
+    "interpreted (why)"."""
+    return _choice(environ)[1]
 
 
 def select(environ: Mapping[str, str] = os.environ) -> str:
     """Make this process import the compiled ``MODULES`` if a build of these sources exists
     and compilation is on; say which it runs (``would_run``).  Call before any of
     ``MODULES`` is imported."""
-    chosen = would_run(environ)
-    path = built(environ)
-    if path is None or not chosen.startswith("compiled"):
+    path, chosen = _choice(environ)
+    if path is None:
         return chosen
     loaded = [name for name in module_names() if name in sys.modules]
     if loaded:
         return f"interpreted ({', '.join(loaded)} imported before the build was selected)"
     sys.path.insert(0, str(path))
-    return f"compiled ({path})"
+    return chosen
 
 
 def running() -> str:

@@ -3,23 +3,25 @@
     python -m uavswarm.lab.agentjit [--agents 16] [--duration 20] [--repeat 2]
     python -m uavswarm.lab.agentjit --write-site DIR
 
-The agent runs the kernels of core/ as plain Python and never imports numba. This
-measures the alternative: each kernel the agent calls (sim/kernels.py ``KERNELS``)
-compiled with numba and called one by one from the agent's step, as it would be in an
-agent process. It flies the in-process closed loop (sim/closedloop.py, paper scenario 2)
-with each, in a process of its own, and prints per mode: the CPU of importing numpy and
-numba, the agent's step in CPU microseconds on the first flight (which pays for loading
-the kernels from numba's cache) and on the second, the private memory (Private_Dirty of
-/proc/self/smaps_rollup) that the import adds to an interpreter holding the agent's
-modules, and whether the flights agree.
+The agent runs the kernels of core/ as plain Python, or compiled by mypyc
+(agent/native.py), and never imports numba. This measures another alternative: each
+kernel the agent calls (sim/kernels.py ``KERNELS``) compiled with numba and called one
+by one from the agent's step, as it would be in an agent process. It flies the
+in-process closed loop (sim/closedloop.py, paper scenario 2) with each, in a process of
+its own, and prints per mode: the CPU of importing numpy and numba, the agent's step in
+CPU microseconds on the first flight (which pays for loading the kernels from numba's
+cache) and on the second, the private memory (Private_Dirty of /proc/self/smaps_rollup)
+that the import adds to an interpreter holding the agent's modules, and whether the
+flights agree.
 
 A compiled kernel takes its arguments through numba's dispatcher, which costs about
 what the kernel's own arithmetic does; the phase rate's lists go as arrays.
 
 The same in the real processes: ``--write-site DIR`` writes DIR/sitecustomize.py, which
 compiles the kernels so (``compile_kernels``) in every agent process started with DIR
-on PYTHONPATH, e.g. ``PYTHONPATH=DIR operator bench --sizes 16,64 ...`` beside the same
-bench without it.
+on PYTHONPATH, e.g. ``PYTHONPATH=DIR UAVSWARM_NO_NATIVE=1 operator bench --sizes 16,64 ...``
+beside the same bench without it (numba compiles the kernels' Python, which an agent
+running the mypyc build does not import).
 """
 
 from __future__ import annotations

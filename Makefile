@@ -25,7 +25,7 @@ $(STAMP): pyproject.toml examples/splay-law/pyproject.toml
 	@touch $(STAMP)
 
 # The agents' control step compiled by mypyc (agent/native.py): once per change of the
-# sources (about 40 s of CPU), nothing when it is built; without it (no C compiler) the
+# sources (about a minute of CPU), nothing when it is built; without it (no C compiler) the
 # agents run interpreted, and the tests of the build say why.
 native: $(STAMP)
 	@$(BIN)/python -m uavswarm.agent.native build || echo "no compiled build: the agents run their control step interpreted"
@@ -34,7 +34,7 @@ demo: native
 	$(BIN)/operator up --agents 4 --scenario paper-2 --out runs/paper-2
 
 # Real-time scale at N = 4, 16, 32, 64, radio latency, message cost, the simulators, lockstep
-# (about 15-18 minutes); writes docs/performance.md and docs/performance.json.
+# (about 15-26 minutes); writes docs/performance.md and docs/performance.json.
 bench: native
 	$(BIN)/operator bench $(BENCH_FLAGS)
 

@@ -1,13 +1,13 @@
 """The agent's control step compiled to C by mypyc: the same source, chosen per process.
 
-    python -m uavswarm.agent.native build     # once per change of the sources (about 40 s of CPU)
+    python -m uavswarm.agent.native build     # once per change of the sources (about a minute of CPU)
     python -m uavswarm.agent.native status    # the build an agent process would run
 
 An agent's step -- the controller (agent/controller.py) and the kernels of core/ it calls
 (``MODULES``) -- is plain, typed Python.  mypyc compiles those modules, from the same
 files, into C extension modules that an agent process imports in their place
 (``select``, called by agent/start.py before anything else): the same arithmetic in
-the same order, so the same flights to the bit, at less than half the CPU per step.
+the same order, so the same flights to the bit, at a third less CPU in the step (docs/scaling.md).
 The simulator compiles the same kernels with numba instead (core/jit.py, sim/kernels.py);
 numba cannot compile a function mypyc has compiled, so only agent processes select the
 build, and the world, the operator, the in-process simulator and the tests' own process

@@ -97,8 +97,10 @@ def test_the_build_directory_follows_the_sources(tmp_path: Path, monkeypatch: py
 
 @pytest.fixture(scope="module")
 def built() -> Path:
-    """The build of these sources, compiled if there is none (about 40 s of CPU, once per
-    change of the sources; `make test` builds it first)."""
+    """The build of these sources, compiled if there is none (about a minute of CPU, once
+    per change of the sources; `make test` builds it first)."""
+    if native.compiler() is None:
+        pytest.skip("no C compiler: the agents run interpreted (agent/native.py)")
     return native.build(quiet=True)
 
 

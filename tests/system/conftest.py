@@ -41,9 +41,12 @@ def failed(request: pytest.FixtureRequest) -> bool:
 
 
 @pytest.fixture(scope="session", autouse=True)
-def agents_compiled() -> Path:
-    """The agents' compiled step (agent/native.py), built if missing (about 40 s of CPU, once
-    per change of the sources): the system tests fly the agents as `make demo` does."""
+def agents_compiled() -> Path | None:
+    """The agents' compiled step (agent/native.py), built if missing (about a minute of CPU,
+    once per change of the sources): the system tests fly the agents as `make demo` does.
+    None where there is no C compiler: the agents then run interpreted."""
+    if native.compiler() is None:
+        return None
     return native.build(quiet=True)
 
 

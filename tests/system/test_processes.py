@@ -34,10 +34,12 @@ def _circle_of_four_who_hear_each_other(swarm: RunningSwarm, swarm_name: str) ->
 
 
 def test_the_agents_fly_their_compiled_step(
-    start_swarm: Callable[..., RunningSwarm], swarm_name: str, agents_compiled: Path
+    start_swarm: Callable[..., RunningSwarm], swarm_name: str, agents_compiled: Path | None
 ) -> None:
     """Agent processes started as `operator up` starts them select the compiled build of
     their step (agent/native.py; built by the session's fixture) and form the circle with it."""
+    if agents_compiled is None:
+        pytest.skip("no C compiler: the agents run interpreted (agent/native.py)")
     swarm = start_swarm(4, swarm_name)
     _circle_of_four_who_hear_each_other(swarm, swarm_name)
     for i in range(1, 5):

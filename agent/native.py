@@ -38,7 +38,7 @@ import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
-from uavswarm.core.sourcecache import PACKAGE, cache_root, digest
+from uavswarm.core.sourcecache import PACKAGE, cache_root, digest, switched_on
 
 MODULES = (
     "agent/controller.py",
@@ -74,7 +74,7 @@ compiled code (core/jit.py), the second only the agent's build."""
 
 
 def _off(environ: Mapping[str, str]) -> str | None:
-    return next((name for name in OFF if environ.get(name, "") in ("1", "true", "yes")), None)
+    return next((name for name in OFF if switched_on(name, environ)), None)
 
 
 def build_dir(environ: Mapping[str, str] = os.environ) -> Path:

@@ -23,11 +23,11 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar, cast
 
-from uavswarm.core.sourcecache import PACKAGE, cache_root, digest
+from uavswarm.core.sourcecache import PACKAGE, cache_root, digest, switched_on
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-ENABLED = os.environ.get("UAVSWARM_NO_JIT", "") not in ("1", "true", "yes")
+ENABLED = not switched_on("UAVSWARM_NO_JIT")
 """Whether kernels are compiled in this process."""
 
 KERNEL_SOURCES = ("core/*.py", "sim/kernels.py", "sim/engine*.py")

@@ -34,3 +34,9 @@ def cache_root(environ: Mapping[str, str] = os.environ) -> Path:
     """The user's cache directory for this package: $XDG_CACHE_HOME (else ~/.cache) / uavswarm."""
     base = environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "uavswarm"
+
+
+def switched_on(name: str, environ: Mapping[str, str] = os.environ) -> bool:
+    """Whether the environment variable ``name`` is set to 1, true or yes (the off switches
+    of compiled code: ``UAVSWARM_NO_JIT``, ``UAVSWARM_NO_NATIVE``)."""
+    return environ.get(name, "") in ("1", "true", "yes")

@@ -331,3 +331,31 @@ def install_stop_handlers(stop: threading.Event) -> None:
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     faulthandler.register(signal.SIGQUIT, all_threads=True)
+
+
+class Interrupted(KeyboardInterrupt):
+    """A signal asked a command that runs to its end to stop (``interrupt_on_signals``)."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        self.name = signal.Signals(signum).name
+        super().__init__(self.name)
+
+
+def interrupt_on_signals() -> None:
+    """For a command that runs to its end and ends what it started in ``finally`` and
+    ``with`` blocks (``operator bench``): SIGTERM, and SIGINT unless the process started
+    with it ignored (a shell's background job), raise ``Interrupted`` in the main thread.
+    Once: the same signals after the first are ignored, so that the cleanup the first
+    began (stopping the processes the command started) runs to its end.  Without this,
+    SIGTERM ends the interpreter at once and leaves those processes running."""
+
+    def handler(signum: int, _frame: object) -> None:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(s) is handler:
+                signal.signal(s, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    signal.signal(signal.SIGTERM, handler)
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, handler)

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from uavswarm.common.keys import KeyExprError
+from uavswarm.common.runtime import Interrupted, interrupt_on_signals
 from uavswarm.common.session import NetworkOptions, add_network_arguments
 from uavswarm.lab.bench import (
     COURSE_SIZES,
@@ -154,8 +155,16 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
     except ValueError as exc:
         print(f"operator bench: error: {exc}", file=sys.stderr)
         return 2
+    interrupt_on_signals()
     try:
         run(opts, net)
+    except Interrupted as exc:
+        # Raised where the bench was: every run's ``finally`` has stopped its processes.
+        print(
+            f"operator bench: stopped by {exc.name}: its processes are stopped, nothing written",
+            file=sys.stderr,
+        )
+        return 128 + exc.signum
     except (RuntimeError, subprocess.SubprocessError, KeyExprError) as exc:
         print(f"operator bench: {exc}", file=sys.stderr)
         return 1

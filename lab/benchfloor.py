@@ -37,6 +37,10 @@ def _result(proc: subprocess.Popen[str], timeout: float) -> dict[str, Any]:
         proc.kill()
         proc.communicate()
         return {"error": "did not finish"}
+    except BaseException:  # the bench interrupted: the process is not left running
+        proc.kill()
+        proc.wait()
+        raise
     lines = [line for line in out.splitlines() if line.startswith("{")]
     return json.loads(lines[-1]) if lines else {"error": f"no result (exit {proc.returncode})"}
 

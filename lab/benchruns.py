@@ -206,18 +206,23 @@ def _measure(
     n = swarm.agents
     pids = {c.name: c.pid for c in swarm.children}
     probe = _start_probe(net, opts.measure)
-    cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
-    steal0 = cpu_steal()
-    t_cmd = time.monotonic()
-    obs.command(formation)
-    converged = obs.wait_until(_spaced(formation, n), opts.measure)
-    # A fixed window on purpose: this is a measurement, not a test condition.
-    time.sleep(max(0.0, t_cmd + opts.measure - time.monotonic()))
-    t_end = time.monotonic()
-    steal = steal_percent(steal0, cpu_steal())
-    cpu = {name: 100.0 * (cpu_seconds(pid) - cpu0[name]) / (t_end - t_cmd) for name, pid in pids.items()}
-    memory = {name: memory_mb(pid) for name, pid in pids.items()}
-    probe.wait(10.0)
+    try:
+        cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+        steal0 = cpu_steal()
+        t_cmd = time.monotonic()
+        obs.command(formation)
+        converged = obs.wait_until(_spaced(formation, n), opts.measure)
+        # A fixed window on purpose: this is a measurement, not a test condition.
+        time.sleep(max(0.0, t_cmd + opts.measure - time.monotonic()))
+        t_end = time.monotonic()
+        steal = steal_percent(steal0, cpu_steal())
+        cpu = {name: 100.0 * (cpu_seconds(pid) - cpu0[name]) / (t_end - t_cmd) for name, pid in pids.items()}
+        memory = {name: memory_mb(pid) for name, pid in pids.items()}
+        probe.wait(10.0)
+    finally:
+        if probe.poll() is None:  # the bench interrupted, or the probe late
+            probe.kill()
+            probe.wait()
     sub = obs.session.declare_subscriber(Keys(net.swarm).all, col.on_any)
     t_traffic = time.monotonic()
     time.sleep(opts.traffic)

@@ -287,10 +287,18 @@ class LocalSwarm:
         """
         codes: dict[str, int] = {}
         running = [c for c in self.children if c.process.poll() is None]
-        self._terminate([c for c in running if c.name != "world"], Grace(timeout, clock), codes)
-        self._terminate([c for c in running if c.name == "world"], Grace(10.0), codes)
-        for c in self.children:
-            c.log_file.close()
+        try:
+            self._terminate([c for c in running if c.name != "world"], Grace(timeout, clock), codes)
+            self._terminate([c for c in running if c.name == "world"], Grace(10.0), codes)
+        finally:
+            # The stop itself interrupted (a signal to operator bench while the agents
+            # land): what still runs is killed, not left behind.
+            for c in self.children:
+                if c.process.poll() is None:
+                    c.process.kill()
+                    c.process.wait()
+            for c in self.children:
+                c.log_file.close()
         return codes
 
     @staticmethod

@@ -1,4 +1,5 @@
-"""Signals: SIGTERM asks a process to stop; SIGQUIT makes it say where every thread is."""
+"""Signals: SIGTERM asks a process to stop; SIGQUIT makes it say where every thread is; a
+command that runs to its end is interrupted once, and its cleanup runs through."""
 
 from __future__ import annotations
 
@@ -69,3 +70,53 @@ def test_sigterm_while_the_main_thread_holds_the_stop_events_lock_still_stops() 
             p.wait()
     assert p.returncode == 0
     assert out.strip() == "stopped"
+
+
+ONCE = """
+import os, signal, time
+from uavswarm.common.runtime import Interrupted, interrupt_on_signals
+interrupt_on_signals()
+try:
+    os.kill(os.getpid(), signal.{first})
+    time.sleep(10)
+    print("not interrupted", flush=True)
+except Interrupted as exc:
+    # The cleanup: the same signals again are ignored while it runs.
+    os.kill(os.getpid(), signal.SIGTERM)
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(0.2)
+    print("interrupted by", exc.name, exc.signum, "and the cleanup ran through", flush=True)
+"""
+
+
+def test_a_signal_interrupts_a_command_once_and_its_cleanup_runs_through() -> None:
+    for first, number in (("SIGTERM", 15), ("SIGINT", 2)):
+        done = subprocess.run(
+            [sys.executable, "-c", ONCE.format(first=first)], capture_output=True, text=True, timeout=30
+        )
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() == f"interrupted by {first} {number} and the cleanup ran through"
+
+
+def test_sigint_ignored_at_start_stays_ignored() -> None:
+    """A shell's background job starts with SIGINT ignored: interrupt_on_signals leaves it so."""
+    program = (
+        "import os, signal, time\n"
+        "from uavswarm.common.runtime import interrupt_on_signals\n"
+        "interrupt_on_signals()\n"
+        "os.kill(os.getpid(), signal.SIGINT)\n"
+        "time.sleep(0.2)\n"
+        "print('still running', flush=True)\n"
+    )
+    ignoring = (
+        "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+        "os.execv(sys.argv[1], sys.argv[1:])"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", ignoring, sys.executable, "-c", program],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "still running"

@@ -1,0 +1,99 @@
+"""``operator bench`` stopped by a signal in the middle of a run: it ends every process it
+started (the world, the agents, the raw-zenoh probe), exits with 128 + the signal's number
+and says so, and writes no document of a bench it did not finish."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from .conftest import BIN, wait_for
+
+pytestmark = [pytest.mark.system, pytest.mark.realtime]
+
+ONE_REAL_TIME_RUN = [
+    "--sizes", "4", "--scale-sizes", "", "--sim-sizes", "", "--lockstep-agents", "0",
+    "--lockstep-scale", "", "--paced-sizes", "", "--course-sizes", "", "--startup-sizes", "",
+    "--no-floor", "--recorder-agents", "0",
+]  # fmt: skip
+"""The bench cut down to one real-time run of four agents."""
+
+WITH_SIGINT = (
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+    "os.execv(sys.argv[1], sys.argv[1:])"
+)
+"""Runs its arguments with SIGINT at its default, as a terminal's Ctrl-C finds it: a
+process started by a shell in the background inherits it ignored."""
+
+
+def _descendants(root: int) -> set[int]:
+    """The processes below ``root`` (its children, theirs, ...), from /proc."""
+    parent: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:  # gone meanwhile
+                continue
+            parent[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    found: set[int] = set()
+    todo = [root]
+    while todo:
+        pid = todo.pop()
+        kids = {p for p, pp in parent.items() if pp == pid} - found
+        found |= kids
+        todo.extend(kids)
+    return found
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, signum: int) -> None:
+    out, runs, err_path = tmp_path / "out", tmp_path / "runs", tmp_path / "bench.err"
+    with err_path.open("w") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", WITH_SIGINT, str(BIN / "operator"), "bench", *ONE_REAL_TIME_RUN,
+             "--out", str(out), "--runs-dir", str(runs)],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            start_new_session=True,
+        )  # fmt: skip
+    started: set[int] = set()
+    try:
+        wait_for(lambda: "all hover after" in err_path.read_text(), 120.0, "the bench's four agents hovering")
+        started = _descendants(proc.pid)
+        assert len(started) >= 6, started  # the world, four agents and the probe, at least
+        proc.send_signal(signum)
+        proc.wait(60.0)
+        text = err_path.read_text()
+        name = signal.Signals(signum).name
+        assert proc.returncode == 128 + signum, text
+        assert f"operator bench: stopped by {name}: its processes are stopped, nothing written" in text, text
+        left = [pid for pid in started if not _gone(pid)]
+        assert left == [], f"still running after the bench exited: {left}"
+        assert not (out / "performance.md").exists()
+    except BaseException:
+        print(err_path.read_text()[-4000:])
+        for log in sorted(runs.rglob("*.log")):
+            print(f"--- {log}\n" + "\n".join(log.read_text(errors="replace").splitlines()[-30:]))
+        raise
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in started:  # what the failed test would otherwise leave behind
+            if not _gone(pid):
+                os.kill(pid, signal.SIGKILL)

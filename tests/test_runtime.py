@@ -89,11 +89,25 @@ except Interrupted as exc:
 """
 
 
+WITH_SIGINT = (
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.{}); os.execv(sys.argv[1], sys.argv[1:])"
+)
+"""Runs its arguments with SIGINT at the disposition given (SIG_DFL, SIG_IGN), whatever this
+process has: the tests may run as a shell's background job, which has SIGINT ignored."""
+
+
+def _run(program: str, sigint: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-c", WITH_SIGINT.format(sigint), sys.executable, "-c", program],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+
+
 def test_a_signal_interrupts_a_command_once_and_its_cleanup_runs_through() -> None:
     for first, number in (("SIGTERM", 15), ("SIGINT", 2)):
-        done = subprocess.run(
-            [sys.executable, "-c", ONCE.format(first=first)], capture_output=True, text=True, timeout=30
-        )
+        done = _run(ONCE.format(first=first), "SIG_DFL")
         assert done.returncode == 0, done.stderr
         assert done.stdout.strip() == f"interrupted by {first} {number} and the cleanup ran through"
 
@@ -108,15 +122,6 @@ def test_sigint_ignored_at_start_stays_ignored() -> None:
         "time.sleep(0.2)\n"
         "print('still running', flush=True)\n"
     )
-    ignoring = (
-        "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
-        "os.execv(sys.argv[1], sys.argv[1:])"
-    )
-    done = subprocess.run(
-        [sys.executable, "-c", ignoring, sys.executable, "-c", program],
-        capture_output=True,
-        text=True,
-        timeout=30,
-    )
+    done = _run(program, "SIG_IGN")
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "still running"

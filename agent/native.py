@@ -16,10 +16,10 @@ never do.
 The build lives in the user's cache directory under a digest of the package's sources
 that the compiled modules can reach (``SOURCES``) and of the interpreter
 (``build_dir``, core/sourcecache.py): a changed source is a new digest, so an agent never
-runs a stale build.  With no build for the sources at hand, with ``UAVSWARM_NO_JIT=1``
-(core/jit.py: every kernel interpreted, for a debugger or a profiler) or with
-``UAVSWARM_NO_NATIVE=1`` (the agents only), the agent runs interpreted, and its log says
-which.  Building needs mypy (the ``dev`` extra) and a C
+runs a stale build, and a new build deletes the oldest (four are kept, ``prune``).  With
+no build for the sources at hand, with ``UAVSWARM_NO_JIT=1`` (core/jit.py: every kernel
+interpreted, for a debugger or a profiler) or with ``UAVSWARM_NO_NATIVE=1`` (the agents
+only), the agent runs interpreted, and its log says which.  Building needs mypy (the ``dev`` extra) and a C
 compiler; the agent itself needs neither.
 
 Imports nothing of the package but core/sourcecache.py: it runs before any of ``MODULES``
@@ -38,7 +38,7 @@ import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 
-from uavswarm.core.sourcecache import PACKAGE, cache_root, digest, switched_on
+from uavswarm.core.sourcecache import PACKAGE, cache_root, digest, prune, switched_on
 
 MODULES = (
     "agent/controller.py",
@@ -175,6 +175,7 @@ def build(environ: Mapping[str, str] = os.environ, *, quiet: bool = False) -> Pa
             shutil.rmtree(staged, ignore_errors=True)
             if not (path / DONE).is_file():
                 raise
+    prune(path.parent, path.name)  # the oldest builds go (core/sourcecache.py)
     return path
 
 

@@ -12,8 +12,10 @@ compiled engine in sim/ would not notice a change to a kernel of core/ that it
 inlines.  So the cache lives in a directory named by a digest of the source files of
 core/ and of the compiled engine (``KERNEL_SOURCES``, ``kernel_digest``): a changed
 kernel is a new directory, compiled afresh.  It is under the user's cache directory
-($XDG_CACHE_HOME, else ~/.cache; core/sourcecache.py), so a read-only install works; ``NUMBA_CACHE_DIR``
-set by the user is used as it is.  This module must be imported before numba is (the agent never imports it).
+($XDG_CACHE_HOME, else ~/.cache; core/sourcecache.py), so a read-only install works; a
+new digest's directory prunes the oldest (``prune``).  ``NUMBA_CACHE_DIR`` set by the user
+is used as it is, and never pruned.  This module must be imported before numba is (the
+agent never imports it).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar, cast
 
-from uavswarm.core.sourcecache import PACKAGE, cache_root, digest, switched_on
+from uavswarm.core.sourcecache import PACKAGE, cache_root, digest, prune, switched_on
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -50,7 +52,11 @@ def cache_dir(environ: Mapping[str, str] = os.environ) -> str:
 
 
 if ENABLED:
+    _chosen = "NUMBA_CACHE_DIR" not in os.environ
     os.environ["NUMBA_CACHE_DIR"] = cache_dir()
+    _cache = Path(os.environ["NUMBA_CACHE_DIR"])
+    if _chosen and not _cache.exists():  # new sources: the oldest caches go (core/sourcecache.py)
+        prune(_cache.parent, _cache.name)
     import numba
 
     # numba reads the variable when it is first imported; set it too in case it was.

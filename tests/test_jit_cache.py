@@ -1,5 +1,6 @@
 """numba's cache checks a compiled function against its own file only; core/jit.py keys the
-cache directory by the kernel sources, so that a changed kernel is compiled afresh."""
+cache directory by the kernel sources, so that a changed kernel is compiled afresh; the
+oldest of those directories (and of the agent's builds) are pruned."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from uavswarm.core import jit
+from uavswarm.core.sourcecache import KEEP, prune
 
 PROBE = """
 from uavswarm.core.formation import spacing
@@ -81,3 +83,24 @@ def test_a_changed_kernel_is_compiled_afresh(tmp_path: Path) -> None:
     new_value, new_where = _run(pkg.parent, cache).split()
     assert float(new_value) == pytest.approx(3.0 * 2**-0.5)
     assert new_where != where
+    assert Path(where).is_dir()  # the older cache is kept too: KEEP of them are
+
+
+def test_prune_keeps_the_current_and_the_newest_digests(tmp_path: Path) -> None:
+    names = [f"{i:016x}" for i in range(KEEP + 3)]  # digest-named, oldest first
+    for age, name in enumerate(reversed(names)):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "BUILT").write_text("")
+        os.utime(d, (1e9 - age * 100.0, 1e9 - age * 100.0))
+    staged = tmp_path / f"{names[0]}.x1y2"  # a build being staged by another process
+    staged.mkdir()
+    (tmp_path / "README").write_text("not a build")
+    current = names[0]  # the oldest, but in use: it stays
+    gone = prune(tmp_path, current)
+    newest = names[-(KEEP - 1) :]
+    assert sorted(p.name for p in gone) == sorted(set(names) - {current, *newest})
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left == sorted([current, *newest, staged.name, "README"])
+    assert prune(tmp_path, current) == []  # nothing more to prune
+    assert prune(tmp_path / "missing", current) == []

@@ -150,8 +150,16 @@ def _course_section(title: str, text: str, runs: list[dict[str, Any]]) -> list[s
     return lines
 
 
+WORLD_ROUTER = (
+    " world-router: the world's own session is the router, every agent its client, started"
+    " once the world listens (the observer too: its opening counts)."
+)
+"""The start-up section's words on ``world-router``, said when a run of it is on the page."""
+
+
 def startup_section(runs: list[dict[str, Any]]) -> list[str]:
     """Start-up by zenoh topology."""
+    world_router = WORLD_ROUTER if any(r.get("topology") == "world-router" for r in runs) else ""
     lines = [
         "",
         "## Start-up by zenoh topology",
@@ -161,9 +169,11 @@ def startup_section(runs: list[dict[str, Any]]) -> list[str]:
         " liveliness tokens), and until every agent hovers (take-off included). peer: a full peer"
         " mesh, multicast scouting on the loopback interface (the default); peer-router: peers that"
         " find each other through a router (`uav-router`, multicast off), then talk directly;"
-        " client: every process a client of the router, which routes every message. CPU at"
-        " start-up: the CPU time the median agent process and the world had used when all were"
-        " alive (interpreter, imports, the zenoh session, the controller's design, discovery).",
+        " client: every process a client of the router, which routes every message."
+        + world_router
+        + " CPU at start-up: the CPU time the median agent process and the world had used when"
+        " all were alive (interpreter, imports, the zenoh session, the controller's design,"
+        " discovery).",
         "",
         "| N | topology | all alive (s) | all hovering (s) | CPU at start-up, agent / world (s) | steal |",
         "|---|---|---|---|---|---|",

@@ -6,15 +6,18 @@ Topologies (``TOPOLOGIES``): ``peer`` (the default: a full peer mesh, multicast
 scouting on the loopback interface), ``peer-router`` (peers that find each other
 through a router, multicast off: the router's gossip, then direct links), ``client``
 (every process a client of one router, which routes every message: ``operator up``'s
-topology from N = 32).  The router is ``uav-router`` on loopback
-(operator/launcher.py ``LocalRouter``); the observer opens its session the same way
-as the swarm.
+topology from N = 32), ``world-router`` (the world's own session is the router, every
+agent its client: one process fewer, one hop fewer, but the agents can only start once
+the world listens).  The router is ``uav-router`` on loopback (operator/launcher.py
+``LocalRouter``); the observer opens its session the same way as the swarm (with
+``world-router``, once the world listens: its opening counts in the times).
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import os
 import statistics
 import time
@@ -24,9 +27,10 @@ from typing import Any
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchruns import _hovering, _observed, _start, _stop, progress
 from uavswarm.lab.procstat import cpu_seconds, cpu_steal, steal_percent
-from uavswarm.operator.launcher import Child, LocalRouter, LocalSwarm
+from uavswarm.operator.launcher import LISTEN_TIMEOUT, Child, LocalRouter, LocalSwarm, accepts, free_port
+from uavswarm.operator.observer import SwarmObserver
 
-TOPOLOGIES = ("peer", "peer-router", "client")
+TOPOLOGIES = ("peer", "peer-router", "client", "world-router")
 ALIVE_TIMEOUT = 120.0
 """Longest wait for every process to be seen alive [s]."""
 HOVER_TIMEOUT = 60.0
@@ -39,6 +43,23 @@ def _network(topology: str, base: NetworkOptions, router: LocalRouter | None) ->
     if topology == "client":
         return router.client_options(base)
     return dataclasses.replace(base, mode="peer", connect=(router.endpoint,), no_multicast=True)
+
+
+def _world_router(base: NetworkOptions, out: Path) -> tuple[NetworkOptions, NetworkOptions, int]:
+    """``world-router``: the world's network options (a zenoh configuration of mode router on a
+    free port of 127.0.0.1, scouting on the loopback interface, as ``uav-router``'s), the
+    agents' and the observer's (its clients, scouting off), and the port."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    config = out / "world-router.json5"
+    router = {"mode": "router", "listen": {"endpoints": [endpoint]}}
+    scouting = {"scouting": {"multicast": {"enabled": True, "interface": "lo"}}}
+    config.write_text(json.dumps(router | scouting, indent=2) + "\n")
+    world = dataclasses.replace(
+        base, config=str(config), mode=None, connect=(), listen=(), no_multicast=False
+    )
+    clients = dataclasses.replace(base, mode="client", connect=(endpoint,), no_multicast=True)
+    return world, clients, port
 
 
 def _cpu_until_now(swarm: LocalSwarm) -> dict[str, float | None]:
@@ -70,32 +91,64 @@ def startup_run(n: int, topology: str, base: NetworkOptions, runs_dir: Path) -> 
     out.mkdir(parents=True, exist_ok=True)
     base = dataclasses.replace(base, swarm=f"bench{os.getpid()}-up{n}{topology}")
     steal0 = cpu_steal()
-    with LocalRouter(out) if topology != "peer" else contextlib.nullcontext() as router:
-        net = _network(topology, base, router)
-        with _observed(net) as (obs, _col):
-            swarm = _start(n, net, out, "realtime")
-            t0 = time.monotonic()
-            swarm.__enter__()
-            try:
-                alive = obs.wait_until(
-                    lambda o: (o.world_alive and len(o.alive_agents) >= n) or bool(swarm.crashed()),
-                    ALIVE_TIMEOUT,
-                )
-                t_alive = time.monotonic() - t0
-                started = _cpu_until_now(swarm)
-                if not alive or swarm.crashed():
-                    seen = len(obs.alive_agents)
-                    return {"agents": n, "topology": topology, "error": f"{seen} of {n} agents seen alive"}
-                hover = obs.wait_until(_hovering(n), HOVER_TIMEOUT)
-                t_hover = time.monotonic() - t0
-            finally:
-                codes = _stop(swarm, obs)
+    if topology == "world-router":
+        result = _world_router_run(n, base, out)
+    else:
+        with LocalRouter(out) if topology != "peer" else contextlib.nullcontext() as router:
+            net = _network(topology, base, router)
+            with _observed(net) as (obs, _col):
+                swarm = _start(n, net, out, "realtime")
+                t0 = time.monotonic()
+                swarm.__enter__()
+                result = _watch(obs, swarm, n, t0)
     return {
         "agents": n,
         "topology": topology,
+        **result,
+        **({} if "error" in result else {"cpu_steal_percent": steal_percent(steal0, cpu_steal())}),
+    }
+
+
+def _world_router_run(n: int, base: NetworkOptions, out: Path) -> dict[str, Any]:
+    """``world-router``: the world started, then, once it listens, the agents and the observer."""
+    world_net, net, port = _world_router(base, out)
+    swarm = _start(n, net, out, "realtime")
+    swarm.world_net = world_net
+    t0 = time.monotonic()
+    try:
+        world = swarm.start_world()
+        while not accepts(port):
+            if world.process.poll() is not None or time.monotonic() - t0 > LISTEN_TIMEOUT:
+                logs = swarm.tail_logs()
+                swarm.stop()
+                return {"error": f"the world did not listen on 127.0.0.1:{port}:\n{logs}"}
+            time.sleep(0.02)
+        for i in range(1, n + 1):
+            swarm.start_agent(i)
+    except BaseException:
+        swarm.stop()
+        raise
+    with _observed(net) as (obs, _col):
+        return _watch(obs, swarm, n, t0)
+
+
+def _watch(obs: SwarmObserver, swarm: LocalSwarm, n: int, t0: float) -> dict[str, Any]:
+    """The started swarm watched until all are alive and all hover (from ``t0``), then stopped."""
+    try:
+        alive = obs.wait_until(
+            lambda o: (o.world_alive and len(o.alive_agents) >= n) or bool(swarm.crashed()), ALIVE_TIMEOUT
+        )
+        t_alive = time.monotonic() - t0
+        started = _cpu_until_now(swarm)
+        if not alive or swarm.crashed():
+            return {"error": f"{len(obs.alive_agents)} of {n} agents seen alive"}
+        hover = obs.wait_until(_hovering(n), HOVER_TIMEOUT)
+        t_hover = time.monotonic() - t0
+    finally:
+        codes = _stop(swarm, obs)
+    return {
         "all_alive_s": round(t_alive, 2),
         "all_hovering_s": round(t_hover, 2) if hover else None,
         **started,
-        "cpu_steal_percent": steal_percent(steal0, cpu_steal()),
         "exit_codes_ok": all(c == 0 for c in codes.values()),
     }

@@ -105,7 +105,7 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _accepts(port: int) -> bool:
+def accepts(port: int) -> bool:
     """Whether something accepts connections on 127.0.0.1:``port``."""
     try:
         with socket.create_connection(("127.0.0.1", port), timeout=0.5):
@@ -170,7 +170,7 @@ class LocalRouter:
         )
         self.child = Child(name="router", process=proc, log_path=log_path, log_file=log_file)
         deadline = time.monotonic() + LISTEN_TIMEOUT
-        while not _accepts(self.port):
+        while not accepts(self.port):
             if proc.poll() is not None or time.monotonic() > deadline:
                 self.__exit__()
                 tail = log_path.read_text(errors="replace")[-2000:]
@@ -206,6 +206,8 @@ class LocalSwarm:
     agent_args: list[str] = field(default_factory=list)
     agent_own_args: dict[int, list[str]] = field(default_factory=dict)
     """Arguments of one agent only, after ``agent_args`` (its ``--vehicle``)."""
+    world_net: NetworkOptions | None = None
+    """The world's network options, if not ``net`` (the world as the agents' router)."""
     children: list[Child] = field(default_factory=list)
 
     def __enter__(self) -> LocalSwarm:
@@ -225,7 +227,7 @@ class LocalSwarm:
             "uavswarm.world.cli",
             "--agents",
             str(self.agents),
-            *as_argv(self.net),
+            *as_argv(self.world_net or self.net),
             *self.world_args,
         ]
         return self._spawn("world", args)

@@ -1,6 +1,7 @@
-"""``operator bench`` stopped by a signal in the middle of a run: it ends every process it
-started (the world, the agents, the raw-zenoh probe), exits with 128 + the signal's number
-and says so, and writes no document of a bench it did not finish."""
+"""``operator bench``'s processes: stopped by a signal in the middle of a run, it ends every
+process it started (the world, the agents, the raw-zenoh probe), exits with 128 + the
+signal's number and says so, and writes no document of a bench it did not finish; its
+start-up run with the world as the agents' router brings the swarm up."""
 
 from __future__ import annotations
 
@@ -11,6 +12,9 @@ import sys
 from pathlib import Path
 
 import pytest
+
+from uavswarm.common.session import NetworkOptions
+from uavswarm.lab.benchstartup import startup_run
 
 from .conftest import BIN, wait_for
 
@@ -97,3 +101,15 @@ def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, s
         for pid in started:  # what the failed test would otherwise leave behind
             if not _gone(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+def test_the_world_as_the_agents_router_brings_the_swarm_up(tmp_path: Path, swarm_name: str) -> None:
+    """``world-router``: the world's session is the router, the agents and the observer its
+    clients; every process is seen alive, every agent hovers, every process exits 0."""
+    r = startup_run(4, "world-router", NetworkOptions(swarm=swarm_name), tmp_path)
+    logs = "\n".join(
+        f"--- {p}\n{p.read_text(errors='replace')[-2000:]}" for p in sorted(tmp_path.rglob("*.log"))
+    )
+    assert "error" not in r, f"{r}\n{logs}"
+    assert r["all_alive_s"] > 0 and r["all_hovering_s"] is not None, f"{r}\n{logs}"
+    assert r["exit_codes_ok"], f"{r}\n{logs}"

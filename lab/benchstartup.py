@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
 import os
 import statistics
 import time
@@ -27,7 +26,14 @@ from typing import Any
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchruns import _hovering, _observed, _start, _stop, progress
 from uavswarm.lab.procstat import cpu_seconds, cpu_steal, steal_percent
-from uavswarm.operator.launcher import LISTEN_TIMEOUT, Child, LocalRouter, LocalSwarm, accepts, free_port
+from uavswarm.operator.launcher import (
+    Child,
+    LocalRouter,
+    LocalSwarm,
+    free_port,
+    listening,
+    write_router_config,
+)
 from uavswarm.operator.observer import SwarmObserver
 
 TOPOLOGIES = ("peer", "peer-router", "client", "world-router")
@@ -51,10 +57,7 @@ def _world_router(base: NetworkOptions, out: Path) -> tuple[NetworkOptions, Netw
     agents' and the observer's (its clients, scouting off), and the port."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    config = out / "world-router.json5"
-    router = {"mode": "router", "listen": {"endpoints": [endpoint]}}
-    scouting = {"scouting": {"multicast": {"enabled": True, "interface": "lo"}}}
-    config.write_text(json.dumps(router | scouting, indent=2) + "\n")
+    config = write_router_config(out / "world-router.json5", endpoint)
     world = dataclasses.replace(
         base, config=str(config), mode=None, connect=(), listen=(), no_multicast=False
     )
@@ -117,12 +120,10 @@ def _world_router_run(n: int, base: NetworkOptions, out: Path) -> dict[str, Any]
     t0 = time.monotonic()
     try:
         world = swarm.start_world()
-        while not accepts(port):
-            if world.process.poll() is not None or time.monotonic() - t0 > LISTEN_TIMEOUT:
-                logs = swarm.tail_logs()
-                swarm.stop()
-                return {"error": f"the world did not listen on 127.0.0.1:{port}:\n{logs}"}
-            time.sleep(0.02)
+        if not listening(port, world.process):
+            logs = swarm.tail_logs()
+            swarm.stop()
+            return {"error": f"the world did not listen on 127.0.0.1:{port}:\n{logs}"}
         for i in range(1, n + 1):
             swarm.start_agent(i)
     except BaseException:

@@ -105,7 +105,7 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def accepts(port: int) -> bool:
+def _accepts(port: int) -> bool:
     """Whether something accepts connections on 127.0.0.1:``port``."""
     try:
         with socket.create_connection(("127.0.0.1", port), timeout=0.5):
@@ -116,6 +116,29 @@ def accepts(port: int) -> bool:
 
 LISTEN_TIMEOUT = 30.0
 """Longest wait for a router to listen [s]."""
+
+
+def write_router_config(path: Path, endpoint: str) -> Path:
+    """A zenoh router's configuration, written to ``path``: listening on ``endpoint``,
+    scouting on the loopback interface (so that a peer confined to this machine finds it)."""
+    config = {
+        "mode": "router",
+        "listen": {"endpoints": [endpoint]},
+        "scouting": {"multicast": {"enabled": True, "interface": "lo"}},
+    }
+    path.write_text(json.dumps(config, indent=2) + "\n")
+    return path
+
+
+def listening(port: int, proc: subprocess.Popen[bytes], timeout: float = LISTEN_TIMEOUT) -> bool:
+    """Wait until ``proc`` accepts connections on 127.0.0.1:``port``; False if it exits first
+    or ``timeout`` [s] passes."""
+    deadline = time.monotonic() + timeout
+    while not _accepts(port):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
 
 
 @dataclass
@@ -147,18 +170,7 @@ class LocalRouter:
     def __enter__(self) -> LocalRouter:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.port = self.port or free_port()
-        config = self.out_dir / "router.json5"
-        config.write_text(
-            json.dumps(
-                {
-                    "mode": "router",
-                    "listen": {"endpoints": [self.endpoint]},
-                    "scouting": {"multicast": {"enabled": True, "interface": "lo"}},
-                },
-                indent=2,
-            )
-            + "\n"
-        )
+        config = write_router_config(self.out_dir / "router.json5", self.endpoint)
         log_path = self.out_dir / "router.log"
         log_file = log_path.open("wb")
         proc = subprocess.Popen(
@@ -169,16 +181,13 @@ class LocalRouter:
             start_new_session=True,
         )
         self.child = Child(name="router", process=proc, log_path=log_path, log_file=log_file)
-        deadline = time.monotonic() + LISTEN_TIMEOUT
-        while not accepts(self.port):
-            if proc.poll() is not None or time.monotonic() > deadline:
-                self.__exit__()
-                tail = log_path.read_text(errors="replace")[-2000:]
-                raise RuntimeError(
-                    f"the router did not listen on {self.endpoint} within {LISTEN_TIMEOUT:g} s "
-                    f"(exit status {proc.poll()}); its log, {log_path}:\n{tail}"
-                )
-            time.sleep(0.05)
+        if not listening(self.port, proc):
+            self.__exit__()
+            tail = log_path.read_text(errors="replace")[-2000:]
+            raise RuntimeError(
+                f"the router did not listen on {self.endpoint} within {LISTEN_TIMEOUT:g} s "
+                f"(exit status {proc.poll()}); its log, {log_path}:\n{tail}"
+            )
         return self
 
     def __exit__(self, *exc: object) -> None:

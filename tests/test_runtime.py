@@ -72,21 +72,32 @@ def test_sigterm_while_the_main_thread_holds_the_stop_events_lock_still_stops() 
     assert out.strip() == "stopped"
 
 
-ONCE = """
-import os, signal, time
+HANDLED = """
+def handled():
+    # A signal a process sends itself has arrived when os.kill returns; its Python
+    # handler runs at the next check between bytecodes, which a loop's jumps make.
+    for _ in range(1000):
+        pass
+"""
+
+ONCE = (
+    HANDLED
+    + """
+import os, signal
 from uavswarm.common.runtime import Interrupted, interrupt_on_signals
 interrupt_on_signals()
 try:
     os.kill(os.getpid(), signal.{first})
-    time.sleep(10)
+    handled()
     print("not interrupted", flush=True)
 except Interrupted as exc:
     # The cleanup: the same signals again are ignored while it runs.
     os.kill(os.getpid(), signal.SIGTERM)
     os.kill(os.getpid(), signal.SIGINT)
-    time.sleep(0.2)
+    handled()
     print("interrupted by", exc.name, exc.signum, "and the cleanup ran through", flush=True)
 """
+)
 
 
 WITH_SIGINT = (
@@ -114,12 +125,12 @@ def test_a_signal_interrupts_a_command_once_and_its_cleanup_runs_through() -> No
 
 def test_sigint_ignored_at_start_stays_ignored() -> None:
     """A shell's background job starts with SIGINT ignored: interrupt_on_signals leaves it so."""
-    program = (
-        "import os, signal, time\n"
+    program = HANDLED + (
+        "import os, signal\n"
         "from uavswarm.common.runtime import interrupt_on_signals\n"
         "interrupt_on_signals()\n"
         "os.kill(os.getpid(), signal.SIGINT)\n"
-        "time.sleep(0.2)\n"
+        "handled()\n"
         "print('still running', flush=True)\n"
     )
     done = _run(program, "SIG_IGN")

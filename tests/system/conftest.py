@@ -226,3 +226,12 @@ def wait_for(predicate: Callable[[], bool], timeout: float, what: str, poll: flo
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout:.0f} s waiting for: {what}")
         time.sleep(poll)
+
+
+def gone(pid: int) -> bool:
+    """Whether no process has the id ``pid`` (it exited and was reaped)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False

@@ -16,7 +16,7 @@ import pytest
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchstartup import startup_run
 
-from .conftest import BIN, wait_for
+from .conftest import BIN, gone, wait_for
 
 pytestmark = [pytest.mark.system, pytest.mark.realtime]
 
@@ -55,14 +55,6 @@ def _descendants(root: int) -> set[int]:
     return found
 
 
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
-
-
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, signum: int) -> None:
     out, runs, err_path = tmp_path / "out", tmp_path / "runs", tmp_path / "bench.err"
@@ -86,7 +78,7 @@ def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, s
         name = signal.Signals(signum).name
         assert proc.returncode == 128 + signum, text
         assert f"operator bench: stopped by {name}: its processes are stopped, nothing written" in text, text
-        left = [pid for pid in started if not _gone(pid)]
+        left = [pid for pid in started if not gone(pid)]
         assert left == [], f"still running after the bench exited: {left}"
         assert not (out / "performance.md").exists()
     except BaseException:
@@ -99,7 +91,7 @@ def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, s
             proc.kill()
             proc.wait()
         for pid in started:  # what the failed test would otherwise leave behind
-            if not _gone(pid):
+            if not gone(pid):
                 os.kill(pid, signal.SIGKILL)
 
 

@@ -17,7 +17,7 @@ import pytest
 from uavswarm.common.keys import Keys
 from uavswarm.core.formation import Formation, Shape
 
-from .conftest import BIN, RunningSwarm, operator_cli, wait_for
+from .conftest import BIN, RunningSwarm, gone, operator_cli, wait_for
 from .test_operator_cli import spaced
 
 pytestmark = pytest.mark.system
@@ -89,14 +89,6 @@ def test_per_period_radio_delivery_forms_a_circle(
     assert seen == []  # every state rode with a measurement
 
 
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
-
-
 @pytest.mark.realtime
 @pytest.mark.parametrize("topology", ["mesh", "router"])
 def test_ctrl_c_of_up_lands_and_leaves_nothing_running(
@@ -134,7 +126,7 @@ def test_ctrl_c_of_up_lands_and_leaves_nothing_running(
         assert "all 4 processes exited 0" in stderr
         assert ("a client of the router on tcp/127.0.0.1:" in stderr) == (topology == "router")
         for pid in pids:
-            assert _gone(pid), f"pid {pid} still running"
+            assert gone(pid), f"pid {pid} still running"
         for i in (1, 2, 3):
             log = (out / f"agent-{i}.log").read_text()
             assert "mode landing -> landed" in log, log[-2000:]
@@ -143,5 +135,5 @@ def test_ctrl_c_of_up_lands_and_leaves_nothing_running(
             proc.kill()
             proc.wait()
         for pid in pids:
-            if not _gone(pid):
+            if not gone(pid):
                 os.kill(pid, signal.SIGKILL)

@@ -4,6 +4,7 @@ accounting, a drift-free periodic clock, real-time scheduling and signal handlin
 from __future__ import annotations
 
 import argparse
+import contextlib
 import faulthandler
 import logging
 import os
@@ -12,7 +13,7 @@ import sys
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 from uavswarm.common.diagnostics import LatencyStats, TickStats
@@ -354,8 +355,36 @@ def interrupt_on_signals() -> None:
         for s in (signal.SIGINT, signal.SIGTERM):
             if signal.getsignal(s) is handler:
                 signal.signal(s, signal.SIG_IGN)
+        if _deferral.depth:
+            _deferral.pending = signum
+            return
         raise Interrupted(signum)
 
     signal.signal(signal.SIGTERM, handler)
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, handler)
+
+
+class _Deferral:
+    """``interrupts_deferred``'s state: how deep the main thread is in it, the signal held."""
+
+    depth = 0
+    pending: int | None = None
+
+
+_deferral = _Deferral()
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """On the main thread, around a step that must not be cut in two (a process started and
+    recorded for the cleanup to stop): an ``Interrupted`` that ``interrupt_on_signals``
+    would raise inside is raised once the outermost block ends, not before."""
+    _deferral.depth += 1
+    try:
+        yield
+    finally:
+        _deferral.depth -= 1
+        if not _deferral.depth and (signum := _deferral.pending) is not None:
+            _deferral.pending = None
+            raise Interrupted(signum)

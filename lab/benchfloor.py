@@ -11,8 +11,11 @@ import os
 import statistics
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
+from uavswarm.common.runtime import interrupts_deferred
 from uavswarm.common.session import NetworkOptions, as_argv
 from uavswarm.lab.benchruns import progress
 
@@ -30,6 +33,31 @@ def _skeleton(role: str, net: NetworkOptions, *flags: str) -> subprocess.Popen[s
     )
 
 
+@contextmanager
+def _ended() -> Iterator[list[subprocess.Popen[str]]]:
+    """A list for the processes a run starts (``_start``): those still running when the block
+    ends, however it ends (the bench interrupted among them), are killed."""
+    procs: list[subprocess.Popen[str]] = []
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+def _start(
+    procs: list[subprocess.Popen[str]], role: str, net: NetworkOptions, *flags: str
+) -> subprocess.Popen[str]:
+    """A skeleton process started and put in ``procs`` at once: a signal that interrupts the
+    bench waits until it is there for the cleanup (``interrupts_deferred``)."""
+    with interrupts_deferred():
+        proc = _skeleton(role, net, *flags)
+        procs.append(proc)
+    return proc
+
+
 def _result(proc: subprocess.Popen[str], timeout: float) -> dict[str, Any]:
     try:
         out, _ = proc.communicate(timeout=timeout)
@@ -37,10 +65,6 @@ def _result(proc: subprocess.Popen[str], timeout: float) -> dict[str, Any]:
         proc.kill()
         proc.communicate()
         return {"error": "did not finish"}
-    except BaseException:  # the bench interrupted: the process is not left running
-        proc.kill()
-        proc.wait()
-        raise
     lines = [line for line in out.splitlines() if line.startswith("{")]
     return json.loads(lines[-1]) if lines else {"error": f"no result (exit {proc.returncode})"}
 
@@ -49,7 +73,8 @@ def idle_run(base: NetworkOptions, seconds: float = 10.0) -> dict[str, Any]:
     """CPU of one process with a zenoh session open and nothing to do [% of a core]."""
     net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-idle")
     progress(f"floor: one idle zenoh process for {seconds:g} s")
-    return _result(_skeleton("idle", net, "--duration", str(seconds)), seconds + 30.0)
+    with _ended() as procs:
+        return _result(_start(procs, "idle", net, "--duration", str(seconds)), seconds + 30.0)
 
 
 def skeleton_run(n: int, base: NetworkOptions, measure: float, lockstep: bool = False) -> dict[str, Any]:
@@ -59,10 +84,11 @@ def skeleton_run(n: int, base: NetworkOptions, measure: float, lockstep: bool = 
     net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-skeleton{n}{'-lockstep' if lockstep else ''}")
     clock = " in lockstep" if lockstep else ""
     progress(f"floor: skeleton of {n} agent processes and a relay{clock} for {measure:g} s")
-    agents = [_skeleton("agent", net, "--id", str(i)) for i in range(1, n + 1)]
-    try:
+    with _ended() as procs:
+        agents = [_start(procs, "agent", net, "--id", str(i)) for i in range(1, n + 1)]
         relay = _result(
-            _skeleton(
+            _start(
+                procs,
                 "relay",
                 net,
                 "--agents",
@@ -76,11 +102,6 @@ def skeleton_run(n: int, base: NetworkOptions, measure: float, lockstep: bool = 
             START_TIMEOUT + measure + 30.0,
         )
         done = [_result(a, 15.0) for a in agents]
-    finally:
-        for a in agents:
-            if a.poll() is None:
-                a.kill()
-                a.wait()
     cpu = [d["cpu_percent"] for d in done if "cpu_percent" in d]
     out: dict[str, Any] = {"agents": n, "relay": relay}
     if "error" in relay or not cpu:

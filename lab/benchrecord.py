@@ -14,6 +14,7 @@ from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
 from typing import Any
 
+from uavswarm.common.runtime import interrupts_deferred
 from uavswarm.common.session import NetworkOptions, as_argv
 from uavswarm.lab.procstat import cpu_seconds
 
@@ -31,6 +32,20 @@ def nothing_beside(_net: NetworkOptions, _out: Path) -> Iterator[dict[str, Any]]
     yield {}
 
 
+def _stop(proc: subprocess.Popen[bytes] | None) -> int | None:
+    """The recorder stopped as Ctrl-C stops it (killed if it does not stop): its exit code,
+    None if it had to be killed or was never started."""
+    if proc is None:
+        return None
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(STOP_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None
+
+
 @contextmanager
 def recording(net: NetworkOptions, out: Path) -> Iterator[dict[str, Any]]:
     """``operator record --mcap out/flight.mcap`` on ``net``'s swarm while the block runs;
@@ -39,26 +54,23 @@ def recording(net: NetworkOptions, out: Path) -> Iterator[dict[str, Any]]:
     out.mkdir(parents=True, exist_ok=True)
     path = out / "flight.mcap"
     log = (out / "record.log").open("wb")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "uavswarm.operator.cli", *as_argv(net), "record", "--mcap", str(path)],
-        stdin=subprocess.DEVNULL,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-    )
     figures: dict[str, Any] = {}
     t0 = time.monotonic()
+    proc: subprocess.Popen[bytes] | None = None
     try:
+        with interrupts_deferred():  # the recorder started is the recorder stopped below
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "uavswarm.operator.cli", *as_argv(net), "record", "--mcap", str(path)],
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
+            t0 = time.monotonic()
         yield figures
     finally:
         wall = time.monotonic() - t0
-        cpu = cpu_seconds(proc.pid) if proc.poll() is None else None
-        proc.send_signal(signal.SIGINT)
-        try:
-            code: int | None = proc.wait(STOP_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            code = None
+        cpu = cpu_seconds(proc.pid) if proc is not None and proc.poll() is None else None
+        code = _stop(proc)
         drain = time.monotonic() - t0 - wall
         log.close()
         size = path.stat().st_size / 1e6 if path.exists() else 0.0

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from uavswarm.common.keys import Keys
+from uavswarm.common.runtime import interrupts_deferred
 from uavswarm.common.session import NetworkOptions, as_argv, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
@@ -205,8 +206,10 @@ def _measure(
     """Command the circle to the swarm that hovers, and measure (the probe alongside)."""
     n = swarm.agents
     pids = {c.name: c.pid for c in swarm.children}
-    probe = _start_probe(net, opts.measure)
+    probe = None
     try:
+        with interrupts_deferred():  # the probe started is the probe the cleanup ends
+            probe = _start_probe(net, opts.measure)
         cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
         steal0 = cpu_steal()
         t_cmd = time.monotonic()
@@ -220,7 +223,7 @@ def _measure(
         memory = {name: memory_mb(pid) for name, pid in pids.items()}
         probe.wait(10.0)
     finally:
-        if probe.poll() is None:  # the bench interrupted, or the probe late
+        if probe is not None and probe.poll() is None:  # the bench interrupted, or the probe late
             probe.kill()
             probe.wait()
     sub = obs.session.declare_subscriber(Keys(net.swarm).all, col.on_any)

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from uavswarm.common.runtime import interrupts_deferred
 from uavswarm.common.session import NetworkOptions, as_argv
 
 LOG = logging.getLogger("operator")
@@ -263,16 +264,19 @@ class LocalSwarm:
         log_path = self.out_dir / (f"{name}.log" if generation == 0 else f"{name}.{generation}.log")
         log_file = log_path.open("wb")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        proc = subprocess.Popen(
-            [sys.executable, *args],
-            stdin=subprocess.DEVNULL,
-            stdout=log_file,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-            env=env,
-        )
-        child = Child(name=name, process=proc, log_path=log_path, log_file=log_file)
-        self.children.append(child)
+        # A signal that interrupts the command (``interrupt_on_signals``) waits until the
+        # child is in ``children``, where the cleanup finds it.
+        with interrupts_deferred():
+            proc = subprocess.Popen(
+                [sys.executable, *args],
+                stdin=subprocess.DEVNULL,
+                stdout=log_file,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+                env=env,
+            )
+            child = Child(name=name, process=proc, log_path=log_path, log_file=log_file)
+            self.children.append(child)
         LOG.debug("started %s (pid %d)", name, proc.pid)
         return child
 

@@ -123,6 +123,37 @@ def test_a_signal_interrupts_a_command_once_and_its_cleanup_runs_through() -> No
         assert done.stdout.strip() == f"interrupted by {first} {number} and the cleanup ran through"
 
 
+DEFERRED = (
+    HANDLED
+    + """
+import os, signal
+from uavswarm.common.runtime import Interrupted, interrupt_on_signals, interrupts_deferred
+interrupt_on_signals()
+steps = []
+try:
+    with interrupts_deferred():
+        with interrupts_deferred():
+            os.kill(os.getpid(), signal.{first})
+            handled()
+            steps.append("started")
+        handled()
+        steps.append("recorded")
+    steps.append("not interrupted")
+except Interrupted as exc:
+    os.kill(os.getpid(), signal.SIGTERM)
+    handled()
+    print(*steps, "then interrupted by", exc.name, flush=True)
+"""
+)
+
+
+def test_an_interrupt_in_a_deferred_block_is_raised_when_the_outermost_one_ends() -> None:
+    for first in ("SIGTERM", "SIGINT"):
+        done = _run(DEFERRED.format(first=first), "SIG_DFL")
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() == f"started recorded then interrupted by {first}"
+
+
 def test_sigint_ignored_at_start_stays_ignored() -> None:
     """A shell's background job starts with SIGINT ignored: interrupt_on_signals leaves it so."""
     program = HANDLED + (

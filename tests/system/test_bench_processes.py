@@ -1,6 +1,7 @@
 """``operator bench``'s processes: stopped by a signal in the middle of a run, it ends every
 process it started (the world, the agents, the raw-zenoh probe), exits with 128 + the
-signal's number and says so, and writes no document of a bench it did not finish; its
+signal's number and says so, and writes no document of a bench it did not finish; stopped
+while its floor starts the skeleton's processes, it ends those started so far; its
 start-up run with the world as the agents' router brings the swarm up."""
 
 from __future__ import annotations
@@ -55,6 +56,20 @@ def _descendants(root: int) -> set[int]:
     return found
 
 
+def _running_with(word: str) -> list[int]:
+    """The processes with ``word`` among their arguments, from /proc."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                args = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:  # gone meanwhile
+                continue
+            if word.encode() in args:
+                found.append(int(entry.name))
+    return found
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, signum: int) -> None:
     out, runs, err_path = tmp_path / "out", tmp_path / "runs", tmp_path / "bench.err"
@@ -93,6 +108,50 @@ def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, s
         for pid in started:  # what the failed test would otherwise leave behind
             if not gone(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+FLOOR = """
+import sys
+from uavswarm.common.runtime import Interrupted, interrupt_on_signals
+from uavswarm.common.session import NetworkOptions
+from uavswarm.lab.benchfloor import skeleton_run
+interrupt_on_signals()
+try:
+    skeleton_run(64, NetworkOptions(swarm=sys.argv[1]), 5.0)
+    print("finished", flush=True)
+except Interrupted as exc:
+    print("interrupted by", exc.name, flush=True)
+"""
+"""The bench's floor at N = 64 in a process of its own, as ``operator bench`` runs it."""
+
+
+def test_a_signal_while_the_floor_starts_its_skeleton_ends_every_process_started(swarm_name: str) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-c", FLOOR, swarm_name],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    # Every process of the skeleton has its swarm's name among its arguments, whether it
+    # was running when the signal came or started after (lab/benchfloor.py names it).
+    skeleton = f"bench{proc.pid}-skeleton64"
+    try:
+        # The skeleton's 64 agents take seconds to start here: signalled once a few run.
+        wait_for(lambda: len(_descendants(proc.pid)) >= 4, 60.0, "the skeleton's first agents", poll=0.01)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=60.0)
+        assert proc.returncode == 0, out
+        assert out.strip().endswith("interrupted by SIGTERM"), out
+        left = _running_with(skeleton)
+        assert left == [], f"{len(left)} of the skeleton's processes still running: {left}"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        for pid in _running_with(skeleton):  # what the failed test would otherwise leave behind
+            os.kill(pid, signal.SIGKILL)
 
 
 def test_the_world_as_the_agents_router_brings_the_swarm_up(tmp_path: Path, swarm_name: str) -> None:

@@ -34,7 +34,10 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from uavswarm.sim.closedloop import SimResult
 
 AGENT_MODULES = (
     "uavswarm.core.control_kernels",
@@ -96,6 +99,23 @@ def compile_kernels() -> None:
                 setattr(module, attr, phase_rate if value is lawkernels.phase_rate else compiled[id(value)])
 
 
+def final_positions(result: SimResult) -> list[list[float]]:
+    """The vehicles' positions at a closed-loop flight's last sample, as plain floats (JSON)."""
+    return [list(map(float, p)) for p in result.positions[-1]]
+
+
+def print_largest_difference(rows: list[dict[str, Any]]) -> None:
+    """Print how far apart the ``final_positions`` of the flights ``rows`` are, at most [m]."""
+    ref = rows[0]["final_positions"]
+    worst = max(
+        abs(x - y)
+        for r in rows
+        for p, q in zip(r["final_positions"], ref, strict=True)
+        for x, y in zip(p, q, strict=True)
+    )
+    print(f"\nLargest difference of the final positions between the flights: {worst:.1e} m")
+
+
 def _fly(mode: str, agents: int, duration: float) -> dict[str, Any]:
     """One mode's figures, in this process."""
     import uavswarm.agent.controller as controller
@@ -132,7 +152,7 @@ def _fly(mode: str, agents: int, duration: float) -> dict[str, Any]:
         "first_flight_step_us": round(first_step, 1),
         "step_us": round(step_us, 1),
         "import_private_mb": round(added_mb, 1),
-        "final_positions": [list(map(float, p)) for p in result.positions[-1]],
+        "final_positions": final_positions(result),
     }
 
 
@@ -175,14 +195,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['mode']} | {r['import_cpu_s']} | {r['first_flight_step_us']} | {r['step_us']} "
             f"| {r['import_private_mb']} |"
         )
-    ref = rows[0]["final_positions"]
-    worst = max(
-        abs(x - y)
-        for r in rows
-        for p, q in zip(r["final_positions"], ref, strict=True)
-        for x, y in zip(p, q, strict=True)
-    )
-    print(f"\nLargest difference of the final positions between the flights: {worst:.1e} m")
+    print_largest_difference(rows)
     return 0
 
 

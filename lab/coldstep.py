@@ -28,6 +28,7 @@ import sys
 import time
 from typing import Any
 
+from uavswarm.lab.agentjit import final_positions, print_largest_difference
 from uavswarm.lab.procstat import core_probe
 
 MODES = ("compiled", "interpreted")
@@ -92,7 +93,7 @@ def fly(agents: int, duration: float, radius: float, flush_mb: float, warm_up: f
         "cold_steps": len(cold),
         "warm_us": _stats(warm) if warm else None,
         "cold_us": _stats(cold) if cold else None,
-        "final_positions": [list(map(float, p)) for p in result.positions[-1]],
+        "final_positions": final_positions(result),
     }
 
 
@@ -152,14 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         probes = " / ".join(f"{x:.0f}" for x in r["core_probe_ms"])
         warm, cold = (" / ".join(map(str, r[k])) if r[k] else "-" for k in ("warm_us", "cold_us"))
         print(f"| {r['step']} | {r['flush_mb']:g} | {r['warm_steps']} | {warm} | {cold} | {probes} |")
-    ref = rows[0]["final_positions"]
-    worst = max(
-        abs(x - y)
-        for r in rows
-        for p, q in zip(r["final_positions"], ref, strict=True)
-        for x, y in zip(p, q, strict=True)
-    )
-    print(f"\nLargest difference of the final positions between the flights: {worst:.1e} m")
+    print_largest_difference(rows)
     return 0
 
 

@@ -7,6 +7,7 @@ from uavswarm.agent.controller import AgentController
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.types import FormationCommand
 from uavswarm.lab import coldstep
+from uavswarm.lab.agentjit import final_positions
 from uavswarm.sim.closedloop import SimSpec, simulate
 
 
@@ -27,7 +28,7 @@ def test_timed_flight_is_the_untimed_one_and_times_agent_one_after_the_warm_up()
     plain = simulate(
         SimSpec(agents=4, timeline=((0.0, FormationCommand(epoch=1, formation=circle)),), duration=1.0)
     )
-    assert out["final_positions"] == [list(map(float, p)) for p in plain.positions[-1]]
+    assert out["final_positions"] == final_positions(plain)
     # Agent 1's ticks at 0.5 <= t < 1.0 s, 100 Hz: one timed step each, no other agent's,
     # warm and cold in turn.
     assert (out["warm_steps"], out["cold_steps"]) == (25, 25)

@@ -27,6 +27,8 @@ from uavswarm.common.session import closed_within, zenoh_reason
 
 CLOSE_WAIT = 5.0
 """How long [s] a stopping router waits for zenoh's close before it exits without it."""
+STOP_POLL = 0.5
+"""How often [s] the router's main thread wakes to see whether it was told to stop."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,7 +63,11 @@ def main(argv: list[str] | None = None) -> int:
     session = zenoh.open(cfg)
     try:
         log.info("router %s up", session.zid())
-        stop.wait()
+        # A timed wait, as in every other process: the stop's handler runs on the main
+        # thread, which an untimed wait may not leave when the signal lands on one of
+        # zenoh's threads.
+        while not stop.wait(STOP_POLL):
+            pass
     finally:
         if not closed_within(session, CLOSE_WAIT):
             # It holds no state: exit rather than hang past the stop (docker's, or a test's, SIGKILL).

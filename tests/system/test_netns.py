@@ -158,6 +158,12 @@ class Hosts:
             try:
                 codes[name] = p.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                # Where it is stuck, into its log (faulthandler: every thread's traceback).
+                p.send_signal(signal.SIGQUIT)
+                log = self.logs / f"{name}.log"
+                with contextlib.suppress(AssertionError):
+                    dumped = lambda log=log: "most recent call first" in log.read_text(errors="replace")  # noqa: E731
+                    wait_for(dumped, 5.0, f"{name}'s tracebacks")
                 p.kill()
                 codes[name] = p.wait()
         return codes

@@ -14,6 +14,7 @@ import pytest
 
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
+from uavswarm.common.runtime import PeriodicClock
 from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import Formation, Shape
@@ -118,8 +119,9 @@ def test_flood_of_hostile_messages(start_swarm: Callable[..., RunningSwarm], swa
     closest = math.inf
     with open_session(NetworkOptions(swarm=swarm_name)) as session:
         pubs = [session.declare_publisher(k) for k in targets]
+        pace = PeriodicClock(0.01)  # the flood's pace: 100 rounds a second
         t_end = time.monotonic() + 4.0
-        while time.monotonic() < t_end:
+        while pace.wait() < t_end:
             for pub in pubs:
                 pub.put(rng.choice(payloads))
                 sent += 1
@@ -128,7 +130,6 @@ def test_flood_of_hostile_messages(start_swarm: Callable[..., RunningSwarm], swa
                 air = [v.pos for v in truth.truth.vehicles if v.pos[2] > 0.05]
                 if len(air) >= 2:
                     closest = min(closest, min_pairwise_distance(air))
-            time.sleep(0.01)  # the flood's pace (~100 rounds/s), not a wait for a condition
         # A replayed old command (a lower epoch than the one applied) changes nothing.
         old = FormationCommand(epoch=max(1, applied - 1), formation=Formation(Shape.LINE, 0.8, 0.5))
         session.put(keys.formation_command, msg.encode_formation_command(old))

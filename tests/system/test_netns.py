@@ -161,8 +161,11 @@ class Hosts:
                 # Where it is stuck, into its log (faulthandler: every thread's traceback).
                 p.send_signal(signal.SIGQUIT)
                 log = self.logs / f"{name}.log"
+
+                def dumped(log: Path = log) -> bool:
+                    return "most recent call first" in log.read_text(errors="replace")
+
                 with contextlib.suppress(AssertionError):
-                    dumped = lambda log=log: "most recent call first" in log.read_text(errors="replace")  # noqa: E731
                     wait_for(dumped, 5.0, f"{name}'s tracebacks")
                 p.kill()
                 codes[name] = p.wait()

@@ -27,12 +27,13 @@ running the mypyc build does not import).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -99,6 +100,22 @@ def compile_kernels() -> None:
                 setattr(module, attr, phase_rate if value is lawkernels.phase_rate else compiled[id(value)])
 
 
+@contextlib.contextmanager
+def step_replaced(
+    wrap: Callable[[Callable[..., Any]], Callable[..., Any]],
+) -> Iterator[None]:
+    """``AgentController.step`` replaced by ``wrap(step)`` while the block runs (a timed step
+    for the in-process closed loop), the class's own step back after it."""
+    import uavswarm.agent.controller as controller
+
+    step = controller.AgentController.step
+    setattr(controller.AgentController, "step", wrap(step))  # noqa: B010 (the class's own step, wrapped)
+    try:
+        yield
+    finally:
+        setattr(controller.AgentController, "step", step)  # noqa: B010
+
+
 def final_positions(result: SimResult) -> list[list[float]]:
     """The vehicles' positions at a closed-loop flight's last sample, as plain floats (JSON)."""
     return [list(map(float, p)) for p in result.positions[-1]]
@@ -130,21 +147,23 @@ def _fly(mode: str, agents: int, duration: float) -> dict[str, Any]:
     from uavswarm.sim.closedloop import SimSpec, paper_scenario_2, simulate
 
     spec = SimSpec(agents=agents, timeline=paper_scenario_2(), duration=duration)
-    step = controller.AgentController.step
     spent = [0, 0]
 
-    def timed(self: controller.AgentController, *args: Any) -> Any:
-        t = time.thread_time_ns()
-        out = step(self, *args)
-        spent[0] += time.thread_time_ns() - t
-        spent[1] += 1
-        return out
+    def timing(step: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(self: controller.AgentController, *args: Any) -> Any:
+            t = time.thread_time_ns()
+            out = step(self, *args)
+            spent[0] += time.thread_time_ns() - t
+            spent[1] += 1
+            return out
 
-    setattr(controller.AgentController, "step", timed)  # noqa: B010 (the class's own step, timed)
-    simulate(spec)
-    first_step = spent[0] / spent[1] / 1e3
-    spent[:] = [0, 0]
-    result = simulate(spec)
+        return timed
+
+    with step_replaced(timing):
+        simulate(spec)
+        first_step = spent[0] / spent[1] / 1e3
+        spent[:] = [0, 0]
+        result = simulate(spec)
     step_us = spent[0] / spent[1] / 1e3
     return {
         "mode": mode,

@@ -26,9 +26,10 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
-from uavswarm.lab.agentjit import final_positions, print_largest_difference
+from uavswarm.lab.agentjit import final_positions, print_largest_difference, step_replaced
 from uavswarm.lab.procstat import core_probe
 
 MODES = ("compiled", "interpreted")
@@ -63,30 +64,29 @@ def fly(agents: int, duration: float, radius: float, flush_mb: float, warm_up: f
     from uavswarm.sim.closedloop import SimSpec, simulate
 
     buf = evictor(flush_mb)
-    step = controller.AgentController.step
     spent: tuple[list[float], list[float]] = ([], [])
     """The warm steps' CPU, and the cold ones'."""
 
-    def timed(self: controller.AgentController, now: float, *args: Any) -> Any:
-        if self.config.id != 1 or now < warm_up:
-            return step(self, now, *args)
-        cold = len(spent[0]) > len(spent[1])
-        if cold:
-            evict(buf)
-        t = time.thread_time_ns()
-        out = step(self, now, *args)
-        spent[cold].append((time.thread_time_ns() - t) / 1e3)
-        return out
+    def timing(step: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(self: controller.AgentController, now: float, *args: Any) -> Any:
+            if self.config.id != 1 or now < warm_up:
+                return step(self, now, *args)
+            cold = len(spent[0]) > len(spent[1])
+            if cold:
+                evict(buf)
+            t = time.thread_time_ns()
+            out = step(self, now, *args)
+            spent[cold].append((time.thread_time_ns() - t) / 1e3)
+            return out
+
+        return timed
 
     circle = Formation(shape=Shape.CIRCLE, radius=radius, altitude=0.8)
     spec = SimSpec(
         agents=agents, timeline=((0.0, FormationCommand(epoch=1, formation=circle)),), duration=duration
     )
-    setattr(controller.AgentController, "step", timed)  # noqa: B010 (the class's own step, timed)
-    try:
+    with step_replaced(timing):
         result = simulate(spec)
-    finally:
-        setattr(controller.AgentController, "step", step)  # noqa: B010
     warm, cold = spent
     return {
         "warm_steps": len(warm),

@@ -16,7 +16,8 @@ from uavswarm.agent.flags import (
     law_from_args,
     reference_lead_of,
 )
-from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions, RadioMode
+from uavswarm.agent.node import AgentNode, NodeOptions, RadioMode
+from uavswarm.common.clock import ClockMode
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import (
     RealtimeError,

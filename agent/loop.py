@@ -28,8 +28,9 @@ import msgspec
 import zenoh
 
 from uavswarm.common import messages as msg
+from uavswarm.common.clock import PeriodicClock, SourcePacedClock
 from uavswarm.common.diagnostics import Diagnostics
-from uavswarm.common.runtime import PeriodicClock, SourcePacedClock, TickMeter
+from uavswarm.common.runtime import TickMeter
 from uavswarm.core.types import ControlInput, VehicleMeasurement
 
 if TYPE_CHECKING:

@@ -34,6 +34,7 @@ import zenoh
 from uavswarm.agent.controller import AgentController, Measurement, Neighbour
 from uavswarm.agent.loop import ControlLoop, Publishers
 from uavswarm.common import messages as msg
+from uavswarm.common.clock import ClockMode
 from uavswarm.common.costmeter import CostMeter, metered
 from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.runtime import LatencyMeter, RealtimePriority, RejectCounter
@@ -45,11 +46,6 @@ LOG = logging.getLogger("uav-agent")
 class RadioMode(Enum):
     WORLD = "world"
     DIRECT = "direct"
-
-
-class ClockMode(Enum):
-    REALTIME = "realtime"
-    LOCKSTEP = "lockstep"
 
 
 @dataclass(frozen=True, slots=True)

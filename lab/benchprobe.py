@@ -13,8 +13,9 @@ import threading
 import time
 
 from uavswarm.common import messages as msg
+from uavswarm.common.clock import PeriodicClock
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import PeriodicClock, install_stop_handlers, setup_logging
+from uavswarm.common.runtime import install_stop_handlers, setup_logging
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.types import AgentMode, AgentState, FormationCommand

@@ -43,7 +43,7 @@ from uavswarm.lab.benchrecord import Beside, nothing_beside
 from uavswarm.lab.procstat import Memory, core_probe, cpu_seconds, cpu_steal, memory_mb, steal_percent
 from uavswarm.operator.launcher import LocalSwarm, tuning_args
 from uavswarm.operator.observer import SwarmObserver
-from uavswarm.world.node import WorldNodeOptions
+from uavswarm.world.options import WorldNodeOptions
 
 if TYPE_CHECKING:
     from uavswarm.lab.bench import BenchOptions

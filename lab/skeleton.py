@@ -19,8 +19,9 @@ import time
 
 import zenoh
 
+from uavswarm.common.clock import PeriodicClock
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import PeriodicClock, TickMeter
+from uavswarm.common.runtime import TickMeter
 from uavswarm.common.session import NetworkOptions, add_network_arguments, open_session, options_from_args
 
 PAYLOAD = 300

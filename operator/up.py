@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters
+from uavswarm.common.clock import ClockMode
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import RealtimeError, RealtimePriority, install_stop_handlers
 from uavswarm.common.session import NetworkOptions, open_session
@@ -23,7 +24,7 @@ from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
-from uavswarm.world.node import ClockMode, WorldNodeOptions
+from uavswarm.world.options import WorldNodeOptions
 
 
 def topology(args: argparse.Namespace, net: NetworkOptions) -> str:

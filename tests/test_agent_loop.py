@@ -19,10 +19,10 @@ from uavswarm.agent import loop as loop_module
 from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.controller import AgentController, Measurement, Neighbour, StepOutput
 from uavswarm.agent.loop import ControlLoop, Publishers
-from uavswarm.agent.node import AgentNode, ClockMode, NodeOptions
+from uavswarm.agent.node import AgentNode, NodeOptions
 from uavswarm.common import messages as msg
+from uavswarm.common.clock import ClockMode, PeriodicClock
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import PeriodicClock
 from uavswarm.core.types import AgentMode, AgentState, VehicleMeasurement, VehicleStatus
 
 from .fakes import FakePayload, FakePublisher, FakeSample

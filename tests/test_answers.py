@@ -16,7 +16,8 @@ from uavswarm.core.types import ControlInput
 from uavswarm.operator import cli as operator_cli
 from uavswarm.operator import up
 from uavswarm.world.answers import Answers
-from uavswarm.world.node import WorldNode, WorldNodeOptions
+from uavswarm.world.node import WorldNode
+from uavswarm.world.options import WorldNodeOptions
 from uavswarm.world.realtime import await_answers, note_published
 from uavswarm.world.sim import World, WorldConfig
 

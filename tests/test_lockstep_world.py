@@ -13,11 +13,13 @@ import pytest
 import zenoh
 
 from uavswarm.common import messages as msg
+from uavswarm.common.clock import ClockMode
 from uavswarm.common.keys import Keys
 from uavswarm.core.types import ControlInput
 from uavswarm.operator import cli as operator_cli
 from uavswarm.world import lockstep
-from uavswarm.world.node import ClockMode, WorldNode, WorldNodeOptions
+from uavswarm.world.node import WorldNode
+from uavswarm.world.options import WorldNodeOptions
 from uavswarm.world.sim import World, WorldConfig
 
 from .fakes import FakePayload, FakePublisher, FakeSample

@@ -17,11 +17,13 @@ import zenoh
 
 from uavswarm.common import messages as msg
 from uavswarm.common import wire
+from uavswarm.common.clock import ClockMode
 from uavswarm.common.keys import Keys
 from uavswarm.core.radio import RadioParams
 from uavswarm.core.types import AgentMode, AgentState, ControlInput, VehicleMeasurement
 from uavswarm.world import lockstep
-from uavswarm.world.node import ClockMode, RadioDelivery, WorldNode, WorldNodeOptions
+from uavswarm.world.node import WorldNode
+from uavswarm.world.options import RadioDelivery, WorldNodeOptions
 from uavswarm.world.sim import World, WorldConfig
 
 from .fakes import FakePayload, FakePublisher, FakeSample, FakeSession

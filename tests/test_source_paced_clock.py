@@ -1,4 +1,4 @@
-"""The real-time agent's control time (common/runtime.py SourcePacedClock)."""
+"""The real-time agent's control time (common/clock.py SourcePacedClock)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import itertools
 
 import pytest
 
-from uavswarm.common.runtime import SourcePacedClock
+from uavswarm.common.clock import SourcePacedClock
 
 P = 0.01
 

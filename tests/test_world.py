@@ -133,7 +133,7 @@ def test_config_validation() -> None:
 
 
 def test_periodic_clock_keeps_its_rate_and_counts_late_ticks() -> None:
-    from uavswarm.common.runtime import PeriodicClock
+    from uavswarm.common.clock import PeriodicClock
 
     t = [0.0]
     slept: list[float] = []

@@ -6,6 +6,7 @@ import argparse
 import sys
 import threading
 
+from uavswarm.common.clock import ClockMode
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import (
     RealtimeError,
@@ -18,7 +19,8 @@ from uavswarm.common.session import add_network_arguments, open_session, options
 from uavswarm.core.constants import RHO_COMM
 from uavswarm.core.radio import RadioParams
 from uavswarm.core.vehicles import PROFILES, fleet_profiles, fleet_summary
-from uavswarm.world.node import ClockMode, RadioDelivery, WorldNode, WorldNodeOptions
+from uavswarm.world.node import WorldNode
+from uavswarm.world.options import RadioDelivery, WorldNodeOptions
 from uavswarm.world.sim import Layout, World, WorldConfig
 
 

@@ -13,8 +13,8 @@ import msgpack
 import pytest
 
 from uavswarm.common import messages as msg
+from uavswarm.common.clock import PeriodicClock
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import PeriodicClock
 from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import Formation, Shape

@@ -1,8 +1,7 @@
-"""The protocol codec: round trips, rejections and fuzzing of every decoder."""
+"""The protocol codec: round trips and rejections (its fuzzing: tests/test_messages_fuzz.py)."""
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 from collections.abc import Callable
@@ -17,7 +16,6 @@ from hypothesis import strategies as st
 from uavswarm.common import messages as msg
 from uavswarm.common import wire
 from uavswarm.common.diagnostics import AnswerStats, Diagnostics
-from uavswarm.common.keys import KeyExprError, Keys, validate_swarm
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.types import (
     AgentMode,
@@ -202,6 +200,19 @@ def test_deep_nesting_is_refused_not_fatal(depth: int) -> None:
     assert msg.decode_agent_state(_nested("extra", 10)) == STATE  # an extra field is skipped
 
 
+DECODERS: list[Callable[[bytes], object]] = [
+    msg.decode_formation_command,
+    msg.decode_fault_command,
+    msg.decode_agent_state,
+    msg.decode_vehicle_measurement,
+    msg.decode_control_input,
+    msg.decode_truth,
+    msg.decode_diagnostics,
+    msg.decode_radio_delivery,
+]
+"""Every decoder of the codec (common/messages.py); tests/test_messages_fuzz.py fuzzes them."""
+
+
 @pytest.mark.parametrize(
     "payload",
     [
@@ -297,95 +308,6 @@ def test_check_sender() -> None:
     msg.check_sender(3, 3)
     with pytest.raises(msg.MessageError, match="claims id 3"):
         msg.check_sender(3, 4)
-
-
-DECODERS: list[Callable[[bytes], object]] = [
-    msg.decode_formation_command,
-    msg.decode_fault_command,
-    msg.decode_agent_state,
-    msg.decode_vehicle_measurement,
-    msg.decode_control_input,
-    msg.decode_truth,
-    msg.decode_diagnostics,
-    msg.decode_radio_delivery,
-]
-
-msgpack_values = st.recursive(
-    st.none()
-    | st.booleans()
-    | st.integers(min_value=-(2**63), max_value=2**64 - 1)
-    | st.floats()
-    | st.text(max_size=8)
-    | st.binary(max_size=8),
-    lambda children: (
-        st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=6)
-    ),
-    max_leaves=20,
-)
-near_valid = st.fixed_dictionaries(
-    {},
-    optional={
-        k: msgpack_values
-        for k in (
-            "id",
-            "t",
-            "pos",
-            "vel",
-            "phase",
-            "mode",
-            "epoch",
-            "ref",
-            "formation",
-            "neighbours",
-            "euler",
-            "status",
-            "u",
-            "vehicles",
-            "links",
-            "shape",
-            "radius",
-            "alpha",
-            "target",
-            "altitude",
-        )
-    },
-)
-
-
-@pytest.mark.parametrize("decode", DECODERS)
-@settings(max_examples=150, deadline=None)
-@given(data=st.binary(max_size=256))
-def test_decoders_on_arbitrary_bytes(decode: Callable[[bytes], object], data: bytes) -> None:
-    with contextlib.suppress(msg.MessageError):
-        decode(data)
-
-
-@pytest.mark.parametrize("decode", DECODERS)
-@settings(max_examples=150, deadline=None)
-@given(value=st.one_of(msgpack_values, near_valid))
-def test_decoders_on_arbitrary_msgpack(decode: Callable[[bytes], object], value: object) -> None:
-    with contextlib.suppress(msg.MessageError):
-        decode(msgpack.packb(value))
-
-
-def test_keys_are_the_public_contract() -> None:
-    k = Keys("lab")
-    assert k.truth == "swarm/lab/world/truth"
-    assert k.agent_state(3) == "swarm/lab/agent/3/state"
-    assert k.formation_command == "swarm/lab/command/formation"
-    assert k.id_in("swarm/lab/agent/12/state", "agent") == 12
-    assert k.radio_delivery(2) == "swarm/lab/radio/2"
-    for bad in ("swarm/lab/agent/x/state", "swarm/lab/agent/01/state", "swarm/other/agent/1/state"):
-        with pytest.raises(KeyExprError):
-            k.id_in(bad, "agent")
-    with pytest.raises(ValueError, match="positive integer"):
-        k.agent_state(0)
-
-
-@pytest.mark.parametrize("name", ["", "a/b", "a*", "$x", "x" * 65, "-lead"])
-def test_swarm_names_rejected(name: str) -> None:
-    with pytest.raises(ValueError, match="swarm name"):
-        validate_swarm(name)
 
 
 def test_diagnostics_round_trip_and_refusals() -> None:

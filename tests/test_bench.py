@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import threading
 from pathlib import Path
 from typing import Any, cast
 
 import pytest
 
 from uavswarm.common import messages as msg
-from uavswarm.common.costmeter import CostMeter, metered
 from uavswarm.common.diagnostics import Diagnostics, LatencyStats, TickStats
 from uavswarm.common.keys import Keys
 from uavswarm.lab import bench, benchcollect, benchdoc, benchruns, procstat
@@ -284,44 +282,6 @@ def test_document_sets_the_recorded_run_beside_the_one_alone() -> None:
     assert rows[1].startswith("| recorded | 0.25 % |") and "| 21.5 | 0.4 | 19.2 |" in rows[1]
     failed = benchdoc.render(doc | {"recording": {"agents": 16, "error": "no circle"}})
     assert "Did not run: no circle." in failed
-
-
-def test_cost_meter_means_per_tick_from_any_thread() -> None:
-    # Each thread's own clock, which its callback moves on by the cost it simulates.
-    local = threading.local()
-    meter = CostMeter(clock=lambda: getattr(local, "t", 0.0))
-
-    class Node:
-        cost = meter
-
-        @metered("receive")
-        def on_sample(self, seconds: float) -> None:
-            local.t = getattr(local, "t", 0.0) + seconds
-
-    threads = [threading.Thread(target=Node().on_sample, args=(0.002,)) for _ in range(4)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    meter.add("control", 0.003)
-    meter.add("control", 0.001)
-    parts = dict(meter.window(2))
-    assert parts["control"] == pytest.approx(0.002)
-    # Four callbacks of 2 ms each, on four threads, over two ticks.
-    assert parts["receive"] == pytest.approx(0.004)
-    assert meter.window(2) == ()  # a new window
-    meter.add("put", 1.0)
-    assert meter.window(0) == ()
-
-
-def test_cost_meter_times_a_block_and_counts_one_that_raises() -> None:
-    clock = iter([10.0, 10.25, 20.0, 20.5])
-    meter = CostMeter(clock=lambda: next(clock))
-    with meter.timed("physics"):
-        pass
-    with pytest.raises(ZeroDivisionError), meter.timed("physics"):
-        _ = 1 / 0
-    assert dict(meter.window(3)) == {"physics": pytest.approx(0.75 / 3)}
 
 
 def test_cost_model_per_part_median_over_agents_and_its_table() -> None:

@@ -17,17 +17,30 @@ from uavswarm.lab.benchdocsim import simulator_section
 
 LATE_TARGET = 0.01
 """Largest fraction of late ticks for an N to count as held in real time."""
+PACE_TARGET = 0.99
+"""Smallest real-time factor of the world for an N to count as held: an agent's ticks
+come on time by its own clock even when the world has fallen behind real time and
+the agents follow its time, as they do (docs/faults.md)."""
 SPACING = 1.0
 """The circle's lambda [m] at every N (R = lambda / (2 sin(pi / N))): within radio range."""
 
 
+def held(r: dict[str, Any]) -> bool:
+    """Whether a real-time run held real time: it ran, the world kept ``PACE_TARGET`` of
+    real time or more, the agents' late ticks were ``LATE_TARGET`` or fewer, and the
+    circle formed."""
+    pace = r.get("world", {}).get("real_time_factor")
+    return (
+        "error" not in r
+        and bool(r["converged"])
+        and r["agent_ticks"]["late_fraction"] <= LATE_TARGET
+        and pace is not None
+        and pace >= PACE_TARGET
+    )
+
+
 def largest_held(realtime: list[dict[str, Any]]) -> int | None:
-    held = [
-        r["agents"]
-        for r in realtime
-        if "error" not in r and r["converged"] and r["agent_ticks"]["late_fraction"] <= LATE_TARGET
-    ]
-    return max(held, default=None)
+    return max((r["agents"] for r in realtime if held(r)), default=None)
 
 
 def tuned(r: dict[str, Any]) -> bool:
@@ -152,7 +165,7 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
             f"{r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | {r['agent_rss_mb']['mean']:.0f} | "
             f"{w['rss_mb']:.0f} | {_pss(r)} | {formed} | {cores(r)} | {_steal(r)} |"
         )
-    held = largest_held(rt)
+    largest = largest_held(rt)
     by_mode = [
         f"{name} {largest_held([r for r in rt if tuned(r) == is_tuned]) or 'none'}"
         for name, is_tuned in (("default", False), ("tuned", True))
@@ -160,8 +173,9 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
     ]
     lines += [
         "",
-        f"Largest N measured with late ticks <= {100 * LATE_TARGET:g} % and the circle formed: "
-        f"{held if held is not None else 'none'} (by configuration: {', '.join(by_mode)}).",
+        f"Largest N measured in real time (the world at {PACE_TARGET:g}x real time or more, late ticks "
+        f"<= {100 * LATE_TARGET:g} %, the circle formed): {largest if largest is not None else 'none'} "
+        f"(by configuration: {', '.join(by_mode)}).",
     ]
     return lines
 

@@ -102,12 +102,13 @@ def test_traffic_counts_the_states_inside_radio_deliveries() -> None:
     assert benchcollect.traffic_summary(col, 2.0, 3)["state_hz_per_agent"] == {"min": 0.5, "median": 1.5}
 
 
-def realtime_result(n: int, late: float, converged: bool) -> dict[str, Any]:
+def realtime_result(n: int, late: float, converged: bool, pace: float = 1.0) -> dict[str, Any]:
     lat = {"deliveries": 10, "p50_ms": 0.5, "p99_ms": 2.0, "p99_ms_worst_second": 3.0}
     return {
         "agents": n,
         "agent_ticks": benchcollect.agent_tick_summary(agent_windows()) | {"late_fraction": late},
-        "world": benchcollect.world_summary([], 0.0, 0.0) | {"cpu_percent": 20.0, "rss_mb": 50.0},
+        "world": benchcollect.world_summary([], 0.0, 0.0)
+        | {"cpu_percent": 20.0, "rss_mb": 50.0, "real_time_factor": pace},
         "agent_cpu_percent": {"mean": 8.0, "max": 9.0},
         "agent_rss_mb": {"mean": 52.0, "max": 53.0},
         "agent_pss_mb": {"mean": 21.0, "max": 22.0},
@@ -134,6 +135,8 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
         "realtime": [
             realtime_result(4, 0.0, True),
             realtime_result(16, 0.005, True),
+            # Its ticks on time by the agents' clocks, but the world at 0.58x real time.
+            realtime_result(24, 0.004, True, pace=0.58),
             realtime_result(32, 0.2, True),
             {"agents": 64, "error": "the swarm of 64 did not come up"},
             realtime_result(16, 0.02, True)
@@ -194,8 +197,12 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
         ],
     }
     assert benchdoc.largest_held(doc["realtime"]) == 16
+    assert [benchdoc.held(r) for r in doc["realtime"]] == [True, True, False, False, False, False]
     text = benchdoc.render(doc)
-    assert "late ticks <= 1 % and the circle formed: 16 (by configuration: default 16, tuned none)." in text
+    assert (
+        "Largest N measured in real time (the world at 0.99x real time or more, late ticks <= 1 %, "
+        "the circle formed): 16 (by configuration: default 16, tuned none)."
+    ) in text
     assert "N = 64 (default) did not run: the swarm of 64 did not come up." in text
     assert "The agents' control step: compiled (agent/native.py)." in text
     period_row = next(

@@ -9,6 +9,7 @@ cluster with ``--scheduler`` (docs/cluster.md).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import platform
@@ -180,9 +181,10 @@ def sweep(
     todo: Sequence[Cell], seeds: int, jobs: int, log: bool = True, client: Client | None = None
 ) -> list[dict[str, object]]:
     """Run the cells, the largest first so that the pool ends evenly: over ``jobs``
-    processes here, or on the Dask cluster of ``client`` (sim/cluster.py), one task per
-    cell.  The rows come in the same order either way, and are the same numbers: each
-    cell's seeds are its own (``run_cell``), whoever flies it."""
+    processes here (one: in this process, as a profiler sees it), or on the Dask
+    cluster of ``client`` (sim/cluster.py), one task per cell.  The rows come in the
+    same order either way, and are the same numbers: each cell's seeds are its own
+    (``run_cell``), whoever flies it."""
     order = sorted(todo, key=lambda c: -c.n * c.n * phase_seconds(c.n))
     if client is not None:
         from uavswarm.sim.cluster import run_all
@@ -197,8 +199,13 @@ def sweep(
         items = [(f"cell {label(c)}", (c, seeds)) for c in order]
         return [row for out in run_all(client, run_cell, items, arrived) for row in out]
     rows: list[dict[str, object]] = []
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        for k, out in enumerate(pool.map(run_cell, order, [seeds] * len(order))):
+    with contextlib.ExitStack() as stack:
+        if jobs == 1:
+            outs: Iterable[list[dict[str, object]]] = map(run_cell, order, [seeds] * len(order))
+        else:
+            pool = stack.enter_context(ProcessPoolExecutor(max_workers=jobs))
+            outs = pool.map(run_cell, order, [seeds] * len(order))
+        for k, out in enumerate(outs):
             rows.extend(out)
             if log:
                 _progress(k + 1, len(order), order[k], out)

@@ -58,7 +58,7 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         "--jobs",
         type=int,
         default=min(os.cpu_count() or 1, MAX_JOBS),
-        help=f"processes here (default: all cores, at most {MAX_JOBS})",
+        help=f"processes here, 1 flying the cells in this one (default: all cores, at most {MAX_JOBS})",
     )
     add_scheduler_flags(p, "the cells (one task each)")
     p.add_argument("--results", default="docs/formation-laws.json", help="JSON of every cell")

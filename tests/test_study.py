@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 
@@ -15,6 +16,7 @@ import pytest
 from uavswarm.agent.config import AgentConfig
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.laws import PhaseLaw
+from uavswarm.lab import study
 from uavswarm.lab.study import Cell, cell_spec, merge, run_cell
 from uavswarm.sim.batchsim import simulate_batch
 
@@ -209,3 +211,22 @@ def test_merge_shares_an_old_wall_by_the_rows_kept_when_rows_carry_none() -> Non
     new = [_row("ring", 2, 8.0)]
     meta, _ = merge({"wall_s": 100.0, "command": "a"}, old, {"wall_s": 8.0, "command": "b"}, new)
     assert meta["wall_s"] == 8.0 + 75.0 and meta["commands"] == ["a", "b"]
+
+
+def test_one_job_flies_the_cells_in_this_process_and_two_the_same_rows(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    flown: list[int] = []
+
+    def recorded(cell: Cell, seeds: int) -> list[dict[str, object]]:
+        flown.append(os.getpid())
+        return run_cell(cell, seeds)
+
+    todo = study.cells(["ring-unrolled"], [2], disturbances=[False], sizings=["R=0.8"])[1:3]
+    with monkeypatch.context() as patched:
+        patched.setattr(study, "run_cell", recorded)
+        alone = study.sweep(todo, seeds=1, jobs=1, log=False)
+    assert flown == [os.getpid()] * len(todo)
+    pooled = study.sweep(todo, seeds=1, jobs=2, log=False)
+    assert len(alone) == len(todo)
+    assert [{**r, "wall_s": 0} for r in alone] == [{**r, "wall_s": 0} for r in pooled]

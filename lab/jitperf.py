@@ -14,8 +14,8 @@ function numba compiled or loaded from its cache here, named as the source names
 How: numba keeps each compiled library's object code (ELF) while it loads it into
 its JIT; ``record`` keeps a copy (it hooks numba's ``CPUCodeLibrary``, an internal
 class: tests/test_jitperf.py says when a numba release moves it).  ``functions`` reads
-each object's symbol table, and places each section at the address numba's JIT
-gives one of its exported functions.  A function LLVM inlined into its caller has
+each object's symbol table, and places each section where numba's JIT puts most of
+its exported functions.  A function LLVM inlined into its caller has
 no code of its own: its time is its caller's.
 """
 
@@ -25,6 +25,7 @@ import atexit
 import os
 import struct
 import sys
+from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -91,17 +92,18 @@ def readable(symbol: str) -> str:
 
 def functions(objects: Objects, address_of: Callable[[Any, str], int]) -> list[Function]:
     """Every function of ``objects`` at its address: ``address_of(library, name)`` is the
-    JIT's address of an exported symbol (0 if it has none); each section is placed by
-    the first of its symbols that has one."""
+    JIT's address of an exported symbol (0 if it has none).  A section is placed where
+    most of its exported symbols put it: a name two libraries both define (numba's
+    runtime helpers, a kernel linked into both) resolves to one of them only."""
     found: dict[int, Function] = {}
     for library, elf in objects:
         symbols = list(elf_functions(elf))
-        base: dict[int, int] = {}
+        votes: dict[int, Counter[int]] = {}
         for s in symbols:
-            if s.section not in base:
-                address = address_of(library, s.name)
-                if address:
-                    base[s.section] = address - s.value
+            address = address_of(library, s.name)
+            if address:
+                votes.setdefault(s.section, Counter())[address - s.value] += 1
+        base = {section: counts.most_common(1)[0][0] for section, counts in votes.items()}
         for s in symbols:
             if s.section in base:
                 start = base[s.section] + s.value
@@ -110,11 +112,8 @@ def functions(objects: Objects, address_of: Callable[[Any, str], int]) -> list[F
 
 
 def jit_address(library: Any, name: str) -> int:
-    """numba's JIT address of the exported symbol ``name`` of ``library``, or 0."""
-    try:
-        return int(library._codegen._engine.get_function_address(name))
-    except Exception:  # a local symbol: the JIT does not export it
-        return 0
+    """numba's JIT address of the exported symbol ``name`` of ``library``; 0 for a local one."""
+    return int(library._codegen._engine.get_function_address(name))
 
 
 def record() -> Objects:

@@ -32,7 +32,7 @@ from typing import Any
 from uavswarm.agent import native
 from uavswarm.common.runtime import RealtimeError, RealtimePriority
 from uavswarm.common.session import NetworkOptions
-from uavswarm.lab.benchdoc import largest_held, render, tuned
+from uavswarm.lab.benchdoc import held, largest_held, render, tuned
 from uavswarm.lab.benchfloor import idle_run, skeleton_run
 from uavswarm.lab.benchpaced import paced_run
 from uavswarm.lab.benchrecord import recording
@@ -274,7 +274,7 @@ def _scale_runs(opts: BenchOptions, base: NetworkOptions, rt_priority: int | Non
             results.append(failed)
             break
         progress(json.dumps(results[-1]["agent_ticks"]))
-        if largest_held(results[-1:]) is None:
+        if not held(results[-1]):
             break  # up until it breaks
     return results
 

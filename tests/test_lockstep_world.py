@@ -183,6 +183,9 @@ def test_a_paced_tick_answered_early_opens_when_due() -> None:
     supervisor opens it a period after this one opened, not the reply's thread."""
     start = time.monotonic()
     node, pubs = lockstep_node(real_time_factor=1.0)
+    # The tick opened as if 1 s from now: the answers below are early however long this
+    # thread waits for a CPU meanwhile (beside other work a period of 10 ms can pass).
+    node.lockstep._paced_at += 1.0
     t0 = node.world.t
     for vid in pubs:
         reply(node, vid)

@@ -194,10 +194,22 @@ def test_real_time_steps_nothing_while_the_world_holds_the_time(monkeypatch: pyt
     def sleep(seconds: float) -> None:
         skipped[0] += seconds
 
-    # The wall, its sleeps skipped: the loop runs its periods at once.
+    # The wall, made of the loop's sleeps (skipped) and of its waits for the world
+    # alone: the loop runs its periods at once, and a test thread kept from a CPU for
+    # longer than a period finds no late tick.
+    wait_measurement = node.wait_measurement
+
+    def waited(seen: int, timeout: float) -> bool:
+        started = time.monotonic()
+        came = wait_measurement(seen, timeout)
+        skipped[0] += time.monotonic() - started
+        return came
+
+    monkeypatch.setattr(node, "wait_measurement", waited)
     stop = threading.Event()
     measured(node, 1, lockstep=False)
-    loop.clock = PeriodicClock(0.01, now=lambda: time.monotonic() + skipped[0], sleep=sleep)
+    wall = time.monotonic()
+    loop.clock = PeriodicClock(0.01, now=lambda: wall + skipped[0], sleep=sleep)
     for _ in range(10):
         assert loop.iterate(stop)
     stepped = controller.steps

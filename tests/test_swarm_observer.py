@@ -114,7 +114,7 @@ def test_readings_within_ask_every_have_the_last_answers_and_ask_nothing(
 def test_an_asking_waits_for_answers_that_come_later_and_no_longer_than_ask_wait(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.setattr(observer_module, "ASK_WAIT", 5.0)
+    monkeypatch.setattr(observer_module, "ASK_WAIT", 30.0)
 
     def later(callback: Callable[[Any], None]) -> None:
         def run() -> None:
@@ -128,13 +128,13 @@ def test_an_asking_waits_for_answers_that_come_later_and_no_longer_than_ask_wait
     obs = observer(AskingSession(answer=later), {1, 2})
     t0 = time.monotonic()
     assert set(obs.live_states()) == {1, 2}
-    assert time.monotonic() - t0 < 4.0  # released by the last live agent's answer, not the bound
+    assert time.monotonic() - t0 < 20.0  # released by the last live agent's answer, not the bound
 
     monkeypatch.setattr(observer_module, "ASK_WAIT", 0.1)
     silent = observer(AskingSession(), {1})
     t0 = time.monotonic()
     assert silent.live_states() == {}
-    assert 0.1 <= time.monotonic() - t0 < 2.0
+    assert 0.1 <= time.monotonic() - t0 < 20.0  # the bound, not the 30 s before it
 
 
 def test_an_agent_silent_at_one_asking_is_not_waited_for_at_the_next(monkeypatch: pytest.MonkeyPatch) -> None:

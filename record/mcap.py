@@ -69,10 +69,14 @@ def topic(vehicle_id: int, name: str) -> str:
     return f"/uav{vehicle_id}/{name}"
 
 
+MAX_LOG_TIME = float(2**31 - 1)
+"""The latest time a ROS 2 stamp holds [s]: builtin_interfaces/Time's seconds are an int32."""
+
+
 def nanoseconds(t: float) -> int:
     """A time on the run's clock [s] as MCAP's and ROS's nanoseconds (never negative)."""
-    if not t >= 0.0:
-        raise ValueError(f"a log time must be >= 0 s, got {t}")
+    if not 0.0 <= t <= MAX_LOG_TIME:
+        raise ValueError(f"a log time must be within 0 .. {MAX_LOG_TIME:.0f} s, got {t}")
     return round(t * 1e9)
 
 

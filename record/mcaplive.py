@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import queue
 import sys
 import threading
@@ -91,9 +92,10 @@ class SwarmRecorder:
         sender = self.keys.id_in(key, "agent")
         s = msg.decode_agent_state(raw)
         msg.check_sender(s.id, sender)
-        self._count_gap(s.id, s.t)
         row = StateRow(s.t, s.id, s.phase, s.mode.value, s.pos, s.ref, s.epoch)
-        self.out.write_all(self.mapping.state(row, s.vel))
+        messages = self.mapping.state(row, s.vel)
+        self._count_gap(s.id, s.t)  # only for a state recorded: a rejected one changes nothing
+        self.out.write_all(messages)
         if s.command is not None:
             # A command the recorder did not hear (it started later) is drawn as applied.
             self.out.write_all(self.mapping.formation(s.t, s.command.formation, s.command.epoch))
@@ -107,8 +109,8 @@ class SwarmRecorder:
         dt = t - last
         period = min(self._period.get(sender, dt), dt)
         self._period[sender] = period
-        if dt > 1.5 * period:
-            self.missed += round(dt / period) - 1
+        if dt > 1.5 * period and (gaps := dt / period) < math.inf:
+            self.missed += round(gaps) - 1
 
     def _formation(self, raw: bytes) -> None:
         cmd = msg.decode_formation_command(raw)
@@ -179,6 +181,9 @@ class LiveRecorder:
             except OSError as exc:
                 self.error = exc
                 self.stop.set()
+            except Exception as exc:  # a message no check foresaw: counted, and the writing goes on
+                LOG.exception("message on %s not recorded", item[1])
+                self.recorder.rejects.reject(item[1], f"not recordable: {exc!r}")
 
 
 def _err(command: str, text: str) -> None:

@@ -230,10 +230,13 @@ def test_a_live_state_carries_its_velocity_and_a_formation_is_drawn_once() -> No
 
 def test_times_before_the_start_are_left_out() -> None:
     assert min(m.t for m in flight_messages(flight())) == 0.0
-    with pytest.raises(ValueError, match=">= 0 s"):
+    with pytest.raises(ValueError, match=r"within 0 \.\. 2147483647 s"):
         nanoseconds(-0.5)
     with pytest.raises(ValueError):
         nanoseconds(math.nan)
+    with pytest.raises(ValueError, match=r"got 3000000000\.0"):  # beyond a ROS 2 stamp's int32 seconds
+        nanoseconds(3e9)
+    assert nanoseconds(2.0**31 - 1) == (2**31 - 1) * 10**9
 
 
 def test_the_mapping_imports_without_zenoh_or_rerun() -> None:

@@ -117,6 +117,26 @@ def test_the_recorder_counts_the_states_it_missed(tmp_path: Path) -> None:
     assert recorder.missed == 4
 
 
+def test_a_state_the_log_cannot_hold_is_counted_and_changes_nothing(tmp_path: Path) -> None:
+    """A time past a ROS 2 stamp's int32 seconds is refused; the states around it are
+    recorded and their gap counted as if it had not come."""
+    key = KEYS.agent_state(2)
+    with (tmp_path / "far.mcap").open("wb") as stream, McapFile(stream) as out:
+        recorder = SwarmRecorder(KEYS, out)
+        for t in (1.0, 1.01, 3e9, 1.02):
+            recorder.handle(Kind.STATE, key, msg.encode_agent_state(state(t)))
+    assert dict(recorder.rejects.counts) == {key: 1}
+    assert recorder.missed == 0 and recorder.now == 1.02
+
+
+def test_a_shortest_gap_too_short_to_divide_by_counts_no_missed_state(tmp_path: Path) -> None:
+    with (tmp_path / "tiny.mcap").open("wb") as stream, McapFile(stream) as out:
+        recorder = SwarmRecorder(KEYS, out)
+        for t in (0.0, 5e-324, 1000.0):
+            recorder.handle(Kind.STATE, KEYS.agent_state(2), msg.encode_agent_state(state(t)))
+    assert not recorder.rejects.counts and recorder.missed == 0
+
+
 class FakeLiveliness:
     def declare_token(self, key: str) -> FakeHandle:
         return FakeHandle()
@@ -157,6 +177,32 @@ def test_the_live_recorder_queues_in_the_callbacks_and_writes_on_its_thread(tmp_
                 session.callbacks[pattern](FakeSample(key, FakePayload(raw)))
     assert live.error is None
     check_recording(path)
+
+
+def test_the_live_recorder_counts_a_message_no_check_foresaw_and_goes_on(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    session = SubscribingSession()
+    path = tmp_path / "live.mcap"
+    with path.open("wb") as stream, McapFile(stream) as out:
+        live = LiveRecorder(session, KEYS, out, threading.Event())  # type: ignore[arg-type]
+        handle = live.recorder.handle
+        first = [True]
+
+        def fails_once(kind: Kind, key: str, raw: bytes) -> None:
+            if first[0]:
+                first[0] = False
+                raise RuntimeError("unforeseen")
+            handle(kind, key, raw)
+
+        monkeypatch.setattr(live.recorder, "handle", fails_once)
+        with live:
+            for kind, key, raw in SAMPLES:
+                pattern = KEYS.agent_state_any if kind is Kind.STATE else key
+                session.callbacks[pattern](FakeSample(key, FakePayload(raw)))
+    assert live.error is None and not first[0]
+    assert sum(live.recorder.rejects.counts.values()) == 3  # the two bad samples and the one that raised
+    assert doctor(path).messages["/tf"] == 1  # the truth after the one that raised, written
 
 
 def run(*argv: str) -> int:

@@ -201,6 +201,11 @@ class TickMeter:
         return stats
 
 
+LATENCY_RANGE = 60.0
+"""The longest latency a LatencyMeter counts [s]: a longer one, or a negative one, compares
+the monotonic clocks of two hosts (a state from another host carries its sender's)."""
+
+
 class LatencyMeter:
     """Collects latencies [s] (from any thread) and summarises them per window."""
 
@@ -209,6 +214,9 @@ class LatencyMeter:
         self._lock = threading.Lock()
 
     def add(self, latency: float) -> None:
+        """One latency, counted when within 0 .. LATENCY_RANGE."""
+        if not 0.0 <= latency <= LATENCY_RANGE:
+            return
         with self._lock:
             self._values.append(latency)
 

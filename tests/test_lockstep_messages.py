@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import msgpack
 import msgspec
 import pytest
@@ -177,3 +179,15 @@ def test_latency_meter() -> None:
     assert stats is not None
     assert stats.count == 100 and stats.p50 == pytest.approx(50e-5) and stats.max == pytest.approx(99e-5)
     assert meter.window() is None
+
+
+def test_latency_meter_leaves_out_two_hosts_clocks_compared() -> None:
+    """A sender's monotonic clock ahead of or far behind the receiver's: not a latency,
+    and the diagnostics that carry the window still encode and decode."""
+    meter = LatencyMeter()
+    for latency in (-1e12, -1e-6, 0.004, 61.0, 1e12, math.nan):
+        meter.add(latency)
+    stats = meter.window()
+    assert stats is not None and (stats.count, stats.max) == (1, 0.004)
+    diag = Diagnostics("agent", 1, (), radio_latency=stats)
+    assert msg.decode_diagnostics(msg.encode_diagnostics(diag)).radio_latency == stats

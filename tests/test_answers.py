@@ -68,6 +68,20 @@ def test_missing_are_the_answers_one_period_behind_from_those_that_gave_the_one_
     assert a.missing([1]) == {1}  # only the vehicles flying count
 
 
+def test_an_answer_to_no_measurement_published_is_not_noted() -> None:
+    a = Answers()
+    a.answered(1, 0.00)  # before any measurement
+    a.published(0.00, [1])
+    a.answered(1, 1e12)  # far ahead of the world's time: an earlier world's agent, or a bad message
+    a.published(0.01, [1])
+    a.published(0.02, [1])
+    assert a.window().stale == 2  # not fresh: its agent answered nothing
+    a.answered(1, 0.01)
+    assert a.missing([1]) == set()  # not waited for until it answers one measurement ...
+    a.published(0.03, [1])
+    assert a.missing([1]) == {1}  # ... and then as any other
+
+
 class ControlQueue:
     """zenoh's control queue as the real-time loop takes from it: each ``try_recv``
     returns the next sample, or None; a sample scheduled for a later poll waits for it."""

@@ -38,8 +38,11 @@ class Answers:
         self._waited = 0.0
 
     def answered(self, vid: int, t: float) -> None:
-        """Vehicle ``vid``'s control, computed from its measurement of time ``t`` [s], came."""
-        if t > self._answered.get(vid, NEVER):
+        """Vehicle ``vid``'s control, computed from its measurement of time ``t`` [s], came.
+        A ``t`` later than the newest measurement published answers none (an agent of an
+        earlier world, or a bad message): it is not noted, or it would count every later
+        period fresh and the vehicle never waited for."""
+        if self._published[2] >= t > self._answered.get(vid, NEVER):
             self._answered[vid] = t
 
     def published(self, t: float, flying: Collection[int]) -> None:

@@ -76,6 +76,17 @@ def supervised(node: WorldNode, stop: threading.Event | None = None, within: flo
     return gone
 
 
+def test_an_agent_token_for_no_vehicle_of_the_world_is_counted_and_not_waited_for() -> None:
+    node = WorldNode(
+        cast(Any, None), KEYS, World(WorldConfig(agents=2)), WorldNodeOptions(clock=ClockMode.LOCKSTEP)
+    )
+    for vid in (1, 999, 2):
+        liveliness(node, vid, zenoh.SampleKind.PUT)
+    liveliness(node, 999, zenoh.SampleKind.DELETE)
+    assert node.lockstep._alive == {1, 2}
+    assert dict(node.rejects.counts) == {KEYS.alive_agent(999): 2}
+
+
 def test_the_last_reply_steps_the_tick_and_opens_the_next() -> None:
     node, pubs = lockstep_node()
     t0 = node.world.t

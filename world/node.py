@@ -190,9 +190,14 @@ class WorldNode:
         LOG.info("fault injection: %s vehicle %d", cmd.action.value, cmd.id)
 
     def _on_agent_liveliness(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
         try:
-            vid = self.keys.id_in(str(sample.key_expr), "alive/agent")
+            vid = self.keys.id_in(key, "alive/agent")
         except KeyExprError:
+            return
+        if not 1 <= vid <= self.world.config.agents:
+            # Not an agent of this world: the lockstep clock would wait for it, the radio deliver to it.
+            self.rejects.reject(key, f"no vehicle {vid} in this world")
             return
         with self._lock:
             if sample.kind == zenoh.SampleKind.PUT:

@@ -219,6 +219,12 @@ def _remembered_command(w: wire.Formation) -> FormationCommand:
         )
     except ValueError as exc:  # its own checks
         raise MessageError(f"invalid Formation: {exc}") from None
+    if (far := formation.farthest) > wire.MAX_POSITION:
+        # The states tracking it would carry references every receiver refuses.
+        raise MessageError(
+            f"invalid Formation: its references reach {far:g} m along an axis,"
+            f" beyond +-{wire.MAX_POSITION:g} m"
+        )
     return FormationCommand(epoch=w.epoch, formation=formation)
 
 

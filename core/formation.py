@@ -14,6 +14,7 @@ of a ``Formation`` call them.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 
@@ -70,9 +71,22 @@ class Formation:
             raise ValueError(f"altitude must be positive and finite, got {self.altitude}")
 
     @property
+    def farthest(self) -> float:
+        """The largest |x| or |y| any reference of this formation can take [m, world frame]."""
+        return farthest_coordinate(self.shape, self.radius, self.target)
+
+    @property
     def has_fixed_node(self) -> bool:
         """Line and sector add the fixed virtual node vl (Section IV-B.2 and 3)."""
         return self.shape is not Shape.CIRCLE
+
+
+def farthest_coordinate(shape: Shape, radius: float, target: Sequence[float]) -> float:
+    """The largest |x| or |y| a reference of a formation of ``shape``, radius R [m] and
+    target [m] can take [m]: the target's, and R farther on a circle or a sector, pi R on
+    a line (eq. (16): R_i = R psi, |psi| <= pi); see ``reference_xy``."""
+    reach = math.pi * radius if shape is Shape.LINE else radius
+    return max(abs(c) for c in target) + reach
 
 
 def wrap(angle: float) -> float:

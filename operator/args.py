@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from uavswarm.core.formation import Shape
+from uavswarm.core.formation import Shape, farthest_coordinate
 
 MIN_ALTITUDE = 0.2
 MAX_ALTITUDE = 10.0
@@ -92,6 +92,11 @@ def check_formation_args(
         raise ArgumentError(f"--altitude must be in [{lo}, {hi}] m (the safe range), got {altitude}")
     if any(abs(c) > MAX_TARGET for c in target):
         raise ArgumentError(f"--target coordinates must be within +-{MAX_TARGET} m, got {target}")
+    if (far := farthest_coordinate(shape, radius, target)) > MAX_TARGET:
+        reach = "pi R" if shape is Shape.LINE else "R"
+        raise ArgumentError(
+            f"--target +- the {shape.value}'s reach ({reach}) must be within +-{MAX_TARGET} m, got {far:g} m"
+        )
     if alpha is not None and shape is Shape.SECTOR and not 0.0 < alpha <= 2 * math.pi:
         raise ArgumentError(f"--alpha (alpha_S of a sector) must be in (0, 2 pi] rad, got {alpha}")
     if alpha is not None and abs(alpha) > 4 * math.pi:

@@ -304,6 +304,34 @@ def test_sector_alpha_out_of_range_rejected() -> None:
         msg.decode_formation_command(bad)
 
 
+@pytest.mark.parametrize(
+    ("shape", "radius", "target", "refused"),
+    [
+        ("circle", 50.0, [950.0, 0.0], False),  # its references reach x = 1000 m: on the wire's bound
+        ("circle", 50.0, [1000.0, 0.0], True),  # x = 1050 m
+        ("sector", 50.0, [0.0, -960.0], True),
+        ("line", 100.0, [680.0, 0.0], False),  # pi R = 314 m from the target at most
+        ("line", 100.0, [700.0, 0.0], True),
+    ],
+)
+def test_a_formation_whose_references_leave_the_wire_is_refused(
+    shape: str, radius: float, target: list[float], refused: bool
+) -> None:
+    """The states tracking it would carry references (up to R from the target, pi R on a
+    line) that no receiver accepts: the command is refused as it comes, and so is a state
+    carrying it."""
+    f = {"epoch": 1, "shape": shape, "radius": radius, "alpha": 1.0, "target": target, "altitude": 0.8}
+    for decode, payload in (
+        (msg.decode_formation_command, msgpack.packb(f)),
+        (msg.decode_agent_state, _state_map(formation=f, epoch=1)),
+    ):
+        if refused:
+            with pytest.raises(msg.MessageError, match=r"reach [\d.]+ m along an axis, beyond \+-1000 m"):
+                decode(payload)
+        else:
+            decode(payload)
+
+
 def test_check_sender() -> None:
     msg.check_sender(3, 3)
     with pytest.raises(msg.MessageError, match="claims id 3"):

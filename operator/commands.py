@@ -18,7 +18,7 @@ from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode, FaultAction, FaultCommand, VehicleStatus
 from uavswarm.operator.args import ArgumentError, check_formation_args
-from uavswarm.operator.observer import SwarmObserver
+from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
 from uavswarm.operator.scenario import SCENARIOS, ScenarioParams, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
@@ -89,7 +89,11 @@ def set_formation(args: argparse.Namespace, net: NetworkOptions) -> int:
             return 1
         # Hear every live agent, so that the new epoch is newer than any applied.
         n = len(obs.discover(timeout=args.wait))
-        cmd = obs.command(formation)
+        try:
+            cmd = obs.command(formation)
+        except EpochsExhaustedError as exc:
+            _err(str(exc))
+            return 1
         applied = obs.wait_until(lambda o: o.applied_by(cmd.epoch) >= o.alive_agents, 3.0)
         ids = sorted(obs.applied_by(cmd.epoch))
         lam = expected_spacing(formation, n) if n >= 2 else math.nan
@@ -267,7 +271,7 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
         sim_clock = args.clock == "lockstep" or world
         try:
             report, flight = run_scenario(obs, sc, stop, sim_clock=sim_clock)
-        except WorldStalledError as exc:
+        except (WorldStalledError, EpochsExhaustedError) as exc:
             _err(str(exc))
             return 1
     if args.out:

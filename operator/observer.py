@@ -24,6 +24,7 @@ from uavswarm.common import messages as msg
 from uavswarm.common.diagnostics import Diagnostics
 from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.runtime import RejectCounter
+from uavswarm.common.wire import MAX_EPOCH
 from uavswarm.core.formation import Formation
 from uavswarm.core.types import AgentState, FaultCommand, FormationCommand, Truth, VehicleStatus
 
@@ -39,6 +40,10 @@ ASK_WAIT = 0.2
 answers that come later are read by the next reading."""
 ASK_TIMEOUT = 1.0
 """How long zenoh keeps a get open for late answers [s]."""
+
+
+class EpochsExhaustedError(RuntimeError):
+    """The swarm applies the largest formation epoch there is: no command can be newer."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -299,8 +304,15 @@ class SwarmObserver:
         return max((s.epoch for s in self.live_states(max_age=5.0).values()), default=0)
 
     def command(self, formation: Formation) -> FormationCommand:
-        """Put ``formation`` with an epoch newer than the wall clock and any seen."""
-        epoch = max(time.time_ns() // 1000, self.newest_epoch() + 1)
+        """Put ``formation`` with an epoch newer than the wall clock and any seen; none
+        when the swarm's newest is the largest the protocol has (EpochsExhaustedError)."""
+        newest = self.newest_epoch()
+        if newest >= MAX_EPOCH:
+            raise EpochsExhaustedError(
+                f"the swarm applies formation epoch {newest}, the largest there is: no command can"
+                " supersede it until its agents restart; nothing was sent"
+            )
+        epoch = max(time.time_ns() // 1000, newest + 1)
         cmd = FormationCommand(epoch=epoch, formation=formation)
         self.session.put(self.keys.formation_command, msg.encode_formation_command(cmd))
         return cmd

@@ -18,9 +18,11 @@ import zenoh
 
 from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
-from uavswarm.core.types import AgentMode, AgentState
+from uavswarm.common.wire import MAX_EPOCH
+from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.types import AgentMode, AgentState, FormationCommand
 from uavswarm.operator import observer as observer_module
-from uavswarm.operator.observer import SwarmObserver
+from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
 
 from .fakes import FakePayload, FakeSample
 
@@ -183,3 +185,39 @@ def test_recording_takes_every_state_as_it_comes_and_asks_nothing() -> None:
     obs._on_answer(cast(Any, answer(1, 0.5)))  # a late answer to an earlier reading: not kept
     assert {i: s.t for i, s in obs.live_states().items()} == {1: 1.0}
     assert session.gets == [] and len(obs.state_log) == 1
+
+
+@dataclass
+class PuttingSession(AskingSession):
+    puts: list[tuple[str, bytes]] = field(default_factory=list)
+
+    def put(self, key: str, payload: bytes) -> None:
+        self.puts.append((key, payload))
+
+
+def test_a_command_newer_than_the_largest_epoch_is_refused_and_nothing_put() -> None:
+    circle = Formation(shape=Shape.CIRCLE, radius=1.0)
+
+    def applied(epoch: int) -> bytes:
+        s = AgentState(
+            id=1, t=1.0, pos=(1.0, 0.0, 1.0), vel=(0.0, 0.0, 0.0), phase=0.0, mode=AgentMode.IN_FORMATION,
+            ref=(1.0, 0.0, 1.0), command=FormationCommand(epoch=epoch, formation=circle),
+        )  # fmt: skip
+        return msg.encode_agent_state(s)
+
+    for newest, refused in ((MAX_EPOCH - 1, False), (MAX_EPOCH, True)):
+        payload = applied(newest)
+        session = PuttingSession(
+            answer=lambda callback, p=payload: callback(
+                FakeReply(FakeSample(KEYS.agent_state(1), FakePayload(p)))
+            )
+        )
+        obs = observer(session, {1})
+        if refused:
+            with pytest.raises(EpochsExhaustedError, match=f"epoch {MAX_EPOCH}, the largest there is"):
+                obs.command(circle)
+            assert session.puts == []
+        else:
+            assert obs.command(circle).epoch == MAX_EPOCH  # one more than the newest: the last there is
+            ((key, put),) = session.puts
+            assert key == KEYS.formation_command and msg.decode_formation_command(put).epoch == MAX_EPOCH

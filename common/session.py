@@ -16,6 +16,7 @@ import argparse
 import json
 import logging
 import os
+import re
 import threading
 from dataclasses import dataclass
 from typing import Protocol
@@ -147,8 +148,11 @@ def as_argv(opts: NetworkOptions) -> list[str]:
 
 
 def zenoh_reason(exc: Exception) -> str:
-    """zenoh's error message without the Rust source location it ends with."""
-    return str(exc).split(" at /", 1)[0]
+    """zenoh's error message without the Rust source location it ends with, and without
+    the Rust error's wrapping where it has one (``Json5Err(Message { msg: "..." ...``)."""
+    text = str(exc)
+    wrapped = re.search(r'msg: "(.*?)"', text)
+    return (wrapped.group(1) if wrapped else text).split(" at /", 1)[0]
 
 
 def build_config(opts: NetworkOptions) -> zenoh.Config:
@@ -165,10 +169,15 @@ def build_config(opts: NetworkOptions) -> zenoh.Config:
         cfg.insert_json5("scouting/multicast/interface", json.dumps("lo"))
     if opts.mode is not None or not opts.config:
         cfg.insert_json5("mode", json.dumps(opts.mode or "peer"))
-    if opts.connect:
-        cfg.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
-    if opts.listen:
-        cfg.insert_json5("listen/endpoints", json.dumps(list(opts.listen)))
+    for flag, key, endpoints in (
+        ("--connect", "connect/endpoints", opts.connect),
+        ("--listen", "listen/endpoints", opts.listen),
+    ):
+        if endpoints:
+            try:
+                cfg.insert_json5(key, json.dumps(list(endpoints)))
+            except zenoh.ZError as exc:
+                raise ValueError(f"{flag} {' '.join(endpoints)}: {zenoh_reason(exc)}") from None
     if opts.no_multicast:
         cfg.insert_json5("scouting/multicast/enabled", "false")
     if opts.lease_ms is not None:
@@ -179,6 +188,8 @@ def build_config(opts: NetworkOptions) -> zenoh.Config:
                 password = f.readline().strip()
         except OSError as exc:
             raise ValueError(f"--password-file {opts.password_file}: {exc.strerror}") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"--password-file {opts.password_file}: not UTF-8 text") from None
         if not password:
             raise ValueError(f"--password-file {opts.password_file} is empty")
         cfg.insert_json5("transport/auth/usrpwd/user", json.dumps(opts.user))

@@ -158,7 +158,14 @@ class FlightLog:
         try:
             with gzip.open(path, "rt", encoding="utf-8") as f:
                 data = json.load(f)
-        except (OSError, EOFError, zlib.error, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        except (
+            OSError,
+            EOFError,
+            zlib.error,
+            json.JSONDecodeError,
+            UnicodeDecodeError,
+            RecursionError,
+        ) as exc:
             raise FlightLogError(f"{path}: not a gzipped JSON flight log ({exc})") from None
         if not isinstance(data, dict) or data.get("version") != VERSION:
             raise FlightLogError(f"{path}: not a version {VERSION} flight log")
@@ -192,8 +199,8 @@ class FlightLog:
                     PhaseRow(float(p["start"]), float(p["end"]), str(p["label"]), formation, int(p["epoch"]))
                 )
             log.events = [(float(t), str(text)) for t, text in data["events"]]
-        except (KeyError, TypeError, ValueError) as exc:
-            raise FlightLogError(f"{path}: malformed flight log ({exc})") from None
+        except (KeyError, TypeError, ValueError, IndexError, OverflowError) as exc:
+            raise FlightLogError(f"{path}: malformed flight log ({type(exc).__name__}: {exc})") from None
         return log
 
     # Views -----------------------------------------------------------------

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import math
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -243,6 +244,20 @@ def a_word_for_a_position(d: Path) -> Path:
     return d / "f.json.gz"
 
 
+def an_infinite_id(d: Path) -> Path:
+    data = {"version": 1, "scenario": "x", "truth": [], "phases": [], "events": []}
+    data["states"] = [[0.0, math.inf, 0.0, "hovering", 0.8, 0, 0.8, 0, 0, 0.8, 0]]
+    (d / "f.json.gz").write_bytes(gzip.compress(json.dumps(data).encode()))
+    return d / "f.json.gz"
+
+
+def nested_too_deep(d: Path) -> Path:
+    deep = "[" * 100_000 + "]" * 100_000
+    text = '{"version": 1, "scenario": "x", "truth": ' + deep + ', "phases": [], "events": [], "states": []}'
+    (d / "f.json.gz").write_bytes(gzip.compress(text.encode()))
+    return d / "f.json.gz"
+
+
 @pytest.mark.parametrize(
     ("make", "match"),
     [
@@ -250,9 +265,11 @@ def a_word_for_a_position(d: Path) -> Path:
         (corrupt_in_a_run, "not a gzipped JSON flight log"),
         (not_gzip, "not a gzipped JSON flight log"),
         (not_a_flight_log, "malformed flight log"),
-        (a_word_for_a_position, "malformed flight log (could not convert string to float: 'a')"),
+        (a_word_for_a_position, "malformed flight log (ValueError: could not convert string to float: 'a')"),
+        (an_infinite_id, "malformed flight log (OverflowError: cannot convert float infinity to integer)"),
+        (nested_too_deep, "not a gzipped JSON flight log (maximum recursion depth exceeded"),
     ],
-    ids=["missing", "corrupt", "not-gzip", "malformed", "not-a-number"],
+    ids=["missing", "corrupt", "not-gzip", "malformed", "not-a-number", "infinite-id", "too-deep"],
 )
 def test_export_refuses_bad_runs(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], make: Callable[[Path], Path], match: str

@@ -83,6 +83,20 @@ def test_bad_config_file_is_a_usage_error(
     assert ".rs:" not in str(err.value)
 
 
+@pytest.mark.parametrize("flag", ["--connect", "--listen"])
+def test_a_malformed_endpoint_is_a_usage_error(flag: str) -> None:
+    with pytest.raises(ValueError, match=f"^{flag} garbage: Endpoints must be of the form <protocol>") as err:
+        build_config(_parse([flag, "garbage"]))
+    assert str(err.value).endswith(": garbage")  # no Rust wrapping, no source location
+
+
+def test_a_password_file_not_text_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "pw"
+    path.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(ValueError, match=f"--password-file {path}: not UTF-8 text"):
+        build_config(_parse(["--user", "u", "--password-file", str(path)]))
+
+
 class _Session:
     """A session whose close blocks until ``release`` is set, or raises."""
 

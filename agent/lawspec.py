@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -150,7 +151,10 @@ def _value(item: str, default: object, text: str) -> object:
             return text.lower() in ("true", "1")
         if isinstance(default, int):
             return int(text)
-        return float(text)
+        value = float(text)
+        if not math.isfinite(value):
+            raise ValueError(text)
+        return value
     except ValueError:
         kind = type(default).__name__ if default is not None else "float"
         raise LawSpecError(f"--law-param {item!r}: not a {kind}: {text!r}") from None

@@ -49,6 +49,8 @@ def load_profile(spec: str) -> VehicleParams:
         text = path.read_text("utf-8")
     except OSError as exc:
         raise ProfileError(f"vehicle profile {spec}: cannot read it ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ProfileError(f"vehicle profile {spec}: not UTF-8 text") from None
     return parse_profile(text, origin=spec, default_name=path.stem)
 
 

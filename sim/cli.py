@@ -120,9 +120,12 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
     target = (float(args.target[0]), float(args.target[1]))
     if args.scenario == "paper-2":
         alpha_f = math.pi / 4 if args.alpha is None else args.alpha
-        events = paper_2(
-            ScenarioParams(radius=args.radius, altitude=args.altitude, target=target, line_alpha=alpha_f)
-        ).events
+        try:
+            events = paper_2(
+                ScenarioParams(radius=args.radius, altitude=args.altitude, target=target, line_alpha=alpha_f)
+            ).events
+        except ValueError as exc:  # the scenario's formations' own checks
+            raise OfflineError(f"paper-2's formations: {exc}") from None
         t0 = events[0][0]
         timeline = tuple((t - t0, f) for t, f in events if isinstance(f, Formation))
         duration = args.duration if args.duration is not None else paper_2().end - t0

@@ -39,3 +39,10 @@ def test_up_refuses_a_timeline_too_short_to_fly(
         operator_cli.main(["up", "--agents", "2", "--scenario", "paper-2", *flags])
     assert exit_.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_sim_refuses_a_scenario_formation_its_checks_refuse(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        operator_cli.main(["sim", "--agents", "2", "--scenario", "paper-2", "--alpha", "nan"])
+    assert exit_.value.code == 2
+    assert "paper-2's formations: alpha must be finite, got nan" in capsys.readouterr().err

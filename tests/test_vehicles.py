@@ -113,6 +113,10 @@ def test_not_toml_and_unknown_names_are_refused(tmp_path: Path) -> None:
         load_profile("hummingbird")
     with pytest.raises(ProfileError, match="cannot read"):
         load_profile(str(tmp_path / "missing.toml"))
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(b'name = "caf\xe9"\n')
+    with pytest.raises(ProfileError, match=f"vehicle profile {latin}: not UTF-8 text"):
+        load_profile(str(latin))
 
 
 @pytest.mark.parametrize(

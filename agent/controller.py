@@ -24,7 +24,7 @@ from uavswarm.core.control_kernels import (
     ramped,
     waiting_rate,
 )
-from uavswarm.core.formation import Formation, expected_spacing, joining_phase, map_phase, wrap
+from uavswarm.core.formation import Formation, Shape, expected_spacing, joining_phase, map_phase, wrap
 from uavswarm.core.lawapi import Heard, extrapolated, max_rate
 from uavswarm.core.position_control import (
     DisturbanceObserver,
@@ -99,6 +99,8 @@ class AgentController:
     _phase_rate: float = 0.0
     """d(phi_vi)/dt applied at the last tick [rad/s], published with the phase."""
     _watch: ProfileWatch = field(init=False)
+    _law_faults: set[str] = field(default_factory=set)
+    """What of the law has failed (raised or said no number), each logged once."""
 
     def __post_init__(self) -> None:
         observer = None if self.config.observer is None else DisturbanceObserver(self.config.observer)
@@ -210,7 +212,7 @@ class AgentController:
             return
         assert self.command is not None
         if self._rejoin:
-            fixed = self.config.law.fixed_phase(self.command.formation)
+            fixed = self._fixed_phase(self.command.formation)
             self.phase = joining_phase(self._bearing(m), [p for _, p in peers], fixed)
         else:
             # The formation starts now, for everyone: the law's start phase (the
@@ -221,12 +223,38 @@ class AgentController:
                 for i, n in neighbours.items()
                 if n.state.mode in (AgentMode.HOVERING, AgentMode.IN_FORMATION)
             ]
-            self.phase = wrap(
-                self.config.law.start_phase(
-                    self.command.formation, self.config.id, (m.pos[0], m.pos[1]), hovering
-                )
-            )
+            law, formation = self.config.law, self.command.formation
+            try:
+                start = float(law.start_phase(formation, self.config.id, (m.pos[0], m.pos[1]), hovering))
+            except Exception as exc:
+                start = math.nan
+                self._law_fault("start_phase", f"raised {exc!r}", "the bearing from the target")
+            if not math.isfinite(start):
+                self._law_fault("start_phase", f"gave {start}", "the bearing from the target")
+                start = self._bearing(m)
+            self.phase = wrap(start)
         self._join_deadline = None
+
+    def _fixed_phase(self, formation: Formation) -> float | None:
+        """The law's fixed node of ``formation``; the paper's (pi, or None on a circle)
+        when the law raises or says no finite number."""
+        default = None if formation.shape is Shape.CIRCLE else math.pi
+        try:
+            fixed = self.config.law.fixed_phase(formation)
+        except Exception as exc:
+            self._law_fault("fixed_phase", f"raised {exc!r}", f"{default}")
+            return default
+        if fixed is not None and not math.isfinite(fixed):
+            self._law_fault("fixed_phase", f"gave {fixed}", f"{default}")
+            return default
+        return fixed
+
+    def _law_fault(self, what: str, problem: str, instead: str) -> None:
+        """The law's ``what`` failed and the agent goes on with ``instead``: a fault of the
+        law never flies the vehicle on no number, nor ends the agent.  Logged once each."""
+        if what not in self._law_faults:
+            self._law_faults.add(what)
+            LOG.error("the law %s: its %s %s; going on with %s", self.config.law.name, what, problem, instead)
 
     def _control(
         self, dt: float, m: Measurement, ref: Vec3, neighbours: Mapping[int, Neighbour]
@@ -321,8 +349,14 @@ class AgentController:
     def _step_phase(self, dt: float, heard: tuple[Heard, ...], m: Measurement) -> None:
         assert self.command is not None and self.phase is not None
         law, formation = self.config.law, self.command.formation
-        fixed = law.fixed_phase(formation)
-        rate = law.rate(self.config.id, self.phase, heard, fixed)
+        fixed = self._fixed_phase(formation)
+        try:
+            rate = float(law.rate(self.config.id, self.phase, heard, fixed))
+        except Exception as exc:
+            rate = math.nan
+            self._law_fault("rate", f"raised {exc!r}", "the phase held")
+        if not math.isfinite(rate):  # bounded_phase_step holds the phase on nan, bounds inf
+            self._law_fault("rate", f"gave {rate}", "the phase held (nan) or at its bound (inf)")
         tx, ty = formation.target
         rate = waiting_rate(
             rate,
@@ -351,7 +385,7 @@ class AgentController:
             self._z_ref = min(self._z_ref, m.pos[2] + 0.3)
         if self.mode is AgentMode.IN_FORMATION and formation is not None and self.phase is not None:
             target_z = formation.altitude
-            fixed = self.config.law.fixed_phase(formation)
+            fixed = self._fixed_phase(formation)
             x, y = map_phase(formation, self.phase, fixed if fixed is not None else math.pi)
         else:
             if self._hold_xy is None:

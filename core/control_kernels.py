@@ -150,10 +150,20 @@ def ramped(value: float, target: float, step: float) -> float:
     return value + max(-step, min(step, target - value))
 
 
+MAX_PHASE_RATE = 1.0e3
+"""The fastest a virtual phase moves [rad/s], whatever the law says: far beyond any rate
+a formation needs, and the bound of the wire's ``phase_rate``."""
+
+
 def bounded_phase_step(phase: float, rate: float, limit: float, dt: float) -> tuple[float, float]:
     """The virtual phase [rad] after dt [s] at ``rate`` [rad/s] bounded to +-``limit`` (inf:
-    unbounded), wrapped to (-pi, pi], and the rate applied.  A kernel."""
-    applied = max(-limit, min(limit, rate))
+    unbounded) and +-MAX_PHASE_RATE, wrapped to (-pi, pi], and the rate applied.  A rate
+    that is not a number (a law's fault) moves the phase not at all: min and max would
+    make it the bound.  A kernel."""
+    if math.isnan(rate):
+        rate = 0.0
+    bound = min(limit, MAX_PHASE_RATE)
+    applied = max(-bound, min(bound, rate))
     return wrap(phase + dt * applied), applied
 
 

@@ -314,6 +314,7 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from uavswarm.core.lawapi import LawError
     from uavswarm.operator import commands
     from uavswarm.sim import cli as offline
     from uavswarm.sim.cluster import ClusterError
@@ -336,6 +337,9 @@ def main(argv: list[str] | None = None) -> int:
         return commands.dispatch(args)
     except (ArgumentError, offline.OfflineError, ClusterError) as exc:
         parser.error(str(exc))
+    except LawError as exc:
+        print(f"operator {args.command}: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from uavswarm.core.formation import Formation, wrap
 from uavswarm.core.jit import ENABLED
 from uavswarm.core.kerneltypes import Floats
-from uavswarm.core.lawapi import FormationLaw, Heard, LawKernel, RateKernel, law_kernel
+from uavswarm.core.lawapi import FormationLaw, Heard, LawError, LawKernel, RateKernel, law_kernel
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.radio import in_range
 from uavswarm.sim.enginecontrol import PHASE, no_rate
@@ -105,7 +105,10 @@ def law_rate(
     calls it (plain Python, never compiled)."""
     law: FormationLaw = params[0]
     heard = tuple(Heard(int(ids[k]), float(phases[k]), float(rates[k]), float(ages[k])) for k in range(count))
-    return float(law.rate(int(own_id), float(own_phase), heard, fixed_phase if has_fixed else None))
+    try:
+        return float(law.rate(int(own_id), float(own_phase), heard, fixed_phase if has_fixed else None))
+    except Exception as exc:  # a flight of a broken law has no result: say which, and stop
+        raise LawError(f"the law {law.name}'s rate raised {exc!r} (robot {int(own_id)})") from exc
 
 
 def _source_digest(fn: Callable[..., Any]) -> str:

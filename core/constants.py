@@ -11,6 +11,13 @@ from dataclasses import dataclass
 
 G: float = 9.81
 """Gravitational acceleration [m/s^2]."""
+MIN_INERTIA: float = 1e-7
+"""Smallest principal moment of inertia a profile may give [kg m^2]: a 27 g Crazyflie has
+1.4e-5; the model divides by it."""
+MAX_ATTITUDE_BANDWIDTH: float = 100.0
+"""Largest attitude-loop bandwidth a profile may give [rad/s]: a fifth of the world's
+slowest physics rate (500 Hz), where its steps still resolve the loop (far above it the
+integration diverges)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,6 +52,16 @@ class VehicleParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{self.name}: {name} must be positive and finite, got {v}")
+        if min(self.jxx, self.jyy, self.jzz) < MIN_INERTIA:
+            raise ValueError(
+                f"{self.name}: jxx, jyy, jzz = {self.jxx}, {self.jyy}, {self.jzz} kg m^2: "
+                f"each must be >= {MIN_INERTIA} kg m^2"
+            )
+        if self.attitude_bandwidth > MAX_ATTITUDE_BANDWIDTH:
+            raise ValueError(
+                f"{self.name}: attitude_bandwidth must be <= {MAX_ATTITUDE_BANDWIDTH} rad/s "
+                f"(the world steps at 500 Hz), got {self.attitude_bandwidth}"
+            )
         if not (math.isfinite(self.attitude_damping) and 0.0 < self.attitude_damping <= 2.0):
             raise ValueError(f"{self.name}: attitude_damping must be in (0, 2], got {self.attitude_damping}")
         if self.max_tilt >= math.pi / 2:

@@ -79,8 +79,12 @@ def adjacent_run(xy: Array, shape: int, alpha: float, tx: float, ty: float, out:
 
 @jitable
 def sample_error(adjacent: Array, lam: float) -> float:
-    """max |d - lambda| / lambda over the adjacent distances [-]."""
+    """max |d - lambda| / lambda over the adjacent distances [-]; inf when one is no number
+    (a flight gone to nan never counts as formed: max would pass over it)."""
     worst = 0.0
     for k in range(adjacent.shape[0]):
-        worst = max(worst, abs(adjacent[k] - lam))
+        e = abs(adjacent[k] - lam)
+        if math.isnan(e):
+            return math.inf
+        worst = max(worst, e)
     return worst / lam

@@ -21,6 +21,7 @@ from uavswarm.sim.batchresult import BatchResult
 from uavswarm.sim.batchsim import DISTURBED, BatchSpec, Disturbance, Engine, simulate_batch
 from uavswarm.sim.engine import ROBOTS_FROM, Spread, spread_of
 from uavswarm.sim.engineloop import robot_blocks
+from uavswarm.sim.enginemeter import sample_error
 from uavswarm.sim.kernels import KERNELS
 
 POSITION_TOLERANCE = 1e-9
@@ -245,3 +246,10 @@ def test_the_agent_classes_call_the_kernels() -> None:
                                 p.min_distance, p.rho_0)
     )  # fmt: skip
     assert control_kernels.norm_xy(3.0, 4.0) == 5.0
+
+
+def test_a_spacing_that_is_no_number_is_an_infinite_error() -> None:
+    """A flight gone to nan never counts as formed (max would pass over the nan)."""
+    lam = 1.0
+    assert sample_error(np.array([1.01, 0.98]), lam) == pytest.approx(0.02)
+    assert sample_error(np.array([1.01, math.nan, 0.98]), lam) == math.inf

@@ -93,6 +93,8 @@ def test_a_good_file_loads(tmp_path: Path) -> None:
         ({"jzz": "1e-4"}, "jzz"),  # no rigid body: jzz > jxx + jyy
         ({"sources": '{ weight = "scales" }'}, "sources.weight"),
         ({"mass": "nan"}, "mass"),
+        ({"jxx": "1e-320", "jyy": "1e-320", "jzz": "1e-320"}, r"each must be >= 1e-07 kg m\^2"),
+        ({"attitude_bandwidth": "600.0"}, r"attitude_bandwidth must be <= 100.0 rad/s"),
     ],
 )
 def test_a_bad_file_is_refused_naming_the_field(

@@ -204,6 +204,17 @@ def advance_fleet(
         rates[i, 0], rates[i, 1], rates[i, 2] = p, q, r
 
 
+@compiled
+def escaped(pos: Array, vel: Array, half_width: float, max_speed: float) -> bool:
+    """Whether a vehicle of ``pos``, ``vel`` (n, 3) has a coordinate beyond +-``half_width``
+    [m], a velocity component beyond +-``max_speed`` [m/s], or a state that is no number."""
+    for i in range(pos.shape[0]):
+        for a in range(3):
+            if not (abs(pos[i, a]) <= half_width and abs(vel[i, a]) <= max_speed):
+                return True
+    return False
+
+
 class QuadrotorModel:
     """Eq. (5a)-(5d) with an onboard attitude loop, integrated by semi-implicit Euler."""
 

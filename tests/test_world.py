@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import random
 
 import numpy as np
 import pytest
 
+from uavswarm.common import messages as msg
 from uavswarm.core.autopilot import autopilot_steps
 from uavswarm.core.jit import interpreted
 from uavswarm.core.radio import RadioParams, link_matrix
@@ -191,3 +193,24 @@ def test_advancing_k_steps_at_once_is_k_single_steps(monkeypatch: pytest.MonkeyP
     monkeypatch.setattr("uavswarm.world.sim.autopilot_steps", interpreted(autopilot_steps))
     slow, status_slow, _ = _flown(5)
     assert np.allclose(slow, five, rtol=0.0, atol=1e-12) and status_slow == status_five
+
+
+def test_a_vehicle_that_leaves_the_arena_is_lost_and_every_message_stays_decodable(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """Full thrust for good (an agent's bug): past 100 m/s the vehicle is failed, at rest
+    where it left, and the truth of the whole fleet still decodes."""
+    w = World(WorldConfig(agents=2))
+    with caplog.at_level(logging.WARNING, logger="uav-world"):
+        while w.t < 15.0 and not w.is_failed(1):
+            w.apply_control(1, (0.0, 0.0, 0.0, 100.0))  # clamped to the Mambo's 2 m g
+            w.advance(250)
+    assert w.is_failed(1) and not w.is_failed(2)
+    assert 10.0 < w.t < 12.0  # a = g at twice the weight: 100 m/s after about 10.2 s
+    assert "vehicle 1 left the arena" in caplog.text
+    assert msg.decode_truth(msg.encode_truth(w.truth())).vehicles[0].status is VehicleStatus.FAILED
+    assert [m.id for m in w.measurements()] == [2]
+    w.fleet.pos[1, 0] = math.nan  # a model gone wrong
+    w.advance(1)
+    assert w.is_failed(2) and np.isfinite(w.fleet.pos).all()
+    msg.decode_truth(msg.encode_truth(w.truth()))

@@ -7,6 +7,7 @@ as it can).  Vehicle ids are 1-based; index ``id - 1`` in the arrays.
 
 from __future__ import annotations
 
+import logging
 import math
 import random
 from dataclasses import dataclass, field
@@ -14,12 +15,18 @@ from enum import Enum
 
 import numpy as np
 
+from uavswarm.common.wire import MAX_POSITION, MAX_SPEED
 from uavswarm.core.autopilot import CODES, FAILED, FLYING, LANDED, LANDING, NEVER, STATUSES, autopilot_steps
 from uavswarm.core.constants import VehicleParams
-from uavswarm.core.dynamics import FleetState, QuadrotorModel
+from uavswarm.core.dynamics import FleetState, QuadrotorModel, escaped
 from uavswarm.core.radio import RadioParams, link_lists, link_matrix
 from uavswarm.core.types import Truth, VehicleMeasurement, VehicleStatus, VehicleTruth
 from uavswarm.core.vehicles import MAMBO
+
+LOG = logging.getLogger("uav-world")
+
+ARENA = MAX_POSITION
+"""The arena's half-width and height [m]: the protocol's positions (common/wire.py)."""
 
 
 class Layout(Enum):
@@ -204,6 +211,27 @@ class World:
             f.rates,
             self._model.params,
         )
+        if escaped(f.pos, f.vel, ARENA, MAX_SPEED):
+            self._contain()
+
+    def _contain(self) -> None:
+        """A vehicle that has left the arena (a coordinate beyond +-ARENA, a velocity
+        component beyond MAX_SPEED, or a state that is no number: a runaway, or a model
+        gone wrong) is lost: failed, at rest where it left, so that every message about
+        it stays within the protocol's bounds (common/wire.py)."""
+        f = self.fleet
+        inside = (np.abs(f.pos) <= ARENA).all(axis=1) & (np.abs(f.vel) <= MAX_SPEED).all(axis=1)
+        for i in np.flatnonzero(~inside).tolist():
+            LOG.warning(
+                "vehicle %d left the arena at t = %.2f s (position %s m, velocity %s m/s): lost, failed",
+                i + 1,
+                self.t,
+                np.round(f.pos[i], 1).tolist(),
+                np.round(f.vel[i], 1).tolist(),
+            )
+            f.pos[i] = np.clip(np.nan_to_num(f.pos[i]), [-ARENA, -ARENA, 0.0], ARENA)
+            f.vel[i] = f.euler[i] = f.rates[i] = 0.0
+            self.fail(i + 1)
 
     def measurement(self, vehicle_id: int, tick: int | None = None) -> VehicleMeasurement:
         """Vehicle ``vehicle_id`` now; ``tick`` stamps it in the lockstep clock."""

@@ -217,8 +217,8 @@ class World:
     def _contain(self) -> None:
         """A vehicle that has left the arena (a coordinate beyond +-ARENA, a velocity
         component beyond MAX_SPEED, or a state that is no number: a runaway, or a model
-        gone wrong) is lost: failed, at rest where it left, so that every message about
-        it stays within the protocol's bounds (common/wire.py)."""
+        gone wrong) is lost: failed, and stopped where it left (it lands from there), so
+        that every message about it stays within the protocol's bounds (common/wire.py)."""
         f = self.fleet
         inside = (np.abs(f.pos) <= ARENA).all(axis=1) & (np.abs(f.vel) <= MAX_SPEED).all(axis=1)
         for i in np.flatnonzero(~inside).tolist():

@@ -24,7 +24,7 @@ from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
-from uavswarm.world.options import WorldNodeOptions
+from uavswarm.world.options import MAX_AGENTS, WorldNodeOptions
 
 
 def topology(args: argparse.Namespace, net: NetworkOptions) -> str:
@@ -62,8 +62,8 @@ def _up_vehicles(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, 
 def _process_args(args: argparse.Namespace) -> tuple[list[str], list[str], tuple[str, ...]]:
     """The world's, every agent's and each agent's own arguments, all checked before
     any process starts (a bad --law or --rt-priority fails here)."""
-    if not 1 <= args.agents <= 256:
-        raise ArgumentError(f"--agents must be in [1, 256], got {args.agents}")
+    if not 1 <= args.agents <= MAX_AGENTS:
+        raise ArgumentError(f"--agents must be in [1, {MAX_AGENTS}], got {args.agents}")
     try:
         tuned_world, tuned_agent = tuning_args(args.radio_delivery, args.rt_priority)
         RealtimePriority(args.rt_priority).check()

@@ -5,10 +5,12 @@ agent that leaves (its liveliness token gone) ends the wait at once."""
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from typing import Any, cast
 
+import numpy as np
 import pytest
 import zenoh
 
@@ -17,6 +19,7 @@ from uavswarm.common.clock import ClockMode
 from uavswarm.common.keys import Keys
 from uavswarm.core.types import ControlInput
 from uavswarm.operator import cli as operator_cli
+from uavswarm.world import cli as world_cli
 from uavswarm.world import lockstep
 from uavswarm.world.node import WorldNode
 from uavswarm.world.options import WorldNodeOptions
@@ -255,3 +258,24 @@ def test_a_bad_real_time_factor_is_refused(capsys: pytest.CaptureFixture[str]) -
         operator_cli.main(["up", "--agents", "2", "--real-time-factor", "1"])
     assert exit_.value.code == 2
     assert "--real-time-factor needs --clock lockstep" in capsys.readouterr().err
+
+
+def test_a_truth_too_large_for_one_message_is_said_once(caplog: pytest.LogCaptureFixture) -> None:
+    node = WorldNode(cast(Any, None), KEYS, World(WorldConfig(agents=256)), WorldNodeOptions())
+    node._truth_pub = pub = FakePublisher()
+    node.world.fleet.pos[:, :2] = np.random.default_rng(1).uniform(-0.5, 0.5, (256, 2))  # every pair linked
+    for vid in node.world.ids:
+        liveliness(node, vid, zenoh.SampleKind.PUT)
+    with caplog.at_level(logging.ERROR, logger="uav-world"):
+        node.publish_truth()
+        node.publish_truth()
+    (said,) = [r.getMessage() for r in caplog.records]
+    assert "over the protocol's 65536: observers drop it while the vehicles have 32640 radio links" in said
+    assert len(pub.payloads) == 2  # put all the same: a subscriber may take larger messages
+
+
+def test_a_world_of_more_vehicles_than_its_truth_holds_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        world_cli.main(["--agents", "257"])
+    assert exit_.value.code == 2
+    assert "--agents must be in [1, 256], got 257: the truth of more vehicles" in capsys.readouterr().err

@@ -20,7 +20,7 @@ from uavswarm.core.constants import RHO_COMM
 from uavswarm.core.radio import RadioParams
 from uavswarm.core.vehicles import PROFILES, fleet_profiles, fleet_summary
 from uavswarm.world.node import WorldNode
-from uavswarm.world.options import RadioDelivery, WorldNodeOptions
+from uavswarm.world.options import MAX_AGENTS, RadioDelivery, WorldNodeOptions
 from uavswarm.world.sim import Layout, World, WorldConfig
 
 
@@ -109,6 +109,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if not 1 <= args.agents <= MAX_AGENTS:
+            raise ValueError(
+                f"--agents must be in [1, {MAX_AGENTS}], got {args.agents}: the truth of more"
+                " vehicles does not fit one message"
+            )
         net = options_from_args(args)
         config = WorldConfig(
             agents=args.agents,

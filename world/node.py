@@ -71,6 +71,8 @@ class WorldNode:
         self.medium = RadioMedium(world.config.radio, random.Random(world.config.seed))
         """Who hears whom, loss, latency and the per-period batching (world/medium.py)."""
         self._relayed = 0
+        self._truth_too_large = False
+        """Whether a truth too large for one message has been logged."""
         """States delivered (one per receiver)."""
         self._deliveries = 0
         """Radio messages put (a delivery holds one or more states)."""
@@ -273,7 +275,17 @@ class WorldNode:
         with self.cost.timed("truth"):
             with self._lock:
                 truth = self.world.truth(set(self._alive))
-            self._truth_pub.put(msg.encode_truth(truth))
+            payload = msg.encode_truth(truth)
+            if len(payload) > wire.MAX_PAYLOAD and not self._truth_too_large:
+                self._truth_too_large = True  # said once: the vehicles bunched as tightly as that
+                LOG.error(
+                    "the truth is %d bytes, over the protocol's %d: observers drop it while the"
+                    " vehicles have %d radio links",
+                    len(payload),
+                    wire.MAX_PAYLOAD,
+                    len(truth.links),
+                )
+            self._truth_pub.put(payload)
 
     def run(self, stop: threading.Event) -> int:
         k, s, w = self.keys, self.session, self.world

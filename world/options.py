@@ -10,6 +10,11 @@ from enum import Enum
 
 from uavswarm.common.clock import ClockMode
 
+MAX_AGENTS = 256
+"""The most vehicles a world process flies: its truth, every vehicle with its radio links,
+is one message of at most 64 KiB (common/wire.py MAX_PAYLOAD): 30 kB for 256 vehicles in
+the paper's bunched start, 67 kB, too large, for 512."""
+
 
 class RadioDelivery(Enum):
     """When the radio medium delivers a state it received."""

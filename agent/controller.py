@@ -238,16 +238,17 @@ class AgentController:
     def _fixed_phase(self, formation: Formation) -> float | None:
         """The law's fixed node of ``formation``; the paper's (pi, or None on a circle)
         when the law raises or says no finite number."""
-        default = None if formation.shape is Shape.CIRCLE else math.pi
         try:
             fixed = self.config.law.fixed_phase(formation)
         except Exception as exc:
-            self._law_fault("fixed_phase", f"raised {exc!r}", f"{default}")
-            return default
-        if fixed is not None and not math.isfinite(fixed):
-            self._law_fault("fixed_phase", f"gave {fixed}", f"{default}")
-            return default
-        return fixed
+            problem = f"raised {exc!r}"
+        else:
+            if fixed is None or math.isfinite(fixed):
+                return fixed
+            problem = f"gave {fixed}"
+        paper = None if formation.shape is Shape.CIRCLE else math.pi
+        self._law_fault("fixed_phase", problem, f"{paper}")
+        return paper
 
     def _law_fault(self, what: str, problem: str, instead: str) -> None:
         """The law's ``what`` failed and the agent goes on with ``instead``: a fault of the
@@ -356,7 +357,7 @@ class AgentController:
             rate = math.nan
             self._law_fault("rate", f"raised {exc!r}", "the phase held")
         if not math.isfinite(rate):  # bounded_phase_step holds the phase on nan, bounds inf
-            self._law_fault("rate", f"gave {rate}", "the phase held (nan) or at its bound (inf)")
+            self._law_fault("rate", f"gave {rate}", "the phase held, or moved at its bound")
         tx, ty = formation.target
         rate = waiting_rate(
             rate,

@@ -152,9 +152,9 @@ def _value(item: str, default: object, text: str) -> object:
         if isinstance(default, int):
             return int(text)
         value = float(text)
-        if not math.isfinite(value):
-            raise ValueError(text)
-        return value
     except ValueError:
         kind = type(default).__name__ if default is not None else "float"
         raise LawSpecError(f"--law-param {item!r}: not a {kind}: {text!r}") from None
+    if not math.isfinite(value):
+        raise LawSpecError(f"--law-param {item!r}: not a finite number: {text!r}")
+    return value

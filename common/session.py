@@ -148,11 +148,8 @@ def as_argv(opts: NetworkOptions) -> list[str]:
 
 
 def zenoh_reason(exc: Exception) -> str:
-    """zenoh's error message without the Rust source location it ends with, and without
-    the Rust error's wrapping where it has one (``Json5Err(Message { msg: "..." ...``)."""
-    text = str(exc)
-    wrapped = re.search(r'msg: "(.*?)"', text)
-    return (wrapped.group(1) if wrapped else text).split(" at /", 1)[0]
+    """zenoh's error message without the Rust source location it ends with."""
+    return str(exc).split(" at /", 1)[0]
 
 
 def build_config(opts: NetworkOptions) -> zenoh.Config:
@@ -176,8 +173,10 @@ def build_config(opts: NetworkOptions) -> zenoh.Config:
         if endpoints:
             try:
                 cfg.insert_json5(key, json.dumps(list(endpoints)))
-            except zenoh.ZError as exc:
-                raise ValueError(f"{flag} {' '.join(endpoints)}: {zenoh_reason(exc)}") from None
+            except zenoh.ZError as exc:  # its message is wrapped in the Rust error's: unwrapped
+                wrapped = re.search(r'msg: "(.*?)"', str(exc))
+                reason = zenoh_reason(exc) if wrapped is None else wrapped.group(1).split(" at /", 1)[0]
+                raise ValueError(f"{flag} {' '.join(endpoints)}: {reason}") from None
     if opts.no_multicast:
         cfg.insert_json5("scouting/multicast/enabled", "false")
     if opts.lease_ms is not None:

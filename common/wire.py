@@ -31,6 +31,8 @@ MAX_THRUST = 100.0
 """Largest accepted thrust [N] (and |angle| [rad] of a control input)."""
 MAX_RADIUS = 100.0
 """Largest accepted formation radius [m]."""
+MAX_ANGLE = 4 * math.pi
+"""Largest accepted |angle| [rad] (phases, Euler angles, a sector's or a line's alpha)."""
 MAX_ID = 1_000_000
 MAX_EPOCH = 2**63 - 1
 MAX_COUNT = 2**62
@@ -54,7 +56,7 @@ Position = Annotated[float, Meta(ge=-MAX_POSITION, le=MAX_POSITION)]
 """A coordinate [m, world frame]."""
 Speed = Annotated[float, Meta(ge=-MAX_SPEED, le=MAX_SPEED)]
 """A velocity component [m/s, world frame]."""
-Angle = Annotated[float, Meta(ge=-4 * math.pi, le=4 * math.pi)]
+Angle = Annotated[float, Meta(ge=-MAX_ANGLE, le=MAX_ANGLE)]
 """[rad]"""
 Thrust = Annotated[float, Meta(ge=-MAX_THRUST, le=MAX_THRUST)]
 Time = Annotated[float, Meta(ge=0.0, le=MAX_TIME)]

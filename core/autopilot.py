@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.constants import G
-from uavswarm.core.dynamics import NO_WIND, PARAMS, advance_fleet
+from uavswarm.core.dynamics import NO_WIND, PARAMS, advance_fleet, outside
 from uavswarm.core.jit import compiled
 from uavswarm.core.types import VehicleStatus
 
@@ -53,9 +53,10 @@ def autopilot_steps(
     euler: Array,
     rates: Array,
     params: Array,
-) -> float:
+    arena: tuple[float, float, float],
+) -> tuple[float, bool]:
     """Advance the fleet by ``steps`` physics steps of dt [s] from time ``t`` [s], in place;
-    returns the time after them.
+    returns the time after them, and whether a vehicle is then ``outside`` the ``arena``.
 
     ``status`` (n,) codes ``LANDED`` ... ``FAILED``, updated; ``last_command_t`` (n,) when
     each vehicle's command last arrived [s] (``NEVER``: none); ``commands`` (n, 4) the
@@ -98,4 +99,7 @@ def autopilot_steps(
                 and flown[i, 3] <= params[0 if shared else i, _HOVER]
             ):
                 status[i] = LANDED
-    return t
+    for i in range(n):
+        if outside(pos, vel, euler, i, arena):
+            return t, True
+    return t, False

@@ -14,10 +14,12 @@ G: float = 9.81
 MIN_INERTIA: float = 1e-7
 """Smallest principal moment of inertia a profile may give [kg m^2]: a 27 g Crazyflie has
 1.4e-5; the model divides by it."""
-MAX_ATTITUDE_BANDWIDTH: float = 100.0
-"""Largest attitude-loop bandwidth a profile may give [rad/s]: a fifth of the world's
-slowest physics rate (500 Hz), where its steps still resolve the loop (far above it the
-integration diverges)."""
+MIN_PHYSICS_RATE: float = 500.0
+"""The slowest the world integrates the vehicles [Hz] (``uav-world --physics-rate``)."""
+MAX_ATTITUDE_BANDWIDTH: float = MIN_PHYSICS_RATE / 5.0
+"""Largest attitude-loop bandwidth a profile may give [rad/s]: a fifth of the slowest
+physics rate, where its steps still resolve the loop (far above it the integration
+diverges)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,7 +62,7 @@ class VehicleParams:
         if self.attitude_bandwidth > MAX_ATTITUDE_BANDWIDTH:
             raise ValueError(
                 f"{self.name}: attitude_bandwidth must be <= {MAX_ATTITUDE_BANDWIDTH} rad/s "
-                f"(the world steps at 500 Hz), got {self.attitude_bandwidth}"
+                f"(the world steps at {MIN_PHYSICS_RATE:g} Hz or more), got {self.attitude_bandwidth}"
             )
         if not (math.isfinite(self.attitude_damping) and 0.0 < self.attitude_damping <= 2.0):
             raise ValueError(f"{self.name}: attitude_damping must be in (0, 2], got {self.attitude_damping}")

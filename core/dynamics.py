@@ -204,14 +204,16 @@ def advance_fleet(
         rates[i, 0], rates[i, 1], rates[i, 2] = p, q, r
 
 
-@compiled
-def escaped(pos: Array, vel: Array, half_width: float, max_speed: float) -> bool:
-    """Whether a vehicle of ``pos``, ``vel`` (n, 3) has a coordinate beyond +-``half_width``
-    [m], a velocity component beyond +-``max_speed`` [m/s], or a state that is no number."""
-    for i in range(pos.shape[0]):
-        for a in range(3):
-            if not (abs(pos[i, a]) <= half_width and abs(vel[i, a]) <= max_speed):
-                return True
+@inlined
+def outside(pos: Array, vel: Array, euler: Array, i: int, arena: tuple[float, float, float]) -> bool:
+    """Whether vehicle ``i`` of ``pos``, ``vel``, ``euler`` (n, 3) is outside ``arena`` =
+    (half-width [m], speed [m/s], angle [rad]): a coordinate, a velocity component or an
+    Euler angle beyond +- its bound, or a state that is no number."""
+    half_width, max_speed, max_angle = arena
+    for a in range(3):
+        inside = abs(pos[i, a]) <= half_width and abs(vel[i, a]) <= max_speed
+        if not (inside and abs(euler[i, a]) <= max_angle):
+            return True
     return False
 
 

@@ -6,12 +6,13 @@ from __future__ import annotations
 import argparse
 import math
 
+from uavswarm.common.wire import MAX_POSITION
 from uavswarm.core.formation import Shape, farthest_coordinate
 
 MIN_ALTITUDE = 0.2
 MAX_ALTITUDE = 10.0
 MAX_RADIUS = 100.0
-MAX_TARGET = 1000.0
+MAX_TARGET = MAX_POSITION
 
 
 class ArgumentError(ValueError):
@@ -93,9 +94,9 @@ def check_formation_args(
     if any(abs(c) > MAX_TARGET for c in target):
         raise ArgumentError(f"--target coordinates must be within +-{MAX_TARGET} m, got {target}")
     if (far := farthest_coordinate(shape, radius, target)) > MAX_TARGET:
-        reach = "pi R" if shape is Shape.LINE else "R"
         raise ArgumentError(
-            f"--target +- the {shape.value}'s reach ({reach}) must be within +-{MAX_TARGET} m, got {far:g} m"
+            f"--target and --radius: the {shape.value}'s references would reach {far:g} m along an axis,"
+            f" beyond +-{MAX_TARGET:g} m"
         )
     if alpha is not None and shape is Shape.SECTOR and not 0.0 < alpha <= 2 * math.pi:
         raise ArgumentError(f"--alpha (alpha_S of a sector) must be in (0, 2 pi] rad, got {alpha}")

@@ -20,11 +20,11 @@ from uavswarm.core.vehicles import PROFILES, ProfileError, fleet_profiles, fleet
 from uavswarm.operator.args import ArgumentError
 from uavswarm.operator.commands import _err, _print_report, _save_run, _scenario_params, _status_table
 from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, tuning_args
-from uavswarm.operator.observer import SwarmObserver
+from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
-from uavswarm.world.options import MAX_AGENTS, WorldNodeOptions
+from uavswarm.world.options import WorldNodeOptions, check_agents
 
 
 def topology(args: argparse.Namespace, net: NetworkOptions) -> str:
@@ -62,8 +62,10 @@ def _up_vehicles(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, 
 def _process_args(args: argparse.Namespace) -> tuple[list[str], list[str], tuple[str, ...]]:
     """The world's, every agent's and each agent's own arguments, all checked before
     any process starts (a bad --law or --rt-priority fails here)."""
-    if not 1 <= args.agents <= MAX_AGENTS:
-        raise ArgumentError(f"--agents must be in [1, {MAX_AGENTS}], got {args.agents}")
+    try:
+        check_agents(args.agents)
+    except ValueError as exc:
+        raise ArgumentError(str(exc)) from None
     try:
         tuned_world, tuned_agent = tuning_args(args.radio_delivery, args.rt_priority)
         RealtimePriority(args.rt_priority).check()
@@ -166,7 +168,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
             if sc is not None:
                 try:
                     report, flight = run_scenario(obs, sc, stop, sim_clock=True)
-                except WorldStalledError as exc:
+                except (WorldStalledError, EpochsExhaustedError) as exc:
                     _err(str(exc))
                     print(swarm.tail_logs(), file=sys.stderr)
                     return 1

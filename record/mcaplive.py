@@ -79,7 +79,7 @@ class SwarmRecorder:
                 self._fault(raw)
         except (msg.MessageError, KeyExprError) as exc:
             self.rejects.reject(key, str(exc))
-        except ValueError as exc:  # a negative time, which a log cannot hold
+        except ValueError as exc:  # a time a log cannot hold (negative, or past 2^31 s)
             self.rejects.reject(key, f"not recordable: {exc}")
 
     def _truth(self, raw: bytes) -> None:
@@ -140,6 +140,8 @@ class LiveRecorder:
         self._handles: list[object] = []
         self.idle = False
         """Whether the writing thread runs under SCHED_IDLE (``run_when_idle``)."""
+        self._unforeseen = False
+        """Whether a message no check foresaw has been logged with its traceback."""
 
     def _queued(self, kind: Kind) -> Callable[[zenoh.Sample], None]:
         put = self._queue.put
@@ -182,7 +184,9 @@ class LiveRecorder:
                 self.error = exc
                 self.stop.set()
             except Exception as exc:  # a message no check foresaw: counted, and the writing goes on
-                LOG.exception("message on %s not recorded", item[1])
+                if not self._unforeseen:
+                    self._unforeseen = True  # its traceback once; the counter logs the rest
+                    LOG.exception("message on %s not recorded", item[1])
                 self.recorder.rejects.reject(item[1], f"not recordable: {exc!r}")
 
 

@@ -31,7 +31,7 @@ from uavswarm.core.repulsion import RepulsionParams
 from uavswarm.sim import neighbours
 from uavswarm.sim.batchresult import BatchResult, PhaseResult
 from uavswarm.sim.enginecontrol import CTL, STATE, Z_REF
-from uavswarm.sim.enginelaw import fallback_reason, law_loops, law_start_phases
+from uavswarm.sim.enginelaw import answer_of, fallback_reason, law_loops, law_start_phases
 from uavswarm.sim.engineloop import robot_blocks, setup_tables, start_phases
 from uavswarm.sim.engineradio import G_LEN, GUST
 
@@ -76,7 +76,7 @@ def formation_tuple(
 ) -> tuple[int, float, float, float, float, float, float, bool, float]:
     """The formation as the kernels take it: shape, R, alpha, target, altitude, the fixed
     node (pi when there is none, as map_phase reads it), whether there is one, the rate bound."""
-    fixed = law.fixed_phase(f)
+    fixed = answer_of(law, "fixed_phase", law.fixed_phase, f)
     return (
         f.shape.code,
         f.radius,

@@ -12,7 +12,7 @@ import math
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -89,6 +89,19 @@ def fallback_reason(law: FormationLaw) -> str | None:
     return kernel_problem(kernel)
 
 
+def answer_of(law: FormationLaw, what: str, ask: Callable[..., float | None], *args: Any) -> float | None:
+    """What ``ask(*args)`` gets of ``law``'s ``what`` (``start_phase``, ``fixed_phase``): a flight
+    in-process cannot go on without it, so LawError when it raises or is not a finite
+    number (the agent goes on with the paper's instead, agent/controller.py)."""
+    try:
+        value = ask(*args)
+    except Exception as exc:
+        raise LawError(f"the law {law.name}'s {what} raised {exc!r}") from exc
+    if value is not None and not math.isfinite(value):
+        raise LawError(f"the law {law.name}'s {what} gave {value}")
+    return value
+
+
 def law_rate(
     own_id: float,
     own_phase: float,
@@ -150,4 +163,5 @@ def law_start_phases(
             for j in range(n):
                 if j != i and in_range(pts[i][0], pts[i][1], pts[j][0], pts[j][1], rho_comm2):
                     peers.append((j + 1, pts[j]))
-            ctl[r, i, PHASE] = wrap(law.start_phase(formation, i + 1, pts[i], peers))
+            start = answer_of(law, "start_phase", law.start_phase, formation, i + 1, pts[i], peers)
+            ctl[r, i, PHASE] = wrap(cast(float, start))

@@ -77,15 +77,38 @@ class RaisingRate(Faulty):
     value: float | None = None
 
 
-def test_sim_of_a_law_that_raises_says_what_it_raised(capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["sim", "--agents", "2", "--law", f"{__name__}:RaisingRate", "--duration", "5"]
+@dataclass(frozen=True, slots=True)
+class RaisingFixed(Faulty):
+    what: str = "fixed_phase"
+    value: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class NanStart(Faulty):
+    what: str = "start_phase"
+    value: float | None = math.nan
+
+
+@pytest.mark.parametrize(
+    ("law", "said"),
+    [
+        ("RaisingRate", "the law faulty-rate's rate raised ZeroDivisionError('a bug in the law') (robot 1)"),
+        (
+            "RaisingFixed",
+            "the law faulty-fixed_phase's fixed_phase raised ZeroDivisionError('a bug in the law')",
+        ),
+        ("NanStart", "the law faulty-start_phase's start_phase gave nan"),
+    ],
+)
+def test_sim_of_a_failing_law_says_what_it_did_in_one_line(
+    law: str, said: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """In-process no flight goes on without the law's answer: it stops, exit status 1."""
+    argv = ["sim", "--agents", "2", "--law", f"{__name__}:{law}", "--shape", "line", "--duration", "5"]
     assert operator_cli.main(argv) == 1
-    notice, said = capsys.readouterr().err.splitlines()
+    notice, line = capsys.readouterr().err.splitlines()
     assert "falls back to the interpreted path" in notice
-    assert (
-        said
-        == "operator sim: the law faulty-rate's rate raised ZeroDivisionError('a bug in the law') (robot 1)"
-    )
+    assert line == f"operator sim: {said}"
 
 
 def test_a_rate_that_is_no_number_holds_the_phase_and_any_other_is_bounded() -> None:

@@ -94,7 +94,9 @@ def test_law_parameters_are_set_by_name_and_type() -> None:
     with pytest.raises(LawSpecError, match="gain must be positive"):
         parse_parameters(SplayLaw(), ["gain=-1"])
     for not_finite in ("nan", "inf", "-inf"):  # a plugin law's own checks need not see them
-        with pytest.raises(LawSpecError, match=f"'max-speed={not_finite}': not a float: '{not_finite}'"):
+        with pytest.raises(
+            LawSpecError, match=f"'max-speed={not_finite}': not a finite number: '{not_finite}'"
+        ):
             parse_parameters(SplayLaw(), [f"max-speed={not_finite}"])
 
 

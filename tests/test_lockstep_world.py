@@ -85,8 +85,8 @@ def test_an_agent_token_for_no_vehicle_of_the_world_is_counted_and_not_waited_fo
     )
     for vid in (1, 999, 2):
         liveliness(node, vid, zenoh.SampleKind.PUT)
-    liveliness(node, 999, zenoh.SampleKind.DELETE)
     assert node.lockstep._alive == {1, 2}
+    liveliness(node, 999, zenoh.SampleKind.DELETE)
     assert dict(node.rejects.counts) == {KEYS.alive_agent(999): 2}
 
 
@@ -278,4 +278,5 @@ def test_a_world_of_more_vehicles_than_its_truth_holds_is_refused(capsys: pytest
     with pytest.raises(SystemExit) as exit_:
         world_cli.main(["--agents", "257"])
     assert exit_.value.code == 2
-    assert "--agents must be in [1, 256], got 257: the truth of more vehicles" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--agents must be in [1, 256], got 257: the truth of more vehicles is too large" in err

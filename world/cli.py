@@ -16,11 +16,11 @@ from uavswarm.common.runtime import (
     setup_logging,
 )
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
-from uavswarm.core.constants import RHO_COMM
+from uavswarm.core.constants import MIN_PHYSICS_RATE, RHO_COMM
 from uavswarm.core.radio import RadioParams
 from uavswarm.core.vehicles import PROFILES, fleet_profiles, fleet_summary
 from uavswarm.world.node import WorldNode
-from uavswarm.world.options import MAX_AGENTS, RadioDelivery, WorldNodeOptions
+from uavswarm.world.options import RadioDelivery, WorldNodeOptions, check_agents
 from uavswarm.world.sim import Layout, World, WorldConfig
 
 
@@ -46,7 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="the vehicles' profile (" + "|".join(PROFILES) + "|PATH.toml; docs/vehicles.md), or with "
         "ID= one vehicle's; repeatable: --vehicle crazyflie --vehicle 3=mambo (default: mambo)",
     )
-    p.add_argument("--physics-rate", type=float, default=500.0, help="fixed physics step rate [Hz], >= 500")
+    p.add_argument(
+        "--physics-rate",
+        type=float,
+        default=MIN_PHYSICS_RATE,
+        help="fixed physics step rate [Hz], >= %(default)s",
+    )
     p.add_argument("--measure-rate", type=float, default=100.0, help="rate of measured states to agents [Hz]")
     p.add_argument("--truth-rate", type=float, default=50.0, help="rate of world/truth [Hz]")
     p.add_argument("--rho-comm", type=float, default=RHO_COMM, help="radio range, 2-D [m]")
@@ -109,11 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        if not 1 <= args.agents <= MAX_AGENTS:
-            raise ValueError(
-                f"--agents must be in [1, {MAX_AGENTS}], got {args.agents}: the truth of more"
-                " vehicles does not fit one message"
-            )
+        check_agents(args.agents)
         net = options_from_args(args)
         config = WorldConfig(
             agents=args.agents,

@@ -71,9 +71,9 @@ class WorldNode:
         self.medium = RadioMedium(world.config.radio, random.Random(world.config.seed))
         """Who hears whom, loss, latency and the per-period batching (world/medium.py)."""
         self._relayed = 0
+        """States delivered (one per receiver)."""
         self._truth_too_large = False
         """Whether a truth too large for one message has been logged."""
-        """States delivered (one per receiver)."""
         self._deliveries = 0
         """Radio messages put (a delivery holds one or more states)."""
         self._relaying = False

@@ -12,8 +12,17 @@ from uavswarm.common.clock import ClockMode
 
 MAX_AGENTS = 256
 """The most vehicles a world process flies: its truth, every vehicle with its radio links,
-is one message of at most 64 KiB (common/wire.py MAX_PAYLOAD): 30 kB for 256 vehicles in
-the paper's bunched start, 67 kB, too large, for 512."""
+is one message, of at most 64 KiB for observers (common/wire.py MAX_PAYLOAD): 30 kB for
+256 vehicles in the paper's bunched start, 67 kB for 512.  Vehicles bunched tighter have
+more links, and the world says so when a truth is larger (world/node.py)."""
+
+
+def check_agents(n: int) -> None:
+    """ValueError unless a world process may fly ``n`` vehicles (``MAX_AGENTS``)."""
+    if not 1 <= n <= MAX_AGENTS:
+        raise ValueError(
+            f"--agents must be in [1, {MAX_AGENTS}], got {n}: the truth of more vehicles is too large"
+        )
 
 
 class RadioDelivery(Enum):

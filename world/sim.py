@@ -15,18 +15,20 @@ from enum import Enum
 
 import numpy as np
 
-from uavswarm.common.wire import MAX_POSITION, MAX_SPEED
+from uavswarm.common.wire import MAX_ANGLE, MAX_POSITION, MAX_SPEED
 from uavswarm.core.autopilot import CODES, FAILED, FLYING, LANDED, LANDING, NEVER, STATUSES, autopilot_steps
-from uavswarm.core.constants import VehicleParams
-from uavswarm.core.dynamics import FleetState, QuadrotorModel, escaped
+from uavswarm.core.constants import MIN_PHYSICS_RATE, VehicleParams
+from uavswarm.core.dynamics import FleetState, QuadrotorModel, outside
 from uavswarm.core.radio import RadioParams, link_lists, link_matrix
 from uavswarm.core.types import Truth, VehicleMeasurement, VehicleStatus, VehicleTruth
 from uavswarm.core.vehicles import MAMBO
 
 LOG = logging.getLogger("uav-world")
 
-ARENA = MAX_POSITION
-"""The arena's half-width and height [m]: the protocol's positions (common/wire.py)."""
+ARENA = (MAX_POSITION, MAX_SPEED, MAX_ANGLE)
+"""The arena (core/dynamics.py ``outside``): its half-width and height [m], the fastest
+[m/s] and the largest Euler angle [rad] a vehicle may have, the protocol's bounds
+(common/wire.py)."""
 
 
 class Layout(Enum):
@@ -88,8 +90,8 @@ class WorldConfig:
     agents: int
     layout: Layout = Layout.PAPER
     seed: int = 0
-    physics_rate: float = 500.0
-    """Fixed integration rate [Hz], >= 500."""
+    physics_rate: float = MIN_PHYSICS_RATE
+    """Fixed integration rate [Hz], >= MIN_PHYSICS_RATE."""
     failsafe_timeout: float = 0.5
     """A vehicle whose agent sends no command for this long lands by itself [s]."""
     failsafe_descent: float = 0.5
@@ -103,8 +105,8 @@ class WorldConfig:
             raise ValueError(f"agents must be in [1, 1024], got {self.agents}")
         if isinstance(self.vehicle, tuple) and len(self.vehicle) != self.agents:
             raise ValueError(f"{len(self.vehicle)} vehicle profiles for {self.agents} vehicles")
-        if self.physics_rate < 500.0:
-            raise ValueError(f"physics rate must be >= 500 Hz, got {self.physics_rate}")
+        if self.physics_rate < MIN_PHYSICS_RATE:
+            raise ValueError(f"physics rate must be >= {MIN_PHYSICS_RATE:g} Hz, got {self.physics_rate}")
         if not self.failsafe_timeout > 0.0:
             raise ValueError(f"failsafe timeout must be positive, got {self.failsafe_timeout}")
 
@@ -196,7 +198,7 @@ class World:
         """Advance the physics by ``steps`` fixed steps, the commands held: the vehicles'
         autopilots and dynamics in one compiled call (core/autopilot.py)."""
         f = self.fleet
-        self.t = autopilot_steps(
+        self.t, left = autopilot_steps(
             self.t,
             self.dt,
             int(steps),
@@ -210,18 +212,17 @@ class World:
             f.euler,
             f.rates,
             self._model.params,
+            ARENA,
         )
-        if escaped(f.pos, f.vel, ARENA, MAX_SPEED):
+        if left:
             self._contain()
 
     def _contain(self) -> None:
-        """A vehicle that has left the arena (a coordinate beyond +-ARENA, a velocity
-        component beyond MAX_SPEED, or a state that is no number: a runaway, or a model
-        gone wrong) is lost: failed, and stopped where it left (it lands from there), so
-        that every message about it stays within the protocol's bounds (common/wire.py)."""
+        """A vehicle that has left the ``ARENA`` (a runaway, or a model gone wrong) is lost:
+        failed, and stopped where it left (it lands from there), so that every message
+        about it stays within the protocol's bounds."""
         f = self.fleet
-        inside = (np.abs(f.pos) <= ARENA).all(axis=1) & (np.abs(f.vel) <= MAX_SPEED).all(axis=1)
-        for i in np.flatnonzero(~inside).tolist():
+        for i in [i for i in range(self.config.agents) if outside(f.pos, f.vel, f.euler, i, ARENA)]:
             LOG.warning(
                 "vehicle %d left the arena at t = %.2f s (position %s m, velocity %s m/s): lost, failed",
                 i + 1,
@@ -229,7 +230,7 @@ class World:
                 np.round(f.pos[i], 1).tolist(),
                 np.round(f.vel[i], 1).tolist(),
             )
-            f.pos[i] = np.clip(np.nan_to_num(f.pos[i]), [-ARENA, -ARENA, 0.0], ARENA)
+            f.pos[i] = np.clip(np.nan_to_num(f.pos[i]), [-MAX_POSITION, -MAX_POSITION, 0.0], MAX_POSITION)
             f.vel[i] = f.euler[i] = f.rates[i] = 0.0
             self.fail(i + 1)
 

@@ -139,7 +139,7 @@ def test_refused_formation_puts_nothing(swarm_name: str) -> None:
             ),
             (["circle", "--safe-altitude", "2", "1"], "--safe-altitude"),
             (["hexagon"], "invalid choice"),
-            (["line", "--radius", "100", "--target", "700", "0"], "--target +- the line's reach (pi R)"),
+            (["line", "--radius", "100", "--target", "700", "0"], "references would reach 1014.16 m"),
         ]:
             r = operator_cli("set-formation", *args, "--swarm", swarm_name)
             assert r.returncode == 2, (args, r.stderr)

@@ -18,11 +18,6 @@ MAX_PREDICTION = 0.3
 (agent/node.py forgets a neighbour unheard for 0.3 s)."""
 
 
-class LawError(RuntimeError):
-    """A law raised where nothing can go on without its answer (a flight in-process):
-    the flight stops, saying what it raised.  The agent instead goes on without it."""
-
-
 class Heard(NamedTuple):
     """A neighbour's phase as a law receives it."""
 

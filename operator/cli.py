@@ -314,10 +314,10 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from uavswarm.core.lawapi import LawError
     from uavswarm.operator import commands
     from uavswarm.sim import cli as offline
     from uavswarm.sim.cluster import ClusterError
+    from uavswarm.sim.enginelaw import LawError
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from uavswarm.core.formation import Formation, wrap
 from uavswarm.core.jit import ENABLED
 from uavswarm.core.kerneltypes import Floats
-from uavswarm.core.lawapi import FormationLaw, Heard, LawError, LawKernel, RateKernel, law_kernel
+from uavswarm.core.lawapi import FormationLaw, Heard, LawKernel, RateKernel, law_kernel
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.radio import in_range
 from uavswarm.sim.enginecontrol import PHASE, no_rate
@@ -87,6 +87,11 @@ def fallback_reason(law: FormationLaw) -> str | None:
     if kernel is None:
         return "it offers no kernel (core/lawapi.py CompiledLaw)"
     return kernel_problem(kernel)
+
+
+class LawError(RuntimeError):
+    """A law failed where nothing can go on without its answer (a flight in-process): the
+    flight stops, saying what the law did.  The agent instead goes on without it."""
 
 
 def answer_of(law: FormationLaw, what: str, ask: Callable[..., float | None], *args: Any) -> float | None:

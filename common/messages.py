@@ -29,6 +29,7 @@ from uavswarm.common.diagnostics import (
     TickStats,
 )
 from uavswarm.common.wire import MAX_PAYLOAD, MAX_RADIO_BATCH, RADIO_BATCH_BYTES
+from uavswarm.core.constants import MAX_POSITION
 from uavswarm.core.formation import Formation
 from uavswarm.core.types import (
     AgentState,
@@ -219,11 +220,10 @@ def _remembered_command(w: wire.Formation) -> FormationCommand:
         )
     except ValueError as exc:  # its own checks
         raise MessageError(f"invalid Formation: {exc}") from None
-    if (far := formation.farthest) > wire.MAX_POSITION:
+    if (far := formation.farthest) > MAX_POSITION:
         # The states tracking it would carry references every receiver refuses.
         raise MessageError(
-            f"invalid Formation: its references reach {far:g} m along an axis,"
-            f" beyond +-{wire.MAX_POSITION:g} m"
+            f"invalid Formation: its references reach {far:g} m along an axis, beyond +-{MAX_POSITION:g} m"
         )
     return FormationCommand(epoch=w.epoch, formation=formation)
 

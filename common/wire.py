@@ -13,26 +13,20 @@ default.  Either way a decoder takes nil for absent.
 
 from __future__ import annotations
 
-import math
 from typing import Annotated
 
 from msgspec import UNSET, Meta, Struct, UnsetType
 
 from uavswarm.common.diagnostics import MAX_COST_PARTS, MAX_DIAG_KEYS, Role
+from uavswarm.core.constants import MAX_ANGLE, MAX_POSITION, MAX_SPEED
 from uavswarm.core.control_kernels import MAX_PHASE_RATE
 from uavswarm.core.formation import Shape
 from uavswarm.core.types import AgentMode, FaultAction, VehicleStatus
 
-MAX_POSITION = 1.0e3
-"""Largest accepted |coordinate| [m]; a position farther than this is absurd here."""
-MAX_SPEED = 100.0
-"""Largest accepted |velocity component| [m/s]."""
 MAX_THRUST = 100.0
 """Largest accepted thrust [N] (and |angle| [rad] of a control input)."""
 MAX_RADIUS = 100.0
 """Largest accepted formation radius [m]."""
-MAX_ANGLE = 4 * math.pi
-"""Largest accepted |angle| [rad] (phases, Euler angles, a sector's or a line's alpha)."""
 MAX_ID = 1_000_000
 MAX_EPOCH = 2**63 - 1
 MAX_COUNT = 2**62

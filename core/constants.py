@@ -11,6 +11,13 @@ from dataclasses import dataclass
 
 G: float = 9.81
 """Gravitational acceleration [m/s^2]."""
+MAX_POSITION: float = 1.0e3
+"""The arena's half-width and height [m]: no vehicle, target or reference lies farther
+along an axis (the wire refuses such a position, common/wire.py)."""
+MAX_SPEED: float = 100.0
+"""The fastest velocity component in the arena [m/s]."""
+MAX_ANGLE: float = 4 * math.pi
+"""The largest |angle| [rad] (phases, Euler angles, a sector's or a line's alpha)."""
 MIN_INERTIA: float = 1e-7
 """Smallest principal moment of inertia a profile may give [kg m^2]: a 27 g Crazyflie has
 1.4e-5; the model divides by it."""

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from uavswarm.common.wire import MAX_POSITION
+from uavswarm.core.constants import MAX_POSITION
 from uavswarm.core.formation import Shape, farthest_coordinate
 
 MIN_ALTITUDE = 0.2

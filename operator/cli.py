@@ -17,7 +17,7 @@ from uavswarm.core.formation import Shape
 from uavswarm.core.vehicles import PROFILES
 from uavswarm.operator.args import ArgumentError, add_formation_args, finite, positive_id
 from uavswarm.operator.launcher import ROUTER_FROM
-from uavswarm.world.sim import Layout
+from uavswarm.world.layout import Layout
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -314,20 +314,13 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from uavswarm.operator import commands
-    from uavswarm.sim import cli as offline
-    from uavswarm.sim.cluster import ClusterError
-    from uavswarm.sim.enginelaw import LawError
-
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        if args.command == "sim":
-            return offline.sim(args)
-        if args.command == "study":
-            from uavswarm.lab.studycli import study
+    if args.command in ("sim", "study"):
+        return _offline(parser, args)
+    from uavswarm.operator import commands
 
-            return study(args)
+    try:
         if args.command == "report":
             from uavswarm.record.watch import report
 
@@ -335,6 +328,24 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "export":
             return _export(args)
         return commands.dispatch(args)
+    except ArgumentError as exc:
+        parser.error(str(exc))
+    except KeyboardInterrupt:
+        return 130
+
+
+def _offline(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``operator sim`` and ``study``: imported only for them, for they compile the engine."""
+    from uavswarm.sim import cli as offline
+    from uavswarm.sim.cluster import ClusterError
+    from uavswarm.sim.enginelaw import LawError
+
+    try:
+        if args.command == "sim":
+            return offline.sim(args)
+        from uavswarm.lab.studycli import study
+
+        return study(args)
     except (ArgumentError, offline.OfflineError, ClusterError) as exc:
         parser.error(str(exc))
     except LawError as exc:

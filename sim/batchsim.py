@@ -41,7 +41,7 @@ from uavswarm.core.formation import Formation
 from uavswarm.core.lawapi import FormationLaw
 from uavswarm.core.vehicles import MAMBO
 from uavswarm.sim.batchresult import BatchResult
-from uavswarm.world.sim import Layout, initial_positions
+from uavswarm.world.layout import Layout, initial_positions
 
 if TYPE_CHECKING:
     from uavswarm.sim.engine import Spread

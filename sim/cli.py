@@ -33,7 +33,7 @@ from uavswarm.sim.batchsim import (
     split_runs,
 )
 from uavswarm.sim.cluster import add_scheduler_flags, connect, run_all, threads
-from uavswarm.world.sim import Layout
+from uavswarm.world.layout import Layout
 
 MAX_SIM_AGENTS = 1024
 

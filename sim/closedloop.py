@@ -25,7 +25,8 @@ from uavswarm.core.repulsion import RepulsionParams
 from uavswarm.core.timelines import ScenarioParams, paper_2
 from uavswarm.core.types import AgentMode, AgentState, FormationCommand, VehicleStatus
 from uavswarm.core.vehicles import MAMBO
-from uavswarm.world.sim import Layout, World, WorldConfig
+from uavswarm.world.layout import Layout
+from uavswarm.world.sim import World, WorldConfig
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,7 +14,7 @@ from uavswarm.core.laws import LawName, PhaseLaw
 from uavswarm.core.metrics import min_pairwise_distance, settling_time, spacing
 from uavswarm.core.types import VehicleStatus
 from uavswarm.sim.closedloop import SimSpec, paper_scenario_2, simulate
-from uavswarm.world.sim import Layout
+from uavswarm.world.layout import Layout
 
 
 def run(n: int, law: PhaseLaw, **params: float | tuple[float, float]) -> tuple[list[float | None], float]:

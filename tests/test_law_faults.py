@@ -23,7 +23,7 @@ from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.types import AgentMode, AgentState, FormationCommand
 from uavswarm.operator import cli as operator_cli
 from uavswarm.sim import closedloop
-from uavswarm.world.sim import Layout
+from uavswarm.world.layout import Layout
 
 START = 4.0
 """When the formation is commanded [s]: the three vehicles hover by then."""

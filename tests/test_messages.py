@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from uavswarm.common import messages as msg
 from uavswarm.common import wire
 from uavswarm.common.diagnostics import AnswerStats, Diagnostics
+from uavswarm.core.constants import MAX_POSITION, MAX_SPEED
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.types import (
     AgentMode,
@@ -134,8 +135,8 @@ def test_encodings_are_the_documented_maps() -> None:
     )
 
 
-coordinate = st.floats(-wire.MAX_POSITION, wire.MAX_POSITION)
-speed = st.floats(-wire.MAX_SPEED, wire.MAX_SPEED)
+coordinate = st.floats(-MAX_POSITION, MAX_POSITION)
+speed = st.floats(-MAX_SPEED, MAX_SPEED)
 
 
 @settings(max_examples=200, deadline=None)

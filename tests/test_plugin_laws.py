@@ -29,7 +29,7 @@ from uavswarm.operator import cli as operator_cli
 from uavswarm.sim import closedloop
 from uavswarm.sim.batchresult import fallback_notice, law_path
 from uavswarm.sim.batchsim import BatchSpec, Disturbance, Engine, simulate_batch
-from uavswarm.world.sim import Layout
+from uavswarm.world.layout import Layout
 
 
 @dataclass(frozen=True, slots=True)

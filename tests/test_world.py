@@ -15,7 +15,8 @@ from uavswarm.core.jit import interpreted
 from uavswarm.core.radio import RadioParams, link_matrix
 from uavswarm.core.types import VehicleStatus
 from uavswarm.core.vehicles import MAMBO
-from uavswarm.world.sim import RANDOM_SEPARATION, Layout, World, WorldConfig, initial_positions
+from uavswarm.world.layout import RANDOM_SEPARATION, Layout, initial_positions
+from uavswarm.world.sim import World, WorldConfig
 
 HOVER = (0.0, 0.0, 0.0, MAMBO.hover_thrust)
 CLIMB = (0.0, 0.0, 0.0, 1.3 * MAMBO.hover_thrust)

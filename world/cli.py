@@ -19,9 +19,10 @@ from uavswarm.common.session import add_network_arguments, open_session, options
 from uavswarm.core.constants import MIN_PHYSICS_RATE, RHO_COMM
 from uavswarm.core.radio import RadioParams
 from uavswarm.core.vehicles import PROFILES, fleet_profiles, fleet_summary
+from uavswarm.world.layout import Layout
 from uavswarm.world.node import WorldNode
 from uavswarm.world.options import RadioDelivery, WorldNodeOptions, check_agents
-from uavswarm.world.sim import Layout, World, WorldConfig
+from uavswarm.world.sim import World, WorldConfig
 
 
 def build_parser() -> argparse.ArgumentParser:

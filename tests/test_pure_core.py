@@ -102,3 +102,23 @@ def test_blocker_really_blocks() -> None:
     )
     assert out.returncode != 0
     assert "is blocked" in out.stderr
+
+
+NO_NUMBA = BLOCKER.format(BLOCKED={"numba", "llvmlite"})
+OPERATOR = [
+    "uavswarm.operator.cli",
+    "uavswarm.operator.commands",
+    "uavswarm.operator.up",
+    "uavswarm.world.layout",
+]
+
+
+def test_the_operator_imports_no_compiler_but_for_sim_and_study() -> None:
+    """numba alone is most of a second of start-up: ``operator status`` and the others
+    must not pay it (``main`` imports the simulator for ``sim`` and ``study`` only)."""
+    out = subprocess.run([sys.executable, "-c", NO_NUMBA, *OPERATOR], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    out = subprocess.run(
+        [sys.executable, "-c", NO_NUMBA, "uavswarm.world.sim"], capture_output=True, text=True
+    )
+    assert out.returncode != 0 and "numba is blocked" in out.stderr  # the world's physics does

@@ -226,11 +226,11 @@ class AgentController:
             law, formation = self.config.law, self.command.formation
             try:
                 start = float(law.start_phase(formation, self.config.id, (m.pos[0], m.pos[1]), hovering))
+                problem = None if math.isfinite(start) else f"gave {start}"
             except Exception as exc:
-                start = math.nan
-                self._law_fault("start_phase", f"raised {exc!r}", "the bearing from the target")
-            if not math.isfinite(start):
-                self._law_fault("start_phase", f"gave {start}", "the bearing from the target")
+                problem = f"raised {exc!r}"
+            if problem is not None:
+                self._law_fault("start_phase", problem, "the bearing from the target")
                 start = self._bearing(m)
             self.phase = wrap(start)
         self._join_deadline = None
@@ -353,11 +353,12 @@ class AgentController:
         fixed = self._fixed_phase(formation)
         try:
             rate = float(law.rate(self.config.id, self.phase, heard, fixed))
-        except Exception as exc:
+        except Exception as exc:  # bounded_phase_step holds the phase on nan, bounds inf
             rate = math.nan
             self._law_fault("rate", f"raised {exc!r}", "the phase held")
-        if not math.isfinite(rate):  # bounded_phase_step holds the phase on nan, bounds inf
-            self._law_fault("rate", f"gave {rate}", "the phase held, or moved at its bound")
+        else:
+            if not math.isfinite(rate):
+                self._law_fault("rate", f"gave {rate}", "the phase held, or moved at its bound")
         tx, ty = formation.target
         rate = waiting_rate(
             rate,

@@ -147,7 +147,7 @@ def as_argv(opts: NetworkOptions) -> list[str]:
     return argv
 
 
-def zenoh_reason(exc: Exception) -> str:
+def zenoh_reason(exc: object) -> str:
     """zenoh's error message without the Rust source location it ends with."""
     return str(exc).split(" at /", 1)[0]
 
@@ -175,7 +175,7 @@ def build_config(opts: NetworkOptions) -> zenoh.Config:
                 cfg.insert_json5(key, json.dumps(list(endpoints)))
             except zenoh.ZError as exc:  # its message is wrapped in the Rust error's: unwrapped
                 wrapped = re.search(r'msg: "(.*?)"', str(exc))
-                reason = zenoh_reason(exc) if wrapped is None else wrapped.group(1).split(" at /", 1)[0]
+                reason = zenoh_reason(exc if wrapped is None else wrapped.group(1))
                 raise ValueError(f"{flag} {' '.join(endpoints)}: {reason}") from None
     if opts.no_multicast:
         cfg.insert_json5("scouting/multicast/enabled", "false")

@@ -29,13 +29,20 @@ from uavswarm.sim.kernels import jitable
 
 Array = NDArray[np.float64]
 
+
+class LawError(RuntimeError):
+    """A law failed where nothing can go on without its answer (a flight in-process): the
+    flight stops, saying what the law did.  The agent instead goes on without it."""
+
+
 _CHECKED: dict[tuple[Callable[..., Any], str], str | None] = {}
 
 
 def kernel_problem(kernel: LawKernel) -> str | None:
     """Why ``kernel`` cannot be compiled into the engine, or None: it is not a plain
     module-level function, or numba does not compile it on the engine's arguments
-    (numba's message), or it does not return a float.  Checked once per process."""
+    (numba's message), or it does not return a float.  Checked once per process; LawError
+    when it compiles and raises (it would in flight: a robot that hears no one is common)."""
     fn = kernel.rate
     key = (fn, repr(tuple(type(p) for p in kernel.params)))
     if key in _CHECKED:
@@ -65,6 +72,8 @@ def kernel_problem(kernel: LawKernel) -> str | None:
             out = check(*args)
         except numba.core.errors.NumbaError as exc:
             problem = f"its kernel {name} does not compile ({_what(exc)})"
+        except Exception as exc:  # it compiles, and fails for a robot that hears no one
+            raise LawError(f"kernel {name} raised {exc!r} for a robot that hears no one") from exc
         else:
             if not isinstance(out, float):
                 problem = f"its kernel {name} returns {type(out).__name__}, not a float"
@@ -86,12 +95,35 @@ def fallback_reason(law: FormationLaw) -> str | None:
     kernel = law_kernel(law)
     if kernel is None:
         return "it offers no kernel (core/lawapi.py CompiledLaw)"
-    return kernel_problem(kernel)
+    try:
+        return kernel_problem(kernel)
+    except LawError as exc:
+        raise LawError(f"the law {law.name}'s {exc}") from exc.__cause__
 
 
-class LawError(RuntimeError):
-    """A law failed where nothing can go on without its answer (a flight in-process): the
-    flight stops, saying what the law did.  The agent instead goes on without it."""
+def kernel_fault(law: FormationLaw, exc: Exception) -> LawError | None:
+    """``exc``, raised by the compiled loop flying ``law``'s own kernel, as the flight's
+    LawError; None for a built-in law (the engine's own kernels: its fault, not the law's).
+    numba gives an exception raised in compiled code a last frame at the ``raise``, in a
+    parallel loop as the cause of a SystemError; a kernel's division by zero, which raises
+    as in Python, has none, so it may be the kernel's or the engine's."""
+    kernel = None if isinstance(law, PhaseLaw) else law_kernel(law)
+    if kernel is None:
+        return None
+    code = getattr(kernel.rate, "__code__", None)
+    name = getattr(kernel.rate, "__qualname__", repr(kernel.rate))
+    cause: BaseException = exc
+    while isinstance(cause, SystemError) and (cause.__cause__ or cause.__context__) is not None:
+        cause = cast(BaseException, cause.__cause__ or cause.__context__)
+    frame = cause.__traceback__
+    while frame is not None and frame.tb_next is not None:
+        frame = frame.tb_next
+    if code is not None and frame is not None and frame.tb_frame.f_code.co_filename == code.co_filename:
+        return LawError(f"the law {law.name}'s kernel {name} raised {cause!r}")
+    return LawError(
+        f"the flight of the law {law.name} stopped on {cause!r}, raised by its kernel {name} or by"
+        " the engine (`--engine interpreted` flies the kernel as Python and says which)"
+    )
 
 
 def answer_of(law: FormationLaw, what: str, ask: Callable[..., float | None], *args: Any) -> float | None:

@@ -7,8 +7,9 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
 from itertools import combinations
 
 import numpy as np
@@ -18,11 +19,14 @@ from uavswarm.common import messages as msg
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.control_kernels import MAX_PHASE_RATE, bounded_phase_step
 from uavswarm.core.formation import Formation, Shape
-from uavswarm.core.lawapi import Heard
+from uavswarm.core.jit import ENABLED
+from uavswarm.core.kerneltypes import Floats
+from uavswarm.core.lawapi import Heard, LawKernel, kernel_rate
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.types import AgentMode, AgentState, FormationCommand
 from uavswarm.operator import cli as operator_cli
 from uavswarm.sim import closedloop
+from uavswarm.sim.enginelaw import LawError, fallback_reason, kernel_fault
 from uavswarm.world.layout import Layout
 
 START = 4.0
@@ -109,6 +113,89 @@ def test_sim_of_a_failing_law_says_what_it_did_in_one_line(
     notice, line = capsys.readouterr().err.splitlines()
     assert "falls back to the interpreted path" in notice
     assert line == f"operator sim: {said}"
+
+
+def raising_rate(
+    own_id: float, own_phase: float, ids: Floats, phases: Floats, rates: Floats, ages: Floats,
+    count: int, fixed_phase: float, has_fixed: bool, params: tuple[float | int | bool, ...],
+) -> float:  # fmt: skip
+    """A kernel with a bug: it raises past its limit, and divides by zero for a robot that
+    hears no one."""
+    if own_phase > params[0]:
+        raise ValueError("phase too large")
+    total = 0.0
+    for k in range(count):
+        total += phases[k]
+    return total / count
+
+
+@dataclass(frozen=True, slots=True)
+class RaisingKernel:
+    """The paper's law, but for its rate: ``raising_rate``."""
+
+    name: str = "raising-kernel"
+    limit: float = 0.5
+    max_speed: float | None = None
+
+    def kernel(self) -> LawKernel:
+        return LawKernel(raising_rate, (self.limit,))
+
+    def rate(self, own_id: int, own_phase: float, heard: Sequence[Heard], fixed_phase: float | None) -> float:
+        return kernel_rate(self.kernel(), own_id, own_phase, heard, fixed_phase)
+
+    def fixed_phase(self, formation: Formation) -> float | None:
+        return PhaseLaw().fixed_phase(formation)
+
+    def start_phase(
+        self, formation: Formation, own_id: int, xy: tuple[float, float],
+        peers_xy: Sequence[tuple[int, tuple[float, float]]],
+    ) -> float:  # fmt: skip
+        return PhaseLaw().start_phase(formation, own_id, xy, peers_xy)
+
+
+def _raised(fn: Callable[[], object]) -> Exception:
+    try:
+        fn()
+    except Exception as exc:
+        return exc
+    raise AssertionError(f"{fn} raised nothing")
+
+
+def test_an_exception_of_a_compiled_flight_is_the_kernels_where_it_was_raised() -> None:
+    """numba gives an exception raised in compiled code a last frame at its ``raise`` (in a
+    parallel loop as the cause of a SystemError): there the flight names the kernel."""
+    law = RaisingKernel()
+    raised = _raised(
+        lambda: raising_rate(
+            1.0, 1.0, np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), 0, 0.0, False, (0.5,)
+        )
+    )
+    said = "the law raising-kernel's kernel raising_rate raised ValueError('phase too large')"
+    assert str(kernel_fault(law, raised)) == said
+    try:
+        raise SystemError(
+            "CPUDispatcher(<function fly_parallel>) returned a result with an exception set"
+        ) from raised
+    except SystemError as parallel:
+        assert str(kernel_fault(law, parallel)) == said
+    # A division by zero in compiled code has no frame of its own: the kernel's or the engine's.
+    elsewhere = _raised(lambda: Fraction(1, 0))  # raised in another module's code
+    assert str(kernel_fault(law, elsewhere)) == (
+        "the flight of the law raising-kernel stopped on ZeroDivisionError('Fraction(1, 0)'), raised by"
+        " its kernel raising_rate or by the engine (`--engine interpreted` flies the kernel as Python and"
+        " says which)"
+    )
+    assert kernel_fault(PhaseLaw(), raised) is None  # the built-in laws' kernels are the engine's
+
+
+@pytest.mark.skipif(not ENABLED, reason="compilation is off (UAVSWARM_NO_JIT)")
+def test_a_kernel_that_compiles_and_raises_stops_the_flight_before_it_flies() -> None:
+    """The engine calls a law's kernel once, compiled, for a robot that hears no one."""
+    with pytest.raises(
+        LawError, match=r"^the law raising-kernel's kernel raising_rate raised ZeroDivisionError"
+    ) as err:
+        fallback_reason(RaisingKernel())
+    assert str(err.value).endswith("for a robot that hears no one")
 
 
 def test_a_rate_that_is_no_number_holds_the_phase_and_any_other_is_bounded() -> None:

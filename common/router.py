@@ -23,7 +23,7 @@ import threading
 import zenoh
 
 from uavswarm.common.runtime import install_stop_handlers, setup_logging
-from uavswarm.common.session import closed_within, zenoh_reason
+from uavswarm.common.session import SessionError, closed_within, endpoint_reason, zenoh_reason
 
 CLOSE_WAIT = 5.0
 """How long [s] a stopping router waits for zenoh's close before it exits without it."""
@@ -54,13 +54,19 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--config {args.config}: {zenoh_reason(exc)}")
     cfg.insert_json5("mode", json.dumps("router"))
     if args.listen or not args.config:
-        cfg.insert_json5("listen/endpoints", json.dumps(args.listen or ["tcp/127.0.0.1:7447"]))
+        try:
+            cfg.insert_json5("listen/endpoints", json.dumps(args.listen or ["tcp/127.0.0.1:7447"]))
+        except zenoh.ZError as exc:
+            p.error(f"--listen {' '.join(args.listen or ())}: {endpoint_reason(exc)}")
     if not args.config:
         cfg.insert_json5("scouting/multicast/enabled", "false")
     stop = threading.Event()
     install_stop_handlers(stop)
     zenoh.try_init_log_from_env()
-    session = zenoh.open(cfg)
+    try:
+        session = zenoh.open(cfg)
+    except zenoh.ZError as exc:
+        raise SessionError(zenoh_reason(exc)) from None
     try:
         log.info("router %s up", session.zid())
         # A timed wait, as in every other process: the stop's handler runs on the main

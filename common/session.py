@@ -17,6 +17,7 @@ import json
 import logging
 import os
 import re
+import sys
 import threading
 from dataclasses import dataclass
 from typing import Protocol
@@ -152,6 +153,13 @@ def zenoh_reason(exc: object) -> str:
     return str(exc).split(" at /", 1)[0]
 
 
+def endpoint_reason(exc: zenoh.ZError) -> str:
+    """Why zenoh refused an endpoint of the configuration: its message is wrapped in the
+    Rust error's, unwrapped here."""
+    wrapped = re.search(r'msg: "(.*?)"', str(exc))
+    return zenoh_reason(exc if wrapped is None else wrapped.group(1))
+
+
 def build_config(opts: NetworkOptions) -> zenoh.Config:
     """The zenoh configuration of ``opts`` (see the module docstring for the layering)."""
     if opts.config:
@@ -173,10 +181,8 @@ def build_config(opts: NetworkOptions) -> zenoh.Config:
         if endpoints:
             try:
                 cfg.insert_json5(key, json.dumps(list(endpoints)))
-            except zenoh.ZError as exc:  # its message is wrapped in the Rust error's: unwrapped
-                wrapped = re.search(r'msg: "(.*?)"', str(exc))
-                reason = zenoh_reason(exc if wrapped is None else wrapped.group(1))
-                raise ValueError(f"{flag} {' '.join(endpoints)}: {reason}") from None
+            except zenoh.ZError as exc:
+                raise ValueError(f"{flag} {' '.join(endpoints)}: {endpoint_reason(exc)}") from None
     if opts.no_multicast:
         cfg.insert_json5("scouting/multicast/enabled", "false")
     if opts.lease_ms is not None:
@@ -196,10 +202,26 @@ def build_config(opts: NetworkOptions) -> zenoh.Config:
     return cfg
 
 
+class SessionError(SystemExit):
+    """zenoh could not open the session: an endpoint to listen on is in use, no router or
+    peer to connect to is reachable, the router refused the password.  No process of the
+    swarm can go on without its session, so this ends the program where nothing catches
+    it, with one line on stderr and exit status 1 (``SystemExit`` with a message)."""
+
+    def __init__(self, reason: str) -> None:
+        program = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "uavswarm"
+        super().__init__(f"{program}: cannot open the zenoh session: {reason}")
+        self.reason = reason
+        """zenoh's message, without its source location."""
+
+
 def open_session(opts: NetworkOptions) -> zenoh.Session:
-    """Open a zenoh session; use it as a context manager."""
+    """Open a zenoh session; use it as a context manager.  SessionError when zenoh cannot."""
     zenoh.try_init_log_from_env()
-    session = zenoh.open(build_config(opts))
+    try:
+        session = zenoh.open(build_config(opts))
+    except zenoh.ZError as exc:
+        raise SessionError(zenoh_reason(exc)) from None
     LOG.debug("zenoh session %s open (swarm %s)", session.zid(), opts.swarm)
     return session
 

@@ -4,17 +4,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import socket
+import sys
 import threading
 from pathlib import Path
 
 import pytest
 
+from uavswarm.common import router
 from uavswarm.common.session import (
     NetworkOptions,
+    SessionError,
     add_network_arguments,
     as_argv,
     build_config,
     closed_within,
+    open_session,
     options_from_args,
 )
 
@@ -88,6 +93,32 @@ def test_a_malformed_endpoint_is_a_usage_error(flag: str) -> None:
     with pytest.raises(ValueError, match=f"^{flag} garbage: Endpoints must be of the form <protocol>") as err:
         build_config(_parse([flag, "garbage"]))
     assert str(err.value).endswith(": garbage")  # no Rust wrapping, no source location
+
+
+def test_a_session_zenoh_cannot_open_ends_the_program_with_one_line() -> None:
+    """An endpoint in use, or no router to reach: exit status 1 and zenoh's reason, no traceback."""
+    with socket.create_server(("127.0.0.1", 0)) as taken:
+        port = taken.getsockname()[1]
+        with pytest.raises(SessionError) as err:
+            open_session(_parse(["--listen", f"tcp/127.0.0.1:{port}", "--no-multicast"]))
+    assert err.value.code == f"{Path(sys.argv[0]).name}: cannot open the zenoh session: {err.value.reason}"
+    assert "Address already in use" in err.value.reason and " at /" not in err.value.reason
+    assert isinstance(err.value, SystemExit)  # uncaught: the message on stderr, exit status 1
+    with pytest.raises(SessionError, match="Unable to connect to any of"):
+        open_session(_parse(["--mode", "client", "--connect", "tcp/127.0.0.1:1", "--no-multicast"]))
+
+
+def test_the_router_refuses_a_malformed_endpoint_and_a_bad_port(capfd: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as usage:
+        router.main(["-l", "bogus"])
+    assert usage.value.code == 2
+    assert (
+        capfd.readouterr()
+        .err.splitlines()[-1]
+        .startswith("uav-router: error: --listen bogus: Endpoints must be of the form")
+    )
+    with pytest.raises(SessionError, match="invalid port value"):
+        router.main(["-l", "tcp/127.0.0.1:99999"])
 
 
 def test_a_password_file_not_text_is_named(tmp_path: Path) -> None:

@@ -230,12 +230,33 @@ class LatencyMeter:
         )
 
 
-def install_stop_handlers(stop: threading.Event) -> None:
+class StopSignal:
+    """The first signal that set a stop event (``install_stop_handlers``), for a command
+    that says how it ended: by the shell's convention, 128 + its number."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name if self.signum is not None else "a stop"
+
+    @property
+    def exit_status(self) -> int:
+        """128 + the signal's number (130: SIGINT, 143: SIGTERM); 1 when no signal stopped it."""
+        return 128 + self.signum if self.signum is not None else 1
+
+
+def install_stop_handlers(stop: threading.Event) -> StopSignal:
     """SIGINT and SIGTERM set ``stop`` instead of raising; SIGQUIT writes every
     thread's Python traceback to stderr (the process's log) and carries on, so
-    that a process that does not stop can say where it is before it is killed."""
+    that a process that does not stop can say where it is before it is killed.
+    Returns where the first of those signals is kept."""
+    received = StopSignal()
 
     def handler(signum: int, _frame: object) -> None:
+        if received.signum is None:
+            received.signum = signum
         # Not stop.set() here: the handler runs on the main thread between two
         # bytecodes, possibly while that thread holds the event's own lock inside
         # stop.wait(), and Event.set() would wait for that lock for ever (a world
@@ -245,6 +266,7 @@ def install_stop_handlers(stop: threading.Event) -> None:
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     faulthandler.register(signal.SIGQUIT, all_threads=True)
+    return received
 
 
 class Interrupted(KeyboardInterrupt):

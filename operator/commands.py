@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import install_stop_handlers, setup_logging
+from uavswarm.common.runtime import StopSignal, install_stop_handlers, setup_logging
 from uavswarm.common.session import NetworkOptions, open_session, options_from_args
 from uavswarm.core.formation import Formation, Shape, expected_spacing
 from uavswarm.core.metrics import spacing
@@ -258,7 +258,7 @@ WORLD_DISCOVERY = 2.0
 def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
     sc = SCENARIOS[args.name](_scenario_params(args))
     stop = threading.Event()
-    install_stop_handlers(stop)
+    signalled = install_stop_handlers(stop)
     with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
         want = args.agents
         ok = obs.wait_until(lambda o: len(o.alive_agents) >= (want or 1), 30.0)
@@ -277,7 +277,16 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
     if args.out:
         _save_run(Path(args.out), report, flight)
     _print_report(report, args.json)
+    if report.interrupted:
+        _interrupted(signalled, args.out)
+        return signalled.exit_status
     return 0 if report.passed else 1
+
+
+def _interrupted(signalled: StopSignal, out: Path | str | None) -> None:
+    """The line that says an interrupted scenario's report is not a complete run's."""
+    saved = f"; what was flown is saved in {out}/, marked interrupted" if out else ""
+    _err(f"scenario interrupted by {signalled.name}: not a complete run{saved}")
 
 
 def _bench(args: argparse.Namespace, net: NetworkOptions) -> int:

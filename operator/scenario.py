@@ -60,7 +60,8 @@ def run_scenario(
     behind on a loaded machine (its phases keep their simulated length). The
     report's ``real_time_factor`` says how fast that time went. Otherwise (no
     world: real vehicles) on the monotonic clock. Raises ``WorldStalledError`` when the
-    world's time stops for ``WORLD_STALL`` seconds.
+    world's time stops for ``WORLD_STALL`` seconds. A ``stop`` before the timeline's
+    end ends it there: the report is ``interrupted`` (what was flown, never a pass).
     """
     observer.record = True
     clock = _SimClock(observer) if sim_clock else time.monotonic
@@ -74,6 +75,7 @@ def run_scenario(
     pending = list(scenario.events)
     end = scenario.end
     next_progress = 0.0
+    finished = False
     while not stop.is_set():
         t = clock() - start
         if pending and t >= pending[0][0]:
@@ -95,6 +97,7 @@ def run_scenario(
                 phases[-1] = Phase(phases[-1].start, t, phases[-1].command, phases[-1].label)
             phases.append(Phase(start=t, end=end, command=cmd, label=label))
         if t >= end:
+            finished = True
             break
         if progress and t >= next_progress:
             _print_progress(observer, t, end)
@@ -107,7 +110,10 @@ def run_scenario(
         last = phases[-1]
         phases[-1] = Phase(last.start, min(clock() - start, end), last.command, last.label)
     truths, states = _recorded(observer, start, sim_clock)
-    report = evaluate(scenario.name, phases, truths, states)
+    # A stop before the timeline's end is not its end: the report says so, and never passes.
+    report = replace(evaluate(scenario.name, phases, truths, states), interrupted=not finished)
+    if not finished:
+        events.append((min(clock() - start, end), "interrupted"))
     if sim_clock:
         wall = time.monotonic() - wall_start
         report = replace(report, real_time_factor=(clock() - start) / wall if wall > 0 else None)

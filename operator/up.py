@@ -18,7 +18,14 @@ from uavswarm.common.runtime import RealtimeError, RealtimePriority, install_sto
 from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.core.vehicles import PROFILES, ProfileError, fleet_profiles, fleet_specs
 from uavswarm.operator.args import ArgumentError
-from uavswarm.operator.commands import _err, _print_report, _save_run, _scenario_params, _status_table
+from uavswarm.operator.commands import (
+    _err,
+    _interrupted,
+    _print_report,
+    _save_run,
+    _scenario_params,
+    _status_table,
+)
 from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, tuning_args
 from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
@@ -121,7 +128,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
     out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     stop = threading.Event()
-    install_stop_handlers(stop)
+    signalled = install_stop_handlers(stop)
     code = 0
     report: RunReport | None = None
     flight: FlightLog | None = None
@@ -173,7 +180,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                     print(swarm.tail_logs(), file=sys.stderr)
                     return 1
                 _print_report(report, args.json)
-                code = 0 if report.passed else 1
+                code = signalled.exit_status if report.interrupted else 0 if report.passed else 1
             else:
                 _watch(obs, swarm, stop)
             crashed = [c.name for c in swarm.crashed()]
@@ -182,6 +189,8 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
         if report is not None and flight is not None:
             # After the stop: the recording of a large swarm takes a while to write.
             _save_run(out, report, flight)
+            if report.interrupted:
+                _interrupted(signalled, out)
         if crashed:
             _err(f"processes exited early: {crashed}")
             print(swarm.tail_logs(), file=sys.stderr)

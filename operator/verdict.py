@@ -68,10 +68,22 @@ class RunReport:
     real_time_factor: float | None = None
     """Simulated seconds per wall-clock second over the timeline, when it ran on the
     world's time (below 1: the world fell behind real time; it does not judge the run)."""
+    interrupted: bool = False
+    """The timeline was stopped (a signal) before its end: the phases are those flown, the
+    last cut short; such a run does not pass, whatever they show."""
 
     @property
     def passed(self) -> bool:
-        return all(p.passed for p in self.phases) and self.min_distance > self.rho_c
+        return not self.interrupted and all(p.passed for p in self.phases) and self.min_distance > self.rho_c
+
+    def verdict(self) -> str:
+        """PASS, FAIL, or INTERRUPTED with what was flown."""
+        if not self.interrupted:
+            return "PASS" if self.passed else "FAIL"
+        if not self.phases:
+            return "INTERRUPTED before the first command"
+        flown = ", ".join(p.label for p in self.phases)
+        return f"INTERRUPTED at t = {self.phases[-1].end:.1f} s (phases flown: {flown}; the last cut short)"
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
@@ -82,7 +94,7 @@ class RunReport:
 
     def render(self) -> str:
         lines = [
-            f"scenario {self.scenario}: {'PASS' if self.passed else 'FAIL'}"
+            f"scenario {self.scenario}: {self.verdict()}"
             f"  (min pairwise distance {self.min_distance:.3f} m, rho_c {self.rho_c} m"
             + ("" if self.real_time_factor is None else f"; {self.real_time_factor:.2f}x real time")
             + ")",

@@ -1,0 +1,62 @@
+"""The scenario's timeline (operator/scenario.py) against a fake observer: how it ends."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.types import AgentState, FaultCommand, FormationCommand
+from uavswarm.operator.scenario import Scenario, run_scenario
+
+CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
+LINE = Formation(shape=Shape.LINE, radius=0.8)
+
+
+class FakeObserver:
+    """What run_scenario reads and calls of a SwarmObserver, with no swarm behind it."""
+
+    def __init__(self) -> None:
+        self.record = False
+        self.truth = None
+        self.truth_log: list[object] = []
+        self.state_log: list[tuple[float, AgentState]] = []
+        self.alive_agents: set[int] = set()
+        self.epoch = 0
+
+    def command(self, formation: Formation) -> FormationCommand:
+        self.epoch += 1
+        return FormationCommand(epoch=self.epoch, formation=formation)
+
+    def fault(self, cmd: FaultCommand) -> None:
+        pass
+
+    def wait_until(self, predicate: Callable[[FakeObserver], bool], timeout: float) -> bool:
+        return predicate(self)
+
+    def live_states(self) -> dict[int, AgentState]:
+        return {}
+
+
+def test_a_stop_before_the_timeline_ends_is_an_interruption_never_a_pass() -> None:
+    scenario = Scenario(name="x", events=((0.0, CIRCLE), (60.0, LINE)), end=120.0)
+    stop = threading.Event()
+    threading.Timer(0.3, stop.set).start()
+    began = time.monotonic()
+    report, flight = run_scenario(FakeObserver(), scenario, stop, progress=False)  # type: ignore[arg-type]
+    assert time.monotonic() - began < 5.0
+    assert report.interrupted and not report.passed
+    assert [p.label for p in report.phases] == ["circle"] and report.phases[0].end < 5.0
+    assert report.to_json()["interrupted"] is True and report.to_json()["passed"] is False
+    assert "INTERRUPTED" in report.render() and "PASS" not in report.render()
+    assert "phases flown: circle" in report.render()
+    assert flight.events[-1][1] == "interrupted"
+
+
+def test_a_timeline_run_to_its_end_is_not_interrupted() -> None:
+    scenario = Scenario(name="x", events=((0.0, CIRCLE),), end=0.2)
+    report, flight = run_scenario(FakeObserver(), scenario, threading.Event(), progress=False)  # type: ignore[arg-type]
+    assert not report.interrupted and report.to_json()["interrupted"] is False
+    assert "INTERRUPTED" not in report.render()
+    assert all(text != "interrupted" for _, text in flight.events)

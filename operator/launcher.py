@@ -221,11 +221,21 @@ class LocalSwarm:
     children: list[Child] = field(default_factory=list)
 
     def __enter__(self) -> LocalSwarm:
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.start_world()
-        for i in range(1, self.agents + 1):
-            self.start_agent(i)
+        self.start()
         return self
+
+    def start(self) -> None:
+        """Start the world, then the agents. When one cannot be started (its log not
+        writable, no file descriptor left), those already started are stopped before
+        the error propagates: a ``with`` whose entry raises never calls ``__exit__``."""
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self.start_world()
+            for i in range(1, self.agents + 1):
+                self.start_agent(i)
+        except BaseException:
+            self.stop()
+            raise
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
@@ -267,14 +277,18 @@ class LocalSwarm:
         # A signal that interrupts the command (``interrupt_on_signals``) waits until the
         # child is in ``children``, where the cleanup finds it.
         with interrupts_deferred():
-            proc = subprocess.Popen(
-                [sys.executable, *args],
-                stdin=subprocess.DEVNULL,
-                stdout=log_file,
-                stderr=subprocess.STDOUT,
-                start_new_session=True,
-                env=env,
-            )
+            try:
+                proc = subprocess.Popen(
+                    [sys.executable, *args],
+                    stdin=subprocess.DEVNULL,
+                    stdout=log_file,
+                    stderr=subprocess.STDOUT,
+                    start_new_session=True,
+                    env=env,
+                )
+            except BaseException:
+                log_file.close()  # no child owns it, and the cleanup closes only the children's
+                raise
             child = Child(name=name, process=proc, log_path=log_path, log_file=log_file)
             self.children.append(child)
         LOG.debug("started %s (pid %d)", name, proc.pid)

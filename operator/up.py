@@ -135,7 +135,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     with contextlib.ExitStack() as stack:
         try:
             router = stack.enter_context(LocalRouter(out)) if through_router else None
-        except RuntimeError as exc:
+        except (RuntimeError, OSError) as exc:
             _err(str(exc))
             return 1
         if router is not None:
@@ -151,7 +151,13 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
             agent_args=agent_args,
             agent_own_args={i + 1: [f"--vehicle={v}"] for i, v in enumerate(agent_vehicles)},
         )
-        with swarm:
+        try:
+            swarm.start()
+        except OSError as exc:
+            # start() has stopped what it started.
+            _err(f"could not start the swarm's processes, those started are stopped: {exc}")
+            return 1
+        try:
             pids = {c.name: c.pid for c in swarm.children}
             if router is not None and router.child is not None:
                 pids["router"] = router.child.pid
@@ -186,6 +192,8 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
             crashed = [c.name for c in swarm.crashed()]
             # The agents land in the world's time: slower than the wall when the world is.
             codes = swarm.stop(clock=lambda: obs.truth.truth.t if obs.truth is not None else 0.0)
+        finally:
+            swarm.stop()  # nothing left after the stop above; everything on an early return
         if report is not None and flight is not None:
             # After the stop: the recording of a large swarm takes a while to write.
             _save_run(out, report, flight)

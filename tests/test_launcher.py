@@ -1,16 +1,20 @@
 """The grace ``operator up`` gives its processes to stop (operator/launcher.py ``Grace``):
 of the wall clock, or of the world's simulated time while that clock moves; and the
-topology it starts them in (operator/up.py ``topology``)."""
+topology it starts them in (operator/up.py ``topology``); a swarm that cannot start
+every process stops those it started."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+from typing import ClassVar
 
 import pytest
 
 from uavswarm.common.session import NetworkOptions
+from uavswarm.operator import launcher
 from uavswarm.operator.args import ArgumentError
-from uavswarm.operator.launcher import ROUTER_FROM, Grace
+from uavswarm.operator.launcher import ROUTER_FROM, Grace, LocalSwarm
 from uavswarm.operator.up import topology
 
 
@@ -78,3 +82,42 @@ def test_up_runs_a_swarm_of_32_or_more_through_a_router_of_its_own_unless_told_o
         assert topology(args(64), given) == "mesh"
         with pytest.raises(ArgumentError, match="--topology router starts its own router"):
             topology(args(64, "router"), given)
+
+
+class FakeProcess:
+    """A child process that runs until it is signalled."""
+
+    started: ClassVar[list[FakeProcess]] = []
+
+    def __init__(self, argv: list[str], **_kwargs: object) -> None:
+        self.argv = argv
+        self.pid = 1000 + len(FakeProcess.started)
+        self.returncode: int | None = None
+        FakeProcess.started.append(self)
+
+    def poll(self) -> int | None:
+        return self.returncode
+
+    def send_signal(self, signum: int) -> None:
+        self.returncode = -signum
+
+    def kill(self) -> None:
+        self.returncode = -9
+
+    def wait(self, timeout: float | None = None) -> int:
+        assert self.returncode is not None, "waited on a process never signalled"
+        return self.returncode
+
+
+def test_a_swarm_that_cannot_start_one_process_stops_those_it_started(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    FakeProcess.started = []
+    monkeypatch.setattr(launcher.subprocess, "Popen", FakeProcess)
+    (tmp_path / "agent-2.log").mkdir()  # agent 2's log cannot be opened
+    swarm = LocalSwarm(agents=3, net=NetworkOptions(swarm="t"), out_dir=tmp_path)
+    with pytest.raises(IsADirectoryError), swarm:
+        pytest.fail("entered a swarm that did not start")
+    assert len(FakeProcess.started) == 2  # the world and agent 1
+    assert all(p.returncode is not None for p in FakeProcess.started)
+    assert all(c.log_file.closed for c in swarm.children)

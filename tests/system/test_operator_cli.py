@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import threading
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -166,3 +169,30 @@ def test_agent_rejects_bad_flags() -> None:
         timeout=60,
     )
     assert r.returncode == 2 and "physics rate must be >= 500 Hz" in r.stderr
+
+
+def _running_in_swarm(swarm: str) -> list[int]:
+    """The processes with ``swarm`` among their arguments, from /proc."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                args = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:  # gone meanwhile
+                continue
+            if swarm.encode() in args:
+                found.append(int(entry.name))
+    return found
+
+
+def test_up_that_cannot_start_a_process_stops_those_it_started(swarm_name: str, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    (out / "agent-2.log").mkdir(parents=True)  # agent 2's log cannot be written
+    r = operator_cli("up", "--agents", "2", "--out", str(out), "--swarm", swarm_name)
+    left = _running_in_swarm(swarm_name)
+    for pid in left:  # what the old code left behind, ended here rather than by the next test
+        os.kill(pid, signal.SIGKILL)
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr, r.stderr
+    assert "could not start the swarm's processes" in r.stderr.splitlines()[-1], r.stderr
+    assert left == [], f"still running after operator up exited: {left}"

@@ -248,10 +248,15 @@ class StopSignal:
 
 
 def install_stop_handlers(stop: threading.Event) -> StopSignal:
-    """SIGINT and SIGTERM set ``stop`` instead of raising; SIGQUIT writes every
+    """SIGINT, SIGTERM and SIGHUP set ``stop`` instead of raising; SIGQUIT writes every
     thread's Python traceback to stderr (the process's log) and carries on, so
     that a process that does not stop can say where it is before it is killed.
-    Returns where the first of those signals is kept."""
+    Returns where the first of those signals is kept.
+
+    SIGHUP (its terminal closed, an SSH session dropped) is a SIGTERM: by default it
+    would end the process at once, leaving what it started running (``operator up``'s
+    children are in sessions of their own, which the hangup does not reach) and a
+    recording unfinished. A process started with SIGHUP ignored (``nohup``) keeps it so."""
     received = StopSignal()
 
     def handler(signum: int, _frame: object) -> None:
@@ -265,6 +270,8 @@ def install_stop_handlers(stop: threading.Event) -> StopSignal:
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
+    if signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:
+        signal.signal(signal.SIGHUP, handler)
     faulthandler.register(signal.SIGQUIT, all_threads=True)
     return received
 
@@ -280,14 +287,15 @@ class Interrupted(KeyboardInterrupt):
 
 def interrupt_on_signals() -> None:
     """For a command that runs to its end and ends what it started in ``finally`` and
-    ``with`` blocks (``operator bench``): SIGTERM, and SIGINT unless the process started
-    with it ignored (a shell's background job), raise ``Interrupted`` in the main thread.
+    ``with`` blocks (``operator bench``): SIGTERM, SIGINT unless the process started
+    with it ignored (a shell's background job), and SIGHUP unless it started with it
+    ignored (``nohup``), raise ``Interrupted`` in the main thread.
     Once: the same signals after the first are ignored, so that the cleanup the first
     began (stopping the processes the command started) runs to its end.  Without this,
     SIGTERM ends the interpreter at once and leaves those processes running."""
 
     def handler(signum: int, _frame: object) -> None:
-        for s in (signal.SIGINT, signal.SIGTERM):
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             if signal.getsignal(s) is handler:
                 signal.signal(s, signal.SIG_IGN)
         if _deferral.depth:
@@ -296,8 +304,9 @@ def interrupt_on_signals() -> None:
         raise Interrupted(signum)
 
     signal.signal(signal.SIGTERM, handler)
-    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-        signal.signal(signal.SIGINT, handler)
+    for s in (signal.SIGINT, signal.SIGHUP):
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            signal.signal(s, handler)
 
 
 class _Deferral:

@@ -12,10 +12,10 @@ PROGRAM = """
 import threading, sys
 from uavswarm.common.runtime import install_stop_handlers
 stop = threading.Event()
-install_stop_handlers(stop)
+signalled = install_stop_handlers(stop)
 print("ready", flush=True)
 stop.wait(30)
-print("stopped" if stop.is_set() else "timed out", flush=True)
+print("stopped" if stop.is_set() else "timed out", signalled.exit_status, flush=True)
 """
 
 
@@ -41,8 +41,41 @@ def test_sigquit_dumps_tracebacks_and_sigterm_stops() -> None:
             p.kill()
             p.wait()
     assert p.returncode == 0
-    assert out.strip() == "stopped"
+    assert out.strip() == "stopped 143"
     assert "most recent call first" in err and 'File "<string>", line' in err, err
+
+
+def test_sighup_stops_as_sigterm_does_with_its_own_exit_status() -> None:
+    """A closed terminal's SIGHUP: the stop event set, not the process ended at once."""
+    for sighup, expected in (("SIG_DFL", "stopped 129"), ("SIG_IGN", "timed out 1")):
+        p = subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                WITH_SIGHUP.format(sighup),
+                sys.executable,
+                "-c",
+                PROGRAM.replace("30", "2"),
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            assert p.stdout is not None and p.stdout.readline().strip() == "ready"
+            p.send_signal(signal.SIGHUP)
+            out, _ = p.communicate(timeout=15)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        # Started under nohup (SIGHUP ignored), it stays ignored: the wait runs out.
+        assert (p.returncode, out.strip()) == (0, expected), sighup
+
+
+WITH_SIGHUP = (
+    "import os, signal, sys; signal.signal(signal.SIGHUP, signal.{}); os.execv(sys.argv[1], sys.argv[1:])"
+)
+"""Runs its arguments with SIGHUP at the disposition given, as a shell or nohup leaves it."""
 
 
 RACE = """
@@ -94,6 +127,7 @@ except Interrupted as exc:
     # The cleanup: the same signals again are ignored while it runs.
     os.kill(os.getpid(), signal.SIGTERM)
     os.kill(os.getpid(), signal.SIGINT)
+    os.kill(os.getpid(), signal.SIGHUP)
     handled()
     print("interrupted by", exc.name, exc.signum, "and the cleanup ran through", flush=True)
 """
@@ -101,10 +135,12 @@ except Interrupted as exc:
 
 
 WITH_SIGINT = (
-    "import os, signal, sys; signal.signal(signal.SIGINT, signal.{}); os.execv(sys.argv[1], sys.argv[1:])"
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.{}); "
+    "signal.signal(signal.SIGHUP, signal.SIG_DFL); os.execv(sys.argv[1], sys.argv[1:])"
 )
 """Runs its arguments with SIGINT at the disposition given (SIG_DFL, SIG_IGN), whatever this
-process has: the tests may run as a shell's background job, which has SIGINT ignored."""
+process has: the tests may run as a shell's background job, which has SIGINT ignored (and
+SIGHUP at its default: they may run under nohup)."""
 
 
 def _run(program: str, sigint: str) -> subprocess.CompletedProcess[str]:
@@ -117,7 +153,7 @@ def _run(program: str, sigint: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_a_signal_interrupts_a_command_once_and_its_cleanup_runs_through() -> None:
-    for first, number in (("SIGTERM", 15), ("SIGINT", 2)):
+    for first, number in (("SIGTERM", 15), ("SIGINT", 2), ("SIGHUP", 1)):
         done = _run(ONCE.format(first=first), "SIG_DFL")
         assert done.returncode == 0, done.stderr
         assert done.stdout.strip() == f"interrupted by {first} {number} and the cleanup ran through"

@@ -1,5 +1,6 @@
-"""``operator up`` stopped by a signal: it stops every process it started, exits with
-128 + the signal's number, and an interrupted scenario is saved as such, never a pass."""
+"""``operator up`` stopped by a signal (SIGHUP, a closed terminal's, as SIGTERM): it stops
+every process it started, exits with 128 + the signal's number, and an interrupted
+scenario is saved as such, never a pass."""
 
 from __future__ import annotations
 
@@ -57,7 +58,9 @@ def _started(tmp_path: Path) -> list[int]:
     return pids
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(
+    "signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"]
+)
 def test_a_signal_in_a_scenario_saves_it_interrupted_and_exits_128_plus_n(
     tmp_path: Path, swarm_name: str, signum: int
 ) -> None:

@@ -261,13 +261,17 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
     signalled = install_stop_handlers(stop)
     with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
         want = args.agents
-        ok = obs.wait_until(lambda o: len(o.alive_agents) >= (want or 1), 30.0)
+        # A signal ends the waits at once, not when they time out.
+        ok = obs.wait_until(lambda o: len(o.alive_agents) >= (want or 1) or stop.is_set(), 30.0)
         if not ok:
             _err(f"no {want or 1} live agents in swarm {net.swarm!r} after 30 s")
             return 1
         # On the world's time when there is one (a simulated swarm), else the wall clock.
         # Liveliness tokens arrive one by one: the agents' may come before the world's.
-        world = obs.wait_until(lambda o: o.world_alive, WORLD_DISCOVERY)
+        world = obs.wait_until(lambda o: o.world_alive or stop.is_set(), WORLD_DISCOVERY)
+        if stop.is_set():
+            _err(f"stopped by {signalled.name} before the scenario started; nothing was sent")
+            return signalled.exit_status
         sim_clock = args.clock == "lockstep" or world
         try:
             report, flight = run_scenario(obs, sc, stop, sim_clock=sim_clock)

@@ -17,6 +17,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -131,14 +132,22 @@ def write_router_config(path: Path, endpoint: str) -> Path:
     return path
 
 
-def listening(port: int, proc: subprocess.Popen[bytes], timeout: float = LISTEN_TIMEOUT) -> bool:
-    """Wait until ``proc`` accepts connections on 127.0.0.1:``port``; False if it exits first
-    or ``timeout`` [s] passes."""
+def listening(
+    port: int,
+    proc: subprocess.Popen[bytes],
+    timeout: float = LISTEN_TIMEOUT,
+    stop: threading.Event | None = None,
+) -> bool:
+    """Wait until ``proc`` accepts connections on 127.0.0.1:``port``; False if it exits first,
+    ``timeout`` [s] passes or ``stop`` is set (a signal to the operator)."""
     deadline = time.monotonic() + timeout
     while not _accepts(port):
         if proc.poll() is not None or time.monotonic() > deadline:
             return False
-        time.sleep(0.05)
+        if stop is not None and stop.wait(0.05):
+            return False
+        if stop is None:
+            time.sleep(0.05)
     return True
 
 
@@ -159,6 +168,8 @@ class LocalRouter:
     port: int = 0
     """0: a free port."""
     child: Child | None = None
+    stop: threading.Event | None = None
+    """Set (by a signal): the wait for the router to listen ends at once."""
 
     @property
     def endpoint(self) -> str:
@@ -182,7 +193,7 @@ class LocalRouter:
             start_new_session=True,
         )
         self.child = Child(name="router", process=proc, log_path=log_path, log_file=log_file)
-        if not listening(self.port, proc):
+        if not listening(self.port, proc, stop=self.stop):
             self.__exit__()
             tail = log_path.read_text(errors="replace")[-2000:]
             raise RuntimeError(

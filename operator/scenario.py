@@ -65,7 +65,8 @@ def run_scenario(
     """
     observer.record = True
     clock = _SimClock(observer) if sim_clock else time.monotonic
-    if sim_clock and not observer.wait_until(lambda o: o.truth is not None, 30.0):
+    # A stop meanwhile ends the wait at once: the report is then interrupted before the first command.
+    if sim_clock and not observer.wait_until(lambda o: o.truth is not None or stop.is_set(), 30.0):
         raise WorldStalledError("no ground truth from the world in 30 s")
     start = clock()
     wall_start = time.monotonic()

@@ -134,8 +134,11 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     flight: FlightLog | None = None
     with contextlib.ExitStack() as stack:
         try:
-            router = stack.enter_context(LocalRouter(out)) if through_router else None
+            router = stack.enter_context(LocalRouter(out, stop=stop)) if through_router else None
         except (RuntimeError, OSError) as exc:
+            if stop.is_set():  # the router's wait ended by a signal; it is stopped
+                _err(f"stopped by {signalled.name} while the router started")
+                return signalled.exit_status
             _err(str(exc))
             return 1
         if router is not None:
@@ -168,9 +171,16 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                 file=sys.stderr,
             )
             ready = obs.wait_until(
-                lambda o: (o.world_alive and len(o.alive_agents) >= args.agents) or bool(swarm.crashed()),
+                lambda o: (
+                    (o.world_alive and len(o.alive_agents) >= args.agents)
+                    or bool(swarm.crashed())
+                    or stop.is_set()  # a signal ends the wait at once, not at its timeout
+                ),
                 args.ready_timeout,
             )
+            if stop.is_set():
+                _err(f"stopped by {signalled.name} while the swarm came up; its processes are stopped")
+                return signalled.exit_status
             if not ready or swarm.crashed():
                 _err(
                     f"the swarm did not come up in {args.ready_timeout:.0f} s "

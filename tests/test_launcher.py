@@ -6,6 +6,8 @@ every process stops those it started."""
 from __future__ import annotations
 
 import argparse
+import threading
+import time
 from pathlib import Path
 from typing import ClassVar
 
@@ -121,3 +123,13 @@ def test_a_swarm_that_cannot_start_one_process_stops_those_it_started(
     assert len(FakeProcess.started) == 2  # the world and agent 1
     assert all(p.returncode is not None for p in FakeProcess.started)
     assert all(c.log_file.closed for c in swarm.children)
+
+
+def test_the_wait_for_a_router_to_listen_ends_when_stopped(tmp_path: Path) -> None:
+    """A signal while the router starts ends the wait at once, not at LISTEN_TIMEOUT."""
+    stop = threading.Event()
+    stop.set()
+    began = time.monotonic()
+    running = FakeProcess(["uav-router"])
+    assert not launcher.listening(launcher.free_port(), running, timeout=30.0, stop=stop)  # type: ignore[arg-type]
+    assert time.monotonic() - began < 5.0

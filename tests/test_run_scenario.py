@@ -60,3 +60,14 @@ def test_a_timeline_run_to_its_end_is_not_interrupted() -> None:
     assert not report.interrupted and report.to_json()["interrupted"] is False
     assert "INTERRUPTED" not in report.render()
     assert all(text != "interrupted" for _, text in flight.events)
+
+
+def test_a_stop_while_waiting_for_the_worlds_first_truth_ends_the_wait_at_once() -> None:
+    """On the world's time, with no truth yet: a signal then is an interruption before
+    the first command, not 30 s of waiting and a stalled world."""
+    scenario = Scenario(name="x", events=((3.0, CIRCLE),), end=60.0)
+    stop = threading.Event()
+    stop.set()
+    report, _ = run_scenario(FakeObserver(), scenario, stop, progress=False, sim_clock=True)  # type: ignore[arg-type]
+    assert report.interrupted and report.phases == []
+    assert "INTERRUPTED before the first command" in report.render()

@@ -86,3 +86,19 @@ def test_a_signal_in_a_scenario_saves_it_interrupted_and_exits_128_plus_n(
             assert [p["label"] for p in report["phases"]] == ["circle"]
         assert (out / "flight.json.gz").exists()
         assert pids and [pid for pid in pids if not gone(pid)] == []
+
+
+def test_a_signal_while_the_swarm_comes_up_stops_it_at_once(tmp_path: Path, swarm_name: str) -> None:
+    """Agents that cannot find each other (no multicast, nothing to connect to) never come
+    up: SIGINT in that wait ends it now, not at --ready-timeout."""
+    out = tmp_path / "run"
+    flags = ["--agents", "2", "--no-multicast", "--ready-timeout", "120", "--out", str(out)]
+    with operator_up(tmp_path, *flags, "--swarm", swarm_name) as (proc, err):
+        wait_for(lambda: "started world and 2 agents" in err.read_text(), 60.0, "the processes started")
+        pids = _started(tmp_path)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(40.0)  # the agents' grace to land, well below the 120 s of the wait
+        text = err.read_text()
+        assert proc.returncode == 130, text
+        assert "stopped by SIGINT while the swarm came up" in text, text
+        assert pids and [pid for pid in pids if not gone(pid)] == []

@@ -132,8 +132,9 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
         "--clock",
         choices=["realtime", "lockstep"],
         default="realtime",
-        help="realtime: the timeline runs on the wall clock; lockstep: on the world's simulated "
-        "time (up starts the world and agents with --clock lockstep) (default: %(default)s)",
+        help="the swarm's clock (up starts the world and agents with it); the timeline runs on "
+        "the world's simulated time whenever a world is alive (always in up), on the wall clock "
+        "only with no world (real vehicles) and realtime (default: %(default)s)",
     )
 
 

@@ -76,3 +76,14 @@ def test_a_longer_flag_does_not_name_a_shorter_one() -> None:
     assert _names("`--law-param NAME=VALUE` and `--law NAME`", "--law")
     assert not _names("`--law-param NAME=VALUE`, `--laws A B`", "--law")
     assert _names("`--scheduler`", "--scheduler") and not _names("`--scheduler-timeout`", "--scheduler")
+
+
+@pytest.mark.parametrize("command", ["scenario", "up"])
+def test_clock_help_says_the_timeline_runs_on_the_worlds_time_when_there_is_one(command: str) -> None:
+    """Whatever --clock, a timeline with a world alive runs on its simulated time
+    (operator/commands.py ``scenario``; always in ``up``)."""
+    sub = next(a for a in operator_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    clock = next(a for a in sub.choices[command]._actions if "--clock" in a.option_strings)
+    assert clock.help is not None
+    assert "simulated time whenever a world is alive" in clock.help
+    assert "realtime: the timeline runs on the wall clock" not in clock.help

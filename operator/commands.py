@@ -256,6 +256,8 @@ WORLD_DISCOVERY = 2.0
 
 
 def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
+    if args.agents is not None and args.agents < 1:
+        raise ArgumentError(f"--agents must be >= 1, got {args.agents}")
     sc = SCENARIOS[args.name](_scenario_params(args))
     stop = threading.Event()
     signalled = install_stop_handlers(stop)

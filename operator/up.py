@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import sys
 import threading
 import time
@@ -73,6 +74,8 @@ def _process_args(args: argparse.Namespace) -> tuple[list[str], list[str], tuple
         check_agents(args.agents)
     except ValueError as exc:
         raise ArgumentError(str(exc)) from None
+    if not (math.isfinite(args.ready_timeout) and args.ready_timeout > 0.0):
+        raise ArgumentError(f"--ready-timeout must be > 0 s, got {args.ready_timeout}")
     try:
         tuned_world, tuned_agent = tuning_args(args.radio_delivery, args.rt_priority)
         RealtimePriority(args.rt_priority).check()

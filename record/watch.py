@@ -17,6 +17,7 @@ from uavswarm.common import messages as msg
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import install_stop_handlers
 from uavswarm.common.session import NetworkOptions, open_session
+from uavswarm.operator.args import ArgumentError
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.record.flightlog import FlightLog, FlightLogError, PhaseRow, find, state_row, truth_row
 
@@ -33,6 +34,8 @@ class ViewerError(RuntimeError):
 
 
 def watch(args: argparse.Namespace, net: NetworkOptions) -> int:
+    if args.duration is not None and not args.duration > 0.0:
+        raise ArgumentError(f"--duration must be > 0 s, got {args.duration}")
     try:
         from uavswarm.record.rerun import Recorder  # and rerun with it
     except ImportError:

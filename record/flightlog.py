@@ -25,10 +25,21 @@ from uavswarm.operator.verdict import Phase
 
 VERSION = 1
 FILENAME = "flight.json.gz"
+MAX_ID = 2**31 - 1
+"""The largest vehicle id a flight log holds: the exports' fields are 32-bit (record/ros2.py)."""
 
 
 class FlightLogError(ValueError):
     """The file is not a flight log this version can read."""
+
+
+def _vehicle_id(value: float | str) -> int:
+    """A vehicle id, 1 .. MAX_ID: a larger one overflows an export's 32-bit field, and one
+    below 1 names no vehicle (an export would give it a topic /uav-3)."""
+    vid = int(value)
+    if not 1 <= vid <= MAX_ID:
+        raise ValueError(f"vehicle id {vid} outside 1..{MAX_ID}")
+    return vid
 
 
 def find(run: Path) -> Path:
@@ -176,9 +187,10 @@ class FlightLog:
                     TruthRow(
                         float(t),
                         tuple(
-                            (int(v[0]), float(v[1]), float(v[2]), float(v[3]), str(v[4])) for v in vehicles
+                            (_vehicle_id(v[0]), float(v[1]), float(v[2]), float(v[3]), str(v[4]))
+                            for v in vehicles
                         ),
-                        tuple((int(a), int(b)) for a, b in links),
+                        tuple((_vehicle_id(a), _vehicle_id(b)) for a, b in links),
                     )
                 )
             for row in data["states"]:
@@ -186,7 +198,9 @@ class FlightLog:
                 AgentMode(mode)  # refuse unknown modes
                 pos = (float(x), float(y), float(z))
                 ref = (float(rx), float(ry), float(rz))
-                log.states.append(StateRow(float(t), int(vid), float(phase), mode, pos, ref, int(epoch)))
+                log.states.append(
+                    StateRow(float(t), _vehicle_id(vid), float(phase), mode, pos, ref, int(epoch))
+                )
             for p in data["phases"]:
                 formation = Formation(
                     Shape(p["shape"]),

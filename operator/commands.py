@@ -19,6 +19,7 @@ from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode, FaultAction, FaultCommand, VehicleStatus
 from uavswarm.operator.args import ArgumentError, check_formation_args
 from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
+from uavswarm.operator.rundir import prepare_run_dir
 from uavswarm.operator.scenario import SCENARIOS, ScenarioParams, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
@@ -259,6 +260,7 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
     if args.agents is not None and args.agents < 1:
         raise ArgumentError(f"--agents must be >= 1, got {args.agents}")
     sc = SCENARIOS[args.name](_scenario_params(args))
+    out = prepare_run_dir(Path(args.out)) if args.out else None  # before anything is flown
     stop = threading.Event()
     signalled = install_stop_handlers(stop)
     with open_session(net) as session, SwarmObserver(session, Keys(net.swarm)) as obs:
@@ -280,11 +282,11 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
         except (WorldStalledError, EpochsExhaustedError) as exc:
             _err(str(exc))
             return 1
-    if args.out:
-        _save_run(Path(args.out), report, flight)
     _print_report(report, args.json)
+    if out is not None and not _save_run(out, report, flight):
+        return 1
     if report.interrupted:
-        _interrupted(signalled, args.out)
+        _interrupted(signalled, out)
         return signalled.exit_status
     return 0 if report.passed else 1
 
@@ -334,9 +336,19 @@ def _save_mcap(flight: FlightLog, path: Path) -> None:
         _err(f"could not write {path}: {exc.strerror or exc}")
 
 
-def _save_run(out: Path, report: RunReport, flight: FlightLog) -> None:
+def _save_run(out: Path, report: RunReport, flight: FlightLog) -> bool:
     """report.json, report.txt, flight.json.gz and, with the viz extra installed, flight.mcap
-    and run.rrd."""
+    and run.rrd; False, said in one line, when they cannot be written (the directory
+    was checked before the run: a full disk, a directory removed meanwhile)."""
+    try:
+        _write_run(out, report, flight)
+    except OSError as exc:
+        _err(f"the run could not be saved in {out}/: {exc}")
+        return False
+    return True
+
+
+def _write_run(out: Path, report: RunReport, flight: FlightLog) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(report.to_json(), indent=2, default=str))
     (out / "report.txt").write_text(report.render() + "\n")

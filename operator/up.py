@@ -9,7 +9,6 @@ import json
 import math
 import sys
 import threading
-import time
 from pathlib import Path
 
 from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters
@@ -29,6 +28,7 @@ from uavswarm.operator.commands import (
 )
 from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, tuning_args
 from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
+from uavswarm.operator.rundir import default_run_dir, prepare_run_dir
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
@@ -129,7 +129,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     world_args, agent_args, agent_vehicles = _process_args(args)
     through_router = topology(args, net) == "router"
     sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
-    out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+    out = prepare_run_dir(Path(args.out)) if args.out else default_run_dir()
     stop = threading.Event()
     signalled = install_stop_handlers(stop)
     code = 0
@@ -209,8 +209,9 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
             swarm.stop()  # nothing left after the stop above; everything on an early return
         if report is not None and flight is not None:
             # After the stop: the recording of a large swarm takes a while to write.
-            _save_run(out, report, flight)
-            if report.interrupted:
+            if not _save_run(out, report, flight):
+                code = 1
+            elif report.interrupted:
                 _interrupted(signalled, out)
         if crashed:
             _err(f"processes exited early: {crashed}")

@@ -47,6 +47,11 @@ def watch(args: argparse.Namespace, net: NetworkOptions) -> int:
             file=sys.stderr,
         )
         return 2
+    if args.save:
+        try:  # rerun opens the file in its own thread and says little of why it cannot
+            Path(args.save).touch()
+        except OSError as exc:
+            raise ArgumentError(f"--save {args.save}: {exc.strerror or exc}") from None
     rec = _recording(args, net)
     _stream(Recorder(rec), args, net)
     rec.flush()
@@ -154,7 +159,11 @@ def report(args: argparse.Namespace) -> int:
         )
         return 2
     out = Path(args.out) if args.out else path.parent / "figures"
-    figs = make_figures(flight, out, vehicle=args.vehicle)
+    try:
+        figs = make_figures(flight, out, vehicle=args.vehicle)
+    except OSError as exc:  # a path that cannot be a directory, or written to
+        print(f"operator report: cannot write the figures in {out}/: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     for p in figs.paths:
         print(p)
     print(out / "summary.md")

@@ -185,14 +185,16 @@ def _running_in_swarm(swarm: str) -> list[int]:
     return found
 
 
-def test_up_that_cannot_start_a_process_stops_those_it_started(swarm_name: str, tmp_path: Path) -> None:
+def test_up_into_a_directory_it_cannot_write_starts_nothing(swarm_name: str, tmp_path: Path) -> None:
+    """The run's directory is checked before any process starts (a process that cannot be
+    started partway is tests/test_launcher.py's)."""
     out = tmp_path / "run"
     (out / "agent-2.log").mkdir(parents=True)  # agent 2's log cannot be written
     r = operator_cli("up", "--agents", "2", "--out", str(out), "--swarm", swarm_name)
     left = _running_in_swarm(swarm_name)
     for pid in left:  # what the old code left behind, ended here rather than by the next test
         os.kill(pid, signal.SIGKILL)
-    assert r.returncode == 1, r.stderr
+    assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr, r.stderr
-    assert "could not start the swarm's processes" in r.stderr.splitlines()[-1], r.stderr
+    assert r.stderr.splitlines()[-1] == f"operator: error: --out {out}: agent-2.log is a directory", r.stderr
     assert left == [], f"still running after operator up exited: {left}"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from typing import TYPE_CHECKING
 
@@ -333,6 +334,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(exc))
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # its reader went away (`operator status | head`): nothing more to say
+        # Python would report the flush at exit failing too: stdout points at nothing instead.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, as a shell's own commands end
 
 
 def _offline(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:

@@ -6,6 +6,7 @@ import json
 import math
 import os
 import signal
+import subprocess
 import threading
 from collections.abc import Callable
 from pathlib import Path
@@ -20,7 +21,7 @@ from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode, VehicleStatus
 from uavswarm.operator.observer import SwarmObserver
 
-from .conftest import RunningSwarm, operator_cli, sim_time
+from .conftest import BIN, RunningSwarm, operator_cli, sim_time
 
 pytestmark = pytest.mark.system
 
@@ -198,3 +199,19 @@ def test_up_into_a_directory_it_cannot_write_starts_nothing(swarm_name: str, tmp
     assert "Traceback" not in r.stderr, r.stderr
     assert r.stderr.splitlines()[-1] == f"operator: error: --out {out}: agent-2.log is a directory", r.stderr
     assert left == [], f"still running after operator up exited: {left}"
+
+
+def test_status_into_a_pipe_its_reader_closed_ends_quietly(swarm_name: str) -> None:
+    """`operator status | head`: its reader gone, the command ends as a shell's do (128 +
+    SIGPIPE), with no traceback."""
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        r = subprocess.run(
+            [str(BIN / "operator"), "--swarm", swarm_name, "status", "--wait", "0.5"],
+            stdout=write, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, timeout=60,
+        )  # fmt: skip
+    finally:
+        os.close(write)
+    assert r.returncode == 141, r.stderr
+    assert "Traceback" not in r.stderr, r.stderr

@@ -104,6 +104,9 @@ def set_formation(args: argparse.Namespace, net: NetworkOptions) -> int:
             f"target=({formation.target[0]:g}, {formation.target[1]:g}) altitude={formation.altitude:g} m; "
             f"lambda for N={n}: {lam:.3f} m; applied by {len(ids)}/{n} agents {ids}"
         )
+        if not ids:  # e.g. the router's access control refused this user's put
+            _err(f"no agent reported epoch {cmd.epoch} in 3 s: the command was not applied")
+            return 1
         if not applied:
             _err(
                 f"warning: agents {sorted(obs.alive_agents - set(ids))} "

@@ -12,10 +12,9 @@ import sys
 from pathlib import Path
 
 import pytest
-import zenoh
 
 from uavswarm.common.keys import Keys
-from uavswarm.common.session import NetworkOptions, open_session
+from uavswarm.common.session import NetworkOptions, SessionError, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode
@@ -128,6 +127,8 @@ def _run(acl: Path, swarm_name: str, tmp_path: Path) -> None:
                     )
 
                 assert not obs.wait_until(intruder_applied, 3.0), (r.stdout, r.stderr, obs.live_states())
+                assert r.returncode == 1, (r.stdout, r.stderr)  # and it says that nothing was applied
+                assert r.stderr.splitlines()[-1].endswith("in 3 s: the command was not applied"), r.stderr
 
                 # A wrong password: the router refuses the link, so a client cannot even open.
                 bad = NetworkOptions(
@@ -136,7 +137,7 @@ def _run(acl: Path, swarm_name: str, tmp_path: Path) -> None:
                     user="operator",
                     password_file=str(acl / "wrong.password"),
                 )
-                with pytest.raises(zenoh.ZError, match="Unable to connect"):
+                with pytest.raises(SessionError, match="Unable to connect"):
                     open_session(bad)
             except AssertionError:
                 print(local.tail_logs(40))

@@ -5,9 +5,13 @@
 FROM python:3.11-slim
 
 ARG EXTRAS=""
+# The user's home (/app) and the installed package are root's: numba's cache of the
+# world's compiled kernels and the agents' compiled build (core/sourcecache.py) go to a
+# directory the user can write, or every world would fail to cache and compile afresh.
 ENV PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
-    PIP_DISABLE_PIP_VERSION_CHECK=1
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    XDG_CACHE_HOME=/tmp/.cache
 
 WORKDIR /app
 COPY . /app

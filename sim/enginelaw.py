@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from uavswarm.core.formation import Formation, wrap
-from uavswarm.core.jit import ENABLED
+from uavswarm.core.jit import CACHED, ENABLED
 from uavswarm.core.kerneltypes import Floats
 from uavswarm.core.lawapi import FormationLaw, Heard, LawKernel, RateKernel, law_kernel
 from uavswarm.core.laws import PhaseLaw
@@ -68,7 +68,7 @@ def kernel_problem(kernel: LawKernel) -> str | None:
             kernel.params,
         )
         try:
-            check: Callable[..., Any] = numba.njit(cache=True)(fn)
+            check: Callable[..., Any] = numba.njit(cache=CACHED)(fn)
             out = check(*args)
         except numba.core.errors.NumbaError as exc:
             problem = f"its kernel {name} does not compile ({_what(exc)})"

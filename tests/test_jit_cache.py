@@ -104,3 +104,69 @@ def test_prune_keeps_the_current_and_the_newest_digests(tmp_path: Path) -> None:
     assert left == sorted([current, *newest, staged.name, "README"])
     assert prune(tmp_path, current) == []  # nothing more to prune
     assert prune(tmp_path / "missing", current) == []
+
+
+def test_an_unwritable_cache_falls_back_to_a_private_temporary_folder(tmp_path: Path) -> None:
+    """A path under a regular file cannot be created, even by root (whom chmod does not stop)."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    wanted = blocker / "uavswarm" / "numba" / "0123456789abcdef"
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    folder, warning = jit.writable_cache(wanted, temp)
+    assert folder == temp / f"uavswarm-{os.getuid()}" / "numba" / wanted.name
+    assert folder.is_dir()
+    assert str(wanted) in warning and str(folder) in warning
+    assert jit.writable_cache(folder, temp) == (folder, "")  # writable: used, and no warning
+
+
+def test_no_writable_folder_means_no_cache(tmp_path: Path) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    folder, warning = jit.writable_cache(blocker / "cache", blocker / "tmp")
+    assert folder is None
+    assert "compiled afresh in each process" in warning
+
+
+def test_a_temporary_folder_others_may_write_is_not_used(tmp_path: Path) -> None:
+    """numba unpickles its cache's index: a folder another user could have planted is refused."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    shared = tmp_path / f"uavswarm-{os.getuid()}"
+    shared.mkdir()
+    shared.chmod(0o777)
+    assert jit.writable_cache(blocker / "cache", tmp_path)[0] is None
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason="compilation is off (UAVSWARM_NO_JIT)")
+@pytest.mark.parametrize("private", [True, False], ids=["private-temporary-folder", "uncached"])
+def test_a_process_whose_cache_cannot_be_written_compiles_and_runs(tmp_path: Path, private: bool) -> None:
+    """The user's cache not writable (a container's user with a read-only home): the kernels
+    compile, cached in a private folder under the temporary directory, or uncached when
+    the folder there is not private, with one warning, where numba alone refuses ("cannot
+    cache function 'in_range': no locator available")."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    temp = tmp_path / "tmp"
+    own = temp / f"uavswarm-{os.getuid()}"
+    own.mkdir(parents=True)
+    own.chmod(0o700 if private else 0o777)
+    env = {**os.environ, "XDG_CACHE_HOME": str(blocker / "cache"), "TMPDIR": str(temp)}
+    env.pop("NUMBA_CACHE_DIR", None)
+    env.pop("UAVSWARM_NO_JIT", None)
+    code = (
+        "from uavswarm.core.radio import in_range; from uavswarm.core import jit; "
+        "print(in_range(0.0, 0.0, 1.0, 0.0, 4.0), jit.CACHED)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["True", str(private)]
+    assert out.stderr.count("is not writable") == 1
+    assert any(own.rglob("*.nbi")) is private
+
+
+def test_the_image_gives_its_user_a_writable_cache() -> None:
+    """The image's user owns neither its home (/app) nor site-packages: its cache is in /tmp."""
+    text = (Path(jit.PACKAGE) / "Dockerfile").read_text()
+    assert "USER 10001" in text
+    assert "XDG_CACHE_HOME=/tmp/.cache" in text

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import threading
 
@@ -144,6 +145,16 @@ def _add_repulsion_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def max_tracking_error_of(args: argparse.Namespace) -> float | None:
+    """--max-tracking-error as ``AgentConfig.max_tracking_error`` (0: None, unbounded);
+    ValueError when negative or not finite (nan would silently mean unbounded too)."""
+    bound = float(args.max_tracking_error)
+    if not (math.isfinite(bound) and bound >= 0.0):
+        given = args.max_tracking_error
+        raise ValueError(f"--max-tracking-error must be 0 (unbounded) or a positive distance, got {given}")
+    return bound or None
+
+
 def main(argv: list[str] | None = None, *, step: str | None = None) -> int:
     """The agent; ``step``: which build of its control step agent/start.py selected
     (agent/native.py), logged."""
@@ -166,7 +177,7 @@ def main(argv: list[str] | None = None, *, step: str | None = None) -> int:
                 braking_time=args.braking_time,
             ),
             takeoff_altitude=args.takeoff_altitude,
-            max_tracking_error=args.max_tracking_error or None,
+            max_tracking_error=max_tracking_error_of(args),
             reference_lead=reference_lead_of(args),
             observer=ObserverParams(time_constant=args.gust_observer) if args.gust_observer else None,
             vehicle=args.vehicle,

@@ -29,7 +29,8 @@ class AgentConfig:
     """The integral action of eq. (9) runs only while |position error| < this [m]."""
     max_tracking_error: float | None = 0.2
     """The LQR sees a horizontal reference at most this far away [m], so a robot far
-    from its slot flies to it at a bounded speed (about 0.5 m/s); None: unbounded."""
+    from its slot flies to it at a bounded speed (about 0.5 m/s); None: unbounded.  Finite
+    and positive: the bound divides the error (core/control_kernels.py ``bounded_error_xy``)."""
     reference_lead: float | None = REFERENCE_LEAD
     """The reference waits for a robot it is more than this far ahead of along its shape
     (``waiting_rate``) [m], so that a robot lagging its reference still hears neighbours
@@ -55,6 +56,10 @@ class AgentConfig:
             math.isfinite(self.max_altitude_excess) and self.max_altitude_excess > 0.0
         ):
             raise ValueError(f"max altitude excess must be positive, got {self.max_altitude_excess}")
+        if self.max_tracking_error is not None and not (
+            math.isfinite(self.max_tracking_error) and self.max_tracking_error > 0.0
+        ):
+            raise ValueError(f"max tracking error must be a positive distance, got {self.max_tracking_error}")
         if self.reference_lead is not None and not (
             math.isfinite(self.reference_lead) and self.reference_lead > 0.0
         ):

@@ -43,6 +43,12 @@ from uavswarm.core.types import FormationCommand, VehicleMeasurement, VehicleSta
 LOG = logging.getLogger("uav-agent")
 
 
+MIN_NEIGHBOUR_PERIODS = 2.0
+"""The shortest neighbour timeout, in control periods: a neighbour publishes once a period
+(at the same default rate), and its state waits up to a period more for the world's
+radio to deliver it."""
+
+
 class RadioMode(Enum):
     WORLD = "world"
     DIRECT = "direct"
@@ -52,12 +58,15 @@ class RadioMode(Enum):
 class NodeOptions:
     rate_hz: float = 100.0
     neighbour_timeout: float = 0.3
-    """A neighbour not heard for this long leaves the neighbour set [s]."""
+    """A neighbour not heard for this long leaves the neighbour set [s]; at least two
+    control periods (``MIN_NEIGHBOUR_PERIODS``), or a neighbour heard every period would
+    be dropped between ticks and the agent would fly as if alone."""
     measurement_timeout: float = 0.5
     """No measurement for this long: the vehicle is out of reach; send nothing [s]."""
     radio: RadioMode = RadioMode.WORLD
     direct_range: float | None = None
-    """In direct mode, ignore peers farther than this (2-D) [m]; None hears all."""
+    """In direct mode, ignore peers farther than this (2-D) [m], finite and positive; None
+    hears all.  The world's radio has its own range (uav-world --rho-comm)."""
     landing_timeout: float = 15.0
     """On stop, give up waiting for touch-down after this long [s]."""
     world_silence_on_stop: float = 2.0
@@ -70,8 +79,20 @@ class NodeOptions:
     def __post_init__(self) -> None:
         if not 1.0 <= self.rate_hz <= 1000.0:
             raise ValueError(f"control rate must be in [1, 1000] Hz, got {self.rate_hz}")
-        if not self.neighbour_timeout > 0.0:
-            raise ValueError(f"neighbour timeout must be positive, got {self.neighbour_timeout}")
+        least = MIN_NEIGHBOUR_PERIODS / self.rate_hz
+        if not (math.isfinite(self.neighbour_timeout) and self.neighbour_timeout >= least):
+            raise ValueError(
+                f"--neighbour-timeout must be at least {MIN_NEIGHBOUR_PERIODS:g} control periods "
+                f"({MIN_NEIGHBOUR_PERIODS:g} / --rate = {least:g} s) and finite, got {self.neighbour_timeout}"
+            )
+        if self.direct_range is not None:
+            if not (math.isfinite(self.direct_range) and self.direct_range > 0.0):
+                raise ValueError(f"--range must be a positive distance, got {self.direct_range}")
+            if self.radio is not RadioMode.DIRECT:
+                raise ValueError(
+                    "--range filters the direct radio only: give --radio direct with it "
+                    "(the world's radio has its own range, uav-world --rho-comm)"
+                )
 
 
 class AgentNode:

@@ -7,6 +7,7 @@ import pytest
 
 from uavswarm.agent import cli as agent_cli
 from uavswarm.agent.config import AgentConfig
+from uavswarm.agent.node import NodeOptions, RadioMode
 
 
 def _refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
@@ -40,3 +41,34 @@ def test_the_config_refuses_a_tracking_error_bound_that_is_not_a_positive_distan
     with pytest.raises(ValueError, match="max tracking error"):
         AgentConfig(id=1, max_tracking_error=bound)
     assert AgentConfig(id=1, max_tracking_error=None).max_tracking_error is None
+
+
+@pytest.mark.parametrize(
+    ("rate", "timeout"), [("100", "0.001"), ("100", "0.019"), ("10", "0.1"), ("100", "inf")]
+)
+def test_a_neighbour_timeout_under_two_control_periods_is_refused(
+    rate: str, timeout: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """0.001 s at 100 Hz dropped every neighbour before the next tick: no formation, no repulsion."""
+    err = _refused(["--rate", rate, "--neighbour-timeout", timeout], capsys)
+    assert "--neighbour-timeout" in err and "2 control periods" in err and "--rate" in err
+
+
+def test_a_neighbour_timeout_of_two_control_periods_is_taken() -> None:
+    assert NodeOptions(rate_hz=100.0, neighbour_timeout=0.02).neighbour_timeout == 0.02
+    assert NodeOptions(rate_hz=10.0, neighbour_timeout=0.2).neighbour_timeout == 0.2
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf"])
+def test_a_direct_range_that_is_not_a_positive_distance_is_refused(
+    value: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = _refused(["--radio", "direct", f"--range={value}"], capsys)
+    assert "--range must be a positive distance" in err
+
+
+def test_a_range_without_the_direct_radio_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    """The world's radio ignored --range: it has its own (uav-world --rho-comm)."""
+    err = _refused(["--range", "5"], capsys)
+    assert "--range" in err and "--radio direct" in err
+    assert NodeOptions(radio=RadioMode.DIRECT, direct_range=5.0).direct_range == 5.0

@@ -21,7 +21,7 @@ from uavswarm.core.radio import RadioParams
 from uavswarm.core.vehicles import PROFILES, fleet_profiles, fleet_summary
 from uavswarm.world.layout import Layout
 from uavswarm.world.node import WorldNode
-from uavswarm.world.options import RadioDelivery, WorldNodeOptions, check_agents
+from uavswarm.world.options import RadioDelivery, WorldNodeOptions, check_agents, check_failsafe
 from uavswarm.world.sim import World, WorldConfig
 
 
@@ -136,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
             rt_priority=args.rt_priority,
             answer_wait=args.answer_wait,
         )
+        check_failsafe(config.failsafe_timeout, options.measure_rate)
         RealtimePriority(args.rt_priority).check()
     except (ValueError, RealtimeError) as exc:
         parser.error(str(exc))

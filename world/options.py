@@ -25,6 +25,24 @@ def check_agents(n: int) -> None:
         )
 
 
+MIN_FAILSAFE_PERIODS = 2.0
+"""The shortest failsafe timeout, in measurement periods: in lockstep an agent commands
+once a measurement, and in real time it commands only while its measurements are
+fresh; a shorter timeout lands every vehicle between two commands."""
+
+
+def check_failsafe(failsafe_timeout: float, measure_rate: float) -> None:
+    """ValueError unless ``failsafe_timeout`` [s] spans ``MIN_FAILSAFE_PERIODS`` measurement
+    periods at ``measure_rate`` [Hz]."""
+    least = MIN_FAILSAFE_PERIODS / measure_rate
+    if not failsafe_timeout >= least:
+        raise ValueError(
+            f"--failsafe-timeout must be at least {MIN_FAILSAFE_PERIODS:g} measurement periods "
+            f"({MIN_FAILSAFE_PERIODS:g} / --measure-rate = {least:g} s), got {failsafe_timeout}: "
+            "the vehicles would land between their agents' commands"
+        )
+
+
 class RadioDelivery(Enum):
     """When the radio medium delivers a state it received."""
 

@@ -8,6 +8,7 @@ as it can).  Vehicle ids are 1-based; index ``id - 1`` in the arrays.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +37,8 @@ class WorldConfig:
     physics_rate: float = MIN_PHYSICS_RATE
     """Fixed integration rate [Hz], >= MIN_PHYSICS_RATE."""
     failsafe_timeout: float = 0.5
-    """A vehicle whose agent sends no command for this long lands by itself [s]."""
+    """A vehicle whose agent sends no command for this long lands by itself [s]; the world
+    process wants at least two measurement periods of it (world/options.py ``check_failsafe``)."""
     failsafe_descent: float = 0.5
     """Descent speed of the failsafe landing [m/s]."""
     radio: RadioParams = RadioParams()
@@ -50,8 +52,8 @@ class WorldConfig:
             raise ValueError(f"{len(self.vehicle)} vehicle profiles for {self.agents} vehicles")
         if self.physics_rate < MIN_PHYSICS_RATE:
             raise ValueError(f"physics rate must be >= {MIN_PHYSICS_RATE:g} Hz, got {self.physics_rate}")
-        if not self.failsafe_timeout > 0.0:
-            raise ValueError(f"failsafe timeout must be positive, got {self.failsafe_timeout}")
+        if not (math.isfinite(self.failsafe_timeout) and self.failsafe_timeout > 0.0):
+            raise ValueError(f"failsafe timeout must be positive and finite, got {self.failsafe_timeout}")
 
     @property
     def profiles(self) -> tuple[VehicleParams, ...]:

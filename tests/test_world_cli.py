@@ -1,0 +1,47 @@
+"""uav-world's flags: a value the world cannot run with, or one that has no effect, is
+refused before the session opens (exit 2, naming the flag)."""
+
+from __future__ import annotations
+
+import pytest
+
+from uavswarm.world import cli as world_cli
+from uavswarm.world.options import check_failsafe
+from uavswarm.world.sim import WorldConfig
+
+
+def _refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit) as exc:
+        world_cli.main(["--agents", "2", *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("uav-world: error: ")
+    return err
+
+
+@pytest.mark.parametrize(
+    ("argv", "least"),
+    [
+        (["--failsafe-timeout", "0.001"], "0.02 s"),
+        (["--failsafe-timeout", "0.15", "--measure-rate", "10"], "0.2 s"),
+    ],
+)
+def test_a_failsafe_timeout_under_two_measurement_periods_is_refused(
+    argv: list[str], least: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """0.001 s landed every vehicle between its agent's commands: none ever took off."""
+    err = _refused(argv, capsys)
+    assert "--failsafe-timeout" in err and "--measure-rate" in err and least in err
+
+
+def test_a_failsafe_timeout_of_two_measurement_periods_is_taken() -> None:
+    check_failsafe(0.02, 100.0)
+    check_failsafe(0.5, 4.0)
+    with pytest.raises(ValueError, match="--failsafe-timeout"):
+        check_failsafe(float("nan"), 100.0)
+
+
+@pytest.mark.parametrize("timeout", [0.0, -1.0, float("nan"), float("inf")])
+def test_the_world_config_refuses_a_failsafe_timeout_that_is_not_positive_and_finite(timeout: float) -> None:
+    with pytest.raises(ValueError, match="failsafe timeout"):
+        WorldConfig(agents=1, failsafe_timeout=timeout)

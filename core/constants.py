@@ -23,6 +23,9 @@ MIN_INERTIA: float = 1e-7
 1.4e-5; the model divides by it."""
 MIN_PHYSICS_RATE: float = 500.0
 """The slowest the world integrates the vehicles [Hz] (``uav-world --physics-rate``)."""
+MAX_PHYSICS_RATE: float = 20000.0
+"""The fastest [Hz]: 40 times the slowest, far past any accuracy the model has, while a
+world of a few vehicles still keeps real time; a far higher rate only starves the loop."""
 MAX_ATTITUDE_BANDWIDTH: float = MIN_PHYSICS_RATE / 5.0
 """Largest attitude-loop bandwidth a profile may give [rad/s]: a fifth of the slowest
 physics rate, where its steps still resolve the loop (far above it the integration

@@ -127,7 +127,7 @@ def test_random_layout_keeps_the_points_of_checking_every_pair(n: int) -> None:
 
 
 def test_config_validation() -> None:
-    with pytest.raises(ValueError, match="physics rate"):
+    with pytest.raises(ValueError, match="--physics-rate"):
         WorldConfig(agents=2, physics_rate=100.0)
     with pytest.raises(ValueError, match="loss"):
         RadioParams(loss=1.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from uavswarm.core.constants import MAX_PHYSICS_RATE, MIN_PHYSICS_RATE
 from uavswarm.world import cli as world_cli
 from uavswarm.world.options import check_failsafe
 from uavswarm.world.sim import WorldConfig
@@ -45,3 +46,15 @@ def test_a_failsafe_timeout_of_two_measurement_periods_is_taken() -> None:
 def test_the_world_config_refuses_a_failsafe_timeout_that_is_not_positive_and_finite(timeout: float) -> None:
     with pytest.raises(ValueError, match="failsafe timeout"):
         WorldConfig(agents=1, failsafe_timeout=timeout)
+
+
+@pytest.mark.parametrize("rate", ["inf", "nan", "1e9", "20001", "499"])
+def test_a_physics_rate_out_of_bounds_is_refused(rate: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """inf and nan were tracebacks once the session was open; 1e9 ran 0.02 s of simulation in 6 s."""
+    err = _refused(["--physics-rate", rate], capsys)
+    assert f"--physics-rate must be in [{MIN_PHYSICS_RATE:g}, {MAX_PHYSICS_RATE:g}] Hz" in err
+
+
+def test_the_physics_rate_bounds_are_taken() -> None:
+    assert WorldConfig(agents=1, physics_rate=MAX_PHYSICS_RATE).physics_rate == MAX_PHYSICS_RATE
+    assert WorldConfig(agents=1, physics_rate=MIN_PHYSICS_RATE).physics_rate == MIN_PHYSICS_RATE

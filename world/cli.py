@@ -16,7 +16,7 @@ from uavswarm.common.runtime import (
     setup_logging,
 )
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
-from uavswarm.core.constants import MIN_PHYSICS_RATE, RHO_COMM
+from uavswarm.core.constants import MAX_PHYSICS_RATE, MIN_PHYSICS_RATE, RHO_COMM
 from uavswarm.core.radio import RadioParams
 from uavswarm.core.vehicles import PROFILES, fleet_profiles, fleet_summary
 from uavswarm.world.layout import Layout
@@ -51,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--physics-rate",
         type=float,
         default=MIN_PHYSICS_RATE,
-        help="fixed physics step rate [Hz], >= %(default)s",
+        help=f"fixed physics step rate [Hz], in [%(default)s, {MAX_PHYSICS_RATE:g}]",
     )
     p.add_argument("--measure-rate", type=float, default=100.0, help="rate of measured states to agents [Hz]")
     p.add_argument("--truth-rate", type=float, default=50.0, help="rate of world/truth [Hz]")

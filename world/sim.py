@@ -14,7 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from uavswarm.core.autopilot import CODES, FAILED, FLYING, LANDED, LANDING, NEVER, STATUSES, autopilot_steps
-from uavswarm.core.constants import MAX_ANGLE, MAX_POSITION, MAX_SPEED, MIN_PHYSICS_RATE, VehicleParams
+from uavswarm.core.constants import (
+    MAX_ANGLE,
+    MAX_PHYSICS_RATE,
+    MAX_POSITION,
+    MAX_SPEED,
+    MIN_PHYSICS_RATE,
+    VehicleParams,
+)
 from uavswarm.core.dynamics import FleetState, QuadrotorModel, outside
 from uavswarm.core.radio import RadioParams, link_lists, link_matrix
 from uavswarm.core.types import Truth, VehicleMeasurement, VehicleStatus, VehicleTruth
@@ -35,7 +42,7 @@ class WorldConfig:
     layout: Layout = Layout.PAPER
     seed: int = 0
     physics_rate: float = MIN_PHYSICS_RATE
-    """Fixed integration rate [Hz], >= MIN_PHYSICS_RATE."""
+    """Fixed integration rate [Hz], in [MIN_PHYSICS_RATE, MAX_PHYSICS_RATE]."""
     failsafe_timeout: float = 0.5
     """A vehicle whose agent sends no command for this long lands by itself [s]; the world
     process wants at least two measurement periods of it (world/options.py ``check_failsafe``)."""
@@ -50,8 +57,9 @@ class WorldConfig:
             raise ValueError(f"agents must be in [1, 1024], got {self.agents}")
         if isinstance(self.vehicle, tuple) and len(self.vehicle) != self.agents:
             raise ValueError(f"{len(self.vehicle)} vehicle profiles for {self.agents} vehicles")
-        if self.physics_rate < MIN_PHYSICS_RATE:
-            raise ValueError(f"physics rate must be >= {MIN_PHYSICS_RATE:g} Hz, got {self.physics_rate}")
+        if not MIN_PHYSICS_RATE <= self.physics_rate <= MAX_PHYSICS_RATE:  # nan too
+            bounds = f"[{MIN_PHYSICS_RATE:g}, {MAX_PHYSICS_RATE:g}] Hz"
+            raise ValueError(f"--physics-rate must be in {bounds}, got {self.physics_rate}")
         if not (math.isfinite(self.failsafe_timeout) and self.failsafe_timeout > 0.0):
             raise ValueError(f"failsafe timeout must be positive and finite, got {self.failsafe_timeout}")
 

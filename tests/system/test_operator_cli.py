@@ -169,7 +169,7 @@ def test_agent_rejects_bad_flags() -> None:
         text=True,
         timeout=60,
     )
-    assert r.returncode == 2 and "physics rate must be >= 500 Hz" in r.stderr
+    assert r.returncode == 2 and "--physics-rate must be in [500, 20000] Hz" in r.stderr
 
 
 def _running_in_swarm(swarm: str) -> list[int]:

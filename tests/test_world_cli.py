@@ -7,7 +7,7 @@ import pytest
 
 from uavswarm.core.constants import MAX_PHYSICS_RATE, MIN_PHYSICS_RATE
 from uavswarm.world import cli as world_cli
-from uavswarm.world.options import check_failsafe
+from uavswarm.world.options import check_failsafe, check_measure_rate
 from uavswarm.world.sim import WorldConfig
 
 
@@ -58,3 +58,30 @@ def test_a_physics_rate_out_of_bounds_is_refused(rate: str, capsys: pytest.Captu
 def test_the_physics_rate_bounds_are_taken() -> None:
     assert WorldConfig(agents=1, physics_rate=MAX_PHYSICS_RATE).physics_rate == MAX_PHYSICS_RATE
     assert WorldConfig(agents=1, physics_rate=MIN_PHYSICS_RATE).physics_rate == MIN_PHYSICS_RATE
+
+
+def test_a_measure_rate_that_does_not_divide_the_physics_rate_is_refused(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """300 Hz at 500 Hz of physics silently measured at 250 Hz."""
+    err = _refused(["--measure-rate", "300"], capsys)
+    assert "--measure-rate 300 Hz does not divide --physics-rate 500 Hz" in err
+    assert "nearest: 250 or 500 Hz" in err
+
+
+def test_a_measure_rate_above_the_physics_rate_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    err = _refused(["--measure-rate", "1000"], capsys)
+    assert "--measure-rate 1000 Hz is above --physics-rate 500 Hz" in err
+
+
+@pytest.mark.parametrize(
+    ("measure", "physics"), [(100.0, 500.0), (500.0, 500.0), (300.0, 600.0), (4.0, 1000.0)]
+)
+def test_a_measure_rate_that_divides_the_physics_rate_is_taken(measure: float, physics: float) -> None:
+    check_measure_rate(measure, physics)
+
+
+@pytest.mark.parametrize(("measure", "physics"), [(150.0, 500.0), (450.0, 600.0), (7.0, 1000.0)])
+def test_a_measure_rate_that_does_not_divide_is_refused_by_the_check(measure: float, physics: float) -> None:
+    with pytest.raises(ValueError, match="does not divide"):
+        check_measure_rate(measure, physics)

@@ -21,7 +21,13 @@ from uavswarm.core.radio import RadioParams
 from uavswarm.core.vehicles import PROFILES, fleet_profiles, fleet_summary
 from uavswarm.world.layout import Layout
 from uavswarm.world.node import WorldNode
-from uavswarm.world.options import RadioDelivery, WorldNodeOptions, check_agents, check_failsafe
+from uavswarm.world.options import (
+    RadioDelivery,
+    WorldNodeOptions,
+    check_agents,
+    check_failsafe,
+    check_measure_rate,
+)
 from uavswarm.world.sim import World, WorldConfig
 
 
@@ -53,7 +59,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=MIN_PHYSICS_RATE,
         help=f"fixed physics step rate [Hz], in [%(default)s, {MAX_PHYSICS_RATE:g}]",
     )
-    p.add_argument("--measure-rate", type=float, default=100.0, help="rate of measured states to agents [Hz]")
+    p.add_argument(
+        "--measure-rate",
+        type=float,
+        default=100.0,
+        help="rate of measured states to agents [Hz]; divides --physics-rate",
+    )
     p.add_argument("--truth-rate", type=float, default=50.0, help="rate of world/truth [Hz]")
     p.add_argument("--rho-comm", type=float, default=RHO_COMM, help="radio range, 2-D [m]")
     p.add_argument("--loss", type=float, default=0.0, help="probability that a radio delivery is lost")
@@ -136,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
             rt_priority=args.rt_priority,
             answer_wait=args.answer_wait,
         )
+        check_measure_rate(options.measure_rate, config.physics_rate)
         check_failsafe(config.failsafe_timeout, options.measure_rate)
         RealtimePriority(args.rt_priority).check()
     except (ValueError, RealtimeError) as exc:

@@ -43,6 +43,26 @@ def check_failsafe(failsafe_timeout: float, measure_rate: float) -> None:
         )
 
 
+def check_measure_rate(measure_rate: float, physics_rate: float) -> None:
+    """ValueError unless ``measure_rate`` divides ``physics_rate`` [Hz]: the world measures
+    after a whole number of physics steps (world/realtime.py, world/lockstep.py), so any
+    other rate would silently be the nearest that does."""
+    ratio = physics_rate / measure_rate
+    if ratio < 1.0:
+        raise ValueError(
+            f"--measure-rate {measure_rate:g} Hz is above --physics-rate {physics_rate:g} Hz: "
+            "the world measures at most once a physics step"
+        )
+    steps = round(ratio)
+    if abs(ratio - steps) > 1e-9 * ratio:
+        fewer = int(ratio)
+        raise ValueError(
+            f"--measure-rate {measure_rate:g} Hz does not divide --physics-rate {physics_rate:g} Hz: "
+            "the world measures after a whole number of physics steps "
+            f"(nearest: {physics_rate / (fewer + 1):g} or {physics_rate / fewer:g} Hz)"
+        )
+
+
 class RadioDelivery(Enum):
     """When the radio medium delivers a state it received."""
 

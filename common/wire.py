@@ -18,7 +18,7 @@ from typing import Annotated
 from msgspec import UNSET, Meta, Struct, UnsetType
 
 from uavswarm.common.diagnostics import MAX_COST_PARTS, MAX_DIAG_KEYS, Role
-from uavswarm.core.constants import MAX_ANGLE, MAX_POSITION, MAX_SPEED
+from uavswarm.core.constants import MAX_ANGLE, MAX_POSITION, MAX_PROFILE_NAME, MAX_SPEED
 from uavswarm.core.control_kernels import MAX_PHASE_RATE
 from uavswarm.core.formation import Shape
 from uavswarm.core.types import AgentMode, FaultAction, VehicleStatus
@@ -196,7 +196,7 @@ class Diagnostics(Struct):
     ticks: TickStats | UnsetType | None = UNSET
     radio_latency: LatencyStats | UnsetType | None = UNSET
     sim_time: Time | UnsetType | None = UNSET
-    vehicle: Annotated[str, Meta(max_length=64)] | UnsetType | None = UNSET
+    vehicle: Annotated[str, Meta(max_length=MAX_PROFILE_NAME)] | UnsetType | None = UNSET
     fault: Annotated[str, Meta(max_length=512)] | UnsetType | None = UNSET
     cost: (
         Annotated[list[tuple[Annotated[str, Meta(max_length=32)], Seconds]], Meta(max_length=MAX_COST_PARTS)]

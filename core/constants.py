@@ -21,6 +21,9 @@ MAX_ANGLE: float = 4 * math.pi
 MIN_INERTIA: float = 1e-7
 """Smallest principal moment of inertia a profile may give [kg m^2]: a 27 g Crazyflie has
 1.4e-5; the model divides by it."""
+MAX_PROFILE_NAME = 64
+"""The longest vehicle profile name [characters]: each agent's diagnostics carry it, and
+the wire refuses a longer one (common/wire.py), so every observer would drop them."""
 MIN_PHYSICS_RATE: float = 500.0
 """The slowest the world integrates the vehicles [Hz] (``uav-world --physics-rate``)."""
 MAX_PHYSICS_RATE: float = 20000.0
@@ -60,6 +63,11 @@ class VehicleParams:
     """Damping ratio of the simulated onboard attitude loop [-]."""
 
     def __post_init__(self) -> None:
+        if not 1 <= len(self.name) <= MAX_PROFILE_NAME:
+            raise ValueError(
+                f"name {self.name!r} must be 1 to {MAX_PROFILE_NAME} characters, got {len(self.name)} "
+                "(a file's name is its stem unless it sets name)"
+            )
         for name in ("mass", "jxx", "jyy", "jzz", "max_thrust", "max_tilt", "attitude_bandwidth"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):

@@ -14,7 +14,8 @@ from uavswarm.agent import cli as agent_cli
 from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.controller import AgentController, Measurement
 from uavswarm.agent.profile_watch import TAKEOFF_TIMEOUT
-from uavswarm.core.constants import G, VehicleParams
+from uavswarm.common import wire
+from uavswarm.core.constants import MAX_PROFILE_NAME, G, VehicleParams
 from uavswarm.core.position_control import LqrWeights, design_lqr, linear_model
 from uavswarm.core.types import AgentMode, VehicleStatus
 from uavswarm.core.vehicles import (
@@ -104,6 +105,24 @@ def test_a_bad_file_is_refused_naming_the_field(
     with pytest.raises(ProfileError, match=field) as err:
         load_profile(str(path))
     assert str(path) in str(err.value)
+
+
+def test_a_profile_name_too_long_for_the_diagnostics_is_refused(tmp_path: Path) -> None:
+    """A name of more than 64 characters (a file's stem by default) made every observer drop
+    the agent's diagnostics ("Expected str of length <= 64 - at $.vehicle")."""
+    long_stem = tmp_path / ("q" * (MAX_PROFILE_NAME + 1) + ".toml")
+    long_stem.write_text(_profile_file(tmp_path).read_text())
+    with pytest.raises(ProfileError, match=f"must be 1 to {MAX_PROFILE_NAME} characters, got 65") as err:
+        load_profile(str(long_stem))
+    assert str(long_stem) in str(err.value)
+    named = _profile_file(tmp_path, name=f'"{"n" * (MAX_PROFILE_NAME + 5)}"')
+    with pytest.raises(ProfileError, match="got 69"):
+        load_profile(str(named))
+    with pytest.raises(ProfileError, match="got 0"):
+        load_profile(str(_profile_file(tmp_path, name='""')))
+    fits = load_profile(str(_profile_file(tmp_path, name=f'"{"n" * MAX_PROFILE_NAME}"')))
+    diag = wire.Diagnostics(role="agent", id=1, rejected=[], vehicle=fits.name)
+    assert msgspec.msgpack.decode(msgspec.msgpack.encode(diag), type=wire.Diagnostics).vehicle == fits.name
 
 
 def test_not_toml_and_unknown_names_are_refused(tmp_path: Path) -> None:

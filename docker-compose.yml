@@ -6,6 +6,10 @@
 #   docker compose run --rm operator status
 #   docker compose down                      (agents land first: SIGTERM, 20 s grace)
 #
+# The agents depend on the world as well as on the router: compose stops a service's
+# dependents before it, so on `down` each agent lands, its vehicle still simulated,
+# before the world stops.
+#
 # zenoh's multicast scouting does not cross Docker's bridge to the host, so every
 # service connects to the router explicitly: ZENOH_CONFIG names the zenoh
 # configuration file, deploy/zenoh/router-client.json5 (client of tcp/router:7447).
@@ -13,7 +17,8 @@
 #
 #   ZENOH_CONFIG=deploy/zenoh/lan-peer.json5 docker compose up -d --no-deps world agent-1 agent-2 agent-3 agent-4
 #
-# More agents: copy an agent service with the next --id and raise the world's --agents.
+# More agents: copy an agent service (with its depends_on) with the next --id and raise
+# the world's --agents.
 # tests/system/test_netns.py runs each service's command, as `docker compose config`
 # resolves it, in its own network namespace (no Docker engine needed).
 name: uavswarm
@@ -41,18 +46,22 @@ services:
 
   agent-1:
     <<: *uav
+    depends_on: [router, world]
     command: ["uav-agent", "--id", "1"]
 
   agent-2:
     <<: *uav
+    depends_on: [router, world]
     command: ["uav-agent", "--id", "2"]
 
   agent-3:
     <<: *uav
+    depends_on: [router, world]
     command: ["uav-agent", "--id", "3"]
 
   agent-4:
     <<: *uav
+    depends_on: [router, world]
     command: ["uav-agent", "--id", "4"]
 
   operator:

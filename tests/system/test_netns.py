@@ -232,6 +232,9 @@ def test_compose_config_accepts_the_file() -> None:
     world = services["world"]["command"]
     assert world[0] == "uav-world" and int(world[world.index("--agents") + 1]) == len(AGENTS)
     assert services["operator"]["profiles"] == ["operator"]
+    for agent in AGENTS:  # compose stops dependents first: on `down` the agents land, then the world goes
+        assert set(services[agent]["depends_on"]) == {"router", "world"}, agent
+    assert set(services["world"]["depends_on"]) == {"router"}
     assert services["operator"]["entrypoint"] == ["operator"]
     for name in (*SWARM, "operator"):
         cfg = service_cwd(services[name]) / services[name]["environment"]["ZENOH_CONFIG"]

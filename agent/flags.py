@@ -112,6 +112,10 @@ def law_with_flags(law: FormationLaw, args: argparse.Namespace) -> FormationLaw:
     if args.ring_hops is not None:
         if not 1 <= args.ring_hops <= MAX_HOPS:
             raise ValueError(f"--ring-hops must be in [1, {MAX_HOPS}], got {args.ring_hops}")
+        if isinstance(law, PhaseLaw) and law.kuramoto:  # eqs. (13), (15) sum over every neighbour heard
+            raise ValueError(
+                f"--ring-hops has no effect on --law {law.name.value}: only the ring laws pair nodes"
+            )
         law = _set(law, "hops", args.ring_hops, "--ring-hops")
     return law
 

@@ -7,7 +7,9 @@ import pytest
 
 from uavswarm.agent import cli as agent_cli
 from uavswarm.agent.config import AgentConfig
+from uavswarm.agent.flags import law_from_args
 from uavswarm.agent.node import NodeOptions, RadioMode
+from uavswarm.core.laws import PhaseLaw
 
 
 def _refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
@@ -72,3 +74,16 @@ def test_a_range_without_the_direct_radio_is_refused(capsys: pytest.CaptureFixtu
     err = _refused(["--range", "5"], capsys)
     assert "--range" in err and "--radio direct" in err
     assert NodeOptions(radio=RadioMode.DIRECT, direct_range=5.0).direct_range == 5.0
+
+
+@pytest.mark.parametrize("law", ["paper", "paper-self"])
+def test_ring_hops_on_a_kuramoto_law_is_refused(law: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """Eqs. (13) and (15) sum over every neighbour heard: the Kuramoto laws never read hops."""
+    err = _refused(["--law", law, "--ring-hops", "3"], capsys)
+    assert f"--ring-hops has no effect on --law {law}" in err
+
+
+def test_ring_hops_on_a_ring_law_is_taken() -> None:
+    args = agent_cli.build_parser().parse_args(["--id", "1", "--law", "ring", "--ring-hops", "3"])
+    law = law_from_args(args)
+    assert isinstance(law, PhaseLaw) and law.hops == 3

@@ -7,7 +7,7 @@ import pytest
 
 from uavswarm.core.constants import MAX_PHYSICS_RATE, MIN_PHYSICS_RATE
 from uavswarm.world import cli as world_cli
-from uavswarm.world.options import check_failsafe, check_measure_rate
+from uavswarm.world.options import WorldNodeOptions, check_failsafe, check_measure_rate
 from uavswarm.world.sim import WorldConfig
 
 
@@ -85,3 +85,39 @@ def test_a_measure_rate_that_divides_the_physics_rate_is_taken(measure: float, p
 def test_a_measure_rate_that_does_not_divide_is_refused_by_the_check(measure: float, physics: float) -> None:
     with pytest.raises(ValueError, match="does not divide"):
         check_measure_rate(measure, physics)
+
+
+@pytest.mark.parametrize("flag", ["--real-time-factor", "--lockstep-timeout"])
+def test_a_lockstep_flag_with_the_real_time_clock_is_refused(
+    flag: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Both were silently ignored: the real-time clock paces the physics to the wall (operator up
+    refuses the same)."""
+    err = _refused([flag, "5"], capsys)
+    assert f"{flag} needs --clock lockstep" in err
+    err = _refused(["--clock", "realtime", flag, "5"], capsys)
+    assert f"{flag} needs --clock lockstep" in err
+
+
+def test_the_lockstep_flags_are_taken_with_the_lockstep_clock(monkeypatch: pytest.MonkeyPatch) -> None:
+    made: list[WorldNodeOptions] = []
+
+    class StartedError(Exception):
+        """The world got past its checks: it would set up its log and open its session."""
+
+    def record(**kwargs: object) -> WorldNodeOptions:
+        made.append(WorldNodeOptions(**kwargs))  # type: ignore[arg-type]
+        return made[-1]
+
+    def started(*_args: object) -> None:
+        raise StartedError
+
+    monkeypatch.setattr(world_cli, "WorldNodeOptions", record)
+    monkeypatch.setattr(world_cli, "setup_logging", started)
+    lockstep = ["--clock", "lockstep", "--real-time-factor", "5", "--lockstep-timeout", "0.5"]
+    with pytest.raises(StartedError):
+        world_cli.main(["--agents", "2", *lockstep])
+    assert (made[-1].real_time_factor, made[-1].lockstep_timeout) == (5.0, 0.5)
+    with pytest.raises(StartedError):
+        world_cli.main(["--agents", "2"])
+    assert made[-1].lockstep_timeout == WorldNodeOptions().lockstep_timeout

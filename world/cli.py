@@ -82,11 +82,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="realtime: pace the physics to the wall clock; lockstep: advance one control period "
         "when every live agent has replied to it (agents need --clock lockstep too)",
     )
+    # Left unset unless given, so that one given with the real-time clock is refused.
     p.add_argument(
         "--lockstep-timeout",
         type=float,
-        default=WorldNodeOptions().lockstep_timeout,
-        help="lockstep: go on without a live agent's reply after this long [s, wall]",
+        default=argparse.SUPPRESS,
+        help="lockstep: go on without a live agent's reply after this long [s, wall] "
+        f"(default: {WorldNodeOptions().lockstep_timeout:g})",
     )
     p.add_argument(
         "--real-time-factor",
@@ -137,11 +139,24 @@ def main(argv: list[str] | None = None) -> int:
             radio=RadioParams(rho_comm=args.rho_comm, loss=args.loss, latency=args.latency),
             vehicle=fleet_profiles(args.vehicle, args.agents),
         )
+        clock = ClockMode(args.clock)
+        lockstep_timeout: float | None = getattr(args, "lockstep_timeout", None)
+        if clock is not ClockMode.LOCKSTEP:
+            for flag, given in (
+                ("--real-time-factor", args.real_time_factor),
+                ("--lockstep-timeout", lockstep_timeout),
+            ):
+                if given is not None:
+                    raise ValueError(
+                        f"{flag} needs --clock lockstep (the real-time clock paces the physics to the wall)"
+                    )
         options = WorldNodeOptions(
             measure_rate=args.measure_rate,
             truth_rate=args.truth_rate,
-            clock=ClockMode(args.clock),
-            lockstep_timeout=args.lockstep_timeout,
+            clock=clock,
+            lockstep_timeout=WorldNodeOptions().lockstep_timeout
+            if lockstep_timeout is None
+            else lockstep_timeout,
             real_time_factor=args.real_time_factor,
             radio_delivery=RadioDelivery(args.radio_delivery),
             rt_priority=args.rt_priority,

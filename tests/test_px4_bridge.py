@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +28,7 @@ from uavswarm.core.constants import G
 from uavswarm.core.dynamics import rotation_matrices
 from uavswarm.core.types import VehicleStatus
 from uavswarm.core.vehicles import MAMBO
+from uavswarm_px4 import cli as px4_cli
 from uavswarm_px4 import mavlink as mav
 from uavswarm_px4.bridge import FAILSAFE_TIMEOUT, Bridge, BridgeParams, Ground, Request
 from uavswarm_px4.cli import BridgeNode
@@ -250,3 +253,56 @@ def test_a_control_on_the_wire_becomes_an_attitude_target() -> None:
     m = _parse(conn.sent[0])
     assert m.get_type() == "SET_ATTITUDE_TARGET" and m.thrust == pytest.approx(0.5, abs=1e-6)
     assert QuaternionBase(list(m.q)).euler[1] == pytest.approx(-0.1, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("link", "said"),
+    [
+        ("udpin:127.0.0.1:99999", "port must be 0-65535"),  # was an OverflowError traceback
+        ("udpin:127.0.0.1:abc", "invalid literal"),
+        ("udpin:nohost.invalid:14540", "--mavlink 'udpin:nohost.invalid:14540': "),
+        ("/dev/ttyNOPE", "/dev/ttyNOPE"),  # pyserial's "could not open port", or "not installed"
+    ],
+)
+def test_a_bad_link_is_one_line_and_exit_2(link: str, said: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        px4_cli.main(["--id", "1", "--hover-thrust", "0.45", "--mavlink", link])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith(f"uav-px4-bridge: error: --mavlink {link!r}: ") and said in err[-1]
+    assert not any("Traceback" in line for line in err)
+
+
+def test_pyserial_is_a_dependency_of_the_example() -> None:
+    """pymavlink opens a serial device with pyserial, and the README recommends a serial link."""
+    project = Path(__file__).resolve().parents[1] / "examples" / "px4-bridge" / "pyproject.toml"
+    deps = tomllib.loads(project.read_text())["project"]["dependencies"]
+    assert any(d.startswith("pyserial") for d in deps)
+
+
+class _Silent:
+    """A link on which no heartbeat comes; it counts the slices waited."""
+
+    def __init__(self, stop: threading.Event, stop_after: int) -> None:
+        self.waits: list[float] = []
+        self.stop, self.stop_after = stop, stop_after
+
+    def wait_heartbeat(self, timeout: float) -> None:
+        self.waits.append(timeout)
+        if len(self.waits) == self.stop_after:
+            self.stop.set()  # as SIGINT or SIGTERM's handler does (common/runtime.py)
+
+
+def test_the_heartbeat_wait_stops_on_the_stop_event() -> None:
+    """pymavlink's wait_heartbeat(timeout=30) held SIGINT and SIGTERM off for 30 s."""
+    stop = threading.Event()
+    link = _Silent(stop, stop_after=3)
+    assert px4_cli.wait_heartbeat(link, stop) is None  # type: ignore[arg-type]
+    assert len(link.waits) == 3 and max(link.waits) <= px4_cli.HEARTBEAT_SLICE
+
+
+def test_the_heartbeat_wait_gives_up_after_its_timeout() -> None:
+    stop = threading.Event()
+    link = _Silent(stop, stop_after=-1)
+    assert px4_cli.wait_heartbeat(link, stop, timeout=0.05, slice_=0.01) is None  # type: ignore[arg-type]
+    assert link.waits and not stop.is_set()

@@ -30,6 +30,47 @@ from uavswarm_px4.frames import ThrustMap
 LOG = logging.getLogger("uav-px4-bridge")
 TICK = 0.02
 """Period of the failsafe check and of the measurements' publication [s]."""
+HEARTBEAT_TIMEOUT = 30.0
+"""The longest wait for the autopilot's first heartbeat [s]."""
+HEARTBEAT_SLICE = 0.25
+"""The heartbeat is waited for in slices this long [s], so that SIGINT or SIGTERM stops the
+wait at once: pymavlink's own wait does not look at the stop event."""
+
+
+class LinkError(Exception):
+    """A ``--mavlink`` connection string that pymavlink cannot open: one line for the user."""
+
+
+def open_link(text: str) -> mavutil.mavfile:
+    """The MAVLink connection of ``--mavlink`` ``text``; LinkError naming the flag when it cannot
+    be opened (a port out of range, an unknown host, a serial device that does not exist)."""
+    try:
+        return mavutil.mavlink_connection(text, source_system=255, source_component=191, dialect="common")
+    except ImportError as exc:  # pymavlink imports pyserial only for a serial device
+        raise LinkError(
+            f"--mavlink {text!r}: a serial device, and {exc.name or 'pyserial'} is not installed "
+            "(pip install pyserial)"
+        ) from None
+    except (OSError, ValueError, OverflowError) as exc:  # pyserial's SerialException is an OSError
+        raise LinkError(f"--mavlink {text!r}: {exc}") from None
+
+
+def wait_heartbeat(
+    conn: mavutil.mavfile,
+    stop: threading.Event,
+    timeout: float = HEARTBEAT_TIMEOUT,
+    slice_: float = HEARTBEAT_SLICE,
+) -> object | None:
+    """The autopilot's first heartbeat, or None after ``timeout`` [s] or once ``stop`` is set."""
+    deadline = time.monotonic() + timeout
+    while not stop.is_set():
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return None
+        heartbeat: object | None = conn.wait_heartbeat(timeout=min(slice_, left))
+        if heartbeat is not None:
+            return heartbeat
+    return None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -149,19 +190,23 @@ class BridgeNode:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2, read when the dialect is set
     try:
         net = options_from_args(args)
         params = BridgeParams(id=args.id, thrust=thrust_map(args), auto_arm=args.auto_arm)
-    except ValueError as exc:
+        conn = open_link(args.mavlink)
+    except (ValueError, LinkError) as exc:
         parser.error(str(exc))
     setup_logging(f"px4-bridge{args.id}", args.log_level)
     stop = threading.Event()
     install_stop_handlers(stop)
-    os.environ.setdefault("MAVLINK20", "1")  # MAVLink 2, read when the dialect is set
-    conn = mavutil.mavlink_connection(args.mavlink, source_system=255, source_component=191, dialect="common")
     LOG.info("waiting for the autopilot's heartbeat on %s", args.mavlink)
-    if conn.wait_heartbeat(timeout=30) is None:
-        LOG.error("no heartbeat on %s in 30 s", args.mavlink)
+    if wait_heartbeat(conn, stop) is None:
+        conn.close()
+        if stop.is_set():
+            LOG.info("stopped before the autopilot's heartbeat came")
+            return 0
+        LOG.error("no heartbeat on %s in %g s", args.mavlink, HEARTBEAT_TIMEOUT)
         return 1
     with open_session(net) as session:
         return BridgeNode(session, Keys(net.swarm), conn, Bridge(params)).run(stop)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 
@@ -18,7 +19,8 @@ from uavswarm.agent.flags import (
     law_from_args,
     reference_lead_of,
 )
-from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.constants import MAX_POSITION
+from uavswarm.core.formation import Formation, Shape, farthest_coordinate
 from uavswarm.core.position_control import ObserverParams
 from uavswarm.core.timelines import ScenarioParams, paper_2
 from uavswarm.sim.batchresult import BatchResult, fallback_notice
@@ -101,6 +103,7 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
         _check(
             math.isfinite(v) and v > 0.0, f"--{name.replace('_', '-')} must be positive and finite, got {v}"
         )
+    _check(args.seed >= 0, f"--seed must be >= 0, got {args.seed}")
     _check(0.0 <= args.loss < 1.0, f"--loss must be in [0, 1), got {args.loss}")
     _check(0.0 <= args.latency <= 2.0, f"--latency must be in [0, 2] s, got {args.latency}")
     _check(0.0 <= args.gusts <= 5.0, f"--gusts must be in [0, 5] m/s^2, got {args.gusts}")
@@ -142,13 +145,19 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
         timeline = ((0.0, f),)
         duration = args.duration if args.duration is not None else 40.0
         layout = Layout(args.layout) if args.layout else Layout.RANDOM
-    _check(
-        math.isfinite(duration) and duration > timeline[-1][0], f"--duration must be > {timeline[-1][0]} s"
-    )
+    for _, f in timeline:  # the world's arena (core/constants.py), which no flight may leave
+        far = max(farthest_coordinate(f.shape, f.radius, f.target), f.altitude)
+        _check(
+            far <= MAX_POSITION,
+            f"--radius, --target and --altitude: the {f.shape.value}'s references would reach {far:g} m"
+            f" along an axis, beyond the arena's +-{MAX_POSITION:g} m",
+        )
+    too_short = f"--duration must be a control period or more past {timeline[-1][0]:g} s, got {duration}"
+    _check(math.isfinite(duration) and duration > timeline[-1][0], too_short)
     gusts = Disturbance(
         loss=args.loss, latency=args.latency, gust_accel=args.gusts, gust_rate=0.1 if args.gusts else 0.0
     )
-    return BatchSpec(
+    spec = BatchSpec(
         agents=args.agents,
         timeline=timeline,
         duration=duration,
@@ -160,6 +169,8 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
         disturbance=gusts,
         vehicle=args.vehicle,
     )
+    _check(duration >= timeline[-1][0] + 1.0 / spec.control_rate, too_short)
+    return spec
 
 
 def sim(args: argparse.Namespace) -> int:
@@ -177,6 +188,7 @@ def sim(args: argparse.Namespace) -> int:
         result, cluster = _on_cluster(spec, engine, args.scheduler, args.scheduler_timeout)
         wall = time.perf_counter() - t0
     else:
+        _check_memory(spec)
         if engine is Engine.COMPILED:
             from uavswarm.sim.engine import warm_up
 
@@ -201,6 +213,20 @@ def sim(args: argparse.Namespace) -> int:
         return 0
     print(render_sim(result, runs, speed))
     return 0
+
+
+def _check_memory(spec: BatchSpec) -> None:
+    """OfflineError, before anything flies, for a batch whose tables over pairs would take
+    more than half of this machine's memory (numpy's MemoryError, else, or the swap)."""
+    from uavswarm.sim.engine import pair_tables_bytes
+
+    need, have = pair_tables_bytes(spec), os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    _check(
+        need <= have / 2,
+        f"--runs {spec.runs} of --agents {spec.agents}: their tables over pairs take about"
+        f" {need / 1e9:.1f} GB, over half of this machine's {have / 1e9:.1f} GB; fly fewer runs"
+        " at a time, or send them to a cluster (--scheduler)",
+    )
 
 
 def fly_chunk(spec: BatchSpec, engine: Engine) -> BatchResult:
@@ -239,8 +265,8 @@ def render_sim(result: BatchResult, runs: list[dict[str, object]], speed: dict[s
         lines.append(
             f"{ph.formation.shape.value:<7} from {ph.start:5.1f} s  lambda {ph.lam:.3f} m  "
             f"spread max {ph.spread.max() * 100:6.2f} %  "
-            f"within 5 % after {_worst(ph.converge_s(0.05))} s, 2 % after "
-            f"{_worst(ph.converge_s(0.02))} s (worst run)  min distance {ph.min_distance.min():.3f} m"
+            f"within 5 % {_worst(ph.converge_s(0.05))}, 2 % "
+            f"{_worst(ph.converge_s(0.02))} (worst run)  min distance {ph.min_distance.min():.3f} m"
         )
         if len(runs) == 1:
             phases = runs[0]["phases"]
@@ -256,5 +282,5 @@ def render_sim(result: BatchResult, runs: list[dict[str, object]], speed: dict[s
 
 
 def _worst(times: np.ndarray) -> str:
-    """The slowest run's convergence time, or "never" if some run never converged."""
-    return "never" if not np.isfinite(times).all() else f"{float(times.max()):.1f}"
+    """After the slowest run's convergence time, or "never" if some run never converged."""
+    return "never" if not np.isfinite(times).all() else f"after {float(times.max()):.1f} s"

@@ -56,6 +56,15 @@ CHUNK = 100
 """Ticks flown between two draws of the random numbers they use (and two parallel launches)."""
 BUFFER = 40_000_000
 """Bytes of those draws at most."""
+PAIR_BYTES = 25
+"""Bytes a batch holds per ordered pair of robots of each run: the slot heard and its time,
+the neighbour table's column, whether the pair came within rho_c (``simulate_compiled``)."""
+
+
+def pair_tables_bytes(spec: BatchSpec) -> int:
+    """The memory ``simulate_compiled`` takes for its tables over pairs [bytes]: they grow with
+    runs x N^2, and at thousands of runs of a thousand robots no machine holds them."""
+    return PAIR_BYTES * spec.runs * spec.agents**2
 
 
 def law_tuple(

@@ -235,3 +235,25 @@ def gone(pid: int) -> bool:
     except ProcessLookupError:
         return True
     return False
+
+
+def running_with(word: str) -> list[int]:
+    """The processes with ``word`` among their arguments (a swarm's name, a temporary
+    directory), from /proc: what a test started and must not leave behind."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                args = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:  # gone meanwhile
+                continue
+            if word.encode() in args:
+                found.append(int(entry.name))
+    return found
+
+
+def print_logs(stderr: Path, root: Path) -> None:
+    """A failed test's view of what it ran: the command's stderr, then the end of every log under ``root``."""
+    print(stderr.read_text()[-4000:])
+    for log in sorted(root.rglob("*.log")):
+        print(f"--- {log}\n" + "\n".join(log.read_text(errors="replace").splitlines()[-30:]))

@@ -17,7 +17,7 @@ import pytest
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchstartup import startup_run
 
-from .conftest import BIN, gone, wait_for
+from .conftest import BIN, gone, print_logs, running_with, wait_for
 
 pytestmark = [pytest.mark.system, pytest.mark.realtime]
 
@@ -56,20 +56,6 @@ def _descendants(root: int) -> set[int]:
     return found
 
 
-def _running_with(word: str) -> list[int]:
-    """The processes with ``word`` among their arguments, from /proc."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                args = (entry / "cmdline").read_bytes().split(b"\0")
-            except OSError:  # gone meanwhile
-                continue
-            if word.encode() in args:
-                found.append(int(entry.name))
-    return found
-
-
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, signum: int) -> None:
     out, runs, err_path = tmp_path / "out", tmp_path / "runs", tmp_path / "bench.err"
@@ -97,9 +83,7 @@ def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, s
         assert left == [], f"still running after the bench exited: {left}"
         assert not (out / "performance.md").exists()
     except BaseException:
-        print(err_path.read_text()[-4000:])
-        for log in sorted(runs.rglob("*.log")):
-            print(f"--- {log}\n" + "\n".join(log.read_text(errors="replace").splitlines()[-30:]))
+        print_logs(err_path, runs)
         raise
     finally:
         if proc.poll() is None:
@@ -144,13 +128,13 @@ def test_a_signal_while_the_floor_starts_its_skeleton_ends_every_process_started
         out, _ = proc.communicate(timeout=60.0)
         assert proc.returncode == 0, out
         assert out.strip().endswith("interrupted by SIGTERM"), out
-        left = _running_with(skeleton)
+        left = running_with(skeleton)
         assert left == [], f"{len(left)} of the skeleton's processes still running: {left}"
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-        for pid in _running_with(skeleton):  # what the failed test would otherwise leave behind
+        for pid in running_with(skeleton):  # what the failed test would otherwise leave behind
             os.kill(pid, signal.SIGKILL)
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from .conftest import BIN, gone, wait_for
+from .conftest import BIN, gone, print_logs, wait_for
 
 pytestmark = pytest.mark.system
 
@@ -35,9 +35,7 @@ def operator_up(tmp_path: Path, *args: str) -> Iterator[tuple[subprocess.Popen[b
     try:
         yield proc, err_path
     except BaseException:
-        print(err_path.read_text()[-4000:])
-        for log in sorted(tmp_path.rglob("*.log")):
-            print(f"--- {log}\n" + "\n".join(log.read_text(errors="replace").splitlines()[-30:]))
+        print_logs(err_path, tmp_path)
         raise
     finally:
         if proc.poll() is None:

@@ -21,7 +21,7 @@ from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode, VehicleStatus
 from uavswarm.operator.observer import SwarmObserver
 
-from .conftest import BIN, RunningSwarm, operator_cli, sim_time
+from .conftest import BIN, RunningSwarm, operator_cli, running_with, sim_time
 
 pytestmark = pytest.mark.system
 
@@ -172,27 +172,13 @@ def test_agent_rejects_bad_flags() -> None:
     assert r.returncode == 2 and "--physics-rate must be in [500, 20000] Hz" in r.stderr
 
 
-def _running_in_swarm(swarm: str) -> list[int]:
-    """The processes with ``swarm`` among their arguments, from /proc."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                args = (entry / "cmdline").read_bytes().split(b"\0")
-            except OSError:  # gone meanwhile
-                continue
-            if swarm.encode() in args:
-                found.append(int(entry.name))
-    return found
-
-
 def test_up_into_a_directory_it_cannot_write_starts_nothing(swarm_name: str, tmp_path: Path) -> None:
     """The run's directory is checked before any process starts (a process that cannot be
     started partway is tests/test_launcher.py's)."""
     out = tmp_path / "run"
     (out / "agent-2.log").mkdir(parents=True)  # agent 2's log cannot be written
     r = operator_cli("up", "--agents", "2", "--out", str(out), "--swarm", swarm_name)
-    left = _running_in_swarm(swarm_name)
+    left = running_with(swarm_name)
     for pid in left:  # what the old code left behind, ended here rather than by the next test
         os.kill(pid, signal.SIGKILL)
     assert r.returncode == 2, r.stderr

@@ -14,7 +14,7 @@ from pathlib import Path
 from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters
 from uavswarm.common.clock import ClockMode
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import RealtimeError, RealtimePriority, install_stop_handlers
+from uavswarm.common.runtime import RealtimeError, RealtimePriority, StopSignal, install_stop_handlers
 from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.core.vehicles import PROFILES, ProfileError, fleet_profiles, fleet_specs
 from uavswarm.operator.args import ArgumentError
@@ -173,24 +173,9 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                 f"logs in {out}/",
                 file=sys.stderr,
             )
-            ready = obs.wait_until(
-                lambda o: (
-                    (o.world_alive and len(o.alive_agents) >= args.agents)
-                    or bool(swarm.crashed())
-                    or stop.is_set()  # a signal ends the wait at once, not at its timeout
-                ),
-                args.ready_timeout,
-            )
-            if stop.is_set():
-                _err(f"stopped by {signalled.name} while the swarm came up; its processes are stopped")
-                return signalled.exit_status
-            if not ready or swarm.crashed():
-                _err(
-                    f"the swarm did not come up in {args.ready_timeout:.0f} s "
-                    f"(world {'up' if obs.world_alive else 'missing'}, agents {sorted(obs.alive_agents)})"
-                )
-                print(swarm.tail_logs(), file=sys.stderr)
-                return 1
+            failed = _came_up(obs, swarm, args.agents, args.ready_timeout, stop, signalled)
+            if failed is not None:
+                return failed
             if sc is not None:
                 try:
                     report, flight = run_scenario(obs, sc, stop, sim_clock=True)
@@ -213,14 +198,45 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                 code = 1
             elif report.interrupted:
                 _interrupted(signalled, out)
-        if crashed:
-            _err(f"processes exited early: {crashed}")
-            print(swarm.tail_logs(), file=sys.stderr)
-            code = 1
-        bad = {k: v for k, v in codes.items() if v != 0}
-        if bad:
-            _err(f"processes exited with errors: {bad}")
-            code = 1
-        else:
-            print(f"stopped: all {len(codes)} processes exited 0; logs in {out}/", file=sys.stderr)
+    return _ended(code, crashed, codes, swarm, out)
+
+
+def _came_up(
+    obs: SwarmObserver,
+    swarm: LocalSwarm,
+    agents: int,
+    timeout: float,
+    stop: threading.Event,
+    signalled: StopSignal,
+) -> int | None:
+    """None once the world and every agent are alive; else the exit status, said in one line
+    (a signal meanwhile ends the wait at once, not at its timeout)."""
+    ready = obs.wait_until(
+        lambda o: (o.world_alive and len(o.alive_agents) >= agents) or bool(swarm.crashed()) or stop.is_set(),
+        timeout,
+    )
+    if stop.is_set():
+        _err(f"stopped by {signalled.name} while the swarm came up; its processes are stopped")
+        return signalled.exit_status
+    if not ready or swarm.crashed():
+        _err(
+            f"the swarm did not come up in {timeout:.0f} s "
+            f"(world {'up' if obs.world_alive else 'missing'}, agents {sorted(obs.alive_agents)})"
+        )
+        print(swarm.tail_logs(), file=sys.stderr)
+        return 1
+    return None
+
+
+def _ended(code: int, crashed: list[str], codes: dict[str, int], swarm: LocalSwarm, out: Path) -> int:
+    """The run's exit status: ``code``, or 1 when a process crashed or exited with an error."""
+    if crashed:
+        _err(f"processes exited early: {crashed}")
+        print(swarm.tail_logs(), file=sys.stderr)
+        code = 1
+    bad = {k: v for k, v in codes.items() if v != 0}
+    if bad:
+        _err(f"processes exited with errors: {bad}")
+        return 1
+    print(f"stopped: all {len(codes)} processes exited 0; logs in {out}/", file=sys.stderr)
     return code

@@ -12,7 +12,9 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import platform
+import tempfile
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -213,8 +215,6 @@ def sweep(
 
 
 def machine() -> dict[str, object]:
-    import os
-
     return {
         "python": platform.python_version(),
         "cpu": platform.processor() or platform.machine(),
@@ -224,13 +224,86 @@ def machine() -> dict[str, object]:
 
 
 def save(rows: list[dict[str, object]], path: Path, meta: dict[str, object]) -> None:
+    """Write the results to a temporary file beside ``path``, then rename it over ``path``:
+    a crash or a full disk never leaves ``path`` half-written, the earlier results lost."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(json.dumps({"meta": meta, "rows": rows}, indent=1))
+        os.replace(name, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(name)
+        raise
+
+
+class ResultsError(ValueError):
+    """A results file that cannot be read, or is not a study's results; the message names it."""
+
+
+ROW_FIELDS: dict[str, tuple[type, ...]] = {
+    "law": (str,),
+    "n": (int,),
+    "sizing": (str,),
+    "start": (str,),
+    "disturbed": (bool,),
+    "shape": (str,),
+    "seeds": (int,),
+    "spread_max": (int, float),
+    "min_distance": (int, float),
+    "converged_2": (int,),
+    "converged_5": (int,),
+    "converge_2_max": (int, float, type(None)),
+    "converge_5_max": (int, float, type(None)),
+    "runs_below_rho_c": (int,),
+}
+"""The fields of a row that ``merge`` and the page (lab/study_doc.py) read, and their types."""
+
+
+def _check_rows(path: Path, rows: object) -> list[dict[str, object]]:
+    if not isinstance(rows, list):
+        raise ResultsError(f"{path}: 'rows' is not a list")
+    for k, row in enumerate(rows):
+        if not isinstance(row, dict):
+            raise ResultsError(f"{path}: row {k} is not an object")
+        missing = [key for key in ROW_FIELDS if key not in row]
+        if missing:
+            raise ResultsError(f"{path}: row {k} has no {', '.join(missing)}")
+        for key, types in ROW_FIELDS.items():
+            # bool is an int to isinstance: a count or N given as true is not one.
+            value = row[key]
+            if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+                raise ResultsError(f"{path}: row {k}: {key} is {value!r}")
+    return rows
 
 
 def load(path: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
-    data = json.loads(path.read_text())
-    return data["meta"], data["rows"]
+    """The meta and the rows of a results file that ``save`` wrote; ResultsError, naming the
+    file and what is wrong with it, if it cannot be read or is not such a file."""
+    try:
+        text = path.read_text()
+    except IsADirectoryError:
+        raise ResultsError(f"{path} is a directory") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ResultsError(f"{path} cannot be read: {exc}") from None
+    if not text.strip():
+        raise ResultsError(f"{path} is empty")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ResultsError(f"{path} is not JSON: {exc}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("meta"), dict) or "rows" not in data:
+        raise ResultsError(f"{path} is not a study's results: no 'meta' object and 'rows' list")
+    meta: dict[str, object] = data["meta"]
+    commands = meta.get("commands")
+    if commands is not None and not (
+        isinstance(commands, list) and all(isinstance(c, str) for c in commands)
+    ):
+        raise ResultsError(f"{path}: meta 'commands' is not a list of strings")
+    if not isinstance(meta.get("command", ""), str):
+        raise ResultsError(f"{path}: meta 'command' is not a string")
+    return meta, _check_rows(path, data["rows"])
 
 
 ROW_KEY = ("law", "n", "sizing", "start", "disturbed")
@@ -274,4 +347,4 @@ def law_names() -> list[str]:
 
 
 DEFAULT = DEFAULT_LAW.value
-__all__ = ["RHO_COMM", "Cell", "cells", "load", "merge", "run_cell", "save", "sweep"]
+__all__ = ["RHO_COMM", "Cell", "ResultsError", "cells", "load", "merge", "run_cell", "save", "sweep"]

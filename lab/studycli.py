@@ -23,6 +23,15 @@ def _check(ok: bool, message: str) -> None:
         raise OfflineError(message)
 
 
+def _load(results: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
+    from uavswarm.lab.study import ResultsError, load
+
+    try:
+        return load(results)
+    except ResultsError as exc:
+        raise OfflineError(f"--results {exc}") from None
+
+
 def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     text = "run the formation-law sweep and write docs/formation-laws.md"
     p = sub.add_parser("study", help=text, description=text)
@@ -87,6 +96,11 @@ def study(args: argparse.Namespace) -> int:
         _check(all(2 <= n <= 64 for n in ns), "--n values must be in [2, 64]")
         _check(1 <= args.seeds <= 1000, f"--seeds must be in [1, 1000], got {args.seeds}")
         _check(1 <= args.jobs <= MAX_JOBS, f"--jobs must be in [1, {MAX_JOBS}], got {args.jobs}")
+        earlier = None
+        if args.merge and results.exists():
+            # Read and checked before any flight: a file that cannot be merged is said now,
+            # not after the sweep, with the new rows lost.
+            earlier = _load(results)
         client = None
         if args.scheduler is not None:
             client = connect(args.scheduler, args.scheduler_timeout)
@@ -111,11 +125,11 @@ def study(args: argparse.Namespace) -> int:
         if cluster:
             # The cells ran on a Dask cluster: its size when the sweep began, not this machine's.
             meta["cluster"] = cluster
-        if args.merge and results.exists():
-            meta, rows = st.merge(*st.load(results), meta, rows)
+        if earlier is not None:
+            meta, rows = st.merge(*earlier, meta, rows)
         st.save(rows, results, meta)
     _check(results.exists(), f"--results {results} does not exist: run the sweep first")
-    meta, rows = st.load(results)
+    meta, rows = _load(results)
     render(rows, meta, Path(args.out))
     print(f"wrote {args.out} ({len(rows)} rows) from {results}")
     return 0

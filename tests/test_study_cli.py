@@ -1,0 +1,159 @@
+"""``operator study``'s command line: what it refuses before any flight, and what it writes.
+
+The sweep itself is replaced by rows made up for each cell (tests/test_study.py flies cells)."""
+
+from __future__ import annotations
+
+import errno
+import io
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import pytest
+
+from uavswarm.lab import study
+from uavswarm.lab.study import Cell
+from uavswarm.operator.cli import main
+
+STUDY = ["study", "--laws", "ring-unrolled", "--n", "2", "--sizings", "R=0.8", "--disturbance", "none"]
+STUDY += ["--seeds", "1", "--jobs", "1"]
+
+
+def _row(cell: Cell, seeds: int) -> dict[str, object]:
+    return {
+        "law": cell.law_label,
+        "n": cell.n,
+        "sizing": cell.sizing,
+        "start": cell.start,
+        "disturbed": cell.disturbed,
+        "params": list(cell.params),
+        "shape": "circle" if cell.start in ("transitions", "random-circle") else cell.start[7:],
+        "seeds": seeds,
+        "spread_max": 0.001,
+        "min_distance": 0.5,
+        "converged_2": seeds,
+        "converged_5": seeds,
+        "converge_2_max": 5.0,
+        "converge_5_max": 4.0,
+        "runs_below_rho_c": 0,
+        "wall_s": 1.0,
+    }
+
+
+@pytest.fixture
+def flown(monkeypatch: pytest.MonkeyPatch) -> list[Cell]:
+    """The cells the study asked to fly, each given a made-up row."""
+    cells: list[Cell] = []
+
+    def sweep(todo: Sequence[Cell], seeds: int, jobs: int, log: bool = True, client: object = None) -> list:
+        cells.extend(todo)
+        return [_row(c, seeds) for c in todo]
+
+    monkeypatch.setattr(study, "sweep", sweep)
+    return cells
+
+
+def _refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    return capsys.readouterr().err.strip().splitlines()[-1]
+
+
+GOOD = {
+    "meta": {"command": "operator study"},
+    "rows": [_row(Cell("paper", 3, "R=0.8", "random-line", False), 1)],
+}
+MISSING = {"meta": {}, "rows": [{"law": "paper", "n": 3}]}
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("not json", "is not JSON"),
+        ('{"foo": 1}', "is not a study's results"),
+        (json.dumps(MISSING), "row 0 has no sizing, start, disturbed"),
+        (json.dumps({"meta": {}, "rows": [{**GOOD["rows"][0], "n": "3"}]}), "row 0: n is '3'"),
+    ],
+)
+def test_merge_checks_the_results_before_flying(
+    text: str, needle: str, tmp_path: Path, flown: list[Cell], capsys: pytest.CaptureFixture[str]
+) -> None:
+    results = tmp_path / "r.json"
+    results.write_text(text)
+    line = _refused([*STUDY, "--merge", "--results", str(results), "--out", str(tmp_path / "p.md")], capsys)
+    assert f"--results {results}" in line and needle in line, line
+    assert flown == [] and results.read_text() == text
+
+
+def test_merge_keeps_the_cells_not_flown_again(tmp_path: Path, flown: list[Cell]) -> None:
+    results, page = tmp_path / "r.json", tmp_path / "p.md"
+    results.write_text(json.dumps(GOOD))
+    assert main([*STUDY, "--merge", "--results", str(results), "--out", str(page)]) == 0
+    rows = json.loads(results.read_text())["rows"]
+    assert [r["law"] for r in rows] == ["paper"] + ["ring-unrolled"] * len(flown)
+    assert "| `paper` |" in page.read_text()
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("not json", "is not JSON"),
+        ("", "is empty"),
+        ('{"foo": 1}', "is not a study's results"),
+        ("[1, 2]", "is not a study's results"),
+        (json.dumps({"meta": {}, "rows": {}}), "'rows' is not a list"),
+        (json.dumps({"meta": {}, "rows": [1]}), "row 0 is not an object"),
+        (json.dumps(MISSING), "row 0 has no sizing"),
+        (None, "is a directory"),
+    ],
+)
+def test_render_only_says_what_is_wrong_with_the_results(
+    text: str | None, needle: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    results = tmp_path / "r.json"
+    if text is None:
+        results.mkdir()
+    else:
+        results.write_text(text)
+    line = _refused(
+        ["study", "--render-only", "--results", str(results), "--out", str(tmp_path / "p.md")], capsys
+    )
+    assert f"--results {results}" in line and needle in line, line
+    assert not (tmp_path / "p.md").exists()
+
+
+def test_results_written_beside_and_renamed_so_a_failed_write_keeps_the_old(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A write that fails half-way (a full disk) leaves the earlier results whole."""
+    results = tmp_path / "r.json"
+    results.write_text(json.dumps(GOOD))
+    real_open = io.open
+
+    class Full:
+        def __init__(self, f: io.TextIOWrapper) -> None:
+            self.f = f
+
+        def __enter__(self) -> Full:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            self.f.close()
+
+        def write(self, data: str) -> int:
+            self.f.write(data[: len(data) // 2])
+            self.f.flush()
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    def opened(file: object, mode: str = "r", *args: object, **kwargs: object) -> object:
+        f = real_open(file, mode, *args, **kwargs)  # type: ignore[call-overload]
+        return Full(f) if "w" in mode else f
+
+    monkeypatch.setattr(io, "open", opened)
+    with pytest.raises(OSError, match="No space"):
+        study.save([_row(Cell("ring", 2, "R=0.8", "transitions", False), 1)], results, {"command": "x"})
+    monkeypatch.undo()
+    assert json.loads(results.read_text()) == GOOD
+    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]

@@ -23,6 +23,17 @@ def _check(ok: bool, message: str) -> None:
         raise OfflineError(message)
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file: the same path once resolved, or (a hard link)
+    the same file on disk."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet): not the same
+        return False
+
+
 def _load(results: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
     from uavswarm.lab.study import ResultsError, load
 
@@ -82,7 +93,11 @@ def study(args: argparse.Namespace) -> int:
     from uavswarm.lab import study as st
     from uavswarm.lab.study_doc import render
 
-    results = Path(args.results)
+    results, out = Path(args.results), Path(args.out)
+    _check(
+        not _same_file(results, out),
+        f"--results and --out are the same file, {results}: the page would replace the results",
+    )
     if not args.render_only:
         laws = args.laws or st.law_names()
         for spec in laws:
@@ -130,6 +145,6 @@ def study(args: argparse.Namespace) -> int:
         st.save(rows, results, meta)
     _check(results.exists(), f"--results {results} does not exist: run the sweep first")
     meta, rows = _load(results)
-    render(rows, meta, Path(args.out))
+    render(rows, meta, out)
     print(f"wrote {args.out} ({len(rows)} rows) from {results}")
     return 0

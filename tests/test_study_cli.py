@@ -157,3 +157,22 @@ def test_results_written_beside_and_renamed_so_a_failed_write_keeps_the_old(
     monkeypatch.undo()
     assert json.loads(results.read_text()) == GOOD
     assert [p.name for p in tmp_path.iterdir()] == ["r.json"]
+
+
+@pytest.mark.parametrize("render_only", [False, True], ids=["sweep", "render-only"])
+def test_results_and_out_the_same_file_refused(
+    render_only: bool, tmp_path: Path, flown: list[Cell], capsys: pytest.CaptureFixture[str]
+) -> None:
+    results = tmp_path / "r.json"
+    results.write_text(json.dumps(GOOD))
+    again = tmp_path / "sub" / ".." / "r.json"
+    argv = ["study", "--render-only"] if render_only else STUDY
+    line = _refused([*argv, "--results", str(results), "--out", str(again)], capsys)
+    assert "--results and --out are the same file" in line, line
+    assert flown == [] and json.loads(results.read_text()) == GOOD
+    # A hard link is the same file under another name.
+    link = tmp_path / "link.md"
+    link.hardlink_to(results)
+    line = _refused([*argv, "--results", str(results), "--out", str(link)], capsys)
+    assert "--results and --out are the same file" in line, line
+    assert flown == [] and json.loads(results.read_text()) == GOOD

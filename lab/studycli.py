@@ -34,6 +34,23 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
+def _writable(flag: str, path: Path) -> None:
+    """OfflineError unless ``path`` can be written, checked before any flight so that a
+    path that cannot take the results does not lose them after the sweep: not a
+    directory, and under the nearest directory that exists (the rest are made), one
+    that may be written into."""
+    if path.is_dir():
+        raise OfflineError(f"{flag} {path} is a directory")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OfflineError(f"{flag} {path} cannot be written: {parent} is not a directory")
+    target = path if path.exists() else parent
+    if not os.access(target, os.W_OK):
+        raise OfflineError(f"{flag} {path} cannot be written: {target} is not writable")
+
+
 def _load(results: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
     from uavswarm.lab.study import ResultsError, load
 
@@ -99,6 +116,9 @@ def study(args: argparse.Namespace) -> int:
         f"--results and --out are the same file, {results}: the page would replace the results",
     )
     if not args.render_only:
+        _writable("--results", results)
+    _writable("--out", out)
+    if not args.render_only:
         laws = args.laws or st.law_names()
         for spec in laws:
             try:
@@ -145,6 +165,7 @@ def study(args: argparse.Namespace) -> int:
         st.save(rows, results, meta)
     _check(results.exists(), f"--results {results} does not exist: run the sweep first")
     meta, rows = _load(results)
+    out.parent.mkdir(parents=True, exist_ok=True)
     render(rows, meta, out)
     print(f"wrote {args.out} ({len(rows)} rows) from {results}")
     return 0

@@ -176,3 +176,33 @@ def test_results_and_out_the_same_file_refused(
     line = _refused([*argv, "--results", str(results), "--out", str(link)], capsys)
     assert "--results and --out are the same file" in line, line
     assert flown == [] and json.loads(results.read_text()) == GOOD
+
+
+@pytest.mark.parametrize(
+    ("which", "render_only"),
+    [("results", False), ("out", False), ("out", True)],
+    ids=["results", "out", "render-only-out"],
+)
+def test_output_paths_that_cannot_be_written_refused_before_flying(
+    which: str, render_only: bool, tmp_path: Path, flown: list[Cell], capsys: pytest.CaptureFixture[str]
+) -> None:
+    results, page = tmp_path / "r.json", tmp_path / "p.md"
+    results.write_text(json.dumps(GOOD))
+    (tmp_path / "bad.json").write_text("a file")
+    (tmp_path / "adir").mkdir()
+    argv = ["study", "--render-only"] if render_only else STUDY
+    if which == "results":
+        bad = ["--results", str(tmp_path / "bad.json" / "r.json"), "--out", str(page)]
+        needle = f"cannot be written: {tmp_path / 'bad.json'} is not a directory"
+    else:
+        bad = ["--results", str(results), "--out", str(tmp_path / "adir")]
+        needle = f"--out {tmp_path / 'adir'} is a directory"
+    line = _refused([*argv, *bad], capsys)
+    assert needle in line, line
+    assert flown == [] and json.loads(results.read_text()) == GOOD and not page.exists()
+
+
+def test_the_pages_directory_is_made(tmp_path: Path, flown: list[Cell]) -> None:
+    results, page = tmp_path / "r.json", tmp_path / "new" / "p.md"
+    assert main([*STUDY, "--results", str(results), "--out", str(page)]) == 0
+    assert "| `ring-unrolled` |" in page.read_text()

@@ -14,7 +14,9 @@ import json
 import math
 import os
 import platform
+import signal
 import tempfile
+import threading
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -179,6 +181,42 @@ def _progress(k: int, total: int, cell: Cell, out: list[dict[str, object]]) -> N
     print(f"[{k}/{total}] {label(cell)}: spread <= {worst:.3f}, min {closest:.3f} m", flush=True)
 
 
+def _worker_signals() -> None:
+    """A pool worker's signals: the process that started it stops it (``_stop_pool``). A
+    forked worker inherits that process's handlers (``interrupt_on_signals``), which would
+    turn the SIGTERM that stops it into an exception in the cell it flies, reported to the
+    pool, and the worker would carry on; and Ctrl-C, sent to the terminal's whole process
+    group, is for that process to act on, not for each worker."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+
+
+STOP_GRACE = 5.0
+"""How long a pool worker is given to end on SIGTERM before it is killed [s]."""
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """The cells not yet begun cancelled, the workers flying the others ended and reaped:
+    on an exception (a signal's ``Interrupted``) the sweep stops now, and leaves no process
+    behind it.  The executor has no public way to end a worker before Python 3.14."""
+    workers = list((pool._processes or {}).values())
+    manager: threading.Thread | None = getattr(pool, "_executor_manager_thread", None)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for worker in workers:
+        worker.terminate()
+    for worker in workers:
+        worker.join(STOP_GRACE)
+        if worker.is_alive():
+            worker.kill()
+            worker.join()
+    if manager is not None:
+        # The pool's thread ends once it sees its workers gone. Waited for here: at exit,
+        # Python 3.11 wakes it through a pipe that thread may be closing at that moment
+        # (OSError: Bad file descriptor, printed on the way out).
+        manager.join(STOP_GRACE)
+
+
 def sweep(
     todo: Sequence[Cell], seeds: int, jobs: int, log: bool = True, client: Client | None = None
 ) -> list[dict[str, object]]:
@@ -205,7 +243,9 @@ def sweep(
         if jobs == 1:
             outs: Iterable[list[dict[str, object]]] = map(run_cell, order, [seeds] * len(order))
         else:
-            pool = stack.enter_context(ProcessPoolExecutor(max_workers=jobs))
+            pool = stack.enter_context(ProcessPoolExecutor(max_workers=jobs, initializer=_worker_signals))
+            # Runs before the pool's own exit, which would wait for the cells in flight.
+            stack.push(lambda kind, _exc, _tb: _stop_pool(pool) if kind is not None else None)
             outs = pool.map(run_cell, order, [seeds] * len(order))
         for k, out in enumerate(outs):
             rows.extend(out)

@@ -4,15 +4,21 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, parse_parameters
+from uavswarm.common.runtime import Interrupted, interrupt_on_signals
 from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError
 from uavswarm.sim.cluster import add_scheduler_flags, connect, threads
+
+if TYPE_CHECKING:
+    from uavswarm.lab.study import Cell
 
 MAX_JOBS = 64
 """The most processes ``--jobs`` starts here."""
@@ -58,6 +64,27 @@ def _load(results: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
         return load(results)
     except ResultsError as exc:
         raise OfflineError(f"--results {exc}") from None
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""The signals that stop the sweep (``interrupt_on_signals``)."""
+
+
+def _fly(todo: list[Cell], args: argparse.Namespace) -> tuple[list[dict[str, object]], dict[str, int]]:
+    """The sweep's rows, and the Dask cluster's size when it began (none: flown here)."""
+    from uavswarm.lab.study import sweep
+
+    client = None
+    if args.scheduler is not None:
+        client = connect(args.scheduler, args.scheduler_timeout)
+    try:
+        cluster: dict[str, int] = {}
+        if client is not None:
+            cluster = {"workers": len(client.nthreads()), "threads": threads(client)}
+        return sweep(todo, args.seeds, args.jobs, client=client), cluster
+    finally:
+        if client is not None:
+            client.close()
 
 
 def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -136,20 +163,26 @@ def study(args: argparse.Namespace) -> int:
             # Read and checked before any flight: a file that cannot be merged is said now,
             # not after the sweep, with the new rows lost.
             earlier = _load(results)
-        client = None
-        if args.scheduler is not None:
-            client = connect(args.scheduler, args.scheduler_timeout)
-        t0 = time.perf_counter()
         disturbances = {"both": (False, True), "none": (False,), "on": (True,)}[args.disturbance]
         todo = st.cells(laws, ns, disturbances, args.sizings or st.SIZINGS, args.law_param)
+        t0 = time.perf_counter()
+        # SIGTERM would otherwise end this process at once and leave the pool's workers
+        # flying, and SIGINT would wait for the cells in flight: both stop the sweep now.
+        previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+        interrupt_on_signals()
         try:
-            cluster: dict[str, int] = {}
-            if client is not None:
-                cluster = {"workers": len(client.nthreads()), "threads": threads(client)}
-            rows = st.sweep(todo, args.seeds, args.jobs, client=client)
+            rows, cluster = _fly(todo, args)
+        except Interrupted as exc:
+            print(
+                f"operator study: stopped by {exc.name}: the cells in flight are stopped, "
+                f"{results} not written",
+                file=sys.stderr,
+            )
+            return 128 + exc.signum
         finally:
-            if client is not None:
-                client.close()
+            for s, handler in previous.items():
+                if handler is not None:  # None: a handler not set from Python, left as it is
+                    signal.signal(s, handler)
         meta = {
             **st.machine(),
             "wall_s": round(time.perf_counter() - t0, 1),

@@ -7,6 +7,11 @@ from __future__ import annotations
 import errno
 import io
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -206,3 +211,63 @@ def test_the_pages_directory_is_made(tmp_path: Path, flown: list[Cell]) -> None:
     results, page = tmp_path / "r.json", tmp_path / "new" / "p.md"
     assert main([*STUDY, "--results", str(results), "--out", str(page)]) == 0
     assert "| `ring-unrolled` |" in page.read_text()
+
+
+def _children(pid: int) -> dict[int, str]:
+    """The processes whose parent is ``pid``, each with its start time (so that a pid reused
+    later is not taken for it)."""
+    found: dict[int, str] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+        except OSError:  # it ended meanwhile
+            continue
+        if int(fields[1]) == pid:
+            found[int(stat.parent.name)] = fields[19]
+    return found
+
+
+def _alive(pid: int, started: str) -> bool:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    except OSError:
+        return False
+    return fields[19] == started and fields[0] != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_stops_the_pool_and_its_workers(signum: int, tmp_path: Path) -> None:
+    """SIGTERM used to end the study at once and leave its two workers flying (re-parented),
+    SIGINT to wait for the cells in flight; both now stop the workers and say so."""
+    results = tmp_path / "r.json"
+    # Cells of many seconds each (N = 16, 8 seeds): the signal comes while they fly.
+    argv = ["study", "--laws", "ring-unrolled", "--n", "16", "--sizings", "R=0.8", "--disturbance", "none"]
+    argv += ["--seeds", "8", "--jobs", "2", "--results", str(results), "--out", str(tmp_path / "p.md")]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "uavswarm.operator.cli", *argv], stderr=subprocess.PIPE, text=True
+    )
+    workers: dict[int, str] = {}
+    try:
+        deadline = time.monotonic() + 180.0
+        workers = _children(proc.pid)
+        while len(workers) < 2 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+            workers = _children(proc.pid)
+        assert len(workers) >= 2 and proc.poll() is None, (workers, proc.returncode)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        left = [pid for pid, started in workers.items() if _alive(pid, started)]
+        for pid in left:  # a failure here leaves nothing flying behind the test
+            os.kill(pid, signal.SIGKILL)
+    assert proc.returncode == 128 + signum, err
+    name = signal.Signals(signum).name
+    assert err.strip().splitlines()[-1] == (
+        f"operator study: stopped by {name}: the cells in flight are stopped, {results} not written"
+    ), err
+    assert not results.exists()
+    assert left == [], left

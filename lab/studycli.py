@@ -7,6 +7,7 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -87,9 +88,26 @@ def _fly(todo: list[Cell], args: argparse.Namespace) -> tuple[list[dict[str, obj
             client.close()
 
 
+class _StudyParser(argparse.ArgumentParser):
+    """The study's parser, which keeps the arguments it was given, those after ``study``
+    (``study_argv``): the page's command line, whatever options came before the
+    subcommand (``operator --log-level INFO study``) and wherever the arguments came
+    from (sys.argv, or ``main([...])``)."""
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        parsed, extras = super().parse_known_args(args, namespace)
+        parsed.study_argv = list(sys.argv[1:] if args is None else args)
+        return parsed, extras
+
+
 def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     text = "run the formation-law sweep and write docs/formation-laws.md"
     p = sub.add_parser("study", help=text, description=text)
+    # The subcommands' parsers are all of the parent's class (operator/cli.py): this one
+    # alone records its arguments.
+    p.__class__ = _StudyParser
     add_law_argument(
         p,
         "--laws",
@@ -187,7 +205,7 @@ def study(args: argparse.Namespace) -> int:
             **st.machine(),
             "wall_s": round(time.perf_counter() - t0, 1),
             "date": datetime.now(UTC).strftime("%Y-%m-%d"),
-            "command": "operator study " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "operator study",
+            "command": " ".join(["operator", "study", *getattr(args, "study_argv", [])]),
             "jobs": args.jobs,
         }
         if cluster:

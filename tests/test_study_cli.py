@@ -271,3 +271,16 @@ def test_a_signal_stops_the_pool_and_its_workers(signum: int, tmp_path: Path) ->
     ), err
     assert not results.exists()
     assert left == [], left
+
+
+def test_the_pages_command_is_the_arguments_after_study(
+    tmp_path: Path, flown: list[Cell], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An option before the subcommand (``--log-level INFO``) is not taken for the study's."""
+    results, page = tmp_path / "r.json", tmp_path / "p.md"
+    given = [*STUDY[1:], "--results", str(results), "--out", str(page)]
+    monkeypatch.setattr(sys, "argv", ["operator", "--log-level", "INFO", "study", *given])
+    assert main(sys.argv[1:]) == 0
+    meta = json.loads(results.read_text())["meta"]
+    assert meta["command"] == "operator study " + " ".join(given)
+    assert meta["command"] in page.read_text()

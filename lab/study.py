@@ -157,9 +157,11 @@ def cells(
     params: Iterable[str] = (),
 ) -> list[Cell]:
     """Every cell of ``laws`` x ``ns`` x ``sizings`` x the starts x ``disturbances``, the
-    laws with ``params`` set (NAME=VALUE, as ``--law-param`` takes them)."""
-    sizings = list(sizings)
-    disturbances = list(disturbances)
+    laws with ``params`` set (NAME=VALUE, as ``--law-param`` takes them); a value given
+    twice counts once (the first), or its cells would be flown and counted twice."""
+    laws, ns = list(dict.fromkeys(laws)), list(dict.fromkeys(ns))
+    sizings = list(dict.fromkeys(sizings))
+    disturbances = list(dict.fromkeys(disturbances))
     given = tuple(params)
     return [
         Cell(law, n, sizing, start, disturbed, given)

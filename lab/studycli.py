@@ -164,7 +164,7 @@ def study(args: argparse.Namespace) -> int:
         _writable("--results", results)
     _writable("--out", out)
     if not args.render_only:
-        laws = args.laws or st.law_names()
+        laws = list(dict.fromkeys(args.laws or st.law_names()))  # each checked, and said, once
         for spec in laws:
             try:
                 notice = fallback_notice(parse_parameters(load_law(spec), args.law_param))

@@ -284,3 +284,21 @@ def test_the_pages_command_is_the_arguments_after_study(
     meta = json.loads(results.read_text())["meta"]
     assert meta["command"] == "operator study " + " ".join(given)
     assert meta["command"] in page.read_text()
+
+
+def test_values_given_twice_are_flown_once_in_their_order(tmp_path: Path, flown: list[Cell]) -> None:
+    argv = ["study", "--laws", "ring-unrolled", "paper", "ring-unrolled", "--n", "3", "2", "3"]
+    argv += ["--sizings", "R=0.8", "R=0.8", "--disturbance", "none", "--seeds", "1", "--jobs", "1"]
+    results = tmp_path / "r.json"
+    assert main([*argv, "--results", str(results), "--out", str(tmp_path / "p.md")]) == 0
+    assert len(flown) == len(set(flown)) == 2 * 2 * 1 * len(study.STARTS)
+    assert len(json.loads(results.read_text())["rows"]) == len(flown)
+    todo = study.cells(["b", "a", "b"], [3, 2, 3], [True, False, True], ["lambda=1", "R=0.8", "lambda=1"])
+    assert list(dict.fromkeys((c.law, c.n, c.sizing, c.disturbed) for c in todo)) == [
+        (law, n, sizing, disturbed)
+        for law in ("b", "a")
+        for n in (3, 2)
+        for sizing in ("lambda=1", "R=0.8")
+        for disturbed in (True, False)
+    ]
+    assert len(todo) == len(set(todo)) == 16 * len(study.STARTS)

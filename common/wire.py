@@ -18,15 +18,13 @@ from typing import Annotated
 from msgspec import UNSET, Meta, Struct, UnsetType
 
 from uavswarm.common.diagnostics import MAX_COST_PARTS, MAX_DIAG_KEYS, Role
-from uavswarm.core.constants import MAX_ANGLE, MAX_POSITION, MAX_PROFILE_NAME, MAX_SPEED
+from uavswarm.core.constants import MAX_ANGLE, MAX_POSITION, MAX_PROFILE_NAME, MAX_RADIUS, MAX_SPEED
 from uavswarm.core.control_kernels import MAX_PHASE_RATE
 from uavswarm.core.formation import Shape
 from uavswarm.core.types import AgentMode, FaultAction, VehicleStatus
 
 MAX_THRUST = 100.0
 """Largest accepted thrust [N] (and |angle| [rad] of a control input)."""
-MAX_RADIUS = 100.0
-"""Largest accepted formation radius [m]."""
 MAX_ID = 1_000_000
 MAX_EPOCH = 2**63 - 1
 MAX_COUNT = 2**62

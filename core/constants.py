@@ -16,6 +16,9 @@ MAX_POSITION: float = 1.0e3
 along an axis (the wire refuses such a position, common/wire.py)."""
 MAX_SPEED: float = 100.0
 """The fastest velocity component in the arena [m/s]."""
+MAX_RADIUS: float = 100.0
+"""The largest formation radius R [m] a command may give (the operator's flags and the
+wire refuse a larger one)."""
 MAX_ANGLE: float = 4 * math.pi
 """The largest |angle| [rad] (phases, Euler angles, a sector's or a line's alpha)."""
 MIN_INERTIA: float = 1e-7

@@ -6,12 +6,11 @@ from __future__ import annotations
 import argparse
 import math
 
-from uavswarm.core.constants import MAX_POSITION
+from uavswarm.core.constants import MAX_POSITION, MAX_RADIUS
 from uavswarm.core.formation import Shape, farthest_coordinate
 
 MIN_ALTITUDE = 0.2
 MAX_ALTITUDE = 10.0
-MAX_RADIUS = 100.0
 MAX_TARGET = MAX_POSITION
 
 

@@ -11,6 +11,8 @@ import sys
 import threading
 from pathlib import Path
 
+import zenoh
+
 from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters
 from uavswarm.common.clock import ClockMode
 from uavswarm.common.keys import Keys
@@ -26,6 +28,7 @@ from uavswarm.operator.commands import (
     _scenario_params,
     _status_table,
 )
+from uavswarm.operator.inuse import SwarmRunningError, refuse_running
 from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, tuning_args
 from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
 from uavswarm.operator.rundir import default_run_dir, prepare_run_dir
@@ -125,29 +128,59 @@ def _watch(obs: SwarmObserver, swarm: LocalSwarm, stop: threading.Event) -> None
             return
 
 
+def _unused_swarm(stack: contextlib.ExitStack, net: NetworkOptions, keep: bool) -> zenoh.Session | None:
+    """A session on ``net`` that has found no world or agent of ``net``'s swarm answering
+    (SwarmRunningError if it did: operator/inuse.py), left open on ``stack`` when ``keep``
+    (the mesh's: the observer's then), else closed."""
+    if keep:
+        session = stack.enter_context(open_session(net))
+        refuse_running(session, Keys(net.swarm))
+        return session
+    with open_session(net) as probe:
+        refuse_running(probe, Keys(net.swarm))
+    return None
+
+
+def _start_router(
+    stack: contextlib.ExitStack, net: NetworkOptions, out: Path, stop: threading.Event, signalled: StopSignal
+) -> tuple[NetworkOptions, LocalRouter] | int:
+    """The router started on ``stack`` and ``net`` as its client; else the exit status, said in one line."""
+    try:
+        router = stack.enter_context(LocalRouter(out, stop=stop))
+    except (RuntimeError, OSError) as exc:
+        if stop.is_set():  # the router's wait ended by a signal; it is stopped
+            _err(f"stopped by {signalled.name} while the router started")
+            return signalled.exit_status
+        _err(str(exc))
+        return 1
+    print(f"every process a client of the router on {router.endpoint}", file=sys.stderr)
+    return router.client_options(net), router
+
+
 def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     world_args, agent_args, agent_vehicles = _process_args(args)
     through_router = topology(args, net) == "router"
     sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
-    out = prepare_run_dir(Path(args.out)) if args.out else default_run_dir()
-    stop = threading.Event()
-    signalled = install_stop_handlers(stop)
     code = 0
     report: RunReport | None = None
     flight: FlightLog | None = None
     with contextlib.ExitStack() as stack:
+        # Before the run's directory is made or cleared: a refused start touches no run's files.
         try:
-            router = stack.enter_context(LocalRouter(out, stop=stop)) if through_router else None
-        except (RuntimeError, OSError) as exc:
-            if stop.is_set():  # the router's wait ended by a signal; it is stopped
-                _err(f"stopped by {signalled.name} while the router started")
-                return signalled.exit_status
+            session = _unused_swarm(stack, net, keep=not through_router)
+        except SwarmRunningError as exc:
             _err(str(exc))
-            return 1
-        if router is not None:
-            net = router.client_options(net)
-            print(f"every process a client of the router on {router.endpoint}", file=sys.stderr)
-        session = stack.enter_context(open_session(net))
+            return 2
+        out = prepare_run_dir(Path(args.out)) if args.out else default_run_dir()
+        stop = threading.Event()
+        signalled = install_stop_handlers(stop)
+        router = None
+        if session is None:
+            started = _start_router(stack, net, out, stop, signalled)
+            if isinstance(started, int):
+                return started
+            net, router = started
+            session = stack.enter_context(open_session(net))
         obs = stack.enter_context(SwarmObserver(session, Keys(net.swarm)))
         swarm = LocalSwarm(
             agents=args.agents,

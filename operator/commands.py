@@ -289,15 +289,20 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
     if out is not None and not _save_run(out, report, flight):
         return 1
     if report.interrupted:
-        _interrupted(signalled, out)
-        return signalled.exit_status
+        return _incomplete(report, signalled, out)
     return 0 if report.passed else 1
 
 
-def _interrupted(signalled: StopSignal, out: Path | str | None) -> None:
-    """The line that says an interrupted scenario's report is not a complete run's."""
-    saved = f"; what was flown is saved in {out}/, marked interrupted" if out else ""
+def _incomplete(report: RunReport, signalled: StopSignal, out: Path | str | None) -> int:
+    """The line that says an interrupted or stalled scenario's report is not a complete
+    run's, and the exit status: 128 + the signal's number, or 1 when the world's time stopped."""
+    marked = "interrupted" if report.stalled is None else "stalled"
+    saved = f"; what was flown is saved in {out}/, marked {marked}" if out else ""
+    if report.stalled is not None:
+        _err(f"scenario stalled ({report.stalled}): not a complete run{saved}")
+        return 1
     _err(f"scenario interrupted by {signalled.name}: not a complete run{saved}")
+    return signalled.exit_status
 
 
 def _bench(args: argparse.Namespace, net: NetworkOptions) -> int:

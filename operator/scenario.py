@@ -10,6 +10,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 
+from uavswarm.core.formation import Formation
 from uavswarm.core.timelines import SCENARIOS, Fault, Scenario, ScenarioParams
 from uavswarm.core.types import AgentState, FaultCommand, Truth
 from uavswarm.operator.observer import SwarmObserver
@@ -41,7 +42,7 @@ WORLD_STALL = 10.0
 
 
 class WorldStalledError(RuntimeError):
-    """The world's simulated time stopped while a scenario ran on it."""
+    """No ground truth came from the world for a scenario to run on its time."""
 
 
 def run_scenario(
@@ -59,9 +60,11 @@ def run_scenario(
     whatever the run's speed: a lockstep run, or a real-time one whose world fell
     behind on a loaded machine (its phases keep their simulated length). The
     report's ``real_time_factor`` says how fast that time went. Otherwise (no
-    world: real vehicles) on the monotonic clock. Raises ``WorldStalledError`` when the
-    world's time stops for ``WORLD_STALL`` seconds. A ``stop`` before the timeline's
-    end ends it there: the report is ``interrupted`` (what was flown, never a pass).
+    world: real vehicles) on the monotonic clock. Raises ``WorldStalledError`` when no
+    ground truth comes in 30 s. A ``stop`` before the timeline's end ends it there, and
+    so does the world's time stopped for ``WORLD_STALL`` seconds: the report is
+    ``interrupted`` (what was flown, never a pass), and ``stalled`` says why in the
+    second case.
     """
     observer.record = True
     clock = _SimClock(observer) if sim_clock else time.monotonic
@@ -77,26 +80,11 @@ def run_scenario(
     end = scenario.end
     next_progress = 0.0
     finished = False
+    stalled: str | None = None
     while not stop.is_set():
         t = clock() - start
         if pending and t >= pending[0][0]:
-            _, event = pending.pop(0)
-            if isinstance(event, Fault):
-                observer.fault(FaultCommand(action=event.action, id=event.id))
-                LOG.info("t=%5.1f s: %s %d", t, event.action.value, event.id)
-                if not phases:
-                    continue
-                cmd = phases[-1].command
-                label = f"{event.action.value} {event.id}"
-                events.append((t, f"UAV {event.id}: {event.action.value}"))
-            else:
-                cmd = observer.command(event)
-                LOG.info("t=%5.1f s: %s (epoch %d)", t, event, cmd.epoch)
-                label = event.shape.value
-                events.append((t, f"formation {event.shape.value} R={event.radius:g} (epoch {cmd.epoch})"))
-            if phases:
-                phases[-1] = Phase(phases[-1].start, t, phases[-1].command, phases[-1].label)
-            phases.append(Phase(start=t, end=end, command=cmd, label=label))
+            _play(observer, pending.pop(0)[1], t, end, phases, events)
         if t >= end:
             finished = True
             break
@@ -105,20 +93,57 @@ def run_scenario(
             next_progress += 5.0
         if sim_clock:
             moved = _next_truth(observer, clock, start, t, moved)
+            if time.monotonic() - moved[1] > WORLD_STALL:
+                stalled = (
+                    f"the world's time stopped at t = {moved[0] - start:.1f} s of the scenario "
+                    f"for {WORLD_STALL:.0f} s"
+                )
+                LOG.warning("%s: the scenario ends there", stalled)
+                break
         else:
             stop.wait(0.02)
+    now = min(clock() - start, end)
     if phases:
         last = phases[-1]
-        phases[-1] = Phase(last.start, min(clock() - start, end), last.command, last.label)
+        phases[-1] = Phase(last.start, now, last.command, last.label)
     truths, states = _recorded(observer, start, sim_clock)
-    # A stop before the timeline's end is not its end: the report says so, and never passes.
-    report = replace(evaluate(scenario.name, phases, truths, states), interrupted=not finished)
+    # A stop or a stall before the timeline's end is not its end: the report says so, and never passes.
+    report = evaluate(scenario.name, phases, truths, states)
+    report = replace(report, interrupted=not finished, stalled=stalled)
     if not finished:
-        events.append((min(clock() - start, end), "interrupted"))
+        events.append((now, "interrupted" if stalled is None else "stalled"))
     if sim_clock:
         wall = time.monotonic() - wall_start
         report = replace(report, real_time_factor=(clock() - start) / wall if wall > 0 else None)
     return report, FlightLog.from_run(scenario.name, phases, truths, states, events)
+
+
+def _play(
+    observer: SwarmObserver,
+    event: Formation | Fault,
+    t: float,
+    end: float,
+    phases: list[Phase],
+    events: list[tuple[float, str]],
+) -> None:
+    """Send ``event`` at ``t`` [s] of the scenario; a formation, or a fault once one is
+    flown, starts a phase (the one before ends at ``t``)."""
+    if isinstance(event, Fault):
+        observer.fault(FaultCommand(action=event.action, id=event.id))
+        LOG.info("t=%5.1f s: %s %d", t, event.action.value, event.id)
+        if not phases:
+            return
+        cmd = phases[-1].command
+        label = f"{event.action.value} {event.id}"
+        events.append((t, f"UAV {event.id}: {event.action.value}"))
+    else:
+        cmd = observer.command(event)
+        LOG.info("t=%5.1f s: %s (epoch %d)", t, event, cmd.epoch)
+        label = event.shape.value
+        events.append((t, f"formation {event.shape.value} R={event.radius:g} (epoch {cmd.epoch})"))
+    if phases:
+        phases[-1] = Phase(phases[-1].start, t, phases[-1].command, phases[-1].label)
+    phases.append(Phase(start=t, end=end, command=cmd, label=label))
 
 
 def _next_truth(
@@ -126,18 +151,10 @@ def _next_truth(
 ) -> tuple[float, float]:
     """On the world's time, at ``t`` [s] of the scenario: wait for the next ground truth
     (every 20 ms of simulated time), however fast that comes. ``moved``: the world's
-    time when it last moved and the wall clock then [s], as it is now; raises
-    ``WorldStalledError`` when that is WORLD_STALL ago."""
+    time when it last moved and the wall clock then [s], as it is now."""
     observer.wait_until(_later_than(clock, start + t), 0.1)
-    wall = time.monotonic()
-    if clock() > moved[0]:
-        return clock(), wall
-    if wall - moved[1] > WORLD_STALL:
-        raise WorldStalledError(
-            f"the world's time stopped at t = {moved[0] - start:.1f} s of the scenario "
-            f"for {WORLD_STALL:.0f} s"
-        )
-    return moved
+    now = clock()
+    return (now, time.monotonic()) if now > moved[0] else moved
 
 
 def _recorded(

@@ -22,7 +22,7 @@ from uavswarm.core.vehicles import PROFILES, ProfileError, fleet_profiles, fleet
 from uavswarm.operator.args import ArgumentError
 from uavswarm.operator.commands import (
     _err,
-    _interrupted,
+    _incomplete,
     _print_report,
     _save_run,
     _scenario_params,
@@ -217,7 +217,9 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
                     print(swarm.tail_logs(), file=sys.stderr)
                     return 1
                 _print_report(report, args.json)
-                code = signalled.exit_status if report.interrupted else 0 if report.passed else 1
+                if report.stalled is not None:  # what the processes said before the world's time stopped
+                    print(swarm.tail_logs(), file=sys.stderr)
+                code = 0 if report.passed else 1
             else:
                 _watch(obs, swarm, stop)
             crashed = [c.name for c in swarm.crashed()]
@@ -230,7 +232,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
             if not _save_run(out, report, flight):
                 code = 1
             elif report.interrupted:
-                _interrupted(signalled, out)
+                code = _incomplete(report, signalled, out)
     return _ended(code, crashed, codes, swarm, out)
 
 

@@ -69,21 +69,25 @@ class RunReport:
     """Simulated seconds per wall-clock second over the timeline, when it ran on the
     world's time (below 1: the world fell behind real time; it does not judge the run)."""
     interrupted: bool = False
-    """The timeline was stopped (a signal) before its end: the phases are those flown, the
-    last cut short; such a run does not pass, whatever they show."""
+    """The timeline was stopped before its end (a signal, or ``stalled``): the phases are
+    those flown, the last cut short; such a run does not pass, whatever they show."""
+    stalled: str | None = None
+    """Why the timeline was given up before its end when the world's time stopped (the
+    world stalled, frozen or gone); None otherwise."""
 
     @property
     def passed(self) -> bool:
         return not self.interrupted and all(p.passed for p in self.phases) and self.min_distance > self.rho_c
 
     def verdict(self) -> str:
-        """PASS, FAIL, or INTERRUPTED with what was flown."""
+        """PASS, FAIL, or INTERRUPTED (STALLED: the world's time stopped) with what was flown."""
         if not self.interrupted:
             return "PASS" if self.passed else "FAIL"
+        how = "INTERRUPTED" if self.stalled is None else "STALLED"
         if not self.phases:
-            return "INTERRUPTED before the first command"
+            return f"{how} before the first command"
         flown = ", ".join(p.label for p in self.phases)
-        return f"INTERRUPTED at t = {self.phases[-1].end:.1f} s (phases flown: {flown}; the last cut short)"
+        return f"{how} at t = {self.phases[-1].end:.1f} s (phases flown: {flown}; the last cut short)"
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)

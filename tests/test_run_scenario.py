@@ -6,8 +6,12 @@ import threading
 import time
 from collections.abc import Callable
 
+import pytest
+
 from uavswarm.core.formation import Formation, Shape
-from uavswarm.core.types import AgentState, FaultCommand, FormationCommand
+from uavswarm.core.types import AgentState, FaultCommand, FormationCommand, Truth
+from uavswarm.operator import scenario as scenario_module
+from uavswarm.operator.observer import TruthSample
 from uavswarm.operator.scenario import Scenario, run_scenario
 
 CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
@@ -71,3 +75,35 @@ def test_a_stop_while_waiting_for_the_worlds_first_truth_ends_the_wait_at_once()
     report, _ = run_scenario(FakeObserver(), scenario, stop, progress=False, sim_clock=True)  # type: ignore[arg-type]
     assert report.interrupted and report.phases == []
     assert "INTERRUPTED before the first command" in report.render()
+
+
+def test_a_world_whose_time_stops_ends_the_timeline_stalled_with_what_was_flown(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The world's time held at 5 s from the start: the circle is commanded at 0, then
+    the stall ends the timeline there, reported (never a pass) rather than raised."""
+    monkeypatch.setattr(scenario_module, "WORLD_STALL", 0.3)
+    observer = FakeObserver()
+    frozen = Truth(t=5.0, vehicles=(), links=())
+    observer.truth = TruthSample(received=0.0, truth=frozen)  # type: ignore[assignment]
+    observer.truth_log = [observer.truth]
+    scenario = Scenario(name="x", events=((0.0, CIRCLE), (60.0, LINE)), end=120.0)
+    began = time.monotonic()
+    report, flight = run_scenario(observer, scenario, threading.Event(), progress=False, sim_clock=True)  # type: ignore[arg-type]
+    assert 0.3 <= time.monotonic() - began < 5.0
+    assert report.interrupted and not report.passed
+    assert report.stalled == "the world's time stopped at t = 0.0 s of the scenario for 0 s"
+    assert report.to_json()["stalled"] == report.stalled and report.to_json()["passed"] is False
+    assert [p.label for p in report.phases] == ["circle"]
+    assert report.verdict() == "STALLED at t = 0.0 s (phases flown: circle; the last cut short)"
+    assert "PASS" not in report.render() and "INTERRUPTED" not in report.render()
+    assert flight.events[-1] == (0.0, "stalled") and len(flight.truth) == 1
+
+
+def test_a_stop_is_not_a_stall() -> None:
+    scenario = Scenario(name="x", events=((0.0, CIRCLE),), end=60.0)
+    stop = threading.Event()
+    threading.Timer(0.2, stop.set).start()
+    report, flight = run_scenario(FakeObserver(), scenario, stop, progress=False)  # type: ignore[arg-type]
+    assert report.interrupted and report.stalled is None and report.to_json()["stalled"] is None
+    assert flight.events[-1][1] == "interrupted"

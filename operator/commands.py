@@ -19,7 +19,14 @@ from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode, FaultAction, FaultCommand, VehicleStatus
 from uavswarm.operator.args import ArgumentError, check_formation_args
 from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
-from uavswarm.operator.rundir import prepare_run_dir
+from uavswarm.operator.rundir import (
+    FLIGHT_LOG,
+    FLIGHT_MCAP,
+    REPORT_JSON,
+    REPORT_TXT,
+    RERUN,
+    prepare_run_dir,
+)
 from uavswarm.operator.scenario import SCENARIOS, ScenarioParams, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
@@ -345,9 +352,9 @@ def _save_mcap(flight: FlightLog, path: Path) -> None:
 
 
 def _save_run(out: Path, report: RunReport, flight: FlightLog) -> bool:
-    """report.json, report.txt, flight.json.gz and, with the viz extra installed, flight.mcap
-    and run.rrd; False, said in one line, when they cannot be written (the directory
-    was checked before the run: a full disk, a directory removed meanwhile)."""
+    """REPORT_JSON, REPORT_TXT, FLIGHT_LOG and, with the viz extra installed, FLIGHT_MCAP
+    and RERUN (operator/rundir.py); False, said in one line, when they cannot be written
+    (the directory was checked before the run: a full disk, a directory removed meanwhile)."""
     try:
         _write_run(out, report, flight)
     except OSError as exc:
@@ -358,13 +365,13 @@ def _save_run(out: Path, report: RunReport, flight: FlightLog) -> bool:
 
 def _write_run(out: Path, report: RunReport, flight: FlightLog) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "report.json").write_text(json.dumps(report.to_json(), indent=2, default=str))
-    (out / "report.txt").write_text(report.render() + "\n")
-    flight.save(out / "flight.json.gz")
-    _save_mcap(flight, out / "flight.mcap")
+    (out / REPORT_JSON).write_text(json.dumps(report.to_json(), indent=2, default=str))
+    (out / REPORT_TXT).write_text(report.render() + "\n")
+    flight.save(out / FLIGHT_LOG)
+    _save_mcap(flight, out / FLIGHT_MCAP)
     try:
         from uavswarm.record.rerun import write_rrd
     except ImportError:  # pragma: no cover - the viz extra is not installed
-        print(f"flight log in {out}/flight.json.gz (install '.[viz]' for run.rrd)", file=sys.stderr)
+        print(f"flight log in {out}/{FLIGHT_LOG} (install '.[viz]' for {RERUN})", file=sys.stderr)
         return
-    write_rrd(flight, out / "run.rrd")
+    write_rrd(flight, out / RERUN)

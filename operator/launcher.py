@@ -26,6 +26,7 @@ from typing import IO
 
 from uavswarm.common.runtime import interrupts_deferred
 from uavswarm.common.session import NetworkOptions, as_argv
+from uavswarm.operator.rundir import ROUTER_CONFIG, log_name
 
 LOG = logging.getLogger("operator")
 
@@ -182,8 +183,8 @@ class LocalRouter:
     def __enter__(self) -> LocalRouter:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.port = self.port or free_port()
-        config = write_router_config(self.out_dir / "router.json5", self.endpoint)
-        log_path = self.out_dir / "router.log"
+        config = write_router_config(self.out_dir / ROUTER_CONFIG, self.endpoint)
+        log_path = self.out_dir / log_name("router")
         log_file = log_path.open("wb")
         proc = subprocess.Popen(
             [sys.executable, "-m", "uavswarm.common.router", "-c", str(config), "--log-level", "WARNING"],
@@ -282,7 +283,7 @@ class LocalSwarm:
 
     def _spawn(self, name: str, args: list[str]) -> Child:
         generation = sum(1 for c in self.children if c.name == name)
-        log_path = self.out_dir / (f"{name}.log" if generation == 0 else f"{name}.{generation}.log")
+        log_path = self.out_dir / log_name(name, generation)
         log_file = log_path.open("wb")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         # A signal that interrupts the command (``interrupt_on_signals``) waits until the

@@ -9,19 +9,37 @@ import time
 from pathlib import Path
 
 from uavswarm.operator.args import ArgumentError
+from uavswarm.record import flightlog
+
+REPORT_JSON = "report.json"
+REPORT_TXT = "report.txt"
+FLIGHT_LOG = flightlog.FILENAME
+"""The flight log, named where it is read and written (record/flightlog.py)."""
+FLIGHT_MCAP = "flight.mcap"
+RERUN = "run.rrd"
+PROCESSES = "processes.json"
+"""Each process ``operator up`` started, by name, with its pid."""
+ROUTER_CONFIG = "router.json5"
+
+
+def log_name(process: str, generation: int | str = 0) -> str:
+    """The log of ``process`` (world, agent-<id>, router), or of its restart ``generation``
+    (1, 2, ...; a glob, ``*``, for any)."""
+    return f"{process}.log" if generation == 0 else f"{process}.{generation}.log"
+
 
 RUN_FILES = (
-    "report.json",
-    "report.txt",
-    "flight.json.gz",
-    "flight.mcap",
-    "run.rrd",
-    "processes.json",
-    "router.json5",
-    "router.log",
-    "world.log",
-    "world.*.log",
-    "agent-*.log",
+    REPORT_JSON,
+    REPORT_TXT,
+    FLIGHT_LOG,
+    FLIGHT_MCAP,
+    RERUN,
+    PROCESSES,
+    ROUTER_CONFIG,
+    log_name("router"),
+    log_name("world"),
+    log_name("world", "*"),
+    log_name("agent-*"),  # and their restarts': agent-3.1.log
 )
 """What a run writes in its directory (the processes' logs with their restarts' too)."""
 

@@ -31,7 +31,7 @@ from uavswarm.operator.commands import (
 from uavswarm.operator.inuse import SwarmRunningError, refuse_running
 from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, tuning_args
 from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
-from uavswarm.operator.rundir import default_run_dir, prepare_run_dir
+from uavswarm.operator.rundir import PROCESSES, default_run_dir, prepare_run_dir
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
@@ -200,7 +200,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
             pids = {c.name: c.pid for c in swarm.children}
             if router is not None and router.child is not None:
                 pids["router"] = router.child.pid
-            (out / "processes.json").write_text(json.dumps(pids, indent=2))
+            (out / PROCESSES).write_text(json.dumps(pids, indent=2))
             print(
                 f"started world and {args.agents} agents (swarm {net.swarm}), pids {list(pids.values())}; "
                 f"logs in {out}/",

@@ -16,9 +16,12 @@ are sent by reference.  docs/cluster.md says how to start them.
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
 import os
 import re
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -31,7 +34,7 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 DEFAULT_TIMEOUT = 10.0
-"""How long to wait for the scheduler to answer, and for its first worker [s]."""
+"""How long to wait, in all, for the scheduler to answer and for its first worker [s]."""
 
 EXTRA = "pip install -e '.[cluster]' (or pip install distributed)"
 
@@ -67,35 +70,122 @@ def add_scheduler_flags(p: argparse.ArgumentParser, what: str) -> None:
         type=float,
         default=DEFAULT_TIMEOUT,
         metavar="SECONDS",
-        help="how long to wait for the scheduler and its first worker (default: %(default)s)",
+        help="how long to wait, in all, for the scheduler to answer and for its first worker "
+        "(default: %(default)s)",
     )
 
 
 def connect(address: str, timeout: float = DEFAULT_TIMEOUT) -> Client:
-    """A client of the scheduler at ``address`` with at least one worker, or ClusterError."""
+    """A client of the scheduler at ``address`` with at least one worker, or ClusterError,
+    within ``timeout`` seconds in all: the connection, Dask's handshake and the wait for
+    a worker.  ``Client(timeout=)`` bounds only the connection: a port that accepts it
+    and never answers (another program, a stopped scheduler) would hold the handshake
+    for ever.  So the scheduler is first asked who it is on a connection of this thread's
+    own event loop, given up at the deadline (``_ask_identity``), and the client is then
+    made in a thread of its own, waited for until the deadline (``_open``)."""
     address = check_address(address)
     if not (0.0 < timeout <= 600.0):
         raise ClusterError(f"--scheduler-timeout must be in (0, 600] s, got {timeout}")
     try:
-        from distributed import Client
+        import distributed  # noqa: F401
     except ImportError as exc:
         raise ClusterError(f"--scheduler needs Dask distributed: {EXTRA} ({exc})") from None
-    try:
-        client = Client(address, timeout=timeout, set_as_default=False)
-    except (OSError, TimeoutError) as exc:
+    deadline = time.monotonic() + timeout
+    kind = _ask_identity(address, timeout)
+    if kind != "Scheduler":
+        what = f"a Dask {kind.lower()}" if isinstance(kind, str) else "a Dask server of no known type"
         raise ClusterError(
-            f"no Dask scheduler answered at {address} within {timeout:g} s "
-            f"(start one with `dask scheduler`, docs/cluster.md): {exc}"
-        ) from None
+            f"{address} is {what}, not a scheduler: give --scheduler the address the scheduler"
+            " listens on (`dask scheduler` prints it, docs/cluster.md)"
+        )
+    return _open(address, timeout, deadline)
+
+
+def _no_answer(address: str, timeout: float, why: object = "") -> ClusterError:
+    reason = f": {why}" if str(why) else ""
+    return ClusterError(
+        f"no Dask scheduler answered at {address} within {timeout:g} s "
+        f"(start one with `dask scheduler`, docs/cluster.md){reason}"
+    )
+
+
+async def _identity(address: str, timeout: float) -> object:
+    """What the Dask server at ``address`` says it is (its ``identity``'s ``type``)."""
+    from distributed.comm.core import connect as dial
+
+    comm = await dial(address, timeout=timeout)  # the TCP connection and Dask's handshake
     try:
-        client.wait_for_workers(1, timeout=timeout)
-    except (OSError, TimeoutError):
-        client.close()
+        await comm.write({"op": "identity", "reply": True})
+        answer = await comm.read()
+    finally:
+        comm.abort()
+    return answer.get("type") if isinstance(answer, dict) else answer
+
+
+def _ask_identity(address: str, timeout: float) -> object:
+    """``_identity`` on an event loop of its own, cancelled at ``timeout``: the loop is
+    closed with its connection when this returns, and nothing of it is left."""
+    try:
+        return asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout))
+    except TimeoutError:  # what asyncio.wait_for raises: nothing listening, or nothing answering
+        raise _no_answer(address, timeout) from None
+    except Exception as exc:  # a refused connection, or a server that speaks something else
+        raise _no_answer(address, timeout, exc) from None
+
+
+def _open(address: str, timeout: float, deadline: float) -> Client:
+    """The client, once the scheduler has at least one worker, made in a thread of its own
+    and waited for until ``deadline`` (``time.monotonic``): a scheduler that stops
+    answering meanwhile is given up on then.  The client made by then is closed here
+    unless it is returned; one made later, by that thread."""
+    from distributed import Client
+
+    lock = threading.Lock()
+    box: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            client = Client(address, timeout=timeout, set_as_default=False)
+        except Exception as exc:
+            box["error"] = exc
+            return
+        with lock:
+            late = "abandoned" in box
+            box.setdefault("client", client)
+        if late:
+            with contextlib.suppress(Exception):
+                client.close()
+            return
+        try:
+            client.wait_for_workers(1, timeout=max(0.01, deadline - time.monotonic()))
+            box["ready"] = True
+        except Exception as exc:  # the deadline passed, or the client was closed at it
+            with lock:
+                box.setdefault("error", exc)
+
+    opener = threading.Thread(target=run, name="dask-connect", daemon=True)
+    opener.start()
+    stopped = True  # by an exception here (a signal's): the client is not returned
+    try:
+        opener.join(max(0.0, deadline - time.monotonic()))
+        stopped = False
+    finally:
+        with lock:
+            box["abandoned"] = True
+            client: Client | None = box.get("client")
+            ready = bool(box.get("ready")) and not stopped
+            error = box.setdefault("error", None)
+        if client is not None and not ready:
+            with contextlib.suppress(Exception):
+                client.close()
+    if client is not None and ready:
+        return client
+    if client is not None and (error is None or isinstance(error, TimeoutError)):
         raise ClusterError(
             f"the Dask scheduler at {address} has no worker after {timeout:g} s "
             "(start some with `dask worker`, docs/cluster.md)"
-        ) from None
-    return client
+        )
+    raise _no_answer(address, timeout, error or "it stopped answering")
 
 
 def threads(client: Client) -> int:

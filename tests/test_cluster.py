@@ -5,12 +5,15 @@ batch flown whole.  The cluster itself: tests/system/test_cluster.py."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import socket
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -80,6 +83,92 @@ def test_unreachable_scheduler_exits_2_within_its_timeout(tmp_path: Path) -> Non
         assert "Traceback" not in out.stderr
         assert time.monotonic() - t0 < 60
         assert not (tmp_path / "r.json").exists()
+
+
+@contextlib.contextmanager
+def _silent_server() -> Iterator[str]:
+    """A TCP server on loopback that accepts every connection and never says a word: a
+    port of another program, or a scheduler stopped (SIGSTOP), as a client sees it."""
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(16)
+    accepted: list[socket.socket] = []
+
+    def accept() -> None:
+        with contextlib.suppress(OSError):  # the socket closed at the end
+            while True:
+                accepted.append(server.accept()[0])
+
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
+    try:
+        yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    finally:
+        with contextlib.suppress(OSError):
+            server.shutdown(socket.SHUT_RDWR)  # wakes the accept
+        server.close()
+        thread.join(10)
+        for conn in accepted:
+            conn.close()
+
+
+def test_a_port_that_never_answers_exits_2_within_the_timeout(tmp_path: Path) -> None:
+    """Dask's Client(timeout=) bounds the connection, not the handshake: a silent server
+    held both commands for ever. A hang fails the test at the subprocess's timeout."""
+    with _silent_server() as address:
+        for command in (SIM, ["study", "--laws", "ring-unrolled", "--n", "2", "--seeds", "1"]):
+            files = ["--results", str(tmp_path / "r.json"), "--out", str(tmp_path / "d.md")]
+            t0 = time.monotonic()
+            out = _run(*command, *(files if command[0] == "study" else []), "--scheduler", address,
+                       "--scheduler-timeout", "1.5")  # fmt: skip
+            assert out.returncode == 2, out.stderr
+            assert f"no Dask scheduler answered at {address} within 1.5 s" in out.stderr
+            assert "Traceback" not in out.stderr
+            assert time.monotonic() - t0 < 60
+            assert not (tmp_path / "r.json").exists()
+
+
+@pytest.mark.timeout(120)
+def test_connect_to_a_silent_port_leaves_no_thread_behind() -> None:
+    """The handshake is given up on an event loop of the caller's thread, closed after."""
+    pytest.importorskip("distributed")
+    from uavswarm.sim.cluster import connect
+
+    with _silent_server() as address:
+        before = set(threading.enumerate())
+        t0 = time.monotonic()
+        with pytest.raises(ClusterError, match="no Dask scheduler answered"):
+            connect(address, timeout=0.5)
+        assert time.monotonic() - t0 < 30
+        assert set(threading.enumerate()) - before == set()
+
+
+def test_a_scheduler_that_stops_answering_is_given_up_at_the_deadline(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A scheduler that answered who it is and then stopped (the client's handshake never
+    ends) is given up on at the deadline, and the client made after it is closed."""
+    distributed = pytest.importorskip("distributed")
+    from uavswarm.sim import cluster
+
+    release, closed = threading.Event(), threading.Event()
+
+    class StuckClient:
+        def __init__(self, *_args: object, **_kwargs: object) -> None:
+            assert release.wait(60)
+
+        def close(self) -> None:
+            closed.set()
+
+    monkeypatch.setattr(cluster, "_ask_identity", lambda _address, _timeout: "Scheduler")
+    monkeypatch.setattr(distributed, "Client", StuckClient)
+    t0 = time.monotonic()
+    with pytest.raises(ClusterError, match=r"no Dask scheduler answered .* within 0.5 s .*stopped answering"):
+        cluster.connect("tcp://127.0.0.1:8786", timeout=0.5)
+    assert time.monotonic() - t0 < 30
+    assert not closed.is_set()
+    release.set()
+    assert closed.wait(30), "the client made after the deadline was not closed"
 
 
 _NO_DASK = """

@@ -280,3 +280,14 @@ def test_sim_runs_on_the_cluster_give_the_local_runs(cluster: Cluster) -> None:
 
 def _done_runs(text: str) -> list[str]:
     return re.findall(r"uavswarm: done (runs \d+\.\.\d+) of", text)
+
+
+def test_a_workers_address_is_refused_naming_it(cluster: Cluster) -> None:
+    """A worker speaks Dask but is no scheduler: the client's handshake with it ended in a
+    traceback (TypeError of the worker's identity), now in one line."""
+    worker = cluster.worker_addresses["worker0"]
+    out = operator_cli("sim", "--agents", "3", "--runs", "2", "--duration", "2", "--scheduler", worker,
+                       "--scheduler-timeout", "5", timeout=120)  # fmt: skip
+    assert out.returncode == 2, out.stderr
+    assert f"{worker} is a Dask worker, not a scheduler" in out.stderr
+    assert "Traceback" not in out.stderr

@@ -226,10 +226,11 @@ def sweep(
     processes here (one: in this process, as a profiler sees it), or on the Dask
     cluster of ``client`` (sim/cluster.py), one task per cell.  The rows come in the
     same order either way, and are the same numbers: each cell's seeds are its own
-    (``run_cell``), whoever flies it."""
+    (``run_cell``), whoever flies it.  The scheduler lost: SchedulerLostError, its ``done``
+    the rows of each cell that came back, by cell."""
     order = sorted(todo, key=lambda c: -c.n * c.n * phase_seconds(c.n))
     if client is not None:
-        from uavswarm.sim.cluster import run_all
+        from uavswarm.sim.cluster import SchedulerLostError, run_all
 
         done = [0]
 
@@ -239,7 +240,12 @@ def sweep(
                 _progress(done[0], len(order), order[k], out)
 
         items = [(f"cell {label(c)}", (c, seeds)) for c in order]
-        return [row for out in run_all(client, run_cell, items, arrived) for row in out]
+        try:
+            flown = run_all(client, run_cell, items, arrived)
+        except SchedulerLostError as lost:  # its results by cell, in the sweep's order
+            lost.done = {order[k]: lost.done[k] for k in sorted(lost.done)}
+            raise
+        return [row for out in flown for row in out]
     rows: list[dict[str, object]] = []
     with contextlib.ExitStack() as stack:
         if jobs == 1:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -16,7 +17,7 @@ from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, par
 from uavswarm.common.runtime import Interrupted, interrupt_on_signals
 from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError
-from uavswarm.sim.cluster import add_scheduler_flags, connect, threads
+from uavswarm.sim.cluster import SchedulerLostError, add_scheduler_flags, connect, disconnect, threads
 
 if TYPE_CHECKING:
     from uavswarm.lab.study import Cell
@@ -71,21 +72,58 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 """The signals that stop the sweep (``interrupt_on_signals``)."""
 
 
-def _fly(todo: list[Cell], args: argparse.Namespace) -> tuple[list[dict[str, object]], dict[str, int]]:
-    """The sweep's rows, and the Dask cluster's size when it began (none: flown here)."""
+def _fly(todo: list[Cell], args: argparse.Namespace, cluster: dict[str, int]) -> list[dict[str, object]]:
+    """The sweep's rows; ``cluster`` is given the Dask cluster's size when it began (left
+    empty: flown here)."""
     from uavswarm.lab.study import sweep
 
     client = None
     if args.scheduler is not None:
         client = connect(args.scheduler, args.scheduler_timeout)
     try:
-        cluster: dict[str, int] = {}
         if client is not None:
-            cluster = {"workers": len(client.nthreads()), "threads": threads(client)}
-        return sweep(todo, args.seeds, args.jobs, client=client), cluster
+            cluster.update(workers=len(client.nthreads()), threads=threads(client))
+        return sweep(todo, args.seeds, args.jobs, client=client)
     finally:
         if client is not None:
-            client.close()
+            disconnect(client)
+
+
+def _save_lost(
+    lost: SchedulerLostError,
+    meta: dict[str, object],
+    earlier: tuple[dict[str, object], list[dict[str, object]]] | None,
+    results: Path,
+) -> int:
+    """The scheduler lost mid-sweep: the rows of the cells that came back saved, merged
+    into those of ``results`` if it has a study's (read now if not with ``--merge``), so
+    that neither the flights nor the file's earlier rows are lost; the page is not
+    written.  One line; exit status 1."""
+    from uavswarm.lab import study as st
+
+    rows = [row for out in lost.done.values() for row in out]
+    flown = f"{len(lost.done)} of {lost.total} cells completed"
+    said = f"operator study: {lost}: {flown}"
+    if not rows:
+        print(f"{said}; {results} not written", file=sys.stderr)
+        return 1
+    if earlier is None and results.exists():
+        with contextlib.suppress(st.ResultsError):  # not a study's results: replaced, as a sweep would
+            earlier = st.load(results)
+    meta["stopped"] = f"{lost}: {flown}"
+    into = ""
+    if earlier is not None:
+        meta, merged = st.merge(*earlier, meta, rows)
+        kept = len(merged) - len(rows)
+        into = f", with {kept} earlier row{'' if kept == 1 else 's'} of other cells"
+        rows = merged
+    st.save(rows, results, meta)
+    print(
+        f"{said}; their rows are saved in {results}{into}; the page is not written (rerun with"
+        " --merge to complete it)",
+        file=sys.stderr,
+    )
+    return 1
 
 
 class _StudyParser(argparse.ArgumentParser):
@@ -188,8 +226,12 @@ def study(args: argparse.Namespace) -> int:
         # flying, and SIGINT would wait for the cells in flight: both stop the sweep now.
         previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
         interrupt_on_signals()
+        cluster: dict[str, int] = {}
+        lost: SchedulerLostError | None = None
         try:
-            rows, cluster = _fly(todo, args)
+            rows = _fly(todo, args, cluster)
+        except SchedulerLostError as exc:
+            lost, rows = exc, []
         except Interrupted as exc:
             print(
                 f"operator study: stopped by {exc.name}: the cells in flight are stopped, "
@@ -211,6 +253,8 @@ def study(args: argparse.Namespace) -> int:
         if cluster:
             # The cells ran on a Dask cluster: its size when the sweep began, not this machine's.
             meta["cluster"] = cluster
+        if lost is not None:
+            return _save_lost(lost, meta, earlier, results)
         if earlier is not None:
             meta, rows = st.merge(*earlier, meta, rows)
         st.save(rows, results, meta)

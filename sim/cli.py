@@ -34,7 +34,14 @@ from uavswarm.sim.batchsim import (
     simulate_batch,
     split_runs,
 )
-from uavswarm.sim.cluster import add_scheduler_flags, connect, run_all, threads
+from uavswarm.sim.cluster import (
+    SchedulerLostError,
+    add_scheduler_flags,
+    connect,
+    disconnect,
+    run_all,
+    threads,
+)
 from uavswarm.world.layout import Layout
 
 MAX_SIM_AGENTS = 1024
@@ -185,7 +192,16 @@ def sim(args: argparse.Namespace) -> int:
     cluster: dict[str, object] = {}
     if args.scheduler is not None:
         t0 = time.perf_counter()
-        result, cluster = _on_cluster(spec, engine, args.scheduler, args.scheduler_timeout)
+        try:
+            result, cluster = _on_cluster(spec, engine, args.scheduler, args.scheduler_timeout)
+        except SchedulerLostError as lost:
+            runs = sum(part.spec.runs for part in lost.done.values())
+            print(
+                f"operator sim: {lost}: {len(lost.done)} of {lost.total} chunks of runs had come back"
+                f" ({runs} of {spec.runs} runs); nothing is printed",
+                file=sys.stderr,
+            )
+            return 1
         wall = time.perf_counter() - t0
     else:
         _check_memory(spec)
@@ -255,7 +271,7 @@ def _on_cluster(
         ]
         parts = run_all(client, fly_chunk, items)
     finally:
-        client.close()
+        disconnect(client)
     return join_runs(spec, parts), {"workers": workers, "chunks": len(chunks)}
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import logging
 import os
 import re
 import sys
@@ -46,6 +47,16 @@ _ADDRESS = re.compile(
 class ClusterError(ValueError):
     """The scheduler cannot be used: a malformed address, none answering, no worker, no
     Dask installed.  The message names what to do; ``operator`` exits 2 with it."""
+
+
+class SchedulerLostError(Exception):
+    """The scheduler went away mid-run (killed, its machine gone): ``done`` holds the results
+    that had come back, by the index of their items (``run_all``).  Not a ClusterError:
+    no usage error, ``operator`` says what was done and exits 1."""
+
+    def __init__(self, address: str, done: dict[Any, Any], total: int) -> None:
+        self.address, self.done, self.total = address, done, total
+        super().__init__(f"the Dask scheduler at {address} was lost")
 
 
 def check_address(address: str) -> str:
@@ -205,6 +216,11 @@ def traced(fn: Callable[..., R], label: str, *args: Any) -> R:
     return out
 
 
+def _lost(client: Client) -> bool:
+    """Whether ``client`` has lost its scheduler: it reconnects, or gave up and closed."""
+    return client.status != "running"
+
+
 def run_all(
     client: Client,
     fn: Callable[..., R],
@@ -214,18 +230,20 @@ def run_all(
     """``fn(*args)`` for every ``(label, args)`` of ``items`` on the cluster; the results in
     the order of ``items``.  ``on_result(index, result)`` is called as each one arrives
     (in the order they finish).  A task whose workers died more often than the
-    scheduler allows raises ClusterError; any other exception of a task is raised here
-    as it was raised there."""
-    from distributed import KilledWorker, as_completed
+    scheduler allows raises ClusterError; the scheduler lost, SchedulerLostError with the
+    results that had come back (the client cancels every task it held then); any other
+    exception of a task is raised here as it was raised there."""
+    from distributed import CancelledError, KilledWorker, as_completed
 
     tag = uuid.uuid4().hex[:8]
-    futures = [
-        client.submit(traced, fn, label, *args, key=f"uavswarm-{tag}-{k}", pure=False)
-        for k, (label, args) in enumerate(items)
-    ]
-    index = {f.key: k for k, f in enumerate(futures)}
     results: dict[int, R] = {}
+    futures = []
     try:
+        futures = [
+            client.submit(traced, fn, label, *args, key=f"uavswarm-{tag}-{k}", pure=False)
+            for k, (label, args) in enumerate(items)
+        ]
+        index = {f.key: k for k, f in enumerate(futures)}
         for future in as_completed(futures, loop=client.loop):
             k = index[future.key]
             try:
@@ -237,8 +255,29 @@ def run_all(
             results[k] = out
             if on_result is not None:
                 on_result(k, out)
+    except (CancelledError, OSError) as exc:  # OSError: distributed's CommClosedError among them
+        # The reason: the client may have reconnected already, to a scheduler started again.
+        if not (_lost(client) or getattr(exc, "reason", None) == "scheduler-connection-lost"):
+            raise
+        where = str(client.scheduler.address) if client.scheduler is not None else "?"
+        raise SchedulerLostError(where, dict(results), len(items)) from None
     finally:
-        client.cancel([f for f in futures if not f.done()])
+        if not _lost(client):
+            client.cancel([f for f in futures if not f.done()])
     missing = [items[k][0] for k in range(len(items)) if k not in results]
     assert not missing, f"no result for {missing}"
     return [results[k] for k in range(len(items))]
+
+
+def disconnect(client: Client) -> None:
+    """Close ``client``.  After its scheduler was lost, with distributed's logging off: it
+    logs the reconnection that the close cuts short as an error, with a traceback, of a
+    loss the caller reports in one line."""
+    lost = _lost(client)
+    if lost:
+        logging.disable(logging.ERROR)
+    try:
+        client.close()
+    finally:
+        if lost:
+            logging.disable(logging.NOTSET)

@@ -302,3 +302,57 @@ def test_values_given_twice_are_flown_once_in_their_order(tmp_path: Path, flown:
         for disturbed in (True, False)
     ]
     assert len(todo) == len(set(todo)) == 16 * len(study.STARTS)
+
+
+@pytest.mark.parametrize("merge", [[], ["--merge"]])
+def test_a_scheduler_lost_saves_the_cells_done_with_the_files_rows(
+    merge: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The sweep's scheduler lost after two of its four cells (tests/system/test_cluster.py
+    kills a real one): their rows are saved, with those the file had (neither lost, with
+    or without --merge), the page not written, one line, exit 1."""
+    from uavswarm.sim.cluster import SchedulerLostError
+
+    def sweep(todo: Sequence[Cell], seeds: int, jobs: int, log: bool = True, client: object = None) -> list:
+        raise SchedulerLostError("tcp://127.0.0.1:8786", {c: [_row(c, seeds)] for c in todo[:2]}, len(todo))
+
+    monkeypatch.setattr(study, "sweep", sweep)
+    results, page = tmp_path / "r.json", tmp_path / "p.md"
+    results.write_text(json.dumps(GOOD))
+    assert main([*STUDY, *merge, "--results", str(results), "--out", str(page)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        "operator study: the Dask scheduler at tcp://127.0.0.1:8786 was lost: 2 of 4 cells completed; "
+        f"their rows are saved in {results}, with 1 earlier row of other cells; the page is not written "
+        "(rerun with --merge to complete it)"
+    )
+    saved = json.loads(results.read_text())
+    assert [(r["law"], r["start"]) for r in saved["rows"]] == [
+        ("paper", "random-line"),
+        ("ring-unrolled", "transitions"),
+        ("ring-unrolled", "random-circle"),
+    ]
+    assert (
+        saved["meta"]["stopped"]
+        == "the Dask scheduler at tcp://127.0.0.1:8786 was lost: 2 of 4 cells completed"
+    )
+    assert not page.exists()
+
+
+def test_a_scheduler_lost_before_any_cell_keeps_the_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from uavswarm.sim.cluster import SchedulerLostError
+
+    def sweep(todo: Sequence[Cell], seeds: int, jobs: int, log: bool = True, client: object = None) -> list:
+        raise SchedulerLostError("tcp://127.0.0.1:8786", {}, len(todo))
+
+    monkeypatch.setattr(study, "sweep", sweep)
+    results = tmp_path / "r.json"
+    results.write_text(json.dumps(GOOD))
+    assert main([*STUDY, "--results", str(results), "--out", str(tmp_path / "p.md")]) == 1
+    assert capsys.readouterr().err.strip() == (
+        "operator study: the Dask scheduler at tcp://127.0.0.1:8786 was lost: 0 of 4 cells completed; "
+        f"{results} not written"
+    )
+    assert json.loads(results.read_text()) == GOOD

@@ -14,7 +14,7 @@ import signal
 import subprocess
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -291,3 +291,75 @@ def test_a_workers_address_is_refused_naming_it(cluster: Cluster) -> None:
     assert out.returncode == 2, out.stderr
     assert f"{worker} is a Dask worker, not a scheduler" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def _kill_scheduler_when(
+    cluster: Cluster, args: list[str], out: Path, ready: Callable[[], bool], what: str
+) -> tuple[int, str, str]:
+    """Run ``operator args``, kill the scheduler (SIGKILL, by PID) once ``ready()`` holds
+    while it runs, and wait for it to end: its exit status, stdout and stderr."""
+    with (out / "cmd.out").open("w") as stdout, (out / "cmd.err").open("w") as stderr:
+        proc = subprocess.Popen(
+            [str(BIN / "operator"), *args], stdout=stdout, stderr=stderr, stdin=subprocess.DEVNULL
+        )
+        try:
+            wait_for(ready, 120, what)
+            assert proc.poll() is None, "it ended before the scheduler was killed"
+            os.kill(cluster.scheduler.pid, signal.SIGKILL)
+            cluster.scheduler.process.wait(timeout=10)
+            rc = proc.wait(timeout=120)  # a hang fails here
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return rc, (out / "cmd.out").read_text(), (out / "cmd.err").read_text()
+
+
+def test_the_scheduler_killed_mid_study_saves_the_cells_done(
+    cluster: Cluster, long_local_rows: list[dict[str, object]], tmp_path: Path
+) -> None:
+    """A traceback before; now one line naming the cells completed, their rows saved in
+    --results (the same numbers as flown here), the page not written, exit 1."""
+    args = study_args(tmp_path, "--scheduler", cluster.address, cells=[*LONG, *LONG_SEEDS])
+    rc, stdout, stderr = _kill_scheduler_when(
+        cluster, args, tmp_path, lambda: "[1/8]" in (tmp_path / "cmd.out").read_text(), "a cell done"
+    )
+    assert rc == 1, stderr[-4000:]
+    assert "Traceback" not in stderr and len(stderr.splitlines()) == 1, stderr[-4000:]
+    said = re.fullmatch(
+        rf"operator study: the Dask scheduler at {re.escape(cluster.address)} was lost: (\d+) of 8 cells "
+        rf"completed; their rows are saved in {re.escape(str(tmp_path / 'rows.json'))}; the page is not "
+        r"written \(rerun with --merge to complete it\)",
+        stderr.strip(),
+    )
+    assert said is not None, stderr
+    done = int(said[1])
+    assert 1 <= done < 8
+    assert stdout.count("] ring-unrolled") == done
+    rows = rows_of(tmp_path / "rows.json")
+    cells = {tuple(r[k] for k in KEY[:5]) for r in rows}
+    assert len(cells) == done
+    local = {tuple(r[k] for k in KEY): r for r in long_local_rows}
+    assert all(json.dumps(r) == json.dumps(local[tuple(r[k] for k in KEY)]) for r in rows)
+    meta = json.loads((tmp_path / "rows.json").read_text())["meta"]
+    assert meta["stopped"] == f"the Dask scheduler at {cluster.address} was lost: {done} of 8 cells completed"
+    assert not (tmp_path / "doc.md").exists()
+
+
+def test_the_scheduler_killed_mid_sim_says_so_in_a_line(cluster: Cluster, tmp_path: Path) -> None:
+    """A traceback before; now one line, nothing on stdout, exit 1."""
+    args = ["sim", "--agents", "16", "--runs", "4", "--duration", "120", "--scheduler", cluster.address]
+    rc, stdout, stderr = _kill_scheduler_when(
+        cluster,
+        args,
+        tmp_path,
+        lambda: any("uavswarm: started runs" in w.text() for w in cluster.workers),
+        "a worker flying a chunk",
+    )
+    assert rc == 1, stderr[-4000:]
+    assert stdout == ""
+    assert re.fullmatch(
+        rf"operator sim: the Dask scheduler at {re.escape(cluster.address)} was lost: [0-3] of 4 chunks of "
+        r"runs had come back \([0-3] of 4 runs\); nothing is printed",
+        stderr.strip(),
+    ), stderr[-4000:]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -14,9 +13,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, parse_parameters
-from uavswarm.common.runtime import Interrupted, interrupt_on_signals
+from uavswarm.common.runtime import Interrupted
 from uavswarm.sim.batchresult import fallback_notice
-from uavswarm.sim.cli import OfflineError
+from uavswarm.sim.cli import OfflineError, interruptible
 from uavswarm.sim.cluster import SchedulerLostError, add_scheduler_flags, connect, disconnect, threads
 
 if TYPE_CHECKING:
@@ -66,10 +65,6 @@ def _load(results: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
         return load(results)
     except ResultsError as exc:
         raise OfflineError(f"--results {exc}") from None
-
-
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-"""The signals that stop the sweep (``interrupt_on_signals``)."""
 
 
 def _fly(todo: list[Cell], args: argparse.Namespace, cluster: dict[str, int]) -> list[dict[str, object]]:
@@ -222,14 +217,13 @@ def study(args: argparse.Namespace) -> int:
         disturbances = {"both": (False, True), "none": (False,), "on": (True,)}[args.disturbance]
         todo = st.cells(laws, ns, disturbances, args.sizings or st.SIZINGS, args.law_param)
         t0 = time.perf_counter()
-        # SIGTERM would otherwise end this process at once and leave the pool's workers
-        # flying, and SIGINT would wait for the cells in flight: both stop the sweep now.
-        previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
-        interrupt_on_signals()
         cluster: dict[str, int] = {}
         lost: SchedulerLostError | None = None
         try:
-            rows = _fly(todo, args, cluster)
+            # SIGTERM would otherwise end this process at once and leave the pool's workers
+            # flying, and SIGINT would wait for the cells in flight: both stop the sweep now.
+            with interruptible():
+                rows = _fly(todo, args, cluster)
         except SchedulerLostError as exc:
             lost, rows = exc, []
         except Interrupted as exc:
@@ -239,10 +233,6 @@ def study(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 128 + exc.signum
-        finally:
-            for s, handler in previous.items():
-                if handler is not None:  # None: a handler not set from Python, left as it is
-                    signal.signal(s, handler)
         meta = {
             **st.machine(),
             "wall_s": round(time.perf_counter() - t0, 1),

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import signal
 import sys
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -19,6 +22,7 @@ from uavswarm.agent.flags import (
     law_from_args,
     reference_lead_of,
 )
+from uavswarm.common.runtime import Interrupted, interrupt_on_signals
 from uavswarm.core.constants import MAX_POSITION
 from uavswarm.core.formation import Formation, Shape, farthest_coordinate
 from uavswarm.core.position_control import ObserverParams
@@ -180,6 +184,27 @@ def sim_spec(args: argparse.Namespace) -> BatchSpec:
     return spec
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""The signals that stop ``operator sim``'s flights and ``study``'s sweep (``interruptible``)."""
+
+
+@contextlib.contextmanager
+def interruptible() -> Iterator[None]:
+    """Inside, SIGINT, SIGTERM and SIGHUP raise ``Interrupted`` in the main thread
+    (common/runtime.py ``interrupt_on_signals``): a flight stops between two calls of the
+    compiled loop (sim/enginelaw.py ``fly_phase``), where SIGTERM would otherwise end the
+    process at once and SIGINT wait for the formation's last tick.  The handlers before
+    are set again after."""
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    interrupt_on_signals()
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            if handler is not None:  # None: a handler not set from Python, left as it is
+                signal.signal(s, handler)
+
+
 def sim(args: argparse.Namespace) -> int:
     spec = sim_spec(args)
     notice = fallback_notice(spec.controller.law)
@@ -188,30 +213,23 @@ def sim(args: argparse.Namespace) -> int:
     engine = engine_for(spec.controller.law) if args.engine is None else Engine(args.engine)
     if engine is Engine.COMPILED and notice is not None:
         raise OfflineError(f"--engine compiled: {notice}")
-    jit = None
-    cluster: dict[str, object] = {}
-    if args.scheduler is not None:
-        t0 = time.perf_counter()
-        try:
-            result, cluster = _on_cluster(spec, engine, args.scheduler, args.scheduler_timeout)
-        except SchedulerLostError as lost:
-            runs = sum(part.spec.runs for part in lost.done.values())
-            print(
-                f"operator sim: {lost}: {len(lost.done)} of {lost.total} chunks of runs had come back"
-                f" ({runs} of {spec.runs} runs); nothing is printed",
-                file=sys.stderr,
-            )
-            return 1
-        wall = time.perf_counter() - t0
-    else:
-        _check_memory(spec)
-        if engine is Engine.COMPILED:
-            from uavswarm.sim.engine import warm_up
-
-            jit = warm_up(spec)
-        t0 = time.perf_counter()
-        result = simulate_batch(spec, engine=engine)
-        wall = time.perf_counter() - t0
+    try:
+        with interruptible():
+            result, wall, jit, cluster = _fly(spec, engine, args)
+    except Interrupted as exc:
+        print(
+            f"operator sim: interrupted by {exc.name}: the flights are stopped, nothing is printed",
+            file=sys.stderr,
+        )
+        return 128 + exc.signum
+    except SchedulerLostError as lost:
+        runs = sum(part.spec.runs for part in lost.done.values())
+        print(
+            f"operator sim: {lost}: {len(lost.done)} of {lost.total} chunks of runs had come back"
+            f" ({runs} of {spec.runs} runs); nothing is printed",
+            file=sys.stderr,
+        )
+        return 1
     runs = [result.to_json(r) for r in range(spec.runs)]
     speed = {"wall_s": round(wall, 3), "x_real_time": round(result.sim_seconds * spec.runs / wall, 1)}
     if jit is not None:
@@ -229,6 +247,26 @@ def sim(args: argparse.Namespace) -> int:
         return 0
     print(render_sim(result, runs, speed))
     return 0
+
+
+def _fly(
+    spec: BatchSpec, engine: Engine, args: argparse.Namespace
+) -> tuple[BatchResult, float, float | None, dict[str, object]]:
+    """The flights, here or on the cluster: the result, its wall time [s], the compiled
+    engine's first call [s] (None: not here, or interpreted) and the cluster's size."""
+    if args.scheduler is not None:
+        t0 = time.perf_counter()
+        result, cluster = _on_cluster(spec, engine, args.scheduler, args.scheduler_timeout)
+        return result, time.perf_counter() - t0, None, cluster
+    _check_memory(spec)
+    jit = None
+    if engine is Engine.COMPILED:
+        from uavswarm.sim.engine import warm_up
+
+        jit = warm_up(spec)
+    t0 = time.perf_counter()
+    result = simulate_batch(spec, engine=engine)
+    return result, time.perf_counter() - t0, jit, {}
 
 
 def _check_memory(spec: BatchSpec) -> None:

@@ -31,14 +31,7 @@ from uavswarm.core.repulsion import RepulsionParams
 from uavswarm.sim import neighbours
 from uavswarm.sim.batchresult import BatchResult, PhaseResult
 from uavswarm.sim.enginecontrol import CTL, STATE, Z_REF
-from uavswarm.sim.enginelaw import (
-    LawError,
-    answer_of,
-    fallback_reason,
-    kernel_fault,
-    law_loops,
-    law_start_phases,
-)
+from uavswarm.sim.enginelaw import answer_of, fallback_reason, fly_phase, law_loops, law_start_phases
 from uavswarm.sim.engineloop import robot_blocks, setup_tables, start_phases
 from uavswarm.sim.engineradio import G_LEN, GUST
 
@@ -365,15 +358,7 @@ def simulate_compiled(
             gains,
             meter,
         )
-        if k1 > k0:
-            try:
-                loop(k0, k1, window_ticks, samples, chunk, w)
-            except LawError:  # the interpreted loop's, saying already what the law did
-                raise
-            except Exception as exc:
-                if (fault := kernel_fault(law, exc)) is None:
-                    raise
-                raise fault from exc
+        fly_phase(law, loop, (k0, k1, window_ticks, samples, chunk, w))
         times = np.array([k * tick + tick for k in sampled])
         if spec.record:
             rec["t"].extend(times.tolist())

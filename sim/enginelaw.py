@@ -10,6 +10,7 @@ import hashlib
 import inspect
 import math
 import re
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
@@ -24,7 +25,7 @@ from uavswarm.core.lawapi import FormationLaw, Heard, LawKernel, RateKernel, law
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.core.radio import in_range
 from uavswarm.sim.enginecontrol import PHASE, no_rate
-from uavswarm.sim.engineloop import Loops, compiled_loops, loops
+from uavswarm.sim.engineloop import Loop, Loops, compiled_loops, loops
 from uavswarm.sim.kernels import jitable
 
 Array = NDArray[np.float64]
@@ -124,6 +125,44 @@ def kernel_fault(law: FormationLaw, exc: Exception) -> LawError | None:
         f"the flight of the law {law.name} stopped on {cause!r}, raised by its kernel {name} or by"
         " the engine (`--engine interpreted` flies the kernel as Python and says which)"
     )
+
+
+SLICE = 0.25
+"""Wall seconds each call of the compiled loop is sized to fly [s] (``fly_phase``)."""
+ROBOT_TICK = 2e-6
+"""The wall time of one robot's tick guessed before a call has measured it [s]: above what
+it takes here (0.4-1 us on two slow cores), so that the first call errs short."""
+
+
+def fly_phase(
+    law: FormationLaw, loop: Loop, flight: tuple[int, int, int, NDArray[np.int64], int, Any]
+) -> None:
+    """The ticks k0 <= k < k1 of one formation, ``flight`` = (k0, k1, window_ticks, samples,
+    chunk, the world), flown by ``loop`` in slices of about ``SLICE`` s of wall time, each
+    sized from the time per tick of the last (the first from ``ROBOT_TICK``): a compiled
+    loop does not return to Python within a call, and a signal's handler (Ctrl-C,
+    SIGTERM: common/runtime.py ``interrupt_on_signals``) runs between two calls.  A call
+    costs about a millisecond of its own (numba reading the world's types), so a flight
+    shorter than a slice is one call.  The same numbers however sliced: the draws are
+    made tick by tick in tick order, and each run's ticks are flown in order.  A fault of
+    the law's kernel is raised as its LawError (``kernel_fault``)."""
+    k0, k1, window_ticks, samples, chunk, w = flight
+    per_tick = ROBOT_TICK * w[7].shape[0] * w[7].shape[1]  # w[7]: the control state, runs x N
+    s0 = k0
+    while s0 < k1:
+        size = max(1, int(SLICE / per_tick))
+        s1 = k1 if 2 * (k1 - s0) < 3 * size else s0 + size  # a short rest joins this slice
+        t0 = time.perf_counter()
+        try:
+            loop(k0, k1, s0, s1, window_ticks, samples, chunk, w)
+        except LawError:  # the interpreted loop's, saying already what the law did
+            raise
+        except Exception as exc:
+            if (fault := kernel_fault(law, exc)) is None:
+                raise
+            raise fault from exc
+        per_tick = max(1e-9, (time.perf_counter() - t0) / (s1 - s0))
+        s0 = s1
 
 
 def answer_of(law: FormationLaw, what: str, ask: Callable[..., float | None], *args: Any) -> float | None:

@@ -39,8 +39,8 @@ from uavswarm.sim.enginetick import draws, robots_tick, run_chunk, world_tick
 
 Array = NDArray[np.float64]
 
-Loop = Callable[[int, int, int, NDArray[np.int64], int, Any], None]
-"""``fly``'s signature: k0, k1, window_ticks, samples, chunk, the world."""
+Loop = Callable[[int, int, int, int, int, NDArray[np.int64], int, Any], None]
+"""``fly``'s signature: k0, k1, s0, s1, window_ticks, samples, chunk, the world."""
 
 
 class Loops(NamedTuple):
@@ -65,18 +65,22 @@ def loops(rate_fn: RateKernel) -> Loops:
     together again inside the loop.
     """
 
-    def _fly(k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any) -> None:
-        """Ticks k0 <= k < k1, one formation, of every run, serially: ``chunk`` ticks at a time,
-        their draws first (``w``'s buffers hold ``chunk`` ticks)."""
+    def _fly(
+        k0: int, k1: int, s0: int, s1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
+    ) -> None:
+        """Ticks s0 <= k < s1 of the formation of ticks k0 <= k < k1, of every run, serially:
+        ``chunk`` ticks at a time, their draws first (``w``'s buffers hold ``chunk`` ticks).
+        A formation is flown in slices of its ticks, a call each (sim/enginelaw.py
+        ``fly_phase``): the draws are made tick by tick, so the same however sliced."""
         runs = w[7].shape[0]
-        for c0 in range(k0, k1, chunk):
-            c1 = min(k1, c0 + chunk)
+        for c0 in range(s0, s1, chunk):
+            c1 = min(s1, c0 + chunk)
             draws(c0, c1, w)
             for r in range(runs):
                 run_chunk(r, c0, c1, k0, k1, window_ticks, samples, w, rate_fn)
 
     def _fly_parallel(
-        k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
+        k0: int, k1: int, s0: int, s1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
     ) -> None:
         """``fly`` with the runs spread over the cores, each flying the chunk's ticks in its thread."""
         (tick, substeps, h, sparse, moved2, reach2, fleet, ctl, u, radio, table, scratch, wind, law, form,
@@ -90,8 +94,8 @@ def loops(rate_fn: RateKernel) -> Loops:
         (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record, rec_pos,
          rec_ref, rec_phase, shape, alpha, tx, ty) = meter  # fmt: skip
         runs = ctl.shape[0]
-        for c0 in range(k0, k1, chunk):
-            c1 = min(k1, c0 + chunk)
+        for c0 in range(s0, s1, chunk):
+            c1 = min(s1, c0 + chunk)
             draws(c0, c1, w)
             for r in numba.prange(runs):
                 world = (
@@ -106,7 +110,7 @@ def loops(rate_fn: RateKernel) -> Loops:
                 run_chunk(r, c0, c1, k0, k1, window_ticks, samples, world, rate_fn)
 
     def _fly_robots(
-        k0: int, k1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
+        k0: int, k1: int, s0: int, s1: int, window_ticks: int, samples: NDArray[np.int64], chunk: int, w: Any
     ) -> None:
         """``fly`` with each run's robots spread over the cores: per tick, the robots' part
         over the blocks at once, then the world's part.  The blocks are as many as ``w``'s
@@ -123,8 +127,8 @@ def loops(rate_fn: RateKernel) -> Loops:
         (lam, rho_c, rho_comm, run_min, phase_min, violated, pos_sum, errors, final, mean, record, rec_pos,
          rec_ref, rec_phase, shape, alpha, tx, ty) = meter  # fmt: skip
         runs, n, blocks = ctl.shape[0], ctl.shape[1], sc0.shape[0]
-        for c0 in range(k0, k1, chunk):
-            c1 = min(k1, c0 + chunk)
+        for c0 in range(s0, s1, chunk):
+            c1 = min(s1, c0 + chunk)
             draws(c0, c1, w)
             for r in range(runs):
                 for k in range(c0, c1):

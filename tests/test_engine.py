@@ -253,3 +253,35 @@ def test_a_spacing_that_is_no_number_is_an_infinite_error() -> None:
     lam = 1.0
     assert sample_error(np.array([1.01, 0.98]), lam) == pytest.approx(0.02)
     assert sample_error(np.array([1.01, math.nan, 0.98]), lam) == math.inf
+
+
+@pytest.mark.parametrize("spread", list(Spread))
+def test_a_formation_flown_in_slices_of_one_tick_flies_as_one_call(
+    spread: Spread, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The engine calls its loop on slices of each formation's ticks, so that a signal is
+    handled between two (sim/enginelaw.py ``fly_phase``): one tick per call, the flights
+    are those of one call per formation bit for bit, over three formations, with loss,
+    latency and gusts, in each of the three loops."""
+    from uavswarm.sim import engine, enginelaw
+
+    spec = dataclasses.replace(_spec(9 if spread is not Spread.ROBOTS else 33, True, PhaseLaw()), runs=3)
+    calls: list[int] = []
+    fly = enginelaw.fly_phase
+
+    def counted(law: FormationLaw, loop: enginelaw.Loop, flight: tuple) -> None:  # type: ignore[type-arg]
+        def call(*args: object) -> None:
+            calls.append(1)
+            loop(*args)  # type: ignore[arg-type]
+
+        fly(law, call, flight)
+
+    monkeypatch.setattr(engine, "fly_phase", counted)
+    whole = simulate_batch(spec, parallel=spread)
+    assert len(calls) == len(spec.timeline)  # these flights are shorter than a slice
+    calls.clear()
+    monkeypatch.setattr(enginelaw, "SLICE", 0.0)
+    sliced = simulate_batch(spec, parallel=spread)
+    ticks = round(spec.duration * spec.control_rate)
+    assert len(calls) == ticks
+    _assert_identical(whole, sliced)

@@ -9,7 +9,7 @@ import math
 from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, parse_parameters
 from uavswarm.core.constants import VehicleParams
 from uavswarm.core.control_kernels import REFERENCE_LEAD
-from uavswarm.core.lawapi import FormationLaw, with_parameters
+from uavswarm.core.lawapi import FormationLaw, law_parameters, with_parameters
 from uavswarm.core.laws import DEFAULT_GAINS, DEFAULT_LAW, MAX_HOPS, PhaseLaw
 from uavswarm.core.position_control import ObserverParams
 from uavswarm.core.vehicles import PROFILES, ProfileError, load_profile
@@ -112,7 +112,7 @@ def law_with_flags(law: FormationLaw, args: argparse.Namespace) -> FormationLaw:
     if args.ring_hops is not None:
         if not 1 <= args.ring_hops <= MAX_HOPS:
             raise ValueError(f"--ring-hops must be in [1, {MAX_HOPS}], got {args.ring_hops}")
-        if isinstance(law, PhaseLaw) and law.kuramoto:  # eqs. (13), (15) sum over every neighbour heard
+        if isinstance(law, PhaseLaw) and "hops" not in law_parameters(law):  # the Kuramoto laws
             raise ValueError(
                 f"--ring-hops has no effect on --law {law.name.value}: only the ring laws pair nodes"
             )

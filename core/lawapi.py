@@ -147,10 +147,18 @@ def extrapolated(phase: float, rate: float, age: float) -> float:
 
 
 def law_parameters(law: FormationLaw) -> dict[str, object]:
-    """A law's parameters and their values: the fields of its dataclass but ``name``."""
+    """A law's parameters and their values: the fields of its dataclass but ``name`` and
+    those its optional ``unread_parameters`` names.  That attribute, a tuple of field names,
+    is for a class whose variants do not all read every field (``PhaseLaw``'s Kuramoto laws
+    and ``hops``): a parameter the law never reads is refused, not set to change nothing."""
     if not dataclasses.is_dataclass(law):
         return {}
-    return {f.name: getattr(law, f.name) for f in dataclasses.fields(law) if f.name != "name"}
+    unread = set(getattr(law, "unread_parameters", ()))
+    return {
+        f.name: getattr(law, f.name)
+        for f in dataclasses.fields(law)
+        if f.name != "name" and f.name not in unread
+    }
 
 
 L = TypeVar("L", bound=FormationLaw)

@@ -223,6 +223,13 @@ class PhaseLaw:
         """Whether the law is eq. (13) / (15) (``paper``, ``paper-self``), else a ring law."""
         return self.name in (LawName.PAPER, LawName.PAPER_SELF)
 
+    @property
+    def unread_parameters(self) -> tuple[str, ...]:
+        """The fields this law never reads, which are then not its parameters
+        (``law_parameters``): ``hops`` for the Kuramoto laws, whose eqs. (13) and (15) sum
+        over every neighbour heard."""
+        return ("hops",) if self.kuramoto else ()
+
     def rate(self, own_id: int, own_phase: float, heard: Sequence[Heard], fixed_phase: float | None) -> float:
         """d(phi_vi)/dt [rad/s] given the neighbours heard, each read as ``predicted``: ``phase_rate``."""
         ids = [h.id for h in heard]

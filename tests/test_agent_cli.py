@@ -87,3 +87,18 @@ def test_ring_hops_on_a_ring_law_is_taken() -> None:
     args = agent_cli.build_parser().parse_args(["--id", "1", "--law", "ring", "--ring-hops", "3"])
     law = law_from_args(args)
     assert isinstance(law, PhaseLaw) and law.hops == 3
+
+
+@pytest.mark.parametrize("law", ["paper", "paper-self"])
+def test_a_hops_law_param_on_a_kuramoto_law_is_refused(law: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """--law-param hops=3 is --ring-hops 3 by another name: refused too, in one line."""
+    err = _refused(["--law", law, "--law-param", "hops=3"], capsys)
+    assert err.endswith(
+        f"--law-param 'hops=3': law {law} has no parameter 'hops' (gain, max_speed, predicts)"
+    ), err
+
+
+def test_a_hops_law_param_on_a_ring_law_is_taken() -> None:
+    args = agent_cli.build_parser().parse_args(["--id", "1", "--law", "ring", "--law-param", "hops=3"])
+    law = law_from_args(args)
+    assert isinstance(law, PhaseLaw) and law.hops == 3

@@ -15,7 +15,7 @@ from uavswarm_splay import SplayLaw
 
 from uavswarm.agent import cli as agent_cli
 from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters
-from uavswarm.core.lawapi import FormationLaw, Heard, law_parameters
+from uavswarm.core.lawapi import FormationLaw, Heard, law_parameters, with_parameters
 from uavswarm.core.laws import LawName, PhaseLaw
 from uavswarm.operator import cli as operator_cli
 
@@ -39,6 +39,16 @@ def test_the_laws_implement_the_interface() -> None:
         "predicts": True,
         "max_speed": None,
     }
+
+
+def test_a_law_s_parameters_are_the_fields_it_reads() -> None:
+    """The Kuramoto laws never read ``hops`` (``PhaseLaw.unread_parameters``); a plugin's
+    fields are all its parameters."""
+    assert list(law_parameters(PhaseLaw.named("paper"))) == ["gain", "max_speed", "predicts"]
+    assert list(law_parameters(PhaseLaw.named("ring"))) == ["gain", "max_speed", "predicts", "hops"]
+    with pytest.raises(ValueError, match="law paper-self has no parameter 'hops'"):
+        with_parameters(PhaseLaw.named("paper-self"), {"hops": 2})
+    assert parse_parameters(SplayLaw(), ["omega=0.5"]) == SplayLaw(omega=0.5)
 
 
 def test_load_law_by_name_module_path_and_entry_point() -> None:

@@ -19,6 +19,10 @@ from uavswarm.operator import cli as operator_cli
         ),
         (["--duration", "nan"], "--duration must be a control period or more past 0 s, got nan"),
         (
+            ["--law", "paper-self", "--law-param", "hops=3"],
+            "--law-param 'hops=3': law paper-self has no parameter 'hops' (gain, max_speed, predicts)",
+        ),
+        (
             ["--target", "1e9", "0"],
             "--radius, --target and --altitude: the circle's references would reach 1e+09 m along an"
             " axis, beyond the arena's +-1000 m",

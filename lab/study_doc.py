@@ -135,6 +135,7 @@ def _plots(rows: list[Row], figures: Path) -> list[str]:
 
 def render(rows: list[Row], meta: dict[str, object], out: Path) -> None:
     from uavswarm.core.constants import RHO_COMM
+    from uavswarm.sim.batchsim import SETTLE_WINDOW
 
     machine = f"{meta.get('cores')} cores, {meta.get('cpu')}, Python {meta.get('python')}"
     text = [
@@ -144,6 +145,7 @@ def render(rows: list[Row], meta: dict[str, object], out: Path) -> None:
             machine=machine,
             wall=meta.get("wall_s", "?"),
             rho_comm=RHO_COMM,
+            settle=SETTLE_WINDOW,
         )
     ]
     laws = sorted({str(r["law"]) for r in rows}, key=lambda s: (s != "ring-unrolled", s))

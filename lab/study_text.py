@@ -200,11 +200,14 @@ every 10 s per vehicle. Take-off, landing and faults are not in this simulator
 (`operator up` and the system tests cover them with real processes).
 
 Measures, per formation and flight: `spread` = (max - min adjacent distance) /
-lambda of the positions averaged over the last 2 s of the formation (so that
+lambda of the positions averaged over the last {settle:g} s of the formation (so that
 gust jitter does not count as unevenness; the instantaneous spread is in the
 JSON); `t5` / `t2` = time after the command from which every adjacent distance
-stays within 5 % / 2 % of lambda (sampled at 20 Hz); `min d` = the smallest 3-D
+stays within 5 % / 2 % of lambda to the end of the formation (sampled at 20 Hz),
+counted only if that is {settle:g} s or more before the end (a flight that came
+within the band only in the formation's last {settle:g} s has not been seen to
+settle, and has not converged); `min d` = the smallest 3-D
 distance between two vehicles at any control tick. Tables give the worst flight
-of the cell (max spread, max time, min distance); "-" means some flight never
-stayed within the tolerance before the next command.
+of the cell (max spread, max time, min distance); "-" means some flight did not
+stay within the tolerance over the formation's last {settle:g} s or more.
 """

@@ -20,6 +20,10 @@ if TYPE_CHECKING:
 
 Array = NDArray[np.float64]
 
+TIME_SLACK = 1e-9
+"""Rounding of the sample times, multiples of the control period [s]: a run that has held
+within tolerance for exactly ``settle_window`` counts as converged."""
+
 
 @dataclass
 class PhaseResult:
@@ -41,6 +45,9 @@ class PhaseResult:
     adjacent_mean: Array
     """Adjacent distances of the positions averaged over the last ``settle_window``
     seconds of the phase (runs, pairs) [m]: the formation without the gusts' jitter."""
+    settle_window: float
+    """``BatchSpec.settle_window`` [s]: the end of the phase ``adjacent_mean`` averages, and
+    how long the error must have held within a tolerance at the end (``converge_s``)."""
 
     @property
     def spread_mean(self) -> Array:
@@ -57,16 +64,21 @@ class PhaseResult:
         return np.asarray(np.abs(self.adjacent - self.lam).max(axis=1) / self.lam)
 
     def converge_s(self, tolerance: float) -> Array:
-        """Time after the command from which the error stays <= tolerance (runs,) [s]; NaN if never."""
+        """When each run converged to within ``tolerance`` (runs,) [s], NaN where it did not.
+
+        The time after the command of the first sample from which the error stays
+        <= ``tolerance`` to the end of the phase, provided that sample is ``settle_window``
+        seconds or more before the end: a run whose error came within tolerance later (at
+        the last sample, or back after a late dip out of it) has not been seen to settle,
+        and counts as not converged.  So does every run of a phase shorter than the window.
+        """
         ok = self.errors <= tolerance
         out = np.full(ok.shape[0], np.nan)
-        # Last sample that was out of tolerance; settled from the sample after it.
         for r in range(ok.shape[0]):
-            if not ok[r, -1]:
-                continue
             bad = np.nonzero(~ok[r])[0]
-            k = 0 if bad.size == 0 else bad[-1] + 1
-            out[r] = self.times[k] - self.start
+            k = 0 if bad.size == 0 else int(bad[-1]) + 1  # the sample after the last one out
+            if k < ok.shape[1] and self.end - self.times[k] >= self.settle_window - TIME_SLACK:
+                out[r] = self.times[k] - self.start
         return out
 
 

@@ -83,6 +83,10 @@ DISTURBED = Disturbance(loss=0.2, latency=0.05, gust_accel=0.3, gust_rate=0.1)
 about once every 10 s per vehicle (about a 0.5 m/s gust on a 63 g quadrotor)."""
 
 
+SETTLE_WINDOW = 2.0
+"""``BatchSpec.settle_window``'s default [s]."""
+
+
 @dataclass(frozen=True, slots=True)
 class BatchSpec:
     agents: int
@@ -105,8 +109,10 @@ class BatchSpec:
     vehicle: VehicleParams = MAMBO
     start_positions: tuple[tuple[float, float], ...] | None = None
     """Start positions of all runs (overrides ``layout``)."""
-    settle_window: float = 2.0
-    """The end of each phase over which positions are averaged [s]."""
+    settle_window: float = SETTLE_WINDOW
+    """The end of each phase over which positions are averaged, and how long the error must
+    have held within a tolerance at the end for the phase to count as converged [s]
+    (``PhaseResult.converge_s``)."""
     record: bool = False
     """Keep positions, references and phases at every sample (for plots and traces)."""
 

@@ -336,5 +336,6 @@ def render_sim(result: BatchResult, runs: list[dict[str, object]], speed: dict[s
 
 
 def _worst(times: np.ndarray) -> str:
-    """After the slowest run's convergence time, or "never" if some run never converged."""
+    """After the slowest run's convergence time, or "never" if some run did not converge
+    (``PhaseResult.converge_s``: within the band to the end, held for the settle window)."""
     return "never" if not np.isfinite(times).all() else f"after {float(times.max()):.1f} s"

@@ -376,6 +376,7 @@ def simulate_compiled(
                 times=times,
                 min_distance=phase_min,
                 adjacent_mean=mean,
+                settle_window=spec.settle_window,
             )
         )
     result.min_distance = run_min

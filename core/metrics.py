@@ -76,10 +76,27 @@ def min_pairwise_distance(positions: Sequence[tuple[float, ...]]) -> float:
     return best
 
 
+SETTLE_WINDOW = 2.0
+"""How long an error must have held within its band at the end of a phase for the phase
+to count as settled [s] (``settling_time``)."""
+TIME_SLACK = 1e-9
+"""Rounding of sample times, multiples of a control period [s]: an error that has held
+within its band for exactly the window counts as settled."""
+
+
 def settling_time(
-    times: Sequence[float], errors: Sequence[float], tolerance: float, start: float
+    times: Sequence[float],
+    errors: Sequence[float],
+    tolerance: float,
+    start: float,
+    end: float | None = None,
+    hold: float = SETTLE_WINDOW,
 ) -> float | None:
-    """Time after ``start`` from which ``errors`` stays <= tolerance to the end, or None."""
+    """Time after ``start`` [s] of the first sample from which ``errors`` stays <= ``tolerance``
+    to the end, or None; None too unless that sample is ``hold`` seconds or more before
+    ``end`` (the phase's end; the last sample's time when None): an error that came
+    within its band later, at the last samples or back after a late excursion, has not
+    been seen to settle.  Samples before ``start`` are not looked at."""
     settled: float | None = None
     for t, e in zip(times, errors, strict=True):
         if t < start:
@@ -89,4 +106,7 @@ def settling_time(
                 settled = t
         else:
             settled = None
-    return None if settled is None else settled - start
+    if settled is None:
+        return None
+    last = end if end is not None else max(times)
+    return settled - start if last - settled >= hold - TIME_SLACK else None

@@ -135,7 +135,7 @@ def _plots(rows: list[Row], figures: Path) -> list[str]:
 
 def render(rows: list[Row], meta: dict[str, object], out: Path) -> None:
     from uavswarm.core.constants import RHO_COMM
-    from uavswarm.sim.batchsim import SETTLE_WINDOW
+    from uavswarm.core.metrics import SETTLE_WINDOW
 
     machine = f"{meta.get('cores')} cores, {meta.get('cpu')}, Python {meta.get('python')}"
     text = [

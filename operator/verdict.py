@@ -155,7 +155,7 @@ def evaluate(
                 errors.append(sp.max_error)
                 last, last_n = sp, len(flying)
         overall = min(overall, min_d)
-        settle = settling_time(times, errors, SPACING_TOLERANCE, ph.start) if times else None
+        settle = settling_time(times, errors, SPACING_TOLERANCE, ph.start, ph.end) if times else None
         tracking = _tracking_error(states, ph)
         final = [tr for t, tr in window if t >= ph.end - 1.0]
         heights = [abs(p[2] - f.altitude) for tr in final for p in _flying(tr)]

@@ -14,15 +14,12 @@ from numpy.typing import NDArray
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import Formation
 from uavswarm.core.lawapi import FormationLaw
+from uavswarm.core.metrics import settling_time
 
 if TYPE_CHECKING:
     from uavswarm.sim.batchsim import BatchSpec
 
 Array = NDArray[np.float64]
-
-TIME_SLACK = 1e-9
-"""Rounding of the sample times, multiples of the control period [s]: a run that has held
-within tolerance for exactly ``settle_window`` counts as converged."""
 
 
 @dataclass
@@ -70,15 +67,15 @@ class PhaseResult:
         <= ``tolerance`` to the end of the phase, provided that sample is ``settle_window``
         seconds or more before the end: a run whose error came within tolerance later (at
         the last sample, or back after a late dip out of it) has not been seen to settle,
-        and counts as not converged.  So does every run of a phase shorter than the window.
+        and counts as not converged.  So does every run of a phase shorter than the window
+        (core/metrics.py ``settling_time``, which the scenarios' grading uses too).
         """
-        ok = self.errors <= tolerance
-        out = np.full(ok.shape[0], np.nan)
-        for r in range(ok.shape[0]):
-            bad = np.nonzero(~ok[r])[0]
-            k = 0 if bad.size == 0 else int(bad[-1]) + 1  # the sample after the last one out
-            if k < ok.shape[1] and self.end - self.times[k] >= self.settle_window - TIME_SLACK:
-                out[r] = self.times[k] - self.start
+        times = self.times.tolist()
+        out = np.full(self.errors.shape[0], np.nan)
+        for r, errors in enumerate(self.errors.tolist()):
+            settled = settling_time(times, errors, tolerance, self.start, self.end, self.settle_window)
+            if settled is not None:
+                out[r] = settled
         return out
 
 

@@ -39,6 +39,7 @@ from uavswarm.agent.config import AgentConfig
 from uavswarm.core.constants import RHO_COMM, VehicleParams
 from uavswarm.core.formation import Formation
 from uavswarm.core.lawapi import FormationLaw
+from uavswarm.core.metrics import SETTLE_WINDOW
 from uavswarm.core.vehicles import MAMBO
 from uavswarm.sim.batchresult import BatchResult
 from uavswarm.world.layout import Layout, initial_positions
@@ -81,10 +82,6 @@ NO_DISTURBANCE = Disturbance()
 DISTURBED = Disturbance(loss=0.2, latency=0.05, gust_accel=0.3, gust_rate=0.1)
 """The study's disturbance: 20 % loss, 50 ms latency, and 0.3 m/s^2 gusts of 1-3 s
 about once every 10 s per vehicle (about a 0.5 m/s gust on a 63 g quadrotor)."""
-
-
-SETTLE_WINDOW = 2.0
-"""``BatchSpec.settle_window``'s default [s]."""
 
 
 @dataclass(frozen=True, slots=True)

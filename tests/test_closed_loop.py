@@ -27,7 +27,7 @@ def run(n: int, law: PhaseLaw, **params: float | tuple[float, float]) -> tuple[l
     for (tc, cmd), te in zip(tl, (30.0, 50.0, 70.0), strict=True):
         ks = [k for k in range(len(t)) if tc <= t[k] < te]
         errs = [spacing(cmd.formation, [(p[0], p[1]) for p in pos[k]]).max_error for k in ks]
-        settle.append(settling_time([float(t[k]) for k in ks], errs, 0.05, tc))
+        settle.append(settling_time([float(t[k]) for k in ks], errs, 0.05, tc, te))
     assert all(s is VehicleStatus.FLYING for s in r.status[-1])
     return settle, min_d
 

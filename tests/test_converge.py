@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from uavswarm.core.formation import Formation, Shape
+from uavswarm.core.metrics import SETTLE_WINDOW
 from uavswarm.sim.batchresult import PhaseResult
-from uavswarm.sim.batchsim import SETTLE_WINDOW, BatchSpec, simulate_batch
+from uavswarm.sim.batchsim import BatchSpec, simulate_batch
 
 START, END, RATE = 10.0, 20.0, 20.0
 """The phase [s] and its sample rate [Hz]: samples at 10.05, 10.10, ..., 20.00 s."""

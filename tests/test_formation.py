@@ -108,5 +108,11 @@ def test_spacing_error_and_settling() -> None:
     squashed = [(0.8, 0.0), (0.0, 0.8), (-0.8, 0.0), (0.5, -0.5)]
     assert spacing(f, squashed).max_error > 0.05
     t = [0.0, 1.0, 2.0, 3.0, 4.0]
-    assert settling_time(t, [0.5, 0.01, 0.2, 0.01, 0.0], 0.05, 0.0) == 3.0
-    assert settling_time(t, [0.5, 0.01, 0.2, 0.01, 0.3], 0.05, 0.0) is None
+    settles = [0.5, 0.01, 0.2, 0.01, 0.0]  # within 0.05 from t = 3 s to the last sample
+    assert settling_time(t, settles, 0.05, 0.0, hold=1.0) == 3.0
+    # Held 1 s to the last sample, under the 2 s window: not seen to settle; held 2 s to a
+    # phase that ends at 5 s: settled at 3 s.
+    assert settling_time(t, settles, 0.05, 0.0) is None
+    assert settling_time(t, settles, 0.05, 0.0, end=5.0) == 3.0
+    assert settling_time(t, [0.5, 0.01, 0.2, 0.01, 0.3], 0.05, 0.0, hold=0.0) is None
+    assert settling_time(t, [0.5, 0.01, 0.01, 0.01, 0.01], 0.05, 0.0) == 1.0

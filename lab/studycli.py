@@ -16,7 +16,7 @@ from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, par
 from uavswarm.common.runtime import Interrupted
 from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError, interruptible
-from uavswarm.sim.cluster import SchedulerLostError, add_scheduler_flags, connect, disconnect, threads
+from uavswarm.sim.cluster import SchedulerLostError, add_scheduler_flags, connect, disconnect, size
 
 if TYPE_CHECKING:
     from uavswarm.lab.study import Cell
@@ -77,7 +77,8 @@ def _fly(todo: list[Cell], args: argparse.Namespace, cluster: dict[str, int]) ->
         client = connect(args.scheduler, args.scheduler_timeout)
     try:
         if client is not None:
-            cluster.update(workers=len(client.nthreads()), threads=threads(client))
+            workers, threads = size(client, len(todo))
+            cluster.update(workers=workers, threads=threads)
         return sweep(todo, args.seeds, args.jobs, client=client)
     finally:
         if client is not None:

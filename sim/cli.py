@@ -44,7 +44,7 @@ from uavswarm.sim.cluster import (
     connect,
     disconnect,
     run_all,
-    threads,
+    size,
 )
 from uavswarm.world.layout import Layout
 
@@ -224,11 +224,9 @@ def sim(args: argparse.Namespace) -> int:
         return 128 + exc.signum
     except SchedulerLostError as lost:
         runs = sum(part.spec.runs for part in lost.done.values())
-        print(
-            f"operator sim: {lost}: {len(lost.done)} of {lost.total} chunks of runs had come back"
-            f" ({runs} of {spec.runs} runs); nothing is printed",
-            file=sys.stderr,
-        )
+        done = f": {len(lost.done)} of {lost.total} chunks of runs had come back ({runs} of {spec.runs} runs)"
+        when = done if lost.total else " before the runs were sent"  # as the cluster's size was asked
+        print(f"operator sim: {lost}{when}; nothing is printed", file=sys.stderr)
         return 1
     runs = [result.to_json(r) for r in range(spec.runs)]
     speed = {"wall_s": round(wall, 3), "x_real_time": round(result.sim_seconds * spec.runs / wall, 1)}
@@ -296,8 +294,8 @@ def _on_cluster(
     order; the same numbers as one call here (sim/batchsim.py ``split_runs``)."""
     client = connect(address, timeout)
     try:
-        workers = len(client.nthreads())
-        chunks = split_runs(spec, 2 * threads(client))
+        workers, threads = size(client)
+        chunks = split_runs(spec, 2 * threads)
         if len(chunks) == 1 and spec.runs > 1 and shares_stream(spec):
             print(
                 "the runs draw their losses and gusts from one random stream, so they fly as one "

@@ -51,7 +51,8 @@ class ClusterError(ValueError):
 
 class SchedulerLostError(Exception):
     """The scheduler went away mid-run (killed, its machine gone): ``done`` holds the results
-    that had come back, by the index of their items (``run_all``).  Not a ClusterError:
+    that had come back, by the index of their items (``run_all``), of ``total`` (0: lost
+    before the items were known, as the cluster's size was asked, ``size``).  Not a ClusterError:
     no usage error, ``operator`` says what was done and exits 1."""
 
     def __init__(self, address: str, done: dict[Any, Any], total: int) -> None:
@@ -199,10 +200,18 @@ def _open(address: str, timeout: float, deadline: float) -> Client:
     raise _no_answer(address, timeout, error or "it stopped answering")
 
 
-def threads(client: Client) -> int:
-    """The worker threads the scheduler has now (at least 1)."""
-    counts: dict[str, int] = client.nthreads()
-    return max(1, sum(counts.values()))
+def size(client: Client, total: int = 0) -> tuple[int, int]:
+    """The workers and the worker threads (at least 1) the scheduler has now; the scheduler
+    lost since the connection, SchedulerLostError with nothing done of ``total`` items."""
+    try:
+        counts: dict[str, int] = client.nthreads()
+    except OSError:  # distributed's CommClosedError, or no new connection to it: no task to blame
+        raise SchedulerLostError(_where(client), {}, total) from None
+    return len(counts), max(1, sum(counts.values()))
+
+
+def _where(client: Client) -> str:
+    return str(client.scheduler.address) if client.scheduler is not None else "?"
 
 
 def traced(fn: Callable[..., R], label: str, *args: Any) -> R:
@@ -259,8 +268,7 @@ def run_all(
         # The reason: the client may have reconnected already, to a scheduler started again.
         if not (_lost(client) or getattr(exc, "reason", None) == "scheduler-connection-lost"):
             raise
-        where = str(client.scheduler.address) if client.scheduler is not None else "?"
-        raise SchedulerLostError(where, dict(results), len(items)) from None
+        raise SchedulerLostError(_where(client), dict(results), len(items)) from None
     finally:
         if not _lost(client):
             client.cancel([f for f in futures if not f.done()])

@@ -246,3 +246,43 @@ def test_chunks_change_the_numbers_of_runs_sharing_the_stream() -> None:
     halves = [simulate_batch(dataclasses.replace(spec, seed=s, runs=2)) for s in (11, 13)]
     joined = join_runs(spec, halves)
     assert json.dumps(joined.to_json(3)) != json.dumps(whole.to_json(3))
+
+
+@pytest.mark.parametrize("command", [SIM, ["study", "--laws", "ring-unrolled", "--n", "2", "--seeds", "1"]])
+def test_a_scheduler_lost_before_anything_is_sent_is_one_line(
+    command: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The scheduler lost between the connection and the first task, as the cluster's size
+    is asked: the error distributed raises then (CommClosedError) is said in one line, exit 1."""
+    pytest.importorskip("distributed")
+    from distributed.comm.core import CommClosedError
+
+    from uavswarm.lab import studycli
+    from uavswarm.operator.cli import main
+    from uavswarm.sim import cli as sim_cli
+
+    class LostClient:
+        status = "connecting"  # what a client whose scheduler went away says
+        scheduler = type("Rpc", (), {"address": "tcp://127.0.0.1:8786"})()
+        closed = False
+
+        def nthreads(self) -> dict[str, int]:
+            raise CommClosedError("in <TCP (closed) ConnectionPool.ncores>: Stream is closed")
+
+        def close(self) -> None:
+            LostClient.closed = True
+
+    for module in (sim_cli, studycli):
+        monkeypatch.setattr(module, "connect", lambda _address, _timeout: LostClient())
+    files = ["--results", str(tmp_path / "r.json"), "--out", str(tmp_path / "d.md")]
+    code = main([*command, *(files if command[0] == "study" else []), "--scheduler", "tcp://127.0.0.1:8786"])
+    assert code == 1
+    said = {
+        "sim": "operator sim: the Dask scheduler at tcp://127.0.0.1:8786 was lost before the runs were"
+        " sent; nothing is printed",
+        "study": "operator study: the Dask scheduler at tcp://127.0.0.1:8786 was lost: 0 of 16 cells"
+        f" completed; {tmp_path / 'r.json'} not written",
+    }[command[0]]
+    assert capsys.readouterr().err.strip().splitlines()[-1] == said
+    assert LostClient.closed
+    assert not (tmp_path / "r.json").exists()

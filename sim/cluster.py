@@ -135,32 +135,14 @@ async def _identity(address: str, timeout: float) -> object:
 
 
 def _ask_identity(address: str, timeout: float) -> object:
-    """``_identity`` on an event loop of its own, in a thread of its own, cancelled at
-    ``timeout``: the loop is closed with its connection when this returns, and nothing of
-    it is left.  The main thread waits in a join, where a stop signal's ``Interrupted``
-    (common/runtime.py) is raised cleanly; raised inside the event loop instead, it could
-    land in code that swallows it (a callback, a logging handler), and the command would
-    wait out the whole timeout."""
-    outcome: list[object] = []
-    failure: list[BaseException] = []
-
-    def ask() -> None:
-        try:
-            outcome.append(asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout)))
-        except BaseException as exc:  # handed to the caller's thread
-            failure.append(exc)
-
-    asker = threading.Thread(target=ask, name="dask-identity", daemon=True)
-    asker.start()
-    asker.join()
-    if outcome:
-        return outcome[0]
-    exc = failure[0]
-    if isinstance(exc, TimeoutError):  # what asyncio.wait_for raises: nothing listening, or nothing answering
+    """``_identity`` on an event loop of its own, cancelled at ``timeout``: the loop is
+    closed with its connection when this returns, and nothing of it is left."""
+    try:
+        return asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout))
+    except TimeoutError:  # what asyncio.wait_for raises: nothing listening, or nothing answering
         raise _no_answer(address, timeout) from None
-    if isinstance(exc, Exception):  # a refused connection, or a server that speaks something else
+    except Exception as exc:  # a refused connection, or a server that speaks something else
         raise _no_answer(address, timeout, exc) from None
-    raise exc
 
 
 def _open(address: str, timeout: float, deadline: float) -> Client:

@@ -188,14 +188,6 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 """The signals that stop ``operator sim``'s flights and ``study``'s sweep (``interruptible``)."""
 
 
-class ConnectInterrupted(Interrupted):
-    """A stop signal while connecting to the Dask scheduler at ``address``: no flight had started."""
-
-    def __init__(self, signum: int, address: str) -> None:
-        super().__init__(signum)
-        self.address = address
-
-
 @contextlib.contextmanager
 def interruptible() -> Iterator[None]:
     """Inside, SIGINT, SIGTERM and SIGHUP raise ``Interrupted`` in the main thread
@@ -225,10 +217,10 @@ def sim(args: argparse.Namespace) -> int:
         with interruptible():
             result, wall, jit, cluster = _fly(spec, engine, args)
     except Interrupted as exc:
-        what = ": the flights are stopped"
-        if isinstance(exc, ConnectInterrupted):
-            what = f" while connecting to the Dask scheduler at {exc.address}: no flight had started"
-        print(f"operator sim: interrupted by {exc.name}{what}, nothing is printed", file=sys.stderr)
+        print(
+            f"operator sim: interrupted by {exc.name}: the flights are stopped, nothing is printed",
+            file=sys.stderr,
+        )
         return 128 + exc.signum
     except SchedulerLostError as lost:
         runs = sum(part.spec.runs for part in lost.done.values())
@@ -300,10 +292,7 @@ def _on_cluster(
     """Fly ``spec`` on the Dask cluster at ``address``: its runs split into chunks of
     consecutive seeds (two per worker thread), each a batch of its own, joined in seed
     order; the same numbers as one call here (sim/batchsim.py ``split_runs``)."""
-    try:
-        client = connect(address, timeout)
-    except Interrupted as exc:
-        raise ConnectInterrupted(exc.signum, address) from None
+    client = connect(address, timeout)
     try:
         workers, threads = size(client)
         chunks = split_runs(spec, 2 * threads)

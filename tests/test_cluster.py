@@ -8,7 +8,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import signal
 import socket
 import subprocess
 import sys
@@ -87,10 +86,9 @@ def test_unreachable_scheduler_exits_2_within_its_timeout(tmp_path: Path) -> Non
 
 
 @contextlib.contextmanager
-def _silent_server(accepted_one: threading.Event | None = None) -> Iterator[str]:
+def _silent_server() -> Iterator[str]:
     """A TCP server on loopback that accepts every connection and never says a word: a
-    port of another program, or a scheduler stopped (SIGSTOP), as a client sees it.
-    ``accepted_one`` is set at its first connection."""
+    port of another program, or a scheduler stopped (SIGSTOP), as a client sees it."""
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
     server.listen(16)
@@ -100,8 +98,6 @@ def _silent_server(accepted_one: threading.Event | None = None) -> Iterator[str]
         with contextlib.suppress(OSError):  # the socket closed at the end
             while True:
                 accepted.append(server.accept()[0])
-                if accepted_one is not None:
-                    accepted_one.set()
 
     thread = threading.Thread(target=accept, daemon=True)
     thread.start()
@@ -130,32 +126,6 @@ def test_a_port_that_never_answers_exits_2_within_the_timeout(tmp_path: Path) ->
             assert "Traceback" not in out.stderr
             assert time.monotonic() - t0 < 60
             assert not (tmp_path / "r.json").exists()
-
-
-def test_sigint_while_connecting_says_no_flight_had_started() -> None:
-    """Ctrl-C while `operator sim` waits on a scheduler that does not answer: the line says
-    the connection was interrupted, not flights that never started; exit 128 + SIGINT."""
-    pytest.importorskip("distributed")
-    accepted = threading.Event()
-    with _silent_server(accepted) as address:
-        proc = subprocess.Popen(
-            [OPERATOR, *SIM, "--scheduler", address, "--scheduler-timeout", "120"],
-            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
-        try:
-            assert accepted.wait(60), "operator sim never connected to the server"
-            proc.send_signal(signal.SIGINT)
-            out, err = proc.communicate(timeout=60)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-    assert proc.returncode == 128 + signal.SIGINT, err
-    assert err.strip().splitlines()[-1] == (
-        f"operator sim: interrupted by SIGINT while connecting to the Dask scheduler at {address}:"
-        " no flight had started, nothing is printed"
-    )
-    assert out == ""
 
 
 @pytest.mark.timeout(120)

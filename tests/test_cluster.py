@@ -71,8 +71,9 @@ def _closed_port() -> int:
         return int(s.getsockname()[1])
 
 
-def test_unreachable_scheduler_exits_2_within_its_timeout(tmp_path: Path) -> None:
-    address = f"tcp://127.0.0.1:{_closed_port()}"
+def _refused_within_timeout(address: str, tmp_path: Path) -> None:
+    """`operator sim` and `operator study` at ``address`` with a 1.5 s timeout: each exits 2
+    with the one line, no traceback and no results file, well within a minute."""
     for command in (SIM, ["study", "--laws", "ring-unrolled", "--n", "2", "--seeds", "1"]):
         files = ["--results", str(tmp_path / "r.json"), "--out", str(tmp_path / "d.md")]
         t0 = time.monotonic()
@@ -83,6 +84,10 @@ def test_unreachable_scheduler_exits_2_within_its_timeout(tmp_path: Path) -> Non
         assert "Traceback" not in out.stderr
         assert time.monotonic() - t0 < 60
         assert not (tmp_path / "r.json").exists()
+
+
+def test_unreachable_scheduler_exits_2_within_its_timeout(tmp_path: Path) -> None:
+    _refused_within_timeout(f"tcp://127.0.0.1:{_closed_port()}", tmp_path)
 
 
 @contextlib.contextmanager
@@ -116,16 +121,7 @@ def test_a_port_that_never_answers_exits_2_within_the_timeout(tmp_path: Path) ->
     """Dask's Client(timeout=) bounds the connection, not the handshake: a silent server
     held both commands for ever. A hang fails the test at the subprocess's timeout."""
     with _silent_server() as address:
-        for command in (SIM, ["study", "--laws", "ring-unrolled", "--n", "2", "--seeds", "1"]):
-            files = ["--results", str(tmp_path / "r.json"), "--out", str(tmp_path / "d.md")]
-            t0 = time.monotonic()
-            out = _run(*command, *(files if command[0] == "study" else []), "--scheduler", address,
-                       "--scheduler-timeout", "1.5")  # fmt: skip
-            assert out.returncode == 2, out.stderr
-            assert f"no Dask scheduler answered at {address} within 1.5 s" in out.stderr
-            assert "Traceback" not in out.stderr
-            assert time.monotonic() - t0 < 60
-            assert not (tmp_path / "r.json").exists()
+        _refused_within_timeout(address, tmp_path)
 
 
 @pytest.mark.timeout(120)

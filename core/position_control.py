@@ -112,11 +112,15 @@ class LqrGains:
     """The 9x9 augmented A the gains were designed on (for ``closed_loop_poles``)."""
     b_aug: tuple[tuple[float, ...], ...]
     """The 9x4 augmented B."""
+    flat: tuple[float, ...] = field(init=False, repr=False, compare=False)
+    """[K_x K_I] row-major, rows of ``GAIN_ROW`` (``lqr_command``'s gains), made once here:
+    every control tick reads it.  A field, not a cached property: in the agent's compiled
+    build (agent/native.py) a class has no ``__dict__`` to cache in, and a cached property
+    there is made again at each read."""
 
-    @functools.cached_property
-    def flat(self) -> tuple[float, ...]:
-        """[K_x K_I] row-major, rows of ``GAIN_ROW`` (``lqr_command``'s gains)."""
-        return tuple(v for ks, ki in zip(self.k_state, self.k_int, strict=True) for v in (*ks, *ki))
+    def __post_init__(self) -> None:
+        flat = tuple(v for ks, ki in zip(self.k_state, self.k_int, strict=True) for v in (*ks, *ki))
+        object.__setattr__(self, "flat", flat)
 
     def closed_loop_poles(self) -> list[complex]:
         """Eigenvalues of A_aug - B_aug K (numpy, imported here: analysis, not the agent's loop)."""

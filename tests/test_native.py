@@ -129,3 +129,37 @@ def test_the_compiled_step_flies_the_interpreted_flights(built: Path) -> None:
             for a, b in zip(p, q, strict=True)
         )
         assert worst <= 1e-9, f"{name}: the flights differ by {worst:.3g} m"
+
+
+def test_no_cached_property_in_the_compiled_modules() -> None:
+    """mypyc compiles a class with no ``__dict__``, where ``functools.cached_property`` has
+    nowhere to keep its value: it makes it again at every read.  A value read every tick
+    is made once, as a field."""
+    found = [
+        f"{module}:{n}"
+        for module in native.MODULES
+        for n, line in enumerate((native.PACKAGE / module).read_text().splitlines(), 1)
+        if "cached_property" in line
+    ]
+    assert found == []
+
+
+def test_the_compiled_gains_are_made_once(built: Path) -> None:
+    """The LQR's flat gains, read at every control tick, are the same object at each read
+    in the compiled build, and the same values as interpreted."""
+    code = (
+        "import json\n"
+        "from uavswarm.agent import native\n"
+        "chosen = native.select()\n"
+        "from uavswarm.core.position_control import design_lqr\n"
+        "g = design_lqr()\n"
+        "print(json.dumps({'chosen': chosen, 'same': g.flat is g.flat, 'flat': list(g.flat)}))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    out = json.loads(done.stdout.splitlines()[-1])
+    assert out["chosen"] == f"compiled ({built})"
+    assert out["same"] is True
+    from uavswarm.core.position_control import design_lqr
+
+    assert out["flat"] == list(design_lqr().flat)

@@ -16,7 +16,14 @@ from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, par
 from uavswarm.common.runtime import Interrupted
 from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError, interruptible
-from uavswarm.sim.cluster import SchedulerLostError, add_scheduler_flags, connect, disconnect, size
+from uavswarm.sim.cluster import (
+    ConnectInterrupted,
+    SchedulerLostError,
+    add_scheduler_flags,
+    connect,
+    disconnect,
+    size,
+)
 
 if TYPE_CHECKING:
     from uavswarm.lab.study import Cell
@@ -228,11 +235,10 @@ def study(args: argparse.Namespace) -> int:
         except SchedulerLostError as exc:
             lost, rows = exc, []
         except Interrupted as exc:
-            print(
-                f"operator study: stopped by {exc.name}: the cells in flight are stopped, "
-                f"{results} not written",
-                file=sys.stderr,
-            )
+            what = ": the cells in flight are stopped"
+            if isinstance(exc, ConnectInterrupted):
+                what = f" {exc.during}: no cell had started"
+            print(f"operator study: stopped by {exc.name}{what}, {results} not written", file=sys.stderr)
             return 128 + exc.signum
         meta = {
             **st.machine(),

@@ -39,6 +39,7 @@ from uavswarm.sim.batchsim import (
     split_runs,
 )
 from uavswarm.sim.cluster import (
+    ConnectInterrupted,
     SchedulerLostError,
     add_scheduler_flags,
     connect,
@@ -217,10 +218,10 @@ def sim(args: argparse.Namespace) -> int:
         with interruptible():
             result, wall, jit, cluster = _fly(spec, engine, args)
     except Interrupted as exc:
-        print(
-            f"operator sim: interrupted by {exc.name}: the flights are stopped, nothing is printed",
-            file=sys.stderr,
-        )
+        what = ": the flights are stopped"
+        if isinstance(exc, ConnectInterrupted):
+            what = f" {exc.during}: no flight had started"
+        print(f"operator sim: interrupted by {exc.name}{what}, nothing is printed", file=sys.stderr)
         return 128 + exc.signum
     except SchedulerLostError as lost:
         runs = sum(part.spec.runs for part in lost.done.values())

@@ -28,6 +28,8 @@ import uuid
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, TypeVar
 
+from uavswarm.common.runtime import Interrupted
+
 if TYPE_CHECKING:
     from distributed import Client
 
@@ -39,6 +41,15 @@ DEFAULT_TIMEOUT = 10.0
 
 EXTRA = "pip install -e '.[cluster]' (or pip install distributed)"
 
+TICK = 0.1
+"""The longest the main thread waits on a thread of ``connect`` at a time [s].  Linux may
+hand a stop signal sent to the process to any of its threads, and Python runs the
+handler (``Interrupted``) only once the main thread runs Python again: a main thread in
+one long join would not see the signal until the thread it waits for ended."""
+
+CANCELLED_WITHIN = 5.0
+"""How long the identity's thread, cancelled at the deadline, is waited for to end [s]."""
+
 _ADDRESS = re.compile(
     r"^(?:tcp://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.\-_]*):(?P<port>\d{1,5})$"
 )
@@ -47,6 +58,16 @@ _ADDRESS = re.compile(
 class ClusterError(ValueError):
     """The scheduler cannot be used: a malformed address, none answering, no worker, no
     Dask installed.  The message names what to do; ``operator`` exits 2 with it."""
+
+
+class ConnectInterrupted(Interrupted):
+    """A stop signal while connecting to the Dask scheduler at ``address`` (``connect``):
+    nothing had been sent to it.  ``during`` says when, for the command's one line."""
+
+    def __init__(self, signum: int, address: str) -> None:
+        super().__init__(signum)
+        self.address = address
+        self.during = f"while connecting to the Dask scheduler at {address}"
 
 
 class SchedulerLostError(Exception):
@@ -92,18 +113,27 @@ def connect(address: str, timeout: float = DEFAULT_TIMEOUT) -> Client:
     within ``timeout`` seconds in all: the connection, Dask's handshake and the wait for
     a worker.  ``Client(timeout=)`` bounds only the connection: a port that accepts it
     and never answers (another program, a stopped scheduler) would hold the handshake
-    for ever.  So the scheduler is first asked who it is on a connection of this thread's
-    own event loop, given up at the deadline (``_ask_identity``), and the client is then
-    made in a thread of its own, waited for until the deadline (``_open``)."""
+    for ever.  So the scheduler is first asked who it is on an event loop in a thread of
+    its own, given up at the deadline (``_ask_identity``), and the client is then made in
+    a thread of its own, waited for until the deadline (``_open``).  A stop signal's
+    ``Interrupted`` meanwhile is raised as ``ConnectInterrupted``: nothing had been sent."""
     address = check_address(address)
     if not (0.0 < timeout <= 600.0):
         raise ClusterError(f"--scheduler-timeout must be in (0, 600] s, got {timeout}")
+    try:
+        return _connect(address, timeout)
+    except Interrupted as exc:
+        raise ConnectInterrupted(exc.signum, address) from None
+
+
+def _connect(address: str, timeout: float) -> Client:
+    """``connect`` of a checked address and timeout."""
     try:
         import distributed  # noqa: F401
     except ImportError as exc:
         raise ClusterError(f"--scheduler needs Dask distributed: {EXTRA} ({exc})") from None
     deadline = time.monotonic() + timeout
-    kind = _ask_identity(address, timeout)
+    kind = _ask_identity(address, timeout, deadline)
     if kind != "Scheduler":
         what = f"a Dask {kind.lower()}" if isinstance(kind, str) else "a Dask server of no known type"
         raise ClusterError(
@@ -111,6 +141,17 @@ def connect(address: str, timeout: float = DEFAULT_TIMEOUT) -> Client:
             " listens on (`dask scheduler` prints it, docs/cluster.md)"
         )
     return _open(address, timeout, deadline)
+
+
+def _join(thread: threading.Thread, deadline: float) -> bool:
+    """Wait for ``thread`` to end until ``deadline`` (``time.monotonic``), in joins of at
+    most ``TICK``; whether it ended."""
+    while thread.is_alive():
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return False
+        thread.join(min(TICK, left))
+    return True
 
 
 def _no_answer(address: str, timeout: float, why: object = "") -> ClusterError:
@@ -134,22 +175,71 @@ async def _identity(address: str, timeout: float) -> object:
     return answer.get("type") if isinstance(answer, dict) else answer
 
 
-def _ask_identity(address: str, timeout: float) -> object:
-    """``_identity`` on an event loop of its own, cancelled at ``timeout``: the loop is
-    closed with its connection when this returns, and nothing of it is left."""
+class _Asker(threading.Thread):
+    """Asks the Dask server at ``address`` who it is (``_identity``) on an event loop of
+    its own, given up at ``timeout``: ``kind`` the answer, else ``error`` why none.  A
+    daemon: one still asking never holds up the process's exit, and it prints nothing."""
+
+    def __init__(self, address: str, timeout: float) -> None:
+        super().__init__(name="dask-identity", daemon=True)
+        self.address, self.timeout = address, timeout
+        self.kind: object = None
+        self.error: BaseException | None = None
+        self._lock = threading.Lock()
+        self._cancelled = False
+        self._task: tuple[asyncio.AbstractEventLoop, asyncio.Task[Any]] | None = None
+
+    def run(self) -> None:
+        try:
+            self.kind = asyncio.run(self._ask())
+        except BaseException as exc:  # said by the thread that waits for this one
+            self.error = exc
+
+    async def _ask(self) -> object:
+        task = asyncio.current_task()
+        assert task is not None
+        with self._lock:
+            if self._cancelled:
+                raise asyncio.CancelledError
+            self._task = (asyncio.get_running_loop(), task)
+        return await asyncio.wait_for(_identity(self.address, self.timeout), self.timeout)
+
+    def cancel(self) -> None:
+        """End the ask now (from any thread): its connection and its loop are closed."""
+        with self._lock:
+            self._cancelled = True
+            if self._task is not None:
+                loop, task = self._task
+                with contextlib.suppress(RuntimeError):  # the loop closed: the ask had ended
+                    loop.call_soon_threadsafe(task.cancel)
+
+
+def _ask_identity(address: str, timeout: float, deadline: float) -> object:
+    """``_identity`` asked in a thread of its own (``_Asker``), waited for until ``deadline``
+    in joins of ``TICK``, where a stop signal's ``Interrupted`` is raised within one tick
+    (raised inside an event loop on this thread, it could be swallowed there).  Given up
+    (the deadline, a signal), the ask is cancelled; at the deadline the thread is then
+    waited for (cancelled, it ends at once), so that nothing of it is left."""
+    asker = _Asker(address, timeout)
+    asker.start()
     try:
-        return asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout))
-    except TimeoutError:  # what asyncio.wait_for raises: nothing listening, or nothing answering
-        raise _no_answer(address, timeout) from None
-    except Exception as exc:  # a refused connection, or a server that speaks something else
-        raise _no_answer(address, timeout, exc) from None
+        _join(asker, deadline)
+    finally:
+        asker.cancel()
+    ended = _join(asker, time.monotonic() + CANCELLED_WITHIN)
+    if not ended or isinstance(asker.error, (TimeoutError, asyncio.CancelledError)):
+        raise _no_answer(address, timeout) from None  # nothing listening, or nothing answering
+    if asker.error is not None:  # a refused connection, or a server that speaks something else
+        raise _no_answer(address, timeout, asker.error) from None
+    return asker.kind
 
 
 def _open(address: str, timeout: float, deadline: float) -> Client:
     """The client, once the scheduler has at least one worker, made in a thread of its own
-    and waited for until ``deadline`` (``time.monotonic``): a scheduler that stops
-    answering meanwhile is given up on then.  The client made by then is closed here
-    unless it is returned; one made later, by that thread."""
+    and waited for until ``deadline`` (``time.monotonic``) in joins of ``TICK`` (a stop
+    signal is raised within one): a scheduler that stops answering meanwhile is given up
+    on then.  The client made by then is closed here unless it is returned; one made
+    later, by that thread."""
     from distributed import Client
 
     lock = threading.Lock()
@@ -179,7 +269,7 @@ def _open(address: str, timeout: float, deadline: float) -> Client:
     opener.start()
     stopped = True  # by an exception here (a signal's): the client is not returned
     try:
-        opener.join(max(0.0, deadline - time.monotonic()))
+        _join(opener, deadline)
         stopped = False
     finally:
         with lock:

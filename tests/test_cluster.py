@@ -6,8 +6,11 @@ batch flown whole.  The cluster itself: tests/system/test_cluster.py."""
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import dataclasses
 import json
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -91,9 +94,10 @@ def test_unreachable_scheduler_exits_2_within_its_timeout(tmp_path: Path) -> Non
 
 
 @contextlib.contextmanager
-def _silent_server() -> Iterator[str]:
+def _silent_server(accepted_one: threading.Event | None = None) -> Iterator[str]:
     """A TCP server on loopback that accepts every connection and never says a word: a
-    port of another program, or a scheduler stopped (SIGSTOP), as a client sees it."""
+    port of another program, or a scheduler stopped (SIGSTOP), as a client sees it.
+    ``accepted_one`` is set once it has accepted a connection."""
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
     server.listen(16)
@@ -103,6 +107,8 @@ def _silent_server() -> Iterator[str]:
         with contextlib.suppress(OSError):  # the socket closed at the end
             while True:
                 accepted.append(server.accept()[0])
+                if accepted_one is not None:
+                    accepted_one.set()
 
     thread = threading.Thread(target=accept, daemon=True)
     thread.start()
@@ -124,9 +130,93 @@ def test_a_port_that_never_answers_exits_2_within_the_timeout(tmp_path: Path) ->
         _refused_within_timeout(address, tmp_path)
 
 
+_CHILD = """
+import signal, sys
+# As a terminal's shell starts it, even when the tests run as a background job.
+signal.signal(signal.SIGINT, signal.default_int_handler)
+from uavswarm.operator.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def _signal_a_thread_other_than_main(pid: int, signum: signal.Signals) -> None:
+    """``signum`` to one thread of process ``pid`` that is not its main thread (tgkill):
+    as the kernel may hand a signal sent to the process, whose Python handler runs only
+    once the main thread runs Python again."""
+    tgkill = getattr(ctypes.CDLL(None, use_errno=True), "tgkill", None)
+    if tgkill is None:
+        pytest.skip("no tgkill in this C library")
+    others = [int(tid) for tid in os.listdir(f"/proc/{pid}/task") if int(tid) != pid]
+    assert others, "the process has no thread besides its main one"
+    assert tgkill(pid, others[0], signum) == 0, os.strerror(ctypes.get_errno())
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc")
+@pytest.mark.parametrize(
+    ("command", "signum", "to"),
+    [
+        pytest.param(command, signum, to, id=f"{command}-{signum.name}-{to}")
+        for command, signum, to in [
+            ("sim", signal.SIGINT, "process"),
+            ("sim", signal.SIGTERM, "process"),
+            ("sim", signal.SIGINT, "thread"),
+            ("sim", signal.SIGTERM, "thread"),
+            ("study", signal.SIGINT, "process"),
+            ("study", signal.SIGTERM, "thread"),
+        ]
+    ],
+)
+def test_a_signal_while_connecting_stops_at_once_and_says_so(
+    command: str, signum: signal.Signals, to: str, tmp_path: Path
+) -> None:
+    """A stop signal while the command waits for a scheduler's handshake (a port that
+    accepts and never answers) stops it at once, not at its 60 s timeout, saying that
+    it came while connecting, when nothing had started; exit 128 + the signal.  Sent to
+    a thread other than the main one too, as the kernel may deliver it."""
+    pytest.importorskip("distributed")
+    results = tmp_path / "r.json"
+    study = ["study", "--laws", "ring-unrolled", "--n", "2", "--seeds", "1"]
+    args = SIM if command == "sim" else [*study, "--results", str(results), "--out", str(tmp_path / "d.md")]
+    accepted = threading.Event()
+    with _silent_server(accepted) as address:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", _CHILD, *args, "--scheduler", address, "--scheduler-timeout", "60"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        try:
+            deadline = time.monotonic() + 60
+            while not accepted.wait(0.05):
+                assert proc.poll() is None and time.monotonic() < deadline, "it never connected"
+            if to == "thread":
+                _signal_a_thread_other_than_main(proc.pid, signum)
+            else:
+                os.kill(proc.pid, signum)
+            t0 = time.monotonic()
+            out, err = proc.communicate(timeout=15)
+            took = time.monotonic() - t0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    name = signum.name
+    said = {
+        "sim": f"operator sim: interrupted by {name} while connecting to the Dask scheduler at {address}:"
+        " no flight had started, nothing is printed",
+        "study": f"operator study: stopped by {name} while connecting to the Dask scheduler at {address}:"
+        f" no cell had started, {results} not written",
+    }[command]
+    assert proc.returncode == 128 + signum, err
+    assert err.splitlines() == [said]  # one line: no traceback, nothing from a thread left behind
+    assert out == ""
+    assert took < 15
+    assert not results.exists()
+
+
 @pytest.mark.timeout(120)
 def test_connect_to_a_silent_port_leaves_no_thread_behind() -> None:
-    """The handshake is given up on an event loop of the caller's thread, closed after."""
+    """The handshake is given up at the deadline: its thread, its event loop and its
+    connection are ended before connect raises."""
     pytest.importorskip("distributed")
     from uavswarm.sim.cluster import connect
 
@@ -156,7 +246,7 @@ def test_a_scheduler_that_stops_answering_is_given_up_at_the_deadline(
         def close(self) -> None:
             closed.set()
 
-    monkeypatch.setattr(cluster, "_ask_identity", lambda _address, _timeout: "Scheduler")
+    monkeypatch.setattr(cluster, "_ask_identity", lambda _address, _timeout, _deadline: "Scheduler")
     monkeypatch.setattr(distributed, "Client", StuckClient)
     t0 = time.monotonic()
     with pytest.raises(ClusterError, match=r"no Dask scheduler answered .* within 0.5 s .*stopped answering"):

@@ -38,7 +38,7 @@ from uavswarm.common.clock import ClockMode
 from uavswarm.common.costmeter import CostMeter, metered
 from uavswarm.common.keys import KeyExprError, Keys
 from uavswarm.common.runtime import LatencyMeter, RealtimePriority, RejectCounter
-from uavswarm.core.types import FormationCommand, VehicleMeasurement, VehicleStatus
+from uavswarm.core.types import AgentState, FormationCommand, VehicleMeasurement, VehicleStatus
 
 LOG = logging.getLogger("uav-agent")
 
@@ -160,8 +160,7 @@ class AgentNode:
         if radio and self.options.radio is RadioMode.WORLD:
             # Per-period delivery (lockstep, or the world's --radio-delivery period): the
             # states that came with the measurement, heard before it.
-            for sender, state in radio:
-                self._hear(sender, state, key, "radio from")
+            self._hear(radio, key, "radio from")
         if (m.tick is not None) != self._lockstep and not self._clock_mismatch_logged:
             self._clock_mismatch_logged = True
             LOG.warning(
@@ -202,39 +201,45 @@ class AgentNode:
             except msg.MessageError as exc:
                 self.rejects.reject(key, str(exc))
                 return
-            for sender, state in states:
-                self._hear(sender, state, key, "from")
+            self._hear(states, key, "from")
             return
         try:
             sender = self.keys.id_in(key, "agent")
         except KeyExprError as exc:
             self.rejects.reject(key, str(exc))
             return
-        self._hear(sender, payload, key)
+        self._hear([(sender, payload)], key)
 
-    def _hear(self, sender: int, payload: bytes, key: str, relayed: str | None = None) -> None:
-        """A neighbour's state heard on ``key``: decoded, its id checked against ``sender``,
-        stored.  ``relayed``: how the message on ``key`` carried it, for a rejection's
-        count ("<key> <relayed> <sender>"), built only then."""
-        try:
-            state = msg.decode_agent_state(payload)
-            msg.check_sender(state.id, sender)
-        except msg.MessageError as exc:
-            self.rejects.reject(key if relayed is None else f"{key} {relayed} {sender}", str(exc))
+    def _hear(self, states: list[tuple[int, bytes]], key: str, relayed: str | None = None) -> None:
+        """Neighbours' (sender, state payload) pairs heard on ``key`` at once: each decoded
+        and its id checked against its sender, then all stored together (one lock, one
+        clock reading: a measurement carries a state of every neighbour in range).
+        ``relayed``: how the message on ``key`` carried them, for a rejection's count
+        ("<key> <relayed> <sender>"), built only then."""
+        heard: list[AgentState] = []
+        for sender, payload in states:
+            try:
+                state = msg.decode_agent_state(payload)
+                msg.check_sender(state.id, sender)
+            except msg.MessageError as exc:
+                self.rejects.reject(key if relayed is None else f"{key} {relayed} {sender}", str(exc))
+                continue
+            if sender != self.id:
+                heard.append(state)
+        if not heard:
             return
-        if sender == self.id:
-            return
-        if state.sent is not None:
-            self.latency.add(time.monotonic() - state.sent)
+        wall = time.monotonic()
+        self.latency.add([wall - s.sent for s in heard if s.sent is not None])
         now = self.now()
+        limit = self.options.direct_range if self.options.radio is RadioMode.DIRECT else None
         with self._lock:
-            if self.options.radio is RadioMode.DIRECT and self.options.direct_range is not None:
+            if limit is not None:
                 if self._measurement is None:
                     return
                 own = self._measurement[1].pos
-                if math.dist(own[:2], state.pos[:2]) >= self.options.direct_range:
-                    return
-            self._neighbours[sender] = Neighbour(state=state, heard_at=now)
+                heard = [s for s in heard if math.dist(own[:2], s.pos[:2]) < limit]
+            for state in heard:
+                self._neighbours[state.id] = Neighbour(state=state, heard_at=now)
 
     def _on_state_query(self, query: zenoh.Query) -> None:
         """A get of agent/<id>/state (an observer reading the swarm once, not every

@@ -13,7 +13,7 @@ import sys
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 from uavswarm.common.diagnostics import LatencyStats, TickStats
@@ -213,12 +213,12 @@ class LatencyMeter:
         self._values: list[float] = []
         self._lock = threading.Lock()
 
-    def add(self, latency: float) -> None:
-        """One latency, counted when within 0 .. LATENCY_RANGE."""
-        if not 0.0 <= latency <= LATENCY_RANGE:
-            return
-        with self._lock:
-            self._values.append(latency)
+    def add(self, latencies: Iterable[float]) -> None:
+        """Latencies heard at once, each counted when within 0 .. LATENCY_RANGE."""
+        kept = [v for v in latencies if 0.0 <= v <= LATENCY_RANGE]
+        if kept:
+            with self._lock:
+                self._values.extend(kept)
 
     def window(self) -> LatencyStats | None:
         with self._lock:

@@ -19,7 +19,7 @@ from uavswarm.agent import loop as loop_module
 from uavswarm.agent.config import AgentConfig
 from uavswarm.agent.controller import AgentController, Measurement, Neighbour, StepOutput
 from uavswarm.agent.loop import ControlLoop, Publishers
-from uavswarm.agent.node import AgentNode, NodeOptions
+from uavswarm.agent.node import AgentNode, NodeOptions, RadioMode
 from uavswarm.common import messages as msg
 from uavswarm.common.clock import ClockMode, PeriodicClock
 from uavswarm.common.keys import Keys
@@ -129,20 +129,22 @@ def test_lockstep_steps_the_tick_as_the_measurement_comes() -> None:
     assert msg.decode_control_input(pubs["control"].payloads[-1]).tick == 3
 
 
+def state(i: int, x: float | None = None, sent: float | None = None) -> bytes:
+    """Agent ``i``'s state payload, hovering at (``x``, 0) (x = i by default)."""
+    x = float(i) if x is None else x
+    return msg.encode_agent_state(
+        AgentState(
+            id=i, t=0.0, pos=(x, 0.0, 0.8), vel=(0.0, 0.0, 0.0), phase=0.0,
+            mode=AgentMode.HOVERING, ref=(x, 0.0, 0.8), command=None, sent=sent,
+        )
+    )  # fmt: skip
+
+
 def test_a_bad_state_with_the_measurement_is_counted_alone_and_the_rest_heard() -> None:
     """The states the world's radio delivers with a measurement: one that does not
     decode and one whose id is not its sender's are each dropped and counted under
     "<key> radio from <sender>"; the good one is heard and the tick still answered."""
     node, controller, pubs, _ = lockstep_loop()
-
-    def state(i: int) -> bytes:
-        return msg.encode_agent_state(
-            AgentState(
-                id=i, t=0.0, pos=(float(i), 0.0, 0.8), vel=(0.0, 0.0, 0.0), phase=0.0,
-                mode=AgentMode.HOVERING, ref=(float(i), 0.0, 0.8), command=None,
-            )
-        )  # fmt: skip
-
     m = VehicleMeasurement(
         id=ID, t=0.03, pos=(0.5, 0.0, 0.8), vel=(0.0, 0.0, 0.0), euler=(0.0, 0.0, 0.0),
         status=VehicleStatus.FLYING, tick=3,
@@ -155,6 +157,28 @@ def test_a_bad_state_with_the_measurement_is_counted_alone_and_the_rest_heard() 
     assert set(node.snapshot(0.03, None)[1]) == {1}
     assert controller.steps == 1
     assert msg.decode_control_input(pubs["control"].payloads[-1]).tick == 3
+
+
+def test_the_direct_radio_hears_the_peers_in_range_and_not_itself() -> None:
+    """Direct radio with a range: nothing is heard before the vehicle's own position is
+    known; then a peer within the range is heard, one beyond it and the agent's own
+    state are not.  Each peer's state counts its latency, kept or not (3 of them)."""
+    controller = AgentController(AgentConfig(id=ID))
+    node = AgentNode(cast(Any, None), KEYS, controller, NodeOptions(radio=RadioMode.DIRECT, direct_range=1.0))
+
+    def heard(i: int, x: float) -> None:
+        sample = FakeSample(KEYS.agent_state(i), FakePayload(state(i, x, sent=time.monotonic())))
+        node._on_radio(cast(Any, sample))
+
+    heard(1, 0.0)
+    assert node.snapshot(0.0, None)[1] == {}
+    measured(node, 1, lockstep=False)  # at (0.5, 0)
+    for i, x in ((1, 0.0), (3, 2.0), (ID, 0.5)):
+        heard(i, x)
+    assert set(node.snapshot(0.0, None)[1]) == {1}
+    latency = node.latency.window()
+    assert latency is not None and latency.count == 3 and 0.0 <= latency.max < 1.0
+    assert dict(node.rejects.snapshot()) == {}
 
 
 @dataclass

@@ -173,8 +173,8 @@ def test_tick_meter_counts_no_period_across_a_pause() -> None:
 def test_latency_meter() -> None:
     meter = LatencyMeter()
     assert meter.window() is None
-    for k in range(100):
-        meter.add(k * 1e-5)
+    meter.add([k * 1e-5 for k in range(50)])
+    meter.add(k * 1e-5 for k in range(50, 100))
     stats = meter.window()
     assert stats is not None
     assert stats.count == 100 and stats.p50 == pytest.approx(50e-5) and stats.max == pytest.approx(99e-5)
@@ -185,8 +185,7 @@ def test_latency_meter_leaves_out_two_hosts_clocks_compared() -> None:
     """A sender's monotonic clock ahead of or far behind the receiver's: not a latency,
     and the diagnostics that carry the window still encode and decode."""
     meter = LatencyMeter()
-    for latency in (-1e12, -1e-6, 0.004, 61.0, 1e12, math.nan):
-        meter.add(latency)
+    meter.add((-1e12, -1e-6, 0.004, 61.0, 1e12, math.nan))
     stats = meter.window()
     assert stats is not None and (stats.count, stats.max) == (1, 0.004)
     diag = Diagnostics("agent", 1, (), radio_latency=stats)

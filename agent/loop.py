@@ -4,10 +4,12 @@ agent's control and state.
 
 Real time, on the process's main thread: a tick every control period on the monotonic
 clock (PeriodicClock); the controller's time keeps the wall's pace up to two periods
-past the newest measurement's timestamp (SourcePacedClock), and a tick that finds
-that time held (a simulated world behind real time) steps and puts nothing and waits
-for the world's next measurement, so that such a world gets one control per agent per
-measurement, not one per control period. Lockstep: a tick on each
+past the newest measurement's timestamp (SourcePacedClock). When the measurements' time
+runs behind real time (a simulated world short of CPU), a tick that finds no
+measurement since the last step, or that time held, steps and puts nothing and waits
+for the world's next measurement: each measurement is stepped on once, and such a
+world gets one control per agent per measurement, not one per control period. With
+no measurement fresh (no world) the ticks keep the clock. Lockstep: a tick on each
 new measurement, on its timestamp, stepped in the measurement's callback as it comes
 (no second thread to wake: the tick is on the world's critical path), and a reply (a
 ``control`` carrying the tick's number) to every one; when the world asks again for
@@ -70,6 +72,8 @@ class _Tick(msgspec.Struct, frozen=True):
     """Lockstep: the world's tick the reply answers; None in real time."""
     fresh: VehicleMeasurement | None
     """The tick's measurement; None when none is fresh (real time)."""
+    seq: int
+    """The number of the newest measurement when the tick was taken (AgentNode's count)."""
 
 
 class ControlLoop:
@@ -95,7 +99,7 @@ class ControlLoop:
         """Lockstep: when the last measurement came [s, monotonic]."""
         self._stale_logged = False
         self._seen = 0
-        """Lockstep: the number of the last measurement answered (AgentNode's count)."""
+        """The number of the last measurement stepped on (lockstep: answered; AgentNode's count)."""
         self._next_diag = 0.0
         self._last_reply: tuple[int, bytes] | None = None
         """Lockstep: the last tick answered and the reply sent for it."""
@@ -128,21 +132,29 @@ class ControlLoop:
         if self._lockstep:
             return self._lockstep_pass(stop)
         node = self._node
-        held, seen = node.control_now, node.measurements_received()
+        held = node.control_now
         t = self._realtime_tick()
-        if t.now - held < HELD and not (stop.is_set() and self._landing_since is None):
-            # The controller's time is held (a simulated world behind real time): nothing
-            # has changed since the last tick, so nothing is stepped or put, and the loop
-            # waits for the world's next measurement instead of the next period: a
-            # control for the same time, or a tick to find nothing new, would only cost
-            # the world the CPU it is short of. The next tick comes with the measurement.
+        # Behind real time, a tick between two measurements waits for the next one. Not
+        # at real time: there a measurement comes each period, and one that comes just
+        # after the tick is stepped on at the next; waiting for it would only wake the
+        # loop twice a period and lose the steps of two measurements in one period.
+        stale = self._paced.behind and t.fresh is not None and t.seq == self._seen
+        if (stale or t.now - held < HELD) and not (stop.is_set() and self._landing_since is None):
+            # No measurement since the last step of a world behind real time, or the
+            # controller's time held: nothing is stepped or put, and the loop waits for
+            # the world's next measurement instead of the next period. A control from
+            # the measurement already answered, for a later time, would only cost the
+            # world the CPU it is short of; the next tick comes with the measurement, and
+            # so each measurement is stepped on once. With none fresh (no world), the
+            # loop ticks on its clock and puts nothing.
             # A stop is stepped at once (it asks for the landing), the landing then so.
             self._meter.start(time.monotonic())
             self._report()
             self._meter.pause()
-            node.wait_measurement(seen, HOLD_WAIT)
+            node.wait_measurement(t.seq, HOLD_WAIT)
             self.clock.restart()
             return True
+        self._seen = t.seq
         return self._tick(stop, t)
 
     def _tick(self, stop: threading.Event, t: _Tick) -> bool:
@@ -203,7 +215,7 @@ class ControlLoop:
                 self._pubs.control.put(self._last_reply[1])
                 return
             try:
-                if not self._tick(self._stop, _Tick(now=m.t, tick=m.tick, fresh=m)):
+                if not self._tick(self._stop, _Tick(now=m.t, tick=m.tick, fresh=m, seq=seq)):
                     self._over.set()
             except BaseException as exc:
                 self._failure = exc
@@ -236,11 +248,12 @@ class ControlLoop:
     def _realtime_tick(self) -> _Tick:
         """Real time: the next tick of the periodic clock, on the time paced to the world's."""
         wall = self.clock.wait()
+        seq = self._node.measurements_received()  # before the measurement: it is as new or newer
         fresh = self._node.fresh_measurement(wall)
         now = self._paced.tick(wall - self._wall_tick, fresh.t if fresh is not None else None)
         self._wall_tick = wall
         self._node.control_now = now
-        return _Tick(now=now, tick=None, fresh=fresh)
+        return _Tick(now=now, tick=None, fresh=fresh, seq=seq)
 
     def _step(self, stop: threading.Event, t: _Tick) -> StepOutput:
         """The controller's step of tick ``t``, after a stop request and the commands that came."""

@@ -80,8 +80,17 @@ class SourcePacedClock:
     The first measurement after none (start, or an outage longer than the loop's
     measurement timeout) anchors the source to where this clock is, and so does a
     source whose time goes back (a restarted world). Without measurements the clock
-    follows the wall. It never goes back.
+    follows the wall. It never goes back. It also keeps the source's pace, its time's
+    advance per wall second, and says when that runs behind real time (``behind``).
     """
+
+    BEHIND = 0.9
+    """The source is behind real time while its pace (its time's advance per wall second,
+    averaged over about ten of its advances) is below this; caught up again above
+    ``CAUGHT_UP``."""
+    CAUGHT_UP = 0.95
+    PACE_WEIGHT = 0.1
+    """The weight of each new advance in the pace's running average."""
 
     def __init__(self, lead: float, start: float = 0.0) -> None:
         if not lead > 0.0:
@@ -90,6 +99,12 @@ class SourcePacedClock:
         self.now = start
         self._offset: float | None = None
         self._source: float | None = None
+        self.pace = 1.0
+        """The source's time per wall second, averaged over its recent advances."""
+        self.behind = False
+        """Whether the source runs behind real time (``BEHIND``, ``CAUGHT_UP``)."""
+        self._wall = 0.0
+        """The wall time [s] since the source's time last moved on."""
 
     def tick(self, wall_elapsed: float, source_t: float | None) -> float:
         """Advance by ``wall_elapsed`` [s], at most ``lead`` past the source's ``source_t``
@@ -97,9 +112,16 @@ class SourcePacedClock:
         behind it; return the new time."""
         elapsed = max(0.0, wall_elapsed)
         target = self.now + elapsed
+        self._wall += elapsed
         if source_t is None:
             self._offset = None
+            self.pace, self.behind, self._wall = 1.0, False, 0.0
         else:
+            if self._source is not None and source_t > self._source and self._wall > 0.0:
+                advance = min(2.0, (source_t - self._source) / self._wall)
+                self.pace += self.PACE_WEIGHT * (advance - self.pace)
+                self.behind = self.pace < (self.CAUGHT_UP if self.behind else self.BEHIND)
+                self._wall = 0.0
             if self._offset is None or (self._source is not None and source_t < self._source):
                 self._offset = target - source_t
             self._source = source_t

@@ -203,11 +203,12 @@ def test_what_a_tick_in_the_callback_raises_the_loop_raises() -> None:
     assert not pubs["control"].payloads
 
 
-def test_real_time_steps_nothing_while_the_world_holds_the_time(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A world at a standstill (its measurements' time not moving): the controller's
-    time goes at most two periods past the newest measurement, then the ticks are
-    idle, with nothing put, each waiting for the world's next measurement; with it
-    the loop steps again; a stop is stepped at once, the landing then with the world."""
+def real_time_loop(
+    monkeypatch: pytest.MonkeyPatch,
+) -> tuple[AgentNode, CountingController, dict[str, FakePublisher], ControlLoop]:
+    """A real-time loop that has had measurement 1, on a wall made of its sleeps (skipped)
+    and of its waits for the world alone: it runs its periods at once, and a test thread
+    kept from a CPU for longer than a period finds no late tick."""
     monkeypatch.setattr(loop_module, "HOLD_WAIT", 0.01)
     controller = CountingController(AgentConfig(id=ID))
     node = AgentNode(cast(Any, None), KEYS, controller, NodeOptions())
@@ -218,9 +219,6 @@ def test_real_time_steps_nothing_while_the_world_holds_the_time(monkeypatch: pyt
     def sleep(seconds: float) -> None:
         skipped[0] += seconds
 
-    # The wall, made of the loop's sleeps (skipped) and of its waits for the world
-    # alone: the loop runs its periods at once, and a test thread kept from a CPU for
-    # longer than a period finds no late tick.
     wait_measurement = node.wait_measurement
 
     def waited(seen: int, timeout: float) -> bool:
@@ -230,10 +228,35 @@ def test_real_time_steps_nothing_while_the_world_holds_the_time(monkeypatch: pyt
         return came
 
     monkeypatch.setattr(node, "wait_measurement", waited)
-    stop = threading.Event()
     measured(node, 1, lockstep=False)
     wall = time.monotonic()
     loop.clock = PeriodicClock(0.01, now=lambda: wall + skipped[0], sleep=sleep)
+    return node, controller, pubs, loop
+
+
+def test_behind_real_time_each_measurement_is_stepped_on_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A world whose time runs behind real time: a tick between two measurements steps
+    nothing and waits for the next, though the controller's time could still go up to
+    two periods past the one stepped on; so each measurement is stepped on once."""
+    node, controller, pubs, loop = real_time_loop(monkeypatch)
+    stop = threading.Event()
+    loop._paced.behind = True  # as found from the measurements' pace (test_source_paced_clock.py)
+    for k in range(2, 12):
+        for _ in range(3):
+            assert loop.iterate(stop)
+        assert controller.steps == k - 1
+        measured(node, k, lockstep=False)
+    assert len(pubs["control"].payloads) == len(pubs["state"].payloads) == 10
+    assert loop.clock.late == 0
+
+
+def test_real_time_steps_nothing_while_the_world_holds_the_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A world at a standstill (its measurements' time not moving): the controller's
+    time goes at most two periods past the newest measurement, then the ticks are
+    idle, with nothing put, each waiting for the world's next measurement; with it
+    the loop steps again; a stop is stepped at once, the landing then with the world."""
+    node, controller, pubs, loop = real_time_loop(monkeypatch)
+    stop = threading.Event()
     for _ in range(10):
         assert loop.iterate(stop)
     stepped = controller.steps

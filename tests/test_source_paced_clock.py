@@ -101,3 +101,27 @@ def test_it_never_goes_back_and_refuses_a_bad_lead() -> None:
     assert clock.tick(-1.0, src[0]) >= before
     with pytest.raises(ValueError, match="lead must be positive"):
         SourcePacedClock(lead=0.0)
+
+
+def test_it_says_when_the_source_runs_behind_real_time() -> None:
+    """A source at real time is not behind, nor one late now and then (its next
+    measurement makes up the time); at half real time (a period of its time every
+    other wall period) it is, at the pace 0.5; caught up, no longer; gone, reset."""
+    clock = SourcePacedClock(lead=2 * P)
+    src = [0.0]
+    run(clock, 100, src)
+    assert not clock.behind and clock.pace == pytest.approx(1.0, abs=1e-3)
+    for k in range(200):
+        if k % 10 != 3:  # one tick in ten finds no new measurement, the next finds two
+            src[0] += P if k % 10 != 4 else 2 * P
+        clock.tick(P, src[0])
+    assert not clock.behind and clock.pace == pytest.approx(1.0, abs=1e-3)
+    for k in range(100):
+        if k % 2:
+            src[0] += P
+        clock.tick(P, src[0])
+    assert clock.behind and clock.pace == pytest.approx(0.5, abs=0.01)
+    run(clock, 100, src)
+    assert not clock.behind
+    clock.tick(P, None)
+    assert not clock.behind and clock.pace == 1.0

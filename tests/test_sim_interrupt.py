@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from .waiting import wait_for
+
 # Seven runs of 31 robots, the serial loop (below both of engine.py's thresholds for the
 # parallel loops), for 20,000 simulated seconds: minutes of one core on any machine.
 LONG = ["sim", "--agents", "31", "--runs", "7", "--duration", "20000", "--json"]
@@ -76,10 +78,12 @@ def test_a_signal_ends_a_long_flight_at_once(signum: int) -> None:
         assert flying.wait(300), lines
         # Then a second of its CPU: the signal comes inside the compiled loop, not as it is called.
         cpu0 = _cpu_seconds(proc.pid)
-        deadline = time.monotonic() + 120.0
-        while _cpu_seconds(proc.pid) < cpu0 + 1.0:
-            assert proc.poll() is None and time.monotonic() < deadline, lines
-            time.sleep(0.05)
+
+        def spent() -> bool:
+            return proc.poll() is not None or _cpu_seconds(proc.pid) >= cpu0 + 1.0
+
+        wait_for(spent, 120.0, "a second of its CPU")
+        assert proc.poll() is None, lines
         proc.send_signal(signum)
         t0 = time.monotonic()
         # A flight of many minutes: on the old engine this waited for its end.

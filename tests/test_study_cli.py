@@ -11,7 +11,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -20,6 +19,8 @@ import pytest
 from uavswarm.lab import study
 from uavswarm.lab.study import Cell
 from uavswarm.operator.cli import main
+
+from .waiting import wait_for
 
 STUDY = ["study", "--laws", "ring-unrolled", "--n", "2", "--sizings", "R=0.8", "--disturbance", "none"]
 STUDY += ["--seeds", "1", "--jobs", "1"]
@@ -249,11 +250,13 @@ def test_a_signal_stops_the_pool_and_its_workers(signum: int, tmp_path: Path) ->
     )
     workers: dict[int, str] = {}
     try:
-        deadline = time.monotonic() + 180.0
-        workers = _children(proc.pid)
-        while len(workers) < 2 and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-            workers = _children(proc.pid)
+
+        def pool_up() -> bool:
+            workers.clear()
+            workers.update(_children(proc.pid))
+            return len(workers) >= 2 or proc.poll() is not None
+
+        wait_for(pool_up, 180.0, "the pool's two workers")
         assert len(workers) >= 2 and proc.poll() is None, (workers, proc.returncode)
         proc.send_signal(signum)
         _, err = proc.communicate(timeout=60)

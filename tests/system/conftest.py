@@ -24,6 +24,8 @@ from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.operator.launcher import LocalSwarm
 from uavswarm.operator.observer import SwarmObserver
 
+from ..waiting import wait_for as wait_for  # the system tests take it from here
+
 BIN = Path(sys.executable).parent
 _counter = itertools.count()
 
@@ -218,14 +220,6 @@ def start_swarm(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Call
         for c in local.children:
             assert c.process.poll() is not None, f"{c.name} (pid {c.pid}) still running"
         assert all(code == 0 for code in codes.values()), codes
-
-
-def wait_for(predicate: Callable[[], bool], timeout: float, what: str, poll: float = 0.05) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout:.0f} s waiting for: {what}")
-        time.sleep(poll)
 
 
 def gone(pid: int) -> bool:

@@ -93,6 +93,9 @@ class BenchOptions:
     recorder_agents: int = RECORDER_AGENTS
     """N of the real-time run at the defaults with ``operator record --mcap`` beside it,
     compared with the run of the same N without; 0 skips it."""
+    topology: str | None = None
+    """The real-time runs' zenoh topology, ``mesh`` or ``router``; None: as ``operator up``
+    chooses it (operator/launcher.py ``default_topology``)."""
     measure: float = 15.0
     """Window of tick, latency and CPU statistics after the formation command [s]."""
     traffic: float = 2.0
@@ -151,6 +154,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             "course_sizes": list(opts.course_sizes),
             "recorder_agents": opts.recorder_agents,
             "floor": opts.floor,
+            "topology": opts.topology,
             "measure": opts.measure,
             "traffic": opts.traffic,
             "converge": opts.converge,

@@ -102,6 +102,13 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         " quick: none; '' for none)",
     )
     p.add_argument(
+        "--topology",
+        choices=("mesh", "router"),
+        default=None,
+        help="the real-time runs' zenoh topology (default: as `operator up` chooses it, a router "
+        "from N = 32)",
+    )
+    p.add_argument(
         "--measure", type=float, default=None, help="statistics window per N [s] (default: 15, quick 8)"
     )
     p.add_argument(
@@ -146,6 +153,7 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
             recorder_agents=args.recorder_agents
             if args.recorder_agents is not None
             else (0 if quick else RECORDER_AGENTS),
+            topology=args.topology,
             measure=measure,
             converge=max(measure, 30.0 if quick else 60.0),
             lockstep_duration=10.0 if quick else 20.0,

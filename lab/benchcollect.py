@@ -190,17 +190,35 @@ def controls_summary(diags: list[Diagnostics]) -> dict[str, Any] | None:
     }
 
 
+def heard_rates(by_agent: Counter[str], seconds: float, agents: int) -> dict[str, float]:
+    """The slowest and the median rate [Hz] at which each of ``agents`` agents' states were
+    heard over ``seconds`` [s], from their counts by key (an agent not heard counts as 0)."""
+    heard = sorted([*by_agent.values(), *[0] * max(0, agents - len(by_agent))])
+    return {
+        "min": round(heard[0] / seconds, 1) if heard else 0.0,
+        "median": round(heard[len(heard) // 2] / seconds, 1) if heard else 0.0,
+    }
+
+
+@dataclass
+class HeardStates:
+    """Each agent's states as a peer outside the swarm hears them: its subscriber's
+    callback (zenoh's thread) counts them by key while ``counting``."""
+
+    by_agent: Counter[str] = field(default_factory=Counter)
+    counting: bool = False
+
+    def on_state(self, sample: zenoh.Sample) -> None:
+        if self.counting:
+            self.by_agent[str(sample.key_expr)] += 1
+
+
 def traffic_summary(col: Collector, seconds: float, agents: int) -> dict[str, Any]:
     """Messages and bytes per second on the swarm's keys, by kind, over ``seconds`` [s] of
     counting; and the rate at which the observer heard each of the ``agents`` agents'
-    states (an agent not heard counts as 0)."""
-    heard = sorted(col.states_by_agent.values()) + [0] * max(0, agents - len(col.states_by_agent))
-    heard.sort()
+    states (``heard_rates``)."""
     return {
-        "state_hz_per_agent": {
-            "min": round(heard[0] / seconds, 1) if heard else 0.0,
-            "median": round(heard[len(heard) // 2] / seconds, 1) if heard else 0.0,
-        },
+        "state_hz_per_agent": heard_rates(col.states_by_agent, seconds, agents),
         "messages": round(sum(col.traffic.values()) / seconds),
         "bytes": round(sum(col.traffic_bytes.values()) / seconds),
         "by_kind": {

@@ -12,6 +12,7 @@ from uavswarm.lab.benchdocclock import (
     paced_section,
     startup_section,
     steal,
+    topology_note,
 )
 from uavswarm.lab.benchdocsim import simulator_section
 
@@ -147,22 +148,32 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
         "maps, so each agent's counts its own copy of the pages all share (libpython, zenoh's",
         "library); PSS divides each page among the processes that map it, and the swarm's PSS",
         "(the agents' and the world's) is the memory they take together.",
+        "States heard outside: each agent's `agent/<id>/state` as a zenoh peer outside the swarm",
+        "(listening on 127.0.0.1, scouting on the loopback interface, nothing else configured)",
+        "heard it over the window, the slowest agent's rate and the median."
+        # A run that does not say its topology was made in the mesh.
+        + topology_note([{"topology": "mesh", **r} for r in rt]),
         "",
         "| N | configuration | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
-        "| world work p50 / p99 (ms) | world real-time factor | CPU % per agent (mean / max) | world CPU % "
+        "| world work p50 / p99 (ms) | world real-time factor | states heard outside, slowest / median (Hz) "
+        "| CPU % per agent (mean / max) | world CPU % | router CPU % "
         "| RSS per agent (MB) | world RSS (MB) | PSS per agent (MB) | swarm PSS (MB) | circle formed (s) "
         "| core probe (ms) | steal |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rt:
         a, w = r["agent_ticks"], r["world"]
         formed = f"{r['converge_s']}" if r["converged"] else "no"
+        hz = r.get("states_heard_outside_hz")
+        heard = f"{hz['min']} / {hz['median']}" if hz else "-"
+        router = r.get("router_cpu_percent")
         lines.append(
             f"| {r['agents']} | {_configuration(r)} | {a['period_p50_ms']:.2f} | {a['period_p99_ms_median_agent']:.2f} / "
             f"{a['period_p99_ms_worst_agent']:.2f} | {100 * a['late_fraction']:.2f} % | "
             f"{a['work_p50_ms']:.2f} / {a['work_p99_ms']:.2f} | {w['work_p50_ms']:.2f} / {w['work_p99_ms']:.2f} | "
-            f"{w['real_time_factor']:.3f} | {r['agent_cpu_percent']['mean']:.1f} / "
-            f"{r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | {r['agent_rss_mb']['mean']:.0f} | "
+            f"{w['real_time_factor']:.3f} | {heard} | "
+            f"{r['agent_cpu_percent']['mean']:.1f} / {r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | "
+            f"{'-' if router is None else f'{router:.1f}'} | {r['agent_rss_mb']['mean']:.0f} | "
             f"{w['rss_mb']:.0f} | {_pss(r)} | {formed} | {cores(r)} | {_steal(r)} |"
         )
     largest = largest_held(rt)

@@ -113,7 +113,7 @@ def _controls_lines(runs: list[dict[str, Any]]) -> list[str]:
     return ["", *lines] if lines else []
 
 
-def _topology_note(runs: list[dict[str, Any]]) -> str:
+def topology_note(runs: list[dict[str, Any]]) -> str:
     """Which runs had every process a client of a router (``operator up``'s topology from
     32 agents), when the runs say."""
     routed = [str(r["agents"]) for r in runs if r.get("topology") == "router"]
@@ -131,7 +131,7 @@ def _course_section(title: str, text: str, runs: list[dict[str, Any]]) -> list[s
         "",
         f"## {title}",
         "",
-        text + _topology_note(runs),
+        text + topology_note(runs),
         "",
         "| N | all alive (s) | all airborne (s) | all hovering (s) | circle formed: simulated / wall (s) "
         "| x real time | closest approach (m) | steal |",

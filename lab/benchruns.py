@@ -8,6 +8,7 @@ one run and returns what it measured (lab/benchcollect.py reduces the messages).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import math
@@ -30,9 +31,11 @@ from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode, VehicleStatus
 from uavswarm.lab.benchcollect import (
     Collector,
+    HeardStates,
     agent_tick_summary,
     controls_summary,
     cost_summary,
+    heard_rates,
     radio_summary,
     raw_summary,
     traffic_summary,
@@ -41,7 +44,7 @@ from uavswarm.lab.benchcollect import (
 from uavswarm.lab.benchdoc import SPACING, tuned
 from uavswarm.lab.benchrecord import Beside, nothing_beside
 from uavswarm.lab.procstat import Memory, core_probe, cpu_seconds, cpu_steal, memory_mb, steal_percent
-from uavswarm.operator.launcher import LocalSwarm, tuning_args
+from uavswarm.operator.launcher import LocalRouter, LocalSwarm, default_topology, tuning_args
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.world.options import WorldNodeOptions
 
@@ -185,6 +188,11 @@ class _Window:
     """CPU steal over the window [%]."""
     cpu: dict[str, float]
     """Per process, its CPU use over the window [% of one core]."""
+    router_cpu: float | None
+    """The router's CPU use over the window [% of one core]; None in the mesh."""
+    heard_outside: dict[str, float]
+    """Each agent's states as a peer outside the swarm heard them over the window: the
+    slowest agent's rate and the median [Hz] (``heard_rates``)."""
     memory: dict[str, Memory]
     """Per process, its memory at the window's end."""
     traffic_s: float
@@ -202,24 +210,36 @@ def _measure(
     net: NetworkOptions,
     formation: Formation,
     opts: BenchOptions,
+    outside: HeardStates,
+    router: LocalRouter | None,
 ) -> _Window:
-    """Command the circle to the swarm that hovers, and measure (the probe alongside)."""
+    """Command the circle to the swarm that hovers, and measure (the probe alongside, and
+    ``outside`` counting the states it hears)."""
     n = swarm.agents
     pids = {c.name: c.pid for c in swarm.children}
+    router_pid = router.child.pid if router is not None and router.child is not None else None
     probe = None
     try:
         with interrupts_deferred():  # the probe started is the probe the cleanup ends
             probe = _start_probe(net, opts.measure)
         cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
+        router0 = cpu_seconds(router_pid) if router_pid is not None else 0.0
         steal0 = cpu_steal()
         t_cmd = time.monotonic()
+        outside.by_agent.clear()
+        outside.counting = True
         obs.command(formation)
         converged = obs.wait_until(_spaced(formation, n), opts.measure)
         # A fixed window on purpose: this is a measurement, not a test condition.
         time.sleep(max(0.0, t_cmd + opts.measure - time.monotonic()))
         t_end = time.monotonic()
+        outside.counting = False
+        heard = heard_rates(outside.by_agent, t_end - t_cmd, n)
         steal = steal_percent(steal0, cpu_steal())
         cpu = {name: 100.0 * (cpu_seconds(pid) - cpu0[name]) / (t_end - t_cmd) for name, pid in pids.items()}
+        router_cpu = (
+            100.0 * (cpu_seconds(router_pid) - router0) / (t_end - t_cmd) if router_pid is not None else None
+        )
         memory = {name: memory_mb(pid) for name, pid in pids.items()}
         probe.wait(10.0)
     finally:
@@ -234,7 +254,7 @@ def _measure(
     if not converged:
         converged = obs.wait_until(_spaced(formation, n), t_cmd + opts.converge - time.monotonic())
     converge_s = time.monotonic() - t_cmd if converged else None
-    return _Window(t_cmd, t_end, steal, cpu, memory, traffic_s, converged, converge_s)
+    return _Window(t_cmd, t_end, steal, cpu, router_cpu, heard, memory, traffic_s, converged, converge_s)
 
 
 def realtime_run(
@@ -247,7 +267,11 @@ def realtime_run(
 ) -> dict[str, Any]:
     """``delivery``: the world's ``--radio-delivery``; ``rt_priority``: the agents' ``--rt-priority``;
     ``beside``: one more process on the swarm's network for the whole run (the bench's
-    recorder), whose figures the result holds under ``"beside"``."""
+    recorder), whose figures the result holds under ``"beside"``. The topology is
+    ``opts.topology``, or as ``operator up`` chooses it (operator/launcher.py
+    ``default_topology``): from ROUTER_FROM agents every process a client of a router of
+    the run's own. A peer outside the swarm (listening on 127.0.0.1, scouting on the
+    loopback interface, nothing else configured) counts each agent's states it hears."""
     config = {
         "radio_delivery": delivery,
         "default_radio_delivery": DEFAULT_DELIVERY,
@@ -260,18 +284,29 @@ def realtime_run(
     what = f"radio delivery {delivery}, real-time priority {rt_priority or 'none'}"
     progress(f"real time, N = {n}, {what}: starting a world and {n} agents")
     out = opts.runs_dir / f"realtime-{n}{'-tuned' if is_tuned else ''}{'-beside' if beside else ''}"
+    topology = opts.topology or default_topology(n, net)
     probe = core_probe()
-    with _observed(net) as (obs, col), (beside or nothing_beside)(net, out) as extra:
+    outside = HeardStates()
+    with contextlib.ExitStack() as stack:
+        router = stack.enter_context(LocalRouter(out)) if topology == "router" else None
+        if router is not None:
+            net = router.client_options(net)
+        peer = stack.enter_context(open_session(NetworkOptions(swarm=net.swarm)))
+        heard = peer.declare_subscriber(Keys(net.swarm).agent_state_any, outside.on_state)
+        stack.callback(heard.undeclare)
+        obs, col = stack.enter_context(_observed(net))
+        extra = stack.enter_context((beside or nothing_beside)(net, out))
         swarm = _start(n, net, out, "realtime", delivery, rt_priority)
         try:
             startup = _bring_up(obs, swarm, n)
             progress(f"N = {n}: all hover after {startup:.1f} s; circle R = {formation.radius:.2f} m")
-            window = _measure(obs, col, swarm, net, formation, opts)
+            window = _measure(obs, col, swarm, net, formation, opts, outside, router)
         finally:
             codes = _stop(swarm, obs)
     return {
         "agents": n,
         **config,
+        "topology": topology,
         "cpu_steal_percent": window.steal,
         # Each core's speed just before the run (lab/procstat.py ``core_probe``).
         "core_probe_ms": probe,
@@ -321,6 +356,8 @@ def _realtime_figures(col: Collector, w: _Window) -> dict[str, Any]:
             "p50": round(radio["p50_ms"] / raw["p50_ms"], 2) if raw["deliveries"] else None,
             "p99": round(radio["p99_ms"] / raw["p99_ms"], 2) if raw["deliveries"] else None,
         },
+        "router_cpu_percent": round(w.router_cpu, 1) if w.router_cpu is not None else None,
+        "states_heard_outside_hz": w.heard_outside,
         "traffic_per_s": traffic_summary(col, w.traffic_s, len(agent_cpu)),
     }
 

@@ -39,6 +39,18 @@ paced lockstep clock no worse. Smaller swarms keep the mesh, which needs nothing
 else running."""
 
 
+def network_given(net: NetworkOptions) -> bool:
+    """Whether ``net`` gives a zenoh network option: a mode, endpoints, a config file,
+    multicast off or a user."""
+    return bool(net.mode or net.connect or net.listen or net.config or net.no_multicast or net.user)
+
+
+def default_topology(agents: int, net: NetworkOptions) -> str:
+    """``router`` from ROUTER_FROM agents when ``net`` gives no zenoh network option (the
+    user's own network wins), else ``mesh``."""
+    return "router" if agents >= ROUTER_FROM and not network_given(net) else "mesh"
+
+
 class Grace:
     """A grace of ``seconds``: of the wall clock, or with ``clock`` (the world's simulated
     time) of that clock while it moves: agents land in the world's time, which on a

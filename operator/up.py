@@ -29,7 +29,7 @@ from uavswarm.operator.commands import (
     _status_table,
 )
 from uavswarm.operator.inuse import SwarmRunningError, refuse_running
-from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, tuning_args
+from uavswarm.operator.launcher import LocalRouter, LocalSwarm, default_topology, network_given, tuning_args
 from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
 from uavswarm.operator.rundir import PROCESSES, default_run_dir, prepare_run_dir
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
@@ -43,12 +43,11 @@ def topology(args: argparse.Namespace, net: NetworkOptions) -> str:
     agents when no zenoh network option (``--mode``, ``--connect``, ``--listen``,
     ``--config`` or $ZENOH_CONFIG, ``--no-multicast``, ``--user``) is given: the user's
     own network wins."""
-    given = bool(net.mode or net.connect or net.listen or net.config or net.no_multicast or net.user)
-    if args.topology == "router" and given:
+    if args.topology == "router" and network_given(net):
         raise ArgumentError("--topology router starts its own router: give no zenoh network options with it")
     if args.topology is not None:
         return str(args.topology)
-    return "router" if args.agents >= ROUTER_FROM and not given else "mesh"
+    return default_topology(args.agents, net)
 
 
 def _up_vehicles(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, ...]]:

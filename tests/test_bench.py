@@ -102,6 +102,31 @@ def test_traffic_counts_the_states_inside_radio_deliveries() -> None:
     assert benchcollect.traffic_summary(col, 2.0, 3)["state_hz_per_agent"] == {"min": 0.5, "median": 1.5}
 
 
+def test_an_outside_peer_counts_the_states_of_the_window_only() -> None:
+    """What the peer outside the swarm hears is counted while the window is open, by
+    agent; an agent it never heard is the slowest, at 0 Hz."""
+    k = Keys("s")
+    heard = benchcollect.HeardStates()
+
+    class Sample:
+        def __init__(self, key: str) -> None:
+            self.key_expr = key
+
+    def hear(i: int, times: int) -> None:
+        for _ in range(times):
+            heard.on_state(cast(Any, Sample(k.agent_state(i))))
+
+    hear(1, 5)  # before the window: not counted
+    heard.counting = True
+    hear(1, 20)
+    hear(2, 19)
+    hear(3, 10)
+    heard.counting = False
+    hear(3, 50)
+    assert benchcollect.heard_rates(heard.by_agent, 0.2, 3) == {"min": 50.0, "median": 95.0}
+    assert benchcollect.heard_rates(heard.by_agent, 0.2, 4) == {"min": 0.0, "median": 95.0}
+
+
 def realtime_result(n: int, late: float, converged: bool, pace: float = 1.0) -> dict[str, Any]:
     lat = {"deliveries": 10, "p50_ms": 0.5, "p99_ms": 2.0, "p99_ms_worst_second": 3.0}
     return {
@@ -265,6 +290,22 @@ def test_the_checked_in_page_renders_from_its_json() -> None:
     assert all(
         s.get("engine", "compiled") == "compiled"
         for s in json.loads((docs / "performance.json").read_text())["simulator"]
+    )
+
+
+def test_the_real_time_rows_say_what_the_outside_peer_heard_and_the_topology() -> None:
+    """A run through a router shows the states heard outside and the router's CPU, and the
+    page says which N ran through one; a run recorded before either shows dashes and
+    counts as the mesh it ran in."""
+    routed = realtime_result(32, 0.004, True) | {"topology": "router", "router_cpu_percent": 9.46}
+    routed |= {"states_heard_outside_hz": {"min": 95.3, "median": 99.1}}
+    text = "\n".join(benchdoc._realtime([realtime_result(16, 0.0, True), routed], 15.0))
+    rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith(("| 16 |", "| 32 |"))}
+    assert "| 1.000 | 95.3 / 99.1 | 8.0 / 9.0 | 20.0 | 9.5 | 52 |" in rows["| 32"]
+    assert "| 1.000 | - | 8.0 / 9.0 | 20.0 | - | 52 |" in rows["| 16"]
+    assert (
+        "At N = 32 every process a client of a router of the run's own, as `operator up` runs them;"
+        " at N = 16 a peer of the full mesh." in text
     )
 
 

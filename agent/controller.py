@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import msgspec
@@ -148,29 +148,30 @@ class AgentController:
         self._last_now = now
         if measurement is None:
             return StepOutput(u=None, state=None, done=self._land_requested and self.mode is AgentMode.LANDED)
-        for n in neighbours.values():
-            if n.state.command is not None:
-                self.offer_command(n.state.command)
+        states = [(i, n.state) for i, n in neighbours.items()]  # each read once: a generic lookup
+        for _, s in states:
+            if (cmd := s.command) is not None:
+                self.offer_command(cmd)
         self._advance_mode(now, measurement)
         self._watch.lift_off(now, measurement, taking_off=self.mode is AgentMode.TAKING_OFF)
         # The phases heard, with their ages: a state's phase is the one after its
         # sender's step at t, held from t + one control period (dt); t and
         # measurement.t are both on the measurement source's clock.
         heard = tuple(
-            Heard(i, n.state.phase, n.state.phase_rate, measurement.t - n.state.t - dt)
-            for i, n in neighbours.items()
-            if n.state.mode is AgentMode.IN_FORMATION
+            Heard(i, s.phase, s.phase_rate, measurement.t - s.t - dt)
+            for i, s in states
+            if s.mode is AgentMode.IN_FORMATION
         )
         if self.mode is AgentMode.IN_FORMATION and self.phase is None:
             # A joining robot takes a free slot among the phases read at this tick,
             # so that latency does not show a neighbour where it was.
             peers = [(h.id, extrapolated(h.phase, h.rate, h.age)) for h in heard]
-            self._pick_phase(now, measurement, peers, neighbours)
+            self._pick_phase(now, measurement, peers, states)
         if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
             self._step_phase(dt, heard, measurement)
         ref = self._reference(dt, measurement)
         self._last_ref = ref
-        u = None if self.mode is AgentMode.LANDED else self._control(dt, measurement, ref, neighbours)
+        u = None if self.mode is AgentMode.LANDED else self._control(dt, measurement, ref, states)
         state = AgentState(
             id=self.config.id,
             t=measurement.t,
@@ -200,7 +201,7 @@ class AgentController:
         now: float,
         m: Measurement,
         peers: list[tuple[int, float]],
-        neighbours: Mapping[int, Neighbour],
+        states: Sequence[tuple[int, AgentState]],
     ) -> None:
         """Choose the phase with which to (re)join: see ``joining_phase``.
 
@@ -219,9 +220,9 @@ class AgentController:
             # paper's is the bearing from the target), near ties with the hovering
             # robots it hears broken alike by all of them.
             hovering = [
-                (i, (n.state.pos[0], n.state.pos[1]))
-                for i, n in neighbours.items()
-                if n.state.mode in (AgentMode.HOVERING, AgentMode.IN_FORMATION)
+                (i, (s.pos[0], s.pos[1]))
+                for i, s in states
+                if s.mode in (AgentMode.HOVERING, AgentMode.IN_FORMATION)
             ]
             law, formation = self.config.law, self.command.formation
             try:
@@ -258,19 +259,19 @@ class AgentController:
             LOG.error("the law %s: its %s %s; going on with %s", self.config.law.name, what, problem, instead)
 
     def _control(
-        self, dt: float, m: Measurement, ref: Vec3, neighbours: Mapping[int, Neighbour]
+        self, dt: float, m: Measurement, ref: Vec3, states: Sequence[tuple[int, AgentState]]
     ) -> tuple[float, float, float, float]:
         """The input U for reference ``ref``: eq. (9) with the repulsion of eqs. (18)-(22)."""
         spacing = lam = None
         if self.mode is AgentMode.IN_FORMATION and self.phase is not None:
-            refs = [n.state.ref for n in neighbours.values() if n.state.mode is AgentMode.IN_FORMATION]
+            refs = [s.ref for _, s in states if s.mode is AgentMode.IN_FORMATION]
             spacing = min((norm_xy(ref[0] - r[0], ref[1] - r[1]) for r in refs), default=None)
             if refs and self.command is not None:
                 lam = expected_spacing(self.command.formation, len(refs) + 1)
         rep = total_force(
             m.pos,
             m.vel,
-            ((n.state.pos, n.state.vel) for n in neighbours.values()),
+            ((s.pos, s.vel) for _, s in states),
             self.config.repulsion,
             self.config.repulsion.influence(
                 spacing,
@@ -376,12 +377,9 @@ class AgentController:
         limit = max_rate(law, formation)
         self.phase, self._phase_rate = bounded_phase_step(self.phase, rate, limit, dt)
 
-    def _formation(self) -> Formation | None:
-        return self.command.formation if self.command is not None else None
-
     def _reference(self, dt: float, m: Measurement) -> Vec3:
         target_z = self.config.takeoff_altitude
-        formation = self._formation()
+        formation = self.command.formation if self.command is not None else None
         if self.mode is AgentMode.TAKING_OFF:
             # A vehicle held on the ground (failed) must not see its reference run away.
             self._z_ref = min(self._z_ref, m.pos[2] + 0.3)

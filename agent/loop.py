@@ -185,13 +185,15 @@ class ControlLoop:
             )
             t2 = clock()
             self._pubs.control.put(reply)
-            t1, encode, put = clock(), t2 - t1, clock() - t2
+            t3 = clock()
+            encode, put, t1 = t2 - t1, t3 - t2, t3
             if t.tick is not None:
                 self._last_reply = (t.tick, reply)
         if out.state is not None:
+            t2 = t1
             if payload is None:
                 payload = msg.encode_agent_state(out.state, sent=time.monotonic())
-            t2 = clock()
+                t2 = clock()
             self._pubs.state.put(payload)
             self._node.state_payload = payload
             encode, put = encode + t2 - t1, put + clock() - t2

@@ -45,6 +45,7 @@ MODULES = (
     "agent/loop.py",
     "agent/node.py",
     "agent/profile_watch.py",
+    "common/clock.py",
     "common/costmeter.py",
     "common/messages.py",
     "core/constants.py",

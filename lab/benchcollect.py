@@ -112,6 +112,7 @@ def agent_tick_summary(windows: dict[int, list[Diagnostics]]) -> dict[str, Any]:
     """Per agent: the median over windows of its per-window median and p99; then over agents."""
     p50s, p99s, work50, work99, worst = [], [], [], [], []
     ticks = late = 0
+    late_fractions: list[float] = []
     for ws in windows.values():
         stats = [d.ticks for d in ws if d.ticks is not None and d.ticks.count > 0]
         if not stats:
@@ -121,8 +122,10 @@ def agent_tick_summary(windows: dict[int, list[Diagnostics]]) -> dict[str, Any]:
         worst.append(max(s.period_max for s in stats))
         work50.append(_median([s.work_p50 for s in stats]))
         work99.append(_median([s.work_p99 for s in stats]))
-        ticks += sum(s.count for s in stats)
-        late += sum(s.late for s in stats)
+        count, late_here = sum(s.count for s in stats), sum(s.late for s in stats)
+        ticks += count
+        late += late_here
+        late_fractions.append(late_here / count)
     return {
         "agents_reporting": len(p50s),
         "period_p50_ms": _ms(_median(p50s)),
@@ -134,6 +137,7 @@ def agent_tick_summary(windows: dict[int, list[Diagnostics]]) -> dict[str, Any]:
         "ticks": ticks,
         "late_ticks": late,
         "late_fraction": round(late / ticks, 5) if ticks else math.nan,
+        "late_fraction_worst_agent": round(max(late_fractions), 5) if late_fractions else math.nan,
     }
 
 

@@ -28,13 +28,17 @@ SPACING = 1.0
 
 def held(r: dict[str, Any]) -> bool:
     """Whether a real-time run held real time: it ran, the world kept ``PACE_TARGET`` of
-    real time or more, the agents' late ticks were ``LATE_TARGET`` or fewer, and the
+    real time or more, every agent's late ticks were ``LATE_TARGET`` or fewer, and the
     circle formed."""
     pace = r.get("world", {}).get("real_time_factor")
+    ticks = r.get("agent_ticks", {})
+    # The worst agent's late ticks where the run has them (an older run: all agents' together).
+    late = ticks.get("late_fraction_worst_agent", ticks.get("late_fraction"))
     return (
         "error" not in r
         and bool(r["converged"])
-        and r["agent_ticks"]["late_fraction"] <= LATE_TARGET
+        and late is not None
+        and late <= LATE_TARGET
         and pace is not None
         and pace >= PACE_TARGET
     )
@@ -154,7 +158,8 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
         # A run that does not say its topology was made in the mesh.
         + topology_note([{"topology": "mesh", **r} for r in rt]),
         "",
-        "| N | configuration | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks | agent work p50 / p99 (ms) "
+        "| N | configuration | tick p50 (ms) | tick p99 (ms), median / worst agent | late ticks, all / worst agent "
+        "| agent work p50 / p99 (ms) "
         "| world work p50 / p99 (ms) | world real-time factor | states heard outside, slowest / median (Hz) "
         "| CPU % per agent (mean / max) | world CPU % | router CPU % "
         "| RSS per agent (MB) | world RSS (MB) | PSS per agent (MB) | swarm PSS (MB) | circle formed (s) "
@@ -164,12 +169,14 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
     for r in rt:
         a, w = r["agent_ticks"], r["world"]
         formed = f"{r['converge_s']}" if r["converged"] else "no"
+        worst = a.get("late_fraction_worst_agent")
+        worst_late = "-" if worst is None else f"{100 * worst:.2f} %"
         hz = r.get("states_heard_outside_hz")
         heard = f"{hz['min']} / {hz['median']}" if hz else "-"
         router = r.get("router_cpu_percent")
         lines.append(
             f"| {r['agents']} | {_configuration(r)} | {a['period_p50_ms']:.2f} | {a['period_p99_ms_median_agent']:.2f} / "
-            f"{a['period_p99_ms_worst_agent']:.2f} | {100 * a['late_fraction']:.2f} % | "
+            f"{a['period_p99_ms_worst_agent']:.2f} | {100 * a['late_fraction']:.2f} % / {worst_late} | "
             f"{a['work_p50_ms']:.2f} / {a['work_p99_ms']:.2f} | {w['work_p50_ms']:.2f} / {w['work_p99_ms']:.2f} | "
             f"{w['real_time_factor']:.3f} | {heard} | "
             f"{r['agent_cpu_percent']['mean']:.1f} / {r['agent_cpu_percent']['max']:.1f} | {w['cpu_percent']:.1f} | "
@@ -185,7 +192,7 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
     lines += [
         "",
         f"Largest N measured in real time (the world at {PACE_TARGET:g}x real time or more, late ticks "
-        f"<= {100 * LATE_TARGET:g} %, the circle formed): {largest if largest is not None else 'none'} "
+        f"<= {100 * LATE_TARGET:g} % in every agent, the circle formed): {largest if largest is not None else 'none'} "
         f"(by configuration: {', '.join(by_mode)}).",
     ]
     return lines

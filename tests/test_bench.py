@@ -51,6 +51,16 @@ def test_agent_and_radio_summaries() -> None:
     assert a["period_p99_ms_worst_agent"] == pytest.approx(13.0)
     assert (a["ticks"], a["late_ticks"]) == (800, 4)
     assert a["late_fraction"] == pytest.approx(0.005)
+    assert a["late_fraction_worst_agent"] == pytest.approx(0.005)
+    # One agent late in all of its 4 windows (3 % each), the other in none: 1.5 % of all
+    # the ticks, but 3 % of the worst agent's, which does not hold real time.
+    windows = agent_windows()
+    for i, late in ((1, 3), (2, 0)):
+        windows[i] = [Diagnostics("agent", i, (), ticks=ticks(0.010, 0.012, late=late)) for _ in range(4)]
+    a = benchcollect.agent_tick_summary(windows)
+    assert a["late_fraction"] == pytest.approx(0.015)
+    assert a["late_fraction_worst_agent"] == pytest.approx(0.03)
+    assert not benchdoc.held(realtime_result(32, 0.005, True) | {"agent_ticks": a})
     r = benchcollect.radio_summary(agent_windows())
     assert r["deliveries"] == 2400 and r["p50_ms"] == pytest.approx(0.5) and r["p99_ms"] == pytest.approx(2.0)
 
@@ -131,7 +141,8 @@ def realtime_result(n: int, late: float, converged: bool, pace: float = 1.0) -> 
     lat = {"deliveries": 10, "p50_ms": 0.5, "p99_ms": 2.0, "p99_ms_worst_second": 3.0}
     return {
         "agents": n,
-        "agent_ticks": benchcollect.agent_tick_summary(agent_windows()) | {"late_fraction": late},
+        "agent_ticks": benchcollect.agent_tick_summary(agent_windows())
+        | {"late_fraction": late, "late_fraction_worst_agent": late},
         "world": benchcollect.world_summary([], 0.0, 0.0)
         | {"cpu_percent": 20.0, "rss_mb": 50.0, "real_time_factor": pace},
         "agent_cpu_percent": {"mean": 8.0, "max": 9.0},
@@ -225,15 +236,15 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     assert [benchdoc.held(r) for r in doc["realtime"]] == [True, True, False, False, False, False]
     text = benchdoc.render(doc)
     assert (
-        "Largest N measured in real time (the world at 0.99x real time or more, late ticks <= 1 %, "
-        "the circle formed): 16 (by configuration: default 16, tuned none)."
+        "Largest N measured in real time (the world at 0.99x real time or more, late ticks <= 1 % "
+        "in every agent, the circle formed): 16 (by configuration: default 16, tuned none)."
     ) in text
     assert "N = 64 (default) did not run: the swarm of 64 did not come up." in text
     assert "The agents' control step: compiled (agent/native.py)." in text
     period_row = next(
         line for line in text.splitlines() if line.startswith("| 16 | period radio, FIFO 20 | 10.00")
     )
-    assert "| 2.00 % |" in period_row and period_row.endswith("| 35.5 / 70 | 31.5 % |")
+    assert "| 2.00 % / 2.00 % |" in period_row and period_row.endswith("| 35.5 / 70 | 31.5 % |")
     # RSS per agent and the world's, then PSS per agent and the swarm's (16 x 21 + 120).
     assert "| 52 | 50 | 21 | 456 | 12.0 |" in period_row
     assert "**5.0x real time**" in text

@@ -148,7 +148,7 @@ class AgentController:
         self._last_now = now
         if measurement is None:
             return StepOutput(u=None, state=None, done=self._land_requested and self.mode is AgentMode.LANDED)
-        states = [(i, n.state) for i, n in neighbours.items()]  # each read once: a generic lookup
+        states = [(i, n.state) for i, n in neighbours.items()]  # read once: compiled, a generic getattr
         for _, s in states:
             if (cmd := s.command) is not None:
                 self.offer_command(cmd)

@@ -116,8 +116,8 @@ def _controls_lines(runs: list[dict[str, Any]]) -> list[str]:
 def topology_note(runs: list[dict[str, Any]]) -> str:
     """Which runs had every process a client of a router (``operator up``'s topology from
     32 agents), when the runs say."""
-    routed = [str(r["agents"]) for r in runs if r.get("topology") == "router"]
-    meshed = [str(r["agents"]) for r in runs if r.get("topology") == "mesh"]
+    routed = list(dict.fromkeys(str(r["agents"]) for r in runs if r.get("topology") == "router"))
+    meshed = list(dict.fromkeys(str(r["agents"]) for r in runs if r.get("topology") == "mesh"))
     if not routed:
         return " Every process a peer of the full mesh." if meshed else ""
     through = f" At N = {', '.join(routed)} every process a client of a router of the run's own, as `operator up` runs them"

@@ -8,6 +8,7 @@ state, for the benchmark to receive and time against the radio in the same run.
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 import threading
 import time
@@ -16,7 +17,13 @@ from uavswarm.common import messages as msg
 from uavswarm.common.clock import PeriodicClock
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import install_stop_handlers, setup_logging
-from uavswarm.common.session import add_network_arguments, open_session, options_from_args
+from uavswarm.common.session import (
+    NetworkOptions,
+    add_network_arguments,
+    as_argv,
+    open_session,
+    options_from_args,
+)
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.types import AgentMode, AgentState, FormationCommand
 
@@ -37,6 +44,14 @@ PROBE_STATE = AgentState(
     neighbours=(2, 4),
 )
 """A state of the size an agent in a circle of four publishes."""
+
+
+def start_probe(net: NetworkOptions, duration: float) -> subprocess.Popen[bytes]:
+    """This probe as a process of its own, on ``net``, putting states for ``duration`` [s]."""
+    argv = as_argv(net)
+    flags = argv[2:] if argv[:1] == ["--swarm"] else argv  # the swarm is given below
+    command = [sys.executable, "-m", "uavswarm.lab.benchprobe", "--swarm", net.swarm]
+    return subprocess.Popen([*command, "--duration", str(duration), *flags], stdin=subprocess.DEVNULL)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,7 +14,6 @@ import logging
 import math
 import os
 import statistics
-import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -25,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import interrupts_deferred
-from uavswarm.common.session import NetworkOptions, as_argv, open_session
+from uavswarm.common.session import NetworkOptions, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode, VehicleStatus
@@ -42,6 +41,7 @@ from uavswarm.lab.benchcollect import (
     world_summary,
 )
 from uavswarm.lab.benchdoc import SPACING, tuned
+from uavswarm.lab.benchprobe import start_probe
 from uavswarm.lab.benchrecord import Beside, nothing_beside
 from uavswarm.lab.procstat import Memory, core_probe, cpu_seconds, cpu_steal, memory_mb, steal_percent
 from uavswarm.operator.launcher import LocalRouter, LocalSwarm, default_topology, tuning_args
@@ -153,29 +153,6 @@ def _stop(swarm: LocalSwarm, obs: SwarmObserver) -> dict[str, int]:
     return codes
 
 
-def _net_argv(net: NetworkOptions) -> list[str]:
-    """The network flags of ``net`` but the swarm's."""
-    argv = as_argv(net)
-    return argv[2:] if argv[:1] == ["--swarm"] else argv
-
-
-def _start_probe(net: NetworkOptions, duration: float) -> subprocess.Popen[bytes]:
-    """The raw-zenoh baseline (lab/benchprobe.py), putting states for ``duration`` [s]."""
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "uavswarm.lab.benchprobe",
-            "--swarm",
-            net.swarm,
-            "--duration",
-            str(duration),
-            *_net_argv(net),
-        ],
-        stdin=subprocess.DEVNULL,
-    )
-
-
 @dataclass(frozen=True, slots=True)
 class _Window:
     """What a real-time run measured after its formation command."""
@@ -221,7 +198,7 @@ def _measure(
     probe = None
     try:
         with interrupts_deferred():  # the probe started is the probe the cleanup ends
-            probe = _start_probe(net, opts.measure)
+            probe = start_probe(net, opts.measure)
         cpu0 = {name: cpu_seconds(pid) for name, pid in pids.items()}
         router0 = cpu_seconds(router_pid) if router_pid is not None else 0.0
         steal0 = cpu_steal()

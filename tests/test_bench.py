@@ -310,9 +310,10 @@ def test_the_real_time_rows_say_what_the_outside_peer_heard_and_the_topology() -
     counts as the mesh it ran in."""
     routed = realtime_result(32, 0.004, True) | {"topology": "router", "router_cpu_percent": 9.46}
     routed |= {"states_heard_outside_hz": {"min": 95.3, "median": 99.1}}
-    text = "\n".join(benchdoc._realtime([realtime_result(16, 0.0, True), routed], 15.0))
+    tuned = routed | {"radio_delivery": "period", "rt_priority": 20}
+    text = "\n".join(benchdoc._realtime([realtime_result(16, 0.0, True), routed, tuned], 15.0))
     rows = {line.split(" | ")[0]: line for line in text.splitlines() if line.startswith(("| 16 |", "| 32 |"))}
-    assert "| 1.000 | 95.3 / 99.1 | 8.0 / 9.0 | 20.0 | 9.5 | 52 |" in rows["| 32"]
+    assert "| 1.000 | 95.3 / 99.1 | 8.0 / 9.0 | 20.0 | 9.5 | 52 |" in rows["| 32"]  # each N said once, below
     assert "| 1.000 | - | 8.0 / 9.0 | 20.0 | - | 52 |" in rows["| 16"]
     assert (
         "At N = 32 every process a client of a router of the run's own, as `operator up` runs them;"

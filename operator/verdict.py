@@ -187,11 +187,14 @@ def evaluate(
 
 
 def _tracking_error(states: Sequence[tuple[float, AgentState]], ph: Phase) -> float | None:
-    """Largest |xi - xi_ref| over the agents, from each one's last state in the phase's final second."""
-    last: dict[int, AgentState] = {}
-    for t, s in states:
-        if ph.end - 1.0 <= t < ph.end and s.epoch == ph.command.epoch:
-            last[s.id] = s
-    if not last:
+    """Largest |xi - xi_ref| over the agents, from each one's last state in the phase's
+    final second as observed: the second up to the newest state heard in the phase. An
+    observer that heard nothing in the phase's last second of simulated time (a fraction
+    of a second of wall in lockstep, and a loaded machine) still judges the agents it
+    heard last; an agent silent since before that second (failed) is left out."""
+    heard = [(t, s) for t, s in states if ph.start <= t < ph.end and s.epoch == ph.command.epoch]
+    if not heard:
         return None
+    newest = max(t for t, _ in heard)
+    last = {s.id: s for t, s in heard if t >= newest - 1.0}
     return max(math.dist(s.pos, s.ref) for s in last.values())

@@ -63,3 +63,19 @@ def test_unsettled_or_close_phase_fails() -> None:
     r = evaluate("x", [Phase(0.0, 1.0, CIRCLE)], close, [])
     assert not r.phases[0].objective_3 and math.isclose(r.min_distance, 0.1)
     assert "FAIL" in r.render()
+
+
+def test_tracking_is_judged_on_the_last_second_heard_of_the_phase() -> None:
+    """The observer heard nothing in the phase's final 1.05 s (a loaded machine in
+    lockstep): the agents heard last are judged all the same; agent 1, silent since the
+    phase began (failed), is not; and a state after the phase's end is not either."""
+    truths = [(t * 0.1, square(1.0)) for t in range(260)]
+    states = [(15.1, state(1, 0.9))]
+    states += [(24.0 + 0.05 * k, state(i, 0.02)) for k in range(18) for i in (2, 3, 4)]
+    states += [(26.0, state(2, 0.9))]
+    r = evaluate("x", [Phase(15.0, 25.9, CIRCLE)], truths, states)
+    p = r.phases[0]
+    assert p.tracking_error is not None and math.isclose(p.tracking_error, 0.02)
+    assert p.objective_1
+    drifting = [(t, state(3, 0.3) if s.id == 3 else s) for t, s in states]
+    assert not evaluate("x", [Phase(15.0, 25.9, CIRCLE)], truths, drifting).phases[0].objective_1

@@ -231,7 +231,7 @@ class AgentNode:
         wall = time.monotonic()
         self.latency.add([wall - s.sent for s in heard if s.sent is not None])
         now = self.now()
-        limit = self.options.direct_range if self.options.radio is RadioMode.DIRECT else None
+        limit = self.options.direct_range  # the direct radio's only (NodeOptions)
         with self._lock:
             if limit is not None:
                 if self._measurement is None:

@@ -47,7 +47,6 @@ MODULES = (
     "agent/profile_watch.py",
     "common/clock.py",
     "common/costmeter.py",
-    "common/messages.py",
     "core/constants.py",
     "core/control_kernels.py",
     "core/formation.py",
@@ -58,8 +57,10 @@ MODULES = (
     "core/repulsion.py",
 )
 """The modules compiled: the agent's step and what it calls per tick, but for the message
-types (core/types.py, common/wire.py): msgspec reads a class's annotations, and mypyc's
-lose their element types."""
+types (core/types.py, common/wire.py), whose annotations msgspec reads and mypyc's lose
+their element types, and the codec (common/messages.py), which runs faster interpreted:
+mypyc reads a msgspec Struct's field by a generic attribute lookup, where the
+interpreter specializes it (docs/scaling.md)."""
 
 SOURCES = ("agent/*.py", "core/*.py", "common/*.py")
 """The sources the digest covers: the compiled modules and every module of the package they

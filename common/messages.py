@@ -76,7 +76,6 @@ def encode_agent_state(s: AgentState, *, sent: float | None = None) -> bytes:
     """``sent`` [s, monotonic], when given, stamps the payload in place of ``s.sent``
     (the publisher stamps each put without copying the state)."""
     sent = s.sent if sent is None else sent
-    cmd = None if s.command is None else _formation_struct(s.command)
     return _encode(
         wire.State(
             id=s.id,
@@ -87,7 +86,7 @@ def encode_agent_state(s: AgentState, *, sent: float | None = None) -> bytes:
             mode=s.mode,
             epoch=s.epoch,
             ref=s.ref,
-            formation=cmd,
+            formation=_encoded_command(s.command),
             neighbours=s.neighbours,
             phase_rate=s.phase_rate,
             sent=UNSET if sent is None else sent,
@@ -254,9 +253,50 @@ def decode_fault_command(payload: bytes) -> FaultCommand:
     return _as(FaultCommand, _decode_fault(payload))
 
 
+_command_encoded: tuple[FormationCommand | None, msgspec.Raw] = (None, wire.NIL)
+"""The command a state carried last and its bytes: an agent's own, tick after tick."""
+
+
+def _encoded_command(cmd: FormationCommand | None) -> msgspec.Raw:
+    """A state's ``formation``: ``cmd`` encoded, the one encoded last remembered."""
+    global _command_encoded
+    latest = _command_encoded
+    if latest[0] is cmd:
+        return latest[1]
+    raw = wire.NIL if cmd is None else msgspec.Raw(_encode(_formation_struct(cmd)))
+    _command_encoded = (cmd, raw)
+    return raw
+
+
+_command_heard: tuple[msgspec.Raw, FormationCommand | None] = (wire.NIL, None)
+"""The ``formation`` bytes of the state decoded last and the command they decoded to."""
+
+
+def _state_command(raw: msgspec.Raw) -> FormationCommand | None:
+    """A state's ``formation`` (``wire.State``), decoded and checked as a ``Formation`` but
+    when its bytes are those of the one decoded last: a receiver hears a state of every
+    neighbour at once, nearly all carrying the same command."""
+    global _command_heard
+    latest = _command_heard
+    if latest[0] == raw:
+        return latest[1]
+    if raw == wire.NIL:
+        command = None
+    else:
+        try:
+            command = _formation_command(_decode_formation(bytes(raw)))
+        except MessageError as exc:  # as the state's own field
+            text = str(exc)
+            raise MessageError(
+                text.replace("`$", "`$.formation") if "`$" in text else f"{text} - at `$.formation`"
+            ) from None
+    _command_heard = (raw.copy(), command)
+    return command
+
+
 def decode_agent_state(payload: bytes) -> AgentState:
     w = _decode_state(payload)
-    command = None if w.formation is None else _formation_command(w.formation)
+    command = _state_command(w.formation)
     if w.epoch != (0 if command is None else command.epoch):
         raise MessageError("field 'epoch' disagrees with the formation it carries - at `$.epoch`")
     return AgentState(

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from msgspec import UNSET, Meta, Struct, UnsetType
+from msgspec import UNSET, Meta, Raw, Struct, UnsetType
 
 from uavswarm.common.diagnostics import MAX_COST_PARTS, MAX_DIAG_KEYS, Role
 from uavswarm.core.constants import MAX_ANGLE, MAX_POSITION, MAX_PROFILE_NAME, MAX_RADIUS, MAX_SPEED
@@ -61,6 +61,8 @@ Position3 = tuple[Position, Position, Position]
 Speed3 = tuple[Speed, Speed, Speed]
 RadioStates = Annotated[list[tuple[Id, bytes]], Meta(min_length=1, max_length=MAX_RADIO_BATCH)]
 """(sender, the sender's state payload as it put it) pairs."""
+NIL = Raw(b"\xc0")
+"""msgpack's nil, as a ``Raw`` field holds it."""
 
 
 class Formation(Struct, frozen=True, kw_only=True):
@@ -95,7 +97,11 @@ class State(Struct):
     epoch: Annotated[int, Meta(ge=0, le=MAX_EPOCH)] = 0
     ref: Position3 | UnsetType = UNSET
     """Absent: the position."""
-    formation: Formation | None = None
+    formation: Raw = NIL
+    """A ``Formation`` (above) or nil, kept as its bytes: common/messages.py decodes and
+    checks it as a ``Formation`` only when it is not the one it decoded last (a receiver
+    hears a state of every neighbour each tick, nearly all with the same command), and
+    encodes an agent's command once, not each tick."""
     neighbours: Annotated[tuple[Id, ...], Meta(max_length=MAX_NEIGHBOURS)] = ()
     phase_rate: Annotated[float, Meta(ge=-MAX_PHASE_RATE, le=MAX_PHASE_RATE)] = 0.0
     sent: Time | UnsetType | None = UNSET

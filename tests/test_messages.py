@@ -65,6 +65,24 @@ def test_states_carrying_different_commands_each_decode_to_their_own() -> None:
         assert msg.decode_agent_state(msg.encode_agent_state(state)).command == cmd
 
 
+def test_a_state_s_formation_is_checked_whenever_it_is_not_the_one_decoded_last() -> None:
+    """The bytes of the formation decoded last are remembered, not trusted: one that differs
+    is decoded and checked as a command, its errors placed in the state's field, and a
+    refused one is not remembered."""
+    good = msg.encode_agent_state(STATE)
+    assert msg.decode_agent_state(good).command == CMD
+    bad_radius = dict(msgpack.unpackb(msg.encode_formation_command(CMD)), radius=-1.0)
+    for formation, match in (
+        (bad_radius, r"Expected `float` > 0.0 - at `\$\.formation\.radius`"),
+        ({"epoch": 17}, r"missing required field `shape` - at `\$\.formation`"),
+        (3, r"Expected `object`, got `int` - at `\$\.formation`"),
+    ):
+        with pytest.raises(msg.MessageError, match=match):
+            msg.decode_agent_state(_state_map(formation=formation))
+        assert msg.decode_agent_state(good).command == CMD
+    assert msgpack.unpackb(good)["formation"] == msgpack.unpackb(msg.encode_formation_command(CMD))
+
+
 def test_round_trips() -> None:
     assert msg.decode_formation_command(msg.encode_formation_command(CMD)) == CMD
     assert msg.decode_agent_state(msg.encode_agent_state(STATE)) == STATE

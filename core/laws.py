@@ -156,6 +156,11 @@ class PhaseLaw:
             raise ValueError(f"law max_speed must be positive and finite, got {self.max_speed}")
         if not 1 <= self.hops <= MAX_HOPS:
             raise ValueError(f"law hops must be in [1, {MAX_HOPS}], got {self.hops}")
+        if self.kuramoto and self.hops != DEFAULT_HOPS[self.name]:
+            # Set, it would change nothing: eqs. (13) and (15) sum over every neighbour heard.
+            raise ValueError(
+                f"law {self.name} reads no hops (its sum is over every neighbour heard), got hops={self.hops}"
+            )
 
     def max_rate(self, formation: Formation) -> float:
         """The bound on |dphi/dt| [rad/s] (inf when unbounded): ``max_rate``."""

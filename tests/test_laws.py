@@ -309,5 +309,10 @@ def test_further_pairs_never_drive_a_robot_onto_its_nearest_node() -> None:
 def test_hops_must_be_in_range() -> None:
     with pytest.raises(ValueError, match="hops"):
         PhaseLaw(hops=0)
+    for kuramoto in (LawName.PAPER, LawName.PAPER_SELF):
+        # Built in Python as on the command line (--law-param hops=3 is refused there).
+        with pytest.raises(ValueError, match=f"law {kuramoto.value} reads no hops .*got hops=3"):
+            PhaseLaw(kuramoto, hops=3)
+        assert PhaseLaw.named(kuramoto).hops == 1
     assert PhaseLaw.named(LawName.RING).hops == 1
     assert PhaseLaw.named(LawName.RING_UNROLLED).hops == 4

@@ -289,7 +289,7 @@ def scenario(args: argparse.Namespace, net: NetworkOptions) -> int:
         sim_clock = args.clock == "lockstep" or world
         try:
             report, flight = run_scenario(obs, sc, stop, sim_clock=sim_clock)
-        except (WorldStalledError, EpochsExhaustedError) as exc:
+        except WorldStalledError as exc:
             _err(str(exc))
             return 1
     _print_report(report, args.json)

@@ -13,7 +13,7 @@ from dataclasses import replace
 from uavswarm.core.formation import Formation
 from uavswarm.core.timelines import SCENARIOS, Fault, Scenario, ScenarioParams
 from uavswarm.core.types import AgentState, FaultCommand, Truth
-from uavswarm.operator.observer import SwarmObserver
+from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
 from uavswarm.operator.verdict import Phase, RunReport, evaluate
 from uavswarm.record.flightlog import FlightLog
 
@@ -64,7 +64,8 @@ def run_scenario(
     ground truth comes in 30 s. A ``stop`` before the timeline's end ends it there, and
     so does the world's time stopped for ``WORLD_STALL`` seconds: the report is
     ``interrupted`` (what was flown, never a pass), and ``stalled`` says why in the
-    second case.
+    second case, as when the swarm applies the largest formation epoch there is and no
+    command of the timeline can supersede it (``EpochsExhaustedError``).
     """
     observer.record = True
     clock = _SimClock(observer) if sim_clock else time.monotonic
@@ -84,7 +85,14 @@ def run_scenario(
     while not stop.is_set():
         t = clock() - start
         if pending and t >= pending[0][0]:
-            _play(observer, pending.pop(0)[1], t, end, phases, events)
+            try:
+                _play(observer, pending.pop(0)[1], t, end, phases, events)
+            except EpochsExhaustedError as exc:
+                # No command can supersede the swarm's: the timeline cannot go on, and
+                # what was flown is reported and recorded, as when the world stalls.
+                stalled = str(exc)
+                LOG.warning("%s: the scenario ends there", stalled)
+                break
         if t >= end:
             finished = True
             break

@@ -30,7 +30,7 @@ from uavswarm.operator.commands import (
 )
 from uavswarm.operator.inuse import SwarmRunningError, refuse_running
 from uavswarm.operator.launcher import LocalRouter, LocalSwarm, default_topology, network_given, tuning_args
-from uavswarm.operator.observer import EpochsExhaustedError, SwarmObserver
+from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.rundir import PROCESSES, default_run_dir, prepare_run_dir
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
 from uavswarm.operator.verdict import RunReport
@@ -211,7 +211,7 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
             if sc is not None:
                 try:
                     report, flight = run_scenario(obs, sc, stop, sim_clock=True)
-                except (WorldStalledError, EpochsExhaustedError) as exc:
+                except WorldStalledError as exc:
                     _err(str(exc))
                     print(swarm.tail_logs(), file=sys.stderr)
                     return 1

@@ -72,8 +72,8 @@ class RunReport:
     """The timeline was stopped before its end (a signal, or ``stalled``): the phases are
     those flown, the last cut short; such a run does not pass, whatever they show."""
     stalled: str | None = None
-    """Why the timeline was given up before its end when the world's time stopped (the
-    world stalled, frozen or gone); None otherwise."""
+    """Why the timeline was given up before its end: the world's time stopped (the world
+    stalled, frozen or gone), or the swarm could take no new command; None otherwise."""
 
     @property
     def passed(self) -> bool:

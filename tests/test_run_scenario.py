@@ -11,7 +11,7 @@ import pytest
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.types import AgentState, FaultCommand, FormationCommand, Truth
 from uavswarm.operator import scenario as scenario_module
-from uavswarm.operator.observer import TruthSample
+from uavswarm.operator.observer import EpochsExhaustedError, TruthSample
 from uavswarm.operator.scenario import Scenario, run_scenario
 
 CIRCLE = Formation(shape=Shape.CIRCLE, radius=0.8)
@@ -64,6 +64,28 @@ def test_a_timeline_run_to_its_end_is_not_interrupted() -> None:
     assert not report.interrupted and report.to_json()["interrupted"] is False
     assert "INTERRUPTED" not in report.render()
     assert all(text != "interrupted" for _, text in flight.events)
+
+
+class ExhaustedObserver(FakeObserver):
+    """A swarm that applies the largest epoch there is once the first command is in."""
+
+    def command(self, formation: Formation) -> FormationCommand:
+        if self.epoch:
+            raise EpochsExhaustedError("the swarm applies formation epoch 9, the largest there is")
+        return super().command(formation)
+
+
+def test_a_swarm_that_takes_no_new_command_ends_the_timeline_stalled_with_what_was_flown() -> None:
+    """The report and the flight of the phases flown, not an exception that loses them."""
+    scenario = Scenario(name="x", events=((0.0, CIRCLE), (0.1, LINE)), end=60.0)
+    began = time.monotonic()
+    report, flight = run_scenario(ExhaustedObserver(), scenario, threading.Event(), progress=False)  # type: ignore[arg-type]
+    assert time.monotonic() - began < 5.0
+    assert report.interrupted and not report.passed
+    assert report.stalled is not None and "the largest there is" in report.stalled
+    assert [p.label for p in report.phases] == ["circle"]
+    assert "STALLED" in report.render()
+    assert flight.events[-1][1] == "stalled"
 
 
 def test_a_stop_while_waiting_for_the_worlds_first_truth_ends_the_wait_at_once() -> None:

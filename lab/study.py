@@ -65,6 +65,11 @@ class Cell:
         """The law as the study's rows and page name it: its spec, and its parameters set."""
         return " ".join((self.law, *self.params))
 
+    @property
+    def row_key(self) -> tuple[object, ...]:
+        """What names the cell's rows, the values of their ``ROW_KEY``."""
+        return (self.law_label, self.n, self.sizing, self.start, self.disturbed)
+
 
 LARGE_N = (32, 64)
 """The large swarms the study flies with the default law, at lambda = 1 m only (at

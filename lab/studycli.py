@@ -92,6 +92,21 @@ def _fly(todo: list[Cell], args: argparse.Namespace, cluster: dict[str, int]) ->
             disconnect(client)
 
 
+def _not_saved(todo: list[Cell], saved: list[dict[str, object]], seeds: int, results: Path) -> list[Cell]:
+    """The cells of ``todo`` that ``saved`` (the rows of --results) has no row of at
+    ``seeds`` flights; a cell flown with other seeds is flown again.  Says how many."""
+    from uavswarm.lab.study import ROW_KEY
+
+    done = {tuple(r[k] for k in ROW_KEY) for r in saved if r.get("seeds") == seeds}
+    left = [c for c in todo if c.row_key not in done]
+    print(
+        f"operator study: {len(todo) - len(left)} of {len(todo)} cells are in {results} with "
+        f"--seeds {seeds}; flying the other {len(left)}",
+        file=sys.stderr,
+    )
+    return left
+
+
 def _save_lost(
     lost: SchedulerLostError,
     meta: dict[str, object],
@@ -123,7 +138,7 @@ def _save_lost(
     st.save(rows, results, meta)
     print(
         f"{said}; their rows are saved in {results}{into}; the page is not written (rerun with"
-        " --merge to complete it)",
+        " --missing to complete it)",
         file=sys.stderr,
     )
     return 1
@@ -190,6 +205,12 @@ def add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p.add_argument(
         "--merge", action="store_true", help="keep the cells of --results that this run does not redo"
     )
+    p.add_argument(
+        "--missing",
+        action="store_true",
+        help="--merge, flying only the cells --results has no rows of at these --seeds "
+        "(completes a sweep that was stopped or lost its scheduler)",
+    )
 
 
 def study(args: argparse.Namespace) -> int:
@@ -218,12 +239,14 @@ def study(args: argparse.Namespace) -> int:
         _check(1 <= args.seeds <= 1000, f"--seeds must be in [1, 1000], got {args.seeds}")
         _check(1 <= args.jobs <= MAX_JOBS, f"--jobs must be in [1, {MAX_JOBS}], got {args.jobs}")
         earlier = None
-        if args.merge and results.exists():
+        if (args.merge or args.missing) and results.exists():
             # Read and checked before any flight: a file that cannot be merged is said now,
             # not after the sweep, with the new rows lost.
             earlier = _load(results)
         disturbances = {"both": (False, True), "none": (False,), "on": (True,)}[args.disturbance]
         todo = st.cells(laws, ns, disturbances, args.sizings or st.SIZINGS, args.law_param)
+        if args.missing:
+            todo = _not_saved(todo, earlier[1] if earlier is not None else [], args.seeds, results)
         t0 = time.perf_counter()
         cluster: dict[str, int] = {}
         lost: SchedulerLostError | None = None
@@ -231,7 +254,7 @@ def study(args: argparse.Namespace) -> int:
             # SIGTERM would otherwise end this process at once and leave the pool's workers
             # flying, and SIGINT would wait for the cells in flight: both stop the sweep now.
             with interruptible():
-                rows = _fly(todo, args, cluster)
+                rows = _fly(todo, args, cluster) if todo else []
         except SchedulerLostError as exc:
             lost, rows = exc, []
         except Interrupted as exc:

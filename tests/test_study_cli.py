@@ -93,6 +93,33 @@ def test_merge_checks_the_results_before_flying(
     assert flown == [] and results.read_text() == text
 
 
+def test_missing_flies_only_the_cells_not_saved_at_these_seeds(
+    tmp_path: Path, flown: list[Cell], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A sweep cut short completed: the cells --results has rows of at --seeds are kept and
+    not flown; one saved at other seeds is flown again; the file then has every cell once."""
+    results, page = tmp_path / "r.json", tmp_path / "p.md"
+    todo = study.cells(["ring-unrolled"], [2], (False,), ("R=0.8",), [])
+    assert len(todo) >= 3
+    saved = [_row(todo[0], 1), _row(todo[1], 7)]  # the second at other seeds
+    results.write_text(json.dumps({"meta": {"command": "operator study"}, "rows": [*saved, *GOOD["rows"]]}))
+    assert main([*STUDY, "--missing", "--results", str(results), "--out", str(page)]) == 0
+    assert flown == todo[1:]
+    assert f"1 of {len(todo)} cells are in {results} with --seeds 1; flying the other {len(todo) - 1}" in (
+        capsys.readouterr().err
+    )
+    rows = json.loads(results.read_text())["rows"]
+    keys = [(r["law"], r["n"], r["sizing"], r["start"], r["disturbed"]) for r in rows]
+    assert sorted(keys, key=str) == sorted(
+        [c.row_key for c in todo] + [("paper", 3, "R=0.8", "random-line", False)], key=str
+    )
+    assert all(r["seeds"] == 1 for r in rows)
+    flown.clear()
+    assert main([*STUDY, "--missing", "--results", str(results), "--out", str(page)]) == 0
+    assert flown == []  # complete: nothing left to fly, the page written again
+    assert json.loads(results.read_text())["rows"] == rows and "| `paper` |" in page.read_text()
+
+
 def test_merge_keeps_the_cells_not_flown_again(tmp_path: Path, flown: list[Cell]) -> None:
     results, page = tmp_path / "r.json", tmp_path / "p.md"
     results.write_text(json.dumps(GOOD))
@@ -327,7 +354,7 @@ def test_a_scheduler_lost_saves_the_cells_done_with_the_files_rows(
     assert err == (
         "operator study: the Dask scheduler at tcp://127.0.0.1:8786 was lost: 2 of 4 cells completed; "
         f"their rows are saved in {results}, with 1 earlier row of other cells; the page is not written "
-        "(rerun with --merge to complete it)"
+        "(rerun with --missing to complete it)"
     )
     saved = json.loads(results.read_text())
     assert [(r["law"], r["start"]) for r in saved["rows"]] == [

@@ -329,7 +329,7 @@ def test_the_scheduler_killed_mid_study_saves_the_cells_done(
     said = re.fullmatch(
         rf"operator study: the Dask scheduler at {re.escape(cluster.address)} was lost: (\d+) of 8 cells "
         rf"completed; their rows are saved in {re.escape(str(tmp_path / 'rows.json'))}; the page is not "
-        r"written \(rerun with --merge to complete it\)",
+        r"written \(rerun with --missing to complete it\)",
         stderr.strip(),
     )
     assert said is not None, stderr
@@ -344,6 +344,21 @@ def test_the_scheduler_killed_mid_study_saves_the_cells_done(
     meta = json.loads((tmp_path / "rows.json").read_text())["meta"]
     assert meta["stopped"] == f"the Dask scheduler at {cluster.address} was lost: {done} of 8 cells completed"
     assert not (tmp_path / "doc.md").exists()
+    # The same command with --missing, here: only the cells not saved are flown, and the
+    # file then holds the whole sweep, the numbers of the sweep flown at once.
+    proc = operator_cli(
+        *study_args(tmp_path, "--missing", "--jobs", "2", cells=[*LONG, *LONG_SEEDS]), timeout=240
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert (
+        f"{done} of 8 cells are in {tmp_path / 'rows.json'} with --seeds 16; flying the other {8 - done}"
+        in (proc.stderr)
+    ), proc.stderr[-4000:]
+    assert proc.stdout.count("] ring-unrolled") == 8 - done, proc.stdout
+    assert sorted(map(json.dumps, rows_of(tmp_path / "rows.json"))) == sorted(
+        map(json.dumps, long_local_rows)
+    )
+    assert (tmp_path / "doc.md").exists()
 
 
 def test_the_scheduler_killed_mid_sim_says_so_in_a_line(cluster: Cluster, tmp_path: Path) -> None:

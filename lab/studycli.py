@@ -84,7 +84,7 @@ def _fly(todo: list[Cell], args: argparse.Namespace, cluster: dict[str, int]) ->
         client = connect(args.scheduler, args.scheduler_timeout)
     try:
         if client is not None:
-            workers, threads = size(client, len(todo))
+            workers, threads = size(client, len(todo), args.scheduler_timeout)
             cluster.update(workers=workers, threads=threads)
         return sweep(todo, args.seeds, args.jobs, client=client)
     finally:

@@ -295,7 +295,7 @@ def _on_cluster(
     order; the same numbers as one call here (sim/batchsim.py ``split_runs``)."""
     client = connect(address, timeout)
     try:
-        workers, threads = size(client)
+        workers, threads = size(client, timeout=timeout)
         chunks = split_runs(spec, 2 * threads)
         if len(chunks) == 1 and spec.runs > 1 and shares_stream(spec):
             print(

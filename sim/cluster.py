@@ -290,12 +290,13 @@ def _open(address: str, timeout: float, deadline: float) -> Client:
     raise _no_answer(address, timeout, error or "it stopped answering")
 
 
-def size(client: Client, total: int = 0) -> tuple[int, int]:
+def size(client: Client, total: int = 0, timeout: float = DEFAULT_TIMEOUT) -> tuple[int, int]:
     """The workers and the worker threads (at least 1) the scheduler has now; the scheduler
-    lost since the connection, SchedulerLostError with nothing done of ``total`` items."""
+    lost since the connection, or silent for ``timeout`` [s] (stopped, frozen: the call
+    would wait for ever), SchedulerLostError with nothing done of ``total`` items."""
     try:
-        counts: dict[str, int] = client.nthreads()
-    except OSError:  # distributed's CommClosedError, or no new connection to it: no task to blame
+        counts: dict[str, int] = client.nthreads(callback_timeout=timeout)
+    except OSError:  # distributed's CommClosedError, no new connection to it, or its TimeoutError
         raise SchedulerLostError(_where(client), {}, total) from None
     return len(counts), max(1, sum(counts.values()))
 

@@ -334,12 +334,19 @@ def test_chunks_change_the_numbers_of_runs_sharing_the_stream() -> None:
     assert json.dumps(joined.to_json(3)) != json.dumps(whole.to_json(3))
 
 
+@pytest.mark.parametrize("frozen", [False, True])
 @pytest.mark.parametrize("command", [SIM, ["study", "--laws", "ring-unrolled", "--n", "2", "--seeds", "1"]])
 def test_a_scheduler_lost_before_anything_is_sent_is_one_line(
-    command: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    command: list[str],
+    frozen: bool,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     """The scheduler lost between the connection and the first task, as the cluster's size
-    is asked: the error distributed raises then (CommClosedError) is said in one line, exit 1."""
+    is asked: the error distributed raises then (CommClosedError) is said in one line, exit 1.
+    So is one that stops answering then (SIGSTOPped): asked with --scheduler-timeout as the
+    call's bound, distributed raises TimeoutError at it (measured against a real one)."""
     pytest.importorskip("distributed")
     from distributed.comm.core import CommClosedError
 
@@ -352,7 +359,12 @@ def test_a_scheduler_lost_before_anything_is_sent_is_one_line(
         scheduler = type("Rpc", (), {"address": "tcp://127.0.0.1:8786"})()
         closed = False
 
-        def nthreads(self) -> dict[str, int]:
+        bound: object = None
+
+        def nthreads(self, callback_timeout: float | None = None) -> dict[str, int]:
+            LostClient.bound = callback_timeout
+            if frozen:
+                raise TimeoutError(f"timed out after {callback_timeout} s.")
             raise CommClosedError("in <TCP (closed) ConnectionPool.ncores>: Stream is closed")
 
         def close(self) -> None:
@@ -361,8 +373,10 @@ def test_a_scheduler_lost_before_anything_is_sent_is_one_line(
     for module in (sim_cli, studycli):
         monkeypatch.setattr(module, "connect", lambda _address, _timeout: LostClient())
     files = ["--results", str(tmp_path / "r.json"), "--out", str(tmp_path / "d.md")]
-    code = main([*command, *(files if command[0] == "study" else []), "--scheduler", "tcp://127.0.0.1:8786"])
+    scheduler = ["--scheduler", "tcp://127.0.0.1:8786", "--scheduler-timeout", "3"]
+    code = main([*command, *(files if command[0] == "study" else []), *scheduler])
     assert code == 1
+    assert LostClient.bound == 3.0
     said = {
         "sim": "operator sim: the Dask scheduler at tcp://127.0.0.1:8786 was lost before the runs were"
         " sent; nothing is printed",

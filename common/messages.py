@@ -210,7 +210,9 @@ _decode_diagnostics = _decoder(wire.Diagnostics)
 
 
 @functools.lru_cache(maxsize=64)
-def _remembered_command(w: wire.Formation) -> FormationCommand:
+def _formation_command(w: wire.Formation) -> FormationCommand:
+    """The command of ``w``, the few in use remembered (a receiver's states nearly all
+    carry the same; ``_state_command`` skips even this for the bytes decoded last)."""
     # Built field by field, not converted by its annotations: in an agent's compiled build
     # (agent/native.py) the core's classes carry mypyc's, which lose their element types.
     try:
@@ -225,24 +227,6 @@ def _remembered_command(w: wire.Formation) -> FormationCommand:
             f"invalid Formation: its references reach {far:g} m along an axis, beyond +-{MAX_POSITION:g} m"
         )
     return FormationCommand(epoch=w.epoch, formation=formation)
-
-
-_latest_command: tuple[wire.Formation, FormationCommand] | None = None
-"""The command decoded last, with its wire form: most states a receiver decodes carry it."""
-
-
-def _formation_command(w: wire.Formation) -> FormationCommand:
-    """Every agent state carries its command: remember the few in use.
-
-    The one decoded last is compared first: a Struct compares field by field in C,
-    where the cache's lookup hashes it, and its ``Shape`` hashes in Python."""
-    global _latest_command
-    latest = _latest_command
-    if latest is not None and latest[0] == w:
-        return latest[1]
-    command = _remembered_command(w)
-    _latest_command = (w, command)
-    return command
 
 
 def decode_formation_command(payload: bytes) -> FormationCommand:

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, parse_parameters
 from uavswarm.common.runtime import Interrupted
+from uavswarm.lab.studyresults import ResultsError, load, merge, row_key, save
 from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError, interruptible
 from uavswarm.sim.cluster import (
@@ -66,8 +67,6 @@ def _writable(flag: str, path: Path) -> None:
 
 
 def _load(results: Path) -> tuple[dict[str, object], list[dict[str, object]]]:
-    from uavswarm.lab.study import ResultsError, load
-
     try:
         return load(results)
     except ResultsError as exc:
@@ -95,9 +94,7 @@ def _fly(todo: list[Cell], args: argparse.Namespace, cluster: dict[str, int]) ->
 def _not_saved(todo: list[Cell], saved: list[dict[str, object]], seeds: int, results: Path) -> list[Cell]:
     """The cells of ``todo`` that ``saved`` (the rows of --results) has no row of at
     ``seeds`` flights; a cell flown with other seeds is flown again.  Says how many."""
-    from uavswarm.lab.study import ROW_KEY
-
-    done = {tuple(r[k] for k in ROW_KEY) for r in saved if r.get("seeds") == seeds}
+    done = {row_key(r) for r in saved if r.get("seeds") == seeds}
     left = [c for c in todo if c.row_key not in done]
     print(
         f"operator study: {len(todo) - len(left)} of {len(todo)} cells are in {results} with "
@@ -117,8 +114,6 @@ def _save_lost(
     into those of ``results`` if it has a study's (read now if not with ``--merge``), so
     that neither the flights nor the file's earlier rows are lost; the page is not
     written.  One line; exit status 1."""
-    from uavswarm.lab import study as st
-
     rows = [row for out in lost.done.values() for row in out]
     flown = f"{len(lost.done)} of {lost.total} cells completed"
     said = f"operator study: {lost}: {flown}"
@@ -126,16 +121,16 @@ def _save_lost(
         print(f"{said}; {results} not written", file=sys.stderr)
         return 1
     if earlier is None and results.exists():
-        with contextlib.suppress(st.ResultsError):  # not a study's results: replaced, as a sweep would
-            earlier = st.load(results)
+        with contextlib.suppress(ResultsError):  # not a study's results: replaced, as a sweep would
+            earlier = load(results)
     meta["stopped"] = f"{lost}: {flown}"
     into = ""
     if earlier is not None:
-        meta, merged = st.merge(*earlier, meta, rows)
+        meta, merged = merge(*earlier, meta, rows)
         kept = len(merged) - len(rows)
         into = f", with {kept} earlier row{'' if kept == 1 else 's'} of other cells"
         rows = merged
-    st.save(rows, results, meta)
+    save(rows, results, meta)
     print(
         f"{said}; their rows are saved in {results}{into}; the page is not written (rerun with"
         " --missing to complete it)",
@@ -276,8 +271,8 @@ def study(args: argparse.Namespace) -> int:
         if lost is not None:
             return _save_lost(lost, meta, earlier, results)
         if earlier is not None:
-            meta, rows = st.merge(*earlier, meta, rows)
-        st.save(rows, results, meta)
+            meta, rows = merge(*earlier, meta, rows)
+        save(rows, results, meta)
     _check(results.exists(), f"--results {results} does not exist: run the sweep first")
     meta, rows = _load(results)
     out.parent.mkdir(parents=True, exist_ok=True)

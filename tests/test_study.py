@@ -17,7 +17,8 @@ from uavswarm.agent.config import AgentConfig
 from uavswarm.core.constants import RHO_C
 from uavswarm.core.laws import PhaseLaw
 from uavswarm.lab import study
-from uavswarm.lab.study import Cell, cell_spec, merge, run_cell
+from uavswarm.lab.study import Cell, cell_spec, run_cell
+from uavswarm.lab.studyresults import merge
 from uavswarm.sim.batchsim import simulate_batch
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from uavswarm.lab import study
+from uavswarm.lab import study, studyresults
 from uavswarm.lab.study import Cell
 from uavswarm.operator.cli import main
 
@@ -186,7 +186,8 @@ def test_results_written_beside_and_renamed_so_a_failed_write_keeps_the_old(
 
     monkeypatch.setattr(io, "open", opened)
     with pytest.raises(OSError, match="No space"):
-        study.save([_row(Cell("ring", 2, "R=0.8", "transitions", False), 1)], results, {"command": "x"})
+        row = _row(Cell("ring", 2, "R=0.8", "transitions", False), 1)
+        studyresults.save([row], results, {"command": "x"})
     monkeypatch.undo()
     assert json.loads(results.read_text()) == GOOD
     assert [p.name for p in tmp_path.iterdir()] == ["r.json"]

@@ -21,7 +21,7 @@ import pytest
 from uavswarm.agent import native
 from uavswarm.common.keys import Keys
 from uavswarm.common.session import NetworkOptions, open_session
-from uavswarm.operator.launcher import LocalSwarm
+from uavswarm.operator.launcher import LocalRouter, LocalSwarm
 from uavswarm.operator.observer import SwarmObserver
 
 from ..waiting import wait_for as wait_for  # the system tests take it from here
@@ -180,6 +180,7 @@ class RunningSwarm:
 def start_swarm(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Callable[..., RunningSwarm]]:
     """Start a world and N agents; stop them at the end, printing logs on failure."""
     started: list[tuple[LocalSwarm, object, SwarmObserver]] = []
+    routers: list[LocalRouter] = []
 
     def start(
         agents: int,
@@ -188,9 +189,18 @@ def start_swarm(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Call
         agent_args: list[str] | None = None,
         *,
         clock: str = "lockstep",
+        topology: str = "mesh",
     ) -> RunningSwarm:
-        """``clock``: the world's and the agents' (lockstep unless real time is under test)."""
+        """``clock``: the world's and the agents' (lockstep unless real time is under test).
+        ``topology``: ``mesh`` (the peer mesh, the default below ``ROUTER_FROM`` agents)
+        or ``router`` (every process a client of a router of its own, as ``operator up``
+        runs them from ``ROUTER_FROM``; the test's own ``operator`` commands, with no
+        network flags, find it by scouting)."""
         net = NetworkOptions(swarm=name)
+        if topology == "router":
+            router = LocalRouter(out_dir=tmp_path / name / "router").__enter__()
+            routers.append(router)
+            net = router.client_options(net)
         clock_args = ["--clock", clock]
         session = open_session(net)
         observer = SwarmObserver(session, Keys(name), record=True).__enter__()
@@ -211,15 +221,25 @@ def start_swarm(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Call
         return running
 
     yield start
+    stopped = []
     for local, session, observer in started:
-        codes = local.stop()
+        stopped.append((local, local.stop()))
         observer.__exit__(None, None, None)
         session.close()  # type: ignore[attr-defined]
+    for router in routers:  # after the swarms it routes for
+        router.__exit__()
+    for local, codes in stopped:
         if failed(request):
             print(local.tail_logs(60))
         for c in local.children:
             assert c.process.poll() is not None, f"{c.name} (pid {c.pid}) still running"
         assert all(code == 0 for code in codes.values()), codes
+    for router in routers:
+        if router.child is None:
+            continue
+        if failed(request):
+            print(f"--- router\n{router.child.log_path.read_text(errors='replace')[-4000:]}")
+        assert router.child.process.poll() is not None, f"the router (pid {router.child.pid}) still running"
 
 
 def gone(pid: int) -> bool:

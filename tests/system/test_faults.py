@@ -79,14 +79,19 @@ def cpu_seconds(pid: int) -> float:
 
 
 @pytest.mark.parametrize(
-    ("formation", "victim"),
-    [(CIRCLE, 3), (LINE, 1)],
-    ids=["circle-kill-3", "line-kill-1"],
+    ("formation", "victim", "topology"),
+    [(CIRCLE, 3, "mesh"), (LINE, 1, "mesh"), (CIRCLE, 3, "router")],
+    ids=["circle-kill-3", "line-kill-1", "circle-kill-3-through-a-router"],
 )
 def test_sigkill_then_restart(
-    start_swarm: Callable[..., RunningSwarm], swarm_name: str, formation: Formation, victim: int
+    start_swarm: Callable[..., RunningSwarm],
+    swarm_name: str,
+    formation: Formation,
+    victim: int,
+    topology: str,
 ) -> None:
-    swarm = start_swarm(5, swarm_name)
+    """In the peer mesh, and through a router (the default topology from ``ROUTER_FROM`` agents)."""
+    swarm = start_swarm(5, swarm_name, topology=topology)
     obs = swarm.observer
     args = ["set-formation", formation.shape.value, "--radius", "0.8"]
     if formation.shape is Shape.LINE:
@@ -138,10 +143,14 @@ def test_sigkill_then_restart(
 
 
 @pytest.mark.realtime
-def test_sigstop_then_sigcont(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
+@pytest.mark.parametrize("topology", ["mesh", "router"])
+def test_sigstop_then_sigcont(
+    start_swarm: Callable[..., RunningSwarm], swarm_name: str, topology: str
+) -> None:
     """Real time: a frozen agent keeps its liveliness token until its 1 s zenoh lease
-    expires on the wall clock; its peers must drop it by then."""
-    swarm = start_swarm(4, swarm_name, clock="realtime")
+    expires on the wall clock; its peers must drop it by then. Through a router too:
+    the router ends the frozen client's session at its lease, and tells the others."""
+    swarm = start_swarm(4, swarm_name, clock="realtime", topology=topology)
     put(swarm, "set-formation", "circle")
     swarm.wait(spaced(CIRCLE, 4), 30.0, "four evenly spaced")
     frozen = swarm.local.child("agent-2").process
@@ -199,8 +208,12 @@ def test_lockstep_goes_on_without_a_frozen_agent_after_one_timeout(
     assert "no reply from agents [2]: going on without them until they reply" in log
 
 
-def test_world_killed_and_restarted(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
-    swarm = start_swarm(4, swarm_name)
+@pytest.mark.parametrize("topology", ["mesh", "router"])
+def test_world_killed_and_restarted(
+    start_swarm: Callable[..., RunningSwarm], swarm_name: str, topology: str
+) -> None:
+    """Through a router too: the new world is the router's client, as the agents are."""
+    swarm = start_swarm(4, swarm_name, topology=topology)
     put(swarm, "set-formation", "circle")
     swarm.wait(spaced(CIRCLE, 4), 30.0, "four evenly spaced")
     swarm.local.child("world").process.send_signal(signal.SIGKILL)

@@ -3,7 +3,10 @@
 Run it with the access-control profile (deploy/acl/router.json5) so that the
 router, which every client connects to, authenticates each one by user and
 password and enforces the rules on what each may put; or without ``--config``
-as a plain router on 127.0.0.1:7447. It declares nothing itself. It takes
+as this machine's router: on 127.0.0.1:7447, scouting on the loopback interface, so
+that a peer confined to the machine finds it, and every process of the swarm started
+with no network option is its client (common/session.py ``resolved``). It declares
+nothing itself. It takes
 zenohd's ``-c`` and ``-l`` flags, so that the command of docker-compose.yml's
 router service (the eclipse/zenoh image) runs on it where there is no Docker
 (tests/system/test_netns.py).  Told to stop (SIGTERM, SIGINT), it closes its session
@@ -59,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         except zenoh.ZError as exc:
             p.error(f"--listen {' '.join(args.listen or ())}: {endpoint_reason(exc)}")
     if not args.config:
-        cfg.insert_json5("scouting/multicast/enabled", "false")
+        cfg.insert_json5("scouting/multicast/interface", json.dumps("lo"))
     stop = threading.Event()
     install_stop_handlers(stop)
     zenoh.try_init_log_from_env()

@@ -2,9 +2,11 @@
 
 Layering, lowest first: built-in defaults that keep every packet on this machine
 (peer mode, listen on 127.0.0.1, multicast scouting on the loopback interface
-only), then the JSON5 file of ``--config`` or, without it, of the ``ZENOH_CONFIG``
-environment variable (zenoh's own convention; the file replaces the defaults when
-given; docker-compose.yml sets it), then ``--mode``, ``--connect`` and ``--listen``, then ``--lease-ms``, then
+only; or, when a router listens on this machine's 127.0.0.1:7447 and no network
+option is given at all, a client of it: ``resolved``), then the JSON5 file of
+``--config`` or, without it, of the ``ZENOH_CONFIG`` environment variable (zenoh's
+own convention; the file replaces the defaults when given; docker-compose.yml sets
+it), then ``--mode``, ``--connect`` and ``--listen``, then ``--lease-ms``, then
 ``--user`` / ``--password-file`` (zenoh's user/password authentication; the
 dictionary of accepted users and the access-control rules come from the
 ``--config`` file, see deploy/acl/ and docs/protocol.md).
@@ -17,9 +19,10 @@ import json
 import logging
 import os
 import re
+import socket
 import sys
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import zenoh
@@ -29,6 +32,12 @@ from uavswarm.common.keys import validate_swarm
 LOG = logging.getLogger(__name__)
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:0"
+LOCAL_ROUTER = ("127.0.0.1", 7447)
+"""Where this machine's router listens, if it runs one: ``uav-router``'s default, and
+zenohd's. A process given no network option is its client when it listens."""
+PROBE_TIMEOUT = 0.2
+"""The longest wait for the local router's port to accept a connection [s]; on the
+loopback a port nothing listens on refuses at once."""
 CONFIG_ENV = "ZENOH_CONFIG"
 """Environment variable naming the zenoh configuration file when --config is not given."""
 
@@ -48,6 +57,39 @@ class NetworkOptions:
     password_file: str | None = None
 
 
+def network_given(opts: NetworkOptions) -> bool:
+    """Whether ``opts`` gives a zenoh network option: a mode, endpoints, a config file
+    (``--config`` or ``ZENOH_CONFIG``), multicast off or a user."""
+    return bool(opts.mode or opts.connect or opts.listen or opts.config or opts.no_multicast or opts.user)
+
+
+def router_listening(address: tuple[str, int] = LOCAL_ROUTER, timeout: float = PROBE_TIMEOUT) -> bool:
+    """Whether something accepts TCP connections at ``address`` (a router, on this machine)."""
+    try:
+        with socket.create_connection(address, timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+def resolved(opts: NetworkOptions, router: tuple[str, int] = LOCAL_ROUTER) -> NetworkOptions:
+    """``opts`` as the session opens them. Given no network option at all, a process is a
+    client of the router listening on this machine at ``router`` when one does (every
+    message then goes through it: from 32 processes the topology that holds the most,
+    docs/scaling.md), else ``opts`` unchanged: a peer of the mesh, found by scouting on
+    the loopback. Any network option (``--mode peer`` among them) keeps ``opts`` as given."""
+    if network_given(opts) or not router_listening(router):
+        return opts
+    host, port = router
+    return replace(opts, mode="client", connect=(f"tcp/{host}:{port}",), no_multicast=True)
+
+
+def as_peer(opts: NetworkOptions) -> NetworkOptions:
+    """``opts``, a peer of the mesh when they give no network option, whatever router
+    listens on this machine (``resolved``)."""
+    return opts if network_given(opts) else replace(opts, mode="peer")
+
+
 def add_network_arguments(parser: argparse.ArgumentParser, *, suppress_defaults: bool = False) -> None:
     """Add --swarm, --mode, --connect, --listen, --config, --lease-ms, --no-multicast.
 
@@ -65,7 +107,8 @@ def add_network_arguments(parser: argparse.ArgumentParser, *, suppress_defaults:
         "--mode",
         choices=("peer", "client"),
         default=default if suppress_defaults else None,
-        help="zenoh session mode (default: the --config file's, else peer)",
+        help="zenoh session mode (default: the --config file's, else a client of the router on "
+        "tcp/127.0.0.1:7447 if one listens there, else peer)",
     )
     group.add_argument(
         "--connect",
@@ -216,8 +259,13 @@ class SessionError(SystemExit):
 
 
 def open_session(opts: NetworkOptions) -> zenoh.Session:
-    """Open a zenoh session; use it as a context manager.  SessionError when zenoh cannot."""
+    """Open a zenoh session on ``resolved(opts)``; use it as a context manager.  SessionError
+    when zenoh cannot."""
     zenoh.try_init_log_from_env()
+    given = opts
+    opts = resolved(opts)
+    if opts is not given:
+        LOG.info("a client of the router on %s, found listening (--mode peer: the mesh)", opts.connect[0])
     try:
         session = zenoh.open(build_config(opts))
     except zenoh.ZError as exc:

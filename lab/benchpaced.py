@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from uavswarm.common.session import NetworkOptions
+from uavswarm.common.session import NetworkOptions, as_peer
 from uavswarm.core.types import VehicleStatus
 from uavswarm.lab.benchcollect import controls_summary
 from uavswarm.lab.benchruns import _hovering, _observed, _spaced, _stop, circle, progress
@@ -51,7 +51,7 @@ def paced_run(
     with LocalRouter(out) if n >= ROUTER_FROM else contextlib.nullcontext() as router:
         net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-{tag}{n}")
         result = _from_start_to_circle(
-            n, net if router is None else router.client_options(net), out, opts, realtime, world_args
+            n, as_peer(net) if router is None else router.client_options(net), out, opts, realtime, world_args
         )
     return {**result, "topology": "mesh" if router is None else "router"}
 

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import interrupts_deferred
-from uavswarm.common.session import NetworkOptions, open_session
+from uavswarm.common.session import NetworkOptions, as_peer, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
 from uavswarm.core.types import AgentMode, VehicleStatus
@@ -261,14 +261,15 @@ def realtime_run(
     what = f"radio delivery {delivery}, real-time priority {rt_priority or 'none'}"
     progress(f"real time, N = {n}, {what}: starting a world and {n} agents")
     out = opts.runs_dir / f"realtime-{n}{'-tuned' if is_tuned else ''}{'-beside' if beside else ''}"
-    topology = opts.topology or default_topology(n, net)
+    topology = opts.topology or default_topology(n, net, local=False)
     probe = core_probe()
     outside = HeardStates()
     with contextlib.ExitStack() as stack:
         router = stack.enter_context(LocalRouter(out)) if topology == "router" else None
-        if router is not None:
-            net = router.client_options(net)
-        peer = stack.enter_context(open_session(NetworkOptions(swarm=net.swarm)))
+        # The mesh is a mesh, whatever router listens on this machine (common/session.py
+        # ``resolved``); the outside peer is one as docs/protocol.md has it.
+        net = router.client_options(net) if router is not None else as_peer(net)
+        peer = stack.enter_context(open_session(as_peer(NetworkOptions(swarm=net.swarm))))
         heard = peer.declare_subscriber(Keys(net.swarm).agent_state_any, outside.on_state)
         stack.callback(heard.undeclare)
         obs, col = stack.enter_context(_observed(net))

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from uavswarm.common.session import NetworkOptions
+from uavswarm.common.session import NetworkOptions, as_peer
 from uavswarm.lab.benchruns import _hovering, _observed, _start, _stop, progress
 from uavswarm.lab.procstat import cpu_seconds, cpu_steal, steal_percent
 from uavswarm.operator.launcher import (
@@ -45,7 +45,7 @@ HOVER_TIMEOUT = 60.0
 
 def _network(topology: str, base: NetworkOptions, router: LocalRouter | None) -> NetworkOptions:
     if router is None:
-        return base
+        return as_peer(base)  # the mesh, whatever router listens on this machine
     if topology == "client":
         return router.client_options(base)
     return dataclasses.replace(base, mode="peer", connect=(router.endpoint,), no_multicast=True)

@@ -203,7 +203,8 @@ def _add_up_parser(sub: Subparsers) -> None:
         default=None,
         help="how the processes find each other: a full peer mesh, or every one a client of a "
         f"router started here (uav-router on 127.0.0.1, scouting on lo) (default: router from "
-        f"{ROUTER_FROM} agents when no zenoh network option is given, else mesh; docs/scaling.md)",
+        f"{ROUTER_FROM} agents when no zenoh network option is given, else mesh; with no option and "
+        "a router listening on 127.0.0.1:7447, every process a client of that one; docs/scaling.md)",
     )
     p.add_argument(
         "--ready-timeout",

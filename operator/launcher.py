@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import IO
 
 from uavswarm.common.runtime import interrupts_deferred
-from uavswarm.common.session import NetworkOptions, as_argv
+from uavswarm.common.session import NetworkOptions, as_argv, network_given, router_listening
 from uavswarm.operator.rundir import ROUTER_CONFIG, log_name
 
 LOG = logging.getLogger("operator")
@@ -39,16 +39,16 @@ paced lockstep clock no worse. Smaller swarms keep the mesh, which needs nothing
 else running."""
 
 
-def network_given(net: NetworkOptions) -> bool:
-    """Whether ``net`` gives a zenoh network option: a mode, endpoints, a config file,
-    multicast off or a user."""
-    return bool(net.mode or net.connect or net.listen or net.config or net.no_multicast or net.user)
-
-
-def default_topology(agents: int, net: NetworkOptions) -> str:
+def default_topology(agents: int, net: NetworkOptions, *, local: bool = True) -> str:
     """``router`` from ROUTER_FROM agents when ``net`` gives no zenoh network option (the
-    user's own network wins), else ``mesh``."""
-    return "router" if agents >= ROUTER_FROM and not network_given(net) else "mesh"
+    user's own network wins) and no router listens on this machine's 127.0.0.1:7447
+    (with one, every process given no option is its client: common/session.py
+    ``resolved``), else ``mesh``: the processes open their sessions on ``net`` as given.
+    ``local``: whether to look for that router (not: the bench's runs, made the same on
+    every machine)."""
+    if agents >= ROUTER_FROM and not network_given(net) and not (local and router_listening()):
+        return "router"
+    return "mesh"
 
 
 class Grace:

@@ -17,7 +17,7 @@ from uavswarm.agent.lawspec import LawSpecError, load_law, parse_parameters
 from uavswarm.common.clock import ClockMode
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import RealtimeError, RealtimePriority, StopSignal, install_stop_handlers
-from uavswarm.common.session import NetworkOptions, open_session
+from uavswarm.common.session import NetworkOptions, as_peer, network_given, open_session, resolved
 from uavswarm.core.vehicles import PROFILES, ProfileError, fleet_profiles, fleet_specs
 from uavswarm.operator.args import ArgumentError
 from uavswarm.operator.commands import (
@@ -29,7 +29,7 @@ from uavswarm.operator.commands import (
     _status_table,
 )
 from uavswarm.operator.inuse import SwarmRunningError, refuse_running
-from uavswarm.operator.launcher import LocalRouter, LocalSwarm, default_topology, network_given, tuning_args
+from uavswarm.operator.launcher import LocalRouter, LocalSwarm, default_topology, tuning_args
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.rundir import PROCESSES, default_run_dir, prepare_run_dir
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
@@ -41,8 +41,9 @@ from uavswarm.world.options import WorldNodeOptions, check_agents
 def topology(args: argparse.Namespace, net: NetworkOptions) -> str:
     """``mesh`` or ``router``: ``--topology`` if given, else ``router`` from ROUTER_FROM
     agents when no zenoh network option (``--mode``, ``--connect``, ``--listen``,
-    ``--config`` or $ZENOH_CONFIG, ``--no-multicast``, ``--user``) is given: the user's
-    own network wins."""
+    ``--config`` or $ZENOH_CONFIG, ``--no-multicast``, ``--user``) is given (the user's
+    own network wins) and no router listens on this machine's 127.0.0.1:7447 (every
+    process is then that router's client, ``mesh`` here: none of up's own is started)."""
     if args.topology == "router" and network_given(net):
         raise ArgumentError("--topology router starts its own router: give no zenoh network options with it")
     if args.topology is not None:
@@ -158,7 +159,11 @@ def _start_router(
 
 def up(args: argparse.Namespace, net: NetworkOptions) -> int:
     world_args, agent_args, agent_vehicles = _process_args(args)
+    if args.topology == "mesh":
+        net = as_peer(net)  # the mesh asked for, whatever router listens on this machine
     through_router = topology(args, net) == "router"
+    if not through_router and (local := resolved(net)) is not net:
+        print(f"every process a client of the router on {local.connect[0]}, found listening", file=sys.stderr)
     sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
     code = 0
     report: RunReport | None = None

@@ -63,10 +63,13 @@ def test_a_stopped_world_clock_ends_the_grace_after_its_seconds_of_wall() -> Non
     assert "20 s of the world's time" in grace.describe()
 
 
-def test_up_runs_a_swarm_of_32_or_more_through_a_router_of_its_own_unless_told_otherwise() -> None:
+def test_up_runs_a_swarm_of_32_or_more_through_a_router_of_its_own_unless_told_otherwise(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     def args(agents: int, topology: str | None = None) -> argparse.Namespace:
         return argparse.Namespace(agents=agents, topology=topology)
 
+    monkeypatch.setattr(launcher, "router_listening", lambda: False)
     default = NetworkOptions()
     assert topology(args(ROUTER_FROM - 1), default) == "mesh"
     assert topology(args(ROUTER_FROM), default) == "router"
@@ -84,6 +87,12 @@ def test_up_runs_a_swarm_of_32_or_more_through_a_router_of_its_own_unless_told_o
         assert topology(args(64), given) == "mesh"
         with pytest.raises(ArgumentError, match="--topology router starts its own router"):
             topology(args(64, "router"), given)
+    # A router on this machine's 127.0.0.1:7447: every process its client, none of up's own
+    # started; asked for, up's own still is; the bench's runs never look.
+    monkeypatch.setattr(launcher, "router_listening", lambda: True)
+    assert topology(args(64), default) == "mesh"
+    assert topology(args(64, "router"), default) == "router"
+    assert launcher.default_topology(64, default, local=False) == "router"
 
 
 class FakeProcess:

@@ -7,6 +7,7 @@ import json
 import socket
 import sys
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -17,10 +18,13 @@ from uavswarm.common.session import (
     SessionError,
     add_network_arguments,
     as_argv,
+    as_peer,
     build_config,
     closed_within,
     open_session,
     options_from_args,
+    resolved,
+    router_listening,
 )
 
 DEPLOY = Path(__file__).resolve().parents[1] / "deploy" / "zenoh"
@@ -31,6 +35,60 @@ def test_default_config_stays_on_loopback() -> None:
     assert json.loads(cfg.get_json("listen/endpoints")) == ["tcp/127.0.0.1:0"]
     assert json.loads(cfg.get_json("scouting/multicast/interface")) == "lo"
     assert json.loads(cfg.get_json("mode")) == "peer"
+
+
+@pytest.fixture
+def listening() -> Iterator[tuple[str, int]]:
+    """A port of 127.0.0.1 that accepts connections, as a router's does."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        yield ("127.0.0.1", s.getsockname()[1])
+
+
+def _closed_port() -> tuple[str, int]:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return ("127.0.0.1", s.getsockname()[1])  # closed as it returns: nothing listens
+
+
+def test_given_no_network_option_a_process_is_a_client_of_the_router_listening_here(
+    listening: tuple[str, int],
+) -> None:
+    opts = NetworkOptions(swarm="lab", lease_ms=1000)  # the lease is not a network option
+    client = resolved(opts, router=listening)
+    endpoint = f"tcp/127.0.0.1:{listening[1]}"
+    assert client == NetworkOptions(
+        swarm="lab", mode="client", connect=(endpoint,), no_multicast=True, lease_ms=1000
+    )
+    cfg = build_config(client)
+    assert json.loads(cfg.get_json("mode")) == "client"
+    assert json.loads(cfg.get_json("connect/endpoints")) == [endpoint]
+    assert json.loads(cfg.get_json("scouting/multicast/enabled")) is False
+
+
+def test_with_no_router_listening_a_process_is_a_peer_of_the_mesh() -> None:
+    opts = NetworkOptions(swarm="lab")
+    assert not router_listening(_closed_port())
+    assert resolved(opts, router=_closed_port()) is opts
+    assert json.loads(build_config(opts).get_json("mode")) == "peer"
+
+
+def test_any_network_option_keeps_the_options_as_given(listening: tuple[str, int]) -> None:
+    assert router_listening(listening)
+    for given in (
+        NetworkOptions(mode="peer"),
+        NetworkOptions(connect=("tcp/10.0.0.2:7447",)),
+        NetworkOptions(listen=("tcp/127.0.0.1:0",)),
+        NetworkOptions(config="zenoh.json5"),
+        NetworkOptions(no_multicast=True),
+        NetworkOptions(user="agent", password_file="pw"),
+    ):
+        assert resolved(given, router=listening) is given
+        assert as_peer(given) is given
+    peer = as_peer(NetworkOptions(swarm="lab"))
+    assert peer == NetworkOptions(swarm="lab", mode="peer")
+    assert resolved(peer, router=listening) is peer
 
 
 def test_flags_layer_over_defaults() -> None:

@@ -269,7 +269,10 @@ def open_session(opts: NetworkOptions) -> zenoh.Session:
     try:
         session = zenoh.open(build_config(opts))
     except zenoh.ZError as exc:
-        raise SessionError(zenoh_reason(exc)) from None
+        reason = zenoh_reason(exc)
+        if opts is not given:
+            reason += f" (what listens on {opts.connect[0]} is no zenoh router: --mode peer for the mesh)"
+        raise SessionError(reason) from None
     LOG.debug("zenoh session %s open (swarm %s)", session.zid(), opts.swarm)
     return session
 

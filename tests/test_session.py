@@ -11,6 +11,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import zenoh
 
 from uavswarm.common import router
 from uavswarm.common.session import (
@@ -89,6 +90,28 @@ def test_any_network_option_keeps_the_options_as_given(listening: tuple[str, int
     peer = as_peer(NetworkOptions(swarm="lab"))
     assert peer == NetworkOptions(swarm="lab", mode="peer")
     assert resolved(peer, router=listening) is peer
+
+
+def test_a_listener_that_is_no_router_is_said_with_the_way_out(
+    listening: tuple[str, int], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Something else on the router's port: the session does not open (zenoh gives up on the
+    handshake after its timeout, replaced here), and the error names the port and --mode peer."""
+    from uavswarm.common import session as session_module
+
+    monkeypatch.setattr(session_module, "resolved", lambda opts: resolved(opts, router=listening))
+
+    def refused(_: object) -> None:
+        raise zenoh.ZError("Unable to connect to any of [tcp/127.0.0.1:7447]")
+
+    monkeypatch.setattr(session_module.zenoh, "open", refused)
+    with pytest.raises(SessionError) as caught:
+        open_session(NetworkOptions())
+    endpoint = f"tcp/127.0.0.1:{listening[1]}"
+    assert f"what listens on {endpoint} is no zenoh router: --mode peer for the mesh" in caught.value.reason
+    with pytest.raises(SessionError) as plain:
+        open_session(NetworkOptions(mode="peer"))
+    assert "--mode peer" not in plain.value.reason
 
 
 def test_flags_layer_over_defaults() -> None:

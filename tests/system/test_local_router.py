@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -23,6 +22,7 @@ from uavswarm.core.formation import Formation, Shape, expected_spacing
 
 from .conftest import BIN, wait_for
 from .netns import Lan, unavailable
+from .test_netns import Hosts, service_env
 
 pytestmark = pytest.mark.system
 
@@ -30,96 +30,65 @@ AGENTS = 4
 CLIENT_LINE = "a client of the router on tcp/127.0.0.1:7447, found listening"
 
 
-class Box:
-    """One network namespace, and the processes the test started in it."""
-
-    def __init__(self, lan: Lan, logs: Path) -> None:
-        self.lan, self.logs = lan, logs
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-
-    def start(self, name: str, *command: str) -> None:
-        log = (self.logs / f"{name}.log").open("wb")
-        self.procs[name] = subprocess.Popen(
-            self.lan.argv("box", [str(BIN / command[0]), *command[1:]]),
-            stdin=subprocess.DEVNULL,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        log.close()
-
-    def run(self, *command: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(
-            self.lan.argv("box", [str(BIN / command[0]), *command[1:]]),
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-            stdin=subprocess.DEVNULL,
-        )
-
-    def log(self, name: str) -> str:
-        return (self.logs / f"{name}.log").read_text(errors="replace")
-
-    def tail(self) -> str:
-        return "\n".join(f"--- {n}\n{self.log(n)[-1500:]}" for n in self.procs)
-
-    def stop(self) -> dict[str, int]:
-        """The agents, then the world, then the router told to stop (SIGINT), each waited
-        for; one that does not end in 20 s killed."""
-        codes = {}
-        last = ("world", "router")
-        for name in [*(n for n in self.procs if n not in last), *(n for n in last if n in self.procs)]:
-            p = self.procs[name]
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-            try:
-                codes[name] = p.wait(20.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes[name] = p.wait()
-        return codes
-
-
 @pytest.fixture
-def box(tmp_path: Path) -> Iterator[Box]:
+def box(tmp_path: Path) -> Iterator[Hosts]:
+    """One namespace ("box") and the processes the test starts in it, every one stopped
+    and the namespace removed afterwards, checked."""
     why = unavailable()
     if why:
         pytest.skip(why)
     lan = Lan(["box"])
     with lan:
-        b = Box(lan, tmp_path)
+        hosts = Hosts(lan, {}, tmp_path / "logs")
         ok = False
         try:
-            yield b
+            yield hosts
             ok = True
         finally:
-            codes = b.stop()
+            codes = hosts.stop()
             if not ok:
-                print(b.tail())
-        assert all(code == 0 for code in codes.values()), (codes, b.tail())
+                print(hosts.tail())
+        assert all(code == 0 for code in codes.values()), (codes, hosts.tail())
     assert lan.residue() == [], f"left behind: {lan.residue()}"
 
 
-def test_processes_given_no_network_flag_are_clients_of_the_router_here(box: Box, tmp_path: Path) -> None:
-    box.start("router", "uav-router")
-    wait_for(lambda: " up" in box.log("router"), 20.0, "the router up")
-    box.start("world", "uav-world", "--agents", str(AGENTS), "--clock", "lockstep")
+ENV = service_env({})
+"""This environment without ``ZENOH_CONFIG``: no network option at all."""
+
+
+def start(box: Hosts, name: str, *command: str) -> None:
+    box.start_in("box", name, [str(BIN / command[0]), *command[1:]], env=ENV)
+
+
+def run(box: Hosts, *command: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
+    return box.run_in("box", [str(BIN / command[0]), *command[1:]], timeout, env=ENV)
+
+
+def log(box: Hosts, name: str) -> str:
+    return (box.logs / f"{name}.log").read_text(errors="replace")
+
+
+def test_processes_given_no_network_flag_are_clients_of_the_router_here(box: Hosts, tmp_path: Path) -> None:
+    start(box, "router", "uav-router")
+    box.wait_log("router", " up", 20.0)
+    start(box, "world", "uav-world", "--agents", str(AGENTS), "--clock", "lockstep")
     for i in range(1, AGENTS + 1):
-        box.start(f"agent-{i}", "uav-agent", "--id", str(i), "--clock", "lockstep")
+        start(box, f"agent-{i}", "uav-agent", "--id", str(i), "--clock", "lockstep")
     for name in ["world", *(f"agent-{i}" for i in range(1, AGENTS + 1))]:
-        wait_for(lambda name=name: CLIENT_LINE in box.log(name), 20.0, f"{name} a client of the router")
+        box.wait_log(name, CLIENT_LINE, 20.0)
 
     # A peer outside the swarm as docs/protocol.md has it (peer mode, listening on
     # 127.0.0.1, scouting on lo) finds the router by scouting and sees every agent.
     def seen_by_a_peer() -> bool:
-        r = box.run("operator", "status", "--json", "--mode", "peer", "--wait", "1")
+        r = run(box, "operator", "status", "--json", "--mode", "peer", "--wait", "1")
         return r.returncode == 0 and len(json.loads(r.stdout)["agents"]) == AGENTS
 
     wait_for(seen_by_a_peer, 60.0, f"a peer outside the swarm sees {AGENTS} agents", poll=0.5)
 
     # The operator with no flag is the router's client too, and flies the paper's scenario.
     out = tmp_path / "run"
-    r = box.run(
+    r = run(
+        box,
         *("operator", "scenario", "paper-2", "--agents", str(AGENTS), "--start", "5", "--hold", "12"),
         *("--json", "--out", str(out)),
         timeout=240,

@@ -103,7 +103,8 @@ def service_cwd(service: Mapping[str, Any]) -> Path:
 
 
 class Hosts:
-    """The compose services running, one per namespace, each logging to its own file."""
+    """The compose services running, one per namespace, each logging to its own file (or,
+    with ``start_in`` and ``run_in``, any command in any namespace of ``lan``)."""
 
     def __init__(self, lan: Lan, services: Mapping[str, Any], logs: Path) -> None:
         self.lan, self.services, self.logs = lan, services, logs
@@ -113,14 +114,27 @@ class Hosts:
     def start(self, name: str, *more: str) -> subprocess.Popen[bytes]:
         """Start service ``name`` as the file resolves it, ``more`` flags after its command."""
         svc = self.services[name]
+        return self.start_in(
+            name, name, [*service_command(svc), *more], env=service_env(svc), cwd=service_cwd(svc)
+        )
+
+    def start_in(
+        self,
+        host: str,
+        name: str,
+        command: Sequence[str],
+        env: Mapping[str, str] | None = None,
+        cwd: Path | None = None,
+    ) -> subprocess.Popen[bytes]:
+        """Start ``command`` in ``host``'s namespace as process ``name``, logging to ``name``.log."""
         with open(self.logs / f"{name}.log", "wb") as log:
             p = subprocess.Popen(
-                self.lan.argv(name, [*service_command(svc), *more]),
+                self.lan.argv(host, command),
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
-                env=service_env(svc),
-                cwd=service_cwd(svc),
+                env=env,
+                cwd=cwd,
             )
         self.procs[name] = p
         return p
@@ -128,14 +142,27 @@ class Hosts:
     def run(self, name: str, *args: str, timeout: float) -> subprocess.CompletedProcess[str]:
         """``docker compose run --rm NAME ARGS``: the service's entrypoint with ``args``."""
         svc = self.services[name]
+        return self.run_in(
+            name, service_command(svc, *args), timeout, env=service_env(svc), cwd=service_cwd(svc)
+        )
+
+    def run_in(
+        self,
+        host: str,
+        command: Sequence[str],
+        timeout: float,
+        env: Mapping[str, str] | None = None,
+        cwd: Path | None = None,
+    ) -> subprocess.CompletedProcess[str]:
+        """``command`` run to its end in ``host``'s namespace."""
         return subprocess.run(
-            self.lan.argv(name, service_command(svc, *args)),
+            self.lan.argv(host, command),
             capture_output=True,
             text=True,
             timeout=timeout,
             stdin=subprocess.DEVNULL,
-            env=service_env(svc),
-            cwd=service_cwd(svc),
+            env=env,
+            cwd=cwd,
         )
 
     def wait_log(self, name: str, text: str, timeout: float) -> None:

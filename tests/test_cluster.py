@@ -25,6 +25,8 @@ from uavswarm.core.formation import Formation, Shape
 from uavswarm.sim.batchsim import DISTURBED, BatchSpec, Disturbance, join_runs, simulate_batch, split_runs
 from uavswarm.sim.cluster import ClusterError, check_address
 
+from .terminal import operator_cli
+
 OPERATOR = str(Path(sys.executable).parent / "operator")
 SIM = ["sim", "--agents", "3", "--runs", "2", "--duration", "2"]
 
@@ -130,15 +132,6 @@ def test_a_port_that_never_answers_exits_2_within_the_timeout(tmp_path: Path) ->
         _refused_within_timeout(address, tmp_path)
 
 
-_CHILD = """
-import signal, sys
-# As a terminal's shell starts it, even when the tests run as a background job.
-signal.signal(signal.SIGINT, signal.default_int_handler)
-from uavswarm.operator.cli import main
-sys.exit(main(sys.argv[1:]))
-"""
-
-
 def _signal_a_thread_other_than_main(pid: int, signum: signal.Signals) -> None:
     """``signum`` to one thread of process ``pid`` that is not its main thread (tgkill):
     as the kernel may hand a signal sent to the process, whose Python handler runs only
@@ -181,7 +174,7 @@ def test_a_signal_while_connecting_stops_at_once_and_says_so(
     accepted = threading.Event()
     with _silent_server(accepted) as address:
         proc = subprocess.Popen(
-            [sys.executable, "-c", _CHILD, *args, "--scheduler", address, "--scheduler-timeout", "60"],
+            operator_cli(*args, "--scheduler", address, "--scheduler-timeout", "60"),
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         try:

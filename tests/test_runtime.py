@@ -8,6 +8,8 @@ import signal
 import subprocess
 import sys
 
+from .terminal import from_a_terminal
+
 PROGRAM = """
 import threading, sys
 from uavswarm.common.runtime import install_stop_handlers
@@ -49,14 +51,7 @@ def test_sighup_stops_as_sigterm_does_with_its_own_exit_status() -> None:
     """A closed terminal's SIGHUP: the stop event set, not the process ended at once."""
     for sighup, expected in (("SIG_DFL", "stopped 129"), ("SIG_IGN", "timed out 1")):
         p = subprocess.Popen(
-            [
-                sys.executable,
-                "-c",
-                WITH_SIGHUP.format(sighup),
-                sys.executable,
-                "-c",
-                PROGRAM.replace("30", "2"),
-            ],
+            from_a_terminal([sys.executable, "-c", PROGRAM.replace("30", "2")], sighup=sighup),
             stdout=subprocess.PIPE,
             text=True,
         )
@@ -70,12 +65,6 @@ def test_sighup_stops_as_sigterm_does_with_its_own_exit_status() -> None:
                 p.wait()
         # Started under nohup (SIGHUP ignored), it stays ignored: the wait runs out.
         assert (p.returncode, out.strip()) == (0, expected), sighup
-
-
-WITH_SIGHUP = (
-    "import os, signal, sys; signal.signal(signal.SIGHUP, signal.{}); os.execv(sys.argv[1], sys.argv[1:])"
-)
-"""Runs its arguments with SIGHUP at the disposition given, as a shell or nohup leaves it."""
 
 
 RACE = """
@@ -134,18 +123,9 @@ except Interrupted as exc:
 )
 
 
-WITH_SIGINT = (
-    "import os, signal, sys; signal.signal(signal.SIGINT, signal.{}); "
-    "signal.signal(signal.SIGHUP, signal.SIG_DFL); os.execv(sys.argv[1], sys.argv[1:])"
-)
-"""Runs its arguments with SIGINT at the disposition given (SIG_DFL, SIG_IGN), whatever this
-process has: the tests may run as a shell's background job, which has SIGINT ignored (and
-SIGHUP at its default: they may run under nohup)."""
-
-
 def _run(program: str, sigint: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-c", WITH_SIGINT.format(sigint), sys.executable, "-c", program],
+        from_a_terminal([sys.executable, "-c", program], sigint),
         capture_output=True,
         text=True,
         timeout=30,

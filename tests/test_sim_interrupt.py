@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from .terminal import from_a_terminal
 from .waiting import wait_for
 
 # Seven runs of 31 robots, the serial loop (below both of engine.py's thresholds for the
@@ -22,9 +23,7 @@ from .waiting import wait_for
 LONG = ["sim", "--agents", "31", "--runs", "7", "--duration", "20000", "--json"]
 
 _CHILD = """
-import signal, sys
-# As a terminal's shell starts it, even when the tests run as a background job.
-signal.signal(signal.SIGINT, signal.default_int_handler)
+import sys
 from uavswarm.sim import engine
 
 def announced(loop):
@@ -55,7 +54,7 @@ def _cpu_seconds(pid: int) -> float:
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_signal_ends_a_long_flight_at_once(signum: int) -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-c", _CHILD, *LONG],
+        from_a_terminal([sys.executable, "-c", _CHILD, *LONG]),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         stdin=subprocess.DEVNULL,

@@ -20,6 +20,7 @@ from uavswarm.lab import study, studyresults
 from uavswarm.lab.study import Cell
 from uavswarm.operator.cli import main
 
+from .terminal import operator_cli
 from .waiting import wait_for
 
 STUDY = ["study", "--laws", "ring-unrolled", "--n", "2", "--sizings", "R=0.8", "--disturbance", "none"]
@@ -273,9 +274,7 @@ def test_a_signal_stops_the_pool_and_its_workers(signum: int, tmp_path: Path) ->
     # Cells of many seconds each (N = 16, 8 seeds): the signal comes while they fly.
     argv = ["study", "--laws", "ring-unrolled", "--n", "16", "--sizings", "R=0.8", "--disturbance", "none"]
     argv += ["--seeds", "8", "--jobs", "2", "--results", str(results), "--out", str(tmp_path / "p.md")]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "uavswarm.operator.cli", *argv], stderr=subprocess.PIPE, text=True
-    )
+    proc = subprocess.Popen(operator_cli(*argv), stderr=subprocess.PIPE, text=True)
     workers: dict[int, str] = {}
     try:
 

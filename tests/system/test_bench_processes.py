@@ -17,6 +17,7 @@ import pytest
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchstartup import startup_run
 
+from ..terminal import from_a_terminal
 from .conftest import BIN, gone, print_logs, running_with, wait_for
 
 pytestmark = [pytest.mark.system, pytest.mark.realtime]
@@ -27,13 +28,6 @@ ONE_REAL_TIME_RUN = [
     "--no-floor", "--recorder-agents", "0",
 ]  # fmt: skip
 """The bench cut down to one real-time run of four agents."""
-
-WITH_SIGINT = (
-    "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
-    "os.execv(sys.argv[1], sys.argv[1:])"
-)
-"""Runs its arguments with SIGINT at its default, as a terminal's Ctrl-C finds it: a
-process started by a shell in the background inherits it ignored."""
 
 
 def _descendants(root: int) -> set[int]:
@@ -61,8 +55,8 @@ def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, s
     out, runs, err_path = tmp_path / "out", tmp_path / "runs", tmp_path / "bench.err"
     with err_path.open("w") as err:
         proc = subprocess.Popen(
-            [sys.executable, "-c", WITH_SIGINT, str(BIN / "operator"), "bench", *ONE_REAL_TIME_RUN,
-             "--out", str(out), "--runs-dir", str(runs)],
+            from_a_terminal([str(BIN / "operator"), "bench", *ONE_REAL_TIME_RUN,
+                             "--out", str(out), "--runs-dir", str(runs)]),
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=err,

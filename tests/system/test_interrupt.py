@@ -9,24 +9,15 @@ import json
 import os
 import signal
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
+from ..terminal import from_a_terminal
 from .conftest import BIN, gone, print_logs, wait_for
 
 pytestmark = pytest.mark.system
-
-
-HANGUP_DEFAULT = (
-    "import os, signal, sys; signal.signal(signal.SIGHUP, signal.SIG_DFL);"
-    " os.execv(sys.argv[1], sys.argv[1:])"
-)
-"""Runs its arguments with SIGHUP at its default, as a terminal's shell starts a command: a
-test run under nohup (CI's, say) would otherwise hand on SIGHUP ignored, and a process
-started with it ignored keeps it so."""
 
 
 @contextlib.contextmanager
@@ -36,7 +27,7 @@ def operator_up(tmp_path: Path, *args: str) -> Iterator[tuple[subprocess.Popen[b
     err_path = tmp_path / "operator.err"
     with err_path.open("w") as err:
         proc = subprocess.Popen(
-            [sys.executable, "-c", HANGUP_DEFAULT, str(BIN / "operator"), "up", *args],
+            from_a_terminal([str(BIN / "operator"), "up", *args]),
             stdin=subprocess.DEVNULL,
             stdout=(tmp_path / "operator.out").open("w"),
             stderr=err,

@@ -271,7 +271,10 @@ def open_session(opts: NetworkOptions) -> zenoh.Session:
     except zenoh.ZError as exc:
         reason = zenoh_reason(exc)
         if opts is not given:
-            reason += f" (what listens on {opts.connect[0]} is no zenoh router: --mode peer for the mesh)"
+            # A program that is no zenoh router, or a router that refuses this process (its
+            # access control): either way, the way out is the same.
+            found = opts.connect[0]
+            reason += f" (the router found listening on {found} took no client: --mode peer for the mesh)"
         raise SessionError(reason) from None
     LOG.debug("zenoh session %s open (swarm %s)", session.zid(), opts.swarm)
     return session

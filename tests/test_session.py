@@ -108,7 +108,8 @@ def test_a_listener_that_is_no_router_is_said_with_the_way_out(
     with pytest.raises(SessionError) as caught:
         open_session(NetworkOptions())
     endpoint = f"tcp/127.0.0.1:{listening[1]}"
-    assert f"what listens on {endpoint} is no zenoh router: --mode peer for the mesh" in caught.value.reason
+    said = f"the router found listening on {endpoint} took no client: --mode peer for the mesh"
+    assert said in caught.value.reason
     with pytest.raises(SessionError) as plain:
         open_session(NetworkOptions(mode="peer"))
     assert "--mode peer" not in plain.value.reason

@@ -1,5 +1,9 @@
 """Settings for the whole suite."""
 
+import signal
+import threading
+from collections.abc import Iterator
+
 import pytest
 from hypothesis import settings
 
@@ -34,3 +38,22 @@ def _rank(item: pytest.Item) -> int:
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     items.sort(key=_rank)  # stable: the rest keep their order
+
+
+_HANDLED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
+
+
+@pytest.fixture(autouse=True)
+def _signal_handlers_restored() -> Iterator[None]:
+    """Each test leaves the signal handlers of the tests' process as it found them. A
+    program's ``main`` called in the process (``uav-router``'s, say) installs its stop
+    handlers there, and the processes a later test starts would inherit what they left:
+    a handled SIGINT reaches a child at its default, an ignored one stays ignored."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = {s: signal.getsignal(s) for s in _HANDLED}
+    yield
+    for s, handler in before.items():
+        if handler is not None and signal.getsignal(s) is not handler:
+            signal.signal(s, handler)

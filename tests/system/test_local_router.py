@@ -22,7 +22,7 @@ from uavswarm.core.formation import Formation, Shape, expected_spacing
 
 from .conftest import BIN, wait_for
 from .netns import Lan, unavailable
-from .test_netns import Hosts, service_env
+from .servicehosts import Hosts, service_env
 
 pytestmark = pytest.mark.system
 

@@ -163,7 +163,10 @@ def up(args: argparse.Namespace, net: NetworkOptions) -> int:
         net = as_peer(net)  # the mesh asked for, whatever router listens on this machine
     through_router = topology(args, net) == "router"
     if not through_router and (local := resolved(net)) is not net:
+        # Every process is given the router found, so that the swarm's network is decided
+        # once here, not by each process as it starts.
         print(f"every process a client of the router on {local.connect[0]}, found listening", file=sys.stderr)
+        net = local
     sc = SCENARIOS[args.scenario](_scenario_params(args)) if args.scenario else None
     code = 0
     report: RunReport | None = None

@@ -150,17 +150,16 @@ class AgentNode:
 
     def _store_measurement(self, sample: zenoh.Sample) -> tuple[int, VehicleMeasurement] | None:
         self._rt.enter()
-        key = str(sample.key_expr)
         try:
             m, radio = msg.decode_measurement_and_radio(sample.payload.to_bytes())
             msg.check_sender(m.id, self.id)
         except msg.MessageError as exc:
-            self.rejects.reject(key, str(exc))
+            self.rejects.reject(str(sample.key_expr), str(exc))
             return None
         if radio and self.options.radio is RadioMode.WORLD:
             # Per-period delivery (lockstep, or the world's --radio-delivery period): the
             # states that came with the measurement, heard before it.
-            self._hear(radio, key, "radio from")
+            self._hear(radio, sample, "radio from")
         if (m.tick is not None) != self._lockstep and not self._clock_mismatch_logged:
             self._clock_mismatch_logged = True
             LOG.warning(
@@ -193,35 +192,39 @@ class AgentNode:
     @metered("receive")
     def _on_radio(self, sample: zenoh.Sample) -> None:
         self._rt.enter()
-        key = str(sample.key_expr)
         payload = sample.payload.to_bytes()
         if self.options.radio is RadioMode.WORLD:
             try:
                 states = msg.decode_radio_delivery(payload)
             except msg.MessageError as exc:
-                self.rejects.reject(key, str(exc))
+                self.rejects.reject(str(sample.key_expr), str(exc))
                 return
-            self._hear(states, key, "from")
+            self._hear(states, sample, "from")
             return
+        key = str(sample.key_expr)
         try:
             sender = self.keys.id_in(key, "agent")
         except KeyExprError as exc:
             self.rejects.reject(key, str(exc))
             return
-        self._hear([(sender, payload)], key)
+        self._hear([(sender, payload)], sample)
 
-    def _hear(self, states: list[tuple[int, bytes]], key: str, relayed: str | None = None) -> None:
-        """Neighbours' (sender, state payload) pairs heard on ``key`` at once: each decoded
-        and its id checked against its sender, then all stored together (one lock, one
-        clock reading: a measurement carries a state of every neighbour in range).
-        ``relayed``: how the message on ``key`` carried them, for a rejection's count
-        ("<key> <relayed> <sender>"), built only then."""
+    def _hear(
+        self, states: list[tuple[int, bytes]], sample: zenoh.Sample, relayed: str | None = None
+    ) -> None:
+        """Neighbours' (sender, state payload) pairs heard at once in ``sample``: each
+        decoded and its id checked against its sender, then all stored together (one lock,
+        one clock reading: a measurement carries a state of every neighbour in range).
+        ``relayed``: how the sample carried them, for a rejection's count ("<key> <relayed>
+        <sender>"); the key is read from the sample only then (zenoh builds a new object
+        and string for each read)."""
         heard: list[AgentState] = []
         for sender, payload in states:
             try:
                 state = msg.decode_agent_state(payload)
                 msg.check_sender(state.id, sender)
             except msg.MessageError as exc:
+                key = str(sample.key_expr)
                 self.rejects.reject(key if relayed is None else f"{key} {relayed} {sender}", str(exc))
                 continue
             if sender != self.id:

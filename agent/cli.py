@@ -24,7 +24,9 @@ from uavswarm.common.runtime import (
     RealtimeError,
     RealtimePriority,
     add_rt_priority_argument,
+    add_scheduling_argument,
     install_stop_handlers,
+    run_batched,
     setup_logging,
 )
 from uavswarm.common.session import add_network_arguments, open_session, options_from_args
@@ -87,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
         "timestamp, and reply to every tick (the world needs --clock lockstep too)",
     )
     add_rt_priority_argument(p)
+    add_scheduling_argument(p)
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_network_arguments(p)
     return p
@@ -196,6 +199,8 @@ def main(argv: list[str] | None = None, *, step: str | None = None) -> int:
         parser.error(str(exc))
     log = setup_logging(f"agent{args.id}", args.log_level)
     log.info("control step %s", step if step is not None else native.running())
+    if args.scheduling == "batch" and not run_batched():
+        log.warning("no SCHED_BATCH on this system: the agent's threads stay at the normal policy")
     stop = threading.Event()
     install_stop_handlers(stop)
     with open_session(net) as session:

@@ -71,17 +71,57 @@ def add_rt_priority_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _time_shared(policy: str) -> bool:
+    """The calling thread under the time-shared ``policy`` (an ``os.SCHED_*`` name); the
+    threads it starts afterwards inherit it. False where the system has no such policy."""
+    try:
+        os.sched_setscheduler(0, getattr(os, policy), os.sched_param(0))
+    except (OSError, AttributeError):
+        return False
+    return True
+
+
 def run_when_idle() -> bool:
     """Put the calling thread under SCHED_IDLE (Linux): it then runs only on CPU time no
     other thread wants, and a waking thread of any other process preempts it at once.
     For background work beside a swarm, such as a recorder's writing, that must cost
     the swarm's control loops nothing. No privilege is needed; False where the
     system has no such policy (the thread then stays time-shared)."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    except (OSError, AttributeError):
-        return False
-    return True
+    return _time_shared("SCHED_IDLE")
+
+
+SCHEDULING = ("batch", "normal")
+"""The choices of ``--scheduling``: the agents' threads under SCHED_BATCH (``run_batched``) or
+SCHED_OTHER, the normal policy."""
+DEFAULT_SCHEDULING = "batch"
+
+
+def add_scheduling_argument(p: argparse.ArgumentParser, *, passed_on: bool = False) -> None:
+    """``--scheduling`` of the agent's threads; ``passed_on``: a launcher's flag, given to every
+    agent it starts (none given: the agents' default)."""
+    p.add_argument(
+        "--scheduling",
+        choices=SCHEDULING,
+        default=None if passed_on else DEFAULT_SCHEDULING,
+        help=("the agents' " if passed_on else "")
+        + "threads' Linux scheduling: batch (SCHED_BATCH: a thread that wakes waits for the one "
+        "running to block or use up its slice, instead of preempting it) or normal (SCHED_OTHER); "
+        "time-shared either way, the threads --rt-priority puts under SCHED_FIFO excepted "
+        f"(default: {DEFAULT_SCHEDULING})",
+    )
+
+
+def run_batched() -> bool:
+    """Put the calling thread, and the threads it starts afterwards, under SCHED_BATCH
+    (Linux): time-shared as before, with the same share of the CPU, but a thread of it that
+    wakes never preempts the one running; it waits until that one blocks or has used up
+    its slice. Called before the zenoh session opens, it covers zenoh's threads too. With
+    many agents on few cores, each tick wakes several threads of each agent (zenoh's
+    receiving thread, the measurement's callback, the control loop, zenoh's sending
+    thread), and every wake-up preempting another agent's thread costs a context switch
+    and the caches (docs/scaling.md, "Why the defaults are what they are"). No privilege
+    is needed; False where the system has no such policy."""
+    return _time_shared("SCHED_BATCH")
 
 
 class RealtimeError(RuntimeError):

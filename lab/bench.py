@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from uavswarm.agent import native
-from uavswarm.common.runtime import RealtimeError, RealtimePriority
+from uavswarm.common.runtime import DEFAULT_SCHEDULING, RealtimeError, RealtimePriority
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchdoc import held, largest_held, render, tuned
 from uavswarm.lab.benchfloor import idle_run, skeleton_run
@@ -93,6 +93,9 @@ class BenchOptions:
     recorder_agents: int = RECORDER_AGENTS
     """N of the real-time run at the defaults with ``operator record --mcap`` beside it,
     compared with the run of the same N without; 0 skips it."""
+    scheduling: str | None = None
+    """The agents' ``--scheduling`` in the real-time, lockstep and paced runs; None: their
+    default (common/runtime.py ``DEFAULT_SCHEDULING``)."""
     topology: str | None = None
     """The real-time runs' zenoh topology, ``mesh`` or ``router``; None: as ``operator up``
     chooses it (operator/launcher.py ``default_topology``)."""
@@ -160,6 +163,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             "converge": opts.converge,
             # What the agents' control step runs as (agent/native.py), without the build's path.
             "agent_step": native.would_run().split(" (/")[0],
+            "agent_scheduling": opts.scheduling or DEFAULT_SCHEDULING,
         },
         "realtime": _default_runs(opts, base),
         "simulator": [],

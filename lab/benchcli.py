@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from uavswarm.common.keys import KeyExprError
-from uavswarm.common.runtime import Interrupted, interrupt_on_signals
+from uavswarm.common.runtime import Interrupted, add_scheduling_argument, interrupt_on_signals
 from uavswarm.common.session import NetworkOptions, add_network_arguments
 from uavswarm.lab.bench import (
     COURSE_SIZES,
@@ -108,6 +108,7 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         help="the real-time runs' zenoh topology (default: as `operator up` chooses it, a router "
         "from N = 32)",
     )
+    add_scheduling_argument(p, passed_on=True)
     p.add_argument(
         "--measure", type=float, default=None, help="statistics window per N [s] (default: 15, quick 8)"
     )
@@ -154,6 +155,7 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
             if args.recorder_agents is not None
             else (0 if quick else RECORDER_AGENTS),
             topology=args.topology,
+            scheduling=args.scheduling,
             measure=measure,
             converge=max(measure, 30.0 if quick else 60.0),
             lockstep_duration=10.0 if quick else 20.0,

@@ -52,7 +52,16 @@ def tuned(r: dict[str, Any]) -> bool:
     """Whether a real-time run was tuned for scale (not the runtime's defaults: a run
     records the world's default radio delivery of its time, immediate when it does not)."""
     default = r.get("default_radio_delivery", "immediate")
-    return r.get("radio_delivery", default) != default or r.get("rt_priority") is not None
+    return (
+        r.get("radio_delivery", default) != default
+        or r.get("rt_priority") is not None
+        or _scheduling(r) != r.get("default_agent_scheduling", "normal")
+    )
+
+
+def _scheduling(r: dict[str, Any]) -> str:
+    """The agents' ``--scheduling`` of a run; normal for a run recorded before it was."""
+    return str(r.get("agent_scheduling", "normal"))
 
 
 def _configuration(r: dict[str, Any]) -> str:
@@ -61,6 +70,8 @@ def _configuration(r: dict[str, Any]) -> str:
     parts = [f"{r.get('radio_delivery', 'immediate')} radio"]
     if r.get("rt_priority") is not None:
         parts.append(f"FIFO {r['rt_priority']}")
+    if _scheduling(r) != r.get("default_agent_scheduling", "normal"):
+        parts.append(f"{_scheduling(r)} scheduling")
     return ", ".join(parts)
 
 
@@ -109,6 +120,13 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
     return "\n".join(lines)
 
 
+_SCHEDULING = {
+    "batch": "SCHED_BATCH (`--scheduling batch`)",
+    "normal": "the normal policy, SCHED_OTHER (`--scheduling normal`)",
+}
+"""The agents' scheduling as the page says it; a run recorded before it was is at the normal policy."""
+
+
 def _header(doc: dict[str, Any]) -> list[str]:
     """The title, how the page was made, and the machine."""
     m = doc["machine"]
@@ -124,6 +142,7 @@ def _header(doc: dict[str, Any]) -> list[str]:
         f"load average at start {m['load_average_at_start']}; {m['date']}; the run took {doc['wall_s']:.0f} s;",
         f"CPU steal over the run (the hypervisor's share of this machine's CPU time): {_steal(doc)}.",
         f"The agents' control step: {doc['options'].get('agent_step', 'not recorded')} (agent/native.py).",
+        f"The agents' threads: {_SCHEDULING[str(doc['options'].get('agent_scheduling', 'normal'))]}.",
         "",
     ]
 
@@ -143,7 +162,7 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
         "measurements, one message per agent per period; time-shared scheduling), or tuned",
         "for scale (`--rt-priority P`: the agents' control loops and the callbacks they wait",
         "on under SCHED_FIFO at P, the world's at P - 1), as `operator up --rt-priority P`",
-        "runs them; a run with another radio delivery than the default says which.",
+        "runs them; a run with another radio delivery or scheduling than the default says which.",
         "Steal: the share of this virtual machine's CPU time its hypervisor gave to others",
         "during the window (from /proc/stat). Core probe: each core's time for 10^6 Python",
         "additions just before the run (lab/procstat.py `core_probe`); a shared VM's core can",

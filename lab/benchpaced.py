@@ -19,7 +19,7 @@ from uavswarm.core.types import VehicleStatus
 from uavswarm.lab.benchcollect import controls_summary
 from uavswarm.lab.benchruns import _hovering, _observed, _spaced, _stop, circle, progress
 from uavswarm.lab.procstat import cpu_steal, steal_percent
-from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm
+from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, scheduling_args
 from uavswarm.operator.observer import SwarmObserver
 
 if TYPE_CHECKING:
@@ -97,7 +97,7 @@ def _from_start_to_circle(
             net=net,
             out_dir=out,
             world_args=[*world_clock, *world_args, "--log-level", "WARNING"],
-            agent_args=[*agent_clock, "--log-level", "WARNING"],
+            agent_args=[*agent_clock, "--log-level", "WARNING", *scheduling_args(opts.scheduling)],
         )
         steal0 = cpu_steal()
         t0 = time.monotonic()

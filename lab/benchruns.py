@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import interrupts_deferred
+from uavswarm.common.runtime import DEFAULT_SCHEDULING, interrupts_deferred
 from uavswarm.common.session import NetworkOptions, as_peer, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
@@ -112,8 +112,9 @@ def _start(
     clock: str,
     delivery: str = DEFAULT_DELIVERY,
     rt_priority: int | None = None,
+    scheduling: str | None = None,
 ) -> LocalSwarm:
-    world, agent = tuning_args(delivery, rt_priority)
+    world, agent = tuning_args(delivery, rt_priority, scheduling)
     swarm = LocalSwarm(
         agents=n,
         net=net,
@@ -253,6 +254,8 @@ def realtime_run(
         "radio_delivery": delivery,
         "default_radio_delivery": DEFAULT_DELIVERY,
         "rt_priority": rt_priority,
+        "agent_scheduling": opts.scheduling or DEFAULT_SCHEDULING,
+        "default_agent_scheduling": DEFAULT_SCHEDULING,
     }
     is_tuned = tuned(config)
     tag = f"{n}{'t' if is_tuned else ''}{'b' if beside else ''}"
@@ -274,7 +277,7 @@ def realtime_run(
         stack.callback(heard.undeclare)
         obs, col = stack.enter_context(_observed(net))
         extra = stack.enter_context((beside or nothing_beside)(net, out))
-        swarm = _start(n, net, out, "realtime", delivery, rt_priority)
+        swarm = _start(n, net, out, "realtime", delivery, rt_priority, opts.scheduling)
         try:
             startup = _bring_up(obs, swarm, n)
             progress(f"N = {n}: all hover after {startup:.1f} s; circle R = {formation.radius:.2f} m")
@@ -346,7 +349,7 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
     progress(f"lockstep, N = {n}")
     probe = core_probe()
     with _observed(net) as (obs, _col):
-        swarm = _start(n, net, opts.runs_dir / f"lockstep-{n}", "lockstep")
+        swarm = _start(n, net, opts.runs_dir / f"lockstep-{n}", "lockstep", scheduling=opts.scheduling)
         try:
             _bring_up(obs, swarm, n)
             truth = obs.truth

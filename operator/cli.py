@@ -13,6 +13,7 @@ import sys
 from typing import TYPE_CHECKING
 
 from uavswarm.agent.lawspec import add_law_argument
+from uavswarm.common.runtime import add_scheduling_argument
 from uavswarm.common.session import add_network_arguments
 from uavswarm.core.formation import Shape
 from uavswarm.core.vehicles import PROFILES
@@ -227,6 +228,7 @@ def _add_up_parser(sub: Subparsers) -> None:
         help="agents' control loops at SCHED_FIFO priority P, the world's at P - 1 (2-99; Linux, "
         "root or CAP_SYS_NICE; default: time-shared)",
     )
+    add_scheduling_argument(p, passed_on=True)
     p.add_argument(
         "--real-time-factor",
         type=float,

@@ -85,14 +85,20 @@ class Grace:
         return f"{self.seconds:.0f} s of the world's time ({self._wall() - self._start:.0f} s of wall clock)"
 
 
+def scheduling_args(scheduling: str | None) -> list[str]:
+    """The agents' ``--scheduling`` argument; none for None (their default)."""
+    return [] if scheduling is None else ["--scheduling", scheduling]
+
+
 def tuning_args(
-    radio_delivery: str = "period", rt_priority: int | None = None
+    radio_delivery: str = "period", rt_priority: int | None = None, scheduling: str | None = None
 ) -> tuple[list[str], list[str]]:
-    """The world's and the agents' arguments of a radio delivery and a real-time priority:
-    agents at ``rt_priority``, the world one below it, so that an agent's control tick
-    preempts the world's physics (both preempt every time-shared thread)."""
+    """The world's and the agents' arguments of a radio delivery, a real-time priority and
+    the agents' scheduling (None: their default): agents at ``rt_priority``, the world one
+    below it, so that an agent's control tick preempts the world's physics (both preempt
+    every time-shared thread)."""
     world = ["--radio-delivery", radio_delivery]
-    agent: list[str] = []
+    agent = scheduling_args(scheduling)
     if rt_priority is not None:
         if not 2 <= rt_priority <= 99:
             raise ValueError(f"--rt-priority must be in [2, 99], got {rt_priority}")

@@ -80,7 +80,7 @@ def _process_args(args: argparse.Namespace) -> tuple[list[str], list[str], tuple
     if not (math.isfinite(args.ready_timeout) and args.ready_timeout > 0.0):
         raise ArgumentError(f"--ready-timeout must be > 0 s, got {args.ready_timeout}")
     try:
-        tuned_world, tuned_agent = tuning_args(args.radio_delivery, args.rt_priority)
+        tuned_world, tuned_agent = tuning_args(args.radio_delivery, args.rt_priority, args.scheduling)
         RealtimePriority(args.rt_priority).check()
     except (ValueError, RealtimeError) as exc:
         raise ArgumentError(str(exc)) from None

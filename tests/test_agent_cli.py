@@ -102,3 +102,13 @@ def test_a_hops_law_param_on_a_ring_law_is_taken() -> None:
     args = agent_cli.build_parser().parse_args(["--id", "1", "--law", "ring", "--law-param", "hops=3"])
     law = law_from_args(args)
     assert isinstance(law, PhaseLaw) and law.hops == 3
+
+
+def test_a_scheduling_policy_not_offered_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    err = _refused(["--scheduling", "fifo"], capsys)
+    assert "--scheduling" in err and "'fifo'" in err and "batch" in err
+
+
+def test_the_agents_threads_are_batched_by_default() -> None:
+    assert agent_cli.build_parser().parse_args(["--id", "1"]).scheduling == "batch"
+    assert agent_cli.build_parser().parse_args(["--id", "1", "--scheduling", "normal"]).scheduling == "normal"

@@ -251,3 +251,19 @@ def test_document_sets_the_runtime_against_its_skeleton() -> None:
     # The runtime: 8 % per agent, world 20 % (realtime_result); the skeleton 2 % and 10 %.
     assert "| 16 | 0.20 % | 10.0 | 2.00 / 2.50 | 0.40 % | 20.0 | 8.0 | 4.0 | 2.0 |" in text
     assert "| 64 | did not run: 40 of 64 agents alive |" in text
+
+
+def test_a_run_at_another_scheduling_than_the_default_says_so() -> None:
+    """The agents' ``--scheduling`` of a run shows in its configuration when it is not the
+    default of its time; a run recorded before the flag was ran at the normal policy, then
+    the only one, and counts as the defaults."""
+    recorded = {"radio_delivery": "period", "default_radio_delivery": "period"}
+    recorded |= {"agent_scheduling": "batch", "default_agent_scheduling": "batch"}
+    batch = realtime_result(32, 0.0, True) | recorded
+    normal = batch | {"agent_scheduling": "normal"}
+    assert not benchdoc.tuned(batch)
+    assert benchdoc.tuned(normal)
+    assert not benchdoc.tuned(realtime_result(32, 0.0, True))
+    text = "\n".join(benchdoc._realtime([batch, normal], 15.0))
+    configurations = [line.split(" | ")[1] for line in text.splitlines() if line.startswith("| 32 |")]
+    assert configurations == ["default", "period radio, normal scheduling"]

@@ -10,7 +10,7 @@ from collections.abc import Callable
 import pytest
 
 from uavswarm.agent import cli as agent_cli
-from uavswarm.common.runtime import RealtimeError, RealtimePriority, run_when_idle
+from uavswarm.common.runtime import RealtimeError, RealtimePriority, run_batched, run_when_idle
 from uavswarm.operator.launcher import tuning_args
 from uavswarm.world import cli as world_cli
 
@@ -114,4 +114,28 @@ def test_run_when_idle_lowers_only_the_calling_thread() -> None:
     t.start()
     t.join()
     assert seen == [(True, os.SCHED_IDLE)]
+    assert os.sched_getscheduler(0) == before
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="no SCHED_BATCH on this system")
+def test_run_batched_covers_the_threads_started_after_it_and_no_other() -> None:
+    """The agent calls it before its zenoh session opens: zenoh's threads, started then, are
+    batched too; a thread that was running already keeps its policy."""
+    before = os.sched_getscheduler(0)
+    seen: list[object] = []
+
+    def child() -> None:
+        seen.append(os.sched_getscheduler(0))
+
+    def worker() -> None:
+        seen.append(run_batched())
+        seen.append(os.sched_getscheduler(0))
+        t = threading.Thread(target=child)
+        t.start()
+        t.join()
+
+    t = threading.Thread(target=worker)
+    t.start()
+    t.join()
+    assert seen == [True, os.SCHED_BATCH, os.SCHED_BATCH]
     assert os.sched_getscheduler(0) == before

@@ -4,6 +4,7 @@ paced at a factor of real time, the world's per-period radio delivery, and Ctrl-
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -33,11 +34,22 @@ def _circle_of_four_who_hear_each_other(swarm: RunningSwarm, swarm_name: str) ->
     assert all(len(s.neighbours) == 3 for s in states.values())
 
 
+def _policies(pid: int) -> set[int]:
+    """The scheduling policies of process ``pid``'s threads (one that ends meanwhile skipped)."""
+    seen = set()
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(ProcessLookupError, FileNotFoundError):
+            seen.add(os.sched_getscheduler(int(tid)))
+    return seen
+
+
 def test_the_agents_fly_their_compiled_step(
     start_swarm: Callable[..., RunningSwarm], swarm_name: str, agents_compiled: Path | None
 ) -> None:
     """Agent processes started as `operator up` starts them select the compiled build of
-    their step (agent/native.py; built by the session's fixture) and form the circle with it."""
+    their step (agent/native.py; built by the session's fixture) and form the circle with it,
+    every thread of theirs, zenoh's among them, under SCHED_BATCH (``--scheduling``'s
+    default); the world's at the normal policy."""
     if agents_compiled is None:
         pytest.skip("no C compiler: the agents run interpreted (agent/native.py)")
     swarm = start_swarm(4, swarm_name)
@@ -45,6 +57,10 @@ def test_the_agents_fly_their_compiled_step(
     for i in range(1, 5):
         log = (swarm.local.out_dir / f"agent-{i}.log").read_text()
         assert f"control step compiled ({agents_compiled})" in log, log
+    children = {c.name: c.pid for c in swarm.local.children}
+    for i in range(1, 5):
+        assert _policies(children[f"agent-{i}"]) == {os.SCHED_BATCH}
+    assert _policies(children["world"]) == {os.SCHED_OTHER}
 
 
 def test_direct_radio_mode_forms_a_circle(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:

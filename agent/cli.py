@@ -25,6 +25,7 @@ from uavswarm.common.runtime import (
     RealtimePriority,
     add_rt_priority_argument,
     add_scheduling_argument,
+    default_scheduling,
     install_stop_handlers,
     run_batched,
     setup_logging,
@@ -158,6 +159,11 @@ def max_tracking_error_of(args: argparse.Namespace) -> float | None:
     return bound or None
 
 
+def scheduling_of(args: argparse.Namespace) -> str:
+    """``--scheduling``, or its default for the agent's ``--clock``."""
+    return str(args.scheduling or default_scheduling(args.clock))
+
+
 def main(argv: list[str] | None = None, *, step: str | None = None) -> int:
     """The agent; ``step``: which build of its control step agent/start.py selected
     (agent/native.py), logged."""
@@ -199,7 +205,7 @@ def main(argv: list[str] | None = None, *, step: str | None = None) -> int:
         parser.error(str(exc))
     log = setup_logging(f"agent{args.id}", args.log_level)
     log.info("control step %s", step if step is not None else native.running())
-    if args.scheduling == "batch" and not run_batched():
+    if scheduling_of(args) == "batch" and not run_batched():
         log.warning("no SCHED_BATCH on this system: the agent's threads stay at the normal policy")
     stop = threading.Event()
     install_stop_handlers(stop)

@@ -93,21 +93,27 @@ def run_when_idle() -> bool:
 SCHEDULING = ("batch", "normal")
 """The choices of ``--scheduling``: the agents' threads under SCHED_BATCH (``run_batched``) or
 SCHED_OTHER, the normal policy."""
-DEFAULT_SCHEDULING = "batch"
+
+
+def default_scheduling(clock: str) -> str:
+    """The agent's ``--scheduling`` when none is given, by its ``--clock``: batch in real time,
+    where the agents' CPU decides how many hold; normal in lockstep, whose ticks wait on a
+    chain of wake-ups (the world, every agent, the world), each best run at once."""
+    return "batch" if clock == "realtime" else "normal"
 
 
 def add_scheduling_argument(p: argparse.ArgumentParser, *, passed_on: bool = False) -> None:
-    """``--scheduling`` of the agent's threads; ``passed_on``: a launcher's flag, given to every
-    agent it starts (none given: the agents' default)."""
+    """``--scheduling`` of the agent's threads (None when not given: ``default_scheduling``);
+    ``passed_on``: a launcher's flag, given to every agent it starts."""
     p.add_argument(
         "--scheduling",
         choices=SCHEDULING,
-        default=None if passed_on else DEFAULT_SCHEDULING,
+        default=None,
         help=("the agents' " if passed_on else "")
         + "threads' Linux scheduling: batch (SCHED_BATCH: a thread that wakes waits for the one "
         "running to block or use up its slice, instead of preempting it) or normal (SCHED_OTHER); "
         "time-shared either way, the threads --rt-priority puts under SCHED_FIFO excepted "
-        f"(default: {DEFAULT_SCHEDULING})",
+        "(default: batch with --clock realtime, normal with lockstep)",
     )
 
 

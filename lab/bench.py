@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from uavswarm.agent import native
-from uavswarm.common.runtime import DEFAULT_SCHEDULING, RealtimeError, RealtimePriority
+from uavswarm.common.runtime import RealtimeError, RealtimePriority
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchdoc import held, largest_held, render, tuned
 from uavswarm.lab.benchfloor import idle_run, skeleton_run
@@ -95,7 +95,7 @@ class BenchOptions:
     compared with the run of the same N without; 0 skips it."""
     scheduling: str | None = None
     """The agents' ``--scheduling`` in the real-time, lockstep and paced runs; None: their
-    default (common/runtime.py ``DEFAULT_SCHEDULING``)."""
+    default by the clock (common/runtime.py ``default_scheduling``)."""
     topology: str | None = None
     """The real-time runs' zenoh topology, ``mesh`` or ``router``; None: as ``operator up``
     chooses it (operator/launcher.py ``default_topology``)."""
@@ -163,7 +163,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             "converge": opts.converge,
             # What the agents' control step runs as (agent/native.py), without the build's path.
             "agent_step": native.would_run().split(" (/")[0],
-            "agent_scheduling": opts.scheduling or DEFAULT_SCHEDULING,
+            "agent_scheduling": opts.scheduling or "default",
         },
         "realtime": _default_runs(opts, base),
         "simulator": [],

@@ -55,13 +55,15 @@ def tuned(r: dict[str, Any]) -> bool:
     return (
         r.get("radio_delivery", default) != default
         or r.get("rt_priority") is not None
-        or _scheduling(r) != r.get("default_agent_scheduling", "normal")
+        or _other_scheduling(r) is not None
     )
 
 
-def _scheduling(r: dict[str, Any]) -> str:
-    """The agents' ``--scheduling`` of a run; normal for a run recorded before it was."""
-    return str(r.get("agent_scheduling", "normal"))
+def _other_scheduling(r: dict[str, Any]) -> str | None:
+    """The agents' ``--scheduling`` of a run if it is not the default of the run's time (a
+    run recorded before the flag was ran at the normal policy, then the only one)."""
+    scheduling = str(r.get("agent_scheduling", "normal"))
+    return None if scheduling == r.get("default_agent_scheduling", "normal") else scheduling
 
 
 def _configuration(r: dict[str, Any]) -> str:
@@ -70,8 +72,8 @@ def _configuration(r: dict[str, Any]) -> str:
     parts = [f"{r.get('radio_delivery', 'immediate')} radio"]
     if r.get("rt_priority") is not None:
         parts.append(f"FIFO {r['rt_priority']}")
-    if _scheduling(r) != r.get("default_agent_scheduling", "normal"):
-        parts.append(f"{_scheduling(r)} scheduling")
+    if (scheduling := _other_scheduling(r)) is not None:
+        parts.append(f"{scheduling} scheduling")
     return ", ".join(parts)
 
 
@@ -121,6 +123,7 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
 
 
 _SCHEDULING = {
+    "default": "SCHED_BATCH in real time, the normal policy in lockstep (`--scheduling`'s defaults)",
     "batch": "SCHED_BATCH (`--scheduling batch`)",
     "normal": "the normal policy, SCHED_OTHER (`--scheduling normal`)",
 }

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from uavswarm.common.keys import Keys
-from uavswarm.common.runtime import DEFAULT_SCHEDULING, interrupts_deferred
+from uavswarm.common.runtime import default_scheduling, interrupts_deferred
 from uavswarm.common.session import NetworkOptions, as_peer, open_session
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.metrics import spacing
@@ -254,8 +254,8 @@ def realtime_run(
         "radio_delivery": delivery,
         "default_radio_delivery": DEFAULT_DELIVERY,
         "rt_priority": rt_priority,
-        "agent_scheduling": opts.scheduling or DEFAULT_SCHEDULING,
-        "default_agent_scheduling": DEFAULT_SCHEDULING,
+        "agent_scheduling": opts.scheduling or default_scheduling("realtime"),
+        "default_agent_scheduling": default_scheduling("realtime"),
     }
     is_tuned = tuned(config)
     tag = f"{n}{'t' if is_tuned else ''}{'b' if beside else ''}"

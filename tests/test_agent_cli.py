@@ -109,6 +109,14 @@ def test_a_scheduling_policy_not_offered_is_refused(capsys: pytest.CaptureFixtur
     assert "--scheduling" in err and "'fifo'" in err and "batch" in err
 
 
-def test_the_agents_threads_are_batched_by_default() -> None:
-    assert agent_cli.build_parser().parse_args(["--id", "1"]).scheduling == "batch"
-    assert agent_cli.build_parser().parse_args(["--id", "1", "--scheduling", "normal"]).scheduling == "normal"
+@pytest.mark.parametrize(
+    ("argv", "scheduling"),
+    [
+        ([], "batch"),
+        (["--clock", "lockstep"], "normal"),
+        (["--scheduling", "normal"], "normal"),
+        (["--clock", "lockstep", "--scheduling", "batch"], "batch"),
+    ],
+)
+def test_the_agents_threads_are_batched_in_real_time_unless_told(argv: list[str], scheduling: str) -> None:
+    assert agent_cli.scheduling_of(agent_cli.build_parser().parse_args(["--id", "1", *argv])) == scheduling

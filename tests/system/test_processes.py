@@ -48,8 +48,7 @@ def test_the_agents_fly_their_compiled_step(
 ) -> None:
     """Agent processes started as `operator up` starts them select the compiled build of
     their step (agent/native.py; built by the session's fixture) and form the circle with it,
-    every thread of theirs, zenoh's among them, under SCHED_BATCH (``--scheduling``'s
-    default); the world's at the normal policy."""
+    in lockstep at the normal policy (``--scheduling``'s default there), as the world."""
     if agents_compiled is None:
         pytest.skip("no C compiler: the agents run interpreted (agent/native.py)")
     swarm = start_swarm(4, swarm_name)
@@ -58,9 +57,7 @@ def test_the_agents_fly_their_compiled_step(
         log = (swarm.local.out_dir / f"agent-{i}.log").read_text()
         assert f"control step compiled ({agents_compiled})" in log, log
     children = {c.name: c.pid for c in swarm.local.children}
-    for i in range(1, 5):
-        assert _policies(children[f"agent-{i}"]) == {os.SCHED_BATCH}
-    assert _policies(children["world"]) == {os.SCHED_OTHER}
+    assert all(_policies(pid) == {os.SCHED_OTHER} for pid in children.values())
 
 
 def test_direct_radio_mode_forms_a_circle(start_swarm: Callable[..., RunningSwarm], swarm_name: str) -> None:
@@ -92,7 +89,9 @@ def test_per_period_radio_delivery_forms_a_circle(
 ) -> None:
     """Real time: the world delivers the states of each period with the next measurements,
     one message per agent per period: agents hear each other (no radio/<id> message
-    needed). Lockstep always delivers so; this is the real-time clock's option."""
+    needed). Lockstep always delivers so; this is the real-time clock's option. Every
+    thread of the agents, zenoh's among them, runs under SCHED_BATCH (``--scheduling``'s
+    default in real time), the world's at the normal policy."""
     swarm = start_swarm(4, swarm_name, world_args=["--radio-delivery", "period"], clock="realtime")
     seen: list[str] = []
     sub = swarm.observer.session.declare_subscriber(
@@ -103,6 +102,10 @@ def test_per_period_radio_delivery_forms_a_circle(
     finally:
         sub.undeclare()
     assert seen == []  # every state rode with a measurement
+    children = {c.name: c.pid for c in swarm.local.children}
+    for i in range(1, 5):
+        assert _policies(children[f"agent-{i}"]) == {os.SCHED_BATCH}
+    assert _policies(children["world"]) == {os.SCHED_OTHER}
 
 
 @pytest.mark.realtime

@@ -52,16 +52,12 @@ def tuned(r: dict[str, Any]) -> bool:
     """Whether a real-time run was tuned for scale (not the runtime's defaults: a run
     records the world's default radio delivery of its time, immediate when it does not)."""
     default = r.get("default_radio_delivery", "immediate")
-    return (
-        r.get("radio_delivery", default) != default
-        or r.get("rt_priority") is not None
-        or _other_scheduling(r) is not None
-    )
+    other = r.get("radio_delivery", default) != default or _other_scheduling(r) is not None
+    return other or r.get("rt_priority") is not None
 
 
 def _other_scheduling(r: dict[str, Any]) -> str | None:
-    """The agents' ``--scheduling`` of a run if it is not the default of the run's time (a
-    run recorded before the flag was ran at the normal policy, then the only one)."""
+    """The agents' ``--scheduling`` of a run unless the default of its time (before: normal)."""
     scheduling = str(r.get("agent_scheduling", "normal"))
     return None if scheduling == r.get("default_agent_scheduling", "normal") else scheduling
 
@@ -122,12 +118,11 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
     return "\n".join(lines)
 
 
-_SCHEDULING = {
+_SCHEDULING = {  # the agents' scheduling as the page says it (a run recorded before: normal)
     "default": "SCHED_BATCH in real time, the normal policy in lockstep (`--scheduling`'s defaults)",
     "batch": "SCHED_BATCH (`--scheduling batch`)",
     "normal": "the normal policy, SCHED_OTHER (`--scheduling normal`)",
 }
-"""The agents' scheduling as the page says it; a run recorded before it was is at the normal policy."""
 
 
 def _header(doc: dict[str, Any]) -> list[str]:

@@ -160,8 +160,8 @@ def max_tracking_error_of(args: argparse.Namespace) -> float | None:
 
 
 def scheduling_of(args: argparse.Namespace) -> str:
-    """``--scheduling``, or its default for the agent's ``--clock``."""
-    return str(args.scheduling or default_scheduling(args.clock))
+    """``--scheduling``, or its default for the agent's ``--clock`` and ``--rt-priority``."""
+    return str(args.scheduling or default_scheduling(args.clock, args.rt_priority))
 
 
 def main(argv: list[str] | None = None, *, step: str | None = None) -> int:

@@ -95,11 +95,13 @@ SCHEDULING = ("batch", "normal")
 SCHED_OTHER, the normal policy."""
 
 
-def default_scheduling(clock: str) -> str:
-    """The agent's ``--scheduling`` when none is given, by its ``--clock``: batch in real time,
-    where the agents' CPU decides how many hold; normal in lockstep, whose ticks wait on a
-    chain of wake-ups (the world, every agent, the world), each best run at once."""
-    return "batch" if clock == "realtime" else "normal"
+def default_scheduling(clock: str, rt_priority: int | None = None) -> str:
+    """The agent's ``--scheduling`` when none is given, by its ``--clock`` and ``--rt-priority``:
+    batch in real time, where the agents' CPU decides how many hold; normal in lockstep,
+    whose ticks wait on a chain of wake-ups (the world, every agent, the world), each best
+    run at once, and with a real-time priority, under whose FIFO threads batched zenoh
+    threads wait too long (docs/scaling.md)."""
+    return "batch" if clock == "realtime" and rt_priority is None else "normal"
 
 
 def add_scheduling_argument(p: argparse.ArgumentParser, *, passed_on: bool = False) -> None:
@@ -113,7 +115,7 @@ def add_scheduling_argument(p: argparse.ArgumentParser, *, passed_on: bool = Fal
         + "threads' Linux scheduling: batch (SCHED_BATCH: a thread that wakes waits for the one "
         "running to block or use up its slice, instead of preempting it) or normal (SCHED_OTHER); "
         "time-shared either way, the threads --rt-priority puts under SCHED_FIFO excepted "
-        "(default: batch with --clock realtime, normal with lockstep)",
+        "(default: batch with --clock realtime, normal with lockstep or --rt-priority)",
     )
 
 

@@ -254,8 +254,8 @@ def realtime_run(
         "radio_delivery": delivery,
         "default_radio_delivery": DEFAULT_DELIVERY,
         "rt_priority": rt_priority,
-        "agent_scheduling": opts.scheduling or default_scheduling("realtime"),
-        "default_agent_scheduling": default_scheduling("realtime"),
+        "agent_scheduling": opts.scheduling or default_scheduling("realtime", rt_priority),
+        "default_agent_scheduling": default_scheduling("realtime", rt_priority),
     }
     is_tuned = tuned(config)
     tag = f"{n}{'t' if is_tuned else ''}{'b' if beside else ''}"

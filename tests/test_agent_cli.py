@@ -114,9 +114,12 @@ def test_a_scheduling_policy_not_offered_is_refused(capsys: pytest.CaptureFixtur
     [
         ([], "batch"),
         (["--clock", "lockstep"], "normal"),
+        (["--rt-priority", "20"], "normal"),
         (["--scheduling", "normal"], "normal"),
         (["--clock", "lockstep", "--scheduling", "batch"], "batch"),
     ],
 )
-def test_the_agents_threads_are_batched_in_real_time_unless_told(argv: list[str], scheduling: str) -> None:
+def test_the_agents_threads_are_batched_in_real_time_at_no_priority_unless_told(
+    argv: list[str], scheduling: str
+) -> None:
     assert agent_cli.scheduling_of(agent_cli.build_parser().parse_args(["--id", "1", *argv])) == scheduling

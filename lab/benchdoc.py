@@ -52,8 +52,8 @@ def tuned(r: dict[str, Any]) -> bool:
     """Whether a real-time run was tuned for scale (not the runtime's defaults: a run
     records the world's default radio delivery of its time, immediate when it does not)."""
     default = r.get("default_radio_delivery", "immediate")
-    other = r.get("radio_delivery", default) != default or _other_scheduling(r) is not None
-    return other or r.get("rt_priority") is not None
+    radio = r.get("radio_delivery", default) != default
+    return radio or r.get("rt_priority") is not None or _other_scheduling(r) is not None
 
 
 def _other_scheduling(r: dict[str, Any]) -> str | None:

@@ -119,7 +119,8 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
 
 
 _SCHEDULING = {  # the agents' scheduling as the page says it (a run recorded before: normal)
-    "default": "SCHED_BATCH in real time, else the normal policy (`--scheduling`'s defaults)",
+    "default": "SCHED_BATCH in real time without `--rt-priority`, else the normal policy "
+    "(`--scheduling`'s defaults)",
     "batch": "SCHED_BATCH (`--scheduling batch`)",
     "normal": "the normal policy, SCHED_OTHER (`--scheduling normal`)",
 }

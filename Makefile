@@ -1,7 +1,17 @@
 # The two commands of the README:
 #   make demo   set up, then run the paper's scenario 2 with four agent processes
 #   make test   set up, then lint, type-check and run every test
-PYTHON ?= python3
+# The interpreter of .venv: the first of PYTHONS that is Python >= 3.11 and can make a
+# venv and build the agents' compiled step (ensurepip, the C headers), else python3. The
+# distribution's CPython comes first: it is built with PGO and LTO, and runs the agents'
+# Python about a fifth faster than a build without them, as pyenv's is by default
+# (docs/scaling.md, "Why the defaults are what they are"). `make PYTHON=...` chooses another.
+PYTHONS ?= /usr/bin/python3 python3
+USABLE := import ensurepip, os, sys, sysconfig; ensurepip.version(); \
+  sys.exit(sys.version_info < (3, 11) or not os.path.isfile(os.path.join(sysconfig.get_paths()["include"], "Python.h")))
+ifeq ($(origin PYTHON),undefined)
+PYTHON := $(shell for p in $(PYTHONS); do $$p -c '$(USABLE)' 2>/dev/null && { echo $$p; exit; }; done; echo python3)
+endif
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed

@@ -142,6 +142,7 @@ def _header(doc: dict[str, Any]) -> list[str]:
         f"CPU steal over the run (the hypervisor's share of this machine's CPU time): {_steal(doc)}.",
         f"The agents' control step: {doc['options'].get('agent_step', 'not recorded')} (agent/native.py).",
         f"The agents' threads: {_SCHEDULING[str(doc['options'].get('agent_scheduling', 'normal'))]}.",
+        *([f"Every process's interpreter: {m['interpreter']}."] if "interpreter" in m else []),
         "",
     ]
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import platform
+import sys
 import time
 from datetime import UTC, datetime
 from importlib import metadata
@@ -41,6 +42,9 @@ def machine() -> dict[str, Any]:
         "ram_gb": round(ram_kb / 1024 / 1024, 1),
         "os": f"{platform.system()} {platform.release()}",
         "python": platform.python_version(),
+        # The interpreter every process of a run starts on (the operator's own): builds of
+        # one version differ by a fifth in speed (with PGO and LTO or without).
+        "interpreter": os.path.realpath(sys.executable),
         "packages": versions,
         "load_average_at_start": [round(x, 2) for x in os.getloadavg()],
     }

@@ -4,6 +4,8 @@ processes)."""
 from __future__ import annotations
 
 import json
+import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -91,6 +93,9 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     ) in text
     assert "N = 64 (default) did not run: the swarm of 64 did not come up." in text
     assert "The agents' control step: compiled (agent/native.py)." in text
+    assert f"Every process's interpreter: {os.path.realpath(sys.executable)}." in text
+    recorded_before = {k: v for k, v in doc["machine"].items() if k != "interpreter"}
+    assert "interpreter:" not in benchdoc.render(doc | {"machine": recorded_before})
     period_row = next(
         line for line in text.splitlines() if line.startswith("| 16 | period radio, FIFO 20 | 10.00")
     )

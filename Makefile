@@ -3,8 +3,8 @@
 #   make test   set up, then lint, type-check and run every test
 # The interpreter of .venv: the first of PYTHONS that is Python >= 3.11 and can make a
 # venv and build the agents' compiled step (ensurepip, the C headers), else python3. The
-# distribution's CPython comes first: it is built with PGO and LTO, and runs the agents'
-# Python about a fifth faster than a build without them, as pyenv's is by default
+# distribution's CPython comes first: Debian's is built with PGO and LTO, and runs the
+# swarm's Python about a fifth faster than a build without them, as pyenv's is by default
 # (docs/scaling.md, "Why the defaults are what they are"). `make PYTHON=...` chooses another.
 PYTHONS ?= /usr/bin/python3 python3
 USABLE := import ensurepip, os, sys, sysconfig; ensurepip.version(); \

@@ -50,6 +50,14 @@ def _descendants(root: int) -> set[int]:
     return found
 
 
+def _runs_probe(pid: int) -> bool:
+    """Whether process ``pid`` is the bench's raw-zenoh probe (lab/benchprobe.py)."""
+    try:
+        return b"uavswarm.lab.benchprobe" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:  # gone meanwhile
+        return False
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, signum: int) -> None:
     out, runs, err_path = tmp_path / "out", tmp_path / "runs", tmp_path / "bench.err"
@@ -65,6 +73,8 @@ def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, s
     started: set[int] = set()
     try:
         wait_for(lambda: "all hover after" in err_path.read_text(), 120.0, "the bench's four agents hovering")
+        # The probe starts once the agents hover, as the command goes: signalled while it runs.
+        wait_for(lambda: any(_runs_probe(pid) for pid in _descendants(proc.pid)), 10.0, "the bench's probe")
         started = _descendants(proc.pid)
         assert len(started) >= 6, started  # the world, four agents and the probe, at least
         proc.send_signal(signum)

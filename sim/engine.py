@@ -6,8 +6,9 @@ law from outside runs the kernel it offers (core/lawapi.py ``LawKernel``), compi
 into the same loop; one that offers none, or whose kernel does not compile, flies the
 same loop as Python, its ``rate`` called per robot per tick (sim/enginelaw.py).
 
-This module sets the flight up (the arrays, the parameters as the kernels take them)
-and gathers what the loop measured into a ``BatchResult``.
+This module sets the flight up (the parameters as the kernels take them, the arrays
+laid out by sim/engineworld.py), flies it a formation at a time and gathers what the
+loop measured into a ``BatchResult``.
 """
 
 from __future__ import annotations
@@ -20,20 +21,27 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from uavswarm.core.constants import RHO_C
-from uavswarm.core.dynamics import QuadrotorModel
-from uavswarm.core.formation import Formation, Shape, expected_spacing
+from uavswarm.core.formation import Formation
 from uavswarm.core.jit import interpreted as plain
 from uavswarm.core.lawapi import FormationLaw, max_rate
-from uavswarm.core.laws import MAX_HOPS, LawName, PhaseLaw
+from uavswarm.core.laws import LawName, PhaseLaw
 from uavswarm.core.position_control import INTEGRAL_LEAK, INTEGRAL_LIMIT, design_lqr
 from uavswarm.core.repulsion import RepulsionParams
 from uavswarm.sim import neighbours
 from uavswarm.sim.batchresult import BatchResult, PhaseResult
-from uavswarm.sim.enginecontrol import CTL, STATE, Z_REF
 from uavswarm.sim.enginelaw import answer_of, fallback_reason, fly_phase, law_loops, law_start_phases
-from uavswarm.sim.engineloop import robot_blocks, setup_tables, start_phases
-from uavswarm.sim.engineradio import G_LEN, GUST
+from uavswarm.sim.engineloop import Loop, robot_blocks, setup_tables, start_phases
+from uavswarm.sim.engineworld import (
+    Array,
+    Totals,
+    control_state,
+    fleet_arrays,
+    meter_arrays,
+    radio_arrays,
+    scratch_arrays,
+    table_arrays,
+    wind_arrays,
+)
 
 if TYPE_CHECKING:
     from uavswarm.sim.batchsim import BatchSpec
@@ -45,10 +53,6 @@ ROBOTS_FROM = 32
 the cores (``fly_robots``).  Measured on two cores, one flight: 0.96 times the serial
 loop's speed at N = 16, 1.07 at 24, 1.13 at 32, 1.34 at 64, 1.8 at 256; below it,
 waking the threads at every tick costs more than they save."""
-CHUNK = 100
-"""Ticks flown between two draws of the random numbers they use (and two parallel launches)."""
-BUFFER = 40_000_000
-"""Bytes of those draws at most."""
 PAIR_BYTES = 25
 """Bytes a batch holds per ordered pair of robots of each run: the slot heard and its time,
 the neighbour table's column, whether the pair came within rho_c (``simulate_compiled``)."""
@@ -196,195 +200,118 @@ def simulate_compiled(
     ``parallel``.  ``interpreted``: the same loops as Python, the law's ``rate`` called per
     robot per tick (a built-in law's kernels interpreted), serial unless ``parallel`` is a
     ``Spread`` (as Python a loop over the cores runs its blocks in turn); it must be set
-    for a law with a ``fallback_reason``.
-
-    Long, for a reason: it lays out every array the compiled loop reads and writes, in
-    the order of the loop's world tuple (sim/engineloop.py), which is easier to check
-    against the loop in one place than split over helpers passing them back."""
-    from uavswarm.sim.batchsim import start_positions
-
+    for a law with a ``fallback_reason``.  The world the loops fly is laid out in the
+    order of their tuple (sim/engineworld.py), then flown a formation at a time."""
     law = spec.controller.law
     if not interpreted and (reason := fallback_reason(law)) is not None:
         raise ValueError(f"law {law.name} cannot be compiled: {reason}")
     flights, _, params = law_loops(law, interpreted)
     spread = spread_of(spec, parallel if isinstance(parallel, Spread) or not interpreted else False)
-    setup, starts = (
-        (plain(setup_tables), plain(start_phases)) if interpreted else (setup_tables, start_phases)
-    )
-    cfg, m, n = spec.controller, spec.runs, spec.agents
-    dist = spec.disturbance
-    rng = np.random.default_rng(spec.seed)
+    setup = plain(setup_tables) if interpreted else setup_tables
+    m, n = spec.runs, spec.agents
     tick = 1.0 / spec.control_rate
     substeps = round(spec.physics_rate / spec.control_rate)
     ticks = math.ceil(spec.duration / tick - 1e-9)
-    delay = round(dist.latency / tick)
-
-    pos = np.zeros((m * n, 3))
-    pos[:, :2] = start_positions(spec).reshape(m * n, 2)
-    pos[:, 2] = spec.timeline[0][1].altitude
-    vel, euler, rates = np.zeros((m * n, 3)), np.zeros((m * n, 3)), np.zeros((m * n, 3))
-    fleet = (pos, vel, euler, rates, QuadrotorModel(spec.vehicle).params)
-    ctl = np.zeros((m, n, CTL))
-    ctl[..., Z_REF] = pos[:, 2].reshape(m, n)
-    # The states sent, in a ring deep enough to hold every state still fresh enough to be
-    # used (sent at most the latency plus the neighbour timeout ago); each robot keeps the
-    # slot of the last it heard from each other one.
-    ring = delay + math.ceil(spec.neighbour_timeout / tick) + 2
-    heard, heard_t = np.zeros((m, n, n), dtype=np.int64), np.full((m, n, n), -np.inf)
-    # The links of a tick are of the X-Y positions at its start, kept apart from ``pos``
-    # (the world's part of each tick writes them), so that robots can move meanwhile.
-    radio = (
-        heard,
-        heard_t,
-        np.zeros((ring, m, n, STATE)),
-        delay,
-        spec.rho_comm**2,
-        dist.loss,
-        spec.neighbour_timeout,
-        pos[:, :2].copy(),
-    )
-    sparse = n >= neighbours.SPARSE_FROM
-    skin = neighbours.SKIN
-    reach2, moved2 = (spec.rho_comm + skin) ** 2, (0.499 * skin) ** 2
-    cols, counts, built_xy = (
-        np.zeros((m, n, n), dtype=np.int64),
-        np.zeros((m, n), dtype=np.int64),
-        np.zeros((m, n, 2)),
-    )
-    table = (cols, counts, built_xy, np.zeros((m, n), dtype=np.int64), np.full((m, n), -np.inf))
-    setup(pos, sparse, heard, heard_t, table, reach2, spec.neighbour_timeout)
-    # The control's scratch: a row per run, or over the robots a row per block of them.
-    rows = robot_blocks(n) if spread is Spread.ROBOTS else m
-    scratch = (
-        np.zeros((rows, n)),
-        np.zeros((rows, n)),
-        np.zeros((rows, n), dtype=np.int64),
-        np.zeros((rows, MAX_HOPS)),
-        np.zeros((rows, MAX_HOPS)),
-        np.zeros((rows, n)),
-        np.zeros((rows, n)),
-    )
-    gusty = dist.gust_accel > 0.0 and dist.gust_rate > 0.0
-    gust = np.zeros((m * n, GUST))
-    gust[:, G_LEN] = 1.0
-    # The draws of ``chunk`` ticks at a time, made before the runs fly them (about 40 MB at most).
-    per_tick = (m * n * n if dist.loss > 0.0 else 0) + (substeps * m * n * 3 if gusty else 0)
-    chunk = max(1, min(CHUNK, BUFFER // (8 * max(1, per_tick))))
-    wind = (
-        rng,
-        gusty,
-        gust,
-        np.zeros((chunk, substeps if gusty else 0, m * n, 3)),
-        np.zeros((chunk, m * n * n if dist.loss > 0.0 else 0)),
-        dist.gust_rate,
-        dist.gust_accel,
-        float(dist.gust_duration[0]),
-        float(dist.gust_duration[1]),
-    )
-    v = spec.vehicle
-    ctl_p, rep = control_tuple(spec), repulsion_tuple(cfg.repulsion)
-    gains = np.array(design_lqr(cfg.lqr, v).flat)
-    u = np.zeros((m * n, 4))
-    loop = {Spread.SERIAL: flights.serial, Spread.RUNS: flights.runs, Spread.ROBOTS: flights.robots}[spread]
-
     command_ticks = [round(t / tick) for t, _ in spec.timeline]
     if command_ticks[0] != 0:
         raise ValueError("the timeline's first formation must start at 0 s")
+
+    fleet = fleet_arrays(spec)
+    pos = fleet[0]
+    ctl = control_state(pos, m, n)
+    radio = radio_arrays(spec, pos, round(spec.disturbance.latency / tick))
+    sparse = n >= neighbours.SPARSE_FROM
+    reach2, moved2 = (spec.rho_comm + neighbours.SKIN) ** 2, (0.499 * neighbours.SKIN) ** 2
+    table = table_arrays(m, n)
+    setup(pos, sparse, radio[0], radio[1], table, reach2, spec.neighbour_timeout)
+    rows = robot_blocks(n) if spread is Spread.ROBOTS else m
+    wind, chunk = wind_arrays(spec, substeps)
+    gains = np.array(design_lqr(spec.controller.lqr, spec.vehicle).flat)
+    # The world but its last two elements, the formation and the meter (``w[14]``, ``w[18]``).
+    head = (tick, substeps, tick / substeps, sparse, moved2, reach2, fleet, ctl, np.zeros((m * n, 4)),
+            radio, table, scratch_arrays(rows, n), wind, law_tuple(law, params))  # fmt: skip
+    tail = (control_tuple(spec), repulsion_tuple(spec.controller.repulsion), gains)
+    loop = {Spread.SERIAL: flights.serial, Spread.RUNS: flights.runs, Spread.ROBOTS: flights.robots}[spread]
+
     ends = [*command_ticks[1:], ticks]
-    sample_every = max(1, round(spec.control_rate / spec.sample_rate))
-    window_ticks = max(1, round(spec.settle_window / tick))
-    run_min = np.full(m, np.inf)
-    violated = np.zeros((m, n, n), dtype=bool)
-    pos_sum = np.zeros((m, n, 3))
-    rec: dict[str, list[Any]] = {"t": [], "pos": [], "ref": [], "phase": []}
+    totals = Totals(m, n)
     result = BatchResult(
         spec=spec, sim_seconds=ends[-1] * tick, engine="interpreted" if interpreted else "compiled"
     )
-    for c, (_, f) in enumerate(spec.timeline):
-        k0, k1 = command_ticks[c], ends[c]
+    recorded: list[tuple[Array, Array, Array]] = []
+    for c, (start, f) in enumerate(spec.timeline):
         form = formation_tuple(law, f)
-        if c == 0 and isinstance(law, PhaseLaw):
-            unrolled = law.name is LawName.RING_UNROLLED
-            starts(pos, ctl, spec.rho_comm**2, unrolled, *form[:5], form[6], form[7])
-        elif c == 0:
-            law_start_phases(law, f, pos, ctl, spec.rho_comm**2)
-        sampled = [k for k in range(k0, k1) if k % sample_every == 0 or k + 1 == k1]
-        samples = np.full(max(0, k1 - k0), -1, dtype=np.int64)
-        samples[np.array(sampled, dtype=np.int64) - k0] = np.arange(len(sampled))
-        s = len(sampled)
-        pairs = n if f.shape is Shape.CIRCLE and n > 2 else max(1, n - 1)
-        phase_min, errors = np.full(m, np.inf), np.zeros((m, s))
-        final, mean = np.zeros((m, pairs)), np.zeros((m, pairs))
-        shape = (s, m, n) if spec.record else (0, m, n)
-        rec_pos, rec_ref, rec_phase = np.zeros((*shape, 3)), np.zeros((*shape, 2)), np.zeros(shape)
-        meter = (
-            expected_spacing(f, n),
-            RHO_C,
-            spec.rho_comm,
-            run_min,
-            phase_min,
-            violated,
-            pos_sum,
-            errors,
-            final,
-            mean,
-            spec.record,
-            rec_pos,
-            rec_ref,
-            rec_phase,
-            form[0],
-            form[2],
-            form[3],
-            form[4],
-        )
-        w = (
-            tick,
-            substeps,
-            tick / substeps,
-            sparse,
-            moved2,
-            reach2,
-            fleet,
-            ctl,
-            u,
-            radio,
-            table,
-            scratch,
-            wind,
-            law_tuple(law, params),
-            form,
-            ctl_p,
-            rep,
-            gains,
-            meter,
-        )
-        fly_phase(law, loop, (k0, k1, window_ticks, samples, chunk, w))
-        times = np.array([k * tick + tick for k in sampled])
-        if spec.record:
-            rec["t"].extend(times.tolist())
-            rec["pos"].append(rec_pos)
-            rec["ref"].append(rec_ref)
-            rec["phase"].append(rec_phase)
-        result.phases.append(
-            PhaseResult(
-                formation=f,
-                start=spec.timeline[c][0],
-                end=k1 * tick,
-                lam=expected_spacing(f, n),
-                adjacent=final,
-                errors=errors,
-                times=times,
-                min_distance=phase_min,
-                adjacent_mean=mean,
-                settle_window=spec.settle_window,
-            )
-        )
-    result.min_distance = run_min
-    result.rho_c_violations = violated.sum(axis=(1, 2))
+        if c == 0:
+            _start_phases(law, f, interpreted, pos, ctl, spec.rho_comm**2, form)
+        phase, rec = _fly_formation(spec, law, loop, (command_ticks[c], ends[c]), chunk, (f, start, form),
+                                    (*head, form, *tail), totals)  # fmt: skip
+        result.phases.append(phase)
+        recorded.append(rec)
+    result.min_distance = totals.run_min
+    result.rho_c_violations = totals.violated.sum(axis=(1, 2))
     result.final_positions = pos.reshape(m, n, 3).copy()
     if spec.record:
-        result.times = np.array(rec["t"])
-        result.positions = np.concatenate(rec["pos"])
-        result.references = np.concatenate(rec["ref"])
-        result.phases_trace = np.concatenate(rec["phase"])
+        result.times = np.concatenate([ph.times for ph in result.phases])
+        result.positions = np.concatenate([r[0] for r in recorded])
+        result.references = np.concatenate([r[1] for r in recorded])
+        result.phases_trace = np.concatenate([r[2] for r in recorded])
     return result
+
+
+def _start_phases(
+    law: FormationLaw,
+    f: Formation,
+    interpreted: bool,
+    pos: Array,
+    ctl: Array,
+    rho_comm2: float,
+    form: tuple[Any, ...],
+) -> None:
+    """Each robot's phase at the start of the flight, written into ``ctl``: a built-in law's
+    from the robots' positions (sim/engineloop.py ``start_phases``), any other's as it says."""
+    if isinstance(law, PhaseLaw):
+        starts = plain(start_phases) if interpreted else start_phases
+        unrolled = law.name is LawName.RING_UNROLLED
+        starts(pos, ctl, rho_comm2, unrolled, *form[:5], form[6], form[7])
+    else:
+        law_start_phases(law, f, pos, ctl, rho_comm2)
+
+
+def _fly_formation(
+    spec: BatchSpec,
+    law: FormationLaw,
+    loop: Loop,
+    span: tuple[int, int],
+    chunk: int,
+    formation: tuple[Formation, float, tuple[Any, ...]],
+    world: tuple[Any, ...],
+    totals: Totals,
+) -> tuple[PhaseResult, tuple[Array, Array, Array]]:
+    """The ticks k0 <= k < k1 of ``span`` flown in one formation (``formation``: it, when it
+    was commanded [s] and its tuple), ``world`` the loops' tuple but the meter; what it
+    measured, and its recordings (positions, references, phases; empty unless
+    ``spec.record``)."""
+    k0, k1 = span
+    f, start, form = formation
+    tick = world[0]
+    sample_every = max(1, round(spec.control_rate / spec.sample_rate))
+    window_ticks = max(1, round(spec.settle_window / tick))
+    sampled = [k for k in range(k0, k1) if k % sample_every == 0 or k + 1 == k1]
+    samples = np.full(max(0, k1 - k0), -1, dtype=np.int64)
+    samples[np.array(sampled, dtype=np.int64) - k0] = np.arange(len(sampled))
+    meter = meter_arrays(spec, f, len(sampled), totals, form)
+    fly_phase(law, loop, (k0, k1, window_ticks, samples, chunk, (*world, meter)))
+    phase_min, errors, final, mean = meter[4], meter[7], meter[8], meter[9]
+    phase = PhaseResult(
+        formation=f,
+        start=start,
+        end=k1 * tick,
+        lam=meter[0],
+        adjacent=final,
+        errors=errors,
+        times=np.array([k * tick + tick for k in sampled]),
+        min_distance=phase_min,
+        adjacent_mean=mean,
+        settle_window=spec.settle_window,
+    )
+    return phase, (meter[11], meter[12], meter[13])

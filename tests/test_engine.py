@@ -137,10 +137,10 @@ def test_the_robot_loop_gives_each_block_its_own_vehicles(monkeypatch: pytest.Mo
     (a heavier vehicle every third), as the serial loop does."""
     from uavswarm.core.dynamics import QuadrotorModel
     from uavswarm.core.vehicles import MAMBO
-    from uavswarm.sim import engine
+    from uavswarm.sim import engineworld
 
     heavy = dataclasses.replace(MAMBO, mass=1.3 * MAMBO.mass)
-    monkeypatch.setattr(engine, "QuadrotorModel", lambda v: QuadrotorModel([v, v, heavy] * 11))
+    monkeypatch.setattr(engineworld, "QuadrotorModel", lambda v: QuadrotorModel([v, v, heavy] * 11))
     spec = dataclasses.replace(_spec(33, False, PhaseLaw()), runs=1, duration=2.0)
     _assert_identical(
         simulate_batch(spec, parallel=Spread.SERIAL), simulate_batch(spec, parallel=Spread.ROBOTS)

@@ -17,6 +17,8 @@ from typing import Any, NamedTuple
 
 
 def machine() -> dict[str, Any]:
+    """The machine a bench or a study ran on, for its record: the CPU's model, the cores,
+    the memory, the interpreter and the packages that decide its speed."""
     cpu = platform.processor() or platform.machine()
     ram_kb = 0
     try:
@@ -30,7 +32,7 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     versions = {}
-    for dist in ("eclipse-zenoh", "numpy", "scipy", "control", "msgpack"):
+    for dist in ("eclipse-zenoh", "numpy", "numba", "scipy", "control", "msgpack"):
         try:
             versions[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:

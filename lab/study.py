@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
-import platform
 import signal
 import threading
 import time
@@ -263,15 +261,6 @@ def sweep(
             if log:
                 _progress(k + 1, len(order), order[k], out)
     return rows
-
-
-def machine() -> dict[str, object]:
-    return {
-        "python": platform.python_version(),
-        "cpu": platform.processor() or platform.machine(),
-        "cores": os.cpu_count(),
-        "numpy": np.__version__,
-    }
 
 
 def law_names() -> list[str]:

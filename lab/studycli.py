@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from uavswarm.agent.lawspec import LawSpecError, add_law_argument, load_law, parse_parameters
 from uavswarm.common.runtime import Interrupted
+from uavswarm.lab.procstat import machine
 from uavswarm.lab.studyresults import ResultsError, load, merge, row_key, save
 from uavswarm.sim.batchresult import fallback_notice
 from uavswarm.sim.cli import OfflineError, interruptible
@@ -259,7 +260,7 @@ def study(args: argparse.Namespace) -> int:
             print(f"operator study: stopped by {exc.name}{what}, {results} not written", file=sys.stderr)
             return 128 + exc.signum
         meta = {
-            **st.machine(),
+            **machine(),
             "wall_s": round(time.perf_counter() - t0, 1),
             "date": datetime.now(UTC).strftime("%Y-%m-%d"),
             "command": " ".join(["operator", "study", *getattr(args, "study_argv", [])]),

@@ -8,6 +8,7 @@ import errno
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from uavswarm.lab import study, studyresults
+from uavswarm.lab import procstat, study, studyresults
 from uavswarm.lab.study import Cell
 from uavswarm.operator.cli import main
 
@@ -314,6 +315,20 @@ def test_the_pages_command_is_the_arguments_after_study(
     meta = json.loads(results.read_text())["meta"]
     assert meta["command"] == "operator study " + " ".join(given)
     assert meta["command"] in page.read_text()
+
+
+def test_the_results_record_the_machine_as_the_bench_does(tmp_path: Path, flown: list[Cell]) -> None:
+    """The CPU's model (not only its architecture), the interpreter and the packages; the
+    page names the model and the day, not the minute, of the sweep."""
+    results, page = tmp_path / "r.json", tmp_path / "p.md"
+    assert main([*STUDY, "--results", str(results), "--out", str(page)]) == 0
+    meta = json.loads(results.read_text())["meta"]
+    here = procstat.machine()
+    for key in ("cpu", "cores", "interpreter"):
+        assert meta[key] == here[key], key
+    assert meta["packages"]["numpy"] == here["packages"]["numpy"]
+    assert re.fullmatch(r"\d{4}-\d{2}-\d{2}", meta["date"]), meta["date"]
+    assert f"{here['cores']} cores, {here['cpu']}, Python {here['python']}" in page.read_text()
 
 
 def test_values_given_twice_are_flown_once_in_their_order(tmp_path: Path, flown: list[Cell]) -> None:

@@ -84,9 +84,11 @@ def law_tuple(
     )
 
 
-def formation_tuple(
-    law: FormationLaw, f: Formation
-) -> tuple[int, float, float, float, float, float, float, bool, float]:
+FormTuple = tuple[int, float, float, float, float, float, float, bool, float]
+"""A formation as the kernels take it (``formation_tuple``)."""
+
+
+def formation_tuple(law: FormationLaw, f: Formation) -> FormTuple:
     """The formation as the kernels take it: shape, R, alpha, target, altitude, the fixed
     node (pi when there is none, as map_phase reads it), whether there is one, the rate bound."""
     fixed = answer_of(law, "fixed_phase", law.fixed_phase, f)
@@ -265,7 +267,7 @@ def _start_phases(
     pos: Array,
     ctl: Array,
     rho_comm2: float,
-    form: tuple[Any, ...],
+    form: FormTuple,
 ) -> None:
     """Each robot's phase at the start of the flight, written into ``ctl``: a built-in law's
     from the robots' positions (sim/engineloop.py ``start_phases``), any other's as it says."""
@@ -283,7 +285,7 @@ def _fly_formation(
     loop: Loop,
     span: tuple[int, int],
     chunk: int,
-    formation: tuple[Formation, float, tuple[Any, ...]],
+    formation: tuple[Formation, float, FormTuple],
     world: tuple[Any, ...],
     totals: Totals,
 ) -> tuple[PhaseResult, tuple[Array, Array, Array]]:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 from uavswarm.common.session import NetworkOptions, as_peer
 from uavswarm.core.types import VehicleStatus
 from uavswarm.lab.benchcollect import controls_summary
-from uavswarm.lab.benchruns import _hovering, _observed, _spaced, _stop, circle, progress
+from uavswarm.lab.benchruns import _stop, circle, hovering, observed, progress, spaced
 from uavswarm.lab.procstat import cpu_steal, steal_percent
 from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, scheduling_args
 from uavswarm.operator.observer import SwarmObserver
@@ -91,7 +91,7 @@ def _from_start_to_circle(
 
         return check
 
-    with _observed(net) as (obs, col):
+    with observed(net) as (obs, col):
         swarm = LocalSwarm(
             agents=n,
             net=net,
@@ -107,7 +107,7 @@ def _from_start_to_circle(
             for name, predicate in (
                 ("all_alive_s", lambda o: o.world_alive and len(o.alive_agents) >= n),
                 ("all_airborne_s", lambda o: len(flying(o)) == n),
-                ("all_hovering_s", _hovering(n)),
+                ("all_hovering_s", hovering(n)),
             ):
                 ok = obs.wait_until(watched(predicate), 60.0)
                 since[name] = round(time.monotonic() - t0, 1) if ok else None
@@ -117,7 +117,7 @@ def _from_start_to_circle(
             sim0 = obs.truth.truth.t if obs.truth is not None else 0.0
             w0 = time.monotonic()
             obs.command(formation)
-            formed = obs.wait_until(watched(_spaced(formation, n)), wait)
+            formed = obs.wait_until(watched(spaced(formation, n)), wait)
             wall = time.monotonic() - w0
             sim = (obs.truth.truth.t if obs.truth is not None else sim0) - sim0
             steal = steal_percent(steal0, cpu_steal())

@@ -69,7 +69,7 @@ def progress(text: str) -> None:
 
 
 @contextmanager
-def _observed(net: NetworkOptions) -> Iterator[tuple[SwarmObserver, Collector]]:
+def observed(net: NetworkOptions) -> Iterator[tuple[SwarmObserver, Collector]]:
     keys = Keys(net.swarm)
     with open_session(net) as session, SwarmObserver(session, keys) as obs:
         col = Collector(keys)
@@ -84,7 +84,7 @@ def _observed(net: NetworkOptions) -> Iterator[tuple[SwarmObserver, Collector]]:
                 s.undeclare()
 
 
-def _spaced(formation: Formation, n: int) -> Callable[[SwarmObserver], bool]:
+def spaced(formation: Formation, n: int) -> Callable[[SwarmObserver], bool]:
     def check(o: SwarmObserver) -> bool:
         if o.truth is None:
             return False
@@ -97,7 +97,7 @@ def _spaced(formation: Formation, n: int) -> Callable[[SwarmObserver], bool]:
     return check
 
 
-def _hovering(n: int) -> Callable[[SwarmObserver], bool]:
+def hovering(n: int) -> Callable[[SwarmObserver], bool]:
     def check(o: SwarmObserver) -> bool:
         states = o.live_states()
         return len(states) == n and all(s.mode is AgentMode.HOVERING for s in states.values())
@@ -134,11 +134,11 @@ def _bring_up(obs: SwarmObserver, swarm: LocalSwarm, n: int) -> float:
     )
     if not up or swarm.crashed():
         raise RuntimeError(f"the swarm of {n} did not come up:\n{swarm.tail_logs()}")
-    if not obs.wait_until(_hovering(n), 60.0):
+    if not obs.wait_until(hovering(n), 60.0):
         states = obs.live_states()
-        hovering = sum(1 for s in states.values() if s.mode is AgentMode.HOVERING)
+        hovered = sum(1 for s in states.values() if s.mode is AgentMode.HOVERING)
         raise RuntimeError(
-            f"{hovering} of the {n} agents hovered after 60 s ({len(states)} heard in the last 0.5 s)"
+            f"{hovered} of the {n} agents hovered after 60 s ({len(states)} heard in the last 0.5 s)"
             f"\n{swarm.tail_logs()}"
         )
     return time.monotonic() - t0
@@ -207,7 +207,7 @@ def _measure(
         outside.by_agent.clear()
         outside.counting = True
         obs.command(formation)
-        converged = obs.wait_until(_spaced(formation, n), opts.measure)
+        converged = obs.wait_until(spaced(formation, n), opts.measure)
         # A fixed window on purpose: this is a measurement, not a test condition.
         time.sleep(max(0.0, t_cmd + opts.measure - time.monotonic()))
         t_end = time.monotonic()
@@ -230,7 +230,7 @@ def _measure(
     sub.undeclare()
     traffic_s = time.monotonic() - t_traffic
     if not converged:
-        converged = obs.wait_until(_spaced(formation, n), t_cmd + opts.converge - time.monotonic())
+        converged = obs.wait_until(spaced(formation, n), t_cmd + opts.converge - time.monotonic())
     converge_s = time.monotonic() - t_cmd if converged else None
     return _Window(t_cmd, t_end, steal, cpu, router_cpu, heard, memory, traffic_s, converged, converge_s)
 
@@ -275,7 +275,7 @@ def realtime_run(
         peer = stack.enter_context(open_session(as_peer(NetworkOptions(swarm=net.swarm))))
         heard = peer.declare_subscriber(Keys(net.swarm).agent_state_any, outside.on_state)
         stack.callback(heard.undeclare)
-        obs, col = stack.enter_context(_observed(net))
+        obs, col = stack.enter_context(observed(net))
         extra = stack.enter_context((beside or nothing_beside)(net, out))
         swarm = _start(n, net, out, "realtime", delivery, rt_priority, opts.scheduling)
         try:
@@ -348,7 +348,7 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
     formation = circle(n)
     progress(f"lockstep, N = {n}")
     probe = core_probe()
-    with _observed(net) as (obs, _col):
+    with observed(net) as (obs, _col):
         swarm = _start(n, net, opts.runs_dir / f"lockstep-{n}", "lockstep", scheduling=opts.scheduling)
         try:
             _bring_up(obs, swarm, n)
@@ -359,7 +359,7 @@ def lockstep_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, 
             steal0 = cpu_steal()
             t0 = time.monotonic()
             obs.command(formation)
-            formed = obs.wait_until(_spaced(formation, n), opts.lockstep_duration)
+            formed = obs.wait_until(spaced(formation, n), opts.lockstep_duration)
             formed_sim = (obs.truth.truth.t - sim0) if formed and obs.truth is not None else None
             time.sleep(max(0.0, t0 + opts.lockstep_duration - time.monotonic()))
             wall = time.monotonic() - t0

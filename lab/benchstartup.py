@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from uavswarm.common.session import NetworkOptions, as_peer
-from uavswarm.lab.benchruns import _hovering, _observed, _start, _stop, progress
+from uavswarm.lab.benchruns import _start, _stop, hovering, observed, progress
 from uavswarm.lab.procstat import cpu_seconds, cpu_steal, steal_percent
 from uavswarm.operator.launcher import (
     Child,
@@ -99,7 +99,7 @@ def startup_run(n: int, topology: str, base: NetworkOptions, runs_dir: Path) -> 
     else:
         with LocalRouter(out) if topology != "peer" else contextlib.nullcontext() as router:
             net = _network(topology, base, router)
-            with _observed(net) as (obs, _col):
+            with observed(net) as (obs, _col):
                 swarm = _start(n, net, out, "realtime")
                 t0 = time.monotonic()
                 swarm.__enter__()
@@ -129,7 +129,7 @@ def _world_router_run(n: int, base: NetworkOptions, out: Path) -> dict[str, Any]
     except BaseException:
         swarm.stop()
         raise
-    with _observed(net) as (obs, _col):
+    with observed(net) as (obs, _col):
         return _watch(obs, swarm, n, t0)
 
 
@@ -143,7 +143,7 @@ def _watch(obs: SwarmObserver, swarm: LocalSwarm, n: int, t0: float) -> dict[str
         started = _cpu_until_now(swarm)
         if not alive or swarm.crashed():
             return {"error": f"{len(obs.alive_agents)} of {n} agents seen alive"}
-        hover = obs.wait_until(_hovering(n), HOVER_TIMEOUT)
+        hover = obs.wait_until(hovering(n), HOVER_TIMEOUT)
         t_hover = time.monotonic() - t0
     finally:
         codes = _stop(swarm, obs)

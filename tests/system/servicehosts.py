@@ -16,12 +16,14 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from .conftest import BIN, wait_for
-from .netns import Lan
+from .netns import Lan, unavailable
 
 ROOT = Path(__file__).resolve().parents[2]
 COMPOSE_FILE = ROOT / "docker-compose.yml"
@@ -181,3 +183,26 @@ class Hosts:
             f"--- {log.name}\n" + "\n".join(log.read_text(errors="replace").splitlines()[-lines:])
             for log in sorted(self.logs.glob("*.log"))
         )
+
+
+@contextlib.contextmanager
+def one_box(logs: Path) -> Iterator[Hosts]:
+    """One namespace ("box", its own 127.0.0.1:7447, no other test's) and the processes a
+    test starts in it, every one stopped and the namespace removed afterwards, checked;
+    skipped where namespaces cannot be made."""
+    why = unavailable()
+    if why:
+        pytest.skip(why)
+    lan = Lan(["box"])
+    with lan:
+        hosts = Hosts(lan, {}, logs)
+        ok = False
+        try:
+            yield hosts
+            ok = True
+        finally:
+            codes = hosts.stop()
+            if not ok:
+                print(hosts.tail())
+        assert all(code == 0 for code in codes.values()), (codes, hosts.tail())
+    assert lan.residue() == [], f"left behind: {lan.residue()}"

@@ -21,8 +21,7 @@ from uavswarm.core.constants import RHO_C
 from uavswarm.core.formation import Formation, Shape, expected_spacing
 
 from .conftest import BIN, wait_for
-from .netns import Lan, unavailable
-from .servicehosts import Hosts, service_env
+from .servicehosts import Hosts, one_box, service_env
 
 pytestmark = pytest.mark.system
 
@@ -32,24 +31,8 @@ CLIENT_LINE = "a client of the router on tcp/127.0.0.1:7447, found listening"
 
 @pytest.fixture
 def box(tmp_path: Path) -> Iterator[Hosts]:
-    """One namespace ("box") and the processes the test starts in it, every one stopped
-    and the namespace removed afterwards, checked."""
-    why = unavailable()
-    if why:
-        pytest.skip(why)
-    lan = Lan(["box"])
-    with lan:
-        hosts = Hosts(lan, {}, tmp_path / "logs")
-        ok = False
-        try:
-            yield hosts
-            ok = True
-        finally:
-            codes = hosts.stop()
-            if not ok:
-                print(hosts.tail())
-        assert all(code == 0 for code in codes.values()), (codes, hosts.tail())
-    assert lan.residue() == [], f"left behind: {lan.residue()}"
+    with one_box(tmp_path / "logs") as hosts:
+        yield hosts
 
 
 ENV = service_env({})

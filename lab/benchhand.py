@@ -180,7 +180,11 @@ def _operator(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="benchhand", description=__doc__.splitlines()[0].strip("`"))
+    p = argparse.ArgumentParser(
+        prog="python -m uavswarm.lab.benchhand",
+        description="Start the swarm by hand as the README has it (no network flag), command the "
+        "circle with operator set-formation and measure it as operator bench measures its runs.",
+    )
     p.add_argument("--agents", type=int, default=32, help="N")
     p.add_argument("--measure", type=float, default=15.0, help="statistics window after the command [s]")
     p.add_argument("--logs", type=Path, default=Path("runs/by-hand"), help="the processes' logs")
@@ -188,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.agents < 2:
         p.error(f"--agents must be 2 or more, got {args.agents}")
+    if not args.measure > 0.0:
+        p.error(f"--measure must be a positive number of seconds, got {args.measure}")
     if router_listening():
         print(
             f"benchhand: something listens on {LOCAL_ROUTER[0]}:{LOCAL_ROUTER[1]} already; "

@@ -26,6 +26,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -117,7 +118,7 @@ def by_hand_run(n: int, logs: Path, measure: float = 15.0, converge: float = 60.
     try:
         t0 = time.monotonic()
         hand.start("router", "uav-router")
-        if not _wait(lambda: router_listening(), 20.0):
+        if not _wait(router_listening, 20.0):
             raise RuntimeError("uav-router did not listen within 20 s")
         hand.start("world", "uav-world", "--agents", str(n))
         for i in range(1, n + 1):
@@ -166,7 +167,7 @@ def by_hand_run(n: int, logs: Path, measure: float = 15.0, converge: float = 60.
     return result
 
 
-def _wait(predicate: Any, timeout: float) -> bool:
+def _wait(predicate: Callable[[], bool], timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:

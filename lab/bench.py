@@ -13,6 +13,7 @@ One run measures, on this machine:
 3. message cost: messages and bytes per second on the swarm's keys, by kind;
 4. the in-process simulator (``operator sim``: one flight and stacked batches) and the
    lockstep clock, as x real time.
+5. the swarm started by hand as the README has it, no network flag (lab/benchhand.py).
 
 It writes docs/performance.json and docs/performance.md. Linux only (/proc).
 This module chooses the runs and writes the document; lab/benchruns.py makes each
@@ -34,6 +35,7 @@ from uavswarm.common.runtime import RealtimeError, RealtimePriority
 from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchdoc import held, largest_held, render, tuned
 from uavswarm.lab.benchfloor import idle_run, skeleton_run
+from uavswarm.lab.benchhand import hand_run
 from uavswarm.lab.benchpaced import paced_run
 from uavswarm.lab.benchrecord import recording
 from uavswarm.lab.benchruns import lockstep_run, progress, realtime_run
@@ -53,6 +55,8 @@ PACED_SIZES = (32, 64)
 """N of the lockstep runs paced at real time (``--real-time-factor 1``)."""
 COURSE_SIZES = (64,)
 """N of the real-time runs at the defaults from the start to the circle."""
+HAND_SIZES = (32,)
+"""N of the swarms started by hand as the README has it (lab/benchhand.py)."""
 SCALE_RT_PRIORITY = 20
 """The agents' SCHED_FIFO priority in the runs tuned for scale (the world's: one below)."""
 SIM_STACKED = ((4, 50), (16, 50))
@@ -87,6 +91,9 @@ class BenchOptions:
     """N of the lockstep runs paced at real time (lab/benchpaced.py ``paced_run``)."""
     course_sizes: tuple[int, ...] = COURSE_SIZES
     """N of the real-time runs at the defaults from the start to the circle (``paced_run``)."""
+    hand_sizes: tuple[int, ...] = HAND_SIZES
+    """N of the swarms started by hand, no network flag, on this machine's router port
+    (lab/benchhand.py ``hand_run``)."""
     floor: bool = True
     """Also the skeleton of the runtime's messages at each N of ``sizes``, and one idle
     zenoh process (lab/benchfloor.py)."""
@@ -125,10 +132,17 @@ class BenchOptions:
             raise ValueError("stacked simulator batches must have 1 to 10000 flights")
         if self.recorder_agents and not 2 <= self.recorder_agents <= 256:
             raise ValueError(f"--recorder-agents must be 0 or in [2, 256], got {self.recorder_agents}")
-        runs = (*self.lockstep_scale, *self.startup_sizes, *self.paced_sizes, *self.course_sizes)
+        runs = (
+            *self.lockstep_scale,
+            *self.startup_sizes,
+            *self.paced_sizes,
+            *self.course_sizes,
+            *self.hand_sizes,
+        )
         if any(not 2 <= n <= 256 for n in runs):
             raise ValueError(
-                "--lockstep-scale, --startup-sizes, --paced-sizes and --course-sizes must be in [2, 256]"
+                "--lockstep-scale, --startup-sizes, --paced-sizes, --course-sizes and --hand-sizes "
+                "must be in [2, 256]"
             )
         if self.lockstep_agents and not 2 <= self.lockstep_agents <= 256:
             raise ValueError(f"--lockstep-agents must be 0 or in [2, 256], got {self.lockstep_agents}")
@@ -155,6 +169,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             "startup_sizes": list(opts.startup_sizes),
             "paced_sizes": list(opts.paced_sizes),
             "course_sizes": list(opts.course_sizes),
+            "hand_sizes": list(opts.hand_sizes),
             "recorder_agents": opts.recorder_agents,
             "floor": opts.floor,
             "topology": opts.topology,
@@ -172,6 +187,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         "startup": [],
         "paced": [],
         "course": [],
+        "by_hand": [],
         "recording": None,
         "floor": None,
     }
@@ -199,6 +215,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
         ("lockstep_scale", "lockstep", opts.lockstep_scale, lockstep_run),
         ("paced", "paced lockstep", opts.paced_sizes, paced_run),
         ("course", "real-time course", opts.course_sizes, functools.partial(paced_run, realtime=True)),
+        ("by_hand", "started by hand", opts.hand_sizes, hand_run),
     ):
         for n in sizes:
             try:

@@ -13,6 +13,7 @@ from uavswarm.common.runtime import Interrupted, add_scheduling_argument, interr
 from uavswarm.common.session import NetworkOptions, add_network_arguments
 from uavswarm.lab.bench import (
     COURSE_SIZES,
+    HAND_SIZES,
     LOCKSTEP_SCALE,
     PACED_SIZES,
     QUICK_SIM_SIZES,
@@ -102,6 +103,14 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         " quick: none; '' for none)",
     )
     p.add_argument(
+        "--hand-sizes",
+        type=_sizes,
+        default=None,
+        help="N of swarms started by hand as the README has it (uav-router, uav-world, uav-agent, no "
+        "network flag), on this machine's router port, which must be free "
+        f"(default: {','.join(map(str, HAND_SIZES))}; quick: none; '' for none)",
+    )
+    p.add_argument(
         "--topology",
         choices=("mesh", "router"),
         default=None,
@@ -150,6 +159,7 @@ def bench(args: argparse.Namespace, net: NetworkOptions) -> int:
             course_sizes=args.course_sizes
             if args.course_sizes is not None
             else (() if quick else COURSE_SIZES),
+            hand_sizes=args.hand_sizes if args.hand_sizes is not None else (() if quick else HAND_SIZES),
             floor=not args.no_floor,
             recorder_agents=args.recorder_agents
             if args.recorder_agents is not None

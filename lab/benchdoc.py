@@ -14,6 +14,7 @@ from uavswarm.lab.benchdocclock import (
     steal,
     topology_note,
 )
+from uavswarm.lab.benchdochand import hand_section
 from uavswarm.lab.benchdocsim import simulator_section
 
 LATE_TARGET = 0.01
@@ -87,12 +88,10 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
     """The page of docs/performance.md for what ``operator bench`` measured, with the
     recorded ``baseline`` of the simulator (docs/performance-baseline.json) if given."""
     lines = _header(doc)
-    failed = [r for r in doc["realtime"] if "error" in r]
+    bad = [r for r in doc["realtime"] if "error" in r]
     rt = [r for r in doc["realtime"] if "error" not in r]
-    if failed:
-        lines += [f"N = {r['agents']} ({_configuration(r)}) did not run: {r['error']}." for r in failed] + [
-            ""
-        ]
+    if bad:
+        lines += [*(f"N = {r['agents']} ({_configuration(r)}) did not run: {r['error']}." for r in bad), ""]
     if rt:
         lines += _realtime(rt, doc["options"]["measure"])
         lines += _radio(rt)
@@ -106,14 +105,15 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
         lines += _recording(doc["recording"], rt)
     if doc["lockstep"]:
         lines += lockstep_section(doc["lockstep"], doc["machine"]["cores"])
-    if doc.get("lockstep_scale"):
-        lines += lockstep_scale_section(doc["lockstep_scale"])
-    if doc.get("paced"):
-        lines += paced_section(doc["paced"])
-    if doc.get("course"):
-        lines += course_section(doc["course"])
-    if doc.get("startup"):
-        lines += startup_section(doc["startup"])
+    for key, section in (
+        ("lockstep_scale", lockstep_scale_section),
+        ("paced", paced_section),
+        ("course", course_section),
+        ("startup", startup_section),
+        ("by_hand", hand_section),
+    ):
+        if doc.get(key):  # absent from a run recorded before it had the section
+            lines += section(doc[key])
     lines.append("")
     return "\n".join(lines)
 
@@ -154,26 +154,25 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
         "",
         f"From the paper's bunched start (two rows, 0.45 m apart) to a circle of lambda = {SPACING:g} m; statistics over the first"
         f" {measure:g} s after the command.",
-        "Tick period: interval between the starts of successive control ticks (median over",
-        "agents of each agent's per-second median and p99); late: ticks > 1.5 periods after",
-        "the previous one. World: work per 10 ms measurement period (5 physics steps, the",
-        "measurements, the radio's links, truth) and simulated / wall time. Configuration:",
-        "default (the runtime's defaults: the radio delivers a period's states with the next",
-        "measurements, one message per agent per period; time-shared scheduling), or tuned",
-        "for scale (`--rt-priority P`: the agents' control loops and the callbacks they wait",
-        "on under SCHED_FIFO at P, the world's at P - 1), as `operator up --rt-priority P`",
-        "runs them; a run with another radio delivery or scheduling than the default says which.",
-        "Steal: the share of this virtual machine's CPU time its hypervisor gave to others",
-        "during the window (from /proc/stat). Core probe: each core's time for 10^6 Python",
-        "additions just before the run (lab/procstat.py `core_probe`); a shared VM's core can",
-        "run at half speed with no steal at all.",
-        "Memory at the window's end (/proc/PID/smaps_rollup): RSS counts every page a process",
-        "maps, so each agent's counts its own copy of the pages all share (libpython, zenoh's",
-        "library); PSS divides each page among the processes that map it, and the swarm's PSS",
-        "(the agents' and the world's) is the memory they take together.",
+        "Tick period: interval between the starts of successive control ticks (median over agents of each",
+        "agent's per-second median and p99); late: ticks > 1.5 periods after the previous one. World: work",
+        "per 10 ms measurement period (5 physics steps, the measurements, the radio's links, truth) and",
+        "simulated / wall time. Configuration: default (the runtime's defaults: the radio delivers a",
+        "period's states with the next measurements, one message per agent per period; time-shared",
+        "scheduling), or tuned for scale (`--rt-priority P`: the agents' control loops and the callbacks",
+        "they wait on under SCHED_FIFO at P, the world's at P - 1), as `operator up --rt-priority P` runs",
+        "them; a run with another radio delivery or scheduling than the default says which.",
+        "Steal: the share of this virtual machine's CPU time its hypervisor gave to others during the window",
+        "(from /proc/stat). Core probe: each core's time for 10^6 Python additions just before the run",
+        "(lab/procstat.py `core_probe`); a shared VM's core can run at half speed with no steal at all.",
+        "Memory at the window's end (/proc/PID/smaps_rollup): RSS counts every page a process maps, so",
+        "each agent's counts its own copy of the pages all share (libpython, zenoh's library); PSS divides",
+        "each page among the processes that map it, and the swarm's PSS (the agents' and the world's) is",
+        "the memory they take together.",
         "States heard outside: each agent's `agent/<id>/state` as a zenoh peer outside the swarm",
         "(listening on 127.0.0.1, scouting on the loopback interface, nothing else configured)",
-        "heard it over the window, the slowest agent's rate and the median."
+        "heard it over the window, the slowest agent's rate and the median. Circle formed: seconds after"
+        " the command (`<=`: a bound, timed by a bench that timed a circle formed in the window at its end)."
         # A run that does not say its topology was made in the mesh.
         + topology_note([{"topology": "mesh", **r} for r in rt]),
         "",
@@ -187,7 +186,8 @@ def _realtime(rt: list[dict[str, Any]], measure: float) -> list[str]:
     ]
     for r in rt:
         a, w = r["agent_ticks"], r["world"]
-        formed = f"{r['converge_s']}" if r["converged"] else "no"
+        bound = "" if r.get("converge_timed") else "<= "
+        formed = f"{bound}{r['converge_s']}" if r["converged"] else "no"
         worst = a.get("late_fraction_worst_agent")
         worst_late = "-" if worst is None else f"{100 * worst:.2f} %"
         hz = r.get("states_heard_outside_hz")

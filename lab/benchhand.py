@@ -29,7 +29,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import Interrupted, interrupt_on_signals, interrupts_deferred
@@ -44,6 +44,9 @@ from uavswarm.lab.benchcollect import (
 )
 from uavswarm.lab.benchruns import circle, hovering, observed, progress, spaced
 from uavswarm.lab.procstat import core_probe, cpu_steal, steal_percent
+
+if TYPE_CHECKING:
+    from uavswarm.lab.bench import BenchOptions
 
 BIN = Path(sys.executable).parent
 """Where this interpreter's console scripts are (``uav-world``, ``uav-agent``, ...)."""
@@ -140,14 +143,16 @@ def by_hand_run(n: int, logs: Path, measure: float = 15.0, converge: float = 60.
             command = _operator("set-formation", "circle", "--radius", f"{formation.radius:.4f}")
             result["set_formation_exit"] = command.returncode
             formed = obs.wait_until(spaced(formation, n), measure)
+            circle_s = time.monotonic() - t_cmd if formed else None
             # A fixed window on purpose: this is a measurement, not a test condition.
             time.sleep(max(0.0, t_cmd + measure - time.monotonic()))
             t_end = time.monotonic()
             outside.counting = False
             heard.undeclare()
-            if not formed:
+            if not formed:  # not within the window: waited for on, until ``converge``
                 formed = obs.wait_until(spaced(formation, n), t_cmd + converge - time.monotonic())
-            result["circle_after_s"] = round(time.monotonic() - t_cmd, 1) if formed else None
+                circle_s = time.monotonic() - t_cmd if formed else None
+            result["circle_after_s"] = round(circle_s, 1) if circle_s is not None else None
         result["cpu_steal_percent"] = steal_percent(steal0, cpu_steal())
         result["states_heard_outside_hz"] = heard_rates(outside.by_agent, t_end - t_cmd, n)
         agents = col.windows("agent", t_cmd, t_end)
@@ -165,6 +170,23 @@ def by_hand_run(n: int, logs: Path, measure: float = 15.0, converge: float = 60.
         codes = hand.stop()
     result["exit_codes"] = codes
     return result
+
+
+def hand_run(n: int, base: NetworkOptions, opts: BenchOptions) -> dict[str, Any]:
+    """``by_hand_run`` as ``operator bench`` makes it, its logs under ``opts.runs_dir``;
+    RuntimeError when this machine's router port is taken. ``base`` is not used: by hand
+    there is no network option, so the swarm is ``default`` on this machine's router."""
+    if router_listening():
+        raise RuntimeError(_taken())
+    progress(f"started by hand, N = {n}: uav-router, uav-world and {n} uav-agent, no network flag")
+    return by_hand_run(n, opts.runs_dir / f"by-hand-{n}", opts.measure, opts.converge)
+
+
+def _taken() -> str:
+    return (
+        f"something listens on {LOCAL_ROUTER[0]}:{LOCAL_ROUTER[1]} already; "
+        "the swarm started by hand needs the router port to itself"
+    )
 
 
 def _wait(predicate: Callable[[], bool], timeout: float) -> bool:
@@ -196,11 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.measure > 0.0:
         p.error(f"--measure must be a positive number of seconds, got {args.measure}")
     if router_listening():
-        print(
-            f"benchhand: something listens on {LOCAL_ROUTER[0]}:{LOCAL_ROUTER[1]} already; "
-            "the swarm started by hand needs the router port to itself",
-            file=sys.stderr,
-        )
+        print(f"benchhand: {_taken()}", file=sys.stderr)
         return 2
     interrupt_on_signals()
     try:

@@ -208,6 +208,7 @@ def _measure(
         outside.counting = True
         obs.command(formation)
         converged = obs.wait_until(spaced(formation, n), opts.measure)
+        converge_s = time.monotonic() - t_cmd if converged else None
         # A fixed window on purpose: this is a measurement, not a test condition.
         time.sleep(max(0.0, t_cmd + opts.measure - time.monotonic()))
         t_end = time.monotonic()
@@ -226,12 +227,15 @@ def _measure(
             probe.wait()
     sub = obs.session.declare_subscriber(Keys(net.swarm).all, col.on_any)
     t_traffic = time.monotonic()
-    time.sleep(opts.traffic)
+    if not converged:  # watched for while the messages are counted
+        converged = obs.wait_until(spaced(formation, n), opts.traffic)
+        converge_s = time.monotonic() - t_cmd if converged else None
+    time.sleep(max(0.0, t_traffic + opts.traffic - time.monotonic()))
     sub.undeclare()
     traffic_s = time.monotonic() - t_traffic
-    if not converged:
+    if not converged:  # not within the window: waited for on, until ``opts.converge``
         converged = obs.wait_until(spaced(formation, n), t_cmd + opts.converge - time.monotonic())
-    converge_s = time.monotonic() - t_cmd if converged else None
+        converge_s = time.monotonic() - t_cmd if converged else None
     return _Window(t_cmd, t_end, steal, cpu, router_cpu, heard, memory, traffic_s, converged, converge_s)
 
 
@@ -297,6 +301,8 @@ def realtime_run(
         **_realtime_figures(col, window),
         "converged": window.converged,
         "converge_s": round(window.converge_s, 1) if window.converge_s is not None else None,
+        # Timed when it formed (a bench before timed a circle formed within the window at its end).
+        "converge_timed": True,
         "exit_codes_ok": all(c == 0 for c in codes.values()),
         **({"beside": extra} if beside else {}),
     }

@@ -60,4 +60,5 @@ def realtime_result(n: int, late: float, converged: bool, pace: float = 1.0) -> 
         },
         "converged": converged,
         "converge_s": 12.0 if converged else None,
+        "converge_timed": True,
     }

@@ -112,10 +112,12 @@ def test_an_outside_peer_counts_the_states_of_the_window_only() -> None:
 def test_options_refused() -> None:
     with pytest.raises(ValueError, match="sizes"):
         bench.BenchOptions(sizes=(1,))
-    with pytest.raises(ValueError, match="--paced-sizes and --course-sizes must be in"):
+    with pytest.raises(ValueError, match="--paced-sizes, --course-sizes and --hand-sizes must be in"):
         bench.BenchOptions(paced_sizes=(300,))
-    with pytest.raises(ValueError, match="--course-sizes must be in"):
+    with pytest.raises(ValueError, match="--course-sizes and --hand-sizes must be in"):
         bench.BenchOptions(course_sizes=(1,))
+    with pytest.raises(ValueError, match="--hand-sizes must be in"):
+        bench.BenchOptions(hand_sizes=(1,))
     with pytest.raises(ValueError, match="lockstep"):
         bench.BenchOptions(lockstep_agents=1)
     with pytest.raises(ValueError, match="recorder"):

@@ -102,6 +102,11 @@ def test_document_names_the_largest_n_held_and_the_failures(tmp_path: Path) -> N
     assert "| 2.00 % / 2.00 % |" in period_row and period_row.endswith("| 35.5 / 70 | 31.5 % |")
     # RSS per agent and the world's, then PSS per agent and the swarm's (16 x 21 + 120).
     assert "| 52 | 50 | 21 | 456 | 12.0 |" in period_row
+    # A run recorded by a bench that timed a circle formed within the window at its end: a bound.
+    before = {k: v for k, v in doc["realtime"][0].items() if k != "converge_timed"}
+    page = benchdoc.render(doc | {"realtime": [before]})
+    row = next(line for line in page.splitlines() if line.startswith("| 4 |"))
+    assert "| <= 12.0 |" in row
     assert "**5.0x real time**" in text
     assert "Just before it each core ran 10^6 Python additions in 96.5 / 180 ms" in text
     assert "waits for every reply (100 us of work each) before the next tick: **12.5x real time**" in text
@@ -272,3 +277,46 @@ def test_a_run_at_another_scheduling_than_the_default_says_so() -> None:
     text = "\n".join(benchdoc._realtime([batch, normal], 15.0))
     configurations = [line.split(" | ")[1] for line in text.splitlines() if line.startswith("| 32 |")]
     assert configurations == ["default", "period radio, normal scheduling"]
+
+
+def test_each_swarm_started_by_hand_has_a_row_and_one_not_run_says_why() -> None:
+    by_hand = {
+        "agents": 32,
+        "hover_after_s": 8.1,
+        "circle_after_s": 26.4,
+        "cpu_steal_percent": 0.0,
+        "states_heard_outside_hz": {"min": 99.4, "median": 99.7},
+        "agent_ticks": {"late_fraction": 0.00113, "late_fraction_worst_agent": 0.00388},
+        "radio_latency": {"p99_ms": 17.953},
+        "world": {"real_time_factor": 0.993},
+        "clients_of_the_router": 33,
+        "status_alive": 32,
+        "exit_codes": {"router": 0, "world": 0, "agent-1": 0},
+    }
+    doc: dict[str, Any] = {
+        "machine": procstat.machine(),
+        "options": {"measure": 15.0, "traffic": 2.0},
+        "wall_s": 60.0,
+        "realtime": [],
+        "simulator": [],
+        "lockstep": None,
+        "by_hand": [
+            by_hand,
+            by_hand
+            | {"agents": 16, "circle_after_s": None, "clients_of_the_router": 15, "status_alive": 16}
+            | {"exit_codes": {"router": 0, "world": -9}},
+            {"agents": 64, "error": "something listens on 127.0.0.1:7447 already"},
+        ],
+    }
+    text = benchdoc.render(doc)
+    section = text[text.index("## Started by hand") :]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert rows == [
+        "| 32 | 8.1 | 0.993x | 0.11 / 0.39 % | 99.4 / 99.7 | 18.0 | 26.4 | 33 of 33 | 32 agents | yes"
+        " | 0 % |",
+        "| 16 | 8.1 | 0.993x | 0.11 / 0.39 % | 99.4 / 99.7 | 18.0 | no | 15 of 17 | 16 agents | no | 0 % |",
+        "| 64 | not run: something listens on 127.0.0.1:7447 already | | | | | | | | | |",
+    ]
+    assert "## Started by hand" not in benchdoc.render(doc | {"by_hand": []})
+    del doc["by_hand"]  # a run recorded before the section
+    assert "## Started by hand" not in benchdoc.render(doc)

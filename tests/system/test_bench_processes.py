@@ -25,7 +25,7 @@ pytestmark = [pytest.mark.system, pytest.mark.realtime]
 ONE_REAL_TIME_RUN = [
     "--sizes", "4", "--scale-sizes", "", "--sim-sizes", "", "--lockstep-agents", "0",
     "--lockstep-scale", "", "--paced-sizes", "", "--course-sizes", "", "--startup-sizes", "",
-    "--no-floor", "--recorder-agents", "0",
+    "--hand-sizes", "", "--no-floor", "--recorder-agents", "0",
 ]  # fmt: skip
 """The bench cut down to one real-time run of four agents."""
 

@@ -251,6 +251,26 @@ def gone(pid: int) -> bool:
     return False
 
 
+def descendants(root: int) -> set[int]:
+    """The processes below ``root`` (its children, theirs, ...), from /proc."""
+    parent: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:  # gone meanwhile
+                continue
+            parent[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    found: set[int] = set()
+    todo = [root]
+    while todo:
+        pid = todo.pop()
+        kids = {p for p, pp in parent.items() if pp == pid} - found
+        found |= kids
+        todo.extend(kids)
+    return found
+
+
 def running_with(word: str) -> list[int]:
     """The processes with ``word`` among their arguments (a swarm's name, a temporary
     directory), from /proc: what a test started and must not leave behind."""

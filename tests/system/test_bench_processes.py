@@ -18,7 +18,7 @@ from uavswarm.common.session import NetworkOptions
 from uavswarm.lab.benchstartup import startup_run
 
 from ..terminal import from_a_terminal
-from .conftest import BIN, gone, print_logs, running_with, wait_for
+from .conftest import BIN, descendants, gone, print_logs, running_with, wait_for
 
 pytestmark = [pytest.mark.system, pytest.mark.realtime]
 
@@ -28,26 +28,6 @@ ONE_REAL_TIME_RUN = [
     "--hand-sizes", "", "--no-floor", "--recorder-agents", "0",
 ]  # fmt: skip
 """The bench cut down to one real-time run of four agents."""
-
-
-def _descendants(root: int) -> set[int]:
-    """The processes below ``root`` (its children, theirs, ...), from /proc."""
-    parent: dict[int, int] = {}
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:  # gone meanwhile
-                continue
-            parent[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
-    found: set[int] = set()
-    todo = [root]
-    while todo:
-        pid = todo.pop()
-        kids = {p for p, pp in parent.items() if pp == pid} - found
-        found |= kids
-        todo.extend(kids)
-    return found
 
 
 def _runs_probe(pid: int) -> bool:
@@ -74,8 +54,8 @@ def test_a_signal_stops_the_bench_and_every_process_it_started(tmp_path: Path, s
     try:
         wait_for(lambda: "all hover after" in err_path.read_text(), 120.0, "the bench's four agents hovering")
         # The probe starts once the agents hover, as the command goes: signalled while it runs.
-        wait_for(lambda: any(_runs_probe(pid) for pid in _descendants(proc.pid)), 10.0, "the bench's probe")
-        started = _descendants(proc.pid)
+        wait_for(lambda: any(_runs_probe(pid) for pid in descendants(proc.pid)), 10.0, "the bench's probe")
+        started = descendants(proc.pid)
         assert len(started) >= 6, started  # the world, four agents and the probe, at least
         proc.send_signal(signum)
         proc.wait(60.0)
@@ -127,7 +107,7 @@ def test_a_signal_while_the_floor_starts_its_skeleton_ends_every_process_started
     skeleton = f"bench{proc.pid}-skeleton64"
     try:
         # The skeleton's 64 agents take seconds to start here: signalled once a few run.
-        wait_for(lambda: len(_descendants(proc.pid)) >= 4, 60.0, "the skeleton's first agents", poll=0.01)
+        wait_for(lambda: len(descendants(proc.pid)) >= 4, 60.0, "the skeleton's first agents", poll=0.01)
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=60.0)
         assert proc.returncode == 0, out

@@ -8,13 +8,16 @@ that its 127.0.0.1:7447 is no other test's."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from .conftest import BIN, wait_for
+from ..terminal import from_a_terminal
+from .conftest import BIN, descendants, gone, wait_for
 from .servicehosts import Hosts, one_box, service_env
 
 pytestmark = [pytest.mark.system, pytest.mark.realtime]
@@ -62,3 +65,32 @@ def test_beside_a_router_already_listening_it_refuses_and_starts_nothing(box: Ho
     assert r.returncode == 2, (r.stdout, r.stderr)
     assert "something listens on 127.0.0.1:7447 already" in r.stderr, r.stderr
     assert not hand.exists()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_stops_it_and_every_process_it_started(box: Hosts, tmp_path: Path, signum: int) -> None:
+    hand = tmp_path / "hand"
+    command = from_a_terminal([*BENCH, "--agents", "3", "--logs", str(hand)])
+    proc = box.start_in("box", "benchhand", command, env=ENV)
+    log = box.logs / "benchhand.log"
+    started: set[int] = set()
+    try:
+        wait_for(lambda: "all hover after" in log.read_text(errors="replace"), 120.0, "the swarm hovering")
+        started = descendants(proc.pid)
+        assert len(started) >= 5, started  # the router, the world and three agents
+        proc.send_signal(signum)
+        wait_for(lambda: proc.poll() is not None, 60.0, "benchhand's exit")
+        name = signal.Signals(signum).name
+        assert proc.returncode == 128 + signum, log.read_text()
+        del box.procs["benchhand"]  # its exit status checked here, not the box's to stop
+        assert f"benchhand: stopped by {name}: its processes are stopped" in log.read_text(), log.read_text()
+        left = [pid for pid in started if not gone(pid)]
+        assert left == [], f"still running after benchhand exited: {left}"
+    except BaseException:
+        for path in sorted(hand.glob("*.log")):
+            print(f"--- {path}\n{path.read_text(errors='replace')[-2000:]}")
+        raise
+    finally:
+        for pid in started:  # what the failed test would otherwise leave behind
+            if not gone(pid):
+                os.kill(pid, signal.SIGKILL)

@@ -318,15 +318,11 @@ def test_the_pages_command_is_the_arguments_after_study(
 
 
 def test_the_results_record_the_machine_as_the_bench_does(tmp_path: Path, flown: list[Cell]) -> None:
-    """The CPU's model (not only its architecture), the interpreter and the packages; the
-    page names the model and the day, not the minute, of the sweep."""
-    results, page = tmp_path / "r.json", tmp_path / "p.md"
+    """The CPU's model (not only its architecture), the interpreter and the packages; the day."""
+    results, page, keys = tmp_path / "r.json", tmp_path / "p.md", ("cpu", "cores", "interpreter")
     assert main([*STUDY, "--results", str(results), "--out", str(page)]) == 0
-    meta = json.loads(results.read_text())["meta"]
-    here = procstat.machine()
-    for key in ("cpu", "cores", "interpreter"):
-        assert meta[key] == here[key], key
-    assert meta["packages"]["numpy"] == here["packages"]["numpy"]
+    meta, here = json.loads(results.read_text())["meta"], procstat.machine()
+    assert [meta[k] for k in keys] == [here[k] for k in keys] and meta["packages"] == here["packages"]
     assert re.fullmatch(r"\d{4}-\d{2}-\d{2}", meta["date"]), meta["date"]
     assert f"{here['cores']} cores, {here['cpu']}, Python {here['python']}" in page.read_text()
 

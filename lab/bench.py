@@ -159,27 +159,7 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
     steal0 = cpu_steal()
     doc: dict[str, Any] = {
         "machine": machine(),
-        "options": {
-            "sizes": list(opts.sizes),
-            "scale_sizes": list(opts.scale_sizes),
-            "sim_sizes": list(opts.sim_sizes),
-            "sim_stacked": [list(c) for c in opts.sim_stacked],
-            "lockstep_agents": opts.lockstep_agents,
-            "lockstep_scale": list(opts.lockstep_scale),
-            "startup_sizes": list(opts.startup_sizes),
-            "paced_sizes": list(opts.paced_sizes),
-            "course_sizes": list(opts.course_sizes),
-            "hand_sizes": list(opts.hand_sizes),
-            "recorder_agents": opts.recorder_agents,
-            "floor": opts.floor,
-            "topology": opts.topology,
-            "measure": opts.measure,
-            "traffic": opts.traffic,
-            "converge": opts.converge,
-            # What the agents' control step runs as (agent/native.py), without the build's path.
-            "agent_step": native.would_run().split(" (/")[0],
-            "agent_scheduling": opts.scheduling or "default",
-        },
+        "options": _options(opts),
         "realtime": _default_runs(opts, base),
         "simulator": [],
         "lockstep": None,
@@ -240,6 +220,31 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
     md, js = write_document(doc, opts.out_dir)
     progress(f"wrote {md} and {js.name} in {doc['wall_s']:.0f} s")
     return doc
+
+
+def _options(opts: BenchOptions) -> dict[str, Any]:
+    """What the run was asked for, as the document records it."""
+    return {
+        "sizes": list(opts.sizes),
+        "scale_sizes": list(opts.scale_sizes),
+        "sim_sizes": list(opts.sim_sizes),
+        "sim_stacked": [list(c) for c in opts.sim_stacked],
+        "lockstep_agents": opts.lockstep_agents,
+        "lockstep_scale": list(opts.lockstep_scale),
+        "startup_sizes": list(opts.startup_sizes),
+        "paced_sizes": list(opts.paced_sizes),
+        "course_sizes": list(opts.course_sizes),
+        "hand_sizes": list(opts.hand_sizes),
+        "recorder_agents": opts.recorder_agents,
+        "floor": opts.floor,
+        "topology": opts.topology,
+        "measure": opts.measure,
+        "traffic": opts.traffic,
+        "converge": opts.converge,
+        # What the agents' control step runs as (agent/native.py), without the build's path.
+        "agent_step": native.would_run().split(" (/")[0],
+        "agent_scheduling": opts.scheduling or "default",
+    }
 
 
 def _default_runs(opts: BenchOptions, base: NetworkOptions) -> list[dict[str, Any]]:

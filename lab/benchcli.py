@@ -38,6 +38,32 @@ def _sizes(text: str) -> tuple[int, ...]:
     return values
 
 
+_RUN_LISTS = (
+    (
+        "--scale-sizes",
+        SCALE_SIZES,
+        "agent counts of real-time runs tuned for scale (--radio-delivery period, --rt-priority "
+        f"{SCALE_RT_PRIORITY} where allowed), until one does not hold",
+    ),
+    ("--lockstep-scale", LOCKSTEP_SCALE, "further N of lockstep runs"),
+    ("--paced-sizes", PACED_SIZES, "N of lockstep runs paced at real time, --real-time-factor 1"),
+    (
+        "--course-sizes",
+        COURSE_SIZES,
+        "N of real-time runs at the defaults from the start to the circle: start-up, the circle, "
+        "the pace and the closest approach",
+    ),
+    ("--startup-sizes", STARTUP_SIZES, "N of the start-up runs, one per zenoh topology"),
+    (
+        "--hand-sizes",
+        HAND_SIZES,
+        "N of swarms started by hand as the README has it (uav-router, uav-world, uav-agent, no "
+        "network flag), on this machine's router port, which must be free",
+    ),
+)
+"""The lists of N of the runs that ``--quick`` leaves out: (flag, default, what they are)."""
+
+
 def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     text = (
         "measure real-time scale, radio latency, message cost and simulator speed; write docs/performance.*"
@@ -57,14 +83,6 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
         help=f"agent counts of the real-time runs (default: {','.join(map(str, SIZES))}; '' for none)",
     )
     p.add_argument(
-        "--scale-sizes",
-        type=_sizes,
-        default=None,
-        help="agent counts of real-time runs tuned for scale (--radio-delivery period, --rt-priority "
-        f"{SCALE_RT_PRIORITY} where allowed), until one does not hold "
-        f"(default: {','.join(map(str, SCALE_SIZES))}; quick: none; '' for none)",
-    )
-    p.add_argument(
         "--sim-sizes",
         type=_sizes,
         default=None,
@@ -73,43 +91,11 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p.add_argument(
         "--lockstep-agents", type=int, default=4, help="N of the lockstep run, 0: skip (default: 4)"
     )
-    p.add_argument(
-        "--lockstep-scale",
-        type=_sizes,
-        default=None,
-        help=f"further N of lockstep runs (default: {','.join(map(str, LOCKSTEP_SCALE))}; quick: none; "
-        "'' for none)",
-    )
-    p.add_argument(
-        "--paced-sizes",
-        type=_sizes,
-        default=None,
-        help=f"N of lockstep runs paced at real time, --real-time-factor 1 (default: "
-        f"{','.join(map(str, PACED_SIZES))}; quick: none; '' for none)",
-    )
-    p.add_argument(
-        "--course-sizes",
-        type=_sizes,
-        default=None,
-        help="N of real-time runs at the defaults from the start to the circle: start-up, the circle, "
-        f"the pace and the closest approach (default: {','.join(map(str, COURSE_SIZES))}; quick: none; "
-        "'' for none)",
-    )
-    p.add_argument(
-        "--startup-sizes",
-        type=_sizes,
-        default=None,
-        help=f"N of the start-up runs, one per zenoh topology (default: {','.join(map(str, STARTUP_SIZES))};"
-        " quick: none; '' for none)",
-    )
-    p.add_argument(
-        "--hand-sizes",
-        type=_sizes,
-        default=None,
-        help="N of swarms started by hand as the README has it (uav-router, uav-world, uav-agent, no "
-        "network flag), on this machine's router port, which must be free "
-        f"(default: {','.join(map(str, HAND_SIZES))}; quick: none; '' for none)",
-    )
+    for flag, default, what in _RUN_LISTS:
+        shown = ",".join(map(str, default))
+        p.add_argument(
+            flag, type=_sizes, default=None, help=f"{what} (default: {shown}; quick: none; '' for none)"
+        )
     p.add_argument(
         "--topology",
         choices=("mesh", "router"),

@@ -86,6 +86,15 @@ class Collector:
             if kind == "state":
                 self.states_by_agent[str(sample.key_expr)] += 1
 
+    def world_figures(self, t0: float, t1: float) -> dict[str, Any]:
+        """The world's work and pace from its diagnostics heard in t0 < t <= t1, and the
+        controls it flew (``world_summary``, ``controls_summary``)."""
+        with self._lock:
+            heard = [(t, d) for t, d in self.diags if d.role == "world" and t0 < t <= t1]
+        diags = [d for _, d in heard]
+        first, last = (heard[0][0], heard[-1][0]) if heard else (0.0, 0.0)
+        return world_summary(diags, first, last) | {"controls": controls_summary(diags)}
+
     def windows(self, role: str, t0: float, t1: float) -> dict[int, list[Diagnostics]]:
         out: dict[int, list[Diagnostics]] = {}
         with self._lock:

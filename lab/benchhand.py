@@ -26,7 +26,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
@@ -34,16 +33,10 @@ from typing import IO, TYPE_CHECKING, Any
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import Interrupted, interrupt_on_signals, interrupts_deferred
 from uavswarm.common.session import LOCAL_ROUTER, NetworkOptions, as_peer, open_session, router_listening
-from uavswarm.lab.benchcollect import (
-    HeardStates,
-    agent_tick_summary,
-    controls_summary,
-    heard_rates,
-    radio_summary,
-    world_summary,
-)
-from uavswarm.lab.benchruns import circle, hovering, observed, progress, spaced
+from uavswarm.lab.benchcollect import HeardStates, agent_tick_summary, heard_rates, radio_summary
+from uavswarm.lab.benchruns import circle, formed_after, hovering, observed, progress
 from uavswarm.lab.procstat import core_probe, cpu_steal, steal_percent
+from uavswarm.operator.launcher import listening
 
 if TYPE_CHECKING:
     from uavswarm.lab.bench import BenchOptions
@@ -59,7 +52,7 @@ class ByHand:
     logs: Path
     procs: list[tuple[str, subprocess.Popen[bytes], IO[bytes]]] = field(default_factory=list)
 
-    def start(self, name: str, *command: str) -> None:
+    def start(self, name: str, *command: str) -> subprocess.Popen[bytes]:
         log = (self.logs / f"{name}.log").open("wb")
         with interrupts_deferred():  # the process started is the process the cleanup stops
             proc = subprocess.Popen(
@@ -70,6 +63,7 @@ class ByHand:
                 start_new_session=True,
             )
             self.procs.append((name, proc, log))
+        return proc
 
     def stop(self) -> dict[str, int]:
         """SIGINT the agents, then the world, then the router, each group waited for (30 s,
@@ -120,8 +114,7 @@ def by_hand_run(n: int, logs: Path, measure: float = 15.0, converge: float = 60.
     formation = circle(n)
     try:
         t0 = time.monotonic()
-        hand.start("router", "uav-router")
-        if not _wait(router_listening, 20.0):
+        if not listening(LOCAL_ROUTER[1], hand.start("router", "uav-router"), 20.0):
             raise RuntimeError("uav-router did not listen within 20 s")
         hand.start("world", "uav-world", "--agents", str(n))
         for i in range(1, n + 1):
@@ -142,26 +135,21 @@ def by_hand_run(n: int, logs: Path, measure: float = 15.0, converge: float = 60.
             outside.counting = True
             command = _operator("set-formation", "circle", "--radius", f"{formation.radius:.4f}")
             result["set_formation_exit"] = command.returncode
-            formed = obs.wait_until(spaced(formation, n), measure)
-            circle_s = time.monotonic() - t_cmd if formed else None
+            circle_s = formed_after(obs, formation, n, t_cmd, t_cmd + measure)
             # A fixed window on purpose: this is a measurement, not a test condition.
             time.sleep(max(0.0, t_cmd + measure - time.monotonic()))
             t_end = time.monotonic()
             outside.counting = False
             heard.undeclare()
-            if not formed:  # not within the window: waited for on, until ``converge``
-                formed = obs.wait_until(spaced(formation, n), t_cmd + converge - time.monotonic())
-                circle_s = time.monotonic() - t_cmd if formed else None
+            if circle_s is None:  # not within the window: waited for on, until ``converge``
+                circle_s = formed_after(obs, formation, n, t_cmd, t_cmd + converge)
             result["circle_after_s"] = round(circle_s, 1) if circle_s is not None else None
         result["cpu_steal_percent"] = steal_percent(steal0, cpu_steal())
         result["states_heard_outside_hz"] = heard_rates(outside.by_agent, t_end - t_cmd, n)
         agents = col.windows("agent", t_cmd, t_end)
-        worlds = [(t, d) for t, d in col.diags if d.role == "world" and t_cmd < t <= t_end]
         result["agent_ticks"] = agent_tick_summary(agents)
         result["radio_latency"] = radio_summary(agents)
-        result["world"] = world_summary([d for _, d in worlds], worlds[0][0], worlds[-1][0]) | {
-            "controls": controls_summary([d for _, d in worlds])
-        }
+        result["world"] = col.world_figures(t_cmd, t_end)
         status = _operator("status", "--json")
         result["status_exit"] = status.returncode
         result["status_alive"] = len(json.loads(status.stdout)["alive"]) if status.returncode == 0 else None
@@ -187,15 +175,6 @@ def _taken() -> str:
         f"something listens on {LOCAL_ROUTER[0]}:{LOCAL_ROUTER[1]} already; "
         "the swarm started by hand needs the router port to itself"
     )
-
-
-def _wait(predicate: Callable[[], bool], timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 def _operator(*args: str) -> subprocess.CompletedProcess[str]:

@@ -32,13 +32,11 @@ from uavswarm.lab.benchcollect import (
     Collector,
     HeardStates,
     agent_tick_summary,
-    controls_summary,
     cost_summary,
     heard_rates,
     radio_summary,
     raw_summary,
     traffic_summary,
-    world_summary,
 )
 from uavswarm.lab.benchdoc import SPACING, tuned
 from uavswarm.lab.benchprobe import start_probe
@@ -95,6 +93,16 @@ def spaced(formation: Formation, n: int) -> Callable[[SwarmObserver], bool]:
         )
 
     return check
+
+
+def formed_after(
+    obs: SwarmObserver, formation: Formation, n: int, t_cmd: float, until: float
+) -> float | None:
+    """The seconds from ``t_cmd`` (the command, ``time.monotonic``) until the ``n``
+    vehicles stood in ``formation`` (``spaced``), waited for until ``until``
+    (``time.monotonic``); None if they did not by then."""
+    formed = obs.wait_until(spaced(formation, n), until - time.monotonic())
+    return time.monotonic() - t_cmd if formed else None
 
 
 def hovering(n: int) -> Callable[[SwarmObserver], bool]:
@@ -207,8 +215,7 @@ def _measure(
         outside.by_agent.clear()
         outside.counting = True
         obs.command(formation)
-        converged = obs.wait_until(spaced(formation, n), opts.measure)
-        converge_s = time.monotonic() - t_cmd if converged else None
+        converge_s = formed_after(obs, formation, n, t_cmd, t_cmd + opts.measure)
         # A fixed window on purpose: this is a measurement, not a test condition.
         time.sleep(max(0.0, t_cmd + opts.measure - time.monotonic()))
         t_end = time.monotonic()
@@ -227,15 +234,14 @@ def _measure(
             probe.wait()
     sub = obs.session.declare_subscriber(Keys(net.swarm).all, col.on_any)
     t_traffic = time.monotonic()
-    if not converged:  # watched for while the messages are counted
-        converged = obs.wait_until(spaced(formation, n), opts.traffic)
-        converge_s = time.monotonic() - t_cmd if converged else None
+    if converge_s is None:  # watched for while the messages are counted
+        converge_s = formed_after(obs, formation, n, t_cmd, t_traffic + opts.traffic)
     time.sleep(max(0.0, t_traffic + opts.traffic - time.monotonic()))
     sub.undeclare()
     traffic_s = time.monotonic() - t_traffic
-    if not converged:  # not within the window: waited for on, until ``opts.converge``
-        converged = obs.wait_until(spaced(formation, n), t_cmd + opts.converge - time.monotonic())
-        converge_s = time.monotonic() - t_cmd if converged else None
+    if converge_s is None:  # not within the window: waited for on, until ``opts.converge``
+        converge_s = formed_after(obs, formation, n, t_cmd, t_cmd + opts.converge)
+    converged = converge_s is not None
     return _Window(t_cmd, t_end, steal, cpu, router_cpu, heard, memory, traffic_s, converged, converge_s)
 
 
@@ -311,8 +317,6 @@ def realtime_run(
 def _realtime_figures(col: Collector, w: _Window) -> dict[str, Any]:
     """The ticks, the world's work, CPU and memory, latencies and traffic of a real-time run."""
     agents = col.windows("agent", w.t_cmd, w.t_end)
-    worlds = [d for t, d in col.diags if d.role == "world" and w.t_cmd < t <= w.t_end]
-    world_times = [t for t, d in col.diags if d.role == "world" and w.t_cmd < t <= w.t_end]
     agent_cpu = [v for k, v in w.cpu.items() if k != "world"]
     agent_rss = [v.rss for k, v in w.memory.items() if k != "world"]
     agent_pss = [v.pss for k, v in w.memory.items() if k != "world"]
@@ -324,14 +328,11 @@ def _realtime_figures(col: Collector, w: _Window) -> dict[str, Any]:
             "agent": cost_summary(agents),
             "world": cost_summary(col.windows("world", w.t_cmd, w.t_end)),
         },
-        "world": world_summary(
-            worlds, world_times[0] if world_times else 0.0, world_times[-1] if world_times else 0.0
-        )
+        "world": col.world_figures(w.t_cmd, w.t_end)
         | {
             "cpu_percent": round(w.cpu["world"], 1),
             "rss_mb": round(w.memory["world"].rss, 1),
             "pss_mb": round(w.memory["world"].pss, 1),
-            "controls": controls_summary(worlds),
         },
         "agent_cpu_percent": {"mean": round(statistics.fmean(agent_cpu), 1), "max": round(max(agent_cpu), 1)},
         "agent_rss_mb": {"mean": round(statistics.fmean(agent_rss), 1), "max": round(max(agent_rss), 1)},

@@ -22,14 +22,7 @@ import zenoh
 from uavswarm.common import messages as msg
 from uavswarm.common.diagnostics import Diagnostics
 from uavswarm.common.keys import Keys
-
-
-def _ms(x: float) -> float:
-    return round(1e3 * x, 3)
-
-
-def _median(xs: list[float]) -> float:
-    return statistics.median(xs) if xs else math.nan
+from uavswarm.operator.timing import controls_summary, ms, world_summary
 
 
 def _quantile(xs: list[float], q: float) -> float:
@@ -92,8 +85,7 @@ class Collector:
         with self._lock:
             heard = [(t, d) for t, d in self.diags if d.role == "world" and t0 < t <= t1]
         diags = [d for _, d in heard]
-        first, last = (heard[0][0], heard[-1][0]) if heard else (0.0, 0.0)
-        return world_summary(diags, first, last) | {"controls": controls_summary(diags)}
+        return world_summary(diags) | {"controls": controls_summary(diags)}
 
     def windows(self, role: str, t0: float, t1: float) -> dict[int, list[Diagnostics]]:
         out: dict[int, list[Diagnostics]] = {}
@@ -117,89 +109,12 @@ def _kind(keys: Keys, key: str) -> str:
     return parts[0]
 
 
-def agent_tick_summary(windows: dict[int, list[Diagnostics]]) -> dict[str, Any]:
-    """Per agent: the median over windows of its per-window median and p99; then over agents."""
-    p50s, p99s, work50, work99, worst = [], [], [], [], []
-    ticks = late = 0
-    late_fractions: list[float] = []
-    for ws in windows.values():
-        stats = [d.ticks for d in ws if d.ticks is not None and d.ticks.count > 0]
-        if not stats:
-            continue
-        p50s.append(_median([s.period_p50 for s in stats]))
-        p99s.append(_median([s.period_p99 for s in stats]))
-        worst.append(max(s.period_max for s in stats))
-        work50.append(_median([s.work_p50 for s in stats]))
-        work99.append(_median([s.work_p99 for s in stats]))
-        count, late_here = sum(s.count for s in stats), sum(s.late for s in stats)
-        ticks += count
-        late += late_here
-        late_fractions.append(late_here / count)
-    return {
-        "agents_reporting": len(p50s),
-        "period_p50_ms": _ms(_median(p50s)),
-        "period_p99_ms_median_agent": _ms(_median(p99s)),
-        "period_p99_ms_worst_agent": _ms(max(p99s, default=math.nan)),
-        "period_max_ms": _ms(max(worst, default=math.nan)),
-        "work_p50_ms": _ms(_median(work50)),
-        "work_p99_ms": _ms(_median(work99)),
-        "ticks": ticks,
-        "late_ticks": late,
-        "late_fraction": round(late / ticks, 5) if ticks else math.nan,
-        "late_fraction_worst_agent": round(max(late_fractions), 5) if late_fractions else math.nan,
-    }
-
-
-def radio_summary(windows: dict[int, list[Diagnostics]]) -> dict[str, Any]:
-    stats = [d.radio_latency for ws in windows.values() for d in ws if d.radio_latency is not None]
-    count = sum(s.count for s in stats)
-    return {
-        "deliveries": count,
-        "p50_ms": _ms(_median([s.p50 for s in stats])),
-        "p99_ms": _ms(_median([s.p99 for s in stats])),
-        "p99_ms_worst_second": _ms(max((s.p99 for s in stats), default=math.nan)),
-    }
-
-
 def raw_summary(latencies: list[float]) -> dict[str, Any]:
     """The raw-zenoh probe's publish -> receive latencies [s]."""
     return {
         "deliveries": len(latencies),
-        "p50_ms": _ms(_quantile(latencies, 0.5)),
-        "p99_ms": _ms(_quantile(latencies, 0.99)),
-    }
-
-
-def world_summary(diags: list[Diagnostics], t_first: float, t_last: float) -> dict[str, Any]:
-    stats = [d.ticks for d in diags if d.ticks is not None and d.ticks.count > 0]
-    sims = [d.sim_time for d in diags if d.sim_time is not None]
-    rtf = (sims[-1] - sims[0]) / (t_last - t_first) if len(sims) >= 2 and t_last > t_first else math.nan
-    return {
-        "work_p50_ms": _ms(_median([s.work_p50 for s in stats])),
-        "work_p99_ms": _ms(_median([s.work_p99 for s in stats])),
-        "period_p99_ms": _ms(_median([s.period_p99 for s in stats])),
-        "late_fraction": round(sum(s.late for s in stats) / max(1, sum(s.count for s in stats)), 5),
-        "real_time_factor": round(rtf, 3),
-    }
-
-
-def controls_summary(diags: list[Diagnostics]) -> dict[str, Any] | None:
-    """The world's ``answers`` (real time, world/answers.py): the shares of vehicle-periods
-    flown on a control that answered the period's first measurement (fresh), only the
-    one before (late) or an older one (stale), and the world's waits for the answers;
-    None without any."""
-    stats = [d.answers for d in diags if d.answers is not None]
-    if not stats:
-        return None
-    fresh, late, stale = (sum(getattr(s, part) for s in stats) for part in ("fresh", "late", "stale"))
-    periods = max(1, fresh + late + stale)
-    return {
-        "fresh_fraction": round(fresh / periods, 4),
-        "late_fraction": round(late / periods, 4),
-        "stale_fraction": round(stale / periods, 4),
-        "waits": sum(s.waits for s in stats),
-        "waited_s": round(sum(s.waited for s in stats), 2),
-        "gave_up": sum(s.gave_up for s in stats),
+        "p50_ms": ms(_quantile(latencies, 0.5)),
+        "p99_ms": ms(_quantile(latencies, 0.99)),
     }
 
 

@@ -16,13 +16,9 @@ from uavswarm.lab.benchdocclock import (
 )
 from uavswarm.lab.benchdochand import hand_section
 from uavswarm.lab.benchdocsim import simulator_section
+from uavswarm.operator.timing import LATE_HELD as LATE_TARGET
+from uavswarm.operator.timing import REAL_TIME as PACE_TARGET
 
-LATE_TARGET = 0.01
-"""Largest fraction of late ticks for an N to count as held in real time."""
-PACE_TARGET = 0.99
-"""Smallest real-time factor of the world for an N to count as held: an agent's ticks
-come on time by its own clock even when the world has fallen behind real time and
-the agents follow its time, as they do (docs/faults.md)."""
 SPACING = 1.0
 """The circle's lambda [m] at every N (R = lambda / (2 sin(pi / N))): within radio range."""
 

@@ -37,10 +37,16 @@ def hand_section(runs: list[dict[str, Any]]) -> list[str]:
             f"| {r['agents']} | {r['hover_after_s']} | {r['world']['real_time_factor']:.3f}x"
             f" | {100 * t['late_fraction']:.2f} / {100 * t['late_fraction_worst_agent']:.2f} %"
             f" | {heard['min']} / {heard['median']} | {r['radio_latency']['p99_ms']:.1f} | {circle}"
-            f" | {r['clients_of_the_router']} of {r['agents'] + 1} | {r['status_alive']} agents"
+            f" | {r['clients_of_the_router']} of {r['agents'] + 1} | {r['status_alive']} agents{_said(r)}"
             f" | {'yes' if exited else 'no'} | {steal(r)} |"
         )
     return lines
+
+
+def _said(r: dict[str, Any]) -> str:
+    """What ``operator status`` said of real time, where the run recorded it."""
+    said = r.get("status_held")
+    return "" if said is None else ", real time held" if said else ", real time not held"
 
 
 __all__ = ["hand_section"]

@@ -33,10 +33,11 @@ from typing import IO, TYPE_CHECKING, Any
 from uavswarm.common.keys import Keys
 from uavswarm.common.runtime import Interrupted, interrupt_on_signals, interrupts_deferred
 from uavswarm.common.session import LOCAL_ROUTER, NetworkOptions, as_peer, open_session, router_listening
-from uavswarm.lab.benchcollect import HeardStates, agent_tick_summary, heard_rates, radio_summary
+from uavswarm.lab.benchcollect import HeardStates, heard_rates
 from uavswarm.lab.benchruns import circle, formed_after, hovering, observed, progress
 from uavswarm.lab.procstat import core_probe, cpu_steal, steal_percent
 from uavswarm.operator.launcher import listening
+from uavswarm.operator.timing import agent_tick_summary, radio_summary
 
 if TYPE_CHECKING:
     from uavswarm.lab.bench import BenchOptions
@@ -152,7 +153,10 @@ def by_hand_run(n: int, logs: Path, measure: float = 15.0, converge: float = 60.
         result["world"] = col.world_figures(t_cmd, t_end)
         status = _operator("status", "--json")
         result["status_exit"] = status.returncode
-        result["status_alive"] = len(json.loads(status.stdout)["alive"]) if status.returncode == 0 else None
+        table = json.loads(status.stdout) if status.returncode == 0 else {}
+        result["status_alive"] = len(table["alive"]) if table else None
+        # Whether the status's own reading of the diagnostics says real time holds.
+        result["status_held"] = table["timing"]["held"] if table else None
         result["clients_of_the_router"] = hand.clients()
     finally:
         codes = hand.stop()

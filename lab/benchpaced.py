@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING, Any
 
 from uavswarm.common.session import NetworkOptions, as_peer
 from uavswarm.core.types import VehicleStatus
-from uavswarm.lab.benchcollect import controls_summary
 from uavswarm.lab.benchruns import _stop, circle, hovering, observed, progress, spaced
 from uavswarm.lab.procstat import cpu_steal, steal_percent
 from uavswarm.operator.launcher import ROUTER_FROM, LocalRouter, LocalSwarm, scheduling_args
 from uavswarm.operator.observer import SwarmObserver
+from uavswarm.operator.timing import controls_summary
 
 if TYPE_CHECKING:
     from uavswarm.lab.bench import BenchOptions

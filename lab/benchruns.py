@@ -31,10 +31,8 @@ from uavswarm.core.types import AgentMode, VehicleStatus
 from uavswarm.lab.benchcollect import (
     Collector,
     HeardStates,
-    agent_tick_summary,
     cost_summary,
     heard_rates,
-    radio_summary,
     raw_summary,
     traffic_summary,
 )
@@ -44,6 +42,7 @@ from uavswarm.lab.benchrecord import Beside, nothing_beside
 from uavswarm.lab.procstat import Memory, core_probe, cpu_seconds, cpu_steal, memory_mb, steal_percent
 from uavswarm.operator.launcher import LocalRouter, LocalSwarm, default_topology, tuning_args
 from uavswarm.operator.observer import SwarmObserver
+from uavswarm.operator.timing import agent_tick_summary, radio_summary
 from uavswarm.world.options import WorldNodeOptions
 
 if TYPE_CHECKING:

@@ -28,10 +28,16 @@ from uavswarm.operator.rundir import (
     prepare_run_dir,
 )
 from uavswarm.operator.scenario import SCENARIOS, ScenarioParams, WorldStalledError, run_scenario
+from uavswarm.operator.timing import render as render_timing
+from uavswarm.operator.timing import swarm_timing
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
 
 LOG = logging.getLogger("operator")
+
+STATUS_DIAGNOSTICS_WAIT = 2.5
+"""How long ``status`` waits for the processes' diagnostics [s]: each publishes them once
+a second, and the world's pace is between two of its own."""
 
 
 def dispatch(args: argparse.Namespace) -> int:
@@ -148,6 +154,7 @@ def _status_table(obs: SwarmObserver) -> dict[str, Any]:
     states = obs.live_states()
     with obs._cond:
         diags = dict(obs.diagnostics)
+        worlds = list(obs.world_diagnostics)
     agents = []
     for i in sorted(states):
         s = states[i]
@@ -198,6 +205,10 @@ def _status_table(obs: SwarmObserver) -> dict[str, Any]:
         "agents": agents,
         "formation": formation,
         "dropped": dropped,
+        "timing": swarm_timing(
+            {i: diags[("agent", i)] for i in sorted(obs.alive_agents) if ("agent", i) in diags},
+            worlds if obs.world_alive else [],
+        ),
     }
 
 
@@ -207,12 +218,13 @@ def status(args: argparse.Namespace, net: NetworkOptions) -> int:
             obs.discover(timeout=args.wait)
 
         def counted(o: SwarmObserver) -> bool:
-            # Every process publishes its drop counts once a second: wait for them all.
+            # Every process publishes its diagnostics once a second: wait for them all, and
+            # for the world's second, between which is its pace.
             return all(("agent", i) in o.diagnostics for i in o.alive_agents) and (
-                not o.world_alive or ("world", 0) in o.diagnostics
+                not o.world_alive or len(o.world_diagnostics) == 2
             )
 
-        obs.wait_until(counted, 1.5)
+        obs.wait_until(counted, STATUS_DIAGNOSTICS_WAIT)
         table = _status_table(obs)
     if args.json:
         print(json.dumps(table, indent=2))
@@ -240,6 +252,7 @@ def status(args: argparse.Namespace, net: NetworkOptions) -> int:
             f"adjacent {f['adjacent_distances']}, max error {100 * f['max_spacing_error']:.1f} %, "
             f"altitude error max {100 * f['max_altitude_error']:.1f} cm"
         )
+    print(render_timing(table["timing"]))
     for a in table["agents"]:
         if a["fault"]:
             print(f"FAULT agent {a['id']}: {a['fault']}")

@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -78,7 +79,10 @@ class SwarmObserver:
         self.truth: TruthSample | None = None
         self.truth_log: list[TruthSample] = []
         self.diagnostics: dict[tuple[str, int], Diagnostics] = {}
-        """The latest counts of dropped messages of each process, by (role, id)."""
+        """The latest diagnostics of each process, by (role, id)."""
+        self.world_diagnostics: deque[Diagnostics] = deque(maxlen=2)
+        """The world's latest two diagnostics, the newest last: its pace is between them
+        (operator/timing.py ``world_pace``)."""
         self._handles: list[object] = []
 
     def __enter__(self) -> SwarmObserver:
@@ -124,6 +128,8 @@ class SwarmObserver:
             return
         with self._cond:
             self.diagnostics[(d.role, d.id)] = d
+            if d.role == "world":
+                self.world_diagnostics.append(d)
             self._cond.notify_all()
 
     def _on_truth(self, sample: zenoh.Sample) -> None:

@@ -33,6 +33,7 @@ from uavswarm.operator.launcher import LocalRouter, LocalSwarm, default_topology
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.rundir import PROCESSES, default_run_dir, prepare_run_dir
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
+from uavswarm.operator.timing import brief
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
 from uavswarm.world.options import WorldNodeOptions, check_agents
@@ -123,6 +124,8 @@ def _watch(obs: SwarmObserver, swarm: LocalSwarm, stop: threading.Event) -> None
         t = _status_table(obs)
         f = t["formation"]
         extra = "" if f is None else f", {f['shape']} max spacing error {100 * f['max_spacing_error']:.1f} %"
+        if keeping := brief(t["timing"]):
+            extra += f"; {keeping}"
         print(f"agents alive {t['alive']}{extra}", file=sys.stderr, flush=True)
         if swarm.crashed():
             return

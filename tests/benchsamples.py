@@ -5,12 +5,12 @@ from __future__ import annotations
 from typing import Any
 
 from uavswarm.common.diagnostics import Diagnostics, LatencyStats, TickStats
-from uavswarm.lab import benchcollect
+from uavswarm.operator import timing
 
 
-def ticks(p50: float, p99: float, late: int, count: int = 100) -> TickStats:
+def ticks(p50: float, p99: float, late: int, count: int = 100, window: float = 1.0) -> TickStats:
     return TickStats(
-        window=1.0,
+        window=window,
         count=count,
         late=late,
         period_p50=p50,
@@ -41,10 +41,9 @@ def realtime_result(n: int, late: float, converged: bool, pace: float = 1.0) -> 
     lat = {"deliveries": 10, "p50_ms": 0.5, "p99_ms": 2.0, "p99_ms_worst_second": 3.0}
     return {
         "agents": n,
-        "agent_ticks": benchcollect.agent_tick_summary(agent_windows())
+        "agent_ticks": timing.agent_tick_summary(agent_windows())
         | {"late_fraction": late, "late_fraction_worst_agent": late},
-        "world": benchcollect.world_summary([], 0.0, 0.0)
-        | {"cpu_percent": 20.0, "rss_mb": 50.0, "real_time_factor": pace},
+        "world": timing.world_summary([]) | {"cpu_percent": 20.0, "rss_mb": 50.0, "real_time_factor": pace},
         "agent_cpu_percent": {"mean": 8.0, "max": 9.0},
         "agent_rss_mb": {"mean": 52.0, "max": 53.0},
         "agent_pss_mb": {"mean": 21.0, "max": 22.0},

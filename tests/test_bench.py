@@ -12,12 +12,13 @@ from uavswarm.common import messages as msg
 from uavswarm.common.diagnostics import Diagnostics
 from uavswarm.common.keys import Keys
 from uavswarm.lab import bench, benchcollect, benchdoc, benchruns
+from uavswarm.operator import timing
 
 from .benchsamples import agent_windows, realtime_result, ticks
 
 
 def test_agent_and_radio_summaries() -> None:
-    a = benchcollect.agent_tick_summary(agent_windows())
+    a = timing.agent_tick_summary(agent_windows())
     assert a["agents_reporting"] == 2
     assert a["period_p50_ms"] == pytest.approx(10.0)
     assert a["period_p99_ms_worst_agent"] == pytest.approx(13.0)
@@ -29,18 +30,12 @@ def test_agent_and_radio_summaries() -> None:
     windows = agent_windows()
     for i, late in ((1, 3), (2, 0)):
         windows[i] = [Diagnostics("agent", i, (), ticks=ticks(0.010, 0.012, late=late)) for _ in range(4)]
-    a = benchcollect.agent_tick_summary(windows)
+    a = timing.agent_tick_summary(windows)
     assert a["late_fraction"] == pytest.approx(0.015)
     assert a["late_fraction_worst_agent"] == pytest.approx(0.03)
     assert not benchdoc.held(realtime_result(32, 0.005, True) | {"agent_ticks": a})
-    r = benchcollect.radio_summary(agent_windows())
+    r = timing.radio_summary(agent_windows())
     assert r["deliveries"] == 2400 and r["p50_ms"] == pytest.approx(0.5) and r["p99_ms"] == pytest.approx(2.0)
-
-
-def test_world_real_time_factor_from_simulation_time() -> None:
-    diags = [Diagnostics("world", 0, (), ticks=ticks(0.01, 0.012, 0), sim_time=t) for t in (1.0, 2.0, 3.0)]
-    w = benchcollect.world_summary(diags, 10.0, 14.0)
-    assert w["real_time_factor"] == pytest.approx(0.5)
 
 
 def test_traffic_kinds() -> None:

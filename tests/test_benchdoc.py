@@ -304,7 +304,7 @@ def test_each_swarm_started_by_hand_has_a_row_and_one_not_run_says_why() -> None
             by_hand,
             by_hand
             | {"agents": 16, "circle_after_s": None, "clients_of_the_router": 15, "status_alive": 16}
-            | {"exit_codes": {"router": 0, "world": -9}},
+            | {"exit_codes": {"router": 0, "world": -9}, "status_held": False},
             {"agents": 64, "error": "something listens on 127.0.0.1:7447 already"},
         ],
     }
@@ -314,7 +314,8 @@ def test_each_swarm_started_by_hand_has_a_row_and_one_not_run_says_why() -> None
     assert rows == [
         "| 32 | 8.1 | 0.993x | 0.11 / 0.39 % | 99.4 / 99.7 | 18.0 | 26.4 | 33 of 33 | 32 agents | yes"
         " | 0 % |",
-        "| 16 | 8.1 | 0.993x | 0.11 / 0.39 % | 99.4 / 99.7 | 18.0 | no | 15 of 17 | 16 agents | no | 0 % |",
+        "| 16 | 8.1 | 0.993x | 0.11 / 0.39 % | 99.4 / 99.7 | 18.0 | no | 15 of 17"
+        " | 16 agents, real time not held | no | 0 % |",
         "| 64 | not run: something listens on 127.0.0.1:7447 already | | | | | | | | | |",
     ]
     assert "## Started by hand" not in benchdoc.render(doc | {"by_hand": []})

@@ -46,6 +46,8 @@ def test_the_swarm_started_by_hand_forms_the_circle_and_every_process_exits_0(
         # The world and the three agents, each given no network option, found the router.
         assert r["clients_of_the_router"] == 4, r
         assert (r["set_formation_exit"], r["status_exit"], r["status_alive"]) == (0, 0, 3), r
+        # The status read the world's pace and every agent's ticks, and judged real time by them.
+        assert isinstance(r["status_held"], bool), r
         assert r["circle_after_s"] is not None, r
         assert r["agent_ticks"]["agents_reporting"] == 3, r
         assert r["states_heard_outside_hz"]["min"] > 0.0, r  # every agent heard outside

@@ -105,6 +105,13 @@ def test_set_formation_status_and_stop(start_swarm: Callable[..., RunningSwarm],
     assert table["formation"]["max_spacing_error"] < 0.05
     for a in table["agents"]:
         assert sorted(a["neighbours"]) == sorted({1, 2, 3, 4} - {a["id"]})
+    # How the swarm keeps time, from the diagnostics: on the lockstep clock, the world's
+    # pace between its last two windows, every agent's ticks; no real time to judge.
+    timing = table["timing"]
+    assert (timing["clock"], timing["held"], timing["controls"]) == ("lockstep", None, None)
+    assert timing["world"]["real_time_factor"] > 0.0
+    assert timing["agents"]["agents_reporting"] == 4 and timing["agents"]["ticks"] > 0
+    assert timing["radio"]["deliveries"] > 0
 
     # SIGTERM: every agent lands and exits 0 (checked by the fixture); the vehicles rest landed.
     for child in swarm.local.agent_children:

@@ -42,6 +42,7 @@ from uavswarm.lab.benchruns import lockstep_run, progress, realtime_run
 from uavswarm.lab.benchsim import sim_run
 from uavswarm.lab.benchstartup import TOPOLOGIES, startup_run
 from uavswarm.lab.procstat import cpu_steal, machine, steal_percent
+from uavswarm.operator.launcher import default_topology
 
 SIZES = (4, 16, 32, 64)
 SIM_SIZES = (4, 64, 256, 1024)
@@ -153,6 +154,13 @@ class BenchOptions:
             )
 
 
+def _floor_router(n: int, base: NetworkOptions, opts: BenchOptions) -> Path | None:
+    """Where the skeleton of ``n`` agents keeps its router, when the runtime's run of ``n``
+    has one (lab/benchruns.py ``realtime_run``); None: the peer mesh, as the runtime's."""
+    router = (opts.topology or default_topology(n, base, local=False)) == "router"
+    return opts.runs_dir / f"floor-{n}" if router else None
+
+
 def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
     """Every run ``opts`` asks for, in turn, then the document; what it holds."""
     t0 = time.monotonic()
@@ -174,7 +182,10 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
     if opts.floor:
         doc["floor"] = {
             "idle": idle_run(base),
-            "skeleton": [skeleton_run(n, base, opts.measure) for n in opts.sizes],
+            "skeleton": [
+                skeleton_run(n, base, opts.measure, router_dir=_floor_router(n, base, opts))
+                for n in opts.sizes
+            ],
         }
     if opts.recorder_agents:
         doc["recording"] = _recording_run(opts, base)
@@ -187,7 +198,11 @@ def run(opts: BenchOptions, base: NetworkOptions) -> dict[str, Any]:
             progress(json.dumps(doc["lockstep"]))
             if opts.floor:
                 doc["lockstep"]["floor"] = skeleton_run(
-                    opts.lockstep_agents, base, opts.lockstep_duration / 2, lockstep=True
+                    opts.lockstep_agents,
+                    base,
+                    opts.lockstep_duration / 2,
+                    lockstep=True,
+                    router_dir=_floor_router(opts.lockstep_agents, base, opts),
                 )
         except RuntimeError as exc:
             progress(f"lockstep failed: {exc}")

@@ -14,6 +14,7 @@ from uavswarm.lab.benchdocclock import (
     steal,
     topology_note,
 )
+from uavswarm.lab.benchdocfloor import floor_section
 from uavswarm.lab.benchdochand import hand_section
 from uavswarm.lab.benchdocsim import simulator_section
 from uavswarm.operator.timing import LATE_HELD as LATE_TARGET
@@ -94,7 +95,7 @@ def render(doc: dict[str, Any], baseline: dict[str, Any] | None = None) -> str:
         lines += _traffic(rt, doc["options"]["traffic"])
         lines += _cost(rt, doc["options"]["measure"])
     if doc.get("floor"):
-        lines += _floor(doc["floor"], rt)
+        lines += floor_section(doc["floor"], [r for r in rt if not tuned(r)])
     if doc["simulator"]:
         lines += simulator_section(doc["simulator"], baseline)
     if doc.get("recording"):
@@ -315,47 +316,6 @@ def _cost(rt: list[dict[str, Any]], measure: float) -> list[str]:
             + f" | {a_sum * agent_hz / 1e4:.1f} % | {r['agent_cpu_percent']['mean']:.1f} % | "
             + " / ".join(f"{w.get(p, 0.0):.0f}" for p in WORLD_PARTS)
             + f" | {w_sum * world_hz / 1e4:.1f} % | {r['world']['cpu_percent']:.1f} % |"
-        )
-    return lines
-
-
-def _ratio(x: float, y: float) -> str:
-    return f"{x / y:.1f}" if y > 0 else "-"
-
-
-def _floor(floor: dict[str, Any], rt: list[dict[str, Any]]) -> list[str]:
-    """The skeleton of the runtime's messages beside the runtime at the same N."""
-    idle = floor.get("idle", {})
-    lines = [
-        "",
-        "## The floor: a skeleton of this runtime's messages",
-        "",
-        "lab/skeleton.py, in the same run: a relay puts a 300-byte message to each of N agent",
-        "processes every 10 ms (as the world puts the measurements), each agent does 100 us of",
-        "busy work and puts a 300-byte reply (its state); the same zenoh configuration, no",
-        "control maths. Ratio: this runtime at its defaults over the skeleton at the same N",
-        "(agent CPU; world over relay CPU). One zenoh process with nothing to do: "
-        + (f"{idle['cpu_percent']:.2f} % of a core." if "cpu_percent" in idle else "not measured."),
-        "",
-        "| N | skeleton: late ticks | relay CPU % | CPU % per agent (mean / max) | runtime: late ticks "
-        "| world CPU % | CPU % per agent (mean) | agent CPU ratio | world / relay CPU |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for sk in floor.get("skeleton", []):
-        n = sk["agents"]
-        if "error" in sk:
-            lines.append(f"| {n} | did not run: {sk['error']} |  |  |  |  |  |  |  |")
-            continue
-        cpu, relay_cpu = sk["agent_cpu_percent"], sk["relay"]["cpu_percent"]
-        base = next((r for r in rt if r["agents"] == n and not tuned(r)), None)
-        head = f"| {n} | {100 * sk['late_fraction']:.2f} % | {relay_cpu:.1f} | {cpu['mean']:.2f} / {cpu['max']:.2f} |"
-        if base is None:
-            lines.append(head + " not measured |  |  |  |  |")
-            continue
-        a, w = base["agent_cpu_percent"]["mean"], base["world"]["cpu_percent"]
-        lines.append(
-            head + f" {100 * base['agent_ticks']['late_fraction']:.2f} % | {w:.1f} | {a:.1f} | "
-            f"{_ratio(a, cpu['mean'])} | {_ratio(w, relay_cpu)} |"
         )
     return lines
 

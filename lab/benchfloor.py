@@ -5,19 +5,24 @@ figures can be read as a ratio to what this machine allows."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
 import statistics
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from uavswarm.common.runtime import interrupts_deferred
-from uavswarm.common.session import NetworkOptions, as_argv
+from uavswarm.common.session import NetworkOptions, as_argv, as_peer
 from uavswarm.lab.benchruns import progress
+from uavswarm.lab.procstat import cpu_seconds
+from uavswarm.operator.launcher import LocalRouter
 
 START_TIMEOUT = 90.0
 """Longest wait for the skeleton's agents to be alive [s]."""
@@ -77,15 +82,34 @@ def idle_run(base: NetworkOptions, seconds: float = 10.0) -> dict[str, Any]:
         return _result(_start(procs, "idle", net, "--duration", str(seconds)), seconds + 30.0)
 
 
-def skeleton_run(n: int, base: NetworkOptions, measure: float, lockstep: bool = False) -> dict[str, Any]:
+def skeleton_run(
+    n: int, base: NetworkOptions, measure: float, lockstep: bool = False, router_dir: Path | None = None
+) -> dict[str, Any]:
     """The skeleton at N = ``n`` for ``measure`` [s]: the relay's late ticks and CPU, the
     agents' CPU and the slowest agent's reply rate; ``lockstep``: the relay waits for every
-    reply before the next tick, and its ticks per second are the x real time of the floor."""
+    reply before the next tick, and its ticks per second are the x real time of the floor.
+    ``router_dir``: every process a client of a router of its own (its configuration and
+    log there), as the runtime's at this N, and the router's CPU over the relay's run;
+    None: the peer mesh."""
     net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-skeleton{n}{'-lockstep' if lockstep else ''}")
     clock = " in lockstep" if lockstep else ""
-    progress(f"floor: skeleton of {n} agent processes and a relay{clock} for {measure:g} s")
+    where = "clients of a router" if router_dir is not None else "a peer mesh"
+    progress(f"floor: skeleton of {n} agent processes and a relay{clock}, {where}, for {measure:g} s")
+    with contextlib.ExitStack() as stack:
+        router = stack.enter_context(LocalRouter(router_dir)) if router_dir is not None else None
+        net = router.client_options(net) if router is not None else as_peer(net)
+        out = _skeleton_processes(n, net, measure, lockstep, router)
+    return out | {"topology": "router" if router is not None else "mesh"}
+
+
+def _skeleton_processes(
+    n: int, net: NetworkOptions, measure: float, lockstep: bool, router: LocalRouter | None
+) -> dict[str, Any]:
+    """``skeleton_run``'s processes, on ``net``."""
+    router_pid = router.child.pid if router is not None and router.child is not None else None
     with _ended() as procs:
         agents = [_start(procs, "agent", net, "--id", str(i)) for i in range(1, n + 1)]
+        router0, wall0 = (cpu_seconds(router_pid), time.monotonic()) if router_pid is not None else (0.0, 0.0)
         relay = _result(
             _start(
                 procs,
@@ -101,9 +125,16 @@ def skeleton_run(n: int, base: NetworkOptions, measure: float, lockstep: bool = 
             ),
             START_TIMEOUT + measure + 30.0,
         )
+        router_cpu = (
+            round(100 * (cpu_seconds(router_pid) - router0) / (time.monotonic() - wall0), 1)
+            if router_pid is not None
+            else None
+        )
         done = [_result(a, 15.0) for a in agents]
     cpu = [d["cpu_percent"] for d in done if "cpu_percent" in d]
     out: dict[str, Any] = {"agents": n, "relay": relay}
+    if router_cpu is not None:
+        out["router_cpu_percent"] = router_cpu
     if "error" in relay or not cpu:
         return out | {"error": relay.get("error", "no agent measured")}
     if lockstep:

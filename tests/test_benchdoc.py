@@ -253,14 +253,25 @@ def test_document_sets_the_runtime_against_its_skeleton() -> None:
         "lockstep": None,
         "floor": {
             "idle": {"cpu_percent": 0.12},
-            "skeleton": [skeleton, {"agents": 64, "relay": {"error": "x"}, "error": "40 of 64 agents alive"}],
+            "skeleton": [
+                skeleton,
+                skeleton | {"agents": 32, "topology": "router", "router_cpu_percent": 12.5},
+                {
+                    "agents": 64,
+                    "topology": "router",
+                    "relay": {"error": "x"},
+                    "error": "40 of 64 agents alive",
+                },
+            ],
         },
     }
     text = benchdoc.render(doc)
     assert "One zenoh process with nothing to do: 0.12 % of a core." in text
     # The runtime: 8 % per agent, world 20 % (realtime_result); the skeleton 2 % and 10 %.
-    assert "| 16 | 0.20 % | 10.0 | 2.00 / 2.50 | 0.40 % | 20.0 | 8.0 | 4.0 | 2.0 |" in text
-    assert "| 64 | did not run: 40 of 64 agents alive |" in text
+    # A skeleton recorded without its topology ran in the mesh, and had no router.
+    assert "| 16 | mesh | 0.20 % | 10.0 | - | 2.00 / 2.50 | 0.40 % | 20.0 | 8.0 | 4.0 | 2.0 |" in text
+    assert "| 32 | router | 0.20 % | 10.0 | 12.5 | 2.00 / 2.50 | not measured |" in text
+    assert "| 64 | router | did not run: 40 of 64 agents alive |" in text
 
 
 def test_a_run_at_another_scheduling_than_the_default_says_so() -> None:

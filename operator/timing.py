@@ -206,3 +206,28 @@ def brief(timing: Mapping[str, Any]) -> str:
     )
     verdict = held(timing)
     return figures if verdict is None else f"real time {'held' if verdict else 'not held'} ({figures})"
+
+
+HINT_AFTER = 3
+"""``Hint``: the readings of real time not held in a row before the hint."""
+
+
+class Hint:
+    """Says once, after ``HINT_AFTER`` readings in a row of real time not held (every 2 s in
+    ``operator up``), what that means and what to do."""
+
+    def __init__(self) -> None:
+        self._not_held = 0
+        self._given = False
+
+    def after(self, timing: Mapping[str, Any], agents: int) -> str | None:
+        """The hint, the first time ``timing`` completes the run of readings; else None."""
+        self._not_held = self._not_held + 1 if held(timing) is False else 0
+        if self._given or self._not_held < HINT_AFTER:
+            return None
+        self._given = True
+        return (
+            f"this machine does not keep {agents} agents in real time: the world runs slower than"
+            " real time and the agents follow its time (the flight is the same, slower; see"
+            " docs/scaling.md); --clock lockstep flies on simulated time at the machine's pace"
+        )

@@ -33,7 +33,7 @@ from uavswarm.operator.launcher import LocalRouter, LocalSwarm, default_topology
 from uavswarm.operator.observer import SwarmObserver
 from uavswarm.operator.rundir import PROCESSES, default_run_dir, prepare_run_dir
 from uavswarm.operator.scenario import SCENARIOS, WorldStalledError, run_scenario
-from uavswarm.operator.timing import brief
+from uavswarm.operator.timing import Hint, brief
 from uavswarm.operator.verdict import RunReport
 from uavswarm.record.flightlog import FlightLog
 from uavswarm.world.options import WorldNodeOptions, check_agents
@@ -120,6 +120,7 @@ def _process_args(args: argparse.Namespace) -> tuple[list[str], list[str], tuple
 def _watch(obs: SwarmObserver, swarm: LocalSwarm, stop: threading.Event) -> None:
     """Print the swarm's state every 2 s until Ctrl-C or a process crashes."""
     print("running; Ctrl-C lands the agents and stops", file=sys.stderr)
+    hint = Hint()
     while not stop.wait(2.0):
         t = _status_table(obs)
         f = t["formation"]
@@ -127,6 +128,8 @@ def _watch(obs: SwarmObserver, swarm: LocalSwarm, stop: threading.Event) -> None
         if keeping := brief(t["timing"]):
             extra += f"; {keeping}"
         print(f"agents alive {t['alive']}{extra}", file=sys.stderr, flush=True)
+        if said := hint.after(t["timing"], swarm.agents):
+            print(said, file=sys.stderr, flush=True)
         if swarm.crashed():
             return
 

@@ -101,3 +101,16 @@ def test_brief_says_whether_real_time_holds_once_the_pace_is_known() -> None:
     lockstep = timing.swarm_timing({1: agent(1, 0)}, [world(0.0), world(10.6)])
     assert timing.brief(lockstep) == "world 10.60x real time, 0.00 % late ticks in the worst agent"
     assert timing.brief(timing.swarm_timing({1: agent(1, 0)}, [world(3.0)])) == ""
+
+
+def test_the_hint_comes_once_after_three_readings_of_real_time_not_held() -> None:
+    answers = AnswerStats(fresh=46, late=50, stale=4, waits=7, waited=0.07, gave_up=0)
+    behind = timing.swarm_timing({1: agent(1, 0)}, [world(10.0), world(10.8, answers=answers)])
+    on_time = timing.swarm_timing({1: agent(1, 0)}, [world(10.0), world(11.0, answers=answers)])
+    hint = timing.Hint()
+    # Two behind, one on time: the run starts again.
+    assert [hint.after(t, 32) for t in (behind, behind, on_time, behind, behind)] == [None] * 5
+    said = hint.after(behind, 32)
+    assert said is not None and said.startswith("this machine does not keep 32 agents in real time")
+    assert "--clock lockstep" in said
+    assert [hint.after(behind, 32) for _ in range(4)] == [None] * 4  # once

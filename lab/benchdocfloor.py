@@ -24,7 +24,7 @@ def floor_section(floor: dict[str, Any], defaults: list[dict[str, Any]]) -> list
         "busy work and puts a 300-byte reply (its state); the same zenoh configuration and",
         "topology as the runtime's at that N (from 32 agents every process a client of a router",
         "of the run's own; a record made before the skeleton did so ran it in the peer mesh), no",
-        "control maths. Router CPU: over the relay's run. Ratio: this runtime at its defaults",
+        "control maths. Router CPU: over the relay's measurement. Ratio: this runtime at its defaults",
         "over the skeleton at the same N (agent CPU; world over relay CPU).",
         "One zenoh process with nothing to do: "
         + (f"{idle['cpu_percent']:.2f} % of a core." if "cpu_percent" in idle else "not measured."),

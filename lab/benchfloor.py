@@ -12,6 +12,7 @@ import os
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -74,6 +75,43 @@ def _result(proc: subprocess.Popen[str], timeout: float) -> dict[str, Any]:
     return json.loads(lines[-1]) if lines else {"error": f"no result (exit {proc.returncode})"}
 
 
+SAMPLE_PERIOD = 0.25
+"""How often ``_cpu_samples`` reads a process's CPU time [s]."""
+
+
+@contextmanager
+def _cpu_samples(pid: int | None) -> Iterator[list[tuple[float, float]]]:
+    """(wall, CPU seconds) of process ``pid``, read every ``SAMPLE_PERIOD`` on a thread of
+    its own while the block runs; none for None."""
+    samples: list[tuple[float, float]] = []
+    done = threading.Event()
+
+    def sample() -> None:
+        while pid is not None and not done.wait(SAMPLE_PERIOD):
+            try:
+                samples.append((time.monotonic(), cpu_seconds(pid)))
+            except OSError:  # it exited: what was read stands
+                return
+
+    thread = threading.Thread(target=sample, daemon=True)
+    thread.start()
+    try:
+        yield samples
+    finally:
+        done.set()
+        thread.join()
+
+
+def _cpu_percent(samples: list[tuple[float, float]], seconds: float) -> float | None:
+    """% of a core over the last ``seconds`` of ``samples`` (the relay's measurement, which
+    ends as the relay does); None without two samples in them."""
+    if not samples:
+        return None
+    last = [s for s in samples if s[0] >= samples[-1][0] - seconds]
+    (w0, c0), (w1, c1) = last[0], last[-1]
+    return round(100 * (c1 - c0) / (w1 - w0), 1) if w1 > w0 else None
+
+
 def idle_run(base: NetworkOptions, seconds: float = 10.0) -> dict[str, Any]:
     """CPU of one process with a zenoh session open and nothing to do [% of a core]."""
     net = dataclasses.replace(base, swarm=f"bench{os.getpid()}-idle")
@@ -107,9 +145,8 @@ def _skeleton_processes(
 ) -> dict[str, Any]:
     """``skeleton_run``'s processes, on ``net``."""
     router_pid = router.child.pid if router is not None and router.child is not None else None
-    with _ended() as procs:
+    with _ended() as procs, _cpu_samples(router_pid) as router_samples:
         agents = [_start(procs, "agent", net, "--id", str(i)) for i in range(1, n + 1)]
-        router0, wall0 = (cpu_seconds(router_pid), time.monotonic()) if router_pid is not None else (0.0, 0.0)
         relay = _result(
             _start(
                 procs,
@@ -125,11 +162,7 @@ def _skeleton_processes(
             ),
             START_TIMEOUT + measure + 30.0,
         )
-        router_cpu = (
-            round(100 * (cpu_seconds(router_pid) - router0) / (time.monotonic() - wall0), 1)
-            if router_pid is not None
-            else None
-        )
+        router_cpu = _cpu_percent(router_samples, measure)
         done = [_result(a, 15.0) for a in agents]
     cpu = [d["cpu_percent"] for d in done if "cpu_percent" in d]
     out: dict[str, Any] = {"agents": n, "relay": relay}

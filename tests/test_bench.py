@@ -11,7 +11,7 @@ import pytest
 from uavswarm.common import messages as msg
 from uavswarm.common.diagnostics import Diagnostics
 from uavswarm.common.keys import Keys
-from uavswarm.lab import bench, benchcollect, benchdoc, benchruns
+from uavswarm.lab import bench, benchcollect, benchdoc, benchfloor, benchruns
 from uavswarm.operator import timing
 
 from .benchsamples import agent_windows, realtime_result, ticks
@@ -124,3 +124,12 @@ def test_options_refused() -> None:
     with pytest.raises(ValueError, match="sizes"):
         bench.BenchOptions(sim_stacked=((300, 2),))
     assert benchruns.circle(4).radius == pytest.approx(benchdoc.SPACING / math.sqrt(2))
+
+
+def test_a_processes_cpu_over_the_last_seconds_of_its_samples() -> None:
+    # (wall, CPU seconds): 10 % of a core while the relay waits for its agents, then 40 %.
+    samples = [(t, 0.1 * t) for t in (0.0, 1.0, 2.0)] + [(2.0 + t, 0.2 + 0.4 * t) for t in (1.0, 2.0, 3.0)]
+    assert benchfloor._cpu_percent(samples, 3.0) == pytest.approx(40.0)
+    assert benchfloor._cpu_percent(samples, 10.0) == pytest.approx(100 * 1.4 / 5.0)
+    assert benchfloor._cpu_percent([], 3.0) is None
+    assert benchfloor._cpu_percent([(1.0, 0.5)], 3.0) is None

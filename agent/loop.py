@@ -173,8 +173,8 @@ class ControlLoop:
             # controls, one message per agent per period; in lockstep it so has each
             # state when the reply lets time advance, and the neighbours hear it with
             # the next tick.  The control goes first: the world waits for it.
-            # The control says which measurement it answers (the state's): a world behind
-            # real time waits for it (world/answers.py).
+            # The control says which measurement it answers (the state's): the world waits
+            # for it when it is late (world/answers.py).
             answers = None
             if out.state is not None:
                 payload = msg.encode_agent_state(out.state, sent=time.monotonic())

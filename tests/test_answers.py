@@ -1,5 +1,5 @@
 """Real time: which measurement each vehicle's control answers, and the world's bounded
-wait for the answers it is missing when it is behind real time (world/answers.py, and
+wait for the answers it is missing before it flies a period (world/answers.py, and
 world/realtime.py ``await_answers`` fed as zenoh's control queue feeds it)."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from uavswarm.operator import up
 from uavswarm.world.answers import Answers
 from uavswarm.world.node import WorldNode
 from uavswarm.world.options import WorldNodeOptions
-from uavswarm.world.realtime import await_answers, note_published
+from uavswarm.world.realtime import await_answers, note_published, run_realtime
 from uavswarm.world.sim import World, WorldConfig
 
 from .fakes import FakePayload, FakeSample
@@ -190,3 +190,36 @@ def test_operator_up_passes_the_answer_wait_to_the_world() -> None:
     assert "--answer-wait=0.0" in world_args
     args = operator_cli.build_parser().parse_args(["up", "--agents", "2"])
     assert not any(a.startswith("--answer-wait") for a in up._process_args(args)[0])
+
+
+def test_the_real_time_loop_waits_for_a_late_answer_at_real_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    """At real time too (a world of 3, far from short of CPU), a period is flown only once
+    the answers to the measurement before are in: vehicles 1 and 2 answer each
+    measurement as it goes out, 3 answers the first three and then falls silent; the
+    world waits for 3 once (before the period after the fifth), for the bound, and not
+    again. On the loop's real clock: the outcome does not depend on its speed."""
+    world = World(WorldConfig(agents=3))
+    node = WorldNode(cast(Any, None), KEYS, world, WorldNodeOptions(answer_wait=0.05))
+    queue = ControlQueue()
+    node._control_queue = cast(Any, queue)
+    stop = threading.Event()
+    published: list[float] = []
+
+    def publish_period(tick: int | None, now: float) -> None:
+        published.append(world.t)
+        for vid in (1, 2, 3) if len(published) <= 3 else (1, 2):
+            queue.add(control(vid, world.t))
+        if len(published) == 12:
+            stop.set()
+
+    monkeypatch.setattr(node, "publish_period", publish_period)
+    monkeypatch.setattr(node, "publish_truth", lambda: None)
+    monkeypatch.setattr(node, "diagnostics", lambda now: None)
+    worker = threading.Thread(target=run_realtime, args=(node, stop), daemon=True)
+    worker.start()
+    worker.join(timeout=10.0)
+    assert not worker.is_alive(), "the real-time loop did not stop"
+    assert len(published) >= 12
+    stats = node.answers.window()
+    assert (stats.waits, stats.gave_up) == (1, 1)  # 3, at the fifth measurement
+    assert stats.waited >= 0.05

@@ -8,14 +8,15 @@ period's start, *late* if only the one before (a control one period old, as an
 agent's clock out of phase with the world's gives now and then in real time),
 *stale* if older (its agent answers later than that, or not at all).
 
-A world that cannot keep real time waits, bounded, for the answers it is missing
-before it flies the next period (world/realtime.py): the answers to the
-measurement before the newest, from the vehicles whose agents answered the one
-before that (``missing``). So no vehicle flies a period on a control older than
-real time gives at worst (late, never stale), while the agents compute their
-answers to the newest measurement as the world flies; and an agent gone silent
-(killed, frozen, landed) holds the world once, for the bound, and not again until
-it answers. The clock is passed in; world/node.py is the adapter.
+Before it flies the next period the world waits, bounded, for the answers it is
+missing (world/realtime.py): the answers to the measurement before the newest,
+from the vehicles whose agents answered the one before that (``missing``). So no
+vehicle flies a period on a control more than a period old (late, never stale),
+whether the world keeps real time or not, while the agents compute their answers
+to the newest measurement as the world flies; where the answers come late, the
+world runs slower than real time instead; and an agent gone silent (killed,
+frozen, landed) holds the world once, for the bound, and not again until it
+answers. The clock is passed in; world/node.py is the adapter.
 """
 
 from __future__ import annotations

@@ -104,8 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=WorldNodeOptions().answer_wait,
         metavar="S",
-        help="real time, when the world is behind it: before flying a period, wait up to S "
-        "seconds [wall] for the controls answering the measurement before, so that no vehicle "
+        help="real time: before flying a period, wait up to S seconds [wall] for the controls "
+        "answering the measurement before that have not come, so that no vehicle "
         "flies on a control more than a period old and the world runs at the pace of the "
         "slowest answer; 0: no wait (default: %(default)s)",
     )

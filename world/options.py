@@ -96,8 +96,8 @@ class WorldNodeOptions:
     """SCHED_FIFO priority of the loop and of the control and state callbacks
     (common/runtime.py RealtimePriority); None: the default scheduling."""
     answer_wait: float = 0.1
-    """Real time, behind it: before flying a period, the longest wait for the controls
-    answering the measurement before, so that none is more than a period old [s, wall];
+    """Real time: before flying a period, the longest wait for the controls answering the
+    measurement before that have not come, so that none is more than a period old [s, wall];
     0: no wait (world/answers.py)."""
 
     @property

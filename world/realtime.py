@@ -5,9 +5,12 @@ deliveries when due.
 A world starved of CPU drops the backlog beyond ``max_catch_up`` and runs slower
 than real time, rather than integrating a long stretch on controls held from before
 it; and before each period it waits, bounded, for the answers to the measurement
-before (world/answers.py), rather than fly on controls several periods old. The
-loop runs inside the world process's adapter (world/node.py) and publishes
-through it.
+before that have not come (world/answers.py), rather than fly on controls several
+periods old: at real time as behind it, for an answer is late when the agents or the
+router are short of a core as much as when the world is. Where every answer comes
+within its period nothing is waited for; where one does not, the world runs slower
+than real time, at the pace of the slowest answer. The loop runs inside the world
+process's adapter (world/node.py) and publishes through it.
 """
 
 from __future__ import annotations
@@ -62,11 +65,11 @@ def run_realtime(node: WorldNode, stop: threading.Event) -> None:
                     node.publish_measurements(None)
                 flying = note_published(node)
                 node.meter.worked(busy + time.monotonic() - busy_from)
-                if steps < due:
-                    # Behind real time, the next period is due already: it is flown on
-                    # controls at most a period old, the answers to the measurement before
-                    # waited for (bounded), and the world runs at the pace of the slowest.
-                    await_answers(node, flying, stop)
+                # The next period is flown on controls at most a period old: the answers
+                # to the measurement before, missing, waited for (bounded). Behind real
+                # time the next period is due already; at real time the wait is on its
+                # time, which the loop then catches up on if the answers come soon enough.
+                await_answers(node, flying, stop)
             else:
                 busy += time.monotonic() - busy_from
         if not per_period and node.medium.next_due() is not None:
@@ -86,9 +89,9 @@ def note_published(node: WorldNode) -> list[int]:
 
 
 def await_answers(node: WorldNode, flying: list[int], stop: threading.Event) -> None:
-    """Behind real time: the controls taken as they come until none of the answers of
-    ``flying`` to the measurement before the newest is missing (``Answers.missing``),
-    or for the world's ``answer_wait``."""
+    """The controls taken as they come until none of the answers of ``flying`` to the
+    measurement before the newest is missing (``Answers.missing``), or for the world's
+    ``answer_wait``; nothing when none is missing."""
     bound = node.options.answer_wait
     if bound <= 0.0:
         return

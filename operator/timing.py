@@ -185,12 +185,14 @@ def render(timing: Mapping[str, Any]) -> str:
             f"vehicle-periods on the answer to their measurement {100 * c['fresh_fraction']:.1f} %, "
             f"to the one before {100 * c['late_fraction']:.1f} %, older {100 * c['stale_fraction']:.1f} %"
         )
-    verdict = {
-        True: "real time held",
-        False: "real time not held",
-        None: str(timing["clock"] or "timing"),
-    }[held(timing)]
-    return f"{verdict}: " + ("; ".join(parts) if parts else "no diagnostics yet")
+    verdict = held(timing)
+    said = str(timing["clock"] or "timing") if verdict is None else _said(verdict)
+    return f"{said}: " + ("; ".join(parts) if parts else "no diagnostics yet")
+
+
+def _said(verdict: bool) -> str:
+    """``held``'s verdict in words."""
+    return "real time held" if verdict else "real time not held"
 
 
 def brief(timing: Mapping[str, Any]) -> str:
@@ -205,7 +207,7 @@ def brief(timing: Mapping[str, Any]) -> str:
         "" if late is None else f", {100 * late:.2f} % late ticks in the worst agent"
     )
     verdict = held(timing)
-    return figures if verdict is None else f"real time {'held' if verdict else 'not held'} ({figures})"
+    return figures if verdict is None else f"{_said(verdict)} ({figures})"
 
 
 HINT_AFTER = 3

@@ -67,6 +67,12 @@ class AnswerStats:
     """Time spent waiting [s, wall]."""
     gave_up: int
     """Waits that ended at the bound with answers still missing."""
+    round_trip: LatencyStats | None = None
+    """From a measurement's put to the world's taking of the control that answers it [s,
+    wall], over the answers of the window: behind real time the world's period is half
+    the slowest (world/answers.py); None without any."""
+    slowest: int | None = None
+    """The vehicle whose answer took ``round_trip.max``."""
 
 
 @dataclass(frozen=True, slots=True)

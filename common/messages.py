@@ -165,8 +165,22 @@ def encode_diagnostics(d: Diagnostics) -> bytes:
             vehicle=UNSET if d.vehicle is None else d.vehicle,
             fault=UNSET if d.fault is None else d.fault[:512],
             cost=list(d.cost[:MAX_COST_PARTS]) or UNSET,
-            answers=UNSET if d.answers is None else wire.AnswerStats(**dataclasses.asdict(d.answers)),
+            answers=UNSET if d.answers is None else _answer_stats(d.answers),
         )
+    )
+
+
+def _answer_stats(a: AnswerStats) -> wire.AnswerStats:
+    trip = a.round_trip
+    return wire.AnswerStats(
+        fresh=a.fresh,
+        late=a.late,
+        stale=a.stale,
+        waits=a.waits,
+        waited=a.waited,
+        gave_up=a.gave_up,
+        round_trip=UNSET if trip is None else wire.LatencyStats(**dataclasses.asdict(trip)),
+        slowest=UNSET if a.slowest is None else a.slowest,
     )
 
 
@@ -354,7 +368,21 @@ def decode_diagnostics(payload: bytes) -> Diagnostics:
         vehicle=None if w.vehicle is UNSET else w.vehicle,
         fault=None if w.fault is UNSET else w.fault,
         cost=tuple(w.cost) if w.cost else (),
-        answers=_as(AnswerStats, w.answers) if w.answers else None,
+        answers=_answers(w.answers) if w.answers else None,
+    )
+
+
+def _answers(w: wire.AnswerStats) -> AnswerStats:
+    trip, slowest = w.round_trip, w.slowest
+    return AnswerStats(
+        fresh=w.fresh,
+        late=w.late,
+        stale=w.stale,
+        waits=w.waits,
+        waited=w.waited,
+        gave_up=w.gave_up,
+        round_trip=_as(LatencyStats, trip) if isinstance(trip, wire.LatencyStats) else None,
+        slowest=slowest if isinstance(slowest, int) else None,
     )
 
 

@@ -186,6 +186,8 @@ class AnswerStats(Struct):
     waits: Count
     waited: Seconds
     gave_up: Count
+    round_trip: LatencyStats | UnsetType | None = UNSET
+    slowest: Id | UnsetType | None = UNSET
 
 
 class Diagnostics(Struct):

@@ -110,11 +110,14 @@ def world_summary(diags: Sequence[Diagnostics]) -> dict[str, Any]:
 def controls_summary(diags: Sequence[Diagnostics]) -> dict[str, Any] | None:
     """The world's ``answers`` (real time, world/answers.py): the shares of vehicle-periods
     flown on a control that answered the period's first measurement (fresh), only the
-    one before (late) or an older one (stale), and the world's waits for the answers;
-    None without any."""
+    one before (late) or an older one (stale), the world's waits for the answers, and
+    the answers' round trips (the median of the windows' p50 and p99, the longest and
+    its vehicle); None without any."""
     stats = [d.answers for d in diags if d.answers is not None]
     if not stats:
         return None
+    trips = [(s.round_trip, s.slowest) for s in stats if s.round_trip is not None]
+    longest = max(trips, key=lambda ts: ts[0].max, default=None)
     fresh, late, stale = (sum(getattr(s, part) for s in stats) for part in ("fresh", "late", "stale"))
     periods = max(1, fresh + late + stale)
     return {
@@ -124,6 +127,10 @@ def controls_summary(diags: Sequence[Diagnostics]) -> dict[str, Any] | None:
         "waits": sum(s.waits for s in stats),
         "waited_s": round(sum(s.waited for s in stats), 2),
         "gave_up": sum(s.gave_up for s in stats),
+        "round_trip_p50_ms": ms(_median([t.p50 for t, _ in trips])),
+        "round_trip_p99_ms": ms(_median([t.p99 for t, _ in trips])),
+        "round_trip_max_ms": ms(longest[0].max) if longest is not None else math.nan,
+        "slowest": longest[1] if longest is not None else None,
     }
 
 
@@ -185,6 +192,12 @@ def render(timing: Mapping[str, Any]) -> str:
             f"vehicle-periods on the answer to their measurement {100 * c['fresh_fraction']:.1f} %, "
             f"to the one before {100 * c['late_fraction']:.1f} %, older {100 * c['stale_fraction']:.1f} %"
         )
+        if c["round_trip_p99_ms"] is not None:
+            parts.append(
+                f"answers' round trip p50 / p99 {c['round_trip_p50_ms']:.1f} / "
+                f"{c['round_trip_p99_ms']:.1f} ms, the slowest {c['round_trip_max_ms']:.1f} ms"
+                f" (vehicle {c['slowest']})"
+            )
     verdict = held(timing)
     said = str(timing["clock"] or "timing") if verdict is None else _said(verdict)
     return f"{said}: " + ("; ".join(parts) if parts else "no diagnostics yet")

@@ -68,6 +68,30 @@ def test_missing_are_the_answers_one_period_behind_from_those_that_gave_the_one_
     assert a.missing([1]) == {1}  # only the vehicles flying count
 
 
+def test_each_answers_round_trip_is_timed_from_its_measurements_put() -> None:
+    a = Answers()
+    a.published(0.00, [1, 2], wall=10.000)
+    a.answered(1, 0.00, 10.004)  # 4 ms after its measurement went out
+    a.published(0.01, [1, 2], wall=10.010)
+    a.answered(2, 0.00, 10.023)  # 2 answers 0.00 late: 23 ms, over the two periods
+    a.answered(1, 0.01, 10.016)  # 6 ms
+    a.answered(1, 0.01, 10.019)  # the same answer again: not timed twice
+    a.answered(2, 0.01)  # taken with no wall time: noted, not timed
+    stats = a.window()
+    assert stats.round_trip is not None
+    assert stats.round_trip.count == 3
+    assert stats.round_trip.max == pytest.approx(0.023)
+    assert stats.round_trip.p50 == pytest.approx(0.006)
+    assert stats.slowest == 2
+    assert (stats.fresh, stats.late, stats.stale) == (1, 0, 1)
+    empty = a.window()  # the window is reset
+    assert (empty.round_trip, empty.slowest) == (None, None)
+    # A measurement put with no wall time times none of its answers.
+    a.published(0.02, [1, 2])
+    a.answered(1, 0.02, 10.030)
+    assert a.window().round_trip is None
+
+
 def test_an_answer_to_no_measurement_published_is_not_noted() -> None:
     a = Answers()
     a.answered(1, 0.00)  # before any measurement

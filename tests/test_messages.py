@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from uavswarm.common import messages as msg
 from uavswarm.common import wire
-from uavswarm.common.diagnostics import AnswerStats, Diagnostics
+from uavswarm.common.diagnostics import AnswerStats, Diagnostics, LatencyStats
 from uavswarm.core.constants import MAX_POSITION, MAX_SPEED
 from uavswarm.core.formation import Formation, Shape
 from uavswarm.core.types import (
@@ -368,6 +368,16 @@ def test_diagnostics_round_trip_and_refusals() -> None:
         "world", 0, (), answers=AnswerStats(fresh=310, late=4, stale=2, waits=1, waited=0.004, gave_up=0)
     )
     assert msg.decode_diagnostics(msg.encode_diagnostics(answers)) == answers
+    trips = LatencyStats(count=3100, p50=0.012, p99=0.021, max=0.027)
+    timed = Diagnostics(
+        "world",
+        0,
+        (),
+        answers=AnswerStats(
+            fresh=310, late=4, stale=2, waits=1, waited=0.004, gave_up=0, round_trip=trips, slowest=17
+        ),
+    )
+    assert msg.decode_diagnostics(msg.encode_diagnostics(timed)) == timed
     for bad in (
         {
             "role": "world",

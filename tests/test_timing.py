@@ -60,7 +60,27 @@ def test_a_world_behind_real_time_does_not_hold_it() -> None:
     assert "late 0.33 % (1.00 % in the worst agent)" in line
     assert "radio p50 / p99 12.0 / 28.0 ms" in line
     assert "on the answer to their measurement 46.0 %, to the one before 50.0 %, older 4.0 %" in line
+    assert "round trip" not in line  # a world that timed none
     json.dumps(t, allow_nan=False)  # what status --json prints: no NaN
+
+
+def test_the_answers_round_trips_name_the_slowest_vehicle() -> None:
+    def answers(p50: float, p99: float, most: float, slowest: int) -> AnswerStats:
+        trips = LatencyStats(count=3000, p50=p50, p99=p99, max=most)
+        return AnswerStats(46, 50, 0, 700, 8.0, 0, round_trip=trips, slowest=slowest)
+
+    windows = [
+        answers(0.012, 0.021, 0.024, 9),
+        answers(0.014, 0.023, 0.031, 17),
+        answers(0.013, 0.022, 0.025, 3),
+    ]
+    c = timing.controls_summary([Diagnostics("world", 0, (), answers=a) for a in windows])
+    assert c is not None
+    assert (c["round_trip_p50_ms"], c["round_trip_p99_ms"]) == (13.0, 22.0)  # medians over windows
+    assert (c["round_trip_max_ms"], c["slowest"]) == (31.0, 17)  # the longest, and whose
+    t = timing.swarm_timing({1: agent(1, 0)}, [world(10.0), world(10.85, answers=windows[1])])
+    line = timing.render(t)
+    assert "answers' round trip p50 / p99 14.0 / 23.0 ms, the slowest 31.0 ms (vehicle 17)" in line
 
 
 def test_real_time_held_needs_the_pace_and_every_agents_ticks() -> None:

@@ -110,7 +110,7 @@ class WorldNode:
                 self.world.apply_control(vid, c.u)
             if c.tick is None and c.t is not None:
                 # Real time: on the loop's thread (``take_controls``), as ``answers`` is read.
-                self.answers.answered(vid, c.t)
+                self.answers.answered(vid, c.t, time.monotonic())
         # Per period the radio relays the state each control carries (the agent puts it
         # on agent/<id>/state too, for observers); as it comes, it relays that copy.
         relay = None

@@ -84,7 +84,7 @@ def run_realtime(node: WorldNode, stop: threading.Event) -> None:
 def note_published(node: WorldNode) -> list[int]:
     """The measurements of now went out (``Answers.published``); the vehicles flying."""
     t, flying = node.flying_now()
-    node.answers.published(t, flying)
+    node.answers.published(t, flying, time.monotonic())
     return flying
 
 

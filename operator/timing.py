@@ -241,8 +241,15 @@ class Hint:
         if self._given or self._not_held < HINT_AFTER:
             return None
         self._given = True
+        c = timing["controls"]
+        trips = (
+            ""
+            if c is None or c["round_trip_p99_ms"] is None
+            else f"; the answers' round trips reach {c['round_trip_p99_ms']:.0f} ms (p99, vehicle"
+            f" {c['slowest']} the slowest), where real time needs them within two periods"
+        )
         return (
             f"this machine does not keep {agents} agents in real time: the world runs slower than"
-            " real time and the agents follow its time (the flight is the same, slower; see"
-            " docs/scaling.md); --clock lockstep flies on simulated time at the machine's pace"
+            f" real time and the agents follow its time (the flight is the same, slower; see"
+            f" docs/scaling.md){trips}; --clock lockstep flies on simulated time at the machine's pace"
         )

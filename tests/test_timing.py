@@ -4,6 +4,7 @@ diagnostics (no processes)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -133,4 +134,15 @@ def test_the_hint_comes_once_after_three_readings_of_real_time_not_held() -> Non
     said = hint.after(behind, 32)
     assert said is not None and said.startswith("this machine does not keep 32 agents in real time")
     assert "--clock lockstep" in said
+    assert "round trip" not in said  # a world that timed none
     assert [hint.after(behind, 32) for _ in range(4)] == [None] * 4  # once
+    trips = LatencyStats(count=3000, p50=0.015, p99=0.0298, max=0.039)
+    timed = dataclasses.replace(answers, round_trip=trips, slowest=13)
+    slow = timing.swarm_timing({1: agent(1, 0)}, [world(10.0), world(10.8, answers=timed)])
+    hint = timing.Hint()
+    said = [hint.after(slow, 32) for _ in range(3)][-1]
+    assert said is not None
+    assert (
+        "round trips reach 30 ms (p99, vehicle 13 the slowest), where real time needs them within two periods"
+        in said
+    )

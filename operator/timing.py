@@ -250,6 +250,6 @@ class Hint:
         )
         return (
             f"this machine does not keep {agents} agents in real time: the world runs slower than"
-            f" real time and the agents follow its time (the flight is the same, slower; see"
+            " real time and the agents follow its time (the flight is the same, slower; see"
             f" docs/scaling.md){trips}; --clock lockstep flies on simulated time at the machine's pace"
         )

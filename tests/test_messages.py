@@ -369,13 +369,9 @@ def test_diagnostics_round_trip_and_refusals() -> None:
     )
     assert msg.decode_diagnostics(msg.encode_diagnostics(answers)) == answers
     trips = LatencyStats(count=3100, p50=0.012, p99=0.021, max=0.027)
-    timed = Diagnostics(
-        "world",
-        0,
-        (),
-        answers=AnswerStats(
-            fresh=310, late=4, stale=2, waits=1, waited=0.004, gave_up=0, round_trip=trips, slowest=17
-        ),
+    assert answers.answers is not None
+    timed = dataclasses.replace(
+        answers, answers=dataclasses.replace(answers.answers, round_trip=trips, slowest=17)
     )
     assert msg.decode_diagnostics(msg.encode_diagnostics(timed)) == timed
     for bad in (
